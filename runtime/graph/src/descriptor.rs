@@ -31,23 +31,63 @@ pub struct PortDecl {
 impl PortDecl {
     /// A required stream input.
     pub const fn input(name: &'static str, ty: &'static str, doc: &'static str) -> Self {
-        PortDecl { name, ty, kind: PortKind::Stream, required: true, feedback: false, doc }
+        PortDecl {
+            name,
+            ty,
+            kind: PortKind::Stream,
+            required: true,
+            feedback: false,
+            doc,
+        }
     }
     /// An optional stream input.
     pub const fn optional(name: &'static str, ty: &'static str, doc: &'static str) -> Self {
-        PortDecl { name, ty, kind: PortKind::Stream, required: false, feedback: false, doc }
+        PortDecl {
+            name,
+            ty,
+            kind: PortKind::Stream,
+            required: false,
+            feedback: false,
+            doc,
+        }
     }
     /// A stream output.
     pub const fn output(name: &'static str, ty: &'static str, doc: &'static str) -> Self {
-        PortDecl { name, ty, kind: PortKind::Stream, required: false, feedback: false, doc }
+        PortDecl {
+            name,
+            ty,
+            kind: PortKind::Stream,
+            required: false,
+            feedback: false,
+            doc,
+        }
     }
     /// A service this stage serves (declare under `outputs`).
     pub const fn server(name: &'static str, ty: &'static str, doc: &'static str) -> Self {
-        PortDecl { name, ty, kind: PortKind::Service, required: false, feedback: false, doc }
+        PortDecl {
+            name,
+            ty,
+            kind: PortKind::Service,
+            required: false,
+            feedback: false,
+            doc,
+        }
     }
     /// A service this stage calls (declare under `inputs`).
-    pub const fn client(name: &'static str, ty: &'static str, required: bool, doc: &'static str) -> Self {
-        PortDecl { name, ty, kind: PortKind::Service, required, feedback: false, doc }
+    pub const fn client(
+        name: &'static str,
+        ty: &'static str,
+        required: bool,
+        doc: &'static str,
+    ) -> Self {
+        PortDecl {
+            name,
+            ty,
+            kind: PortKind::Service,
+            required,
+            feedback: false,
+            doc,
+        }
     }
     /// Marks an input as a feedback edge that may close a cycle.
     pub const fn feedback(mut self) -> Self {
@@ -89,7 +129,12 @@ impl ParamDecl {
         default: Option<&'static str>,
         doc: &'static str,
     ) -> Self {
-        ParamDecl { name, ty, default, doc }
+        ParamDecl {
+            name,
+            ty,
+            default,
+            doc,
+        }
     }
 }
 

@@ -2,7 +2,15 @@
 //! configuration handed to stage processes. Pure: no processes, no shared memory.
 
 pub mod descriptor;
+pub mod error;
+pub mod graph;
 pub mod node_config;
+pub mod registry;
+pub mod render;
 
 pub use descriptor::{ParamDecl, ParamType, PortDecl, PortKind, StageDescriptor};
+pub use error::{Diagnostic, GraphError, Location};
+pub use graph::{load_graph, parse_graph, type_name, Graph, Node, Override};
 pub use node_config::{InputWire, NodeConfig, OutputWire};
+pub use registry::Registry;
+pub use render::{describe_stages, mermaid, node_configs};

@@ -1,1 +1,23 @@
-//! sm-align
+//! Viewpoint integration for SpatialMind (paper §3.3, §5.1–5.3): pairwise rigid alignment
+//! from pixel matches and depth, the maximum-spanning-tree multi-frame alignment with its
+//! sequential baseline, geometry-guided refinement of missed objects, fusion of per-frame
+//! objects into a levelled [`sm_memory::Memory`], and the alignment metrics.
+//!
+//! Conventions: camera frames are x right, y down, z forward (metres); transforms are named
+//! `a_from_b` (`root_from_camera * point_in_camera`); frames are addressed by their position
+//! in the key frame list, and messages carry input-video frame indices.
+
+pub mod camera;
+pub mod error;
+pub mod kabsch;
+pub mod objects;
+pub mod pairwise;
+pub mod refine;
+pub mod tree;
+
+pub use camera::DepthView;
+pub use error::{AlignError, PairFailure};
+pub use objects::{FrameObjects, ObservedObject};
+pub use pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
+pub use tree::{align_mst, align_sequential, Alignment, MstParams};
+pub use refine::{refine_geometry, Recovery, RefineParams};

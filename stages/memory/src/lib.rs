@@ -8,8 +8,21 @@
 //! Coordinates: right-handed, metres, gravity-aligned world frame with `up_axis` = +z after
 //! levelling. For pipeline memories the world frame is the root key frame's camera, levelled
 //! (`world_from_root_camera` says how); for ground-truth memories it is the layout's frame.
+//!
+//! The geometry ([`geometry`]) and the VSI-Bench relations ([`relations`]) live here so that
+//! the question generator and the answerers share one definition of every convention; see
+//! `docs/MEMORY_FORMAT.md`.
 
 use serde::{Deserialize, Serialize};
+
+pub mod colour;
+pub mod geometry;
+pub mod io;
+pub mod labels;
+pub mod relations;
+pub mod vsibench;
+
+pub use io::MemoryError;
 
 /// Current version of the `memory.json` format. Bump on any incompatible change.
 pub const MEMORY_VERSION: u32 = 1;
@@ -77,4 +90,49 @@ pub struct RoomExtent {
     pub max: [f64; 3],
     /// Floor area in square metres, when known (ground truth) or estimated.
     pub floor_area_m2: Option<f64>,
+}
+
+impl Memory {
+    /// An empty memory of the current version with the z-up convention.
+    pub fn new(provenance: impl Into<String>) -> Self {
+        Memory {
+            version: MEMORY_VERSION,
+            provenance: provenance.into(),
+            root_frame: None,
+            up_axis: [0.0, 0.0, 1.0],
+            world_from_root_camera: None,
+            objects: Vec::new(),
+            room: None,
+        }
+    }
+
+    /// The object with this id.
+    pub fn object(&self, id: u32) -> Option<&MemoryObject> {
+        self.objects.iter().find(|o| o.id == id)
+    }
+
+    /// All objects whose label names `category` (plural and case tolerant, see
+    /// [`labels::same_category`]).
+    pub fn objects_of<'a>(&'a self, category: &'a str) -> impl Iterator<Item = &'a MemoryObject> {
+        self.objects
+            .iter()
+            .filter(move |o| labels::same_category(&o.label, category))
+    }
+
+    /// Number of objects of `category`.
+    pub fn count(&self, category: &str) -> usize {
+        self.objects_of(category).count()
+    }
+
+    /// The distinct labels, in first-occurrence order.
+    pub fn categories(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for o in &self.objects {
+            let n = labels::normalise(&o.label);
+            if !out.contains(&n) {
+                out.push(n);
+            }
+        }
+        out
+    }
 }

@@ -1,1 +1,34 @@
-//! sm-scene
+//! sm-scene: the project's input format and its ground truth.
+//!
+//! - [`reader::SceneDir`] / [`writer::SceneWriter`]: scene directories (docs/SCENE_FORMAT.md).
+//! - [`render::render_scene`]: renders a layout (a ground-truth [`sm_memory::Memory`], e.g.
+//!   from `sm_memory::vsibench::load`, or [`layout::random_layout`]) into a scene directory
+//!   with exact depth, simulated sensor depth, instance masks, poses and visibility.
+//! - [`questions::generate_questions`]: VSI-Bench questions with computed ground truth.
+//! - [`score`]: VSI-Bench's metrics, aggregation, the Table 1 formatter and results.json.
+//! - [`gt_memory::memory_from_scene_gt`]: the ideal memory of a rendered scene.
+
+pub mod error;
+pub mod format;
+pub mod gt_memory;
+pub mod layout;
+pub mod math;
+pub mod questions;
+pub mod raster;
+pub mod reader;
+pub mod render;
+pub mod score;
+pub mod sensor;
+pub mod texture;
+pub mod trajectory;
+pub mod writer;
+
+pub use error::{Result, SceneError};
+pub use format::{Camera, FramePose, GtObject, Question, SceneInfo, VisibilityFile, VisibleObject};
+pub use gt_memory::memory_from_scene_gt;
+pub use layout::{random_layout, SceneModel};
+pub use questions::generate_questions;
+pub use reader::SceneDir;
+pub use render::{render_scene, RenderOptions, RenderSummary, Renderer};
+pub use score::{aggregate, exact_match, format_table, mean_relative_accuracy, score_question, write_results, QuestionResult, Scores};
+pub use writer::SceneWriter;

@@ -1,0 +1,742 @@
+//! Parsing and validating graph files.
+//!
+//! A graph file is TOML:
+//!
+//! ```toml
+//! [graph]
+//! name = "demo"
+//! input = "source.path"      # optional: what `smrun --input` sets
+//! query = "query.text"       # optional: what `smrun --query` sets
+//!
+//! [[node]]
+//! id = "source"
+//! kind = "source.scene"
+//! [node.params]
+//! path = "scenes/demo"
+//!
+//! [[node]]
+//! id = "sink"
+//! kind = "sink.rerun"
+//! [node.inputs]
+//! frames = "source/frames"
+//! ```
+//!
+//! Validation collects every problem it can find in one pass so that a user fixes a file
+//! in one go; each problem carries its line and column.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::descriptor::{ParamType, PortKind, StageDescriptor};
+use crate::error::{Diagnostic, GraphError, LineIndex, Location};
+use crate::registry::Registry;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileRepr {
+    graph: Option<Spanned<GraphHeader>>,
+    #[serde(default)]
+    node: Vec<Spanned<NodeRepr>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GraphHeader {
+    name: Option<String>,
+    description: Option<String>,
+    input: Option<Spanned<String>>,
+    query: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NodeRepr {
+    id: Spanned<String>,
+    kind: Spanned<String>,
+    #[serde(default)]
+    params: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
+    #[serde(default)]
+    inputs: BTreeMap<Spanned<String>, Spanned<String>>,
+}
+
+/// A validated node.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Node {
+    pub id: String,
+    pub kind: String,
+    /// Parameters with defaults filled in (JSON object).
+    pub params: serde_json::Value,
+    /// Input port -> (producing node, its output port).
+    pub inputs: BTreeMap<String, (String, String)>,
+}
+
+/// A validated graph.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Graph {
+    pub name: String,
+    pub description: Option<String>,
+    /// The file it came from.
+    pub path: PathBuf,
+    /// `node.param` that `--input` sets, if declared.
+    pub input_param: Option<String>,
+    /// `node.param` that `--query` sets, if declared.
+    pub query_param: Option<String>,
+    pub nodes: Vec<Node>,
+}
+
+/// One `--set NODE.PARAM=VALUE` override.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    pub node: String,
+    pub param: String,
+    pub value: toml::Value,
+    /// The argument as the user wrote it, for error messages.
+    pub arg: String,
+}
+
+impl Override {
+    /// Parses `NODE.PARAM=VALUE`; VALUE is read as a TOML value, or as a string when it is
+    /// not one (so `--set source.path=scenes/a` needs no quotes).
+    pub fn parse(arg: &str) -> Result<Self, GraphError> {
+        let fail = |message: String| GraphError {
+            diagnostics: vec![Diagnostic {
+                location: Location::Override {
+                    arg: arg.to_string(),
+                },
+                message,
+            }],
+        };
+        let (key, value) = arg
+            .split_once('=')
+            .ok_or_else(|| fail("expected NODE.PARAM=VALUE".to_string()))?;
+        let (node, param) = key
+            .split_once('.')
+            .filter(|(n, p)| !n.is_empty() && !p.is_empty())
+            .ok_or_else(|| fail(format!("expected NODE.PARAM before '=', found \"{key}\"")))?;
+        let value = parse_value_literal(value);
+        Ok(Override {
+            node: node.to_string(),
+            param: param.to_string(),
+            value,
+            arg: arg.to_string(),
+        })
+    }
+
+    /// An override built by the CLI for `--input` / `--query`.
+    pub fn from_target(target: &str, value: toml::Value, arg: &str) -> Result<Self, GraphError> {
+        let mut o = Override::parse(&format!("{target}=x"))?;
+        o.value = value;
+        o.arg = arg.to_string();
+        Ok(o)
+    }
+}
+
+fn parse_value_literal(text: &str) -> toml::Value {
+    let doc = format!("v = {text}");
+    match toml::from_str::<toml::Table>(&doc) {
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(text.to_string())),
+        Err(_) => toml::Value::String(text.to_string()),
+    }
+}
+
+struct Ctx<'a> {
+    path: &'a Path,
+    index: LineIndex<'a>,
+    diags: Vec<(usize, Diagnostic)>,
+}
+
+impl Ctx<'_> {
+    fn at(&mut self, offset: usize, message: String) {
+        let (line, column) = self.index.position(offset);
+        let location = Location::File {
+            path: self.path.to_path_buf(),
+            line,
+            column,
+        };
+        self.diags.push((offset, Diagnostic { location, message }));
+    }
+    fn arg(&mut self, arg: &str, message: String) {
+        let location = Location::Override {
+            arg: arg.to_string(),
+        };
+        self.diags
+            .push((usize::MAX, Diagnostic { location, message }));
+    }
+}
+
+/// Where a parameter value came from: the file (byte offset) or an override.
+enum Origin<'a> {
+    File(usize),
+    Arg(&'a str),
+}
+
+/// Reads and validates a graph file.
+pub fn load_graph(
+    path: &Path,
+    registry: &Registry,
+    overrides: &[Override],
+) -> Result<Graph, GraphError> {
+    let text = std::fs::read_to_string(path).map_err(|e| GraphError {
+        diagnostics: vec![Diagnostic {
+            location: Location::WholeFile {
+                path: path.to_path_buf(),
+            },
+            message: format!("cannot read graph file: {e}"),
+        }],
+    })?;
+    parse_graph(path, &text, registry, overrides)
+}
+
+/// Validates a graph given as text (`path` is used for messages and relative paths).
+pub fn parse_graph(
+    path: &Path,
+    text: &str,
+    registry: &Registry,
+    overrides: &[Override],
+) -> Result<Graph, GraphError> {
+    let mut ctx = Ctx {
+        path,
+        index: LineIndex::new(text),
+        diags: Vec::new(),
+    };
+    let file: FileRepr = match toml::from_str(text) {
+        Ok(f) => f,
+        Err(e) => {
+            let offset = e.span().map(|s| s.start).unwrap_or(0);
+            let message = e.message().trim().to_string();
+            ctx.at(offset, format!("invalid graph file: {message}"));
+            return Err(finish(ctx));
+        }
+    };
+    let header = file.graph.as_ref().map(|g| g.get_ref());
+    let name = header.and_then(|h| h.name.clone()).unwrap_or_else(|| {
+        path.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    });
+    if file.node.is_empty() {
+        ctx.diags.push((
+            0,
+            Diagnostic {
+                location: Location::WholeFile {
+                    path: path.to_path_buf(),
+                },
+                message: "graph has no nodes; expected at least one [[node]] table".to_string(),
+            },
+        ));
+        return Err(finish(ctx));
+    }
+    let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+
+    // Ids and kinds first: wiring checks need to know every node.
+    let mut first_at: HashMap<String, usize> = HashMap::new();
+    let mut kinds: HashMap<String, &StageDescriptor> = HashMap::new();
+    for n in &file.node {
+        let n = n.get_ref();
+        let id = n.id.get_ref();
+        if !valid_id(id) {
+            ctx.at(
+                n.id.span().start,
+                format!("invalid node id \"{id}\"; expected letters, digits, '_' or '-', starting with a letter"),
+            );
+        }
+        if let Some(first) = first_at.get(id) {
+            let (line, _) = ctx.index.position(*first);
+            ctx.at(
+                n.id.span().start,
+                format!("duplicate node id \"{id}\" (first defined at line {line})"),
+            );
+            continue;
+        }
+        first_at.insert(id.clone(), n.id.span().start);
+        let kind = n.kind.get_ref();
+        match registry.get(kind) {
+            Some(d) => {
+                kinds.insert(id.clone(), d);
+            }
+            None => {
+                let hint = did_you_mean(kind, registry.kinds());
+                ctx.at(
+                    n.kind.span().start,
+                    format!("unknown stage kind \"{kind}\"{hint}; run `smrun stages` to list them"),
+                );
+            }
+        }
+    }
+
+    let mut nodes = Vec::new();
+    for n in &file.node {
+        let n = n.get_ref();
+        let id = n.id.get_ref().clone();
+        let Some(desc) = kinds.get(&id).copied() else {
+            continue;
+        };
+        if first_at.get(&id) != Some(&n.id.span().start) {
+            continue;
+        }
+        let node_overrides: Vec<&Override> = overrides.iter().filter(|o| o.node == id).collect();
+        let params = check_params(
+            &mut ctx,
+            n.id.span().start,
+            &id,
+            desc,
+            &n.params,
+            &node_overrides,
+            &base_dir,
+        );
+        let inputs = check_inputs(&mut ctx, &id, desc, n, &kinds);
+        nodes.push(Node {
+            id,
+            kind: desc.kind.to_string(),
+            params,
+            inputs,
+        });
+    }
+    for o in overrides {
+        if !first_at.contains_key(&o.node) {
+            let hint = did_you_mean(&o.node, first_at.keys().map(String::as_str));
+            ctx.arg(&o.arg, format!("unknown node \"{}\"{hint}", o.node));
+        }
+    }
+    check_cycles(&mut ctx, &file, &kinds);
+
+    let check_target = |ctx: &mut Ctx, t: &Option<Spanned<String>>, what: &str| -> Option<String> {
+        let t = t.as_ref()?;
+        let ok = t
+            .get_ref()
+            .split_once('.')
+            .and_then(|(node, param)| {
+                kinds
+                    .get(node)
+                    .map(|d| d.params.iter().any(|p| p.name == param))
+            })
+            .unwrap_or(false);
+        if !ok {
+            ctx.at(
+                t.span().start,
+                format!(
+                    "graph.{what} must name an existing NODE.PARAM, found \"{}\"",
+                    t.get_ref()
+                ),
+            );
+        }
+        Some(t.get_ref().clone())
+    };
+    let input_param = header.and_then(|h| check_target(&mut ctx, &h.input, "input"));
+    let query_param = header.and_then(|h| check_target(&mut ctx, &h.query, "query"));
+
+    if !ctx.diags.is_empty() {
+        return Err(finish(ctx));
+    }
+    Ok(Graph {
+        name,
+        description: header.and_then(|h| h.description.clone()),
+        path: path.to_path_buf(),
+        input_param,
+        query_param,
+        nodes,
+    })
+}
+
+fn finish(mut ctx: Ctx<'_>) -> GraphError {
+    ctx.diags.sort_by_key(|(o, _)| *o);
+    GraphError {
+        diagnostics: ctx.diags.into_iter().map(|(_, d)| d).collect(),
+    }
+}
+
+fn valid_id(id: &str) -> bool {
+    let mut chars = id.chars();
+    chars.next().is_some_and(|c| c.is_ascii_alphabetic())
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+/// `"; did you mean \"x\"?"` when a candidate is close enough, else empty.
+pub(crate) fn did_you_mean<'a>(word: &str, candidates: impl Iterator<Item = &'a str>) -> String {
+    let best = candidates
+        .map(|c| (strsim::jaro_winkler(word, c), c))
+        .filter(|(s, c)| {
+            *s > 0.8 || strsim::osa_distance(word, c) <= (word.chars().count() / 3).max(1)
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0));
+    match best {
+        Some((_, c)) => format!("; did you mean \"{c}\"?"),
+        None => String::new(),
+    }
+}
+
+fn list<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    let v: Vec<&str> = names.collect();
+    if v.is_empty() {
+        "none".to_string()
+    } else {
+        v.join(", ")
+    }
+}
+
+fn check_params(
+    ctx: &mut Ctx,
+    node_at: usize,
+    id: &str,
+    desc: &StageDescriptor,
+    given: &BTreeMap<Spanned<String>, Spanned<toml::Value>>,
+    overrides: &[&Override],
+    base_dir: &Path,
+) -> serde_json::Value {
+    let mut out = serde_json::Map::new();
+    let mut values: BTreeMap<&str, (&toml::Value, Origin)> = BTreeMap::new();
+    for (k, v) in given {
+        values.insert(
+            k.get_ref().as_str(),
+            (v.get_ref(), Origin::File(v.span().start)),
+        );
+        if !desc.params.iter().any(|p| p.name == k.get_ref()) {
+            let hint = did_you_mean(k.get_ref(), desc.params.iter().map(|p| p.name));
+            ctx.at(
+                k.span().start,
+                format!(
+                    "node \"{id}\" ({}) has no parameter \"{}\"{hint}; expected one of: {}",
+                    desc.kind,
+                    k.get_ref(),
+                    list(desc.params.iter().map(|p| p.name))
+                ),
+            );
+        }
+    }
+    for o in overrides {
+        if !desc.params.iter().any(|p| p.name == o.param) {
+            let hint = did_you_mean(&o.param, desc.params.iter().map(|p| p.name));
+            ctx.arg(
+                &o.arg,
+                format!(
+                    "node \"{id}\" ({}) has no parameter \"{}\"{hint}; expected one of: {}",
+                    desc.kind,
+                    o.param,
+                    list(desc.params.iter().map(|p| p.name))
+                ),
+            );
+            continue;
+        }
+        values.insert(o.param.as_str(), (&o.value, Origin::Arg(&o.arg)));
+    }
+    for p in desc.params {
+        let value = match values.get(p.name) {
+            Some((v, origin)) => {
+                match convert(v, p.ty, base_dir, matches!(origin, Origin::File(_))) {
+                    Ok(j) => j,
+                    Err(expected) => {
+                        let msg = format!(
+                            "parameter \"{}\" of node \"{id}\" expects {expected}, found {} {}",
+                            p.name,
+                            v.type_str(),
+                            short(v)
+                        );
+                        match origin {
+                            Origin::File(o) => ctx.at(*o, msg),
+                            Origin::Arg(a) => ctx.arg(a, msg),
+                        }
+                        continue;
+                    }
+                }
+            }
+            None => match p.default {
+                Some(lit) => match convert(&parse_value_literal(lit), p.ty, base_dir, true) {
+                    Ok(j) => j,
+                    Err(_) => serde_json::Value::Null,
+                },
+                None => {
+                    missing_param(ctx, node_at, id, desc, p.name, p.ty);
+                    continue;
+                }
+            },
+        };
+        out.insert(p.name.to_string(), value);
+    }
+    serde_json::Value::Object(out)
+}
+
+fn missing_param(
+    ctx: &mut Ctx,
+    offset: usize,
+    id: &str,
+    desc: &StageDescriptor,
+    name: &str,
+    ty: ParamType,
+) {
+    ctx.at(
+        offset,
+        format!(
+            "node \"{id}\" ({}) is missing required parameter \"{name}\" ({})",
+            desc.kind,
+            type_name(ty)
+        ),
+    );
+}
+
+fn short(v: &toml::Value) -> String {
+    let s = v.to_string();
+    if s.len() > 40 {
+        format!(
+            "{}...",
+            &s[..s.char_indices().nth(37).map(|(i, _)| i).unwrap_or(s.len())]
+        )
+    } else {
+        s
+    }
+}
+
+/// Human name of a parameter type, as `smrun stages` prints it.
+pub fn type_name(ty: ParamType) -> String {
+    match ty {
+        ParamType::Bool => "bool".into(),
+        ParamType::Int => "int".into(),
+        ParamType::Float => "float".into(),
+        ParamType::String => "string".into(),
+        ParamType::Path => "path".into(),
+        ParamType::Enum(v) => format!(
+            "one of {}",
+            v.iter()
+                .map(|s| format!("\"{s}\""))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        ParamType::IntList => "list of int".into(),
+        ParamType::FloatList => "list of float".into(),
+        ParamType::StringList => "list of string".into(),
+    }
+}
+
+fn convert(
+    v: &toml::Value,
+    ty: ParamType,
+    base_dir: &Path,
+    relative_to_file: bool,
+) -> Result<serde_json::Value, String> {
+    use serde_json::Value as J;
+    use toml::Value as T;
+    let expected = || type_name(ty);
+    Ok(match (ty, v) {
+        (ParamType::Bool, T::Boolean(b)) => J::Bool(*b),
+        (ParamType::Int, T::Integer(i)) => J::from(*i),
+        (ParamType::Float, T::Float(f)) => serde_json::Number::from_f64(*f)
+            .map(J::Number)
+            .ok_or_else(expected)?,
+        (ParamType::Float, T::Integer(i)) => J::from(*i as f64),
+        (ParamType::String, T::String(s)) => J::String(s.clone()),
+        (ParamType::Path, T::String(s)) => {
+            let p = Path::new(s);
+            let p = if p.is_relative() && relative_to_file && !s.is_empty() {
+                base_dir.join(p)
+            } else {
+                p.to_path_buf()
+            };
+            J::String(p.to_string_lossy().into_owned())
+        }
+        (ParamType::Enum(options), T::String(s)) if options.contains(&s.as_str()) => {
+            J::String(s.clone())
+        }
+        (ParamType::IntList, T::Array(a)) => J::Array(
+            a.iter()
+                .map(|x| x.as_integer().map(J::from).ok_or_else(expected))
+                .collect::<Result<_, _>>()?,
+        ),
+        (ParamType::FloatList, T::Array(a)) => J::Array(
+            a.iter()
+                .map(|x| match x {
+                    T::Float(f) => serde_json::Number::from_f64(*f)
+                        .map(J::Number)
+                        .ok_or_else(expected),
+                    T::Integer(i) => Ok(J::from(*i as f64)),
+                    _ => Err(expected()),
+                })
+                .collect::<Result<_, _>>()?,
+        ),
+        (ParamType::StringList, T::Array(a)) => J::Array(
+            a.iter()
+                .map(|x| {
+                    x.as_str()
+                        .map(|s| J::String(s.to_string()))
+                        .ok_or_else(expected)
+                })
+                .collect::<Result<_, _>>()?,
+        ),
+        _ => return Err(expected()),
+    })
+}
+
+fn check_inputs(
+    ctx: &mut Ctx,
+    id: &str,
+    desc: &StageDescriptor,
+    n: &NodeRepr,
+    kinds: &HashMap<String, &StageDescriptor>,
+) -> BTreeMap<String, (String, String)> {
+    let mut out = BTreeMap::new();
+    for (port, wire) in &n.inputs {
+        let Some(decl) = desc.inputs.iter().find(|p| p.name == port.get_ref()) else {
+            let hint = did_you_mean(port.get_ref(), desc.inputs.iter().map(|p| p.name));
+            ctx.at(
+                port.span().start,
+                format!(
+                    "node \"{id}\" ({}) has no input port \"{}\"{hint}; expected one of: {}",
+                    desc.kind,
+                    port.get_ref(),
+                    list(desc.inputs.iter().map(|p| p.name))
+                ),
+            );
+            continue;
+        };
+        let at = wire.span().start;
+        let Some((src, src_port)) = wire
+            .get_ref()
+            .split_once('/')
+            .filter(|(a, b)| !a.is_empty() && !b.is_empty())
+        else {
+            ctx.at(
+                at,
+                format!(
+                    "input \"{}\" of node \"{id}\": expected \"node/port\", found \"{}\"",
+                    decl.name,
+                    wire.get_ref()
+                ),
+            );
+            continue;
+        };
+        let Some(src_desc) = kinds.get(src) else {
+            let hint = did_you_mean(src, kinds.keys().map(String::as_str));
+            ctx.at(
+                at,
+                format!(
+                    "input \"{}\" of node \"{id}\" refers to unknown node \"{src}\"{hint}",
+                    decl.name
+                ),
+            );
+            continue;
+        };
+        let Some(out_decl) = src_desc.outputs.iter().find(|p| p.name == src_port) else {
+            let hint = did_you_mean(src_port, src_desc.outputs.iter().map(|p| p.name));
+            ctx.at(
+                at,
+                format!(
+                    "node \"{src}\" ({}) has no output port \"{src_port}\"{hint}; expected one of: {}",
+                    src_desc.kind,
+                    list(src_desc.outputs.iter().map(|p| p.name))
+                ),
+            );
+            continue;
+        };
+        if out_decl.ty != decl.ty || out_decl.kind != decl.kind {
+            let what = |k: PortKind, ty: &str| match k {
+                PortKind::Stream => ty.to_string(),
+                PortKind::Service => format!("service {ty}"),
+            };
+            ctx.at(
+                at,
+                format!(
+                    "input \"{}\" of node \"{id}\" expects {} but \"{src}/{src_port}\" produces {}",
+                    decl.name,
+                    what(decl.kind, decl.ty),
+                    what(out_decl.kind, out_decl.ty)
+                ),
+            );
+            continue;
+        }
+        out.insert(
+            decl.name.to_string(),
+            (src.to_string(), src_port.to_string()),
+        );
+    }
+    for decl in desc.inputs.iter().filter(|d| d.required) {
+        if !n.inputs.keys().any(|k| k.get_ref() == decl.name) {
+            ctx.at(
+                n.id.span().start,
+                format!(
+                    "node \"{id}\" ({}): required input \"{}\" ({}) is not connected",
+                    desc.kind, decl.name, decl.ty
+                ),
+            );
+        }
+    }
+    out
+}
+
+fn check_cycles(ctx: &mut Ctx, file: &FileRepr, kinds: &HashMap<String, &StageDescriptor>) {
+    // Edges producer -> consumer, leaving out wires into feedback ports.
+    let mut edges: BTreeMap<&str, Vec<(&str, usize)>> = BTreeMap::new();
+    for n in &file.node {
+        let n = n.get_ref();
+        let Some(desc) = kinds.get(n.id.get_ref()) else {
+            continue;
+        };
+        for (port, wire) in &n.inputs {
+            let feedback = desc
+                .inputs
+                .iter()
+                .any(|p| p.name == port.get_ref() && p.feedback);
+            if feedback {
+                continue;
+            }
+            if let Some((src, _)) = wire.get_ref().split_once('/') {
+                if kinds.contains_key(src) {
+                    edges
+                        .entry(src)
+                        .or_default()
+                        .push((n.id.get_ref().as_str(), wire.span().start));
+                }
+            }
+        }
+    }
+    // Iterative DFS with colours; report the first cycle found.
+    let mut state: HashMap<&str, u8> = HashMap::new();
+    let starts: Vec<&str> = file
+        .node
+        .iter()
+        .map(|n| n.get_ref().id.get_ref().as_str())
+        .collect();
+    for &start in &starts {
+        if state.get(start).copied().unwrap_or(0) != 0 {
+            continue;
+        }
+        let mut stack: Vec<(&str, usize)> = vec![(start, 0)];
+        let mut path: Vec<&str> = vec![start];
+        state.insert(start, 1);
+        while let Some((node, i)) = stack.pop() {
+            let next = edges.get(node).and_then(|v| v.get(i)).copied();
+            match next {
+                Some((to, at)) => {
+                    stack.push((node, i + 1));
+                    match state.get(to).copied().unwrap_or(0) {
+                        0 => {
+                            state.insert(to, 1);
+                            stack.push((to, 0));
+                            path.push(to);
+                        }
+                        1 => {
+                            let from = path.iter().position(|p| *p == to).unwrap_or(0);
+                            let mut cycle: Vec<&str> = path[from..].to_vec();
+                            cycle.push(to);
+                            ctx.at(
+                                at,
+                                format!(
+                                    "cycle in the graph: {}; only inputs declared as feedback may close a cycle",
+                                    cycle.join(" -> ")
+                                ),
+                            );
+                            return;
+                        }
+                        _ => {}
+                    }
+                }
+                None => {
+                    state.insert(node, 2);
+                    path.pop();
+                }
+            }
+        }
+    }
+}

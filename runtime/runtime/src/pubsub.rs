@@ -1,0 +1,612 @@
+//! Publish/subscribe ports: one publisher per output, one subscriber per wired input.
+//!
+//! Each output owns two iceoryx2 services of the same name: a `[u8]` publish/subscribe
+//! service carrying the messages (see [`crate::wire`]) and an event service whose
+//! notifications wake the consumers, so a consumer blocks in the kernel instead of polling.
+//! The producer creates both (sized from the graph); consumers only open them.
+
+use std::cell::RefCell;
+use std::mem::MaybeUninit;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use serde::Serialize;
+
+use crate::error::TransportError;
+use crate::iox::{connect_timeout, service_name, Transport};
+use crate::signal::stop_requested;
+use crate::stats::{Meter, PortStats};
+use crate::wire::{monotonic_ns, Layout, MsgHeader, BLOB_ALIGN, FLAG_END_OF_STREAM};
+
+type Ipc = ipc::Service;
+
+/// How long one blocking wait lasts before the stop flag is checked again.
+pub(crate) const WAIT_SLICE: Duration = Duration::from_millis(200);
+/// How long a send is retried when iceoryx2 delivered to fewer consumers than connected.
+const RETRY_LIMIT: Duration = Duration::from_secs(10);
+
+/// Sizing of an output's service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OutputOptions {
+    /// Initial payload capacity in bytes; the segment grows (power of two) when a larger
+    /// message is sent. Set it to the real message size to avoid growth and waste.
+    pub initial_max_len: usize,
+    /// Messages a consumer may have queued before the producer blocks.
+    pub buffer: usize,
+    /// Messages a consumer may hold (borrowed) at once.
+    pub max_borrowed: usize,
+}
+
+impl Default for OutputOptions {
+    fn default() -> Self {
+        OutputOptions { initial_max_len: 64 * 1024, buffer: 4, max_borrowed: 2 }
+    }
+}
+
+/// The sending end of a stream.
+pub struct OutputPort {
+    port: String,
+    service: String,
+    factory: PubSubFactory<Ipc, [u8], MsgHeader>,
+    publisher: Publisher<Ipc, [u8], MsgHeader>,
+    notifier: Notifier<Ipc>,
+    _event: EventFactory<Ipc>,
+    consumers: usize,
+    connected: bool,
+    closed: bool,
+    seq: u64,
+    stats: Rc<RefCell<PortStats>>,
+    meter: Meter,
+}
+
+impl std::fmt::Debug for OutputPort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OutputPort").field("port", &self.port).field("service", &self.service).finish()
+    }
+}
+
+impl OutputPort {
+    /// Creates the services of output `port` named `service` for `consumers` consumers.
+    pub fn create(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+        consumers: usize,
+        options: OutputOptions,
+    ) -> Result<Self, TransportError> {
+        Self::create_with_direction(transport, meter, port, service, consumers, options, "out")
+    }
+
+    pub(crate) fn create_with_direction(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+        consumers: usize,
+        options: OutputOptions,
+        direction: &str,
+    ) -> Result<Self, TransportError> {
+        let name = service_name(service)?;
+        let slots = consumers.max(1);
+        let alignment = Alignment::new(BLOB_ALIGN).ok_or_else(|| TransportError::iox("alignment", service, BLOB_ALIGN))?;
+        let factory = transport
+            .node()
+            .service_builder(&name)
+            .publish_subscribe::<[u8]>()
+            .user_header::<MsgHeader>()
+            .payload_alignment(alignment)
+            .max_publishers(1)
+            .max_subscribers(slots)
+            .max_nodes(slots + 1)
+            .history_size(0)
+            .subscriber_max_buffer_size(options.buffer.max(1))
+            .subscriber_max_borrowed_samples(options.max_borrowed.max(1))
+            .enable_safe_overflow(false)
+            .create()
+            .map_err(|e| TransportError::iox("publish_subscribe create", service, e))?;
+        let publisher = factory
+            .publisher_builder()
+            .initial_max_slice_len(options.initial_max_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(2)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(|e| TransportError::iox("publisher create", service, e))?;
+        let event = transport
+            .node()
+            .service_builder(&name)
+            .event()
+            .max_notifiers(1)
+            .max_listeners(slots)
+            .max_nodes(slots + 1)
+            .create()
+            .map_err(|e| TransportError::iox("event create", service, e))?;
+        let notifier = event.notifier_builder().create().map_err(|e| TransportError::iox("notifier create", service, e))?;
+        Ok(OutputPort {
+            port: port.to_string(),
+            service: service.to_string(),
+            factory,
+            publisher,
+            notifier,
+            _event: event,
+            consumers,
+            connected: consumers == 0,
+            closed: false,
+            seq: 0,
+            stats: meter.register(port, direction, service),
+            meter: meter.clone(),
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.port
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    /// Number of consumers the graph wired to this output.
+    pub fn consumers(&self) -> usize {
+        self.consumers
+    }
+
+    /// Blocks (bounded) until every wired consumer is connected, so that nothing is lost at
+    /// start-up. Called by the first send; call it earlier to fail fast.
+    pub fn wait_for_consumers(&mut self) -> Result<(), TransportError> {
+        if self.connected {
+            return Ok(());
+        }
+        let start = Instant::now();
+        let timeout = connect_timeout();
+        while self.factory.dynamic_config().number_of_subscribers() < self.consumers {
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            if start.elapsed() > timeout {
+                return Err(TransportError::Timeout {
+                    service: self.service.clone(),
+                    what: format!(
+                        "{} consumer(s) to connect ({} connected)",
+                        self.consumers,
+                        self.factory.dynamic_config().number_of_subscribers()
+                    ),
+                    waited: start.elapsed(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        self.meter.add_blocked(start.elapsed());
+        self.connected = true;
+        Ok(())
+    }
+
+    /// Sends a message without a binary part.
+    pub fn send<M: Serialize>(&mut self, meta: &M) -> Result<(), TransportError> {
+        self.send_with_blob(meta, 0, |_| {})
+    }
+
+    /// Sends `meta` plus a binary part of `blob_len` bytes that `fill` writes in place into
+    /// shared memory. `fill` may be called more than once (a retried send) and must write the
+    /// same bytes each time.
+    pub fn send_with_blob<M: Serialize, F: FnMut(&mut [u8])>(
+        &mut self,
+        meta: &M,
+        blob_len: usize,
+        mut fill: F,
+    ) -> Result<(), TransportError> {
+        let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
+        self.send_raw(None, &meta, blob_len, &mut fill, 0)
+    }
+
+    /// [`OutputPort::send_with_blob`] for a binary part of `len` `f32` values.
+    pub fn send_with_f32<M: Serialize, F: FnMut(&mut [f32])>(
+        &mut self,
+        meta: &M,
+        len: usize,
+        mut fill: F,
+    ) -> Result<(), TransportError> {
+        let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
+        let mut result = Ok(());
+        self.send_raw(
+            None,
+            &meta,
+            len * 4,
+            &mut |buf| match crate::wire::bytes_as_f32_mut(buf) {
+                Ok(values) => fill(values),
+                Err(e) => result = Err(e),
+            },
+            0,
+        )?;
+        result
+    }
+
+    /// Sends `meta` and binary part with an application key (frame stores index by it).
+    pub(crate) fn send_keyed(
+        &mut self,
+        key: u64,
+        meta: &[u8],
+        blob_len: usize,
+        fill: &mut dyn FnMut(&mut [u8]),
+    ) -> Result<(), TransportError> {
+        self.send_raw(Some(key), meta, blob_len, fill, 0)
+    }
+
+    fn send_raw(
+        &mut self,
+        key: Option<u64>,
+        meta: &[u8],
+        blob_len: usize,
+        fill: &mut dyn FnMut(&mut [u8]),
+        flags: u32,
+    ) -> Result<(), TransportError> {
+        if self.closed {
+            return Err(TransportError::CorruptMessage(format!("send on closed port '{}'", self.port)));
+        }
+        self.wait_for_consumers()?;
+        self.seq += 1;
+        let layout = Layout::new(meta.len(), blob_len);
+        let start = Instant::now();
+        loop {
+            let mut sample = self
+                .publisher
+                .loan_slice_uninit(layout.total())
+                .map_err(|e| TransportError::iox("loan", &self.service, e))?;
+            {
+                let header = sample.user_header_mut();
+                *header = MsgHeader { seq: self.seq, key: key.unwrap_or(self.seq), flags, ..MsgHeader::default() };
+                layout.write_to(header);
+            }
+            let payload = uninit_as_bytes(sample.payload_mut());
+            payload[..layout.meta_len].copy_from_slice(meta);
+            payload[layout.meta_len..layout.blob_offset].fill(0);
+            fill(&mut payload[layout.blob_offset..layout.total()]);
+            sample.user_header_mut().sent_at_ns = monotonic_ns();
+            // SAFETY: every byte of the payload was written above (meta, padding, blob via
+            // `fill`, which receives the bytes as initialised shared memory).
+            let sample = unsafe { sample.assume_init() };
+            let delivered = sample.send().map_err(|e| TransportError::iox("send", &self.service, e))?;
+            let expected = self.factory.dynamic_config().number_of_subscribers().min(self.consumers);
+            if delivered >= expected {
+                break;
+            }
+            // Known iceoryx2 behaviour: a send can reach fewer subscribers than connected
+            // (e.g. before a subscriber attached its side of the connection). Resend with the
+            // same sequence number; consumers drop the duplicates.
+            self.stats.borrow_mut().retries += 1;
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            if start.elapsed() > RETRY_LIMIT {
+                return Err(TransportError::Undelivered {
+                    service: self.service.clone(),
+                    delivered,
+                    expected,
+                    waited: start.elapsed(),
+                });
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        self.notifier.notify().map_err(|e| TransportError::iox("notify", &self.service, e))?;
+        if flags & FLAG_END_OF_STREAM == 0 {
+            let mut stats = self.stats.borrow_mut();
+            stats.messages += 1;
+            stats.bytes += layout.total() as u64;
+        }
+        Ok(())
+    }
+
+    /// Ends the stream: consumers see `None` after the messages already sent. Dropping the
+    /// port closes it too.
+    pub fn close(&mut self) -> Result<(), TransportError> {
+        if self.closed {
+            return Ok(());
+        }
+        let result = if stop_requested() && !self.connected {
+            Ok(())
+        } else {
+            self.send_raw(None, b"null", 0, &mut |_| {}, FLAG_END_OF_STREAM)
+        };
+        self.closed = true;
+        result
+    }
+
+    pub(crate) fn stats(&self) -> &Rc<RefCell<PortStats>> {
+        &self.stats
+    }
+}
+
+impl Drop for OutputPort {
+    fn drop(&mut self) {
+        if let Err(e) = self.close() {
+            tracing::debug!(port = %self.port, "closing output on drop: {e}");
+        }
+    }
+}
+
+/// Views loaned shared memory as bytes.
+pub(crate) fn uninit_as_bytes(buf: &mut [MaybeUninit<u8>]) -> &mut [u8] {
+    // SAFETY: the slice lies in an mmap'ed shared-memory segment whose bytes are initialised
+    // (zeroed by the kernel or written by earlier messages); `u8` has no invalid values, so
+    // treating them as `u8` only ever exposes stale data, which every writer overwrites.
+    unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr() as *mut u8, buf.len()) }
+}
+
+/// One received message, borrowed in place from shared memory until dropped.
+pub struct Received {
+    sample: Sample<Ipc, [u8], MsgHeader>,
+    layout: Layout,
+}
+
+impl std::fmt::Debug for Received {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Received").field("header", self.sample.user_header()).finish()
+    }
+}
+
+crate::wire::impl_message_view!(Received, sample);
+
+/// The receiving end of a stream.
+pub struct InputPort {
+    port: String,
+    service: String,
+    factory: PubSubFactory<Ipc, [u8], MsgHeader>,
+    subscriber: Subscriber<Ipc, [u8], MsgHeader>,
+    listener: Listener<Ipc>,
+    _event: EventFactory<Ipc>,
+    last_seq: u64,
+    ended: bool,
+    stats: Rc<RefCell<PortStats>>,
+    meter: Meter,
+}
+
+impl std::fmt::Debug for InputPort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("InputPort").field("port", &self.port).field("service", &self.service).finish()
+    }
+}
+
+impl InputPort {
+    /// Opens input `port` reading the output service `service`, waiting (bounded) until
+    /// its producer has created it.
+    pub fn open(transport: &Transport, meter: &Meter, port: &str, service: &str) -> Result<Self, TransportError> {
+        Self::open_with_direction(transport, meter, port, service, "in")
+    }
+
+    pub(crate) fn open_with_direction(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+        direction: &str,
+    ) -> Result<Self, TransportError> {
+        let name = service_name(service)?;
+        let start = Instant::now();
+        let timeout = connect_timeout();
+        let wait = |what: &str| -> Result<(), TransportError> {
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            if start.elapsed() > timeout {
+                return Err(TransportError::Timeout {
+                    service: service.to_string(),
+                    what: what.to_string(),
+                    waited: start.elapsed(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(5));
+            Ok(())
+        };
+        let factory = loop {
+            match transport.node().service_builder(&name).publish_subscribe::<[u8]>().user_header::<MsgHeader>().open() {
+                Ok(f) if f.dynamic_config().number_of_publishers() > 0 => break f,
+                Ok(_) => wait("its publisher")?,
+                Err(_) => wait("the producer to create the service")?,
+            }
+        };
+        let event = loop {
+            match transport.node().service_builder(&name).event().open() {
+                Ok(e) => break e,
+                Err(_) => wait("the producer's event service")?,
+            }
+        };
+        meter.add_blocked(start.elapsed());
+        let listener = event.listener_builder().create().map_err(|e| TransportError::iox("listener create", service, e))?;
+        let subscriber =
+            factory.subscriber_builder().create().map_err(|e| TransportError::iox("subscriber create", service, e))?;
+        Ok(InputPort {
+            port: port.to_string(),
+            service: service.to_string(),
+            factory,
+            subscriber,
+            listener,
+            _event: event,
+            last_seq: 0,
+            ended: false,
+            stats: meter.register(port, direction, service),
+            meter: meter.clone(),
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.port
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    /// True once the stream ended (end-of-stream seen or producer gone).
+    pub fn is_ended(&self) -> bool {
+        self.ended
+    }
+
+    /// Blocks until the next message; `None` once the stream ended.
+    pub fn recv(&mut self) -> Result<Option<Received>, TransportError> {
+        self.recv_timeout(None).map(|r| match r {
+            Recv::Message(m) => Some(m),
+            Recv::Ended | Recv::Timeout => None,
+        })
+    }
+
+    /// Blocks until the next message, the end of the stream or `timeout` (None = forever).
+    pub fn recv_timeout(&mut self, timeout: Option<Duration>) -> Result<Recv, TransportError> {
+        let start = Instant::now();
+        loop {
+            self.drain_events()?;
+            if let Some(m) = self.try_recv()? {
+                return Ok(Recv::Message(m));
+            }
+            if self.ended {
+                return Ok(Recv::Ended);
+            }
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            let mut slice = WAIT_SLICE;
+            if let Some(t) = timeout {
+                let left = t.saturating_sub(start.elapsed());
+                if left.is_zero() {
+                    return Ok(Recv::Timeout);
+                }
+                slice = slice.min(left);
+            }
+            let waited = Instant::now();
+            let result = self.listener.timed_wait(|_| {}, slice);
+            self.meter.add_blocked(waited.elapsed());
+            if let Err(e) = result {
+                if !stop_requested() {
+                    return Err(TransportError::iox("listener wait", &self.service, e));
+                }
+            }
+        }
+    }
+
+    /// The next message if one is queued; never blocks. `None` also when the stream ended
+    /// (see [`InputPort::is_ended`]).
+    pub fn try_recv(&mut self) -> Result<Option<Received>, TransportError> {
+        if self.ended {
+            return Ok(None);
+        }
+        if let Some(m) = self.receive_one()? {
+            return Ok(Some(m));
+        }
+        if self.factory.dynamic_config().number_of_publishers() == 0 {
+            // The producer is gone; take what it sent before it left, then end.
+            if let Some(m) = self.receive_one()? {
+                return Ok(Some(m));
+            }
+            if !self.ended {
+                tracing::warn!(port = %self.port, service = %self.service, "producer left without end-of-stream");
+                self.ended = true;
+            }
+        }
+        Ok(None)
+    }
+
+    fn receive_one(&mut self) -> Result<Option<Received>, TransportError> {
+        loop {
+            let Some(sample) = self.subscriber.receive().map_err(|e| TransportError::iox("receive", &self.service, e))?
+            else {
+                return Ok(None);
+            };
+            let header = *sample.user_header();
+            if header.seq <= self.last_seq {
+                self.stats.borrow_mut().duplicates += 1;
+                continue;
+            }
+            self.last_seq = header.seq;
+            if header.is_end_of_stream() {
+                self.ended = true;
+                return Ok(None);
+            }
+            let layout = Layout::from_header(&header, sample.payload().len())?;
+            let mut stats = self.stats.borrow_mut();
+            stats.messages += 1;
+            stats.bytes += layout.total() as u64;
+            return Ok(Some(Received { sample, layout }));
+        }
+    }
+
+    /// Consumes pending wake-up events so that a level-triggered wait does not spin.
+    pub(crate) fn drain_events(&self) -> Result<(), TransportError> {
+        self.listener.try_wait(|_| {}).map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+        Ok(())
+    }
+
+    pub(crate) fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+
+    pub(crate) fn stats(&self) -> &Rc<RefCell<PortStats>> {
+        &self.stats
+    }
+}
+
+/// Outcome of a bounded receive.
+#[derive(Debug)]
+pub enum Recv {
+    Message(Received),
+    Ended,
+    Timeout,
+}
+
+/// Waits on several inputs at once: the next message from any of them as `(index, message)`,
+/// or `None` once every input ended. Inputs are served round-robin from `*cursor` so that a
+/// busy input cannot starve the others.
+pub fn recv_any(inputs: &mut [&mut InputPort], cursor: &mut usize) -> Result<Option<(usize, Received)>, TransportError> {
+    let n = inputs.len();
+    if n == 0 {
+        return Ok(None);
+    }
+    loop {
+        for input in inputs.iter() {
+            input.drain_events()?;
+        }
+        for step in 0..n {
+            let i = (*cursor + step) % n;
+            if let Some(m) = inputs[i].try_recv()? {
+                *cursor = (i + 1) % n;
+                return Ok(Some((i, m)));
+            }
+        }
+        if inputs.iter().all(|i| i.is_ended()) {
+            return Ok(None);
+        }
+        if stop_requested() {
+            return Err(TransportError::Stopped);
+        }
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| TransportError::iox("waitset create", "recv_any", e))?;
+        let mut guards = Vec::with_capacity(n);
+        for input in inputs.iter().filter(|i| !i.is_ended()) {
+            guards.push(
+                waitset
+                    .attach_notification(input.listener())
+                    .map_err(|e| TransportError::iox("waitset attach", &input.service, e))?,
+            );
+        }
+        let waited = Instant::now();
+        let result = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, WAIT_SLICE);
+        if let Some(first) = inputs.first() {
+            first.meter.add_blocked(waited.elapsed());
+        }
+        drop(guards);
+        if let Err(e) = result {
+            if !stop_requested() {
+                return Err(TransportError::iox("waitset wait", "recv_any", e));
+            }
+        }
+    }
+}

@@ -1,0 +1,422 @@
+//! Request/response ports for `PortKind::Service` wires (e.g. "score frame i"): the stage
+//! that declares the service under `outputs` serves it, stages wiring it as an input call it.
+//!
+//! Requests and responses have the same meta + blob shape as stream messages. Two event
+//! services wake the other side: clients notify `<service>/req` after sending, the server
+//! notifies `<service>/resp` after answering; neither side polls.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::port::client::Client;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::*;
+use iceoryx2::response::Response as IoxResponse;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
+use serde::Serialize;
+
+use crate::error::TransportError;
+use crate::iox::{connect_timeout, service_name, Transport};
+use crate::pubsub::{uninit_as_bytes, OutputOptions, WAIT_SLICE};
+use crate::signal::stop_requested;
+use crate::stats::{Meter, PortStats};
+use crate::wire::{monotonic_ns, Layout, MsgHeader, BLOB_ALIGN};
+
+type Ipc = ipc::Service;
+type Factory = RrFactory<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
+
+const MAX_ACTIVE_REQUESTS: usize = 4;
+
+fn req_event(service: &str) -> String {
+    format!("{service}/req")
+}
+
+fn resp_event(service: &str) -> String {
+    format!("{service}/resp")
+}
+
+/// The serving end of a request/response wire.
+pub struct ServerPort {
+    port: String,
+    service: String,
+    factory: Factory,
+    server: Server<Ipc, [u8], MsgHeader, [u8], MsgHeader>,
+    listener: Listener<Ipc>,
+    notifier: Rc<Notifier<Ipc>>,
+    _events: (EventFactory<Ipc>, EventFactory<Ipc>),
+    clients: usize,
+    seen_clients: bool,
+    stats: Rc<RefCell<PortStats>>,
+    meter: Meter,
+}
+
+impl std::fmt::Debug for ServerPort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServerPort").field("port", &self.port).field("service", &self.service).finish()
+    }
+}
+
+impl ServerPort {
+    /// Creates service `service` for `clients` clients; `options.initial_max_len` sizes the
+    /// responses.
+    pub fn create(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+        clients: usize,
+        options: OutputOptions,
+    ) -> Result<Self, TransportError> {
+        let slots = clients.max(1);
+        let alignment = Alignment::new(BLOB_ALIGN).ok_or_else(|| TransportError::iox("alignment", service, BLOB_ALIGN))?;
+        let factory = transport
+            .node()
+            .service_builder(&service_name(service)?)
+            .request_response::<[u8], [u8]>()
+            .request_user_header::<MsgHeader>()
+            .response_user_header::<MsgHeader>()
+            .request_payload_alignment(alignment)
+            .response_payload_alignment(alignment)
+            .max_servers(1)
+            .max_clients(slots)
+            .max_nodes(slots + 1)
+            .max_active_requests_per_client(MAX_ACTIVE_REQUESTS)
+            .max_response_buffer_size(2)
+            .max_borrowed_responses_per_pending_response(2)
+            .max_loaned_requests(2)
+            .create()
+            .map_err(|e| TransportError::iox("request_response create", service, e))?;
+        let server = factory
+            .server_builder()
+            .initial_max_slice_len(options.initial_max_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_responses_per_request(2)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(|e| TransportError::iox("server create", service, e))?;
+        let req = event_service(transport, &req_event(service), slots, 1)?;
+        let resp = event_service(transport, &resp_event(service), 1, slots)?;
+        let listener = req.listener_builder().create().map_err(|e| TransportError::iox("listener create", service, e))?;
+        let notifier = resp.notifier_builder().create().map_err(|e| TransportError::iox("notifier create", service, e))?;
+        Ok(ServerPort {
+            port: port.to_string(),
+            service: service.to_string(),
+            factory,
+            server,
+            listener,
+            notifier: Rc::new(notifier),
+            _events: (req, resp),
+            clients,
+            seen_clients: false,
+            stats: meter.register(port, "server", service),
+            meter: meter.clone(),
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.port
+    }
+
+    /// Blocks until the next request; `None` once every client has disconnected (or no
+    /// client is wired).
+    pub fn recv(&mut self) -> Result<Option<Request>, TransportError> {
+        if self.clients == 0 {
+            return Ok(None);
+        }
+        loop {
+            self.listener.try_wait(|_| {}).map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+            if let Some(active) =
+                self.server.receive().map_err(|e| TransportError::iox("receive request", &self.service, e))?
+            {
+                let layout = Layout::from_header(active.user_header(), active.payload().len())?;
+                let mut stats = self.stats.borrow_mut();
+                stats.messages += 1;
+                stats.bytes += layout.total() as u64;
+                return Ok(Some(Request { active, layout, notifier: self.notifier.clone(), service: self.service.clone() }));
+            }
+            let connected = self.factory.dynamic_config().number_of_clients();
+            if connected > 0 {
+                self.seen_clients = true;
+            } else if self.seen_clients {
+                return Ok(None);
+            }
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            let waited = Instant::now();
+            let result = self.listener.timed_wait(|_| {}, WAIT_SLICE);
+            self.meter.add_blocked(waited.elapsed());
+            if let Err(e) = result {
+                if !stop_requested() {
+                    return Err(TransportError::iox("listener wait", &self.service, e));
+                }
+            }
+        }
+    }
+}
+
+fn event_service(
+    transport: &Transport,
+    name: &str,
+    notifiers: usize,
+    listeners: usize,
+) -> Result<EventFactory<Ipc>, TransportError> {
+    transport
+        .node()
+        .service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(notifiers)
+        .max_listeners(listeners)
+        .max_nodes(notifiers.max(listeners) + 1)
+        .create()
+        .map_err(|e| TransportError::iox("event create", name, e))
+}
+
+/// One request being served; answer it with [`Request::respond`].
+pub struct Request {
+    active: ActiveRequest<Ipc, [u8], MsgHeader, [u8], MsgHeader>,
+    layout: Layout,
+    notifier: Rc<Notifier<Ipc>>,
+    service: String,
+}
+
+impl std::fmt::Debug for Request {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Request").field("service", &self.service).field("header", self.active.user_header()).finish()
+    }
+}
+
+crate::wire::impl_message_view!(Request, active);
+
+impl Request {
+    /// Answers with a message without binary part.
+    pub fn respond<M: Serialize>(self, meta: &M) -> Result<(), TransportError> {
+        self.respond_with_blob(meta, 0, |_| {})
+    }
+
+    /// Answers with `meta` plus `blob_len` bytes that `fill` writes in place.
+    pub fn respond_with_blob<M: Serialize, F: FnOnce(&mut [u8])>(
+        self,
+        meta: &M,
+        blob_len: usize,
+        fill: F,
+    ) -> Result<(), TransportError> {
+        let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
+        let layout = Layout::new(meta.len(), blob_len);
+        let mut response = self
+            .active
+            .loan_slice_uninit(layout.total())
+            .map_err(|e| TransportError::iox("loan response", &self.service, e))?;
+        {
+            let header = response.user_header_mut();
+            *header = MsgHeader { seq: self.active.user_header().seq, key: self.active.user_header().key, ..MsgHeader::default() };
+            layout.write_to(header);
+        }
+        let payload = uninit_as_bytes(response.payload_mut());
+        payload[..layout.meta_len].copy_from_slice(&meta);
+        payload[layout.meta_len..layout.blob_offset].fill(0);
+        fill(&mut payload[layout.blob_offset..layout.total()]);
+        response.user_header_mut().sent_at_ns = monotonic_ns();
+        // SAFETY: meta, padding and blob were all written above.
+        let response = unsafe { response.assume_init() };
+        response.send().map_err(|e| TransportError::iox("send response", &self.service, e))?;
+        self.notifier.notify().map_err(|e| TransportError::iox("notify", &self.service, e))?;
+        Ok(())
+    }
+}
+
+/// A response, borrowed in place from the server's shared memory.
+pub struct Response {
+    response: IoxResponse<Ipc, [u8], MsgHeader>,
+    layout: Layout,
+}
+
+impl std::fmt::Debug for Response {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Response").field("header", self.response.user_header()).finish()
+    }
+}
+
+crate::wire::impl_message_view!(Response, response);
+
+/// The calling end of a request/response wire.
+pub struct ClientPort {
+    port: String,
+    service: String,
+    client: Option<Client<Ipc, [u8], MsgHeader, [u8], MsgHeader>>,
+    notifier: Notifier<Ipc>,
+    listener: Listener<Ipc>,
+    _factory: Factory,
+    _events: (EventFactory<Ipc>, EventFactory<Ipc>),
+    seq: u64,
+    stats: Rc<RefCell<PortStats>>,
+    meter: Meter,
+}
+
+impl std::fmt::Debug for ClientPort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ClientPort").field("port", &self.port).field("service", &self.service).finish()
+    }
+}
+
+impl ClientPort {
+    /// Opens service `service`, waiting (bounded) until its server exists.
+    pub fn open(transport: &Transport, meter: &Meter, port: &str, service: &str) -> Result<Self, TransportError> {
+        let name = service_name(service)?;
+        let start = Instant::now();
+        let timeout = connect_timeout();
+        let wait = |what: &str| -> Result<(), TransportError> {
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            if start.elapsed() > timeout {
+                return Err(TransportError::Timeout { service: service.to_string(), what: what.to_string(), waited: start.elapsed() });
+            }
+            std::thread::sleep(Duration::from_millis(5));
+            Ok(())
+        };
+        let factory = loop {
+            match transport
+                .node()
+                .service_builder(&name)
+                .request_response::<[u8], [u8]>()
+                .request_user_header::<MsgHeader>()
+                .response_user_header::<MsgHeader>()
+                .open()
+            {
+                Ok(f) if f.dynamic_config().number_of_servers() > 0 => break f,
+                Ok(_) => wait("its server")?,
+                Err(_) => wait("the server to create the service")?,
+            }
+        };
+        let open_event = |n: String| -> Result<EventFactory<Ipc>, TransportError> {
+            let en = service_name(&n)?;
+            loop {
+                match transport.node().service_builder(&en).event().open() {
+                    Ok(e) => return Ok(e),
+                    Err(_) => wait("the server's event services")?,
+                }
+            }
+        };
+        let req = open_event(req_event(service))?;
+        let resp = open_event(resp_event(service))?;
+        meter.add_blocked(start.elapsed());
+        let client = factory
+            .client_builder()
+            .initial_max_slice_len(4096)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(|e| TransportError::iox("client create", service, e))?;
+        let notifier = req.notifier_builder().create().map_err(|e| TransportError::iox("notifier create", service, e))?;
+        let listener = resp.listener_builder().create().map_err(|e| TransportError::iox("listener create", service, e))?;
+        Ok(ClientPort {
+            port: port.to_string(),
+            service: service.to_string(),
+            client: Some(client),
+            notifier,
+            listener,
+            _factory: factory,
+            _events: (req, resp),
+            seq: 0,
+            stats: meter.register(port, "client", service),
+            meter: meter.clone(),
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.port
+    }
+
+    /// Sends a request without binary part and waits for the answer.
+    pub fn call<M: Serialize>(&mut self, meta: &M) -> Result<Response, TransportError> {
+        self.call_with_blob(meta, 0, |_| {})
+    }
+
+    /// Sends `meta` plus `blob_len` bytes written in place by `fill`, waits for the answer.
+    pub fn call_with_blob<M: Serialize, F: FnMut(&mut [u8])>(
+        &mut self,
+        meta: &M,
+        blob_len: usize,
+        mut fill: F,
+    ) -> Result<Response, TransportError> {
+        let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
+        let layout = Layout::new(meta.len(), blob_len);
+        let Some(client) = self.client.as_ref() else {
+            return Err(TransportError::ServerGone(self.service.clone()));
+        };
+        self.seq += 1;
+        let start = Instant::now();
+        let pending = loop {
+            let mut request =
+                client.loan_slice_uninit(layout.total()).map_err(|e| TransportError::iox("loan request", &self.service, e))?;
+            {
+                let header = request.user_header_mut();
+                *header = MsgHeader { seq: self.seq, key: self.seq, ..MsgHeader::default() };
+                layout.write_to(header);
+            }
+            let payload = uninit_as_bytes(request.payload_mut());
+            payload[..layout.meta_len].copy_from_slice(&meta);
+            payload[layout.meta_len..layout.blob_offset].fill(0);
+            fill(&mut payload[layout.blob_offset..layout.total()]);
+            request.user_header_mut().sent_at_ns = monotonic_ns();
+            // SAFETY: meta, padding and blob were all written above.
+            let request = unsafe { request.assume_init() };
+            let pending = request.send().map_err(|e| TransportError::iox("send request", &self.service, e))?;
+            if pending.number_of_server_connections() > 0 {
+                break pending;
+            }
+            // Delivered to no server (the connection was not attached yet): send again.
+            self.stats.borrow_mut().retries += 1;
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            if start.elapsed() > connect_timeout() {
+                return Err(TransportError::ServerGone(self.service.clone()));
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        };
+        self.notifier.notify().map_err(|e| TransportError::iox("notify", &self.service, e))?;
+        {
+            let mut stats = self.stats.borrow_mut();
+            stats.messages += 1;
+            stats.bytes += layout.total() as u64;
+        }
+        loop {
+            self.listener.try_wait(|_| {}).map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+            if let Some(response) =
+                pending.receive().map_err(|e| TransportError::iox("receive response", &self.service, e))?
+            {
+                let layout = Layout::from_header(response.user_header(), response.payload().len())?;
+                return Ok(Response { response, layout });
+            }
+            if !pending.is_connected() {
+                return Err(TransportError::ServerGone(self.service.clone()));
+            }
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            let waited = Instant::now();
+            let result = self.listener.timed_wait(|_| {}, WAIT_SLICE);
+            self.meter.add_blocked(waited.elapsed());
+            if let Err(e) = result {
+                if !stop_requested() {
+                    return Err(TransportError::iox("listener wait", &self.service, e));
+                }
+            }
+        }
+    }
+}
+
+impl Drop for ClientPort {
+    fn drop(&mut self) {
+        // Disconnect first, then wake the server so it notices that this client left.
+        drop(self.client.take());
+        let _ = self.notifier.notify();
+    }
+}

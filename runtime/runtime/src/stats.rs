@@ -1,0 +1,118 @@
+//! Per-port and per-node counters, written to `OUT/nodes/<id>.json` when a stage exits.
+//!
+//! Ports keep a handle to their counters so that the totals survive ports being moved into
+//! the stage or dropped early; time spent blocked in the runtime's waits is subtracted from
+//! the stage's wall time to give its busy time.
+
+use std::cell::{Cell, RefCell};
+use std::rc::Rc;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+/// Counters of one port.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PortStats {
+    pub port: String,
+    /// `in`, `out`, `server`, `client`, `store_in`, `store_out`.
+    pub direction: String,
+    pub service: String,
+    pub messages: u64,
+    /// Meta + blob bytes (logical bytes made available; pixels are not copied per hop).
+    pub bytes: u64,
+    /// Sends repeated because iceoryx2 delivered to fewer consumers than connected.
+    pub retries: u64,
+    /// Duplicates (retried sends) dropped on receive.
+    pub duplicates: u64,
+    /// Shared memory this port owns (publishers/servers only), resident bytes at exit or peak.
+    pub shm_bytes: Option<u64>,
+    /// Most samples held at once (frame store readers).
+    pub peak_held: Option<u64>,
+}
+
+/// What a node writes at exit.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct NodeStats {
+    pub id: String,
+    pub kind: String,
+    pub wall_ms: f64,
+    /// Time in the stage's own work: wall time minus time blocked in runtime waits.
+    pub busy_ms: f64,
+    pub blocked_ms: f64,
+    pub messages_in: u64,
+    pub messages_out: u64,
+    pub bytes_in: u64,
+    pub bytes_out: u64,
+    /// `ok`, `stopped` or `error: ...`.
+    pub outcome: String,
+    pub ports: Vec<PortStats>,
+}
+
+/// Shared counters of one process: every port registers here.
+#[derive(Debug, Clone, Default)]
+pub struct Meter {
+    inner: Rc<MeterInner>,
+}
+
+#[derive(Debug, Default)]
+struct MeterInner {
+    blocked: Cell<Duration>,
+    ports: RefCell<Vec<Rc<RefCell<PortStats>>>>,
+}
+
+impl Meter {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub(crate) fn register(&self, port: &str, direction: &str, service: &str) -> Rc<RefCell<PortStats>> {
+        let stats = Rc::new(RefCell::new(PortStats {
+            port: port.to_string(),
+            direction: direction.to_string(),
+            service: service.to_string(),
+            ..PortStats::default()
+        }));
+        self.inner.ports.borrow_mut().push(stats.clone());
+        stats
+    }
+
+    pub(crate) fn add_blocked(&self, d: Duration) {
+        self.inner.blocked.set(self.inner.blocked.get() + d);
+    }
+
+    /// Time spent blocked in runtime waits so far.
+    pub fn blocked(&self) -> Duration {
+        self.inner.blocked.get()
+    }
+
+    /// A snapshot of every port's counters.
+    pub fn ports(&self) -> Vec<PortStats> {
+        self.inner.ports.borrow().iter().map(|p| p.borrow().clone()).collect()
+    }
+
+    /// Totals for a node that ran for `wall`.
+    pub fn node_stats(&self, id: &str, kind: &str, wall: Duration, outcome: String) -> NodeStats {
+        let ports = self.ports();
+        let blocked = self.blocked().min(wall);
+        let mut s = NodeStats {
+            id: id.to_string(),
+            kind: kind.to_string(),
+            wall_ms: wall.as_secs_f64() * 1e3,
+            busy_ms: (wall - blocked).as_secs_f64() * 1e3,
+            blocked_ms: blocked.as_secs_f64() * 1e3,
+            outcome,
+            ..NodeStats::default()
+        };
+        for p in &ports {
+            if matches!(p.direction.as_str(), "in" | "store_in" | "server") {
+                s.messages_in += p.messages;
+                s.bytes_in += p.bytes;
+            } else {
+                s.messages_out += p.messages;
+                s.bytes_out += p.bytes;
+            }
+        }
+        s.ports = ports;
+        s
+    }
+}

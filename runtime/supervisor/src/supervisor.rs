@@ -1,0 +1,527 @@
+//! The supervision loop: start every node, forward its output, notice the first failure or
+//! signal, stop the rest (SIGTERM, then SIGKILL after the grace period), clean up and write
+//! `stats.json`.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::time::{Duration, Instant};
+
+use crate::cleanup::remove_prefixed_files;
+use crate::error::{NodeFailure, SupervisorError};
+use crate::event::{Event, Usage};
+use crate::output::{LogLine, Progress, Stream, Tail};
+use crate::process::{spawn_node, Child};
+use crate::signals::SignalGuard;
+use crate::spec::{LaunchSpec, RunOptions};
+use crate::stats::{apply_counters, read_counters, NodeStats, Outcome, RunStats, Totals};
+use crate::status::{signal_name, ExitStatus};
+
+/// What a finished run leaves behind (also carried by the errors that follow a start).
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    pub stats: RunStats,
+    /// Where `stats` was written (`OUT/stats.json`).
+    pub stats_path: PathBuf,
+    /// Files named with the run's iceoryx2 prefix that were removed, before start and after
+    /// stop together.
+    pub removed_files: Vec<PathBuf>,
+}
+
+/// Where the supervisor writes a node's configuration: `OUT/nodes/<id>.node.json`.
+pub fn node_config_path(out_dir: &Path, id: &str) -> PathBuf {
+    out_dir.join("nodes").join(format!("{id}.node.json"))
+}
+
+/// Where a node writes its own counters at exit: `OUT/nodes/<id>.json`.
+pub fn node_counters_path(out_dir: &Path, id: &str) -> PathBuf {
+    out_dir.join("nodes").join(format!("{id}.json"))
+}
+
+/// How often the loop wakes to check signals and deadlines when no output arrives.
+const TICK: Duration = Duration::from_millis(25);
+/// How long to wait for a dead node's pipes to close (a grandchild may hold them open).
+const PIPE_LINGER: Duration = Duration::from_secs(1);
+
+/// Runs every node as its own process and waits until all have ended.
+///
+/// Success means every node exited 0. The first node that exits non-zero or dies by a
+/// signal, a node that cannot be started, SIGINT/SIGTERM to the supervisor (with
+/// `handle_signals`) or the timeout stops all other nodes: SIGTERM to each node's process
+/// group, SIGKILL after `opts.grace`; a second signal escalates to SIGKILL at once.
+/// `stats.json` is written in every case once nodes were started.
+pub fn run_graph(nodes: &[LaunchSpec], opts: &RunOptions) -> Result<RunReport, SupervisorError> {
+    validate(nodes)?;
+    prepare_out_dir(nodes, &opts.out_dir)?;
+    let prefixes: BTreeSet<&str> = nodes
+        .iter()
+        .map(|n| n.config.iceoryx_prefix.as_str())
+        .collect();
+    let mut removed_files = clean_transport(opts, &prefixes);
+
+    let mut signals = if opts.handle_signals {
+        Some(
+            SignalGuard::install().map_err(|source| SupervisorError::Io {
+                what: "install signal handlers for",
+                path: PathBuf::from("SIGINT/SIGTERM"),
+                source,
+            })?,
+        )
+    } else {
+        None
+    };
+
+    let run_started = Instant::now();
+    let mut run = Run::new(nodes, opts);
+    let (events, rx) = mpsc::channel();
+    for (index, spec) in nodes.iter().enumerate() {
+        if run.stop.is_some() {
+            break; // a signal arrived or an early node already failed
+        }
+        let config_path = node_config_path(&opts.out_dir, &spec.config.id);
+        match spawn_node(index, spec, &config_path, &events) {
+            Ok(child) => run.started(index, child),
+            Err(err) => run.begin_stop(Reason::Spawn { index, error: err }),
+        }
+        run.poll_signals(signals.as_mut());
+    }
+    drop(events);
+    run.supervise(&rx, signals.as_mut(), run_started);
+    drop(signals);
+
+    removed_files.extend(clean_transport(opts, &prefixes));
+    let wall_s = run_started.elapsed().as_secs_f64();
+    run.finish(wall_s, removed_files)
+}
+
+fn validate(nodes: &[LaunchSpec]) -> Result<(), SupervisorError> {
+    if nodes.is_empty() {
+        return Err(SupervisorError::InvalidSpec("the graph has no nodes".into()));
+    }
+    let mut ids = BTreeSet::new();
+    for node in nodes {
+        let id = node.config.id.as_str();
+        let bad_char = id.chars().any(|c| c == '/' || c == '\0' || c.is_control());
+        if id.is_empty() || id == "." || id == ".." || bad_char {
+            return Err(SupervisorError::InvalidSpec(format!(
+                "node id `{id}` cannot name a file (empty, `.`/`..`, or contains `/` or control characters)"
+            )));
+        }
+        if !ids.insert(id) {
+            return Err(SupervisorError::InvalidSpec(format!(
+                "duplicate node id `{id}`"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Creates `OUT/nodes/`, writes each node's configuration and removes counters a previous
+/// run into the same folder may have left (they would be merged as this run's).
+fn prepare_out_dir(nodes: &[LaunchSpec], out_dir: &Path) -> Result<(), SupervisorError> {
+    let nodes_dir = out_dir.join("nodes");
+    std::fs::create_dir_all(&nodes_dir).map_err(|source| SupervisorError::Io {
+        what: "create",
+        path: nodes_dir.clone(),
+        source,
+    })?;
+    for node in nodes {
+        if node.config.out_dir != out_dir {
+            tracing::warn!(
+                node = %node.config.id,
+                node_out = %node.config.out_dir.display(),
+                out = %out_dir.display(),
+                "node's out_dir differs from the supervisor's; its counters may be missed"
+            );
+        }
+        let path = node_config_path(out_dir, &node.config.id);
+        let json = serde_json::to_vec_pretty(&node.config).map_err(|e| SupervisorError::Io {
+            what: "serialise",
+            path: path.clone(),
+            source: std::io::Error::other(e),
+        })?;
+        std::fs::write(&path, json).map_err(|source| SupervisorError::Io {
+            what: "write",
+            path: path.clone(),
+            source,
+        })?;
+        let counters = node_counters_path(out_dir, &node.config.id);
+        match std::fs::remove_file(&counters) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => {
+                return Err(SupervisorError::Io {
+                    what: "remove stale counters",
+                    path: counters,
+                    source,
+                })
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs the transport's cleanup callback and removes the run's prefixed files.
+fn clean_transport(opts: &RunOptions, prefixes: &BTreeSet<&str>) -> Vec<PathBuf> {
+    if let Some(cleanup) = &opts.cleanup {
+        if let Err(err) = cleanup() {
+            tracing::warn!(%err, "transport cleanup failed");
+        }
+    }
+    let mut removed = Vec::new();
+    for prefix in prefixes {
+        removed.extend(remove_prefixed_files(&opts.shm_dirs, prefix));
+    }
+    if !removed.is_empty() {
+        tracing::debug!(count = removed.len(), "removed stale iceoryx2 files");
+    }
+    removed
+}
+
+#[derive(Debug)]
+enum Reason {
+    NodeFailed(usize),
+    WaitFailed { index: usize, error: std::io::Error },
+    Spawn { index: usize, error: std::io::Error },
+    Interrupted(libc::c_int),
+    TimedOut(Duration),
+}
+
+#[derive(Debug)]
+struct Stop {
+    reason: Reason,
+    since: Instant,
+    killed: bool,
+}
+
+struct NodeState<'a> {
+    spec: &'a LaunchSpec,
+    child: Option<Child>,
+    open_streams: usize,
+    tail: Tail,
+    exit: Option<ExitStatus>,
+    usage: Option<Usage>,
+    ended: Option<Instant>,
+    /// Reaped (or lost): nothing left to wait for.
+    done: bool,
+    stopped_by_supervisor: bool,
+}
+
+struct Run<'a> {
+    nodes: Vec<NodeState<'a>>,
+    opts: &'a RunOptions,
+    stop: Option<Stop>,
+}
+
+impl<'a> Run<'a> {
+    fn new(specs: &'a [LaunchSpec], opts: &'a RunOptions) -> Self {
+        Run {
+            nodes: specs
+                .iter()
+                .map(|spec| NodeState {
+                    spec,
+                    child: None,
+                    open_streams: 0,
+                    tail: Tail::new(opts.tail_lines),
+                    exit: None,
+                    usage: None,
+                    ended: None,
+                    done: false,
+                    stopped_by_supervisor: false,
+                })
+                .collect(),
+            opts,
+            stop: None,
+        }
+    }
+
+    fn started(&mut self, index: usize, child: Child) {
+        let node = &mut self.nodes[index];
+        tracing::debug!(node = %node.spec.config.id, pid = child.pid, "started");
+        node.open_streams = child.streams;
+        node.child = Some(child);
+    }
+
+    fn signal_all(&mut self, signal: libc::c_int) {
+        for node in &mut self.nodes {
+            if let Some(child) = &node.child {
+                if !node.done && child.signal_group(signal) {
+                    node.stopped_by_supervisor = true;
+                }
+            }
+        }
+    }
+
+    fn begin_stop(&mut self, reason: Reason) {
+        if self.stop.is_some() {
+            return;
+        }
+        tracing::info!(reason = %self.describe(&reason), "stopping all nodes");
+        self.stop = Some(Stop {
+            reason,
+            since: Instant::now(),
+            killed: false,
+        });
+        self.signal_all(libc::SIGTERM);
+    }
+
+    fn escalate(&mut self) {
+        if let Some(stop) = &mut self.stop {
+            if !stop.killed {
+                stop.killed = true;
+                self.signal_all(libc::SIGKILL);
+            }
+        }
+    }
+
+    fn describe(&self, reason: &Reason) -> String {
+        let id = |i: usize| self.nodes[i].spec.config.id.as_str();
+        match reason {
+            Reason::NodeFailed(i) => format!("node `{}` failed", id(*i)),
+            Reason::WaitFailed { index, .. } => format!("lost track of node `{}`", id(*index)),
+            Reason::Spawn { index, .. } => format!("node `{}` could not start", id(*index)),
+            Reason::Interrupted(sig) => format!("received {}", signal_name(*sig)),
+            Reason::TimedOut(after) => format!("timeout of {after:?} reached"),
+        }
+    }
+
+    fn poll_signals(&mut self, signals: Option<&mut SignalGuard>) {
+        let Some((signal, _count)) = signals.and_then(SignalGuard::poll) else {
+            return;
+        };
+        if self.stop.is_none() {
+            self.begin_stop(Reason::Interrupted(signal));
+        } else {
+            // Asked again while stopping: do not wait for the grace period.
+            self.escalate();
+        }
+    }
+
+    fn all_done(&self) -> bool {
+        self.nodes.iter().all(|n| n.child.is_none() || n.done)
+    }
+
+    fn all_streams_closed(&self) -> bool {
+        self.nodes.iter().all(|n| n.open_streams == 0)
+    }
+
+    fn supervise(
+        &mut self,
+        rx: &mpsc::Receiver<Event>,
+        mut signals: Option<&mut SignalGuard>,
+        run_started: Instant,
+    ) {
+        let mut all_done_at: Option<Instant> = None;
+        loop {
+            self.poll_signals(signals.as_deref_mut());
+            let now = Instant::now();
+            if let Some(timeout) = self.opts.timeout {
+                if self.stop.is_none() && now.duration_since(run_started) >= timeout {
+                    self.begin_stop(Reason::TimedOut(timeout));
+                }
+            }
+            if let Some(stop) = &self.stop {
+                if !stop.killed && now.duration_since(stop.since) >= self.opts.grace {
+                    tracing::info!("grace period over, sending SIGKILL");
+                    self.escalate();
+                }
+            }
+            if self.all_done() {
+                if self.all_streams_closed() {
+                    return;
+                }
+                let since = *all_done_at.get_or_insert(now);
+                if now.duration_since(since) >= PIPE_LINGER {
+                    return;
+                }
+            }
+            match rx.recv_timeout(TICK) {
+                Ok(event) => self.handle(event),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return,
+            }
+        }
+    }
+
+    fn handle(&mut self, event: Event) {
+        match event {
+            Event::Line { node, stream, line } => self.line(node, stream, &line),
+            Event::Eof { node } => {
+                let n = &mut self.nodes[node];
+                n.open_streams = n.open_streams.saturating_sub(1);
+            }
+            Event::Exited {
+                node,
+                status,
+                usage,
+                at,
+            } => {
+                let failed = !status.success();
+                let n = &mut self.nodes[node];
+                tracing::debug!(node = %n.spec.config.id, %status, "exited");
+                n.exit = Some(status);
+                n.usage = Some(usage);
+                n.ended = Some(at);
+                n.done = true;
+                if failed {
+                    self.begin_stop(Reason::NodeFailed(node));
+                }
+            }
+            Event::WaitFailed { node, error } => {
+                let n = &mut self.nodes[node];
+                n.ended = Some(Instant::now());
+                n.done = true;
+                self.begin_stop(Reason::WaitFailed { index: node, error });
+            }
+        }
+    }
+
+    fn line(&mut self, index: usize, stream: Stream, line: &str) {
+        let node = &mut self.nodes[index];
+        let id = node.spec.config.id.as_str();
+        if stream == Stream::Stderr {
+            if let (Some(on_progress), Some(progress)) =
+                (&self.opts.on_progress, Progress::parse_line(line))
+            {
+                on_progress(id, &progress);
+                return;
+            }
+            node.tail.push(line);
+        }
+        match &self.opts.on_log {
+            Some(on_log) => on_log(&LogLine {
+                node: id,
+                stream,
+                line,
+            }),
+            None => {
+                // Output errors (closed terminal) must not stop supervision.
+                let _ = match stream {
+                    Stream::Stderr => writeln!(std::io::stderr().lock(), "[{id}] {line}"),
+                    Stream::Stdout => writeln!(std::io::stdout().lock(), "[{id}] {line}"),
+                };
+            }
+        }
+    }
+
+    fn stats(&self, wall_s: f64) -> RunStats {
+        let mut nodes = BTreeMap::new();
+        for n in &self.nodes {
+            let config = &n.spec.config;
+            let usage = n.usage.unwrap_or(Usage {
+                max_rss_bytes: 0,
+                user_cpu_s: 0.0,
+                sys_cpu_s: 0.0,
+            });
+            let wall = match (&n.child, n.ended) {
+                (Some(child), Some(ended)) => ended.duration_since(child.started).as_secs_f64(),
+                _ => 0.0,
+            };
+            let mut stats = NodeStats {
+                kind: config.kind.clone(),
+                program: n.spec.program.clone(),
+                pid: n.child.as_ref().map(|c| c.pid),
+                exit: n.exit.clone(),
+                stopped_by_supervisor: n.stopped_by_supervisor,
+                wall_s: wall,
+                peak_rss_bytes: usage.max_rss_bytes,
+                user_cpu_s: usage.user_cpu_s,
+                sys_cpu_s: usage.sys_cpu_s,
+                messages_in: None,
+                messages_out: None,
+                bytes_in: None,
+                bytes_out: None,
+                busy_s: None,
+                shm_bytes: None,
+                counters: None,
+            };
+            let counters = read_counters(&node_counters_path(&self.opts.out_dir, &config.id));
+            apply_counters(&mut stats, counters);
+            nodes.insert(config.id.clone(), stats);
+        }
+        let first = &self.nodes[0].spec.config;
+        let id = |i: usize| self.nodes[i].spec.config.id.clone();
+        let outcome = match self.stop.as_ref().map(|s| &s.reason) {
+            None => Outcome::Success,
+            Some(Reason::NodeFailed(i)) | Some(Reason::WaitFailed { index: i, .. }) => {
+                Outcome::NodeFailed { node: id(*i) }
+            }
+            Some(Reason::Spawn { index, .. }) => Outcome::SpawnFailed { node: id(*index) },
+            Some(Reason::Interrupted(sig)) => Outcome::Interrupted {
+                signal: signal_name(*sig),
+            },
+            Some(Reason::TimedOut(_)) => Outcome::TimedOut,
+        };
+        let mut stats = RunStats {
+            run_id: first.run_id.clone(),
+            graph: first.graph.clone(),
+            outcome,
+            wall_s,
+            totals: Totals::default(),
+            nodes,
+        };
+        stats.compute_totals();
+        stats
+    }
+
+    fn finish(
+        self,
+        wall_s: f64,
+        removed_files: Vec<PathBuf>,
+    ) -> Result<RunReport, SupervisorError> {
+        let stats = self.stats(wall_s);
+        let stats_path = self.opts.out_dir.join("stats.json");
+        let written = serde_json::to_vec_pretty(&stats)
+            .map_err(std::io::Error::other)
+            .and_then(|json| std::fs::write(&stats_path, json));
+        let report = RunReport {
+            stats,
+            stats_path: stats_path.clone(),
+            removed_files,
+        };
+        let Some(stop) = self.stop else {
+            return match written {
+                Ok(()) => Ok(report),
+                Err(source) => Err(SupervisorError::Io {
+                    what: "write",
+                    path: stats_path,
+                    source,
+                }),
+            };
+        };
+        if let Err(err) = written {
+            tracing::warn!(path = %stats_path.display(), %err, "cannot write stats.json");
+        }
+        let report = Box::new(report);
+        Err(match stop.reason {
+            Reason::NodeFailed(i) => {
+                let n = &self.nodes[i];
+                SupervisorError::NodeFailed(Box::new(NodeFailure {
+                    node: n.spec.config.id.clone(),
+                    kind: n.spec.config.kind.clone(),
+                    status: n.exit.clone().unwrap_or(ExitStatus::Exited { code: -1 }),
+                    stderr_tail: n.tail.lines(),
+                    report: *report,
+                }))
+            }
+            Reason::WaitFailed { index, error } => SupervisorError::Wait {
+                node: self.nodes[index].spec.config.id.clone(),
+                source: error,
+                report,
+            },
+            Reason::Spawn { index, error } => SupervisorError::Spawn {
+                node: self.nodes[index].spec.config.id.clone(),
+                program: self.nodes[index].spec.program.clone(),
+                source: error,
+                report,
+            },
+            Reason::Interrupted(number) => SupervisorError::Interrupted {
+                signal: signal_name(number),
+                number,
+                report,
+            },
+            Reason::TimedOut(after) => SupervisorError::TimedOut { after, report },
+        })
+    }
+}

@@ -1,0 +1,132 @@
+//! Pinhole projection and depth lookup.
+//!
+//! Pixel convention: integer pixel coordinates are pixel centres, so pixel `(x, y)` of a
+//! row-major image is at `u = x, v = y`; intrinsics must use the same convention.
+
+use nalgebra::Point3;
+use sm_messages::CameraIntrinsics;
+
+use crate::error::AlignError;
+
+/// A borrowed row-major depth map in metres (`0`, negative or non-finite = invalid), so that
+/// stages can read depth in place from shared memory.
+#[derive(Debug, Clone, Copy)]
+pub struct DepthView<'a> {
+    width: usize,
+    height: usize,
+    data: &'a [f32],
+}
+
+impl<'a> DepthView<'a> {
+    /// Checks that `data` holds exactly `width * height` values.
+    pub fn new(width: u32, height: u32, data: &'a [f32]) -> Result<Self, AlignError> {
+        let (w, h) = (width as usize, height as usize);
+        if w == 0 || h == 0 || data.len() != w * h {
+            return Err(AlignError::InvalidInput(format!(
+                "depth is {}x{} but holds {} values",
+                width,
+                height,
+                data.len()
+            )));
+        }
+        Ok(Self {
+            width: w,
+            height: h,
+            data,
+        })
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    pub fn data(&self) -> &'a [f32] {
+        self.data
+    }
+
+    /// Valid depth at an integer pixel.
+    pub fn at(&self, x: usize, y: usize) -> Option<f64> {
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        let d = self.data[y * self.width + x];
+        (d.is_finite() && d > 0.0).then_some(f64::from(d))
+    }
+
+    /// Depth at a sub-pixel position. Bilinear when the four neighbours are valid and agree
+    /// (within `max(2 cm, 3 %)`), so that a lookup never blends a foreground edge with the
+    /// background behind it; otherwise the nearest valid-looking pixel, or `None`.
+    pub fn sample(&self, u: f64, v: f64) -> Option<f64> {
+        if !(u.is_finite() && v.is_finite()) {
+            return None;
+        }
+        let max_u = (self.width - 1) as f64;
+        let max_v = (self.height - 1) as f64;
+        if u < -0.5 || v < -0.5 || u > max_u + 0.5 || v > max_v + 0.5 {
+            return None;
+        }
+        let uc = u.clamp(0.0, max_u);
+        let vc = v.clamp(0.0, max_v);
+        let x0 = uc.floor() as usize;
+        let y0 = vc.floor() as usize;
+        let x1 = (x0 + 1).min(self.width - 1);
+        let y1 = (y0 + 1).min(self.height - 1);
+        let fx = uc - x0 as f64;
+        let fy = vc - y0 as f64;
+        let quad = [
+            self.at(x0, y0),
+            self.at(x1, y0),
+            self.at(x0, y1),
+            self.at(x1, y1),
+        ];
+        if let [Some(a), Some(b), Some(c), Some(d)] = quad {
+            let lo = a.min(b).min(c).min(d);
+            let hi = a.max(b).max(c).max(d);
+            if hi - lo <= (0.03 * lo).max(0.02) {
+                let top = a * (1.0 - fx) + b * fx;
+                let bottom = c * (1.0 - fx) + d * fx;
+                return Some(top * (1.0 - fy) + bottom * fy);
+            }
+        }
+        self.at(uc.round() as usize, vc.round() as usize)
+    }
+}
+
+/// Camera-frame point (x right, y down, z forward) seen at pixel `(u, v)` with depth `z`.
+pub fn unproject(k: &CameraIntrinsics, u: f64, v: f64, z: f64) -> Point3<f64> {
+    Point3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z)
+}
+
+/// Pixel of a camera-frame point, or `None` behind (or too close to) the camera.
+pub fn project(k: &CameraIntrinsics, p: &Point3<f64>) -> Option<[f64; 2]> {
+    if !(p.z > 1e-6) {
+        return None;
+    }
+    Some([k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy])
+}
+
+/// Whether a pixel lies inside the image (pixel-centre convention, half-pixel border).
+pub fn in_image(k: &CameraIntrinsics, uv: [f64; 2]) -> bool {
+    uv[0] >= -0.5
+        && uv[1] >= -0.5
+        && uv[0] < f64::from(k.width) - 0.5
+        && uv[1] < f64::from(k.height) - 0.5
+}
+
+/// Rejects intrinsics that would produce NaN or infinite points.
+pub fn check_intrinsics(k: &CameraIntrinsics) -> Result<(), AlignError> {
+    let ok = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite())
+        && k.fx > 0.0
+        && k.fy > 0.0
+        && k.width > 0
+        && k.height > 0;
+    if ok {
+        Ok(())
+    } else {
+        Err(AlignError::InvalidInput(format!("bad intrinsics {k:?}")))
+    }
+}

@@ -1,0 +1,41 @@
+//! Typed failures. A pair that cannot be aligned is an expected outcome (the tree simply
+//! drops it), so it has its own type, separate from errors in the caller's input.
+
+use thiserror::Error;
+
+/// Why a pairwise alignment was refused instead of returning a transform.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PairFailure {
+    /// Not enough matches survived the box filter and the depth lift.
+    #[error("too few matches: {kept} usable of {total} (need {needed})")]
+    TooFewMatches {
+        total: usize,
+        kept: usize,
+        needed: usize,
+    },
+    /// RANSAC found no model with enough support.
+    #[error("too few inliers: {inliers} of {candidates} (need {needed}, ratio {min_ratio})")]
+    TooFewInliers {
+        inliers: usize,
+        candidates: usize,
+        needed: usize,
+        min_ratio: f64,
+    },
+    /// The inliers do not pin down a rotation (collinear or clustered points).
+    #[error("degenerate geometry: {0}")]
+    Degenerate(String),
+    /// The inputs are malformed (sizes disagree, NaN, ...).
+    #[error("invalid pair input: {0}")]
+    InvalidInput(String),
+}
+
+/// Errors in the caller's input to the multi-frame functions.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum AlignError {
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
+    #[error("degenerate geometry: {0}")]
+    Degenerate(String),
+    #[error("nothing to compare: {0}")]
+    Empty(String),
+}

@@ -1,0 +1,129 @@
+//! Weighted Kabsch / Umeyama without scale: the least-squares rigid transform between two
+//! point sets. Depth from a metric sensor or a metric model already fixes the scale, so
+//! solving for scale would only let noise shrink the map.
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+use crate::error::AlignError;
+
+/// Result of a rigid fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidFit {
+    /// Maps the first set onto the second: `b ≈ b_from_a * a`.
+    pub b_from_a: Isometry3<f64>,
+    /// Standard deviations of the first set along its principal axes, largest first
+    /// (metres). The second value near zero means the points are collinear and the
+    /// rotation about that line is not determined.
+    pub spread_m: Vector3<f64>,
+}
+
+/// Weighted least-squares `b_from_a` minimising `Σ w |b - T a|²`.
+///
+/// Fails only on malformed input (lengths differ, fewer than 2 points, non-positive total
+/// weight, non-finite values); judging whether the geometry is well conditioned is left to
+/// the caller through [`RigidFit::spread_m`].
+pub fn fit_rigid_weighted(
+    a: &[Point3<f64>],
+    b: &[Point3<f64>],
+    w: &[f64],
+) -> Result<RigidFit, AlignError> {
+    if a.len() != b.len() || a.len() != w.len() {
+        return Err(AlignError::InvalidInput(format!(
+            "rigid fit: {} / {} / {} points / points / weights",
+            a.len(),
+            b.len(),
+            w.len()
+        )));
+    }
+    if a.len() < 2 {
+        return Err(AlignError::InvalidInput("rigid fit needs 2 points".into()));
+    }
+    let finite = a.iter().chain(b).all(|p| p.coords.iter().all(|c| c.is_finite()))
+        && w.iter().all(|x| x.is_finite() && *x >= 0.0);
+    let total: f64 = w.iter().sum();
+    if !finite || total <= 0.0 {
+        return Err(AlignError::InvalidInput(
+            "rigid fit: non-finite values or zero weight".into(),
+        ));
+    }
+    let mut ca = Vector3::zeros();
+    let mut cb = Vector3::zeros();
+    for ((pa, pb), wi) in a.iter().zip(b).zip(w) {
+        ca += pa.coords * *wi;
+        cb += pb.coords * *wi;
+    }
+    ca /= total;
+    cb /= total;
+    let mut h = Matrix3::zeros();
+    let mut cov_a = Matrix3::zeros();
+    for ((pa, pb), wi) in a.iter().zip(b).zip(w) {
+        let da = pa.coords - ca;
+        let db = pb.coords - cb;
+        h += da * db.transpose() * *wi;
+        cov_a += da * da.transpose() * *wi;
+    }
+    cov_a /= total;
+    let svd = h
+        .try_svd(true, true, 1e-12, 1000)
+        .ok_or_else(|| AlignError::Degenerate("SVD did not converge".into()))?;
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Err(AlignError::Degenerate("SVD without vectors".into()));
+    };
+    let v = v_t.transpose();
+    // `try_svd` sorts singular values in decreasing order, so the reflection fix goes on the
+    // last (least significant) axis.
+    let d = (v * u.transpose()).determinant().signum();
+    let d = if d == 0.0 { 1.0 } else { d };
+    let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
+    let t = cb - r * ca;
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    let mut eig: Vec<f64> = cov_a
+        .symmetric_eigen()
+        .eigenvalues
+        .iter()
+        .map(|e| e.max(0.0).sqrt())
+        .collect();
+    eig.sort_by(|x, y| y.total_cmp(x));
+    Ok(RigidFit {
+        b_from_a: Isometry3::from_parts(Translation3::from(t), rotation),
+        spread_m: Vector3::new(eig[0], eig[1], eig[2]),
+    })
+}
+
+/// Unweighted convenience form of [`fit_rigid_weighted`].
+pub fn fit_rigid(a: &[Point3<f64>], b: &[Point3<f64>]) -> Result<RigidFit, AlignError> {
+    let w = vec![1.0; a.len()];
+    fit_rigid_weighted(a, b, &w)
+}
+
+/// Converts a transform to the row-major 4x4 used in messages and memory files.
+pub fn to_mat4(t: &Isometry3<f64>) -> [[f64; 4]; 4] {
+    let m = t.to_homogeneous();
+    let mut out = [[0.0; 4]; 4];
+    for (r, row) in out.iter_mut().enumerate() {
+        for (c, x) in row.iter_mut().enumerate() {
+            *x = m[(r, c)];
+        }
+    }
+    out
+}
+
+/// Reads a row-major 4x4 rigid transform, re-orthonormalising its rotation.
+pub fn from_mat4(m: &[[f64; 4]; 4]) -> Result<Isometry3<f64>, AlignError> {
+    if m.iter().flatten().any(|x| !x.is_finite()) {
+        return Err(AlignError::InvalidInput("non-finite 4x4".into()));
+    }
+    let r = Matrix3::new(
+        m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+    );
+    if (r.determinant() - 1.0).abs() > 1e-3 {
+        return Err(AlignError::InvalidInput(
+            "4x4 rotation part is not a rotation".into(),
+        ));
+    }
+    let rotation = UnitQuaternion::from_matrix(&r);
+    Ok(Isometry3::from_parts(
+        Translation3::new(m[0][3], m[1][3], m[2][3]),
+        rotation,
+    ))
+}

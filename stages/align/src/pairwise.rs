@@ -1,0 +1,337 @@
+//! Pairwise alignment (paper §5.1): matches inside task-object boxes, lifted to 3D with each
+//! frame's depth, then a rigid `b_from_a` by weighted Kabsch inside RANSAC.
+
+use nalgebra::{Isometry3, Point3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sm_messages::CameraIntrinsics;
+
+use crate::camera::{check_intrinsics, unproject, DepthView};
+use crate::error::PairFailure;
+use crate::kabsch::fit_rigid_weighted;
+
+/// One pixel correspondence: pixel in frame a, pixel in frame b, matcher score.
+pub type PixelMatch = ([f32; 2], [f32; 2], f32);
+
+/// What alignment needs from one key frame.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameView<'a> {
+    pub intrinsics: CameraIntrinsics,
+    pub depth: DepthView<'a>,
+    /// `[x1, y1, x2, y2]` boxes of the target and cue objects in this frame.
+    pub boxes: &'a [[f32; 4]],
+}
+
+/// A 3D correspondence with a confidence weight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Correspondence {
+    /// Point in frame a's camera coordinates.
+    pub a: Point3<f64>,
+    /// The same scene point in frame b's camera coordinates.
+    pub b: Point3<f64>,
+    pub weight: f64,
+}
+
+/// Tuning of [`align_pair`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairParams {
+    /// Fewer usable 3D correspondences than this is [`PairFailure::TooFewMatches`].
+    pub min_matches: usize,
+    /// Fewer inliers than this is [`PairFailure::TooFewInliers`].
+    pub min_inliers: usize,
+    /// Inliers / usable correspondences below this is also too few inliers.
+    pub min_inlier_ratio: f64,
+    /// Inlier threshold: `abs + rel * mean depth` metres, since depth error grows with range.
+    pub inlier_abs_m: f64,
+    pub inlier_rel: f64,
+    pub max_iterations: usize,
+    /// RANSAC stops early once this confidence of having drawn an all-inlier sample.
+    pub confidence: f64,
+    pub seed: u64,
+    /// Re-fit / re-classify rounds on the inliers after RANSAC.
+    pub refine_rounds: usize,
+    /// Second principal spread of the inliers below this (metres) is degenerate.
+    pub min_spread_m: f64,
+    /// Boxes are grown by this many pixels before filtering matches.
+    pub box_margin_px: f32,
+    /// Both ends of a match must fall in a box of their frame (else either end suffices).
+    pub require_both_in_boxes: bool,
+    /// When too few matches fall in boxes, use all matches rather than fail.
+    pub fallback_to_all_matches: bool,
+}
+
+impl Default for PairParams {
+    fn default() -> Self {
+        Self {
+            min_matches: 12,
+            min_inliers: 10,
+            min_inlier_ratio: 0.25,
+            inlier_abs_m: 0.03,
+            inlier_rel: 0.02,
+            max_iterations: 500,
+            confidence: 0.999,
+            seed: 0x5EED_A11C,
+            refine_rounds: 3,
+            min_spread_m: 0.02,
+            box_margin_px: 4.0,
+            require_both_in_boxes: true,
+            fallback_to_all_matches: true,
+        }
+    }
+}
+
+/// A successful pairwise alignment and its confidence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairAlignment {
+    /// Maps points in frame a's camera to frame b's camera.
+    pub b_from_a: Isometry3<f64>,
+    pub inliers: u32,
+    /// Usable 3D correspondences RANSAC saw.
+    pub candidates: u32,
+    /// RMSE of the inlier residuals, metres.
+    pub rmse_m: f64,
+    /// Whether the box filter was applied (false when it fell back to all matches).
+    pub box_filtered: bool,
+}
+
+fn in_any_box(p: [f32; 2], boxes: &[[f32; 4]], margin: f32) -> bool {
+    boxes.iter().any(|b| {
+        p[0] >= b[0] - margin && p[0] <= b[2] + margin && p[1] >= b[1] - margin && p[1] <= b[3] + margin
+    })
+}
+
+/// Keeps the matches inside the frames' object boxes (paper §5.1: walls and floors are
+/// excluded because they bias the fit).
+pub fn filter_matches_to_boxes(
+    matches: &[PixelMatch],
+    boxes_a: &[[f32; 4]],
+    boxes_b: &[[f32; 4]],
+    margin_px: f32,
+    require_both: bool,
+) -> Vec<PixelMatch> {
+    matches
+        .iter()
+        .filter(|(pa, pb, _)| {
+            let ina = in_any_box(*pa, boxes_a, margin_px);
+            let inb = in_any_box(*pb, boxes_b, margin_px);
+            if require_both {
+                ina && inb
+            } else {
+                ina || inb
+            }
+        })
+        .copied()
+        .collect()
+}
+
+/// Lifts matches to 3D with each frame's depth; matches without valid depth at either end,
+/// or with a non-finite or non-positive score, are dropped.
+pub fn lift_matches(a: &FrameView, b: &FrameView, matches: &[PixelMatch]) -> Vec<Correspondence> {
+    matches
+        .iter()
+        .filter_map(|(pa, pb, score)| {
+            if !(score.is_finite() && *score > 0.0) {
+                return None;
+            }
+            let (ua, va) = (f64::from(pa[0]), f64::from(pa[1]));
+            let (ub, vb) = (f64::from(pb[0]), f64::from(pb[1]));
+            let za = a.depth.sample(ua, va)?;
+            let zb = b.depth.sample(ub, vb)?;
+            Some(Correspondence {
+                a: unproject(&a.intrinsics, ua, va, za),
+                b: unproject(&b.intrinsics, ub, vb, zb),
+                weight: f64::from(*score),
+            })
+        })
+        .collect()
+}
+
+/// Aligns frame a to frame b from pixel matches: `b_from_a` or the reason it was refused.
+pub fn align_pair(
+    a: &FrameView,
+    b: &FrameView,
+    matches: &[PixelMatch],
+    params: &PairParams,
+) -> Result<PairAlignment, PairFailure> {
+    for f in [a, b] {
+        check_intrinsics(&f.intrinsics).map_err(|e| PairFailure::InvalidInput(e.to_string()))?;
+        if f.depth.width() != f.intrinsics.width as usize
+            || f.depth.height() != f.intrinsics.height as usize
+        {
+            return Err(PairFailure::InvalidInput(format!(
+                "depth {}x{} does not match intrinsics {}x{}",
+                f.depth.width(),
+                f.depth.height(),
+                f.intrinsics.width,
+                f.intrinsics.height
+            )));
+        }
+    }
+    let boxed = filter_matches_to_boxes(
+        matches,
+        a.boxes,
+        b.boxes,
+        params.box_margin_px,
+        params.require_both_in_boxes,
+    );
+    let mut corr = lift_matches(a, b, &boxed);
+    let mut box_filtered = true;
+    if corr.len() < params.min_matches && params.fallback_to_all_matches {
+        corr = lift_matches(a, b, matches);
+        box_filtered = false;
+    }
+    let mut out = ransac_rigid(&corr, params)?;
+    out.box_filtered = box_filtered;
+    Ok(out)
+}
+
+fn threshold(c: &Correspondence, params: &PairParams) -> f64 {
+    params.inlier_abs_m + params.inlier_rel * 0.5 * (c.a.z.abs() + c.b.z.abs())
+}
+
+fn classify(corr: &[Correspondence], t: &Isometry3<f64>, params: &PairParams) -> (Vec<usize>, f64) {
+    let mut inliers = Vec::new();
+    let mut cost = 0.0;
+    for (i, c) in corr.iter().enumerate() {
+        let r = (t * c.a - c.b).norm();
+        let th = threshold(c, params);
+        if r < th {
+            inliers.push(i);
+            cost += r * r;
+        } else {
+            cost += th * th;
+        }
+    }
+    (inliers, cost)
+}
+
+/// Draws three distinct indices whose points in a span a non-thin triangle.
+fn sample_triangle(rng: &mut ChaCha8Rng, corr: &[Correspondence], min_side: f64) -> Option<[usize; 3]> {
+    let n = corr.len();
+    for _ in 0..20 {
+        let i = rng.random_range(0..n);
+        let j = rng.random_range(0..n);
+        let k = rng.random_range(0..n);
+        if i == j || j == k || i == k {
+            continue;
+        }
+        let (p, q, r) = (corr[i].a, corr[j].a, corr[k].a);
+        let area2 = (q - p).cross(&(r - p)).norm();
+        if area2 > min_side * min_side {
+            return Some([i, j, k]);
+        }
+    }
+    None
+}
+
+/// RANSAC over 3D correspondences with a weighted Kabsch refit on the inliers.
+/// Deterministic for a given `params.seed`.
+pub fn ransac_rigid(
+    corr: &[Correspondence],
+    params: &PairParams,
+) -> Result<PairAlignment, PairFailure> {
+    let needed = params.min_matches.max(3);
+    if corr.len() < needed {
+        return Err(PairFailure::TooFewMatches {
+            total: corr.len(),
+            kept: corr.len(),
+            needed,
+        });
+    }
+    if corr
+        .iter()
+        .any(|c| !(c.a.coords.iter().chain(c.b.coords.iter()).all(|x| x.is_finite()) && c.weight.is_finite()))
+    {
+        return Err(PairFailure::InvalidInput("non-finite correspondence".into()));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    let mut needed_iters = params.max_iterations;
+    let mut it = 0;
+    while it < needed_iters.min(params.max_iterations) {
+        it += 1;
+        let Some(s) = sample_triangle(&mut rng, corr, params.min_spread_m) else {
+            continue;
+        };
+        let pa: Vec<_> = s.iter().map(|&i| corr[i].a).collect();
+        let pb: Vec<_> = s.iter().map(|&i| corr[i].b).collect();
+        let Ok(fit) = fit_rigid_weighted(&pa, &pb, &[1.0; 3]) else {
+            continue;
+        };
+        let (inl, cost) = classify(corr, &fit.b_from_a, params);
+        let better = match &best {
+            None => true,
+            Some((bi, bc)) => inl.len() > bi.len() || (inl.len() == bi.len() && cost < *bc),
+        };
+        if better {
+            let ratio = inl.len() as f64 / corr.len() as f64;
+            let p_good = ratio.powi(3);
+            if p_good >= 1.0 - 1e-12 {
+                needed_iters = it;
+            } else if p_good > 0.0 {
+                let n = (1.0 - params.confidence).ln() / (1.0 - p_good).ln();
+                needed_iters = n.ceil().max(1.0) as usize;
+            }
+            best = Some((inl, cost));
+        }
+    }
+    let Some((mut inliers, _)) = best else {
+        return Err(PairFailure::Degenerate(
+            "no non-collinear sample of three correspondences".into(),
+        ));
+    };
+    let mut transform = None;
+    for _ in 0..params.refine_rounds.max(1) {
+        if inliers.len() < 3 {
+            break;
+        }
+        let pa: Vec<_> = inliers.iter().map(|&i| corr[i].a).collect();
+        let pb: Vec<_> = inliers.iter().map(|&i| corr[i].b).collect();
+        let w: Vec<_> = inliers.iter().map(|&i| corr[i].weight.max(1e-6)).collect();
+        let fit = fit_rigid_weighted(&pa, &pb, &w).map_err(|e| PairFailure::Degenerate(e.to_string()))?;
+        if fit.spread_m[1] < params.min_spread_m {
+            return Err(PairFailure::Degenerate(format!(
+                "inliers are nearly collinear (second spread {:.4} m)",
+                fit.spread_m[1]
+            )));
+        }
+        let (next, _) = classify(corr, &fit.b_from_a, params);
+        transform = Some(fit.b_from_a);
+        if next == inliers {
+            break;
+        }
+        inliers = next;
+    }
+    let min_by_ratio = (params.min_inlier_ratio * corr.len() as f64).ceil() as usize;
+    if inliers.len() < params.min_inliers.max(3) || inliers.len() < min_by_ratio {
+        return Err(PairFailure::TooFewInliers {
+            inliers: inliers.len(),
+            candidates: corr.len(),
+            needed: params.min_inliers.max(3),
+            min_ratio: params.min_inlier_ratio,
+        });
+    }
+    let Some(b_from_a) = transform else {
+        return Err(PairFailure::Degenerate("no refit possible".into()));
+    };
+    let (inliers, _) = classify(corr, &b_from_a, params);
+    if inliers.len() < params.min_inliers.max(3) || inliers.len() < min_by_ratio {
+        return Err(PairFailure::TooFewInliers {
+            inliers: inliers.len(),
+            candidates: corr.len(),
+            needed: params.min_inliers.max(3),
+            min_ratio: params.min_inlier_ratio,
+        });
+    }
+    let sq: f64 = inliers
+        .iter()
+        .map(|&i| (b_from_a * corr[i].a - corr[i].b).norm_squared())
+        .sum();
+    Ok(PairAlignment {
+        b_from_a,
+        inliers: inliers.len() as u32,
+        candidates: corr.len() as u32,
+        rmse_m: (sq / inliers.len() as f64).sqrt(),
+        box_filtered: false,
+    })
+}

@@ -1,0 +1,421 @@
+//! Multi-frame alignment (paper §5.2): root selection (Eq. 3), a maximum spanning tree by
+//! Kruskal (Eq. 4) over the pairs whose alignment succeeds, and each frame's
+//! `root_from_camera` composed along its unique path to the root (Eq. 5). The chronological
+//! chain (`align.sequential`) is here too, so both share one output type.
+
+use std::collections::VecDeque;
+
+use nalgebra::Isometry3;
+use sm_messages::{Poses, Tree, TreeEdge};
+
+use crate::error::{AlignError, PairFailure};
+use crate::kabsch::to_mat4;
+use crate::pairwise::PairAlignment;
+
+/// An undirected weighted edge between frame positions `a` and `b`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WeightedEdge {
+    pub a: usize,
+    pub b: usize,
+    pub weight: f64,
+}
+
+/// A tree edge with its measured transform.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignedEdge {
+    pub a: usize,
+    pub b: usize,
+    pub weight: f64,
+    /// Maps frame `a`'s camera to frame `b`'s camera.
+    pub b_from_a: Isometry3<f64>,
+    pub inliers: u32,
+    pub rmse_m: f64,
+}
+
+/// A pair whose alignment was attempted, and why it failed when it did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairAttempt {
+    pub a: usize,
+    pub b: usize,
+    pub weight: f64,
+    pub failure: Option<PairFailure>,
+}
+
+/// Poses of a set of key frames in the root camera's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Alignment {
+    /// Stage kind that produced it (`align.mst`, `align.sequential`).
+    pub method: String,
+    /// Input-video frame index of each position.
+    pub frames: Vec<u64>,
+    /// Position of the root frame.
+    pub root: usize,
+    /// `root_from_camera` per position; `None` when the frame could not be aligned.
+    pub root_from_camera: Vec<Option<Isometry3<f64>>>,
+    /// The edges used (the tree, or the chain).
+    pub edges: Vec<AlignedEdge>,
+    /// Every pairwise alignment attempted, in order.
+    pub attempts: Vec<PairAttempt>,
+    /// Positions left out because no usable edge connects them to the root.
+    pub unaligned: Vec<usize>,
+}
+
+impl Alignment {
+    /// The `Poses` message (frame indices, row-major `root_from_camera`).
+    pub fn poses(&self) -> Poses {
+        Poses {
+            root: self.frames[self.root],
+            poses: self
+                .root_from_camera
+                .iter()
+                .enumerate()
+                .filter_map(|(i, t)| t.as_ref().map(|t| (self.frames[i], to_mat4(t))))
+                .collect(),
+            unaligned: self.unaligned.iter().map(|&i| self.frames[i]).collect(),
+        }
+    }
+
+    /// The `Tree` message (frame indices, similarity weight and pair confidence per edge).
+    pub fn tree(&self) -> Tree {
+        Tree {
+            root: self.frames[self.root],
+            edges: self
+                .edges
+                .iter()
+                .map(|e| TreeEdge {
+                    a: self.frames[e.a],
+                    b: self.frames[e.b],
+                    weight: e.weight,
+                    inliers: e.inliers,
+                    rmse_m: e.rmse_m,
+                })
+                .collect(),
+        }
+    }
+
+    /// Aligned `(frame index, root_from_camera)` pairs.
+    pub fn aligned(&self) -> Vec<(u64, Isometry3<f64>)> {
+        self.root_from_camera
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| t.map(|t| (self.frames[i], t)))
+            .collect()
+    }
+}
+
+/// Checks an `n x n` row-major similarity matrix.
+pub fn check_similarity(similarity: &[f64], n: usize) -> Result<(), AlignError> {
+    if n == 0 {
+        return Err(AlignError::Empty("no key frames".into()));
+    }
+    if similarity.len() != n * n {
+        return Err(AlignError::InvalidInput(format!(
+            "similarity has {} values for {n} frames",
+            similarity.len()
+        )));
+    }
+    if similarity.iter().any(|w| !w.is_finite()) {
+        return Err(AlignError::InvalidInput("non-finite similarity".into()));
+    }
+    Ok(())
+}
+
+/// Symmetrised weight of a pair (embedding cosines are symmetric up to rounding).
+fn weight(similarity: &[f64], n: usize, i: usize, j: usize) -> f64 {
+    0.5 * (similarity[i * n + j] + similarity[j * n + i])
+}
+
+/// Eq. 3: the frame with the largest summed similarity to all others (lowest position wins
+/// ties, so the choice is deterministic).
+pub fn select_root(similarity: &[f64], n: usize) -> Result<usize, AlignError> {
+    check_similarity(similarity, n)?;
+    Ok(select_root_among(similarity, n, &(0..n).collect::<Vec<_>>()).unwrap_or(0))
+}
+
+fn select_root_among(similarity: &[f64], n: usize, members: &[usize]) -> Option<usize> {
+    let score = |i: usize| -> f64 {
+        (0..n)
+            .filter(|&j| j != i)
+            .map(|j| weight(similarity, n, i, j))
+            .sum()
+    };
+    let mut best: Option<(usize, f64)> = None;
+    for &i in members {
+        let s = score(i);
+        if best.is_none_or(|(_, bs)| s > bs) {
+            best = Some((i, s));
+        }
+    }
+    best.map(|(i, _)| i)
+}
+
+/// Union-find with path halving and union by size.
+#[derive(Debug, Clone)]
+pub struct DisjointSets {
+    parent: Vec<usize>,
+    size: Vec<usize>,
+}
+
+impl DisjointSets {
+    pub fn new(n: usize) -> Self {
+        Self {
+            parent: (0..n).collect(),
+            size: vec![1; n],
+        }
+    }
+
+    pub fn find(&mut self, mut x: usize) -> usize {
+        while self.parent[x] != x {
+            self.parent[x] = self.parent[self.parent[x]];
+            x = self.parent[x];
+        }
+        x
+    }
+
+    /// Joins the sets of `a` and `b`; false when they were already one set.
+    pub fn union(&mut self, a: usize, b: usize) -> bool {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return false;
+        }
+        let (big, small) = if self.size[ra] >= self.size[rb] {
+            (ra, rb)
+        } else {
+            (rb, ra)
+        };
+        self.parent[small] = big;
+        self.size[big] += self.size[small];
+        true
+    }
+}
+
+/// Edges by decreasing weight, ties by position, so Kruskal is deterministic.
+fn sort_desc(edges: &mut [WeightedEdge]) {
+    edges.sort_by(|x, y| {
+        y.weight
+            .total_cmp(&x.weight)
+            .then_with(|| (x.a.min(x.b), x.a.max(x.b)).cmp(&(y.a.min(y.b), y.a.max(y.b))))
+    });
+}
+
+/// Kruskal's maximum spanning forest (Eq. 4) of a graph on `n` nodes.
+pub fn maximum_spanning_forest(n: usize, edges: &[WeightedEdge]) -> Vec<WeightedEdge> {
+    let mut sorted: Vec<_> = edges
+        .iter()
+        .filter(|e| e.a < n && e.b < n && e.a != e.b && e.weight.is_finite())
+        .copied()
+        .collect();
+    sort_desc(&mut sorted);
+    let mut sets = DisjointSets::new(n);
+    sorted.into_iter().filter(|e| sets.union(e.a, e.b)).collect()
+}
+
+/// Eq. 5: `root_from_camera` of every node reachable from `root` through `edges`, composed
+/// along the unique tree path `v0 = i, ..., vm = root` as
+/// `root_from_i = vm_from_v(m-1) * ... * v1_from_v0`.
+pub fn compose_from_root(
+    n: usize,
+    root: usize,
+    edges: &[AlignedEdge],
+) -> Vec<Option<Isometry3<f64>>> {
+    let mut adj: Vec<Vec<(usize, Isometry3<f64>)>> = vec![Vec::new(); n];
+    for e in edges {
+        if e.a < n && e.b < n {
+            // neighbour, parent_from_neighbour when walking from the other end.
+            adj[e.b].push((e.a, e.b_from_a));
+            adj[e.a].push((e.b, e.b_from_a.inverse()));
+        }
+    }
+    let mut out = vec![None; n];
+    if root >= n {
+        return out;
+    }
+    out[root] = Some(Isometry3::identity());
+    let mut queue = VecDeque::from([root]);
+    while let Some(p) = queue.pop_front() {
+        let Some(root_from_p) = out[p] else { continue };
+        for &(c, p_from_c) in &adj[p] {
+            if out[c].is_none() {
+                out[c] = Some(root_from_p * p_from_c);
+                queue.push_back(c);
+            }
+        }
+    }
+    out
+}
+
+/// Tuning of [`align_mst`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MstParams {
+    /// Pairs less similar than this are not attempted (their overlap is too small for
+    /// matching to be reliable, paper Fig. 10).
+    pub min_similarity: f64,
+}
+
+impl Default for MstParams {
+    fn default() -> Self {
+        Self {
+            min_similarity: f64::NEG_INFINITY,
+        }
+    }
+}
+
+/// `align.mst`: the maximum spanning tree over the pairs whose alignment succeeds.
+///
+/// `align(i, j)` aligns position `i` to position `j` (`j_from_i`). It is called lazily, in
+/// Kruskal's order, only for pairs that would join two components, so a scene of N frames
+/// costs about N-1 alignments plus failures rather than N²/2. Skipping a failed pair is the
+/// same as Kruskal on the graph without it, so the result is the maximum spanning forest of
+/// the successful pairs. The root is Eq. 3's argmax, restricted to the largest component so
+/// that a root whose own pairs all fail cannot orphan every other frame.
+pub fn align_mst<F>(
+    frames: &[u64],
+    similarity: &[f64],
+    params: &MstParams,
+    mut align: F,
+) -> Result<Alignment, AlignError>
+where
+    F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
+{
+    let n = frames.len();
+    check_similarity(similarity, n)?;
+    let mut candidates = Vec::with_capacity(n * (n - 1) / 2);
+    for i in 0..n {
+        for j in i + 1..n {
+            let w = weight(similarity, n, i, j);
+            if w >= params.min_similarity {
+                candidates.push(WeightedEdge { a: i, b: j, weight: w });
+            }
+        }
+    }
+    sort_desc(&mut candidates);
+    let mut sets = DisjointSets::new(n);
+    let mut edges = Vec::new();
+    let mut attempts = Vec::new();
+    for e in candidates {
+        if edges.len() + 1 >= n {
+            break;
+        }
+        if sets.find(e.a) == sets.find(e.b) {
+            continue;
+        }
+        match align(e.a, e.b) {
+            Ok(p) => {
+                sets.union(e.a, e.b);
+                edges.push(AlignedEdge {
+                    a: e.a,
+                    b: e.b,
+                    weight: e.weight,
+                    b_from_a: p.b_from_a,
+                    inliers: p.inliers,
+                    rmse_m: p.rmse_m,
+                });
+                attempts.push(PairAttempt { a: e.a, b: e.b, weight: e.weight, failure: None });
+            }
+            Err(f) => attempts.push(PairAttempt {
+                a: e.a,
+                b: e.b,
+                weight: e.weight,
+                failure: Some(f),
+            }),
+        }
+    }
+    let eq3_root = select_root_among(similarity, n, &(0..n).collect::<Vec<_>>()).unwrap_or(0);
+    let mut comp_size = vec![0usize; n];
+    for i in 0..n {
+        let r = sets.find(i);
+        comp_size[r] += 1;
+    }
+    let root_set = sets.find(eq3_root);
+    let largest = (0..n).map(|i| comp_size[sets.find(i)]).max().unwrap_or(1);
+    let root = if comp_size[root_set] >= largest {
+        eq3_root
+    } else {
+        // Lowest-position largest component, then Eq. 3 inside it.
+        let target = (0..n)
+            .map(|i| sets.find(i))
+            .find(|&r| comp_size[r] == largest)
+            .unwrap_or(root_set);
+        let members: Vec<_> = (0..n).filter(|&i| sets.find(i) == target).collect();
+        select_root_among(similarity, n, &members).unwrap_or(eq3_root)
+    };
+    let root_from_camera = compose_from_root(n, root, &edges);
+    let unaligned = (0..n).filter(|&i| root_from_camera[i].is_none()).collect();
+    let root_set = sets.find(root);
+    let tree_edges = edges
+        .into_iter()
+        .filter(|e| sets.find(e.a) == root_set)
+        .collect();
+    Ok(Alignment {
+        method: "align.mst".into(),
+        frames: frames.to_vec(),
+        root,
+        root_from_camera,
+        edges: tree_edges,
+        attempts,
+        unaligned,
+    })
+}
+
+/// `align.sequential`: the chronological baseline. Frames are taken in increasing frame
+/// index; each is aligned to the last frame that was aligned, so one failed pair leaves that
+/// frame out but the chain goes on. The first frame is the root.
+pub fn align_sequential<F>(
+    frames: &[u64],
+    similarity: &[f64],
+    mut align: F,
+) -> Result<Alignment, AlignError>
+where
+    F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
+{
+    let n = frames.len();
+    check_similarity(similarity, n)?;
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&x, &y| frames[x].cmp(&frames[y]).then(x.cmp(&y)));
+    let root = order[0];
+    let mut root_from_camera = vec![None; n];
+    root_from_camera[root] = Some(Isometry3::identity());
+    let mut edges = Vec::new();
+    let mut attempts = Vec::new();
+    let mut last = root;
+    for &k in &order[1..] {
+        let w = weight(similarity, n, k, last);
+        match align(k, last) {
+            Ok(p) => {
+                let root_from_last = root_from_camera[last].unwrap_or_else(Isometry3::identity);
+                root_from_camera[k] = Some(root_from_last * p.b_from_a);
+                edges.push(AlignedEdge {
+                    a: k,
+                    b: last,
+                    weight: w,
+                    b_from_a: p.b_from_a,
+                    inliers: p.inliers,
+                    rmse_m: p.rmse_m,
+                });
+                attempts.push(PairAttempt { a: k, b: last, weight: w, failure: None });
+                last = k;
+            }
+            Err(f) => attempts.push(PairAttempt {
+                a: k,
+                b: last,
+                weight: w,
+                failure: Some(f),
+            }),
+        }
+    }
+    let unaligned = (0..n).filter(|&i| root_from_camera[i].is_none()).collect();
+    Ok(Alignment {
+        method: "align.sequential".into(),
+        frames: frames.to_vec(),
+        root,
+        root_from_camera,
+        edges,
+        attempts,
+        unaligned,
+    })
+}
+
+/// Orders `(a, b)` for comparisons in tests and reports.
+pub fn edge_key(e: &WeightedEdge) -> (usize, usize) {
+    (e.a.min(e.b), e.a.max(e.b))
+}

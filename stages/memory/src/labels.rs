@@ -1,0 +1,56 @@
+//! Category-name matching shared by the question generator and the answerers, so that
+//! "chairs", "Chair" and "chair(s)" all name the memory's `chair` objects.
+
+/// Lower-case, trim, `_`/`-` to spaces, collapse spaces, strip a trailing `(s)` and articles.
+pub fn normalise(label: &str) -> String {
+    let lower = label.trim().to_lowercase().replace(['_', '-'], " ");
+    let lower = lower.strip_suffix("(s)").unwrap_or(&lower).to_string();
+    let words: Vec<&str> = lower
+        .split_whitespace()
+        .filter(|w| !matches!(*w, "the" | "a" | "an"))
+        .collect();
+    words.join(" ")
+}
+
+/// Singular form of a normalised label by English plural rules common in object names.
+pub fn singular(label: &str) -> String {
+    let l = normalise(label);
+    if let Some(stem) = l.strip_suffix("ies") {
+        if !stem.is_empty() {
+            return format!("{stem}y");
+        }
+    }
+    for suffix in ["ches", "shes", "sses", "xes"] {
+        if let Some(stem) = l.strip_suffix(suffix) {
+            return format!("{stem}{}", &suffix[..suffix.len() - 2]);
+        }
+    }
+    if l.ends_with('s') && !l.ends_with("ss") && l.len() > 2 {
+        return l[..l.len() - 1].to_string();
+    }
+    l
+}
+
+/// Whether two names denote the same category (case, plural and spacing tolerant).
+pub fn same_category(a: &str, b: &str) -> bool {
+    let (na, nb) = (normalise(a), normalise(b));
+    na == nb || singular(&na) == singular(&nb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plurals_and_case() {
+        assert!(same_category("chair", "Chairs"));
+        assert!(same_category("chair", "chair(s)"));
+        assert!(same_category("trash_can", "trash cans"));
+        assert!(same_category("bench", "benches"));
+        assert!(same_category("shelf", "the shelf"));
+        assert!(same_category("bathtub", "bathtubs"));
+        assert!(same_category("glass", "glasses"));
+        assert!(!same_category("table", "stool"));
+        assert!(!same_category("tv", "tvs stand"));
+    }
+}

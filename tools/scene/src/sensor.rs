@@ -1,0 +1,152 @@
+//! Simulated structured-light RGB-D depth from exact depth.
+//!
+//! Structured-light sensors (Kinect v1, PrimeSense) triangulate: they measure disparity
+//! d = f·b / z in sub-pixel steps, so both the random error and the quantisation step grow
+//! with z². We model: Gaussian noise σ = `noise_at_1m`·z² (1 cm at 1 m by default), disparity
+//! quantised to 1/8 px with a 7.5 cm baseline, no return beyond `max_range` or closer than
+//! `min_range`, holes along depth discontinuities (the projector's shadow and mixed pixels,
+//! widened towards the far side) and sparse random dropouts.
+
+/// Sensor model parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorModel {
+    /// σ at 1 m, metres (σ(z) = noise_at_1m · z²).
+    pub noise_at_1m: f64,
+    pub baseline_m: f64,
+    /// Disparity step in pixels.
+    pub disparity_step_px: f64,
+    pub min_range: f64,
+    pub max_range: f64,
+    /// Relative depth jump between neighbours that counts as an edge.
+    pub edge_jump: f64,
+    /// Pixels invalidated on the far side of an edge.
+    pub edge_width: usize,
+    /// Probability of a random dropout per pixel.
+    pub dropout: f64,
+}
+
+impl Default for SensorModel {
+    fn default() -> Self {
+        SensorModel {
+            noise_at_1m: 0.01,
+            baseline_m: 0.075,
+            disparity_step_px: 0.125,
+            min_range: 0.35,
+            max_range: 5.0,
+            edge_jump: 0.05,
+            edge_width: 2,
+            dropout: 0.003,
+        }
+    }
+}
+
+/// A small fast deterministic generator (SplitMix64) for per-pixel noise.
+pub(crate) struct SplitMix(pub u64);
+
+impl SplitMix {
+    #[inline]
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in (0, 1].
+    #[inline]
+    pub fn unit(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+    }
+
+    /// Two independent standard normals (Box–Muller).
+    #[inline]
+    pub fn normal_pair(&mut self) -> (f64, f64) {
+        let r = (-2.0 * self.unit().ln()).sqrt();
+        let t = std::f64::consts::TAU * self.unit();
+        (r * t.cos(), r * t.sin())
+    }
+}
+
+/// Sensor depth (metres, 0 = hole) from exact depth (0 = nothing) for a `width`-wide image.
+pub fn simulate(exact: &[f32], width: usize, fx: f64, model: &SensorModel, seed: u64) -> Vec<f32> {
+    let n = exact.len();
+    let height = if width == 0 { 0 } else { n / width };
+    let mut hole = vec![false; n];
+    // Edges: mark the far pixel of every jump and extend the hole away from the near side.
+    let mark = |hole: &mut Vec<bool>, x: usize, y: usize, dx: i64, dy: i64| {
+        for k in 0..model.edge_width as i64 {
+            let (xx, yy) = (x as i64 + dx * k, y as i64 + dy * k);
+            if xx >= 0 && yy >= 0 && (xx as usize) < width && (yy as usize) < height {
+                hole[yy as usize * width + xx as usize] = true;
+            }
+        }
+    };
+    for y in 0..height {
+        for x in 0..width {
+            let i = y * width + x;
+            let z = exact[i];
+            if x + 1 < width {
+                let zr = exact[i + 1];
+                if jump(z, zr, model.edge_jump) {
+                    if z > zr {
+                        mark(&mut hole, x, y, -1, 0);
+                    } else {
+                        mark(&mut hole, x + 1, y, 1, 0);
+                    }
+                }
+            }
+            if y + 1 < height {
+                let zd = exact[i + width];
+                if jump(z, zd, model.edge_jump) {
+                    if z > zd {
+                        mark(&mut hole, x, y, 0, -1);
+                    } else {
+                        mark(&mut hole, x, y + 1, 0, 1);
+                    }
+                }
+            }
+        }
+    }
+    let fb = fx * model.baseline_m;
+    let mut rng = SplitMix(seed ^ 0xdeb7_5e75_0000_0001);
+    let mut out = vec![0.0f32; n];
+    let mut spare: Option<f64> = None;
+    for i in 0..n {
+        let z = exact[i] as f64;
+        let drop = rng.unit() < model.dropout;
+        let g = match spare.take() {
+            Some(g) => g,
+            None => {
+                let (a, b) = rng.normal_pair();
+                spare = Some(b);
+                a
+            }
+        };
+        if hole[i] || drop || !(z >= model.min_range && z <= model.max_range) {
+            continue;
+        }
+        let noisy = z + g * model.noise_at_1m * z * z;
+        if noisy <= 0.0 {
+            continue;
+        }
+        let disparity = fb / noisy;
+        let q = (disparity / model.disparity_step_px).round() * model.disparity_step_px;
+        if q <= 0.0 {
+            continue;
+        }
+        let zq = fb / q;
+        if zq <= model.max_range {
+            out[i] = zq as f32;
+        }
+    }
+    out
+}
+
+fn jump(a: f32, b: f32, rel: f64) -> bool {
+    if a <= 0.0 || b <= 0.0 {
+        return a != b;
+    }
+    let (a, b) = (a as f64, b as f64);
+    (a - b).abs() > rel * a.min(b)
+}
