@@ -23,8 +23,8 @@ if [[ -f "$DEST/$LIB" ]]; then
 fi
 
 case "$(uname -m)" in
-    x86_64) PLATFORM="manylinux_2_27_x86_64" ;;
-    aarch64) PLATFORM="manylinux_2_27_aarch64" ;;
+    x86_64) PLATFORM="manylinux_2_28_x86_64" ;;
+    aarch64) PLATFORM="manylinux_2_28_aarch64" ;;
     *) echo "unsupported machine $(uname -m): install onnxruntime $VERSION yourself and set ORT_DYLIB_PATH" >&2; exit 1 ;;
 esac
 PYVER="$(python3 -c 'import sys; print(f"{sys.version_info[0]}{sys.version_info[1]}")')"

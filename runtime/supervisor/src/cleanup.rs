@@ -49,7 +49,9 @@ fn remove_in(dir: &Path, prefix: &str, depth: usize, removed: &mut Vec<PathBuf>)
             };
             match result {
                 Ok(()) => removed.push(path),
-                Err(err) => tracing::warn!(path = %path.display(), %err, "cannot remove stale iceoryx2 file"),
+                Err(err) => {
+                    tracing::warn!(path = %path.display(), %err, "cannot remove stale iceoryx2 file")
+                }
             }
         } else if meta.is_dir() && depth < MAX_DEPTH {
             remove_in(&path, prefix, depth + 1, removed);

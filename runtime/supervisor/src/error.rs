@@ -21,7 +21,11 @@ pub struct NodeFailure {
 
 impl fmt::Display for NodeFailure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "node `{}` ({}) failed: {}", self.node, self.kind, self.status)?;
+        write!(
+            f,
+            "node `{}` ({}) failed: {}",
+            self.node, self.kind, self.status
+        )?;
         if self.stderr_tail.is_empty() {
             write!(f, "; it wrote nothing to stderr")
         } else {

@@ -136,7 +136,10 @@ mod tests {
             message: None,
         };
         let line = p.to_line();
-        assert_eq!(line, r#"SM_PROGRESS {"stage":"frames","done":3,"total":10}"#);
+        assert_eq!(
+            line,
+            r#"SM_PROGRESS {"stage":"frames","done":3,"total":10}"#
+        );
         assert_eq!(Progress::parse_line(&line), Some(p));
         assert_eq!(
             Progress::parse_line(r#"SM_PROGRESS {"stage":"x","done":1}"#).map(|p| p.total),

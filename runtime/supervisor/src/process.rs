@@ -73,7 +73,14 @@ pub(crate) fn spawn_node(
     // syscalls (prctl, getppid); it allocates nothing.
     unsafe {
         command.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGKILL as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
                 return Err(io::Error::last_os_error());
             }
             // The supervisor may have died between fork and prctl: then no signal will come.
@@ -158,10 +165,7 @@ fn spawn_reaper(
     Ok(())
 }
 
-fn wait_exit(
-    pid: libc::pid_t,
-    reaped: &Mutex<bool>,
-) -> io::Result<(ExitStatus, Usage, Instant)> {
+fn wait_exit(pid: libc::pid_t, reaped: &Mutex<bool>) -> io::Result<(ExitStatus, Usage, Instant)> {
     loop {
         // SAFETY: siginfo_t is plain data; waitid only writes into it.
         let mut info: libc::siginfo_t = unsafe { std::mem::zeroed() };

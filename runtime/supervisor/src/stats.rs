@@ -189,8 +189,10 @@ mod tests {
         let mut a = node(100);
         apply_counters(
             &mut a,
-            Some(serde_json::json!({"messages_out": 200, "bytes_out": 1000, "busy_s": 0.5,
-                "ports": {"frames": 200}})),
+            Some(
+                serde_json::json!({"messages_out": 200, "bytes_out": 1000, "busy_s": 0.5,
+                "ports": {"frames": 200}}),
+            ),
         );
         let mut b = node(300);
         apply_counters(
@@ -218,7 +220,10 @@ mod tests {
         assert!((stats.totals.cpu_s - 2.25).abs() < 1e-12);
         assert_eq!(stats.totals.peak_rss_bytes_sum, 450);
         assert_eq!(stats.totals.peak_rss_bytes_max, 300);
-        assert_eq!(stats.nodes["a"].counters.as_ref().unwrap()["ports"]["frames"], 200);
+        assert_eq!(
+            stats.nodes["a"].counters.as_ref().unwrap()["ports"]["frames"],
+            200
+        );
         let text = serde_json::to_string(&stats).unwrap();
         let back: RunStats = serde_json::from_str(&text).unwrap();
         assert_eq!(back, stats);

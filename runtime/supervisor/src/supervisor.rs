@@ -97,7 +97,9 @@ pub fn run_graph(nodes: &[LaunchSpec], opts: &RunOptions) -> Result<RunReport, S
 
 fn validate(nodes: &[LaunchSpec]) -> Result<(), SupervisorError> {
     if nodes.is_empty() {
-        return Err(SupervisorError::InvalidSpec("the graph has no nodes".into()));
+        return Err(SupervisorError::InvalidSpec(
+            "the graph has no nodes".into(),
+        ));
     }
     let mut ids = BTreeSet::new();
     for node in nodes {

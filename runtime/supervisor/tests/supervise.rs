@@ -23,6 +23,27 @@ fn opts(out: &std::path::Path, shm: &std::path::Path) -> RunOptions {
     o
 }
 
+/// stats.json read back equals the in-memory stats (floats to within printing precision).
+fn assert_same_stats(on_disk: &RunStats, in_memory: &RunStats) {
+    assert_eq!(on_disk.outcome, in_memory.outcome);
+    assert_eq!(
+        on_disk.totals.peak_rss_bytes_sum,
+        in_memory.totals.peak_rss_bytes_sum
+    );
+    assert_eq!(
+        on_disk.nodes.keys().collect::<Vec<_>>(),
+        in_memory.nodes.keys().collect::<Vec<_>>()
+    );
+    for (id, a) in &on_disk.nodes {
+        let b = &in_memory.nodes[id];
+        assert_eq!(a.exit, b.exit, "{id}");
+        assert_eq!(a.pid, b.pid, "{id}");
+        assert_eq!(a.peak_rss_bytes, b.peak_rss_bytes, "{id}");
+        assert_eq!(a.counters, b.counters, "{id}");
+        assert!((a.wall_s - b.wall_s).abs() < 1e-9, "{id}");
+    }
+}
+
 #[test]
 fn successful_run_merges_counters_and_routes_progress() {
     let out = tempfile::tempdir().unwrap();
@@ -58,7 +79,7 @@ fn successful_run_merges_counters_and_routes_progress() {
     let report = run_graph(&specs, &options).expect("all nodes exit 0");
 
     let stats = RunStats::read(&o.join("stats.json")).unwrap();
-    assert_eq!(stats, report.stats);
+    assert_same_stats(&stats, &report.stats);
     assert_eq!(stats.outcome, Outcome::Success);
     assert_eq!(stats.nodes.len(), 3);
     for (id, node) in &stats.nodes {
@@ -144,11 +165,14 @@ fn failing_node_is_named_with_code_and_stderr_tail_and_others_are_stopped() {
     for id in ["a", "b"] {
         let node = &stats.nodes[id];
         assert!(node.stopped_by_supervisor, "{id}");
-        assert_eq!(node.exit.as_ref().and_then(ExitStatus::signal), Some(libc::SIGTERM));
+        assert_eq!(
+            node.exit.as_ref().and_then(ExitStatus::signal),
+            Some(libc::SIGTERM)
+        );
     }
     assert!(!stats.nodes["sampler"].stopped_by_supervisor);
     let on_disk = RunStats::read(&o.join("stats.json")).unwrap();
-    assert_eq!(&on_disk, stats);
+    assert_same_stats(&on_disk, stats);
 }
 
 fn single_failure(script: &str, prefix: &str) -> (ExitStatus, String) {
@@ -164,7 +188,10 @@ fn single_failure(script: &str, prefix: &str) -> (ExitStatus, String) {
         panic!("expected NodeFailed, got {err}");
     };
     assert_eq!(failure.node, "crasher");
-    assert!(!alive(read_pid(o, "idle").unwrap()));
+    // `idle` may be stopped before its shell wrote the pid file; the recorded pid is
+    // authoritative.
+    let idle = failure.report.stats.nodes["idle"].pid.unwrap();
+    assert!(!alive(idle));
     (failure.status.clone(), err.to_string())
 }
 
@@ -202,7 +229,12 @@ fn node_ignoring_sigterm_is_killed_after_the_grace_period() {
     let shm = tempfile::tempdir().unwrap();
     let o = out.path();
     let specs = vec![
-        sh_node("stubborn", o, "smtest_grace_", "trap '' TERM; exec sleep 30"),
+        sh_node(
+            "stubborn",
+            o,
+            "smtest_grace_",
+            "trap '' TERM; exec sleep 30",
+        ),
         sh_node("crasher", o, "smtest_grace_", "sleep 0.2; exit 1"),
     ];
     let mut options = opts(o, shm.path());
@@ -212,7 +244,10 @@ fn node_ignoring_sigterm_is_killed_after_the_grace_period() {
     let elapsed = t0.elapsed();
     let report = err.report().expect("report");
     let stubborn = &report.stats.nodes["stubborn"];
-    assert_eq!(stubborn.exit.as_ref().and_then(ExitStatus::signal), Some(libc::SIGKILL));
+    assert_eq!(
+        stubborn.exit.as_ref().and_then(ExitStatus::signal),
+        Some(libc::SIGKILL)
+    );
     assert!(elapsed >= Duration::from_millis(500), "{elapsed:?}");
     assert!(elapsed < Duration::from_secs(2), "{elapsed:?}");
     assert!(!alive(read_pid(o, "stubborn").unwrap()));
@@ -231,7 +266,10 @@ fn unstartable_node_stops_the_started_ones() {
         panic!("expected Spawn, got {err}");
     };
     assert_eq!(node, "missing");
-    assert!(err.to_string().starts_with("cannot start node `missing` ("), "{err}");
+    assert!(
+        err.to_string().starts_with("cannot start node `missing` ("),
+        "{err}"
+    );
     assert_eq!(
         report.stats.outcome,
         Outcome::SpawnFailed {
@@ -317,7 +355,10 @@ fn duplicate_ids_are_rejected_before_anything_starts() {
         sh_node("dup", o, "smtest_dup_", "exit 0"),
     ];
     let err = run_graph(&specs, &opts(o, shm.path())).unwrap_err();
-    assert_eq!(err.to_string(), "invalid launch spec: duplicate node id `dup`");
+    assert_eq!(
+        err.to_string(),
+        "invalid launch spec: duplicate node id `dup`"
+    );
     assert!(read_pid(o, "dup").is_none());
     assert!(!o.join("stats.json").exists());
 }

@@ -37,9 +37,7 @@ fn start(out: &Path, prefix: &str) -> (Child, Vec<i32>) {
         .spawn()
         .unwrap();
     let started = wait_until(Duration::from_secs(5), || {
-        NODES
-            .iter()
-            .all(|id| read_pid(out, id).is_some_and(alive))
+        NODES.iter().all(|id| read_pid(out, id).is_some_and(alive))
     });
     assert!(started, "nodes did not start");
     let pids = NODES.iter().map(|id| read_pid(out, id).unwrap()).collect();

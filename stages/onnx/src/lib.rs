@@ -19,8 +19,8 @@ pub use checksum::{sha256_bytes, sha256_file};
 pub use error::{OnnxError, Result, RuntimeError};
 pub use locate::search_roots;
 pub use manifest::{
-    discover_manifest_path, ChannelOrder, DType, Layout, Manifest, ModelEntry, Preprocessing, TensorSpec,
-    MANIFEST_FILE, MODELS_DIR_ENV,
+    discover_manifest_path, ChannelOrder, DType, Layout, Manifest, ModelEntry, Preprocessing,
+    TensorSpec, MANIFEST_FILE, MODELS_DIR_ENV,
 };
 pub use model::{shared, Input, InputData, LoadOptions, Model, Outputs, Tensor, TensorData};
 pub use preprocess::{resize_plane, sample_axis, ImageRef};

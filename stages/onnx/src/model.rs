@@ -98,7 +98,11 @@ impl Outputs {
             message,
         };
         if tensor.shape.len() != rank {
-            return Err(fail(format!("rank {} (shape {:?}), expected {rank}", tensor.shape.len(), tensor.shape)));
+            return Err(fail(format!(
+                "rank {} (shape {:?}), expected {rank}",
+                tensor.shape.len(),
+                tensor.shape
+            )));
         }
         match &tensor.data {
             TensorData::F32(v) => Ok((&tensor.shape, v)),
@@ -207,7 +211,8 @@ impl Model {
             model: model.clone(),
             message,
         };
-        let mut values: Vec<(Cow<'_, str>, SessionInputValue<'_>)> = Vec::with_capacity(inputs.len());
+        let mut values: Vec<(Cow<'_, str>, SessionInputValue<'_>)> =
+            Vec::with_capacity(inputs.len());
         for input in inputs {
             let expected: usize = input.shape.iter().product();
             let value: SessionInputValue<'_> = match input.data {
@@ -269,7 +274,9 @@ impl Model {
 pub fn shared(name: &str) -> Result<Arc<Mutex<Model>>> {
     static MODELS: OnceLock<Mutex<HashMap<String, Arc<Mutex<Model>>>>> = OnceLock::new();
     let registry = MODELS.get_or_init(|| Mutex::new(HashMap::new()));
-    let mut map = registry.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let mut map = registry
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     if let Some(model) = map.get(name) {
         return Ok(Arc::clone(model));
     }
@@ -282,7 +289,9 @@ fn check_len(name: &str, expected: usize, actual: usize) -> std::result::Result<
     if expected == actual {
         Ok(())
     } else {
-        Err(format!("input `{name}` has {actual} values, its shape needs {expected}"))
+        Err(format!(
+            "input `{name}` has {actual} values, its shape needs {expected}"
+        ))
     }
 }
 
@@ -304,12 +313,17 @@ fn dtype_name(dtype: &ValueType) -> String {
 fn dtype_matches(spec: DType, dtype: &ValueType) -> bool {
     matches!(
         (spec, dtype.tensor_type()),
-        (DType::Float32, Some(TensorElementType::Float32)) | (DType::Int64, Some(TensorElementType::Int64))
+        (DType::Float32, Some(TensorElementType::Float32))
+            | (DType::Int64, Some(TensorElementType::Int64))
     )
 }
 
 fn shapes_compatible(spec: &[i64], actual: &[i64]) -> bool {
-    spec.len() == actual.len() && spec.iter().zip(actual).all(|(&s, &a)| s < 0 || a < 0 || s == a)
+    spec.len() == actual.len()
+        && spec
+            .iter()
+            .zip(actual)
+            .all(|(&s, &a)| s < 0 || a < 0 || s == a)
 }
 
 /// Every declared tensor exists with a compatible type and shape, and the model needs no
@@ -322,7 +336,10 @@ fn check_signature(entry: &ModelEntry, session: &Session) -> Result<()> {
     let check = |kind: &str, spec: &TensorSpec, outlets: &[ort::value::Outlet]| -> Result<()> {
         let Some(outlet) = outlets.iter().find(|o| o.name() == spec.name) else {
             let names: Vec<&str> = outlets.iter().map(|o| o.name()).collect();
-            return Err(fail(format!("no {kind} `{}` (the file has {names:?})", spec.name)));
+            return Err(fail(format!(
+                "no {kind} `{}` (the file has {names:?})",
+                spec.name
+            )));
         };
         let actual = shape_of(outlet.dtype());
         if !dtype_matches(spec.dtype, outlet.dtype()) || !shapes_compatible(&spec.shape, &actual) {
@@ -342,8 +359,15 @@ fn check_signature(entry: &ModelEntry, session: &Session) -> Result<()> {
     for spec in &entry.outputs {
         check("output", spec, session.outputs())?;
     }
-    if let Some(extra) = session.inputs().iter().find(|o| entry.input(o.name()).is_none()) {
-        return Err(fail(format!("the file needs input `{}`, which the entry does not declare", extra.name())));
+    if let Some(extra) = session
+        .inputs()
+        .iter()
+        .find(|o| entry.input(o.name()).is_none())
+    {
+        return Err(fail(format!(
+            "the file needs input `{}`, which the entry does not declare",
+            extra.name()
+        )));
     }
     Ok(())
 }

@@ -106,7 +106,13 @@ pub fn sample_axis(src: usize, dst: usize) -> Vec<(usize, usize, f32)> {
 
 /// Bilinear resize of a single-channel float map (e.g. a depth or mask output back to the
 /// frame size).
-pub fn resize_plane(src: &[f32], src_w: usize, src_h: usize, dst_w: usize, dst_h: usize) -> Vec<f32> {
+pub fn resize_plane(
+    src: &[f32],
+    src_w: usize,
+    src_h: usize,
+    dst_w: usize,
+    dst_h: usize,
+) -> Vec<f32> {
     if src.len() != src_w * src_h || src.is_empty() {
         return vec![0.0; dst_w * dst_h];
     }

@@ -123,7 +123,13 @@ impl GraphBuilder {
     }
 
     /// Appends a default-domain operator node (nodes must be in topological order).
-    pub fn node(&mut self, op_type: &str, inputs: &[&str], outputs: &[&str], attributes: Vec<Attribute>) -> &mut Self {
+    pub fn node(
+        &mut self,
+        op_type: &str,
+        inputs: &[&str],
+        outputs: &[&str],
+        attributes: Vec<Attribute>,
+    ) -> &mut Self {
         self.nodes.push(Node {
             op_type: op_type.to_string(),
             inputs: inputs.iter().map(|s| s.to_string()).collect(),
@@ -315,7 +321,8 @@ mod tests {
     #[test]
     fn model_starts_with_ir_version_field() {
         let mut g = GraphBuilder::new("g");
-        g.input("x", DType::Float32, &[1]).output("y", DType::Float32, &[1]);
+        g.input("x", DType::Float32, &[1])
+            .output("y", DType::Float32, &[1]);
         g.node("Identity", &["x"], &["y"], vec![]);
         let bytes = g.to_model_bytes(17);
         assert_eq!(&bytes[..2], &[0x08, 0x08]);

@@ -4,7 +4,8 @@ use std::path::Path;
 
 use sm_onnx::writer::{Attribute, GraphBuilder};
 use sm_onnx::{
-    sha256_bytes, DType, ImageRef, Input, LoadOptions, Manifest, Model, ModelEntry, OnnxError, TensorSpec,
+    sha256_bytes, DType, ImageRef, Input, LoadOptions, Manifest, Model, ModelEntry, OnnxError,
+    TensorSpec,
 };
 
 fn spec(name: &str, shape: &[i64]) -> TensorSpec {
@@ -15,7 +16,12 @@ fn spec(name: &str, shape: &[i64]) -> TensorSpec {
     }
 }
 
-fn entry(file: &str, sha256: String, inputs: Vec<TensorSpec>, outputs: Vec<TensorSpec>) -> ModelEntry {
+fn entry(
+    file: &str,
+    sha256: String,
+    inputs: Vec<TensorSpec>,
+    outputs: Vec<TensorSpec>,
+) -> ModelEntry {
     ModelEntry {
         name: String::from("test.generated"),
         file: file.to_string(),
@@ -54,8 +60,16 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) {
 fn every_manifest_model_loads_with_its_declared_signature() {
     let manifest = Manifest::discover().expect("models/manifest.toml");
     let names: Vec<&str> = manifest.models.iter().map(|e| e.name.as_str()).collect();
-    for required in ["detect.centernet", "detect.nanodet", "match.xfeat", "embed.mobilenetv2"] {
-        assert!(names.contains(&required), "{required} missing from {names:?}");
+    for required in [
+        "detect.centernet",
+        "detect.nanodet",
+        "match.xfeat",
+        "embed.mobilenetv2",
+    ] {
+        assert!(
+            names.contains(&required),
+            "{required} missing from {names:?}"
+        );
     }
     for entry in &manifest.models {
         let model = Model::from_manifest(&manifest, &entry.name, &LoadOptions::default())
@@ -83,7 +97,11 @@ fn generated_model_runs_and_preprocessing_matches_the_manifest_formula() {
     let mut rgb = Vec::new();
     for _y in 0..8 {
         for x in 0..8 {
-            rgb.extend_from_slice(if x < 4 { &[10u8, 20, 30] } else { &[100, 110, 120] });
+            rgb.extend_from_slice(if x < 4 {
+                &[10u8, 20, 30]
+            } else {
+                &[100, 110, 120]
+            });
         }
     }
     let prep = sm_onnx::Preprocessing {
@@ -100,10 +118,14 @@ fn generated_model_runs_and_preprocessing_matches_the_manifest_formula() {
     assert_eq!(prep.batch_shape(1), vec![1, 3, 4, 4]);
     // Channel 0 is blue: (30 * 2 - 1) / 1 = 59 at the left edge.
     assert!((tensor[0] - 59.0).abs() < 1e-4, "{}", tensor[0]);
-    let out = model.run(&[Input::f32("pixel_values", prep.batch_shape(1), &tensor)]).expect("run");
+    let out = model
+        .run(&[Input::f32("pixel_values", prep.batch_shape(1), &tensor)])
+        .expect("run");
     let (shape, values) = out.f32("predicted_depth", 3).expect("output");
     assert_eq!(shape, &[1, 4, 4]);
-    let expect = |b: f32, g: f32, r: f32| ((b * 2.0 - 1.0) + (g * 2.0 - 2.0) / 2.0 + (r * 2.0 - 3.0) / 4.0) / 3.0;
+    let expect = |b: f32, g: f32, r: f32| {
+        ((b * 2.0 - 1.0) + (g * 2.0 - 2.0) / 2.0 + (r * 2.0 - 3.0) / 4.0) / 3.0
+    };
     assert!((values[0] - expect(30.0, 20.0, 10.0)).abs() < 1e-4);
     assert!((values[3] - expect(120.0, 110.0, 100.0)).abs() < 1e-4);
 }

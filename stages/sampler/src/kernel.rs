@@ -92,7 +92,7 @@ pub fn erf(x: f64) -> f64 {
 /// the support Section 4.1 designs the width for ("restricting influence to adjacent frames"
 /// at σ_min, "the entire window" at σ_max). Returns `(first_frame, values)`.
 pub fn gaussian_kernel(center: usize, sigma: f64, band_k: f64, len: usize) -> (usize, Vec<f64>) {
-    if len == 0 || center >= len || !(sigma > 0.0) {
+    if len == 0 || center >= len || sigma.is_nan() || sigma <= 0.0 {
         return (center.min(len), Vec::new());
     }
     let half = (band_k * sigma + 1e-9).floor().max(0.0) as usize;

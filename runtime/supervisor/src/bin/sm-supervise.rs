@@ -40,7 +40,9 @@ fn parse_args() -> Result<Args> {
             "--grace-ms" => grace = Some(parse_millis(args.next(), "--grace-ms")?),
             "--timeout-ms" => timeout = Some(parse_millis(args.next(), "--timeout-ms")?),
             "-h" | "--help" => {
-                println!("usage: sm-supervise SPECS.json --out DIR [--grace-ms N] [--timeout-ms N]");
+                println!(
+                    "usage: sm-supervise SPECS.json --out DIR [--grace-ms N] [--timeout-ms N]"
+                );
                 std::process::exit(0);
             }
             other if other.starts_with('-') => bail!("unknown option `{other}`"),
@@ -70,8 +72,12 @@ fn run() -> Result<u8> {
     let args = parse_args()?;
     let text = std::fs::read_to_string(&args.specs)
         .with_context(|| format!("cannot read {}", args.specs.display()))?;
-    let specs: Vec<LaunchSpec> = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a JSON array of launch specs", args.specs.display()))?;
+    let specs: Vec<LaunchSpec> = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not a JSON array of launch specs",
+            args.specs.display()
+        )
+    })?;
     let mut opts = RunOptions::new(&args.out);
     if let Some(grace) = args.grace {
         opts.grace = grace;
@@ -79,7 +85,10 @@ fn run() -> Result<u8> {
     opts.timeout = args.timeout;
     match run_graph(&specs, &opts) {
         Ok(report) => {
-            println!("all nodes finished; stats in {}", report.stats_path.display());
+            println!(
+                "all nodes finished; stats in {}",
+                report.stats_path.display()
+            );
             Ok(0)
         }
         Err(err) => {
