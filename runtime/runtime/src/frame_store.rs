@@ -18,6 +18,7 @@ use crate::pubsub::{InputPort, OutputOptions, OutputPort, Received};
 #[derive(Debug)]
 pub struct FrameStoreWriter {
     port: OutputPort,
+    prefix: String,
     published: u64,
     chunk_bytes: u64,
 }
@@ -28,9 +29,9 @@ impl FrameStoreWriter {
         OutputOptions { initial_max_len: max_message_bytes.max(1), buffer: 4, max_borrowed: capacity.max(1) + 2 }
     }
 
-    pub(crate) fn new(port: OutputPort, _prefix: String) -> Self {
+    pub(crate) fn new(port: OutputPort, prefix: String) -> Self {
         port.stats().borrow_mut().direction = "store_out".into();
-        FrameStoreWriter { port, published: 0, chunk_bytes: 0 }
+        FrameStoreWriter { port, prefix, published: 0, chunk_bytes: 0 }
     }
 
     /// Publishes frame `index` (meta + pixels written in place by `fill`).
@@ -65,6 +66,14 @@ impl FrameStoreWriter {
     /// Ends the stream (readers keep what they hold).
     pub fn close(&mut self) -> Result<(), TransportError> {
         self.port.close()
+    }
+
+    /// Ends the stream and waits until every reader has let go of the store. The frames
+    /// stay valid in readers even if the owner exits first (the mapping outlives the file),
+    /// but waiting keeps the store's files, owner and memory figures in one place.
+    pub fn finish(&mut self) -> Result<(), TransportError> {
+        self.port.close()?;
+        self.port.wait_until_consumers_left(&self.prefix)
     }
 }
 

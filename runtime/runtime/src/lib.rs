@@ -21,3 +21,6 @@ pub use frame_store::{FrameStoreReader, FrameStoreWriter};
 pub use params::{decode_params, ParamsError};
 pub use reqres::{ClientPort, Request, Response, ServerPort};
 pub use stage::{entry, init_tracing, read_node_config, stage_main, PortOptions, Stage, StageContext, StageEntry};
+pub mod test_stages;
+
+pub use test_stages::TEST_DESCRIPTORS;

@@ -32,6 +32,8 @@ type Ipc = ipc::Service;
 pub(crate) const WAIT_SLICE: Duration = Duration::from_millis(200);
 /// How long a send is retried when iceoryx2 delivered to fewer consumers than connected.
 const RETRY_LIMIT: Duration = Duration::from_secs(10);
+/// Quiet time after which an input checks for crashed producers.
+const REAP_AFTER: Duration = Duration::from_secs(2);
 
 /// Sizing of an output's service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -320,6 +322,25 @@ impl OutputPort {
         result
     }
 
+    /// Blocks until every consumer has disconnected (dropped its input), e.g. so that a
+    /// frame store's owner outlives its readers. Dead consumers are reaped on the way.
+    pub fn wait_until_consumers_left(&mut self, prefix: &str) -> Result<(), TransportError> {
+        let start = Instant::now();
+        let mut last_reap = Instant::now();
+        while self.factory.dynamic_config().number_of_subscribers() > 0 {
+            if stop_requested() {
+                return Err(TransportError::Stopped);
+            }
+            if last_reap.elapsed() > REAP_AFTER {
+                last_reap = Instant::now();
+                let _ = crate::iox::remove_stale_nodes(prefix);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        self.meter.add_blocked(start.elapsed());
+        Ok(())
+    }
+
     pub(crate) fn stats(&self) -> &Rc<RefCell<PortStats>> {
         &self.stats
     }
@@ -365,6 +386,9 @@ pub struct InputPort {
     _event: EventFactory<Ipc>,
     last_seq: u64,
     ended: bool,
+    prefix: String,
+    last_message: Instant,
+    last_reap: Instant,
     stats: Rc<RefCell<PortStats>>,
     meter: Meter,
 }
@@ -432,6 +456,9 @@ impl InputPort {
             _event: event,
             last_seq: 0,
             ended: false,
+            prefix: transport.prefix().to_string(),
+            last_message: Instant::now(),
+            last_reap: Instant::now(),
             stats: meter.register(port, direction, service),
             meter: meter.clone(),
         })
@@ -480,6 +507,7 @@ impl InputPort {
                 }
                 slice = slice.min(left);
             }
+            self.reap_dead_producers();
             let waited = Instant::now();
             let result = self.listener.timed_wait(|_| {}, slice);
             self.meter.add_blocked(waited.elapsed());
@@ -525,6 +553,7 @@ impl InputPort {
                 continue;
             }
             self.last_seq = header.seq;
+            self.last_message = Instant::now();
             if header.is_end_of_stream() {
                 self.ended = true;
                 return Ok(None);
@@ -534,6 +563,20 @@ impl InputPort {
             stats.messages += 1;
             stats.bytes += layout.total() as u64;
             return Ok(Some(Received { sample, layout }));
+        }
+    }
+
+    /// After a quiet spell, removes dead nodes of this run so that a producer that crashed
+    /// (and so never sent end-of-stream) stops counting as connected and the stream ends
+    /// instead of hanging.
+    fn reap_dead_producers(&mut self) {
+        if self.last_message.elapsed() > REAP_AFTER && self.last_reap.elapsed() > REAP_AFTER {
+            self.last_reap = Instant::now();
+            match crate::iox::remove_stale_nodes(&self.prefix) {
+                Ok(r) if r.dead_removed > 0 => tracing::warn!(port = %self.port, "removed {} dead node(s)", r.dead_removed),
+                Ok(_) => {}
+                Err(e) => tracing::debug!(port = %self.port, "dead node check failed: {e}"),
+            }
         }
     }
 
@@ -584,6 +627,9 @@ pub fn recv_any(inputs: &mut [&mut InputPort], cursor: &mut usize) -> Result<Opt
         }
         if stop_requested() {
             return Err(TransportError::Stopped);
+        }
+        for input in inputs.iter_mut() {
+            input.reap_dead_producers();
         }
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)

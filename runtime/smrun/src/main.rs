@@ -1,1 +1,59 @@
-fn main() {}
+//! `smrun`: validate, draw and run SpatialMind graphs, plus the project's tools
+//! (benchmarks, scene rendering, evaluation, asking a saved memory).
+
+mod cli;
+mod registry;
+mod run;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use cli::{Cli, Command};
+
+/// A failure that has already been explained to the user, with the exit code to use.
+#[derive(Debug)]
+pub struct Exit {
+    pub code: u8,
+    pub message: String,
+}
+
+impl Exit {
+    /// A usage or configuration error (exit code 2).
+    pub fn usage(message: impl Into<String>) -> Self {
+        Exit { code: 2, message: message.into() }
+    }
+    /// A runtime failure (exit code 1).
+    pub fn failure(message: impl Into<String>) -> Self {
+        Exit { code: 1, message: message.into() }
+    }
+}
+
+impl From<anyhow::Error> for Exit {
+    fn from(e: anyhow::Error) -> Self {
+        Exit::failure(format!("{e:#}"))
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse_from(cli::normalise_args(std::env::args_os()));
+    let result = match cli.command {
+        Command::Run(args) => run::run(&args),
+        Command::Check(args) => run::check(&args),
+        Command::Graph(args) => run::graph(&args),
+        Command::Stages => {
+            print!("{}", sm_graph::describe_stages(&registry::registry()));
+            Ok(())
+        }
+        Command::Bench(b) => cli::bench(b),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if !e.message.is_empty() {
+                eprintln!("error: {}", e.message);
+            }
+            ExitCode::from(e.code)
+        }
+    }
+}

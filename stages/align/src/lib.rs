@@ -7,10 +7,16 @@
 //! `a_from_b` (`root_from_camera * point_in_camera`); frames are addressed by their position
 //! in the key frame list, and messages carry input-video frame indices.
 
+pub mod bench;
 pub mod camera;
 pub mod error;
+pub mod footprint;
+pub mod fusion;
 pub mod kabsch;
+pub mod level;
+pub mod metrics;
 pub mod objects;
+pub mod oracle;
 pub mod pairwise;
 pub mod refine;
 pub mod tree;
@@ -21,3 +27,7 @@ pub use objects::{FrameObjects, ObservedObject};
 pub use pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
 pub use tree::{align_mst, align_sequential, Alignment, MstParams};
 pub use refine::{refine_geometry, Recovery, RefineParams};
+pub use fusion::{fuse_objects, FusedObject, Fusion, FusionParams};
+pub use level::{Levelling, UpSource};
+pub use bench::{run_align_bench, AlignBenchReport, BenchFrame, BenchParams, BenchScene, PairMatcher};
+pub use metrics::{camera_centre_ate, count_accuracy, match_objects, Ate};

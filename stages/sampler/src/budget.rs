@@ -25,7 +25,11 @@ impl KeyFrameSelector {
     pub fn new(budget: usize, margin: f64) -> Self {
         Self {
             budget,
-            margin: if margin.is_finite() { margin.max(0.0) } else { 0.0 },
+            margin: if margin.is_finite() {
+                margin.max(0.0)
+            } else {
+                0.0
+            },
             candidates: BTreeMap::new(),
             keys: BTreeSet::new(),
             revision: 0,
@@ -82,7 +86,10 @@ impl KeyFrameSelector {
     }
 
     fn utility(&self, p: usize) -> f64 {
-        self.candidates.get(&p).copied().unwrap_or(f64::NEG_INFINITY)
+        self.candidates
+            .get(&p)
+            .copied()
+            .unwrap_or(f64::NEG_INFINITY)
     }
 
     /// Ranked by utility, ties broken by position so the order is deterministic.
@@ -112,7 +119,10 @@ impl KeyFrameSelector {
         // Increase: add the most informative candidates.
         if self.keys.len() < self.budget {
             let outside = self.ranked(
-                self.candidates.keys().copied().filter(|p| !self.keys.contains(p)),
+                self.candidates
+                    .keys()
+                    .copied()
+                    .filter(|p| !self.keys.contains(p)),
                 true,
             );
             let room = self.budget - self.keys.len();
@@ -122,12 +132,18 @@ impl KeyFrameSelector {
         loop {
             let best_out = self
                 .ranked(
-                    self.candidates.keys().copied().filter(|p| !self.keys.contains(p)),
+                    self.candidates
+                        .keys()
+                        .copied()
+                        .filter(|p| !self.keys.contains(p)),
                     true,
                 )
                 .first()
                 .copied();
-            let worst_in = self.ranked(self.keys.iter().copied(), false).first().copied();
+            let worst_in = self
+                .ranked(self.keys.iter().copied(), false)
+                .first()
+                .copied();
             match (best_out, worst_in) {
                 (Some(c), Some(k)) if self.utility(c) > self.utility(k) + self.margin => {
                     self.keys.remove(&k);
@@ -199,7 +215,11 @@ mod tests {
         assert_eq!(s.update([(10, 1.0), (20, 0.9)]), vec![10]);
         let rev = s.key_frames(None, &[]).revision;
         for round in 0..10 {
-            let (a, b) = if round % 2 == 0 { (1.0, 1.05) } else { (1.05, 1.0) };
+            let (a, b) = if round % 2 == 0 {
+                (1.0, 1.05)
+            } else {
+                (1.05, 1.0)
+            };
             assert_eq!(s.update([(10, a), (20, b)]), vec![10], "round {round}");
         }
         assert_eq!(s.key_frames(None, &[]).revision, rev);
@@ -209,7 +229,11 @@ mod tests {
         let mut flips = 0;
         let mut last = z.keys();
         for round in 0..10 {
-            let (a, b) = if round % 2 == 0 { (1.0, 1.05) } else { (1.05, 1.0) };
+            let (a, b) = if round % 2 == 0 {
+                (1.0, 1.05)
+            } else {
+                (1.05, 1.0)
+            };
             let k = z.update([(10, a), (20, b)]);
             if k != last {
                 flips += 1;

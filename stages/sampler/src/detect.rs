@@ -125,7 +125,11 @@ impl Utility {
             *e = e.max(w);
         }
         let mut cues = HashMap::new();
-        for c in grounding.cues.iter().filter(|c| !targets.contains_key(&c.label)) {
+        for c in grounding
+            .cues
+            .iter()
+            .filter(|c| !targets.contains_key(&c.label))
+        {
             let w = w_cue * c.weight.max(0.0);
             let e = cues.entry(c.label.clone()).or_insert(0.0_f64);
             *e = e.max(w);
@@ -213,7 +217,12 @@ mod tests {
         let u = Utility::new(&g, 2.0, 1.0, 0.1);
         // chair: 2 * 1 * 0.8, tv: 1 * 0.5 * 0.6; duplicate chair detections count once (best).
         let a = u
-            .alpha(&[det("chair", 0.8), det("chair", 0.3), det("tv", 0.6), det("bed", 0.9)])
+            .alpha(&[
+                det("chair", 0.8),
+                det("chair", 0.3),
+                det("tv", 0.6),
+                det("bed", 0.9),
+            ])
             .unwrap();
         assert!((a - (1.6 + 0.3)).abs() < 1e-6);
         assert_eq!(u.alpha(&[det("bed", 0.9)]), None);

@@ -54,7 +54,11 @@ pub fn relevant_frames(
 pub fn precision_recall_f1(selected: &[usize], relevant: &BTreeSet<usize>) -> (f64, f64, f64) {
     let sel: BTreeSet<usize> = selected.iter().copied().collect();
     let hit = sel.iter().filter(|i| relevant.contains(i)).count() as f64;
-    let precision = if sel.is_empty() { 0.0 } else { hit / sel.len() as f64 };
+    let precision = if sel.is_empty() {
+        0.0
+    } else {
+        hit / sel.len() as f64
+    };
     let recall = if relevant.is_empty() {
         1.0
     } else {
@@ -155,13 +159,20 @@ impl Acc {
 
 /// Runs iterative, uniform (at the iterative selection's size), all (1 fps) and exhaustive
 /// on every scene with the oracle detector; figures are means over scenes and seeds.
-pub fn bench_sampler(scenes: &[BenchScene], cfg: &BenchConfig) -> Result<BenchReport, SamplerError> {
+pub fn bench_sampler(
+    scenes: &[BenchScene],
+    cfg: &BenchConfig,
+) -> Result<BenchReport, SamplerError> {
     let mut acc: BTreeMap<&'static str, Acc> = BTreeMap::new();
     let mut warm = TransitionFigures {
         worst_overlap_ratio: 1.0,
         ..Default::default()
     };
-    let seeds: Vec<u64> = if cfg.seeds.is_empty() { vec![0] } else { cfg.seeds.clone() };
+    let seeds: Vec<u64> = if cfg.seeds.is_empty() {
+        vec![0]
+    } else {
+        cfg.seeds.clone()
+    };
     for scene in scenes {
         let len = scene.visibility.len();
         if len == 0 {
@@ -185,22 +196,28 @@ pub fn bench_sampler(scenes: &[BenchScene], cfg: &BenchConfig) -> Result<BenchRe
             min_pixels: cfg.min_pixels,
         };
         let mut sim = PrecomputedSimilarity(scene.similarity.clone());
-        let mut run = |s: &mut dyn Sampler, oracle: &mut OracleDetector| -> Result<_, SamplerError> {
-            let sel = s.sample(len, &scene.grounding, oracle, &mut sim)?;
-            let (precision, recall, f1) = precision_recall_f1(&sel.selected, &relevant);
-            let figures = SamplerFigures {
-                precision,
-                recall,
-                f1,
-                scored_fraction: sel.scored.len() as f64 / len as f64,
-                detector_ms: sel.detector_ms,
-                selected: sel.selected.len() as f64,
+        let mut run =
+            |s: &mut dyn Sampler, oracle: &mut OracleDetector| -> Result<_, SamplerError> {
+                let sel = s.sample(len, &scene.grounding, oracle, &mut sim)?;
+                let (precision, recall, f1) = precision_recall_f1(&sel.selected, &relevant);
+                let figures = SamplerFigures {
+                    precision,
+                    recall,
+                    f1,
+                    scored_fraction: sel.scored.len() as f64 / len as f64,
+                    detector_ms: sel.detector_ms,
+                    selected: sel.selected.len() as f64,
+                };
+                Ok((sel, figures))
             };
-            Ok((sel, figures))
-        };
         for &seed in &seeds {
             params.seed = seed;
-            let (sel, fig) = run(&mut IterativeSampler { params: params.clone() }, &mut oracle)?;
+            let (sel, fig) = run(
+                &mut IterativeSampler {
+                    params: params.clone(),
+                },
+                &mut oracle,
+            )?;
             acc.entry("iterative").or_default().add(fig);
             let budget = sel.selected.len().max(1);
             let (_, fig) = run(&mut UniformSampler { budget }, &mut oracle)?;
@@ -209,7 +226,12 @@ pub fn bench_sampler(scenes: &[BenchScene], cfg: &BenchConfig) -> Result<BenchRe
         }
         let (_, fig) = run(&mut AllSampler { fps: scene.fps }, &mut oracle)?;
         acc.entry("all").or_default().add(fig);
-        let (_, fig) = run(&mut ExhaustiveSampler { params: params.clone() }, &mut oracle)?;
+        let (_, fig) = run(
+            &mut ExhaustiveSampler {
+                params: params.clone(),
+            },
+            &mut oracle,
+        )?;
         acc.entry("exhaustive").or_default().add(fig);
     }
     Ok(BenchReport {

@@ -103,12 +103,21 @@ pub struct IterativeSearch {
 }
 
 impl IterativeSearch {
-    pub fn new(len: usize, grounding: &Grounding, params: IterativeParams) -> Result<Self, SamplerError> {
+    pub fn new(
+        len: usize,
+        grounding: &Grounding,
+        params: IterativeParams,
+    ) -> Result<Self, SamplerError> {
         params.validate()?;
         let uniform = if len == 0 { 0.0 } else { 1.0 / len as f64 };
         Ok(Self {
             bounds: SigmaBounds::new(params.window, params.band_k),
-            utility: Utility::new(grounding, params.w_target, params.w_cue, params.min_confidence),
+            utility: Utility::new(
+                grounding,
+                params.w_target,
+                params.w_cue,
+                params.min_confidence,
+            ),
             scores: vec![0.0; len],
             unvisited: vec![true; len],
             p: vec![uniform; len],
@@ -209,7 +218,11 @@ impl IterativeSearch {
             .map(|(s, _)| s.max(0.0))
             .sum();
         if total > 0.0 && total.is_finite() {
-            for (p, (s, &u)) in self.p.iter_mut().zip(self.scores.iter().zip(&self.unvisited)) {
+            for (p, (s, &u)) in self
+                .p
+                .iter_mut()
+                .zip(self.scores.iter().zip(&self.unvisited))
+            {
                 *p = if u { s.max(0.0) / total } else { 0.0 };
             }
         } else {

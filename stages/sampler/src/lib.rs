@@ -40,7 +40,11 @@ pub enum SamplerError {
     #[error("frame position {position} out of range (video has {len} frames)")]
     FrameOutOfRange { position: usize, len: usize },
     #[error("bad frame {width}x{height} with {bytes} bytes of RGB8")]
-    BadFrame { width: u32, height: u32, bytes: usize },
+    BadFrame {
+        width: u32,
+        height: u32,
+        bytes: usize,
+    },
     #[error("invalid sampler parameters: {0}")]
     BadParams(String),
     #[error("detector failed: {0}")]

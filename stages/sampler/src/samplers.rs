@@ -115,7 +115,10 @@ impl Sampler for AllSampler {
         _similarity: &mut dyn WindowSimilarity,
     ) -> Result<Selection, SamplerError> {
         if !(self.fps.is_finite() && self.fps > 0.0) {
-            return Err(SamplerError::BadParams(format!("fps must be > 0, got {}", self.fps)));
+            return Err(SamplerError::BadParams(format!(
+                "fps must be > 0, got {}",
+                self.fps
+            )));
         }
         let step = self.fps.round().max(1.0) as usize;
         Ok(flat_selection(len, (0..len).step_by(step).collect()))

@@ -50,7 +50,12 @@ pub struct ColourHistogram {
 
 impl ColourHistogram {
     /// Histogram of an RGB8 image; `bins` per channel (clamped to 1..=64).
-    pub fn from_rgb(width: u32, height: u32, rgb: &[u8], bins: usize) -> Result<Self, SamplerError> {
+    pub fn from_rgb(
+        width: u32,
+        height: u32,
+        rgb: &[u8],
+        bins: usize,
+    ) -> Result<Self, SamplerError> {
         let bins = bins.clamp(1, 64);
         let pixels = width as usize * height as usize;
         if pixels == 0 || rgb.len() < pixels * 3 {

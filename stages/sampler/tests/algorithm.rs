@@ -91,7 +91,10 @@ fn neighbouring_cues_accumulate_past_gamma() {
     labels[5] = vec!["tv"];
     let mut search = IterativeSearch::new(8, &grounding(), one_pass(8)).unwrap();
     let out = search
-        .run(&mut scripted(labels), &mut PrecomputedSimilarity(vec![1.0; 8]))
+        .run(
+            &mut scripted(labels),
+            &mut PrecomputedSimilarity(vec![1.0; 8]),
+        )
         .unwrap();
     // Each cue frame: 1 + exp(−1/4.5) = 1.80 ≥ 1.5; frame 3: exp(−1/4.5) + exp(−4/4.5) = 1.21.
     assert_eq!(out.selected, vec![4, 5]);
@@ -102,7 +105,13 @@ fn search_zooms_in_on_hits_and_never_rescores() {
     // 200 frames, objects only in 90..110.
     let len = 200;
     let labels: Vec<Vec<&'static str>> = (0..len)
-        .map(|p| if (90..110).contains(&p) { vec!["chair"] } else { vec![] })
+        .map(|p| {
+            if (90..110).contains(&p) {
+                vec!["chair"]
+            } else {
+                vec![]
+            }
+        })
         .collect();
     let params = IterativeParams {
         iterations: 20,
@@ -114,8 +123,11 @@ fn search_zooms_in_on_hits_and_never_rescores() {
         let mut p = params.clone();
         p.seed = seed;
         let mut s = IterativeSearch::new(len, &grounding(), p).unwrap();
-        s.run(&mut scripted(labels.clone()), &mut PrecomputedSimilarity(vec![0.9; len]))
-            .unwrap()
+        s.run(
+            &mut scripted(labels.clone()),
+            &mut PrecomputedSimilarity(vec![0.9; len]),
+        )
+        .unwrap()
     };
     let out = run(7);
     assert_eq!(out.scored.len(), 60);
@@ -126,7 +138,10 @@ fn search_zooms_in_on_hits_and_never_rescores() {
     // Once the segment is found, most scoring happens inside it: far more than the
     // 10% a uniform draw would put there.
     let inside = out.scored.iter().filter(|p| (88..112).contains(*p)).count();
-    assert!(inside >= 18, "only {inside} of 60 scored frames near the objects");
+    assert!(
+        inside >= 18,
+        "only {inside} of 60 scored frames near the objects"
+    );
     // Every selected frame is in or next to the object segment.
     assert!(out.selected.iter().all(|p| (86..114).contains(p)));
     assert!(out.selected.len() >= 15);
@@ -190,7 +205,13 @@ fn bench_reports_every_sampler_with_the_oracle() {
     assert_eq!(json["detector"], "detect.oracle");
     for name in ["iterative", "uniform", "all", "exhaustive"] {
         let s = &json["samplers"][name];
-        for key in ["precision", "recall", "f1", "scored_fraction", "detector_ms"] {
+        for key in [
+            "precision",
+            "recall",
+            "f1",
+            "scored_fraction",
+            "detector_ms",
+        ] {
             assert!(s[key].is_number(), "{name}.{key} missing");
         }
     }

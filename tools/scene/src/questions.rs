@@ -57,8 +57,18 @@ pub const ABS_DISTANCE_MIN_M: f64 = 0.2;
 /// First appearances of an appearance-order question must be this many frames apart.
 pub const APPEARANCE_MIN_GAP: u64 = 3;
 
-/// Per-type caps, so one large scene does not dominate an evaluation.
-const MAX_PER_TYPE: usize = 8;
+/// Generator settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuestionOptions {
+    /// Most questions per type (sampled), so one large scene does not dominate.
+    pub max_per_type: usize,
+}
+
+impl Default for QuestionOptions {
+    fn default() -> Self {
+        QuestionOptions { max_per_type: 8 }
+    }
+}
 
 const LETTERS: [&str; 4] = ["A", "B", "C", "D"];
 
@@ -82,6 +92,7 @@ struct Gen<'a> {
     rng: ChaCha8Rng,
     out: Vec<Question>,
     counter: BTreeMap<&'static str, usize>,
+    max: usize,
 }
 
 impl Gen<'_> {
@@ -119,6 +130,11 @@ impl Gen<'_> {
 
 /// All questions for one scene. `seed` makes option order and sampling deterministic.
 pub fn generate_questions(memory: &Memory, scene: &str, seed: u64) -> Vec<Question> {
+    generate_questions_with(memory, scene, seed, &QuestionOptions::default())
+}
+
+/// [`generate_questions`] with explicit settings.
+pub fn generate_questions_with(memory: &Memory, scene: &str, seed: u64, opts: &QuestionOptions) -> Vec<Question> {
     let tracked = memory.objects.iter().any(|o| o.first_seen_frame.is_some());
     // Categories in a stable (sorted) order.
     let mut by_name: BTreeMap<String, Vec<&MemoryObject>> = BTreeMap::new();
@@ -142,11 +158,12 @@ pub fn generate_questions(memory: &Memory, scene: &str, seed: u64) -> Vec<Questi
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x9e57_0000_0000_0001),
         out: Vec::new(),
         counter: BTreeMap::new(),
+        max: opts.max_per_type,
     };
 
     // object_counting: categories with several instances.
     let counted: Vec<&&Category> = cats.iter().filter(|c| c.objects.len() >= 2).collect();
-    for c in g.sample(counted, MAX_PER_TYPE) {
+    for c in g.sample(counted, g.max) {
         g.push(
             "object_counting",
             format!("How many {}(s) are in this room?", c.name),
@@ -156,7 +173,7 @@ pub fn generate_questions(memory: &Memory, scene: &str, seed: u64) -> Vec<Questi
     }
 
     // object_size_estimation: unique categories.
-    for (name, o) in g.sample(uniques.clone(), MAX_PER_TYPE) {
+    for (name, o) in g.sample(uniques.clone(), g.max) {
         let cm = o.bbox.longest_dimension_cm().round();
         if cm > 0.0 {
             g.push(
@@ -188,7 +205,7 @@ pub fn generate_questions(memory: &Memory, scene: &str, seed: u64) -> Vec<Questi
             }
         }
     }
-    for (a, b, d) in g.sample(pairs, MAX_PER_TYPE) {
+    for (a, b, d) in g.sample(pairs, g.max) {
         g.push(
             "object_abs_distance",
             format!("Measuring from the closest point of each object, what is the direct distance between the {a} and the {b} (in meters)?"),
@@ -243,7 +260,7 @@ fn rel_distance(g: &mut Gen, cats: &[&Category], uniques: &[(&str, &MemoryObject
     }
     candidates.sort_by(|a, b| a.0.cmp(&b.0));
     candidates.dedup_by(|a, b| a.0 == b.0);
-    for (_, tname, names, answer) in g.sample(candidates, MAX_PER_TYPE) {
+    for (_, tname, names, answer) in g.sample(candidates, g.max) {
         let q = format!(
             "Measuring from the closest point of each object, which of these objects ({}, {}, {}, {}) is the closest to the {tname}?",
             names[0], names[1], names[2], names[3]
@@ -313,21 +330,21 @@ fn rel_direction(g: &mut Gen, uniques: &[(&str, &MemoryObject)]) {
             }
         }
     }
-    for (p, o, q, v) in g.sample(easy, MAX_PER_TYPE) {
+    for (p, o, q, v) in g.sample(easy, g.max) {
         let text = format!("If I am standing by the {p} and facing the {o}, is the {q} to the left or the right of the {o}?");
         let choices = relations::Side::ALL.iter().map(|s| s.as_str().to_string()).collect();
         if let Some((options, gt)) = g.multiple_choice(choices, v) {
             g.push("object_rel_direction_easy", text, Some(options), gt);
         }
     }
-    for (p, o, q, v) in g.sample(medium, MAX_PER_TYPE) {
+    for (p, o, q, v) in g.sample(medium, g.max) {
         let text = format!("If I am standing by the {p} and facing the {o}, is the {q} to my left, right, or back? An object is to my back if I would have to turn at least 135 degrees in order to face it.");
         let choices = relations::Direction::ALL.iter().map(|s| s.as_str().to_string()).collect();
         if let Some((options, gt)) = g.multiple_choice(choices, v) {
             g.push("object_rel_direction_medium", text, Some(options), gt);
         }
     }
-    for (p, o, q, v) in g.sample(hard, MAX_PER_TYPE) {
+    for (p, o, q, v) in g.sample(hard, g.max) {
         let text = format!("If I am standing by the {p} and facing the {o}, is the {q} to my front-left, front-right, back-left, or back-right? The directions refer to the quadrants of a Cartesian plane (if I am standing at the origin and facing along the positive y-axis).");
         let choices = relations::Quadrant::ALL.iter().map(|s| s.as_str().to_string()).collect();
         if let Some((options, gt)) = g.multiple_choice(choices, v) {
@@ -342,8 +359,9 @@ fn appearance_order(g: &mut Gen, cats: &[&Category]) {
         return;
     }
     let mut made = std::collections::BTreeSet::new();
-    for _ in 0..MAX_PER_TYPE * 4 {
-        if made.len() >= MAX_PER_TYPE / 2 {
+    let want = g.max.div_ceil(2);
+    for _ in 0..want.saturating_mul(4).min(400) {
+        if made.len() >= want {
             break;
         }
         let mut pick = seen.clone();
@@ -397,8 +415,9 @@ fn route_planning(g: &mut Gen, uniques: &[(&str, &MemoryObject)]) {
         return;
     }
     let mut made = 0;
-    for _ in 0..MAX_PER_TYPE * 6 {
-        if made >= MAX_PER_TYPE / 2 {
+    let want = g.max.div_ceil(2);
+    for _ in 0..want.saturating_mul(6).min(600) {
+        if made >= want {
             break;
         }
         let extra = if uniques.len() >= 4 { g.rng.random_range(0..=1) } else { 0 };

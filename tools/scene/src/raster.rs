@@ -104,7 +104,8 @@ pub fn rasterise(camera: &Camera, world_from_camera: &Rigid, faces: &[Face], out
     let mut proj: Vec<[f64; 2]> = Vec::with_capacity(8);
     for (fi, face) in faces.iter().enumerate() {
         // Back-face cull: the eye must be on the visible side.
-        if !(dot(face.normal, sub(eye, face.verts[0])) > 1e-9) {
+        let facing = dot(face.normal, sub(eye, face.verts[0]));
+        if facing.is_nan() || facing <= 1e-9 {
             continue;
         }
         poly.clear();
@@ -115,7 +116,7 @@ pub fn rasterise(camera: &Camera, world_from_camera: &Rigid, faces: &[Face], out
         }
         let n = camera_from_world.rotate(face.normal);
         let h = dot(n, poly[0]);
-        if !(h < 0.0) {
+        if h.is_nan() || h >= 0.0 {
             continue;
         }
         // inv_z = a*u + b*v + c

@@ -71,7 +71,7 @@ impl SplitMix {
 /// Sensor depth (metres, 0 = hole) from exact depth (0 = nothing) for a `width`-wide image.
 pub fn simulate(exact: &[f32], width: usize, fx: f64, model: &SensorModel, seed: u64) -> Vec<f32> {
     let n = exact.len();
-    let height = if width == 0 { 0 } else { n / width };
+    let height = n.checked_div(width).unwrap_or(0);
     let mut hole = vec![false; n];
     // Edges: mark the far pixel of every jump and extend the hole away from the near side.
     let mark = |hole: &mut Vec<bool>, x: usize, y: usize, dx: i64, dy: i64| {

@@ -21,8 +21,9 @@ use crate::raster::{rasterise, Face, Raster};
 
 /// Grid cell size for path planning, metres.
 const CELL: f64 = 0.1;
-/// Largest heading change per frame while walking or turning, radians.
-const MAX_TURN: f64 = 9.0 * PI / 180.0;
+/// Walking step per frame bounds, metres.
+const MIN_STEP: f64 = 0.01;
+const MAX_STEP: f64 = 0.3;
 
 /// Camera pose per frame and the parameters that produced it.
 #[derive(Debug, Clone)]
@@ -170,8 +171,8 @@ fn keep_largest_component(g: &mut Grid) {
         }
         next += 1;
     }
-    for c in 0..g.free.len() {
-        g.free[c] = g.free[c] && label[c] == best.1;
+    for (f, l) in g.free.iter_mut().zip(&label) {
+        *f = *f && *l == best.1;
     }
 }
 
@@ -395,37 +396,55 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
     let legs: Vec<Vec<[f64; 2]>> = cells.windows(2).map(|w| astar(&grid, w[0], w[1])).collect();
     let total_len: f64 = legs.iter().map(|l| path_length(l)).sum();
 
-    // Frame budget: find the step (and dwell) that fits `frames`.
+    // Frame budget: the walking step, dwell and turn rate that fit `frames`, preferring
+    // slow turns and long dwells; as a last resort the controls are subsampled evenly (which
+    // keeps the revisit at the end).
     let n_stops = tour.len();
-    let mut dwell = ((frames as f64 * 0.35) / n_stops as f64).round().clamp(2.0, 10.0) as usize;
-    let mut controls = Vec::new();
-    let mut step = 0.1;
-    for _attempt in 0..3 {
-        let (mut lo, mut hi) = (0.01, 0.35);
-        for _ in 0..30 {
-            let mid = 0.5 * (lo + hi);
-            let n = build_controls(&tour, &legs, mid, dwell, &mut rng.clone()).len();
-            if n > frames {
-                lo = mid;
-            } else {
-                hi = mid;
+    let dwell0 = ((frames as f64 * 0.3) / n_stops as f64).round().clamp(2.0, 10.0) as usize;
+    let mut plan: Option<(f64, Vec<Control>)> = None;
+    'fit: for turn_deg in [9.0, 12.0, 16.0] {
+        let turn = turn_deg * PI / 180.0;
+        for dwell in [dwell0, dwell0.div_ceil(2), 2, 1] {
+            let count = |step: f64| build_controls(&tour, &legs, step, dwell, turn, &mut rng.clone()).len();
+            if count(MAX_STEP) > frames {
+                continue;
             }
+            let (mut lo, mut hi) = (MIN_STEP, MAX_STEP);
+            if count(lo) <= frames {
+                hi = lo;
+            } else {
+                for _ in 0..30 {
+                    let mid = 0.5 * (lo + hi);
+                    if count(mid) > frames {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+            }
+            plan = Some((hi, build_controls(&tour, &legs, hi, dwell, turn, &mut rng.clone())));
+            break 'fit;
         }
-        step = hi;
-        controls = build_controls(&tour, &legs, hi, dwell, &mut rng.clone());
-        if controls.len() <= frames || dwell <= 1 {
-            break;
-        }
-        dwell = dwell.saturating_sub(dwell / 2 + 1).max(1);
     }
-    controls.truncate(frames);
+    let (step, mut controls) = match plan {
+        Some(p) => p,
+        None => {
+            let all = build_controls(&tour, &legs, MAX_STEP, 1, 16.0 * PI / 180.0, &mut rng.clone());
+            let picked = (0..frames).map(|i| all[i * all.len() / frames]).collect();
+            (MAX_STEP, picked)
+        }
+    };
     while controls.len() < frames {
+        // Too short even at the smallest step: linger at the end, looking around slowly.
         let last = *controls.last().unwrap_or(&Control {
             pos: tour[0].pos,
             yaw: tour[0].yaw,
             pitch: tour[0].pitch,
         });
-        controls.push(last);
+        controls.push(Control {
+            yaw: last.yaw + 0.03,
+            ..last
+        });
     }
 
     // Low-pass, then hand-held jitter.
@@ -476,7 +495,14 @@ struct Control {
 }
 
 /// Rate-limited heading tracking along the legs, with turn-and-pan dwells at stops.
-fn build_controls(tour: &[Stop], legs: &[Vec<[f64; 2]>], step: f64, dwell: usize, rng: &mut ChaCha8Rng) -> Vec<Control> {
+fn build_controls(
+    tour: &[Stop],
+    legs: &[Vec<[f64; 2]>],
+    step: f64,
+    dwell: usize,
+    max_turn: f64,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Control> {
     let mut out = Vec::new();
     let mut yaw = tour.first().map_or(0.0, |s| s.yaw);
     let mut pitch = tour.first().map_or(-0.1, |s| s.pitch);
@@ -484,8 +510,8 @@ fn build_controls(tour: &[Stop], legs: &[Vec<[f64; 2]>], step: f64, dwell: usize
     for (i, stop) in tour.iter().enumerate() {
         // Turn towards the stop's view, then pan across it.
         let mut guard = 0;
-        while wrap_angle(stop.yaw - yaw).abs() > MAX_TURN && guard < 40 {
-            yaw += wrap_angle(stop.yaw - yaw).clamp(-MAX_TURN, MAX_TURN);
+        while wrap_angle(stop.yaw - yaw).abs() > max_turn && guard < 40 {
+            yaw += wrap_angle(stop.yaw - yaw).clamp(-max_turn, max_turn);
             pitch += (stop.pitch - pitch).clamp(-0.05, 0.05);
             out.push(Control { pos: stop.pos, yaw, pitch });
             guard += 1;
@@ -506,7 +532,7 @@ fn build_controls(tour: &[Stop], legs: &[Vec<[f64; 2]>], step: f64, dwell: usize
                 let d = [pts[look][0] - pts[j - 1][0], pts[look][1] - pts[j - 1][1]];
                 if d[0].abs() + d[1].abs() > 1e-6 {
                     let want = d[1].atan2(d[0]);
-                    yaw += wrap_angle(want - yaw).clamp(-MAX_TURN, MAX_TURN);
+                    yaw += wrap_angle(want - yaw).clamp(-max_turn, max_turn);
                 }
                 pitch += (walk_pitch - pitch).clamp(-0.04, 0.04);
                 out.push(Control { pos: pts[j], yaw, pitch });

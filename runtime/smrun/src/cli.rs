@@ -1,0 +1,96 @@
+//! Command-line interface (clap).
+
+use std::ffi::OsString;
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::Exit;
+
+/// SpatialMind: spatial cognition for small on-device VLMs, as a graph of processes.
+#[derive(Debug, Parser)]
+#[command(name = "smrun", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a graph (also `smrun GRAPH.toml ...`).
+    Run(RunArgs),
+    /// Validate a graph without starting anything.
+    Check(CheckArgs),
+    /// Print a graph as a Mermaid flowchart.
+    Graph(CheckArgs),
+    /// List every stage kind with its ports and parameters.
+    Stages,
+    /// Benchmarks that print JSON.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The graph file.
+    pub graph: PathBuf,
+    /// Override a parameter: NODE.PARAM=VALUE (VALUE is TOML, or a bare string).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    /// Input scene directory or video (sets the parameter named by the graph's `input`).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    /// The question (sets the parameter named by the graph's `query`).
+    #[arg(long)]
+    pub query: Option<String>,
+    /// Output folder (default: a new folder under runs/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stop the graph and fail after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub timeout: Option<u64>,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The graph file.
+    pub graph: PathBuf,
+    /// Override a parameter: NODE.PARAM=VALUE.
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// One-way latency of the iceoryx2 zero-copy path against a Unix-socket copy.
+    Transport(TransportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TransportArgs {
+    /// Print JSON (the only format).
+    #[arg(long)]
+    pub json: bool,
+    /// Messages per payload size.
+    #[arg(long, default_value_t = 200)]
+    pub iterations: usize,
+}
+
+const VERBS: &[&str] = &["run", "check", "graph", "stages", "bench", "help"];
+
+/// `smrun GRAPH.toml ...` is `smrun run GRAPH.toml ...`.
+pub fn normalise_args(args: impl Iterator<Item = OsString>) -> Vec<OsString> {
+    let mut v: Vec<OsString> = args.collect();
+    if let Some(first) = v.get(1).and_then(|a| a.to_str()) {
+        if !first.starts_with('-') && !VERBS.contains(&first) {
+            v.insert(1, OsString::from("run"));
+        }
+    }
+    v
+}
+
+pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
+    match cmd {
+        BenchCommand::Transport(a) => crate::run::bench_transport(&a),
+    }
+}

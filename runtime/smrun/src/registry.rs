@@ -1,0 +1,10 @@
+//! Every stage kind this build of `smrun` can launch.
+
+use sm_graph::Registry;
+
+/// The registry of all stage kinds, from each stage crate's descriptors.
+pub fn registry() -> Registry {
+    let mut r = Registry::new();
+    r.extend(sm_runtime::TEST_DESCRIPTORS);
+    r
+}

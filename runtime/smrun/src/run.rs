@@ -1,0 +1,207 @@
+//! `smrun run`, `check` and `graph`: from a graph file to supervised processes.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::Context;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use sm_graph::{Graph, Override, Registry};
+use sm_supervisor::{LaunchSpec, RunOptions, SupervisorError};
+
+use crate::cli::{CheckArgs, RunArgs, TransportArgs};
+use crate::registry::registry;
+use crate::Exit;
+
+fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Exit> {
+    set.iter()
+        .map(|s| Override::parse(s).map_err(|e| Exit::usage(e.to_string())))
+        .collect()
+}
+
+fn load(path: &Path, registry: &Registry, overrides: &[Override]) -> Result<Graph, Exit> {
+    sm_graph::load_graph(path, registry, overrides).map_err(|e| Exit::usage(e.to_string()))
+}
+
+pub fn check(args: &CheckArgs) -> Result<(), Exit> {
+    let overrides = parse_overrides(&args.set)?;
+    let g = load(&args.graph, &registry(), &overrides)?;
+    println!("{}: ok ({} nodes)", args.graph.display(), g.nodes.len());
+    Ok(())
+}
+
+pub fn graph(args: &CheckArgs) -> Result<(), Exit> {
+    let overrides = parse_overrides(&args.set)?;
+    let g = load(&args.graph, &registry(), &overrides)?;
+    print!("{}", sm_graph::mermaid(&g));
+    Ok(())
+}
+
+/// Short id that keeps concurrent runs' services and shared memory apart.
+fn new_run_id() -> String {
+    let nanos = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let mixed = (nanos as u64) ^ ((std::process::id() as u64) << 40);
+    format!("{:08x}", (mixed ^ (mixed >> 29)) as u32)
+}
+
+fn default_out_dir(graph: &Graph, run_id: &str) -> PathBuf {
+    let secs = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    PathBuf::from("runs").join(format!("{}-{secs}-{run_id}", graph.name))
+}
+
+/// Where stage binaries live: next to `smrun`, then each folder of `SM_STAGE_PATH`.
+fn stage_dirs() -> Vec<PathBuf> {
+    let mut dirs = Vec::new();
+    if let Some(dir) = std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)) {
+        dirs.push(dir);
+    }
+    if let Some(extra) = std::env::var_os("SM_STAGE_PATH") {
+        dirs.extend(std::env::split_paths(&extra));
+    }
+    dirs
+}
+
+fn find_binary(name: &str) -> Option<PathBuf> {
+    stage_dirs().into_iter().map(|d| d.join(name)).find(|p| p.is_file())
+}
+
+pub fn run(args: &RunArgs) -> Result<(), Exit> {
+    let registry = registry();
+    let mut overrides = parse_overrides(&args.set)?;
+    // `--input` and `--query` set the parameters the graph names; read the header first.
+    let header = load(&args.graph, &registry, &overrides)?;
+    if let Some(input) = &args.input {
+        let target = header.input_param.as_deref().ok_or_else(|| {
+            Exit::usage(format!("--input: graph {} declares no input parameter ([graph] input = \"NODE.PARAM\")", args.graph.display()))
+        })?;
+        let abs = std::path::absolute(input).unwrap_or_else(|_| input.clone());
+        let value = toml::Value::String(abs.to_string_lossy().into_owned());
+        overrides.push(Override::from_target(target, value, &format!("--input {}", input.display())).map_err(|e| Exit::usage(e.to_string()))?);
+    }
+    if let Some(query) = &args.query {
+        let target = header.query_param.as_deref().ok_or_else(|| {
+            Exit::usage(format!("--query: graph {} declares no query parameter ([graph] query = \"NODE.PARAM\")", args.graph.display()))
+        })?;
+        overrides.push(
+            Override::from_target(target, toml::Value::String(query.clone()), "--query").map_err(|e| Exit::usage(e.to_string()))?,
+        );
+    }
+    let graph = load(&args.graph, &registry, &overrides)?;
+
+    let run_id = new_run_id();
+    let out_dir = args.out.clone().unwrap_or_else(|| default_out_dir(&graph, &run_id));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create output folder {}", out_dir.display()))?;
+    let out_dir = std::fs::canonicalize(&out_dir).with_context(|| format!("cannot resolve {}", out_dir.display()))?;
+    let prefix = format!("sm{run_id}_");
+    let configs = sm_graph::node_configs(&graph, &registry, &run_id, &out_dir, &prefix);
+
+    let mut specs = Vec::new();
+    for cfg in configs {
+        let Some(desc) = registry.get(&cfg.kind) else { continue };
+        let program = find_binary(desc.binary).ok_or_else(|| {
+            Exit::usage(format!(
+                "stage binary `{}` for node \"{}\" ({}) not found next to smrun or in SM_STAGE_PATH; build it with `cargo build --workspace --bins`",
+                desc.binary, cfg.id, cfg.kind
+            ))
+        })?;
+        specs.push(LaunchSpec::new(cfg, program));
+    }
+
+    let mut opts = RunOptions::new(&out_dir);
+    opts.timeout = args.timeout.map(Duration::from_secs);
+    let cleanup_prefix = prefix.clone();
+    opts.cleanup = Some(Box::new(move || {
+        sm_runtime::remove_stale_nodes(&cleanup_prefix).map(|_| ()).map_err(|e| e.into())
+    }));
+    let progress = attach_progress(&mut opts);
+
+    eprintln!("smrun: graph \"{}\" ({} nodes), output in {}", graph.name, specs.len(), out_dir.display());
+    let result = sm_supervisor::run_graph(&specs, &opts);
+    if let Some(p) = progress {
+        p.clear().ok();
+    }
+    match result {
+        Ok(report) => {
+            eprintln!("smrun: done; stats in {}", report.stats_path.display());
+            print_answer(&out_dir);
+            Ok(())
+        }
+        Err(e) => {
+            if let Some(r) = e.report() {
+                eprintln!("smrun: stats in {}", r.stats_path.display());
+            }
+            let code = match &e {
+                SupervisorError::InvalidSpec(_) => 2,
+                other => other.exit_code(),
+            };
+            Err(Exit { code: u8::try_from(code).unwrap_or(1), message: e.to_string() })
+        }
+    }
+}
+
+/// Draws one progress line per stage on a terminal; plain lines otherwise.
+fn attach_progress(opts: &mut RunOptions) -> Option<MultiProgress> {
+    if !std::io::stderr().is_terminal() {
+        opts.on_progress = Some(Box::new(|node, p| {
+            eprintln!("[{node}] progress: {}", p.to_line());
+        }));
+        return None;
+    }
+    let multi = MultiProgress::new();
+    let bars: std::rc::Rc<std::cell::RefCell<std::collections::BTreeMap<String, ProgressBar>>> = Default::default();
+    let style = ProgressStyle::with_template("{prefix:>12} {bar:30} {pos}/{len} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar());
+    let m = multi.clone();
+    let b = bars.clone();
+    opts.on_progress = Some(Box::new(move |node, p| {
+        let mut bars = b.borrow_mut();
+        let bar = bars.entry(node.to_string()).or_insert_with(|| {
+            let bar = m.add(ProgressBar::new(0));
+            bar.set_style(style.clone());
+            bar.set_prefix(node.to_string());
+            bar
+        });
+        if let Some(total) = p.total {
+            bar.set_length(total);
+        }
+        bar.set_position(p.done);
+        bar.set_message(p.stage.clone());
+    }));
+    let m = multi.clone();
+    opts.on_log = Some(Box::new(move |line| {
+        let _ = m.println(format!("[{}] {}", line.node, line.line));
+    }));
+    Some(multi)
+}
+
+fn print_answer(out_dir: &Path) {
+    let path = out_dir.join("answer.json");
+    let Ok(text) = std::fs::read_to_string(&path) else { return };
+    match serde_json::from_str::<serde_json::Value>(&text) {
+        Ok(v) => {
+            let parsed = v.get("parsed").map(|p| p.to_string()).unwrap_or_default();
+            let raw = v.get("raw").and_then(|r| r.as_str()).unwrap_or_default();
+            println!("answer: {parsed}\n{raw}");
+        }
+        Err(e) => eprintln!("smrun: cannot read {}: {e}", path.display()),
+    }
+}
+
+/// Runs the transport benchmark binary of sm-runtime (producer and consumer are two
+/// processes it starts itself) and passes its JSON through.
+pub fn bench_transport(args: &TransportArgs) -> Result<(), Exit> {
+    let name = "sm-bench-transport";
+    let program = find_binary(name).ok_or_else(|| {
+        Exit::usage(format!("`{name}` not found next to smrun or in SM_STAGE_PATH; build it with `cargo build --release --workspace --bins`"))
+    })?;
+    let mut cmd = std::process::Command::new(&program);
+    cmd.arg("--iterations").arg(args.iterations.to_string());
+    if args.json {
+        cmd.arg("--json");
+    }
+    let status = cmd.status().with_context(|| format!("cannot start {}", program.display()))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(Exit::failure(format!("{name} failed: {status}")))
+    }
+}

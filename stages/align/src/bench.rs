@@ -1,0 +1,336 @@
+//! `smrun bench align`: per-scene alignment, refinement and fusion against ground truth.
+//! The verb loads scenes and supplies a matcher; this module does the rest and returns the
+//! JSON report.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+use serde::Serialize;
+use sm_memory::MemoryObject;
+use sm_messages::CameraIntrinsics;
+
+use crate::camera::DepthView;
+use crate::error::{AlignError, PairFailure};
+use crate::fusion::{fuse_objects, FusionParams};
+use crate::metrics::{camera_centre_ate, count_accuracy, match_objects, median};
+use crate::objects::{FrameObjects, ObservedObject};
+use crate::oracle::{oracle_matches, OracleFrame};
+use crate::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
+use crate::refine::{refine_geometry, RefineParams};
+use crate::tree::{align_mst, align_sequential, Alignment, MstParams};
+
+/// One key frame of a benchmark scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchFrame {
+    pub index: u64,
+    pub intrinsics: CameraIntrinsics,
+    /// Row-major metres, `intrinsics.width * intrinsics.height` values.
+    pub depth: Vec<f32>,
+    /// Detected objects with points in this camera.
+    pub objects: Vec<ObservedObject>,
+    /// Ground truth, in the same world frame as `BenchScene::gt_objects`.
+    pub gt_world_from_camera: Isometry3<f64>,
+}
+
+/// One scene of the benchmark.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchScene {
+    pub name: String,
+    pub frames: Vec<BenchFrame>,
+    /// Row-major `n x n` image-embedding cosine similarity of the key frames.
+    pub similarity: Vec<f64>,
+    pub gt_objects: Vec<MemoryObject>,
+}
+
+/// Supplies pixel matches between two key frames of a scene (XFeat in the pipeline).
+pub trait PairMatcher {
+    /// Stage kind, e.g. `match.xfeat` or `matches.oracle`.
+    fn name(&self) -> String;
+    /// Matches between positions `a` (first pixel) and `b` (second pixel).
+    fn matches(&mut self, scene: &BenchScene, a: usize, b: usize) -> Result<Vec<PixelMatch>, String>;
+}
+
+/// `matches.oracle`: correspondences from ground-truth poses and depth (see
+/// [`crate::oracle::oracle_matches`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OracleMatcher {
+    pub stride_px: usize,
+    pub noise_px: f64,
+    pub seed: u64,
+}
+
+impl PairMatcher for OracleMatcher {
+    fn name(&self) -> String {
+        "matches.oracle".into()
+    }
+
+    fn matches(&mut self, scene: &BenchScene, a: usize, b: usize) -> Result<Vec<PixelMatch>, String> {
+        let frame = |i: usize| -> Result<OracleFrame<'_>, String> {
+            let f = scene.frames.get(i).ok_or_else(|| format!("no frame {i}"))?;
+            Ok(OracleFrame {
+                intrinsics: f.intrinsics,
+                depth: DepthView::new(f.intrinsics.width, f.intrinsics.height, &f.depth)
+                    .map_err(|e| e.to_string())?,
+                world_from_camera: f.gt_world_from_camera,
+            })
+        };
+        let seed = self.seed ^ ((a as u64) << 32) ^ b as u64;
+        Ok(oracle_matches(&frame(a)?, &frame(b)?, self.stride_px, self.noise_px, seed))
+    }
+}
+
+/// Tuning and labels of a benchmark run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchParams {
+    pub pair: PairParams,
+    pub mst: MstParams,
+    pub refine: Option<RefineParams>,
+    pub fusion: FusionParams,
+    /// What stood in for models, reported in the JSON (e.g. `["depth:sensor",
+    /// "detect.oracle"]`).
+    pub oracle: Vec<String>,
+}
+
+impl Default for BenchParams {
+    fn default() -> Self {
+        Self {
+            pair: PairParams::default(),
+            mst: MstParams::default(),
+            refine: Some(RefineParams::default()),
+            fusion: FusionParams::default(),
+            oracle: Vec::new(),
+        }
+    }
+}
+
+/// Figures of one scene.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SceneReport {
+    pub name: String,
+    pub key_frames: usize,
+    pub mst_ate_m: Option<f64>,
+    pub sequential_ate_m: Option<f64>,
+    pub mst_unaligned: Vec<u64>,
+    pub sequential_unaligned: Vec<u64>,
+    pub mst_root: u64,
+    /// Distinct pairs aligned (MST and sequential together) and how many failed.
+    pub pairs_aligned: usize,
+    pub pairs_failed: usize,
+    /// Mean pairwise alignment time (lift + RANSAC + refit), excluding matching.
+    pub ms_per_pair: f64,
+    pub ms_matching_per_pair: f64,
+    pub recovered_objects: usize,
+    pub fused_objects: usize,
+    pub gt_objects: usize,
+    pub object_centre_error_m: Option<f64>,
+    pub objects_matched: usize,
+    pub count_accuracy: f64,
+    pub count_exact: usize,
+    pub count_categories: usize,
+    pub up_source: String,
+    /// Object-centre errors of matched objects, for the median over all scenes.
+    #[serde(skip)]
+    pub object_errors: Vec<f64>,
+}
+
+/// The `smrun bench align --json` report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlignBenchReport {
+    /// Mean over scenes.
+    pub mst_ate_m: Option<f64>,
+    pub sequential_ate_m: Option<f64>,
+    /// Median over all matched objects of all scenes.
+    pub object_centre_error_m: Option<f64>,
+    /// Exact categories / categories, over all scenes.
+    pub count_accuracy: Option<f64>,
+    pub ms_per_pair: Option<f64>,
+    pub matcher: String,
+    pub oracle: Vec<String>,
+    pub scenes: Vec<SceneReport>,
+}
+
+impl AlignBenchReport {
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+    }
+}
+
+struct PairCache {
+    results: HashMap<(usize, usize), Result<PairAlignment, PairFailure>>,
+    matches: HashMap<(usize, usize), Result<Vec<PixelMatch>, String>>,
+    align_s: f64,
+    match_s: f64,
+    computed: usize,
+}
+
+impl PairCache {
+    fn matches(&mut self, scene: &BenchScene, m: &mut dyn PairMatcher, a: usize, b: usize) -> Result<Vec<PixelMatch>, String> {
+        let (lo, hi) = (a.min(b), a.max(b));
+        let t = Instant::now();
+        let mut fresh = false;
+        let got = self.matches.entry((lo, hi)).or_insert_with(|| {
+            fresh = true;
+            m.matches(scene, lo, hi)
+        });
+        let got = got.clone();
+        if fresh {
+            self.match_s += t.elapsed().as_secs_f64();
+        }
+        got.map(|v| if a == lo { v } else { v.into_iter().map(|(p, q, s)| (q, p, s)).collect() })
+    }
+
+    fn align(
+        &mut self,
+        scene: &BenchScene,
+        m: &mut dyn PairMatcher,
+        views: &[FrameView],
+        params: &PairParams,
+        a: usize,
+        b: usize,
+    ) -> Result<PairAlignment, PairFailure> {
+        let (lo, hi) = (a.min(b), a.max(b));
+        if !self.results.contains_key(&(lo, hi)) {
+            let r = match self.matches(scene, m, lo, hi) {
+                Ok(ms) => {
+                    let t = Instant::now();
+                    let r = align_pair(&views[lo], &views[hi], &ms, params);
+                    self.align_s += t.elapsed().as_secs_f64();
+                    self.computed += 1;
+                    r
+                }
+                Err(e) => Err(PairFailure::InvalidInput(format!("matcher: {e}"))),
+            };
+            self.results.insert((lo, hi), r);
+        }
+        let r = self.results.get(&(lo, hi)).cloned().unwrap_or_else(|| {
+            Err(PairFailure::InvalidInput("pair cache miss".into()))
+        })?;
+        Ok(if a == lo {
+            r
+        } else {
+            PairAlignment {
+                b_from_a: r.b_from_a.inverse(),
+                ..r
+            }
+        })
+    }
+}
+
+fn ate_of(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Option<crate::metrics::Ate> {
+    camera_centre_ate(&alignment.aligned(), gt).ok()
+}
+
+/// Runs one scene: MST and sequential alignment on the same key frames, refinement and
+/// fusion on the MST poses, and the metrics.
+pub fn run_scene(scene: &BenchScene, matcher: &mut dyn PairMatcher, params: &BenchParams) -> Result<SceneReport, AlignError> {
+    let n = scene.frames.len();
+    if n == 0 {
+        return Err(AlignError::Empty(format!("scene {} has no frames", scene.name)));
+    }
+    let depths: Vec<DepthView> = scene
+        .frames
+        .iter()
+        .map(|f| DepthView::new(f.intrinsics.width, f.intrinsics.height, &f.depth))
+        .collect::<Result<_, _>>()?;
+    let boxes: Vec<Vec<[f32; 4]>> = scene.frames.iter().map(|f| f.objects.iter().map(|o| o.bbox).collect()).collect();
+    let views: Vec<FrameView> = (0..n)
+        .map(|i| FrameView {
+            intrinsics: scene.frames[i].intrinsics,
+            depth: depths[i],
+            boxes: &boxes[i],
+        })
+        .collect();
+    let indices: Vec<u64> = scene.frames.iter().map(|f| f.index).collect();
+    let gt: Vec<(u64, Isometry3<f64>)> = scene.frames.iter().map(|f| (f.index, f.gt_world_from_camera)).collect();
+    let mut cache = PairCache {
+        results: HashMap::new(),
+        matches: HashMap::new(),
+        align_s: 0.0,
+        match_s: 0.0,
+        computed: 0,
+    };
+    let mst = align_mst(&indices, &scene.similarity, &params.mst, |a, b| {
+        cache.align(scene, matcher, &views, &params.pair, a, b)
+    })?;
+    let seq = align_sequential(&indices, &scene.similarity, |a, b| {
+        cache.align(scene, matcher, &views, &params.pair, a, b)
+    })?;
+    let mst_ate = ate_of(&mst, &gt);
+    let seq_ate = ate_of(&seq, &gt);
+
+    let mut frames: Vec<FrameObjects> = (0..n)
+        .map(|i| FrameObjects {
+            index: indices[i],
+            intrinsics: scene.frames[i].intrinsics,
+            depth: depths[i],
+            root_from_camera: mst.root_from_camera[i],
+            objects: scene.frames[i].objects.clone(),
+        })
+        .collect();
+    let recoveries = match &params.refine {
+        Some(rp) => refine_geometry(&mut frames, rp, |s, t| cache.matches(scene, matcher, s, t).ok()),
+        None => Vec::new(),
+    };
+    let fusion = fuse_objects(&frames, &params.fusion)?;
+    let memory = fusion.to_memory(indices[mst.root], "bench.align");
+    let (errors, matched) = match mst_ate {
+        Some(ate) => {
+            let gt_from_memory = ate.gt_from_est * fusion.levelling.world_from_root.inverse();
+            let m = match_objects(&memory.objects, &scene.gt_objects, &gt_from_memory);
+            (m.iter().map(|x| x.error_m).collect::<Vec<_>>(), m.len())
+        }
+        None => (Vec::new(), 0),
+    };
+    let counts = count_accuracy(&memory.objects, &scene.gt_objects);
+    let failed = cache.results.values().filter(|r| r.is_err()).count();
+    Ok(SceneReport {
+        name: scene.name.clone(),
+        key_frames: n,
+        mst_ate_m: mst_ate.map(|a| a.rmse_m),
+        sequential_ate_m: seq_ate.map(|a| a.rmse_m),
+        mst_unaligned: mst.poses().unaligned,
+        sequential_unaligned: seq.poses().unaligned,
+        mst_root: indices[mst.root],
+        pairs_aligned: cache.results.len(),
+        pairs_failed: failed,
+        ms_per_pair: if cache.computed == 0 { 0.0 } else { 1e3 * cache.align_s / cache.computed as f64 },
+        ms_matching_per_pair: if cache.matches.is_empty() { 0.0 } else { 1e3 * cache.match_s / cache.matches.len() as f64 },
+        recovered_objects: recoveries.len(),
+        fused_objects: memory.objects.len(),
+        gt_objects: scene.gt_objects.len(),
+        object_centre_error_m: median(&errors),
+        objects_matched: matched,
+        count_accuracy: counts.accuracy,
+        count_exact: counts.exact,
+        count_categories: counts.categories,
+        up_source: fusion.levelling.source.to_string(),
+        object_errors: errors,
+    })
+}
+
+/// Runs every scene and aggregates.
+pub fn run_align_bench(
+    scenes: &[BenchScene],
+    matcher: &mut dyn PairMatcher,
+    params: &BenchParams,
+) -> Result<AlignBenchReport, AlignError> {
+    let mut reports = Vec::with_capacity(scenes.len());
+    for s in scenes {
+        reports.push(run_scene(s, matcher, params)?);
+    }
+    let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let all_errors: Vec<f64> = reports.iter().flat_map(|r| r.object_errors.iter().copied()).collect();
+    let exact: usize = reports.iter().map(|r| r.count_exact).sum();
+    let cats: usize = reports.iter().map(|r| r.count_categories).sum();
+    Ok(AlignBenchReport {
+        mst_ate_m: mean(reports.iter().filter_map(|r| r.mst_ate_m).collect()),
+        sequential_ate_m: mean(reports.iter().filter_map(|r| r.sequential_ate_m).collect()),
+        object_centre_error_m: median(&all_errors),
+        count_accuracy: (cats > 0).then(|| exact as f64 / cats as f64),
+        ms_per_pair: mean(reports.iter().map(|r| r.ms_per_pair).collect()),
+        matcher: matcher.name(),
+        oracle: params.oracle.clone(),
+        scenes: reports,
+    })
+}

@@ -1,0 +1,120 @@
+//! Oriented boxes from object points: yaw from the minimum-area rectangle of the footprint
+//! (convex hull + rotating edges), height from trimmed up-axis percentiles.
+
+use nalgebra::Point3;
+use sm_memory::OrientedBox;
+
+/// Convex hull of 2D points (Andrew's monotone chain), counter-clockwise, no repeats.
+pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = points.iter().copied().filter(|q| q[0].is_finite() && q[1].is_finite()).collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut lower: Vec<[f64; 2]> = Vec::new();
+    for &q in &p {
+        while lower.len() >= 2 && cross(lower[lower.len() - 2], lower[lower.len() - 1], q) <= 0.0 {
+            lower.pop();
+        }
+        lower.push(q);
+    }
+    let mut upper: Vec<[f64; 2]> = Vec::new();
+    for &q in p.iter().rev() {
+        while upper.len() >= 2 && cross(upper[upper.len() - 2], upper[upper.len() - 1], q) <= 0.0 {
+            upper.pop();
+        }
+        upper.push(q);
+    }
+    lower.pop();
+    upper.pop();
+    lower.extend(upper);
+    lower
+}
+
+/// Minimum-area rectangle: `(centre, [size along yaw, size across], yaw)`, yaw in
+/// `(-π/2, π/2]`.
+pub fn min_area_rectangle(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2], f64)> {
+    let hull = convex_hull(points);
+    if hull.is_empty() {
+        return None;
+    }
+    let mut angles = vec![0.0];
+    for i in 0..hull.len() {
+        let a = hull[i];
+        let b = hull[(i + 1) % hull.len()];
+        if a != b {
+            angles.push((b[1] - a[1]).atan2(b[0] - a[0]));
+        }
+    }
+    let mut best: Option<(f64, [f64; 2], [f64; 2], f64)> = None;
+    for yaw in angles {
+        let (s, c) = yaw.sin_cos();
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for q in &hull {
+            let u = c * q[0] + s * q[1];
+            let v = -s * q[0] + c * q[1];
+            lo = [lo[0].min(u), lo[1].min(v)];
+            hi = [hi[0].max(u), hi[1].max(v)];
+        }
+        let size = [hi[0] - lo[0], hi[1] - lo[1]];
+        let area = size[0] * size[1];
+        if best.as_ref().is_none_or(|b| area < b.0 - 1e-12) {
+            let (mu, mv) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+            let centre = [c * mu - s * mv, s * mu + c * mv];
+            best = Some((area, centre, size, yaw));
+        }
+    }
+    let (_, centre, mut size, mut yaw) = best?;
+    // A rectangle is symmetric under half turns and, swapping sizes, quarter turns.
+    while yaw > std::f64::consts::FRAC_PI_2 {
+        yaw -= std::f64::consts::PI;
+    }
+    while yaw <= -std::f64::consts::FRAC_PI_2 {
+        yaw += std::f64::consts::PI;
+    }
+    if size[0].is_nan() || size[1].is_nan() {
+        size = [0.0, 0.0];
+    }
+    Some((centre, size, yaw))
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    let i = ((sorted.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    sorted[i]
+}
+
+/// Oriented box of points in a levelled (+z up) frame. Points far from the footprint's
+/// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
+/// bleeding at the object's silhouette, and a hull would keep every one of them.
+pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64) -> Option<OrientedBox> {
+    let pts: Vec<&Point3<f64>> = points.iter().filter(|p| p.coords.iter().all(|x| x.is_finite())).collect();
+    if pts.is_empty() {
+        return None;
+    }
+    let median = |mut v: Vec<f64>| -> f64 {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let mx = median(pts.iter().map(|p| p.x).collect());
+    let my = median(pts.iter().map(|p| p.y).collect());
+    let dist: Vec<f64> = pts.iter().map(|p| ((p.x - mx).powi(2) + (p.y - my).powi(2)).sqrt()).collect();
+    let md = median(dist.clone());
+    let keep: Vec<&Point3<f64>> = pts
+        .iter()
+        .zip(&dist)
+        .filter(|(_, d)| **d <= 3.0 * md + 0.05)
+        .map(|(p, _)| *p)
+        .collect();
+    let xy: Vec<[f64; 2]> = keep.iter().map(|p| [p.x, p.y]).collect();
+    let (centre, size, yaw) = min_area_rectangle(&xy)?;
+    let mut z: Vec<f64> = keep.iter().map(|p| p.z).collect();
+    z.sort_by(f64::total_cmp);
+    let (z0, z1) = (percentile(&z, 0.02), percentile(&z, 0.98));
+    Some(OrientedBox {
+        centre: [centre[0], centre[1], 0.5 * (z0 + z1)],
+        size: [size[0].max(min_extent_m), size[1].max(min_extent_m), (z1 - z0).max(min_extent_m)],
+        yaw,
+    })
+}

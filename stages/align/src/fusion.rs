@@ -1,0 +1,339 @@
+//! Object fusion: same-label detections across frames whose 3D extents overlap become one
+//! object, in the levelled memory frame, and the result is an `sm_memory::Memory`.
+
+use std::collections::BTreeSet;
+
+use nalgebra::Point3;
+use sm_memory::{Memory, MemoryObject, OrientedBox, RoomExtent, MEMORY_VERSION};
+
+use crate::error::AlignError;
+use crate::footprint::oriented_box;
+use crate::kabsch::to_mat4;
+use crate::level::{estimate_levelling, FloorParams, Levelling, UpSource};
+use crate::objects::{trimmed_bounds, FrameObjects};
+
+/// Tuning of [`fuse_objects`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FusionParams {
+    /// Two extents overlap when their intersection is this fraction of the smaller volume.
+    pub min_overlap: f64,
+    /// Extents are padded to at least this size per axis, so that a thin surface seen
+    /// face-on still has a volume to overlap with.
+    pub min_extent_m: f64,
+    /// Fraction trimmed per side and axis when measuring an extent.
+    pub trim: f64,
+    /// Detections with fewer points are ignored.
+    pub min_points: usize,
+    /// Points kept per fused object (evenly strided).
+    pub max_points: usize,
+    pub up: UpSource,
+    pub floor: FloorParams,
+}
+
+impl Default for FusionParams {
+    fn default() -> Self {
+        Self {
+            min_overlap: 0.2,
+            min_extent_m: 0.05,
+            trim: 0.05,
+            min_points: 10,
+            max_points: 5000,
+            up: UpSource::Auto,
+            floor: FloorParams::default(),
+        }
+    }
+}
+
+/// One fused object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FusedObject {
+    pub label: String,
+    /// Points in the root camera's frame.
+    pub points_in_root: Vec<Point3<f64>>,
+    /// Box in the levelled memory frame.
+    pub bbox: OrientedBox,
+    /// Sorted input-video frame indices that saw it.
+    pub frames_seen: Vec<u64>,
+    pub first_seen_frame: u64,
+    /// `(frame index, object position in that frame)` of every detection fused.
+    pub members: Vec<(u64, usize)>,
+    /// How many of the members came from refinement.
+    pub recovered_members: usize,
+}
+
+/// The fused scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fusion {
+    pub levelling: Levelling,
+    pub objects: Vec<FusedObject>,
+    /// Camera centres in the memory frame, for the room extent.
+    pub camera_centres: Vec<[f64; 3]>,
+}
+
+struct Cluster {
+    label: String,
+    world: Vec<Point3<f64>>,
+    root: Vec<Point3<f64>>,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    frames: BTreeSet<u64>,
+    members: Vec<(u64, usize)>,
+    recovered: usize,
+}
+
+fn padded_bounds(points: &[Point3<f64>], trim: f64, min_extent: f64) -> Option<([f64; 3], [f64; 3])> {
+    let (mut lo, mut hi) = trimmed_bounds(points, trim)?;
+    for a in 0..3 {
+        let grow = (min_extent - (hi[a] - lo[a])).max(0.0) * 0.5;
+        lo[a] -= grow;
+        hi[a] += grow;
+    }
+    Some((lo, hi))
+}
+
+fn overlap(a: (&[f64; 3], &[f64; 3]), b: (&[f64; 3], &[f64; 3])) -> f64 {
+    let mut inter = 1.0;
+    let mut va = 1.0;
+    let mut vb = 1.0;
+    for i in 0..3 {
+        inter *= (a.1[i].min(b.1[i]) - a.0[i].max(b.0[i])).max(0.0);
+        va *= a.1[i] - a.0[i];
+        vb *= b.1[i] - b.0[i];
+    }
+    let m = f64::min(va, vb);
+    if m <= 0.0 {
+        0.0
+    } else {
+        inter / m
+    }
+}
+
+fn thin(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
+    if points.len() <= max {
+        return points;
+    }
+    let step = points.len().div_ceil(max.max(1));
+    points.into_iter().step_by(step).collect()
+}
+
+impl Cluster {
+    fn refresh(&mut self, p: &FusionParams) {
+        self.world = thin(std::mem::take(&mut self.world), p.max_points);
+        self.root = thin(std::mem::take(&mut self.root), p.max_points);
+        if let Some((lo, hi)) = padded_bounds(&self.world, p.trim, p.min_extent_m) {
+            self.lo = lo;
+            self.hi = hi;
+        }
+    }
+
+    fn absorb(&mut self, other: Cluster, p: &FusionParams) {
+        self.world.extend(other.world);
+        self.root.extend(other.root);
+        self.frames.extend(other.frames);
+        self.members.extend(other.members);
+        self.recovered += other.recovered;
+        self.refresh(p);
+    }
+}
+
+/// Fuses the objects of all posed frames. Frames are visited in frame-index order; each
+/// detection joins the most-overlapping same-label object that no detection of its own
+/// frame is already part of (two chairs side by side in one view stay two chairs); then
+/// objects that still overlap are merged until none do.
+pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fusion, AlignError> {
+    let levelling = estimate_levelling(frames, params.up, &params.floor)?;
+    let world_from_root = levelling.world_from_root;
+    let mut order: Vec<usize> = (0..frames.len()).filter(|&i| frames[i].root_from_camera.is_some()).collect();
+    order.sort_by_key(|&i| frames[i].index);
+    let mut clusters: Vec<Cluster> = Vec::new();
+    let mut camera_centres = Vec::new();
+    for &fi in &order {
+        let f = &frames[fi];
+        let Some(root_from_cam) = f.root_from_camera else { continue };
+        let c = world_from_root * root_from_cam * Point3::origin();
+        camera_centres.push([c.x, c.y, c.z]);
+        for (oi, o) in f.objects.iter().enumerate() {
+            if o.points_in_camera.len() < params.min_points {
+                continue;
+            }
+            let root: Vec<Point3<f64>> = o.points_in_camera.iter().map(|p| root_from_cam * p).collect();
+            let world: Vec<Point3<f64>> = root.iter().map(|p| world_from_root * p).collect();
+            let Some((lo, hi)) = padded_bounds(&world, params.trim, params.min_extent_m) else {
+                continue;
+            };
+            let mut best: Option<(usize, f64)> = None;
+            for (ci, c) in clusters.iter().enumerate() {
+                if c.label != o.label || c.frames.contains(&f.index) {
+                    continue;
+                }
+                let ov = overlap((&lo, &hi), (&c.lo, &c.hi));
+                if ov >= params.min_overlap && best.is_none_or(|(_, b)| ov > b) {
+                    best = Some((ci, ov));
+                }
+            }
+            let single = Cluster {
+                label: o.label.clone(),
+                world,
+                root,
+                lo,
+                hi,
+                frames: BTreeSet::from([f.index]),
+                members: vec![(f.index, oi)],
+                recovered: usize::from(o.recovered_from.is_some()),
+            };
+            match best {
+                Some((ci, _)) => clusters[ci].absorb(single, params),
+                None => {
+                    let mut s = single;
+                    s.refresh(params);
+                    clusters.push(s);
+                }
+            }
+        }
+    }
+    // Merge objects that the greedy order left apart.
+    loop {
+        let mut pair = None;
+        'outer: for i in 0..clusters.len() {
+            for j in i + 1..clusters.len() {
+                let (a, b) = (&clusters[i], &clusters[j]);
+                if a.label == b.label
+                    && a.frames.is_disjoint(&b.frames)
+                    && overlap((&a.lo, &a.hi), (&b.lo, &b.hi)) >= params.min_overlap
+                {
+                    pair = Some((i, j));
+                    break 'outer;
+                }
+            }
+        }
+        let Some((i, j)) = pair else { break };
+        let other = clusters.swap_remove(j);
+        clusters[i].absorb(other, params);
+    }
+    let mut objects = Vec::new();
+    for c in clusters {
+        let Some(bbox) = oriented_box(&c.world, 0.01) else { continue };
+        let frames_seen: Vec<u64> = c.frames.iter().copied().collect();
+        let first_seen_frame = frames_seen.first().copied().unwrap_or(0);
+        let mut members = c.members;
+        members.sort_unstable();
+        objects.push(FusedObject {
+            label: c.label,
+            points_in_root: c.root,
+            bbox,
+            frames_seen,
+            first_seen_frame,
+            members,
+            recovered_members: c.recovered,
+        });
+    }
+    objects.sort_by(|a, b| {
+        a.first_seen_frame
+            .cmp(&b.first_seen_frame)
+            .then_with(|| a.label.cmp(&b.label))
+            .then_with(|| a.members.cmp(&b.members))
+    });
+    Ok(Fusion {
+        levelling,
+        objects,
+        camera_centres,
+    })
+}
+
+/// Distinct, well-separated colours: golden-ratio hue steps at two brightness levels.
+pub fn unique_colours(n: usize) -> Vec<[u8; 3]> {
+    let mut out: Vec<[u8; 3]> = Vec::with_capacity(n);
+    let mut k = 0usize;
+    while out.len() < n {
+        let h = (k as f64 * 0.618_033_988_749_895).fract();
+        let v = if (k / 7) % 2 == 0 { 0.92 } else { 0.7 };
+        let s = if (k / 14) % 2 == 0 { 0.75 } else { 0.5 };
+        let c = hsv_to_rgb(h, s, v);
+        if !out.contains(&c) && c != [0, 0, 0] && c != [255, 255, 255] {
+            out.push(c);
+        }
+        k += 1;
+        if k > 16 * n + 1000 {
+            // Fall back to a bijective code so colours stay unique for any n.
+            let i = out.len() as u32 + 1;
+            out.push([(i >> 16) as u8, (i >> 8) as u8, i as u8]);
+        }
+    }
+    out
+}
+
+fn hsv_to_rgb(h: f64, s: f64, v: f64) -> [u8; 3] {
+    let i = (h * 6.0).floor();
+    let f = h * 6.0 - i;
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - f * s), v * (1.0 - (1.0 - f) * s));
+    let (r, g, b) = match (i as i64).rem_euclid(6) {
+        0 => (v, t, p),
+        1 => (q, v, p),
+        2 => (p, v, t),
+        3 => (p, q, v),
+        4 => (t, p, v),
+        _ => (v, p, q),
+    };
+    [(r * 255.0).round() as u8, (g * 255.0).round() as u8, (b * 255.0).round() as u8]
+}
+
+impl Fusion {
+    /// The memory: levelled, +z up, one coloured object per fused object. `provenance`
+    /// must name what produced it (and say `oracle` when an oracle stage was used).
+    pub fn to_memory(&self, root_frame: u64, provenance: &str) -> Memory {
+        let colours = unique_colours(self.objects.len());
+        let objects: Vec<MemoryObject> = self
+            .objects
+            .iter()
+            .zip(colours)
+            .enumerate()
+            .map(|(i, (o, colour))| MemoryObject {
+                id: i as u32,
+                label: o.label.clone(),
+                colour,
+                bbox: o.bbox,
+                point_count: o.points_in_root.len() as u64,
+                frames_seen: o.frames_seen.clone(),
+                first_seen_frame: Some(o.first_seen_frame),
+            })
+            .collect();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        let mut grow = |p: [f64; 3]| {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        };
+        for o in &self.objects {
+            let (s, c) = o.bbox.yaw.sin_cos();
+            for (dx, dy) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+                let (u, v) = (dx * 0.5 * o.bbox.size[0], dy * 0.5 * o.bbox.size[1]);
+                for dz in [-0.5, 0.5] {
+                    grow([
+                        o.bbox.centre[0] + c * u - s * v,
+                        o.bbox.centre[1] + s * u + c * v,
+                        o.bbox.centre[2] + dz * o.bbox.size[2],
+                    ]);
+                }
+            }
+        }
+        for c in &self.camera_centres {
+            grow(*c);
+        }
+        let room = lo[0].is_finite().then_some(RoomExtent {
+            min: lo,
+            max: hi,
+            floor_area_m2: self.levelling.floor_area_m2,
+        });
+        Memory {
+            version: MEMORY_VERSION,
+            provenance: provenance.to_string(),
+            root_frame: Some(root_frame),
+            up_axis: [0.0, 0.0, 1.0],
+            world_from_root_camera: Some(to_mat4(&self.levelling.world_from_root)),
+            objects,
+            room,
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! `vlm.openai` (being written).

@@ -1,0 +1,133 @@
+//! The depth-cluster mask: inside a detection box the object is the depth layer that is
+//! both large and central; the background (a wall or floor behind, other objects at the box
+//! edges) forms other layers. Layers are found by splitting the sorted depths at gaps.
+
+use crate::depth::DepthMap;
+
+/// A binary mask over a box of a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxMask {
+    /// Top-left corner of the box in frame pixels.
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+    /// Row-major `width * height`.
+    pub bits: Vec<bool>,
+}
+
+impl BoxMask {
+    pub fn count(&self) -> usize {
+        self.bits.iter().filter(|b| **b).count()
+    }
+
+    /// Frame pixels inside the mask.
+    pub fn pixels(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        self.bits
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b)
+            .map(move |(i, _)| (self.x0 + (i as u32 % self.width), self.y0 + (i as u32 / self.width)))
+    }
+}
+
+/// Tuning of the depth-cluster mask.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MaskParams {
+    /// A gap between consecutive sorted depths larger than
+    /// `max(min_gap_m, relative_gap * depth)` separates two layers.
+    pub min_gap_m: f32,
+    pub relative_gap: f32,
+    /// Pixel weight at the box border relative to the centre (centre = 1).
+    pub border_weight: f32,
+}
+
+impl Default for MaskParams {
+    fn default() -> Self {
+        MaskParams { min_gap_m: 0.08, relative_gap: 0.04, border_weight: 0.15 }
+    }
+}
+
+/// Mask of the dominant depth layer inside `bbox` (frame pixels). `depth` must be metric
+/// (0 = invalid). Empty when the box holds no valid depth.
+pub fn dominant_depth_mask(depth: &DepthMap, bbox: [f32; 4], params: &MaskParams) -> BoxMask {
+    let x0 = bbox[0].floor().clamp(0.0, depth.width as f32) as u32;
+    let y0 = bbox[1].floor().clamp(0.0, depth.height as f32) as u32;
+    let x1 = bbox[2].ceil().clamp(0.0, depth.width as f32) as u32;
+    let y1 = bbox[3].ceil().clamp(0.0, depth.height as f32) as u32;
+    let (w, h) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
+    let mut mask = BoxMask { x0, y0, width: w, height: h, bits: vec![false; w as usize * h as usize] };
+    if w == 0 || h == 0 {
+        return mask;
+    }
+    // (depth, centrality weight) of every valid pixel.
+    let (cx, cy) = (w as f32 / 2.0, h as f32 / 2.0);
+    let mut samples: Vec<(f32, f32)> = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let z = depth.values[(y0 + y) as usize * depth.width as usize + (x0 + x) as usize];
+            if z > 0.0 && z.is_finite() {
+                let dx = (x as f32 + 0.5 - cx) / cx;
+                let dy = (y as f32 + 0.5 - cy) / cy;
+                let r = (dx * dx + dy * dy).sqrt().min(1.0);
+                samples.push((z, 1.0 - (1.0 - params.border_weight) * r));
+            }
+        }
+    }
+    if samples.is_empty() {
+        return mask;
+    }
+    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Layers as index ranges of the sorted samples; pick the heaviest.
+    let (mut best, mut best_weight) = ((0usize, 0usize), f32::NEG_INFINITY);
+    let mut start = 0usize;
+    let mut weight = 0.0f32;
+    for i in 0..samples.len() {
+        weight += samples[i].1;
+        let last = i + 1 == samples.len();
+        let gap = !last && {
+            let z = samples[i].0;
+            samples[i + 1].0 - z > params.min_gap_m.max(params.relative_gap * z)
+        };
+        if last || gap {
+            if weight > best_weight {
+                best = (start, i);
+                best_weight = weight;
+            }
+            start = i + 1;
+            weight = 0.0;
+        }
+    }
+    let (near, far) = (samples[best.0].0, samples[best.1].0);
+    for y in 0..h {
+        for x in 0..w {
+            let z = depth.values[(y0 + y) as usize * depth.width as usize + (x0 + x) as usize];
+            mask.bits[(y * w + x) as usize] = z >= near && z <= far && z > 0.0;
+        }
+    }
+    mask
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::depth::OutputKind;
+
+    #[test]
+    fn object_in_front_of_a_wall_is_the_dominant_layer() {
+        // 20x20 frame: wall at 3 m, object at 1.0-1.1 m in the centre 10x10, a hole.
+        let mut values = vec![3.0f32; 400];
+        for y in 5..15 {
+            for x in 5..15 {
+                values[y * 20 + x] = 1.0 + (x as f32) * 0.01;
+            }
+        }
+        values[7 * 20 + 7] = 0.0;
+        let depth = DepthMap { width: 20, height: 20, values, kind: OutputKind::Metric };
+        // The box is loose: 14x14 around a 10x10 object (more wall pixels than object ones
+        // would be 96 vs 100; the wall is at the border, so centrality decides).
+        let mask = dominant_depth_mask(&depth, [3.0, 3.0, 17.0, 17.0], &MaskParams::default());
+        assert_eq!(mask.count(), 99);
+        assert!(mask.pixels().all(|(x, y)| (5..15).contains(&x) && (5..15).contains(&y)));
+    }
+}

@@ -1,0 +1,11 @@
+//! Per-object masks and 3D points: a mask per detection inside its box (the dominant depth
+//! cluster, background rejected, or a SAM mask), back-projected with the intrinsics into
+//! `points_in_camera` (x right, y down, z forward, metres), outliers removed.
+
+mod backproject;
+mod mask;
+mod outliers;
+
+pub use backproject::{backproject, points_in_camera_for_frame, ObjectParams};
+pub use mask::{dominant_depth_mask, BoxMask, MaskParams};
+pub use outliers::remove_outliers;
