@@ -21,11 +21,17 @@ pub struct Exit {
 impl Exit {
     /// A usage or configuration error (exit code 2).
     pub fn usage(message: impl Into<String>) -> Self {
-        Exit { code: 2, message: message.into() }
+        Exit {
+            code: 2,
+            message: message.into(),
+        }
     }
     /// A runtime failure (exit code 1).
     pub fn failure(message: impl Into<String>) -> Self {
-        Exit { code: 1, message: message.into() }
+        Exit {
+            code: 1,
+            message: message.into(),
+        }
     }
 }
 

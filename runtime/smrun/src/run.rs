@@ -39,20 +39,29 @@ pub fn graph(args: &CheckArgs) -> Result<(), Exit> {
 
 /// Short id that keeps concurrent runs' services and shared memory apart.
 fn new_run_id() -> String {
-    let nanos = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     let mixed = (nanos as u64) ^ ((std::process::id() as u64) << 40);
     format!("{:08x}", (mixed ^ (mixed >> 29)) as u32)
 }
 
 fn default_out_dir(graph: &Graph, run_id: &str) -> PathBuf {
-    let secs = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
     PathBuf::from("runs").join(format!("{}-{secs}-{run_id}", graph.name))
 }
 
 /// Where stage binaries live: next to `smrun`, then each folder of `SM_STAGE_PATH`.
 fn stage_dirs() -> Vec<PathBuf> {
     let mut dirs = Vec::new();
-    if let Some(dir) = std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)) {
+    if let Some(dir) = std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+    {
         dirs.push(dir);
     }
     if let Some(extra) = std::env::var_os("SM_STAGE_PATH") {
@@ -62,7 +71,10 @@ fn stage_dirs() -> Vec<PathBuf> {
 }
 
 fn find_binary(name: &str) -> Option<PathBuf> {
-    stage_dirs().into_iter().map(|d| d.join(name)).find(|p| p.is_file())
+    stage_dirs()
+        .into_iter()
+        .map(|d| d.join(name))
+        .find(|p| p.is_file())
 }
 
 pub fn run(args: &RunArgs) -> Result<(), Exit> {
@@ -72,32 +84,49 @@ pub fn run(args: &RunArgs) -> Result<(), Exit> {
     let header = load(&args.graph, &registry, &overrides)?;
     if let Some(input) = &args.input {
         let target = header.input_param.as_deref().ok_or_else(|| {
-            Exit::usage(format!("--input: graph {} declares no input parameter ([graph] input = \"NODE.PARAM\")", args.graph.display()))
+            Exit::usage(format!(
+                "--input: graph {} declares no input parameter ([graph] input = \"NODE.PARAM\")",
+                args.graph.display()
+            ))
         })?;
         let abs = std::path::absolute(input).unwrap_or_else(|_| input.clone());
         let value = toml::Value::String(abs.to_string_lossy().into_owned());
-        overrides.push(Override::from_target(target, value, &format!("--input {}", input.display())).map_err(|e| Exit::usage(e.to_string()))?);
+        overrides.push(
+            Override::from_target(target, value, &format!("--input {}", input.display()))
+                .map_err(|e| Exit::usage(e.to_string()))?,
+        );
     }
     if let Some(query) = &args.query {
         let target = header.query_param.as_deref().ok_or_else(|| {
-            Exit::usage(format!("--query: graph {} declares no query parameter ([graph] query = \"NODE.PARAM\")", args.graph.display()))
+            Exit::usage(format!(
+                "--query: graph {} declares no query parameter ([graph] query = \"NODE.PARAM\")",
+                args.graph.display()
+            ))
         })?;
         overrides.push(
-            Override::from_target(target, toml::Value::String(query.clone()), "--query").map_err(|e| Exit::usage(e.to_string()))?,
+            Override::from_target(target, toml::Value::String(query.clone()), "--query")
+                .map_err(|e| Exit::usage(e.to_string()))?,
         );
     }
     let graph = load(&args.graph, &registry, &overrides)?;
 
     let run_id = new_run_id();
-    let out_dir = args.out.clone().unwrap_or_else(|| default_out_dir(&graph, &run_id));
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create output folder {}", out_dir.display()))?;
-    let out_dir = std::fs::canonicalize(&out_dir).with_context(|| format!("cannot resolve {}", out_dir.display()))?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out_dir(&graph, &run_id));
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("cannot create output folder {}", out_dir.display()))?;
+    let out_dir = std::fs::canonicalize(&out_dir)
+        .with_context(|| format!("cannot resolve {}", out_dir.display()))?;
     let prefix = format!("sm{run_id}_");
     let configs = sm_graph::node_configs(&graph, &registry, &run_id, &out_dir, &prefix);
 
     let mut specs = Vec::new();
     for cfg in configs {
-        let Some(desc) = registry.get(&cfg.kind) else { continue };
+        let Some(desc) = registry.get(&cfg.kind) else {
+            continue;
+        };
         let program = find_binary(desc.binary).ok_or_else(|| {
             Exit::usage(format!(
                 "stage binary `{}` for node \"{}\" ({}) not found next to smrun or in SM_STAGE_PATH; build it with `cargo build --workspace --bins`",
@@ -111,11 +140,18 @@ pub fn run(args: &RunArgs) -> Result<(), Exit> {
     opts.timeout = args.timeout.map(Duration::from_secs);
     let cleanup_prefix = prefix.clone();
     opts.cleanup = Some(Box::new(move || {
-        sm_runtime::remove_stale_nodes(&cleanup_prefix).map(|_| ()).map_err(|e| e.into())
+        sm_runtime::remove_stale_nodes(&cleanup_prefix)
+            .map(|_| ())
+            .map_err(|e| e.into())
     }));
     let progress = attach_progress(&mut opts);
 
-    eprintln!("smrun: graph \"{}\" ({} nodes), output in {}", graph.name, specs.len(), out_dir.display());
+    eprintln!(
+        "smrun: graph \"{}\" ({} nodes), output in {}",
+        graph.name,
+        specs.len(),
+        out_dir.display()
+    );
     let result = sm_supervisor::run_graph(&specs, &opts);
     if let Some(p) = progress {
         p.clear().ok();
@@ -134,7 +170,10 @@ pub fn run(args: &RunArgs) -> Result<(), Exit> {
                 SupervisorError::InvalidSpec(_) => 2,
                 other => other.exit_code(),
             };
-            Err(Exit { code: u8::try_from(code).unwrap_or(1), message: e.to_string() })
+            Err(Exit {
+                code: u8::try_from(code).unwrap_or(1),
+                message: e.to_string(),
+            })
         }
     }
 }
@@ -148,8 +187,10 @@ fn attach_progress(opts: &mut RunOptions) -> Option<MultiProgress> {
         return None;
     }
     let multi = MultiProgress::new();
-    let bars: std::rc::Rc<std::cell::RefCell<std::collections::BTreeMap<String, ProgressBar>>> = Default::default();
-    let style = ProgressStyle::with_template("{prefix:>12} {bar:30} {pos}/{len} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar());
+    let bars: std::rc::Rc<std::cell::RefCell<std::collections::BTreeMap<String, ProgressBar>>> =
+        Default::default();
+    let style = ProgressStyle::with_template("{prefix:>12} {bar:30} {pos}/{len} {msg}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
     let m = multi.clone();
     let b = bars.clone();
     opts.on_progress = Some(Box::new(move |node, p| {
@@ -175,7 +216,9 @@ fn attach_progress(opts: &mut RunOptions) -> Option<MultiProgress> {
 
 fn print_answer(out_dir: &Path) {
     let path = out_dir.join("answer.json");
-    let Ok(text) = std::fs::read_to_string(&path) else { return };
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return;
+    };
     match serde_json::from_str::<serde_json::Value>(&text) {
         Ok(v) => {
             let parsed = v.get("parsed").map(|p| p.to_string()).unwrap_or_default();
@@ -198,7 +241,9 @@ pub fn bench_transport(args: &TransportArgs) -> Result<(), Exit> {
     if args.json {
         cmd.arg("--json");
     }
-    let status = cmd.status().with_context(|| format!("cannot start {}", program.display()))?;
+    let status = cmd
+        .status()
+        .with_context(|| format!("cannot start {}", program.display()))?;
     if status.success() {
         Ok(())
     } else {

@@ -145,11 +145,29 @@ impl Model {
             return Err(OnnxError::ModelMissing { path });
         }
         let actual = sha256_file(&path)?;
-        if !actual.eq_ignore_ascii_case(entry.sha256.trim()) {
+        Model::commit(entry, path, &actual, options, |builder, path| builder.commit_from_file(path))
+    }
+
+    /// Loads a model from bytes in memory (e.g. a graph built with [`crate::writer`]); the
+    /// entry's sha256 is checked against the bytes and its `file` is only used in messages.
+    pub fn from_bytes(entry: &ModelEntry, bytes: &[u8], options: &LoadOptions) -> Result<Model> {
+        let actual = crate::checksum::sha256_bytes(bytes);
+        let path = PathBuf::from(format!("<memory:{}>", entry.file));
+        Model::commit(entry, path, &actual, options, |builder, _| builder.commit_from_memory(bytes))
+    }
+
+    fn commit(
+        entry: &ModelEntry,
+        path: PathBuf,
+        actual_sha256: &str,
+        options: &LoadOptions,
+        commit: impl FnOnce(&mut ort::session::builder::SessionBuilder, &Path) -> ort::Result<Session>,
+    ) -> Result<Model> {
+        if !actual_sha256.eq_ignore_ascii_case(entry.sha256.trim()) {
             return Err(OnnxError::ChecksumMismatch {
                 path,
                 expected: entry.sha256.clone(),
-                actual,
+                actual: actual_sha256.to_string(),
             });
         }
         let env = environment()?;
@@ -163,9 +181,7 @@ impl Model {
                 .with_intra_threads(options.intra_threads)
                 .map_err(|e| session_error(e.to_string()))?;
         }
-        let session = builder
-            .commit_from_file(&path)
-            .map_err(|e| session_error(e.to_string()))?;
+        let session = commit(&mut builder, &path).map_err(|e| session_error(e.to_string()))?;
         check_signature(entry, &session)?;
         Ok(Model {
             entry: entry.clone(),

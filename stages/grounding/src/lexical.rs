@@ -1,0 +1,163 @@
+//! `grounding.lexical`: targets from the question's object phrases, cues from what a few
+//! randomly sampled frames show, both in the detector's vocabulary.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::Serialize;
+use sm_messages::{Detections, Grounding, WeightedLabel};
+
+use crate::embed::{cosine, LabelMapper, LabelMatch, MatchVia, TextEmbedder};
+use crate::parse::{parse_question, QuestionKind};
+use crate::GroundingError;
+
+/// Thresholds of lexical grounding.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LexicalParams {
+    /// A template's object phrase needs this label score to become a target (the template
+    /// guarantees it is an object, so the bar is low; below it the detector cannot see it).
+    pub min_template_score: f64,
+    /// A free-form phrase needs this score: it may not be an object at all.
+    pub min_free_form_score: f64,
+    /// At most this many cues.
+    pub max_cues: usize,
+    /// Cues whose relevance is below this are dropped.
+    pub min_cue_relevance: f64,
+    /// Cue weight = `cue_scale` × relevance; < the lowest target weight keeps cues ranked
+    /// after targets.
+    pub cue_scale: f64,
+    /// Detections in the sampled frames below this confidence are ignored.
+    pub min_detection_score: f32,
+}
+
+impl Default for LexicalParams {
+    fn default() -> Self {
+        Self {
+            min_template_score: 0.35,
+            min_free_form_score: 0.5,
+            max_cues: 6,
+            min_cue_relevance: 0.15,
+            cue_scale: 0.7,
+            min_detection_score: 0.3,
+        }
+    }
+}
+
+/// Grounding plus how it was reached.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GroundingResult {
+    pub grounding: Grounding,
+    pub kind: QuestionKind,
+    /// The label chosen for every phrase, kept or not.
+    pub matches: Vec<LabelMatch>,
+    /// Phrases that matched no label well enough.
+    pub unmapped: Vec<String>,
+}
+
+/// Target weight by rank: 1, 0.95, 0.9, ... never below 0.75.
+pub fn target_weight(rank: usize) -> f64 {
+    (1.0 - 0.05 * rank as f64).max(0.75)
+}
+
+/// The lexical grounder: a label mapper and its thresholds.
+pub struct LexicalGrounder<E: TextEmbedder> {
+    pub mapper: LabelMapper<E>,
+    pub params: LexicalParams,
+}
+
+impl<E: TextEmbedder> LexicalGrounder<E> {
+    pub fn new(mapper: LabelMapper<E>, params: LexicalParams) -> Self {
+        Self { mapper, params }
+    }
+
+    /// Grounds `question`; `sampled` are the detections of a few randomly sampled frames.
+    pub fn ground(
+        &mut self,
+        question: &str,
+        sampled: &[Detections],
+    ) -> Result<GroundingResult, GroundingError> {
+        let parsed = parse_question(question);
+        let min = if parsed.kind == QuestionKind::FreeForm {
+            self.params.min_free_form_score
+        } else {
+            self.params.min_template_score
+        };
+        // Labels seen in the sampled frames, with the number of frames showing them.
+        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        for frame in sampled {
+            let labels: BTreeSet<&str> = frame
+                .detections
+                .iter()
+                .filter(|d| d.score >= self.params.min_detection_score)
+                .map(|d| d.label.as_str())
+                .collect();
+            for l in labels {
+                *seen.entry(l.to_string()).or_default() += 1;
+            }
+        }
+
+        let mut matches = Vec::new();
+        let mut unmapped = Vec::new();
+        let mut targets: Vec<(String, String)> = Vec::new();
+        for phrase in &parsed.phrases {
+            let m = self.mapper.best_label(&phrase.text)?;
+            let keep = m.via == MatchVia::Exact || m.score >= min;
+            if keep && !targets.iter().any(|(l, _)| *l == m.label) {
+                targets.push((m.label.clone(), phrase.text.clone()));
+            } else if !keep {
+                unmapped.push(phrase.text.clone());
+            }
+            matches.push(m);
+        }
+        // Rank by likelihood of appearance: targets seen in the sampled frames first; the
+        // question's own order breaks ties (stable sort).
+        targets.sort_by_key(|(l, _)| !seen.contains_key(l));
+        let targets: Vec<WeightedLabel> = targets
+            .into_iter()
+            .enumerate()
+            .map(|(rank, (label, phrase))| WeightedLabel {
+                label,
+                phrase,
+                weight: target_weight(rank),
+            })
+            .collect();
+
+        // Cues: other seen classes, by relevance to the targets or the question.
+        let question_vec = self.mapper.text_vector(question)?;
+        let target_vecs: Vec<Vec<f32>> = targets
+            .iter()
+            .filter_map(|t| self.mapper.label_vector(&t.label).map(<[f32]>::to_vec))
+            .collect();
+        let mut cues: Vec<WeightedLabel> = Vec::new();
+        for label in seen.keys() {
+            if targets.iter().any(|t| &t.label == label) {
+                continue;
+            }
+            let Some(v) = self.mapper.label_vector(label) else {
+                continue;
+            };
+            let to_targets = target_vecs.iter().map(|t| cosine(v, t)).fold(f64::MIN, f64::max);
+            let relevance = to_targets.max(cosine(v, &question_vec)).clamp(0.0, 1.0);
+            if relevance >= self.params.min_cue_relevance {
+                cues.push(WeightedLabel {
+                    label: label.clone(),
+                    phrase: label.clone(),
+                    weight: self.params.cue_scale * relevance,
+                });
+            }
+        }
+        cues.sort_by(|a, b| b.weight.total_cmp(&a.weight).then(a.label.cmp(&b.label)));
+        cues.truncate(self.params.max_cues);
+
+        Ok(GroundingResult {
+            grounding: Grounding { targets, cues },
+            kind: parsed.kind,
+            matches,
+            unmapped,
+        })
+    }
+}
+
+/// Targets then cues, the order the sampler and the VLM prompt consume them in.
+pub fn ranked_labels(g: &Grounding) -> Vec<&WeightedLabel> {
+    g.targets.iter().chain(&g.cues).collect()
+}

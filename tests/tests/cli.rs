@@ -1,0 +1,63 @@
+//! The `smrun` command line: exit codes and messages for bad input.
+
+mod common;
+
+use common::*;
+
+#[test]
+fn check_accepts_the_test_graphs() {
+    for g in ["tests/graphs/pipe.toml", "tests/graphs/crash.toml"] {
+        let o = run(&["check", g]);
+        assert!(o.status.success(), "{g}: {}", text(&o));
+    }
+}
+
+#[test]
+fn check_rejects_a_bad_graph_with_position_and_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = dir.path().join("bad.toml");
+    std::fs::write(&g, "[[node]]\nid = \"s\"\nkind = \"test.sorce\"\n").unwrap();
+    let o = run(&["check", g.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let expected = format!(
+        "error: {}:3:8: unknown stage kind \"test.sorce\"; did you mean \"test.source\"?; run `smrun stages` to list them\n",
+        g.display()
+    );
+    assert_eq!(String::from_utf8_lossy(&o.stderr), expected);
+}
+
+#[test]
+fn run_rejects_bad_overrides_and_missing_files_with_exit_code_2() {
+    let o = run(&["tests/graphs/pipe.toml", "--set", "source.frame=3"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains(
+        "--set source.frame=3: node \"source\" (test.source) has no parameter \"frame\"; did you mean \"frames\"?"
+    ));
+    let o = run(&["check", "tests/graphs/does-not-exist.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).contains("tests/graphs/does-not-exist.toml: cannot read graph file"),
+        "{}",
+        text(&o)
+    );
+    let o = run(&["tests/graphs/pipe.toml", "--query", "how many?"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).contains("--query: graph tests/graphs/pipe.toml declares no query parameter"),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
+fn graph_prints_mermaid_and_stages_lists_kinds() {
+    let o = run(&["graph", "tests/graphs/pipe.toml"]);
+    assert!(o.status.success());
+    let m = String::from_utf8_lossy(&o.stdout);
+    assert!(m.starts_with("flowchart LR"), "{m}");
+    assert!(m.contains("source -- \"frames → in\" --> relay"), "{m}");
+    let o = run(&["stages"]);
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("test.source"), "{s}");
+    assert!(s.contains("param frames"), "{s}");
+}
