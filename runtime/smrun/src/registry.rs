@@ -6,5 +6,6 @@ use sm_graph::Registry;
 pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.extend(sm_runtime::TEST_DESCRIPTORS);
+    r.extend(sm_source::DESCRIPTORS);
     r
 }

@@ -8,8 +8,8 @@ use std::time::Instant;
 use sm_memory::geometry::{box_distance, floor_area_m2};
 use sm_memory::labels::same_category;
 use sm_memory::relations::{
-    position, rel_direction_easy, rel_direction_hard, rel_direction_medium, route_turns,
-    Direction, Quadrant, RelationError, RouteStep, Side, Turn,
+    position, rel_direction_easy, rel_direction_hard, rel_direction_medium, route_turns, Direction,
+    Quadrant, RelationError, RouteStep, Side, Turn,
 };
 use sm_memory::{Memory, MemoryObject};
 
@@ -58,7 +58,11 @@ impl Answerer for GeometricAnswerer {
         let t0 = Instant::now();
         let (raw, parsed, error) = match solve(memory, ask) {
             Ok(s) => (s.raw, s.parsed, None),
-            Err(e) => (format!("unknown ({e})"), Parsed::Unknown, Some(e.to_string())),
+            Err(e) => (
+                format!("unknown ({e})"),
+                Parsed::Unknown,
+                Some(e.to_string()),
+            ),
         };
         AnswerOutput {
             raw,
@@ -78,15 +82,26 @@ pub fn solve(memory: &Memory, ask: &Ask) -> Result<Solution, AnswerError> {
 }
 
 /// Answer an already parsed question.
-pub fn solve_query(memory: &Memory, query: &Query, choices: &[Choice]) -> Result<Solution, AnswerError> {
+pub fn solve_query(
+    memory: &Memory,
+    query: &Query,
+    choices: &[Choice],
+) -> Result<Solution, AnswerError> {
     match query {
         Query::Counting { category } => Ok(number(memory.count(category) as f64, 0)),
-        Query::ObjectSize { category } => {
-            Ok(number(representative(memory, category)?.bbox.longest_dimension_cm(), 1))
-        }
-        Query::RoomSize => floor_area_m2(memory).map(|a| number(a, 2)).ok_or(AnswerError::NoRoomSize),
+        Query::ObjectSize { category } => Ok(number(
+            representative(memory, category)?
+                .bbox
+                .longest_dimension_cm(),
+            1,
+        )),
+        Query::RoomSize => floor_area_m2(memory)
+            .map(|a| number(a, 2))
+            .ok_or(AnswerError::NoRoomSize),
         Query::AbsDistance { a, b } => Ok(number(min_distance(memory, a, b)?, 3)),
-        Query::RelDistance { target, candidates } => rel_distance(memory, target, candidates, choices),
+        Query::RelDistance { target, candidates } => {
+            rel_distance(memory, target, candidates, choices)
+        }
         Query::RelDirection {
             level,
             standing,
@@ -102,12 +117,14 @@ pub fn solve_query(memory: &Memory, query: &Query, choices: &[Choice]) -> Result
                 DirectionLevel::Hard => rel_direction_hard(p, o, q)?.value.as_str(),
             };
             let level = *level;
-            choose(choices, word, |text| match level {
-                DirectionLevel::Easy => Side::parse(text).map(|s| s.as_str() == word),
-                DirectionLevel::Medium => Direction::parse(text).map(|s| s.as_str() == word),
-                DirectionLevel::Hard => Quadrant::parse(text).map(|s| s.as_str() == word),
-            }
-            .unwrap_or(false))
+            choose(choices, word, |text| {
+                match level {
+                    DirectionLevel::Easy => Side::parse(text).map(|s| s.as_str() == word),
+                    DirectionLevel::Medium => Direction::parse(text).map(|s| s.as_str() == word),
+                    DirectionLevel::Hard => Quadrant::parse(text).map(|s| s.as_str() == word),
+                }
+                .unwrap_or(false)
+            })
         }
         Query::AppearanceOrder { categories } => appearance_order(memory, categories, choices),
         Query::RoutePlanning {
@@ -128,7 +145,10 @@ fn number(v: f64, decimals: usize) -> Solution {
 
 /// The instance that stands for a category: the best-supported one (most fused points,
 /// then the largest box), since duplicates in pipeline memories are usually fragments.
-pub fn representative<'a>(memory: &'a Memory, category: &str) -> Result<&'a MemoryObject, AnswerError> {
+pub fn representative<'a>(
+    memory: &'a Memory,
+    category: &'a str,
+) -> Result<&'a MemoryObject, AnswerError> {
     memory
         .objects_of(category)
         .max_by(|a, b| {
@@ -144,7 +164,9 @@ pub fn representative<'a>(memory: &'a Memory, category: &str) -> Result<&'a Memo
 
 /// Closest-point distance between two categories: the minimum over instance pairs.
 pub fn min_distance(memory: &Memory, a: &str, b: &str) -> Result<f64, AnswerError> {
-    let absent = |c: &str| AnswerError::NotInMemory { category: c.to_string() };
+    let absent = |c: &str| AnswerError::NotInMemory {
+        category: c.to_string(),
+    };
     let xs: Vec<&MemoryObject> = memory.objects_of(a).collect();
     let ys: Vec<&MemoryObject> = memory.objects_of(b).collect();
     if xs.is_empty() {
@@ -154,13 +176,21 @@ pub fn min_distance(memory: &Memory, a: &str, b: &str) -> Result<f64, AnswerErro
         return Err(absent(b));
     }
     xs.iter()
-        .flat_map(|x| ys.iter().filter(move |y| y.id != x.id).map(move |y| box_distance(&x.bbox, &y.bbox)))
+        .flat_map(|x| {
+            ys.iter()
+                .filter(move |y| y.id != x.id)
+                .map(move |y| box_distance(&x.bbox, &y.bbox))
+        })
         .reduce(f64::min)
         .ok_or_else(|| absent(b))
 }
 
 /// Pick the option that `matches`; without options, answer with the computed text.
-fn choose(choices: &[Choice], computed: &str, matches: impl Fn(&str) -> bool) -> Result<Solution, AnswerError> {
+fn choose(
+    choices: &[Choice],
+    computed: &str,
+    matches: impl Fn(&str) -> bool,
+) -> Result<Solution, AnswerError> {
     if choices.is_empty() {
         return Ok(Solution {
             raw: computed.to_string(),
@@ -170,7 +200,7 @@ fn choose(choices: &[Choice], computed: &str, matches: impl Fn(&str) -> bool) ->
     choices
         .iter()
         .find(|c| matches(&c.text))
-        .map(|c| letter(c))
+        .map(letter)
         .ok_or_else(|| AnswerError::NoMatchingOption {
             computed: computed.to_string(),
         })
@@ -219,24 +249,36 @@ fn rel_distance(
     }
 }
 
-fn appearance_order(memory: &Memory, categories: &[String], choices: &[Choice]) -> Result<Solution, AnswerError> {
+fn appearance_order(
+    memory: &Memory,
+    categories: &[String],
+    choices: &[Choice],
+) -> Result<Solution, AnswerError> {
     let mut firsts = Vec::with_capacity(categories.len());
     for c in categories {
         if memory.count(c) == 0 {
-            return Err(AnswerError::NotInMemory { category: c.clone() });
+            return Err(AnswerError::NotInMemory {
+                category: c.clone(),
+            });
         }
         let first = memory
             .objects_of(c)
             .filter_map(|o| o.first_seen_frame)
             .min()
-            .ok_or_else(|| AnswerError::NoAppearanceFrame { category: c.clone() })?;
+            .ok_or_else(|| AnswerError::NoAppearanceFrame {
+                category: c.clone(),
+            })?;
         firsts.push((first, c.clone()));
     }
     firsts.sort_by_key(|(f, _)| *f);
     let order: Vec<String> = firsts.into_iter().map(|(_, c)| c).collect();
     let computed = order.join(", ");
     choose(choices, &computed, |text| {
-        let listed: Vec<&str> = text.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+        let listed: Vec<&str> = text
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .collect();
         listed.len() == order.len() && listed.iter().zip(&order).all(|(a, b)| same_category(a, b))
     })
 }
@@ -268,7 +310,11 @@ fn route(
         .into_iter()
         .map(|j| j.value)
         .collect();
-    let computed = turns.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ");
+    let computed = turns
+        .iter()
+        .map(|t| t.as_str())
+        .collect::<Vec<_>>()
+        .join(", ");
     if choices.is_empty() {
         return Ok(Solution {
             raw: computed.clone(),
@@ -278,7 +324,11 @@ fn route(
     // The option agreeing with most turns (all of them on a consistent memory).
     let score = |c: &Choice| {
         let listed: Vec<Option<Turn>> = c.text.split(',').map(Turn::parse).collect();
-        let agree = listed.iter().zip(&turns).filter(|(a, b)| **a == Some(**b)).count();
+        let agree = listed
+            .iter()
+            .zip(&turns)
+            .filter(|(a, b)| **a == Some(**b))
+            .count();
         if listed.len() == turns.len() {
             agree
         } else {

@@ -150,7 +150,9 @@ mod tests {
 
     #[test]
     fn reply_parsing() {
-        let opts: Vec<String> = ["A. chair", "B. sofa", "C. tv", "D. bed"].map(String::from).to_vec();
+        let opts: Vec<String> = ["A. chair", "B. sofa", "C. tv", "D. bed"]
+            .map(String::from)
+            .to_vec();
         assert_eq!(parse_reply("B.", &opts), Parsed::Letter('B'));
         assert_eq!(parse_reply("I think the sofa.", &opts), Parsed::Letter('B'));
         assert_eq!(parse_reply("chair or sofa", &opts), Parsed::Unknown);

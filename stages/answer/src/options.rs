@@ -66,7 +66,8 @@ pub fn first_option_letter(reply: &str, letters: &[char]) -> Option<char> {
         // An unadorned lower-case "a" inside prose is the article.
         let article = core == "a" && !decorated;
         // "A" opening a sentence followed by more words may be the article too.
-        let opening_article = core == "A" && !decorated && k == 0 && reply.split_whitespace().count() > 1;
+        let opening_article =
+            core == "A" && !decorated && k == 0 && reply.split_whitespace().count() > 1;
         if article || opening_article {
             weak.get_or_insert(c);
             continue;
@@ -97,10 +98,16 @@ pub fn first_number(reply: &str) -> Option<f64> {
             } else if c == b'.' && !seen_dot && next_digit {
                 seen_dot = true;
                 j += 1;
-            } else if c == b',' && !seen_dot && b.get(j + 1..j + 4).is_some_and(|d| d.iter().all(u8::is_ascii_digit)) {
+            } else if c == b','
+                && !seen_dot
+                && b.get(j + 1..j + 4)
+                    .is_some_and(|d| d.iter().all(u8::is_ascii_digit))
+            {
                 j += 1;
             } else if (c == b'e' || c == b'E')
-                && (next_digit || matches!(b.get(j + 1), Some(b'-') | Some(b'+')) && b.get(j + 2).is_some_and(|c| c.is_ascii_digit()))
+                && (next_digit
+                    || matches!(b.get(j + 1), Some(b'-') | Some(b'+'))
+                        && b.get(j + 2).is_some_and(|c| c.is_ascii_digit()))
             {
                 j += 2;
                 while j < b.len() && b[j].is_ascii_digit() {
@@ -128,7 +135,12 @@ mod tests {
 
     #[test]
     fn options_with_and_without_letters() {
-        let o = parse_options(&["A. chair".into(), "B) sofa".into(), "(C) tv".into(), "bed".into()]);
+        let o = parse_options(&[
+            "A. chair".into(),
+            "B) sofa".into(),
+            "(C) tv".into(),
+            "bed".into(),
+        ]);
         let letters: Vec<char> = o.iter().map(|c| c.letter).collect();
         assert_eq!(letters, vec!['A', 'B', 'C', 'D']);
         assert_eq!(o[1].text, "sofa");
@@ -142,7 +154,10 @@ mod tests {
         assert_eq!(first_option_letter("c.", &l), Some('C'));
         assert_eq!(first_option_letter("The answer is (D).", &l), Some('D'));
         assert_eq!(first_option_letter("Answer: **B**", &l), Some('B'));
-        assert_eq!(first_option_letter("A chair is closest, so C", &l), Some('C'));
+        assert_eq!(
+            first_option_letter("A chair is closest, so C", &l),
+            Some('C')
+        );
         assert_eq!(first_option_letter("It is E", &l), None);
         assert_eq!(first_option_letter("no idea", &l), None);
     }

@@ -26,18 +26,30 @@ pub enum RouteAction {
 /// What a question asks.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Query {
-    Counting { category: String },
-    ObjectSize { category: String },
+    Counting {
+        category: String,
+    },
+    ObjectSize {
+        category: String,
+    },
     RoomSize,
-    AbsDistance { a: String, b: String },
-    RelDistance { target: String, candidates: Vec<String> },
+    AbsDistance {
+        a: String,
+        b: String,
+    },
+    RelDistance {
+        target: String,
+        candidates: Vec<String>,
+    },
     RelDirection {
         level: DirectionLevel,
         standing: String,
         facing: String,
         query: String,
     },
-    AppearanceOrder { categories: Vec<String> },
+    AppearanceOrder {
+        categories: Vec<String>,
+    },
     RoutePlanning {
         start: String,
         facing: String,
@@ -127,10 +139,12 @@ pub fn parse_question(question: &str) -> Result<Query, QuestionError> {
     let q = q.split_whitespace().collect::<Vec<_>>().join(" ");
 
     if q.contains("navigate to") || q.contains("you are a robot") {
-        return parse_route(&q).ok_or_else(|| fail("route planning without start, facing, destination or actions"));
+        return parse_route(&q)
+            .ok_or_else(|| fail("route planning without start, facing, destination or actions"));
     }
     if q.contains("standing by") && q.contains("facing") {
-        return parse_direction(&q).ok_or_else(|| fail("relative direction without the three objects"));
+        return parse_direction(&q)
+            .ok_or_else(|| fail("relative direction without the three objects"));
     }
     if q.contains("appearance order") {
         let tail = after_until(&q, "in the video:", &["?"])
@@ -144,7 +158,11 @@ pub fn parse_question(question: &str) -> Result<Query, QuestionError> {
         return Ok(Query::AppearanceOrder { categories });
     }
     if q.contains("closest to the") || q.contains("nearest to the") {
-        let key = if q.contains("closest to the") { "closest to the " } else { "nearest to the " };
+        let key = if q.contains("closest to the") {
+            "closest to the "
+        } else {
+            "nearest to the "
+        };
         let target = after_until(&q, key, &["?"])
             .and_then(category)
             .ok_or_else(|| fail("relative distance without a target"))?;
@@ -174,7 +192,9 @@ pub fn parse_question(question: &str) -> Result<Query, QuestionError> {
     }
     if q.contains("longest dimension") {
         // "... (length, width, or height) of the {category}, measured in centimeters?"
-        let i = q.rfind(" of the ").ok_or_else(|| fail("object size without an object"))?;
+        let i = q
+            .rfind(" of the ")
+            .ok_or_else(|| fail("object size without an object"))?;
         let rest = &q[i + " of the ".len()..];
         let end = [",", "?", " measured", " in cm", " in centimeters"]
             .iter()
@@ -193,9 +213,15 @@ pub fn parse_question(question: &str) -> Result<Query, QuestionError> {
     {
         return Ok(Query::RoomSize);
     }
-    if let Some(body) = after_until(&q, "how many ", &[" are ", " is ", " in ", " do ", " can ", "?"]) {
+    if let Some(body) = after_until(
+        &q,
+        "how many ",
+        &[" are ", " is ", " in ", " do ", " can ", "?"],
+    ) {
         let category = category(body).ok_or_else(|| fail("counting without a category"))?;
-        return Ok(Query::Counting { category });
+        return Ok(Query::Counting {
+            category: sm_memory::labels::singular(&category),
+        });
     }
     Err(fail("no known question template matches"))
 }
@@ -207,7 +233,11 @@ fn parse_direction(q: &str) -> Option<Query> {
     let i = q.find("facing the ")? + "facing the ".len();
     let after_facing = &q[i..];
     let j = after_facing.find("is the ")? + "is the ".len();
-    let query_part = after_until(&after_facing[j..], "", &[" to the ", " to my ", " on the ", " on my ", "?"])?;
+    let query_part = after_until(
+        &after_facing[j..],
+        "",
+        &[" to the ", " to my ", " on the ", " on my ", "?"],
+    )?;
     let query = category(query_part)?;
     let level = if q.contains("front-left") || q.contains("front left") || q.contains("quadrant") {
         DirectionLevel::Hard
@@ -246,9 +276,16 @@ fn parse_route(q: &str) -> Option<Query> {
             }
             (_, Some(g)) => {
                 let tail = &rest[g + "go forward until the ".len()..];
-                let end = [".", ",", " and ", " then "]
+                // The waypoint ends at punctuation, a connective, or the next step's number.
+                let numbered = tail
+                    .char_indices()
+                    .zip(tail.chars().skip(1))
+                    .find(|((_, c), next)| *c == ' ' && next.is_ascii_digit())
+                    .map(|((i, _), _)| i);
+                let end = [".", ",", " and ", " then ", "["]
                     .iter()
                     .filter_map(|e| tail.find(e))
+                    .chain(numbered)
                     .min()
                     .unwrap_or(tail.len());
                 actions.push(RouteAction::GoTo(category(&tail[..end])?));
@@ -277,7 +314,9 @@ mod tests {
         let p = |s: &str| parse_question(s).unwrap();
         assert_eq!(
             p("How many chair(s) are in this room?"),
-            Query::Counting { category: "chair".into() }
+            Query::Counting {
+                category: "chair".into()
+            }
         );
         assert_eq!(
             p("What is the length of the longest dimension (length, width, or height) of the table, measured in centimeters?"),
@@ -342,11 +381,16 @@ mod tests {
     fn free_form_and_failures() {
         assert_eq!(
             parse_question("how many tables are there?").unwrap(),
-            Query::Counting { category: "table".into() }
+            Query::Counting {
+                category: "table".into()
+            }
         );
         assert_eq!(
             parse_question("How far is the bed from the toilet?").unwrap(),
-            Query::AbsDistance { a: "bed".into(), b: "toilet".into() }
+            Query::AbsDistance {
+                a: "bed".into(),
+                b: "toilet".into()
+            }
         );
         assert!(parse_question("What colour is the sky?").is_err());
         assert!(parse_question("").is_err());

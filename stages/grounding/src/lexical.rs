@@ -13,10 +13,12 @@ use crate::GroundingError;
 /// Thresholds of lexical grounding.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LexicalParams {
-    /// A template's object phrase needs this label score to become a target (the template
-    /// guarantees it is an object, so the bar is low; below it the detector cannot see it).
+    /// A template's object phrase needs this label score to become a target. Measured on
+    /// COCO-80: real synonyms score ≥ 0.67 (stove→oven, table→dining table 0.69, sofa→couch
+    /// 0.86), classes COCO lacks score ≤ 0.50 (bathtub→toilet 0.48, door→knife 0.50).
     pub min_template_score: f64,
-    /// A free-form phrase needs this score: it may not be an object at all.
+    /// A free-form phrase needs this score: it may not be an object at all ("grab" scores
+    /// 0.37, "red coffee mug"→cup 0.60).
     pub min_free_form_score: f64,
     /// At most this many cues.
     pub max_cues: usize,
@@ -32,8 +34,8 @@ pub struct LexicalParams {
 impl Default for LexicalParams {
     fn default() -> Self {
         Self {
-            min_template_score: 0.35,
-            min_free_form_score: 0.5,
+            min_template_score: 0.55,
+            min_free_form_score: 0.55,
             max_cues: 6,
             min_cue_relevance: 0.15,
             cue_scale: 0.7,
@@ -52,6 +54,9 @@ pub struct GroundingResult {
     /// Phrases that matched no label well enough.
     pub unmapped: Vec<String>,
 }
+
+/// Floor of cue relevance when the question names no object.
+pub const NO_TARGET_RELEVANCE: f64 = 0.5;
 
 /// Target weight by rank: 1, 0.95, 0.9, ... never below 0.75.
 pub fn target_weight(rank: usize) -> f64 {
@@ -136,7 +141,11 @@ impl<E: TextEmbedder> LexicalGrounder<E> {
                 continue;
             };
             let to_targets = target_vecs.iter().map(|t| cosine(v, t)).fold(f64::MIN, f64::max);
-            let relevance = to_targets.max(cosine(v, &question_vec)).clamp(0.0, 1.0);
+            let mut relevance = to_targets.max(cosine(v, &question_vec)).clamp(0.0, 1.0);
+            if targets.is_empty() {
+                // No target (room size): every visible object bounds the space.
+                relevance = relevance.max(NO_TARGET_RELEVANCE);
+            }
             if relevance >= self.params.min_cue_relevance {
                 cues.push(WeightedLabel {
                     label: label.clone(),

@@ -233,7 +233,7 @@ pub fn free_form_phrases(text: &str) -> Vec<String> {
     let lower = text.to_lowercase().replace("(s)", "");
     let mut phrases = Vec::new();
     let mut run: Vec<&str> = Vec::new();
-    let mut flush = |run: &mut Vec<&str>, phrases: &mut Vec<String>| {
+    let flush = |run: &mut Vec<&str>, phrases: &mut Vec<String>| {
         if !run.is_empty() {
             let start = run.len().saturating_sub(3);
             let p = run[start..].join(" ");

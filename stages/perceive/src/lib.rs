@@ -1,1 +1,20 @@
-//! sm-perceive
+//! sm-perceive: the perception stage of SpatialMind (paper section 3.3) as a library.
+//!
+//! Backends are swappable by stage kind: detectors (`detect.centernet`, `detect.nanodet`,
+//! `detect.oracle`), depth (`depth.sensor`, `depth.model`), object masks (depth cluster,
+//! `segment.sam`), image embeddings (`embed.mobilenetv2`) and feature matching
+//! (`match.xfeat`). Every model runs through `sm-onnx` (verified, session reused) and takes
+//! a batch of frames, the batch size being a parameter.
+
+pub mod depth;
+pub mod detect;
+pub mod embed;
+mod error;
+mod image_io;
+pub mod matching;
+pub mod objects;
+pub mod segment;
+
+pub use error::{PerceiveError, Result};
+pub use image_io::{load_depth_u16, load_rgb, RgbImage};
+pub use sm_onnx::ImageRef;

@@ -248,8 +248,11 @@ pub fn wall_texture(rng: &mut ChaCha8Rng, photos: &Photos, width: usize, metres:
     let s = width as f64;
     for y in 0..height {
         for x in 0..width {
-            let n = noise.fbm(x as f64, y as f64, s, 16, 5);
-            let m = 0.8 + 0.35 * n;
+            // Plaster: broad clouds plus fine speckle, so that bare walls still carry
+            // corners for feature matching.
+            let n = noise.fbm(x as f64, y as f64, s, 16, 6);
+            let fine = noise.lattice(x as i64, y as i64 + 7919, 1 << 20);
+            let m = 0.65 + 0.5 * n + 0.12 * (fine - 0.5);
             texels[y * width + x] = [base[0] * m, base[1] * m, base[2] * m];
         }
     }

@@ -1,0 +1,13 @@
+//! `match.xfeat`: XFeat keypoints and descriptors, mutual-nearest-neighbour matching with a
+//! cosine threshold, optionally only inside given boxes (the paper matches inside the boxes
+//! of task-relevant objects), and the stereo benchmark.
+
+mod bench;
+mod mutual;
+mod npz;
+mod xfeat;
+
+pub use bench::{bench_match, BenchMatch};
+pub use mutual::MutualMatcher;
+pub use npz::{read_npz_f32, NpyArray};
+pub use xfeat::{Features, Match, XFeat, XFeatConfig, KIND};

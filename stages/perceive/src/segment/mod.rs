@@ -1,0 +1,5 @@
+//! Promptable segmentation (`segment.sam`).
+
+mod sam;
+
+pub use sam::{Sam, SamConfig, KIND};

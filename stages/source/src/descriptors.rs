@@ -1,0 +1,57 @@
+//! Ports and parameters of the source stage kinds.
+
+use sm_graph::{ParamDecl, ParamType, PortDecl, StageDescriptor};
+
+const BINARY: &str = "sm-source";
+
+pub const SCENE: StageDescriptor = StageDescriptor {
+    kind: "source.scene",
+    binary: BINARY,
+    doc: "Reads a scene directory and publishes its frames, sensor depth and camera",
+    inputs: &[],
+    outputs: &[
+        PortDecl::output("frames", "Frame", "every frame once, as a frame store"),
+        PortDecl::output("depth", "Depth", "sensor depth per frame (metres), as a frame store"),
+        PortDecl::output("camera", "Camera", "pinhole intrinsics, one message"),
+    ],
+    params: &[
+        ParamDecl::new("path", ParamType::Path, None, "scene directory"),
+        ParamDecl::new("max_frames", ParamType::Int, Some("0"), "publish at most this many frames (0 = all)"),
+        ParamDecl::new("stride", ParamType::Int, Some("1"), "publish every n-th frame"),
+        ParamDecl::new("fps", ParamType::Float, Some("30.0"), "frame rate of the recording, for timestamps"),
+    ],
+};
+
+pub const VIDEO: StageDescriptor = StageDescriptor {
+    kind: "source.video",
+    binary: BINARY,
+    doc: "Decodes a video file with the ffmpeg command and publishes its frames and a camera",
+    inputs: &[],
+    outputs: &[
+        PortDecl::output("frames", "Frame", "decoded frames, as a frame store"),
+        PortDecl::output("camera", "Camera", "intrinsics from the horizontal field of view"),
+    ],
+    params: &[
+        ParamDecl::new("path", ParamType::Path, None, "video file (anything ffmpeg reads)"),
+        ParamDecl::new("fps", ParamType::Float, Some("5.0"), "frames per second to sample"),
+        ParamDecl::new("width", ParamType::Int, Some("640"), "output width (height keeps the aspect ratio)"),
+        ParamDecl::new("hfov_deg", ParamType::Float, Some("65.0"), "horizontal field of view of the camera"),
+        ParamDecl::new("max_frames", ParamType::Int, Some("600"), "stop after this many frames"),
+    ],
+};
+
+pub const QUERY: StageDescriptor = StageDescriptor {
+    kind: "source.query",
+    binary: BINARY,
+    doc: "Publishes the question (text, options, type)",
+    inputs: &[],
+    outputs: &[PortDecl::output("query", "Query", "the question, one message")],
+    params: &[
+        ParamDecl::new("text", ParamType::String, None, "the question"),
+        ParamDecl::new("options", ParamType::StringList, Some("[]"), "multiple-choice options, e.g. [\"A. chair\"]"),
+        ParamDecl::new("question_type", ParamType::String, Some("\"\""), "VSI-Bench question type, when known"),
+        ParamDecl::new("id", ParamType::String, Some("\"\""), "question id, when known"),
+    ],
+};
+
+pub const DESCRIPTORS: &[StageDescriptor] = &[SCENE, VIDEO, QUERY];

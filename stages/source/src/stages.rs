@@ -1,0 +1,213 @@
+//! The stage implementations: bind the scene reader and the video decoder to ports.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde::Deserialize;
+use sm_graph::NodeConfig;
+use sm_messages::{CameraIntrinsics, Depth, Frame, PixelFormat, Query};
+use sm_runtime::{PortOptions, Stage, StageContext};
+use sm_scene::SceneDir;
+
+use crate::progress;
+use crate::video::{intrinsics_from_hfov, VideoFrames};
+
+/// Bytes reserved for a message's JSON part in a frame store chunk.
+const META_RESERVE: usize = 1024;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneParams {
+    pub path: PathBuf,
+    pub max_frames: i64,
+    pub stride: i64,
+    pub fps: f64,
+}
+
+/// `source.scene`.
+pub struct SceneSource {
+    scene: SceneDir,
+    indices: Vec<usize>,
+    fps: f64,
+}
+
+impl Stage for SceneSource {
+    type Params = SceneParams;
+
+    fn new(p: SceneParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        let scene = SceneDir::open(&p.path).with_context(|| format!("opening scene {}", p.path.display()))?;
+        anyhow::ensure!(p.stride >= 1, "parameter stride must be >= 1, got {}", p.stride);
+        anyhow::ensure!(p.fps > 0.0, "parameter fps must be > 0, got {}", p.fps);
+        let mut indices: Vec<usize> = (0..scene.len()).step_by(p.stride as usize).collect();
+        if p.max_frames > 0 {
+            indices.truncate(p.max_frames as usize);
+        }
+        anyhow::ensure!(!indices.is_empty(), "scene {} has no frames", p.path.display());
+        Ok(SceneSource { scene, indices, fps: p.fps })
+    }
+
+    fn port_options(&self) -> PortOptions {
+        let cam = self.scene.camera();
+        let pixels = cam.width as usize * cam.height as usize;
+        PortOptions::default()
+            .frame_store("frames", self.indices.len(), pixels * 3 + META_RESERVE)
+            .frame_store("depth", self.indices.len(), pixels * 4 + META_RESERVE)
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        let cam = *self.scene.camera();
+        let intrinsics =
+            CameraIntrinsics { fx: cam.fx, fy: cam.fy, cx: cam.cx, cy: cam.cy, width: cam.width, height: cam.height };
+        let mut camera = ctx.output("camera")?;
+        camera.send(&intrinsics)?;
+        camera.close()?;
+        let mut frames = ctx.frame_store_writer("frames")?;
+        let mut depth = ctx.frame_store_writer("depth")?;
+        let total = self.indices.len() as u64;
+        let has_depth = self.scene.has_depth();
+        for (n, &i) in self.indices.iter().enumerate() {
+            if ctx.should_stop() {
+                return Err(sm_runtime::TransportError::Stopped.into());
+            }
+            let img = self.scene.frame(i).with_context(|| format!("reading frame {i}"))?;
+            anyhow::ensure!(
+                img.width() == cam.width && img.height() == cam.height,
+                "frame {i} is {}x{} but camera.json says {}x{}",
+                img.width(),
+                img.height(),
+                cam.width,
+                cam.height
+            );
+            let meta = Frame {
+                index: i as u64,
+                timestamp_ns: (i as f64 / self.fps * 1e9) as u64,
+                width: cam.width,
+                height: cam.height,
+                format: PixelFormat::Rgb8,
+                total: Some(total),
+            };
+            let raw = img.as_raw();
+            frames.publish(i as u64, &meta, raw.len(), |buf| buf.copy_from_slice(raw))?;
+            if has_depth {
+                if let Some(d) = self.scene.depth(i).with_context(|| format!("reading depth of frame {i}"))? {
+                    let meta = Depth {
+                        index: i as u64,
+                        width: cam.width,
+                        height: cam.height,
+                        source: "sensor".into(),
+                        metric: true,
+                    };
+                    depth.publish(i as u64, &meta, d.len() * 4, |buf| {
+                        for (dst, v) in buf.chunks_exact_mut(4).zip(&d) {
+                            dst.copy_from_slice(&v.to_le_bytes());
+                        }
+                    })?;
+                }
+            }
+            if n % 10 == 0 || n + 1 == self.indices.len() {
+                progress::report("frames", n as u64 + 1, Some(total));
+            }
+        }
+        tracing::info!("published {} frames (store: {} MiB)", frames.published(), frames.shm_bytes() >> 20);
+        depth.finish()?;
+        frames.finish()?;
+        Ok(())
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VideoParams {
+    pub path: PathBuf,
+    pub fps: f64,
+    pub width: i64,
+    pub hfov_deg: f64,
+    pub max_frames: i64,
+}
+
+/// `source.video`.
+pub struct VideoSource {
+    video: VideoFrames,
+    params: VideoParams,
+}
+
+impl Stage for VideoSource {
+    type Params = VideoParams;
+
+    fn new(p: VideoParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        anyhow::ensure!(p.width >= 16 && p.width % 2 == 0, "parameter width must be an even number >= 16, got {}", p.width);
+        anyhow::ensure!(p.fps > 0.0, "parameter fps must be > 0, got {}", p.fps);
+        let video = VideoFrames::open(&p.path, p.fps, p.width as u32)?;
+        Ok(VideoSource { video, params: p })
+    }
+
+    fn port_options(&self) -> PortOptions {
+        let bytes = self.video.width as usize * self.video.height as usize * 3 + META_RESERVE;
+        PortOptions::default().frame_store("frames", self.params.max_frames.max(1) as usize, bytes)
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        let (w, h) = (self.video.width, self.video.height);
+        let mut camera = ctx.output("camera")?;
+        camera.send(&intrinsics_from_hfov(w, h, self.params.hfov_deg))?;
+        camera.close()?;
+        let mut frames = ctx.frame_store_writer("frames")?;
+        let mut i = 0u64;
+        while (i as i64) < self.params.max_frames {
+            if ctx.should_stop() {
+                return Err(sm_runtime::TransportError::Stopped.into());
+            }
+            let Some(pixels) = self.video.next_frame()? else { break };
+            let meta = Frame {
+                index: i,
+                timestamp_ns: (i as f64 / self.params.fps * 1e9) as u64,
+                width: w,
+                height: h,
+                format: PixelFormat::Rgb8,
+                total: None,
+            };
+            frames.publish(i, &meta, pixels.len(), |buf| buf.copy_from_slice(&pixels))?;
+            i += 1;
+            if i % 10 == 0 {
+                progress::report("frames", i, None);
+            }
+        }
+        anyhow::ensure!(i > 0, "video {} has no frames", self.params.path.display());
+        tracing::info!("decoded {i} frames of {w}x{h}");
+        frames.finish()?;
+        Ok(())
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QueryParams {
+    pub text: String,
+    pub options: Vec<String>,
+    pub question_type: String,
+    pub id: String,
+}
+
+/// `source.query`.
+pub struct QuerySource {
+    query: Query,
+}
+
+impl Stage for QuerySource {
+    type Params = QueryParams;
+
+    fn new(p: QueryParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        anyhow::ensure!(!p.text.trim().is_empty(), "parameter text (the question) is empty");
+        let opt = |s: String| if s.is_empty() { None } else { Some(s) };
+        Ok(QuerySource {
+            query: Query { id: opt(p.id), text: p.text, options: p.options, question_type: opt(p.question_type) },
+        })
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        let mut out = ctx.output("query")?;
+        out.send(&self.query)?;
+        out.close()?;
+        Ok(())
+    }
+}
