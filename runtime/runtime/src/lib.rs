@@ -1,6 +1,7 @@
 //! sm-runtime: moves SpatialMind messages between stage processes over iceoryx2 shared
 //! memory and hosts stages (`Stage` + `stage_main`). Stage authors never touch iceoryx2.
 
+pub mod bench;
 pub mod error;
 pub mod iox;
 pub mod pubsub;

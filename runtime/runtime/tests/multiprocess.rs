@@ -311,3 +311,23 @@ fn sigterm_stops_a_blocked_stage_promptly() {
         assert!(s.code().is_some(), "{id} did not exit by itself: {s}");
     }
 }
+
+#[test]
+fn transport_bench_reports_both_transports() {
+    let out = Command::new(env!("CARGO_BIN_EXE_sm-bench-transport"))
+        .args(["--json", "--sizes", "8,65536", "--scale", "0.01"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let sizes = v["sizes"].as_array().unwrap();
+    assert_eq!(sizes.len(), 2);
+    assert_eq!(sizes[1]["bytes"], 65536);
+    for s in sizes {
+        for key in ["zero_copy_p50_us", "zero_copy_p99_us", "copy_p50_us", "copy_p99_us"] {
+            let x = s[key].as_f64().unwrap();
+            assert!(x > 0.0 && x.is_finite(), "{key} = {x}");
+        }
+        assert!(s["zero_copy_p99_us"].as_f64() >= s["zero_copy_p50_us"].as_f64());
+    }
+}

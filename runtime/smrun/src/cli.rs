@@ -28,6 +28,12 @@ pub enum Command {
     /// Benchmarks that print JSON.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Render scenes from real room layouts.
+    #[command(subcommand)]
+    Scene(crate::tools::SceneCommand),
+    /// Ground-truth spatial memories.
+    #[command(subcommand)]
+    Memory(crate::tools::MemoryCommand),
 }
 
 #[derive(Debug, Args)]
@@ -76,7 +82,9 @@ pub struct TransportArgs {
     pub iterations: usize,
 }
 
-const VERBS: &[&str] = &["run", "check", "graph", "stages", "bench", "help"];
+const VERBS: &[&str] = &[
+    "run", "check", "graph", "stages", "bench", "scene", "memory", "eval", "ask", "help",
+];
 
 /// `smrun GRAPH.toml ...` is `smrun run GRAPH.toml ...`.
 pub fn normalise_args(args: impl Iterator<Item = OsString>) -> Vec<OsString> {

@@ -4,6 +4,7 @@
 mod cli;
 mod registry;
 mod run;
+mod tools;
 
 use std::process::ExitCode;
 
@@ -41,6 +42,18 @@ impl From<anyhow::Error> for Exit {
     }
 }
 
+/// A progress bar on a terminal (hidden otherwise).
+pub fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{prefix:>10} {bar:40} {pos}/{len} {elapsed}")
+    {
+        bar.set_style(style);
+    }
+    bar.set_prefix(what.to_string());
+    bar
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse_from(cli::normalise_args(std::env::args_os()));
     let result = match cli.command {
@@ -52,6 +65,8 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Bench(b) => cli::bench(b),
+        Command::Scene(c) => tools::scene(c),
+        Command::Memory(c) => tools::memory(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -48,7 +48,12 @@ pub trait PairMatcher {
     /// Stage kind, e.g. `match.xfeat` or `matches.oracle`.
     fn name(&self) -> String;
     /// Matches between positions `a` (first pixel) and `b` (second pixel).
-    fn matches(&mut self, scene: &BenchScene, a: usize, b: usize) -> Result<Vec<PixelMatch>, String>;
+    fn matches(
+        &mut self,
+        scene: &BenchScene,
+        a: usize,
+        b: usize,
+    ) -> Result<Vec<PixelMatch>, String>;
 }
 
 /// `matches.oracle`: correspondences from ground-truth poses and depth (see
@@ -65,7 +70,12 @@ impl PairMatcher for OracleMatcher {
         "matches.oracle".into()
     }
 
-    fn matches(&mut self, scene: &BenchScene, a: usize, b: usize) -> Result<Vec<PixelMatch>, String> {
+    fn matches(
+        &mut self,
+        scene: &BenchScene,
+        a: usize,
+        b: usize,
+    ) -> Result<Vec<PixelMatch>, String> {
         let frame = |i: usize| -> Result<OracleFrame<'_>, String> {
             let f = scene.frames.get(i).ok_or_else(|| format!("no frame {i}"))?;
             Ok(OracleFrame {
@@ -76,7 +86,13 @@ impl PairMatcher for OracleMatcher {
             })
         };
         let seed = self.seed ^ ((a as u64) << 32) ^ b as u64;
-        Ok(oracle_matches(&frame(a)?, &frame(b)?, self.stride_px, self.noise_px, seed))
+        Ok(oracle_matches(
+            &frame(a)?,
+            &frame(b)?,
+            self.stride_px,
+            self.noise_px,
+            seed,
+        ))
     }
 }
 
@@ -165,7 +181,13 @@ struct PairCache {
 }
 
 impl PairCache {
-    fn matches(&mut self, scene: &BenchScene, m: &mut dyn PairMatcher, a: usize, b: usize) -> Result<Vec<PixelMatch>, String> {
+    fn matches(
+        &mut self,
+        scene: &BenchScene,
+        m: &mut dyn PairMatcher,
+        a: usize,
+        b: usize,
+    ) -> Result<Vec<PixelMatch>, String> {
         let (lo, hi) = (a.min(b), a.max(b));
         let t = Instant::now();
         let mut fresh = false;
@@ -177,7 +199,13 @@ impl PairCache {
         if fresh {
             self.match_s += t.elapsed().as_secs_f64();
         }
-        got.map(|v| if a == lo { v } else { v.into_iter().map(|(p, q, s)| (q, p, s)).collect() })
+        got.map(|v| {
+            if a == lo {
+                v
+            } else {
+                v.into_iter().map(|(p, q, s)| (q, p, s)).collect()
+            }
+        })
     }
 
     fn align(
@@ -203,9 +231,11 @@ impl PairCache {
             };
             self.results.insert((lo, hi), r);
         }
-        let r = self.results.get(&(lo, hi)).cloned().unwrap_or_else(|| {
-            Err(PairFailure::InvalidInput("pair cache miss".into()))
-        })?;
+        let r = self
+            .results
+            .get(&(lo, hi))
+            .cloned()
+            .unwrap_or_else(|| Err(PairFailure::InvalidInput("pair cache miss".into())))?;
         Ok(if a == lo {
             r
         } else {
@@ -223,17 +253,28 @@ fn ate_of(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Option<crate::
 
 /// Runs one scene: MST and sequential alignment on the same key frames, refinement and
 /// fusion on the MST poses, and the metrics.
-pub fn run_scene(scene: &BenchScene, matcher: &mut dyn PairMatcher, params: &BenchParams) -> Result<SceneReport, AlignError> {
+pub fn run_scene(
+    scene: &BenchScene,
+    matcher: &mut dyn PairMatcher,
+    params: &BenchParams,
+) -> Result<SceneReport, AlignError> {
     let n = scene.frames.len();
     if n == 0 {
-        return Err(AlignError::Empty(format!("scene {} has no frames", scene.name)));
+        return Err(AlignError::Empty(format!(
+            "scene {} has no frames",
+            scene.name
+        )));
     }
     let depths: Vec<DepthView> = scene
         .frames
         .iter()
         .map(|f| DepthView::new(f.intrinsics.width, f.intrinsics.height, &f.depth))
         .collect::<Result<_, _>>()?;
-    let boxes: Vec<Vec<[f32; 4]>> = scene.frames.iter().map(|f| f.objects.iter().map(|o| o.bbox).collect()).collect();
+    let boxes: Vec<Vec<[f32; 4]>> = scene
+        .frames
+        .iter()
+        .map(|f| f.objects.iter().map(|o| o.bbox).collect())
+        .collect();
     let views: Vec<FrameView> = (0..n)
         .map(|i| FrameView {
             intrinsics: scene.frames[i].intrinsics,
@@ -242,7 +283,11 @@ pub fn run_scene(scene: &BenchScene, matcher: &mut dyn PairMatcher, params: &Ben
         })
         .collect();
     let indices: Vec<u64> = scene.frames.iter().map(|f| f.index).collect();
-    let gt: Vec<(u64, Isometry3<f64>)> = scene.frames.iter().map(|f| (f.index, f.gt_world_from_camera)).collect();
+    let gt: Vec<(u64, Isometry3<f64>)> = scene
+        .frames
+        .iter()
+        .map(|f| (f.index, f.gt_world_from_camera))
+        .collect();
     let mut cache = PairCache {
         results: HashMap::new(),
         matches: HashMap::new(),
@@ -269,7 +314,9 @@ pub fn run_scene(scene: &BenchScene, matcher: &mut dyn PairMatcher, params: &Ben
         })
         .collect();
     let recoveries = match &params.refine {
-        Some(rp) => refine_geometry(&mut frames, rp, |s, t| cache.matches(scene, matcher, s, t).ok()),
+        Some(rp) => refine_geometry(&mut frames, rp, |s, t| {
+            cache.matches(scene, matcher, s, t).ok()
+        }),
         None => Vec::new(),
     };
     let fusion = fuse_objects(&frames, &params.fusion)?;
@@ -294,8 +341,16 @@ pub fn run_scene(scene: &BenchScene, matcher: &mut dyn PairMatcher, params: &Ben
         mst_root: indices[mst.root],
         pairs_aligned: cache.results.len(),
         pairs_failed: failed,
-        ms_per_pair: if cache.computed == 0 { 0.0 } else { 1e3 * cache.align_s / cache.computed as f64 },
-        ms_matching_per_pair: if cache.matches.is_empty() { 0.0 } else { 1e3 * cache.match_s / cache.matches.len() as f64 },
+        ms_per_pair: if cache.computed == 0 {
+            0.0
+        } else {
+            1e3 * cache.align_s / cache.computed as f64
+        },
+        ms_matching_per_pair: if cache.matches.is_empty() {
+            0.0
+        } else {
+            1e3 * cache.match_s / cache.matches.len() as f64
+        },
         recovered_objects: recoveries.len(),
         fused_objects: memory.objects.len(),
         gt_objects: scene.gt_objects.len(),
@@ -320,7 +375,10 @@ pub fn run_align_bench(
         reports.push(run_scene(s, matcher, params)?);
     }
     let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-    let all_errors: Vec<f64> = reports.iter().flat_map(|r| r.object_errors.iter().copied()).collect();
+    let all_errors: Vec<f64> = reports
+        .iter()
+        .flat_map(|r| r.object_errors.iter().copied())
+        .collect();
     let exact: usize = reports.iter().map(|r| r.count_exact).sum();
     let cats: usize = reports.iter().map(|r| r.count_categories).sum();
     Ok(AlignBenchReport {

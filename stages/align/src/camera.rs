@@ -103,7 +103,7 @@ pub fn unproject(k: &CameraIntrinsics, u: f64, v: f64, z: f64) -> Point3<f64> {
 
 /// Pixel of a camera-frame point, or `None` behind (or too close to) the camera.
 pub fn project(k: &CameraIntrinsics, p: &Point3<f64>) -> Option<[f64; 2]> {
-    if !(p.z > 1e-6) {
+    if p.z.is_nan() || p.z <= 1e-6 {
         return None;
     }
     Some([k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy])

@@ -6,13 +6,19 @@ use sm_memory::OrientedBox;
 
 /// Convex hull of 2D points (Andrew's monotone chain), counter-clockwise, no repeats.
 pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut p: Vec<[f64; 2]> = points.iter().copied().filter(|q| q[0].is_finite() && q[1].is_finite()).collect();
+    let mut p: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|q| q[0].is_finite() && q[1].is_finite())
+        .collect();
     p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
     p.dedup();
     if p.len() < 3 {
         return p;
     }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
     let mut lower: Vec<[f64; 2]> = Vec::new();
     for &q in &p {
         while lower.len() >= 2 && cross(lower[lower.len() - 2], lower[lower.len() - 1], q) <= 0.0 {
@@ -89,7 +95,10 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
 /// bleeding at the object's silhouette, and a hull would keep every one of them.
 pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64) -> Option<OrientedBox> {
-    let pts: Vec<&Point3<f64>> = points.iter().filter(|p| p.coords.iter().all(|x| x.is_finite())).collect();
+    let pts: Vec<&Point3<f64>> = points
+        .iter()
+        .filter(|p| p.coords.iter().all(|x| x.is_finite()))
+        .collect();
     if pts.is_empty() {
         return None;
     }
@@ -99,7 +108,10 @@ pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64) -> Option<Oriente
     };
     let mx = median(pts.iter().map(|p| p.x).collect());
     let my = median(pts.iter().map(|p| p.y).collect());
-    let dist: Vec<f64> = pts.iter().map(|p| ((p.x - mx).powi(2) + (p.y - my).powi(2)).sqrt()).collect();
+    let dist: Vec<f64> = pts
+        .iter()
+        .map(|p| ((p.x - mx).powi(2) + (p.y - my).powi(2)).sqrt())
+        .collect();
     let md = median(dist.clone());
     let keep: Vec<&Point3<f64>> = pts
         .iter()
@@ -114,7 +126,11 @@ pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64) -> Option<Oriente
     let (z0, z1) = (percentile(&z, 0.02), percentile(&z, 0.98));
     Some(OrientedBox {
         centre: [centre[0], centre[1], 0.5 * (z0 + z1)],
-        size: [size[0].max(min_extent_m), size[1].max(min_extent_m), (z1 - z0).max(min_extent_m)],
+        size: [
+            size[0].max(min_extent_m),
+            size[1].max(min_extent_m),
+            (z1 - z0).max(min_extent_m),
+        ],
         yaw,
     })
 }

@@ -81,7 +81,11 @@ struct Cluster {
     recovered: usize,
 }
 
-fn padded_bounds(points: &[Point3<f64>], trim: f64, min_extent: f64) -> Option<([f64; 3], [f64; 3])> {
+fn padded_bounds(
+    points: &[Point3<f64>],
+    trim: f64,
+    min_extent: f64,
+) -> Option<([f64; 3], [f64; 3])> {
     let (mut lo, mut hi) = trimmed_bounds(points, trim)?;
     for a in 0..3 {
         let grow = (min_extent - (hi[a] - lo[a])).max(0.0) * 0.5;
@@ -143,20 +147,28 @@ impl Cluster {
 pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fusion, AlignError> {
     let levelling = estimate_levelling(frames, params.up, &params.floor)?;
     let world_from_root = levelling.world_from_root;
-    let mut order: Vec<usize> = (0..frames.len()).filter(|&i| frames[i].root_from_camera.is_some()).collect();
+    let mut order: Vec<usize> = (0..frames.len())
+        .filter(|&i| frames[i].root_from_camera.is_some())
+        .collect();
     order.sort_by_key(|&i| frames[i].index);
     let mut clusters: Vec<Cluster> = Vec::new();
     let mut camera_centres = Vec::new();
     for &fi in &order {
         let f = &frames[fi];
-        let Some(root_from_cam) = f.root_from_camera else { continue };
+        let Some(root_from_cam) = f.root_from_camera else {
+            continue;
+        };
         let c = world_from_root * root_from_cam * Point3::origin();
         camera_centres.push([c.x, c.y, c.z]);
         for (oi, o) in f.objects.iter().enumerate() {
             if o.points_in_camera.len() < params.min_points {
                 continue;
             }
-            let root: Vec<Point3<f64>> = o.points_in_camera.iter().map(|p| root_from_cam * p).collect();
+            let root: Vec<Point3<f64>> = o
+                .points_in_camera
+                .iter()
+                .map(|p| root_from_cam * p)
+                .collect();
             let world: Vec<Point3<f64>> = root.iter().map(|p| world_from_root * p).collect();
             let Some((lo, hi)) = padded_bounds(&world, params.trim, params.min_extent_m) else {
                 continue;
@@ -212,7 +224,9 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
     }
     let mut objects = Vec::new();
     for c in clusters {
-        let Some(bbox) = oriented_box(&c.world, 0.01) else { continue };
+        let Some(bbox) = oriented_box(&c.world, 0.01) else {
+            continue;
+        };
         let frames_seen: Vec<u64> = c.frames.iter().copied().collect();
         let first_seen_frame = frames_seen.first().copied().unwrap_or(0);
         let mut members = c.members;
@@ -246,8 +260,12 @@ pub fn unique_colours(n: usize) -> Vec<[u8; 3]> {
     let mut k = 0usize;
     while out.len() < n {
         let h = (k as f64 * 0.618_033_988_749_895).fract();
-        let v = if (k / 7) % 2 == 0 { 0.92 } else { 0.7 };
-        let s = if (k / 14) % 2 == 0 { 0.75 } else { 0.5 };
+        let v = if (k / 7).is_multiple_of(2) { 0.92 } else { 0.7 };
+        let s = if (k / 14).is_multiple_of(2) {
+            0.75
+        } else {
+            0.5
+        };
         let c = hsv_to_rgb(h, s, v);
         if !out.contains(&c) && c != [0, 0, 0] && c != [255, 255, 255] {
             out.push(c);
@@ -274,7 +292,11 @@ fn hsv_to_rgb(h: f64, s: f64, v: f64) -> [u8; 3] {
         4 => (t, p, v),
         _ => (v, p, q),
     };
-    [(r * 255.0).round() as u8, (g * 255.0).round() as u8, (b * 255.0).round() as u8]
+    [
+        (r * 255.0).round() as u8,
+        (g * 255.0).round() as u8,
+        (b * 255.0).round() as u8,
+    ]
 }
 
 impl Fusion {

@@ -38,7 +38,10 @@ pub fn fit_rigid_weighted(
     if a.len() < 2 {
         return Err(AlignError::InvalidInput("rigid fit needs 2 points".into()));
     }
-    let finite = a.iter().chain(b).all(|p| p.coords.iter().all(|c| c.is_finite()))
+    let finite = a
+        .iter()
+        .chain(b)
+        .all(|p| p.coords.iter().all(|c| c.is_finite()))
         && w.iter().all(|x| x.is_finite() && *x >= 0.0);
     let total: f64 = w.iter().sum();
     if !finite || total <= 0.0 {

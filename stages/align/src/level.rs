@@ -45,7 +45,7 @@ impl Default for FloorParams {
             max_tilt_deg: 25.0,
             iterations: 300,
             min_fraction: 0.05,
-            seed: 0xF100_0A,
+            seed: 0x00F1_000A,
         }
     }
 }
@@ -80,7 +80,9 @@ pub fn sample_scene_points(frames: &[FrameObjects], stride_px: usize) -> Vec<Poi
     let s = stride_px.max(1);
     let mut out = Vec::new();
     for f in frames {
-        let Some(root_from_cam) = f.root_from_camera else { continue };
+        let Some(root_from_cam) = f.root_from_camera else {
+            continue;
+        };
         for y in (s / 2..f.depth.height()).step_by(s) {
             for x in (s / 2..f.depth.width()).step_by(s) {
                 if let Some(d) = f.depth.at(x, y) {
@@ -103,7 +105,11 @@ pub struct Plane {
 /// Fits the floor: among planes within `max_tilt_deg` of `up_guess` with enough support, the
 /// lowest one that has at least half the best support (tables and ceilings are also level;
 /// the floor is the low one with most points under nothing).
-pub fn fit_floor(points: &[Point3<f64>], up_guess: &Vector3<f64>, params: &FloorParams) -> Option<Plane> {
+pub fn fit_floor(
+    points: &[Point3<f64>],
+    up_guess: &Vector3<f64>,
+    params: &FloorParams,
+) -> Option<Plane> {
     let n = points.len();
     if n < 30 {
         return None;
@@ -112,8 +118,15 @@ pub fn fit_floor(points: &[Point3<f64>], up_guess: &Vector3<f64>, params: &Floor
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let mut hyps: Vec<(usize, f64, Vector3<f64>)> = Vec::new();
     for _ in 0..params.iterations {
-        let (i, j, k) = (rng.random_range(0..n), rng.random_range(0..n), rng.random_range(0..n));
-        let Some(mut normal) = (points[j] - points[i]).cross(&(points[k] - points[i])).try_normalize(1e-9) else {
+        let (i, j, k) = (
+            rng.random_range(0..n),
+            rng.random_range(0..n),
+            rng.random_range(0..n),
+        );
+        let Some(mut normal) = (points[j] - points[i])
+            .cross(&(points[k] - points[i]))
+            .try_normalize(1e-9)
+        else {
             continue;
         };
         if normal.dot(up_guess) < 0.0 {
@@ -130,7 +143,9 @@ pub fn fit_floor(points: &[Point3<f64>], up_guess: &Vector3<f64>, params: &Floor
         hyps.push((count, offset, normal));
     }
     let best = hyps.iter().map(|h| h.0).max()?;
-    let min_count = ((params.min_fraction * n as f64).ceil() as usize).max(best / 2).max(3);
+    let min_count = ((params.min_fraction * n as f64).ceil() as usize)
+        .max(best / 2)
+        .max(3);
     let (_, _, normal0) = hyps
         .iter()
         .filter(|h| h.0 >= min_count)
@@ -144,7 +159,11 @@ pub fn fit_floor(points: &[Point3<f64>], up_guess: &Vector3<f64>, params: &Floor
         .filter(|&i| (normal0.dot(&points[i].coords) - offset0).abs() < params.inlier_m)
         .collect();
     // Least-squares refinement of the normal on the inliers.
-    let c: Vector3<f64> = inliers.iter().map(|&i| points[i].coords).sum::<Vector3<f64>>() / inliers.len() as f64;
+    let c: Vector3<f64> = inliers
+        .iter()
+        .map(|&i| points[i].coords)
+        .sum::<Vector3<f64>>()
+        / inliers.len() as f64;
     let mut cov = Matrix3::zeros();
     for &i in &inliers {
         let d = points[i].coords - c;
@@ -166,19 +185,29 @@ pub fn fit_floor(points: &[Point3<f64>], up_guess: &Vector3<f64>, params: &Floor
         normal = *normal0;
     }
     let offset = normal.dot(&c);
-    let below = points.iter().filter(|p| normal.dot(&p.coords) < offset - 0.1).count();
+    let below = points
+        .iter()
+        .filter(|p| normal.dot(&p.coords) < offset - 0.1)
+        .count();
     if below as f64 > 0.1 * n as f64 {
         return None;
     }
     let inliers = (0..n)
         .filter(|&i| (normal.dot(&points[i].coords) - offset).abs() < params.inlier_m)
         .collect();
-    Some(Plane { normal, offset, inliers })
+    Some(Plane {
+        normal,
+        offset,
+        inliers,
+    })
 }
 
 /// `world_from_root` with `up` -> +z, the root camera's forward (levelled) -> +y, its right
 /// -> +x, the root camera above the origin and `z = 0` at `floor_offset` when given.
-pub fn levelling_transform(up: &Vector3<f64>, floor_offset: Option<f64>) -> Result<Isometry3<f64>, AlignError> {
+pub fn levelling_transform(
+    up: &Vector3<f64>,
+    floor_offset: Option<f64>,
+) -> Result<Isometry3<f64>, AlignError> {
     let up = up
         .try_normalize(1e-9)
         .ok_or_else(|| AlignError::Degenerate("zero up vector".into()))?;

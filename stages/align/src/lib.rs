@@ -21,13 +21,15 @@ pub mod pairwise;
 pub mod refine;
 pub mod tree;
 
+pub use bench::{
+    run_align_bench, AlignBenchReport, BenchFrame, BenchParams, BenchScene, PairMatcher,
+};
 pub use camera::DepthView;
 pub use error::{AlignError, PairFailure};
-pub use objects::{FrameObjects, ObservedObject};
-pub use pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
-pub use tree::{align_mst, align_sequential, Alignment, MstParams};
-pub use refine::{refine_geometry, Recovery, RefineParams};
 pub use fusion::{fuse_objects, FusedObject, Fusion, FusionParams};
 pub use level::{Levelling, UpSource};
-pub use bench::{run_align_bench, AlignBenchReport, BenchFrame, BenchParams, BenchScene, PairMatcher};
 pub use metrics::{camera_centre_ate, count_accuracy, match_objects, Ate};
+pub use objects::{FrameObjects, ObservedObject};
+pub use pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
+pub use refine::{refine_geometry, Recovery, RefineParams};
+pub use tree::{align_mst, align_sequential, Alignment, MstParams};

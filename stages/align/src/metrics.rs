@@ -44,7 +44,11 @@ pub fn camera_centre_ate(
         }),
         n => {
             let fit = fit_rigid(&a, &b)?;
-            let sq: f64 = a.iter().zip(&b).map(|(p, q)| (fit.b_from_a * p - q).norm_squared()).sum();
+            let sq: f64 = a
+                .iter()
+                .zip(&b)
+                .map(|(p, q)| (fit.b_from_a * p - q).norm_squared())
+                .sum();
             Ok(Ate {
                 rmse_m: (sq / n as f64).sqrt(),
                 gt_from_est: fit.b_from_a,
@@ -106,7 +110,11 @@ pub fn median(values: &[f64]) -> Option<f64> {
     }
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
 }
 
 /// Per-category object counts.
@@ -136,6 +144,10 @@ pub fn count_accuracy(est: &[MemoryObject], gt: &[MemoryObject]) -> CountAccurac
         per_label,
         exact,
         categories,
-        accuracy: if categories == 0 { 1.0 } else { exact as f64 / categories as f64 },
+        accuracy: if categories == 0 {
+            1.0
+        } else {
+            exact as f64 / categories as f64
+        },
     }
 }

@@ -11,6 +11,12 @@ use crate::camera::{in_image, project, unproject, DepthView};
 use crate::objects::ObservedObject;
 use crate::pairwise::PixelMatch;
 
+/// A pixel in one frame and where it lands in another.
+type PixelPair = ([f64; 2], [f64; 2]);
+
+/// Points, pixel box and pixel count of one instance.
+type Instance = (Vec<Point3<f64>>, [f32; 4], usize);
+
 /// A frame as the oracles see it.
 #[derive(Debug, Clone, Copy)]
 pub struct OracleFrame<'a> {
@@ -22,7 +28,7 @@ pub struct OracleFrame<'a> {
 /// Pixels of `a` (on a grid of `stride_px`) that are visible in `b`, with their position in
 /// `b`: lifted with `a`'s depth, moved with the true poses, kept when `b`'s depth agrees
 /// within `max(3 cm, 3 %)`.
-fn covisible(a: &OracleFrame, b: &OracleFrame, stride_px: usize) -> (usize, Vec<([f64; 2], [f64; 2])>) {
+fn covisible(a: &OracleFrame, b: &OracleFrame, stride_px: usize) -> (usize, Vec<PixelPair>) {
     let b_from_a = b.world_from_camera.inverse() * a.world_from_camera;
     let s = stride_px.max(1);
     let mut total = 0;
@@ -32,11 +38,15 @@ fn covisible(a: &OracleFrame, b: &OracleFrame, stride_px: usize) -> (usize, Vec<
             let Some(z) = a.depth.at(x, y) else { continue };
             total += 1;
             let q = b_from_a * unproject(&a.intrinsics, x as f64, y as f64, z);
-            let Some(uv) = project(&b.intrinsics, &q) else { continue };
+            let Some(uv) = project(&b.intrinsics, &q) else {
+                continue;
+            };
             if !in_image(&b.intrinsics, uv) {
                 continue;
             }
-            let Some(zb) = b.depth.sample(uv[0], uv[1]) else { continue };
+            let Some(zb) = b.depth.sample(uv[0], uv[1]) else {
+                continue;
+            };
             if (zb - q.z).abs() <= (0.03 * q.z).max(0.03) {
                 out.push(([x as f64, y as f64], uv));
             }
@@ -67,7 +77,11 @@ pub fn oracle_matches(
                 s * noise_px
             };
             let nb = [pb[0] + jitter(), pb[1] + jitter()];
-            ([pa[0] as f32, pa[1] as f32], [nb[0] as f32, nb[1] as f32], 1.0)
+            (
+                [pa[0] as f32, pa[1] as f32],
+                [nb[0] as f32, nb[1] as f32],
+                1.0,
+            )
         })
         .collect()
 }
@@ -109,7 +123,7 @@ where
     if mask.len() != w * depth.height() {
         return Vec::new();
     }
-    let mut by_id: BTreeMap<u32, (Vec<Point3<f64>>, [f32; 4], usize)> = BTreeMap::new();
+    let mut by_id: BTreeMap<u32, Instance> = BTreeMap::new();
     for (i, &id) in mask.iter().enumerate() {
         if id == 0 {
             continue;
@@ -120,7 +134,12 @@ where
             .or_insert_with(|| (Vec::new(), [f32::MAX, f32::MAX, f32::MIN, f32::MIN], 0));
         e.2 += 1;
         let (xf, yf) = (x as f32, y as f32);
-        e.1 = [e.1[0].min(xf), e.1[1].min(yf), e.1[2].max(xf), e.1[3].max(yf)];
+        e.1 = [
+            e.1[0].min(xf),
+            e.1[1].min(yf),
+            e.1[2].max(xf),
+            e.1[3].max(yf),
+        ];
         if let Some(z) = depth.at(x, y) {
             e.0.push(unproject(intrinsics, x as f64, y as f64, z));
         }

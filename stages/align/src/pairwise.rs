@@ -96,7 +96,10 @@ pub struct PairAlignment {
 
 fn in_any_box(p: [f32; 2], boxes: &[[f32; 4]], margin: f32) -> bool {
     boxes.iter().any(|b| {
-        p[0] >= b[0] - margin && p[0] <= b[2] + margin && p[1] >= b[1] - margin && p[1] <= b[3] + margin
+        p[0] >= b[0] - margin
+            && p[0] <= b[2] + margin
+            && p[1] >= b[1] - margin
+            && p[1] <= b[3] + margin
     })
 }
 
@@ -206,7 +209,11 @@ fn classify(corr: &[Correspondence], t: &Isometry3<f64>, params: &PairParams) ->
 }
 
 /// Draws three distinct indices whose points in a span a non-thin triangle.
-fn sample_triangle(rng: &mut ChaCha8Rng, corr: &[Correspondence], min_side: f64) -> Option<[usize; 3]> {
+fn sample_triangle(
+    rng: &mut ChaCha8Rng,
+    corr: &[Correspondence],
+    min_side: f64,
+) -> Option<[usize; 3]> {
     let n = corr.len();
     for _ in 0..20 {
         let i = rng.random_range(0..n);
@@ -238,11 +245,17 @@ pub fn ransac_rigid(
             needed,
         });
     }
-    if corr
-        .iter()
-        .any(|c| !(c.a.coords.iter().chain(c.b.coords.iter()).all(|x| x.is_finite()) && c.weight.is_finite()))
-    {
-        return Err(PairFailure::InvalidInput("non-finite correspondence".into()));
+    if corr.iter().any(|c| {
+        !(c.a
+            .coords
+            .iter()
+            .chain(c.b.coords.iter())
+            .all(|x| x.is_finite())
+            && c.weight.is_finite())
+    }) {
+        return Err(PairFailure::InvalidInput(
+            "non-finite correspondence".into(),
+        ));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let mut best: Option<(Vec<usize>, f64)> = None;
@@ -288,7 +301,8 @@ pub fn ransac_rigid(
         let pa: Vec<_> = inliers.iter().map(|&i| corr[i].a).collect();
         let pb: Vec<_> = inliers.iter().map(|&i| corr[i].b).collect();
         let w: Vec<_> = inliers.iter().map(|&i| corr[i].weight.max(1e-6)).collect();
-        let fit = fit_rigid_weighted(&pa, &pb, &w).map_err(|e| PairFailure::Degenerate(e.to_string()))?;
+        let fit =
+            fit_rigid_weighted(&pa, &pb, &w).map_err(|e| PairFailure::Degenerate(e.to_string()))?;
         if fit.spread_m[1] < params.min_spread_m {
             return Err(PairFailure::Degenerate(format!(
                 "inliers are nearly collinear (second spread {:.4} m)",

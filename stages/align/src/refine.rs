@@ -51,7 +51,7 @@ impl Default for RefineParams {
             detected_overlap: 0.3,
             min_matches: 4,
             match_reprojection_px: 8.0,
-            extent_margin_m: 0.1,
+            extent_margin_m: 0.04,
             cluster_gap_m: 0.05,
             min_mask_pixels: 15,
             max_projected_points: 400,
@@ -122,8 +122,16 @@ pub fn project_into(
         }
         inside += 1;
         let (x, y) = (uv[0] as f32, uv[1] as f32);
-        bbox = [bbox[0].min(x), bbox[1].min(y), bbox[2].max(x), bbox[3].max(y)];
-        let px = (uv[0].round().max(0.0) as usize, uv[1].round().max(0.0) as usize);
+        bbox = [
+            bbox[0].min(x),
+            bbox[1].min(y),
+            bbox[2].max(x),
+            bbox[3].max(y),
+        ];
+        let px = (
+            uv[0].round().max(0.0) as usize,
+            uv[1].round().max(0.0) as usize,
+        );
         match target.depth.at(px.0, px.1) {
             Some(d) if d < q.z - params.occlusion_tolerance_m => occluded += 1,
             Some(_) => {
@@ -168,17 +176,26 @@ fn consistent_targets(
             let z = source.depth.sample(u, v)?;
             let q = t_from_s * unproject(&source.intrinsics, u, v, z);
             let uv = project(&target.intrinsics, &q)?;
-            let err = ((uv[0] - f64::from(pt[0])).powi(2) + (uv[1] - f64::from(pt[1])).powi(2)).sqrt();
-            (err <= params.match_reprojection_px && in_image(&target.intrinsics, [f64::from(pt[0]), f64::from(pt[1])]))
-                .then_some(*pt)
+            let err =
+                ((uv[0] - f64::from(pt[0])).powi(2) + (uv[1] - f64::from(pt[1])).powi(2)).sqrt();
+            (err <= params.match_reprojection_px
+                && in_image(&target.intrinsics, [f64::from(pt[0]), f64::from(pt[1])]))
+            .then_some(*pt)
         })
         .collect()
 }
 
 fn bbox_of(points: &[[f32; 2]]) -> [f32; 4] {
-    points.iter().fold([f32::MAX, f32::MAX, f32::MIN, f32::MIN], |b, p| {
-        [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])]
-    })
+    points
+        .iter()
+        .fold([f32::MAX, f32::MAX, f32::MIN, f32::MIN], |b, p| {
+            [
+                b[0].min(p[0]),
+                b[1].min(p[1]),
+                b[2].max(p[0]),
+                b[3].max(p[1]),
+            ]
+        })
 }
 
 /// Mask of the object inside `region` of the target frame: pixels whose lifted 3D point lies
@@ -202,7 +219,9 @@ fn recover_mask(
     let mut cand: Vec<(f64, u32, Point3<f64>)> = Vec::new();
     for y in y0..=y1 {
         for x in x0..=x1 {
-            let Some(d) = target.depth.at(x, y) else { continue };
+            let Some(d) = target.depth.at(x, y) else {
+                continue;
+            };
             let p = unproject(&target.intrinsics, x as f64, y as f64, d);
             let r = root_from_t * p;
             let inside = (0..3).all(|a| r[a] >= lo[a] - m && r[a] <= hi[a] + m);
@@ -225,7 +244,10 @@ fn recover_mask(
             start = i;
         }
     }
-    cand[best.0..best.1].iter().map(|(_, i, p)| (*i, *p)).collect()
+    cand[best.0..best.1]
+        .iter()
+        .map(|(_, i, p)| (*i, *p))
+        .collect()
 }
 
 /// Recovers objects that a frame's detector missed although the poses say they are in view.
@@ -248,7 +270,10 @@ where
     let n = frames.len();
     for t in 0..n {
         for s in 0..n {
-            if s == t || frames[s].root_from_camera.is_none() || frames[t].root_from_camera.is_none() {
+            if s == t
+                || frames[s].root_from_camera.is_none()
+                || frames[t].root_from_camera.is_none()
+            {
                 continue;
             }
             for o in 0..frames[s].objects.len() {
@@ -283,15 +308,20 @@ where
         return None;
     }
     let root_from_s = src.root_from_camera?;
-    let in_root: Vec<Point3<f64>> = object.points_in_camera.iter().map(|p| root_from_s * p).collect();
+    let in_root: Vec<Point3<f64>> = object
+        .points_in_camera
+        .iter()
+        .map(|p| root_from_s * p)
+        .collect();
     let proj = project_into(&in_root, tgt, params)?;
-    if proj.inside_fraction < params.min_inside_fraction || proj.visible_fraction < params.min_visible_fraction {
+    if proj.inside_fraction < params.min_inside_fraction
+        || proj.visible_fraction < params.min_visible_fraction
+    {
         return None;
     }
-    let detected = tgt
-        .objects
-        .iter()
-        .any(|d| d.label == object.label && box_overlap_min(&d.bbox, &proj.bbox) >= params.detected_overlap);
+    let detected = tgt.objects.iter().any(|d| {
+        d.label == object.label && box_overlap_min(&d.bbox, &proj.bbox) >= params.detected_overlap
+    });
     if detected {
         return None;
     }
@@ -302,7 +332,18 @@ where
         let b = bbox_of(&targets);
         let gx = (b[2] - b[0]).max(4.0) * params.match_box_growth;
         let gy = (b[3] - b[1]).max(4.0) * params.match_box_growth;
-        ([b[0] - gx, b[1] - gy, b[2] + gx, b[3] + gy], BoxSource::Matches)
+        // Matches see only what both views share; the projection adds the parts only the
+        // guiding view saw. The 3D extent and depth cluster then trim the union.
+        let p = proj.bbox;
+        (
+            [
+                (b[0] - gx).min(p[0]),
+                (b[1] - gy).min(p[1]),
+                (b[2] + gx).max(p[2]),
+                (b[3] + gy).max(p[3]),
+            ],
+            BoxSource::Matches,
+        )
     } else {
         (proj.bbox, BoxSource::Projection)
     };
@@ -312,7 +353,10 @@ where
         return None;
     }
     let w = tgt.depth.width() as u32;
-    let pix: Vec<[f32; 2]> = mask.iter().map(|(i, _)| [(i % w) as f32, (i / w) as f32]).collect();
+    let pix: Vec<[f32; 2]> = mask
+        .iter()
+        .map(|(i, _)| [(i % w) as f32, (i / w) as f32])
+        .collect();
     let bbox = bbox_of(&pix);
     let obj = ObservedObject {
         label: object.label.clone(),

@@ -207,7 +207,10 @@ pub fn maximum_spanning_forest(n: usize, edges: &[WeightedEdge]) -> Vec<Weighted
         .collect();
     sort_desc(&mut sorted);
     let mut sets = DisjointSets::new(n);
-    sorted.into_iter().filter(|e| sets.union(e.a, e.b)).collect()
+    sorted
+        .into_iter()
+        .filter(|e| sets.union(e.a, e.b))
+        .collect()
 }
 
 /// Eq. 5: `root_from_camera` of every node reachable from `root` through `edges`, composed
@@ -284,7 +287,11 @@ where
         for j in i + 1..n {
             let w = weight(similarity, n, i, j);
             if w >= params.min_similarity {
-                candidates.push(WeightedEdge { a: i, b: j, weight: w });
+                candidates.push(WeightedEdge {
+                    a: i,
+                    b: j,
+                    weight: w,
+                });
             }
         }
     }
@@ -310,7 +317,12 @@ where
                     inliers: p.inliers,
                     rmse_m: p.rmse_m,
                 });
-                attempts.push(PairAttempt { a: e.a, b: e.b, weight: e.weight, failure: None });
+                attempts.push(PairAttempt {
+                    a: e.a,
+                    b: e.b,
+                    weight: e.weight,
+                    failure: None,
+                });
             }
             Err(f) => attempts.push(PairAttempt {
                 a: e.a,
@@ -392,7 +404,12 @@ where
                     inliers: p.inliers,
                     rmse_m: p.rmse_m,
                 });
-                attempts.push(PairAttempt { a: k, b: last, weight: w, failure: None });
+                attempts.push(PairAttempt {
+                    a: k,
+                    b: last,
+                    weight: w,
+                    failure: None,
+                });
                 last = k;
             }
             Err(f) => attempts.push(PairAttempt {

@@ -7,8 +7,12 @@ use common::{look_at, Noise};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use sm_align::error::PairFailure;
 use sm_align::pairwise::{ransac_rigid, Correspondence};
-use sm_align::tree::{compose_from_root, maximum_spanning_forest, select_root, AlignedEdge, WeightedEdge};
-use sm_align::{align_mst, align_sequential, camera_centre_ate, MstParams, PairAlignment, PairParams};
+use sm_align::tree::{
+    compose_from_root, maximum_spanning_forest, select_root, AlignedEdge, WeightedEdge,
+};
+use sm_align::{
+    align_mst, align_sequential, camera_centre_ate, MstParams, PairAlignment, PairParams,
+};
 
 fn iso(t: [f64; 3], axis_angle: [f64; 3]) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -33,10 +37,18 @@ fn ransac_kabsch_recovers_transform_with_30_percent_outliers() {
     let mut corr = Vec::new();
     let mut outliers = 0;
     for i in 0..n {
-        let a = Point3::new(rng.unit() * 2.0 - 1.0, rng.unit() * 1.5 - 0.75, 1.0 + rng.unit() * 2.0);
+        let a = Point3::new(
+            rng.unit() * 2.0 - 1.0,
+            rng.unit() * 1.5 - 0.75,
+            1.0 + rng.unit() * 2.0,
+        );
         let b = if i % 10 < 3 {
             outliers += 1;
-            Point3::new(rng.unit() * 4.0 - 2.0, rng.unit() * 4.0 - 2.0, rng.unit() * 4.0)
+            Point3::new(
+                rng.unit() * 4.0 - 2.0,
+                rng.unit() * 4.0 - 2.0,
+                rng.unit() * 4.0,
+            )
         } else {
             truth * a + rng.vec3(0.005)
         };
@@ -44,9 +56,21 @@ fn ransac_kabsch_recovers_transform_with_30_percent_outliers() {
     }
     assert_eq!(outliers, 60);
     let out = ransac_rigid(&corr, &PairParams::default()).expect("alignment");
-    assert!(rot_err_deg(&out.b_from_a, &truth) < 0.5, "rotation error {}", rot_err_deg(&out.b_from_a, &truth));
-    assert!(trans_err(&out.b_from_a, &truth) < 0.01, "translation error {}", trans_err(&out.b_from_a, &truth));
-    assert!((135..=150).contains(&out.inliers), "inliers {}", out.inliers);
+    assert!(
+        rot_err_deg(&out.b_from_a, &truth) < 0.5,
+        "rotation error {}",
+        rot_err_deg(&out.b_from_a, &truth)
+    );
+    assert!(
+        trans_err(&out.b_from_a, &truth) < 0.01,
+        "translation error {}",
+        trans_err(&out.b_from_a, &truth)
+    );
+    assert!(
+        (135..=150).contains(&out.inliers),
+        "inliers {}",
+        out.inliers
+    );
     assert!(out.rmse_m < 0.015, "rmse {}", out.rmse_m);
     // Deterministic: the same seed gives the same answer.
     let again = ransac_rigid(&corr, &PairParams::default()).expect("alignment");
@@ -71,10 +95,17 @@ fn ransac_refuses_random_and_degenerate_input() {
     let line: Vec<_> = (0..40)
         .map(|i| {
             let a = Point3::new(0.05 * i as f64, 0.0, 2.0);
-            Correspondence { a, b: truth * a, weight: 1.0 }
+            Correspondence {
+                a,
+                b: truth * a,
+                weight: 1.0,
+            }
         })
         .collect();
-    assert!(matches!(ransac_rigid(&line, &PairParams::default()), Err(PairFailure::Degenerate(_))));
+    assert!(matches!(
+        ransac_rigid(&line, &PairParams::default()),
+        Err(PairFailure::Degenerate(_))
+    ));
     let few: Vec<_> = random[..5].to_vec();
     assert!(matches!(
         ransac_rigid(&few, &PairParams::default()),
@@ -86,7 +117,15 @@ fn ransac_refuses_random_and_degenerate_input() {
 fn kruskal_maximum_tree_on_hand_built_graph() {
     // 0-1 0.9, 1-2 0.8, 0-2 0.85 (cycle: 1-2 must go), 2-3 0.3, 1-3 0.6, 3-4 0.7, 0-4 0.2
     let e = |a, b, weight| WeightedEdge { a, b, weight };
-    let edges = [e(0, 1, 0.9), e(1, 2, 0.8), e(0, 2, 0.85), e(2, 3, 0.3), e(1, 3, 0.6), e(3, 4, 0.7), e(0, 4, 0.2)];
+    let edges = [
+        e(0, 1, 0.9),
+        e(1, 2, 0.8),
+        e(0, 2, 0.85),
+        e(2, 3, 0.3),
+        e(1, 3, 0.6),
+        e(3, 4, 0.7),
+        e(0, 4, 0.2),
+    ];
     let tree = maximum_spanning_forest(5, &edges);
     let mut keys: Vec<(usize, usize)> = tree.iter().map(sm_align::tree::edge_key).collect();
     keys.sort();
@@ -112,16 +151,35 @@ fn composition_along_three_frame_chain_is_ordered_product() {
     let t10 = iso([1.0, 0.0, 0.2], [0.0, 0.6, 0.0]); // 0_from_1
     let t21 = iso([0.0, 0.5, 1.0], [0.4, 0.0, 0.1]); // 1_from_2
     let edges = [
-        AlignedEdge { a: 1, b: 0, weight: 0.9, b_from_a: t10, inliers: 50, rmse_m: 0.01 },
+        AlignedEdge {
+            a: 1,
+            b: 0,
+            weight: 0.9,
+            b_from_a: t10,
+            inliers: 50,
+            rmse_m: 0.01,
+        },
         // Stored in the other direction: a = 1, b = 2, so b_from_a = 2_from_1.
-        AlignedEdge { a: 1, b: 2, weight: 0.8, b_from_a: t21.inverse(), inliers: 50, rmse_m: 0.01 },
+        AlignedEdge {
+            a: 1,
+            b: 2,
+            weight: 0.8,
+            b_from_a: t21.inverse(),
+            inliers: 50,
+            rmse_m: 0.01,
+        },
     ];
     let poses = compose_from_root(3, 0, &edges);
     let root_from_2 = poses[2].expect("frame 2 aligned");
     let expected = t10 * t21;
-    assert!(trans_err(&root_from_2, &expected) < 1e-12 && rot_err_deg(&root_from_2, &expected) < 1e-9);
+    assert!(
+        trans_err(&root_from_2, &expected) < 1e-12 && rot_err_deg(&root_from_2, &expected) < 1e-9
+    );
     let wrong = t21 * t10;
-    assert!(trans_err(&root_from_2, &wrong) > 0.1, "order of multiplication must matter here");
+    assert!(
+        trans_err(&root_from_2, &wrong) > 0.1,
+        "order of multiplication must matter here"
+    );
     // A point seen in frame 2 lands where chaining by hand puts it.
     let p = Point3::new(0.3, -0.2, 2.0);
     assert!((root_from_2 * p - t10 * (t21 * p)).norm() < 1e-12);
@@ -140,7 +198,14 @@ fn exact(truth: &[Isometry3<f64>], a: usize, b: usize) -> PairAlignment {
 
 #[test]
 fn mst_recovers_exact_poses_and_drops_failed_pairs() {
-    let truth: Vec<_> = (0..5).map(|i| iso([i as f64 * 0.5, 0.0, 0.1 * i as f64], [0.0, 0.2 * i as f64, 0.0])).collect();
+    let truth: Vec<_> = (0..5)
+        .map(|i| {
+            iso(
+                [i as f64 * 0.5, 0.0, 0.1 * i as f64],
+                [0.0, 0.2 * i as f64, 0.0],
+            )
+        })
+        .collect();
     let n = truth.len();
     let mut sim = vec![0.0; n * n];
     for i in 0..n {
@@ -154,20 +219,31 @@ fn mst_recovers_exact_poses_and_drops_failed_pairs() {
     let out = align_mst(&frames, &sim, &MstParams::default(), |a, b| {
         calls.push((a, b));
         if (a.min(b), a.max(b)) == (1, 2) {
-            Err(PairFailure::TooFewInliers { inliers: 3, candidates: 40, needed: 10, min_ratio: 0.25 })
+            Err(PairFailure::TooFewInliers {
+                inliers: 3,
+                candidates: 40,
+                needed: 10,
+                min_ratio: 0.25,
+            })
         } else {
             Ok(exact(&truth, a, b))
         }
     })
     .expect("align");
     assert_eq!(out.edges.len(), 4);
-    assert!(out.edges.iter().all(|e| (e.a.min(e.b), e.a.max(e.b)) != (1, 2)));
+    assert!(out
+        .edges
+        .iter()
+        .all(|e| (e.a.min(e.b), e.a.max(e.b)) != (1, 2)));
     assert!(out.unaligned.is_empty());
     let root_from_world = truth[out.root].inverse();
-    for i in 0..n {
-        let want = root_from_world * truth[i];
+    for (i, t) in truth.iter().enumerate() {
+        let want = root_from_world * t;
         let got = out.root_from_camera[i].expect("aligned");
-        assert!(trans_err(&got, &want) < 1e-9 && rot_err_deg(&got, &want) < 1e-7, "frame {i}");
+        assert!(
+            trans_err(&got, &want) < 1e-9 && rot_err_deg(&got, &want) < 1e-7,
+            "frame {i}"
+        );
     }
     // Lazy: no pair is attempted once its ends are connected.
     assert!(calls.len() < n * (n - 1) / 2, "{} calls", calls.len());
@@ -181,11 +257,17 @@ fn mst_recovers_exact_poses_and_drops_failed_pairs() {
 
 #[test]
 fn frame_without_usable_edge_is_reported_not_guessed() {
-    let truth: Vec<_> = (0..4).map(|i| iso([i as f64, 0.0, 0.0], [0.0, 0.0, 0.0])).collect();
+    let truth: Vec<_> = (0..4)
+        .map(|i| iso([i as f64, 0.0, 0.0], [0.0, 0.0, 0.0]))
+        .collect();
     let sim = vec![0.5; 16];
     let out = align_mst(&[0, 1, 2, 3], &sim, &MstParams::default(), |a, b| {
         if a == 3 || b == 3 {
-            Err(PairFailure::TooFewMatches { total: 2, kept: 2, needed: 12 })
+            Err(PairFailure::TooFewMatches {
+                total: 2,
+                kept: 2,
+                needed: 12,
+            })
         } else {
             Ok(exact(&truth, a, b))
         }
@@ -200,7 +282,14 @@ fn frame_without_usable_edge_is_reported_not_guessed() {
 #[test]
 fn outlier_frame_is_a_leaf_and_does_not_move_the_others() {
     // Six frames; chronologically the outlier (position 3) sits in the middle.
-    let truth: Vec<_> = (0..6).map(|i| iso([0.4 * i as f64, 0.05 * i as f64, 0.0], [0.0, 0.1 * i as f64, 0.0])).collect();
+    let truth: Vec<_> = (0..6)
+        .map(|i| {
+            iso(
+                [0.4 * i as f64, 0.05 * i as f64, 0.0],
+                [0.0, 0.1 * i as f64, 0.0],
+            )
+        })
+        .collect();
     let n = truth.len();
     let outlier = 3;
     let mut sim = vec![0.0; n * n];
@@ -226,19 +315,31 @@ fn outlier_frame_is_a_leaf_and_does_not_move_the_others() {
     let frames: Vec<u64> = (0..n as u64).collect();
     let mst = align_mst(&frames, &sim, &MstParams::default(), align).expect("mst");
     assert_ne!(mst.root, outlier);
-    let degree = mst.edges.iter().filter(|e| e.a == outlier || e.b == outlier).count();
+    let degree = mst
+        .edges
+        .iter()
+        .filter(|e| e.a == outlier || e.b == outlier)
+        .count();
     assert_eq!(degree, 1, "outlier must be a leaf");
     let root_from_world = truth[mst.root].inverse();
     for i in (0..n).filter(|&i| i != outlier) {
         let want = root_from_world * truth[i];
         let got = mst.root_from_camera[i].expect("aligned");
-        assert!(trans_err(&got, &want) < 1e-9, "frame {i} moved by the outlier");
+        assert!(
+            trans_err(&got, &want) < 1e-9,
+            "frame {i} moved by the outlier"
+        );
     }
     // The chronological chain passes through the outlier and carries its error onwards.
     let seq = align_sequential(&frames, &sim, align).expect("sequential");
     let root_from_world = truth[seq.root].inverse();
     let moved = (outlier + 1..n)
-        .filter(|&i| trans_err(&seq.root_from_camera[i].expect("aligned"), &(root_from_world * truth[i])) > 0.1)
+        .filter(|&i| {
+            trans_err(
+                &seq.root_from_camera[i].expect("aligned"),
+                &(root_from_world * truth[i]),
+            ) > 0.1
+        })
         .count();
     assert_eq!(moved, n - outlier - 1);
 }
@@ -276,7 +377,10 @@ fn revisit_trajectory() -> Vec<Isometry3<f64>> {
         for s in 0..6 {
             let x = if pass % 2 == 0 { s } else { 5 - s } as f64;
             let y = 0.05 * pass as f64;
-            poses.push(look_at([x, y, 1.5], [x + 0.1 * (pass as f64 - 1.5), 3.0, 0.8]));
+            poses.push(look_at(
+                [x, y, 1.5],
+                [x + 0.1 * (pass as f64 - 1.5), 3.0, 0.8],
+            ));
         }
     }
     poses
@@ -295,7 +399,8 @@ fn mst_beats_sequential_on_revisits() {
         }
     }
     let frames: Vec<u64> = (0..n as u64).map(|i| 30 * i).collect();
-    let gt: Vec<(u64, Isometry3<f64>)> = frames.iter().copied().zip(truth.iter().copied()).collect();
+    let gt: Vec<(u64, Isometry3<f64>)> =
+        frames.iter().copied().zip(truth.iter().copied()).collect();
     let (mut mst_sum, mut seq_sum) = (0.0, 0.0);
     for seed in 0..5u64 {
         // Pairwise error grows with the baseline, as matching does (paper Fig. 10).
@@ -308,7 +413,10 @@ fn mst_beats_sequential_on_revisits() {
             Ok(p)
         };
         let mut rng = Noise(100 + seed);
-        let mst = align_mst(&frames, &sim, &MstParams::default(), |a, b| noisy(&mut rng, a, b)).expect("mst");
+        let mst = align_mst(&frames, &sim, &MstParams::default(), |a, b| {
+            noisy(&mut rng, a, b)
+        })
+        .expect("mst");
         let mut rng = Noise(200 + seed);
         let seq = align_sequential(&frames, &sim, |a, b| noisy(&mut rng, a, b)).expect("seq");
         let m = camera_centre_ate(&mst.aligned(), &gt).expect("ate").rmse_m;
@@ -317,6 +425,7 @@ fn mst_beats_sequential_on_revisits() {
         seq_sum += s;
     }
     let (m, s) = (mst_sum / 5.0, seq_sum / 5.0);
+    eprintln!("revisit (24 frames, 5 seeds): mst ATE {m:.4} m, sequential ATE {s:.4} m");
     assert!(m <= 0.5 * s, "mst ATE {m:.4} m vs sequential {s:.4} m");
     assert!(m < 0.1, "mst ATE {m:.4} m");
 }

@@ -115,7 +115,11 @@ mod tests {
             id,
             label: label.into(),
             colour: [200, 10, 10],
-            bbox: OrientedBox { centre, size: [2.0, 0.4, 1.0], yaw },
+            bbox: OrientedBox {
+                centre,
+                size: [2.0, 0.4, 1.0],
+                yaw,
+            },
             point_count: 10,
             frames_seen: seen,
             first_seen_frame: None,
@@ -141,7 +145,12 @@ mod tests {
                 [around[0] + o, around[1] - o, around[2] + o * 0.5]
             })
             .collect();
-        Cloud { frame, detection: 0, label: label.into(), points_in_root }
+        Cloud {
+            frame,
+            detection: 0,
+            label: label.into(),
+            points_in_root,
+        }
     }
 
     #[test]
@@ -154,7 +163,10 @@ mod tests {
             ],
             None,
         );
-        let clouds = [cloud(0, "chair", [5.1, 0.0, 0.0]), cloud(0, "table", [4.9, 0.1, 0.0])];
+        let clouds = [
+            cloud(0, "chair", [5.1, 0.0, 0.0]),
+            cloud(0, "table", [4.9, 0.1, 0.0]),
+        ];
         assert_eq!(assign_clouds(&clouds, &m), vec![Some(2), Some(3)]);
     }
 
@@ -165,19 +177,40 @@ mod tests {
         let mut world_from_root = crate::geometry::IDENTITY;
         world_from_root[1][3] = 3.0;
         let m = memory(
-            vec![object(7, "sofa", [0.0, 3.0, 0.0], std::f64::consts::FRAC_PI_2, vec![])],
+            vec![object(
+                7,
+                "sofa",
+                [0.0, 3.0, 0.0],
+                std::f64::consts::FRAC_PI_2,
+                vec![],
+            )],
             Some(world_from_root),
         );
         // 0.8 m along world y is inside a 2 m box rotated onto y, not inside its 0.4 m width.
-        assert_eq!(assign_clouds(&[cloud(0, "sofa", [0.0, 0.8, 0.0])], &m), vec![Some(7)]);
-        assert_eq!(assign_clouds(&[cloud(0, "sofa", [0.8, 0.0, 0.0])], &m), vec![None]);
+        assert_eq!(
+            assign_clouds(&[cloud(0, "sofa", [0.0, 0.8, 0.0])], &m),
+            vec![Some(7)]
+        );
+        assert_eq!(
+            assign_clouds(&[cloud(0, "sofa", [0.8, 0.0, 0.0])], &m),
+            vec![None]
+        );
     }
 
     #[test]
     fn falls_back_to_frames_seen_and_otherwise_unassigned() {
         let m = memory(vec![object(4, "bed", [10.0, 0.0, 0.0], 0.0, vec![5])], None);
-        assert_eq!(assign_clouds(&[cloud(5, "bed", [0.0, 0.0, 0.0])], &m), vec![Some(4)]);
-        assert_eq!(assign_clouds(&[cloud(6, "bed", [0.0, 0.0, 0.0])], &m), vec![None]);
-        assert_eq!(assign_clouds(&[cloud(5, "lamp", [10.0, 0.0, 0.0])], &m), vec![None]);
+        assert_eq!(
+            assign_clouds(&[cloud(5, "bed", [0.0, 0.0, 0.0])], &m),
+            vec![Some(4)]
+        );
+        assert_eq!(
+            assign_clouds(&[cloud(6, "bed", [0.0, 0.0, 0.0])], &m),
+            vec![None]
+        );
+        assert_eq!(
+            assign_clouds(&[cloud(5, "lamp", [10.0, 0.0, 0.0])], &m),
+            vec![None]
+        );
     }
 }

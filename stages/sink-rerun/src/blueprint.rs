@@ -57,6 +57,9 @@ pub fn default_blueprint() -> Blueprint {
         answer_view.into(),
     ])
     .with_row_shares([3.0, 1.0, 1.0]);
-    Blueprint::new(Horizontal::new([left.into(), middle.into(), right.into()]).with_column_shares([1.0, 2.0, 1.0]))
-        .with_time_panel(TimePanel::new().with_timeline("frame"))
+    Blueprint::new(
+        Horizontal::new([left.into(), middle.into(), right.into()])
+            .with_column_shares([1.0, 2.0, 1.0]),
+    )
+    .with_time_panel(TimePanel::new().with_timeline("frame"))
 }

@@ -119,7 +119,10 @@ mod tests {
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        assert_eq!(xyz_from_le_bytes(&bytes), Some(vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]));
+        assert_eq!(
+            xyz_from_le_bytes(&bytes),
+            Some(vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+        );
         assert_eq!(xyz_from_le_bytes(&bytes[..7]), None);
     }
 }

@@ -11,8 +11,7 @@ use rerun::components::{Color, MediaType};
 use rerun::datatypes::{Angle, ChannelDatatype, Mat3x3, RotationAxisAngle};
 use sm_memory::Memory;
 use sm_messages::{
-    Answer, CameraIntrinsics, Depth, Detections, Frame, Mat4, MemoryImage, PixelFormat, Query,
-    Tree,
+    Answer, CameraIntrinsics, Depth, Detections, Frame, Mat4, MemoryImage, PixelFormat, Query, Tree,
 };
 
 use crate::error::SinkError;
@@ -57,7 +56,10 @@ fn transform(parent_from_child: &Mat4) -> Transform3D {
 }
 
 fn bad(entity: &str, reason: impl Into<String>) -> SinkError {
-    SinkError::BadPayload { entity: entity.to_owned(), reason: reason.into() }
+    SinkError::BadPayload {
+        entity: entity.to_owned(),
+        reason: reason.into(),
+    }
 }
 
 fn expected_len(width: u32, height: u32, bytes_per_pixel: usize) -> Option<usize> {
@@ -84,7 +86,13 @@ impl RerunLogger {
         if pixels.len() != len {
             return Err(self.fail(bad(
                 entity,
-                format!("{}x{} {:?} needs {len} bytes, got {}", frame.width, frame.height, frame.format, pixels.len()),
+                format!(
+                    "{}x{} {:?} needs {len} bytes, got {}",
+                    frame.width,
+                    frame.height,
+                    frame.format,
+                    pixels.len()
+                ),
             )));
         }
         let resolution = [frame.width, frame.height];
@@ -111,7 +119,12 @@ impl RerunLogger {
         if pixels.len() != len {
             return Err(self.fail(bad(
                 entity,
-                format!("{}x{} f32 depth needs {len} bytes, got {}", depth.width, depth.height, pixels.len()),
+                format!(
+                    "{}x{} f32 depth needs {len} bytes, got {}",
+                    depth.width,
+                    depth.height,
+                    pixels.len()
+                ),
             )));
         }
         let image = DepthImage::from_data_type_and_bytes(
@@ -132,15 +145,24 @@ impl RerunLogger {
         let valid: Vec<_> = detections
             .detections
             .iter()
-            .filter(|d| d.bbox.iter().all(|v| v.is_finite()) && d.bbox[2] >= d.bbox[0] && d.bbox[3] >= d.bbox[1])
+            .filter(|d| {
+                d.bbox.iter().all(|v| v.is_finite())
+                    && d.bbox[2] >= d.bbox[0]
+                    && d.bbox[3] >= d.bbox[1]
+            })
             .collect();
         let invalid = detections.detections.len() - valid.len();
         if invalid > 0 {
-            self.skip(format!("{entity}: {invalid} boxes of frame {} are not finite x1<=x2, y1<=y2", detections.index));
+            self.skip(format!(
+                "{entity}: {invalid} boxes of frame {} are not finite x1<=x2, y1<=y2",
+                detections.index
+            ));
         }
         let boxes = Boxes2D::from_mins_and_sizes(
             valid.iter().map(|d| (d.bbox[0], d.bbox[1])),
-            valid.iter().map(|d| (d.bbox[2] - d.bbox[0], d.bbox[3] - d.bbox[1])),
+            valid
+                .iter()
+                .map(|d| (d.bbox[2] - d.bbox[0], d.bbox[3] - d.bbox[1])),
         )
         .with_labels(valid.iter().map(|d| format!("{} {:.2}", d.label, d.score)));
         self.set_frame(detections.index);
@@ -159,13 +181,20 @@ impl RerunLogger {
     ) -> Result<(), SinkError> {
         let entity = paths::camera(frame);
         if !is_affine(root_from_camera) {
-            return Err(self.fail(bad(&entity, "root_from_camera is not a finite affine transform")));
+            return Err(self.fail(bad(
+                &entity,
+                "root_from_camera is not a finite affine transform",
+            )));
         }
         self.set_frame(frame);
         self.log(&entity, &transform(root_from_camera))?;
         match intrinsics {
             Some(k) if k.fx > 0.0 && k.fy > 0.0 && k.width > 0 && k.height > 0 => {
-                let (rgb, width) = if is_root { (ROOT_CAMERA_COLOUR, 3.0) } else { (CAMERA_COLOUR, 1.0) };
+                let (rgb, width) = if is_root {
+                    (ROOT_CAMERA_COLOUR, 3.0)
+                } else {
+                    (CAMERA_COLOUR, 1.0)
+                };
                 let pinhole = Pinhole::from_focal_length_and_resolution(
                     [k.fx as f32, k.fy as f32],
                     [k.width as f32, k.height as f32],
@@ -200,7 +229,12 @@ impl RerunLogger {
                     strips.push(vec![f32x3(*a), f32x3(*b)]);
                     labels.push(format!("{:.3}", edge.weight));
                 }
-                _ => self.skip(format!("{}: edge {}-{} has an endpoint without a pose", paths::TREE, edge.a, edge.b)),
+                _ => self.skip(format!(
+                    "{}: edge {}-{} has an endpoint without a pose",
+                    paths::TREE,
+                    edge.a,
+                    edge.b
+                )),
             }
         }
         let drawn = strips.len();
@@ -215,7 +249,11 @@ impl RerunLogger {
 
     /// The chronological chain at `world/root/chain`: one strip through the camera centres
     /// in frame order (hidden in the main view by the blueprint).
-    pub fn log_chain(&mut self, centres: &BTreeMap<u64, [f64; 3]>, frame: u64) -> Result<(), SinkError> {
+    pub fn log_chain(
+        &mut self,
+        centres: &BTreeMap<u64, [f64; 3]>,
+        frame: u64,
+    ) -> Result<(), SinkError> {
         let strip: Vec<[f32; 3]> = centres.values().map(|c| f32x3(*c)).collect();
         let lines = LineStrips3D::new([strip])
             .with_labels(["chronological chain"])
@@ -238,7 +276,10 @@ impl RerunLogger {
             .filter(|p| p.iter().all(|v| v.is_finite()))
             .collect();
         if finite.len() != points_in_root.len() {
-            self.skip(format!("{entity}: {} non-finite points", points_in_root.len() - finite.len()));
+            self.skip(format!(
+                "{entity}: {} non-finite points",
+                points_in_root.len() - finite.len()
+            ));
         }
         let points = Points3D::new(finite)
             .with_colors([colour(rgb)])
@@ -255,16 +296,30 @@ impl RerunLogger {
             if is_affine(world_from_root) {
                 self.log_static(paths::ROOT, &transform(world_from_root))?;
             } else {
-                self.skip(format!("{}: world_from_root_camera is not affine, kept the unlevelled view", paths::ROOT));
+                self.skip(format!(
+                    "{}: world_from_root_camera is not affine, kept the unlevelled view",
+                    paths::ROOT
+                ));
             }
         }
         let objects: Vec<_> = memory
             .objects
             .iter()
-            .filter(|o| o.bbox.centre.iter().chain(&o.bbox.size).all(|v| v.is_finite()) && o.bbox.yaw.is_finite())
+            .filter(|o| {
+                o.bbox
+                    .centre
+                    .iter()
+                    .chain(&o.bbox.size)
+                    .all(|v| v.is_finite())
+                    && o.bbox.yaw.is_finite()
+            })
             .collect();
         if objects.len() != memory.objects.len() {
-            self.skip(format!("{}: {} objects with non-finite boxes", paths::BOXES, memory.objects.len() - objects.len()));
+            self.skip(format!(
+                "{}: {} objects with non-finite boxes",
+                paths::BOXES,
+                memory.objects.len() - objects.len()
+            ));
         }
         let boxes = Boxes3D::from_centers_and_sizes(
             objects.iter().map(|o| f32x3(o.bbox.centre)),
@@ -301,10 +356,18 @@ impl RerunLogger {
         if pixels.len() != len {
             return Err(self.fail(bad(
                 entity,
-                format!("{}x{} RGB needs {len} bytes, got {}", image.width, image.height, pixels.len()),
+                format!(
+                    "{}x{} RGB needs {len} bytes, got {}",
+                    image.width,
+                    image.height,
+                    pixels.len()
+                ),
             )));
         }
-        self.log(entity, &Image::from_rgb24(pixels.to_vec(), [image.width, image.height]))
+        self.log(
+            entity,
+            &Image::from_rgb24(pixels.to_vec(), [image.width, image.height]),
+        )
     }
 
     /// The question (with its options) at `qa/question`.
@@ -320,7 +383,10 @@ impl RerunLogger {
             text.push_str(&format!("\n- {option}"));
         }
         self.set_frame(frame);
-        self.log(paths::QUESTION, &TextDocument::new(text).with_media_type(MediaType::markdown()))
+        self.log(
+            paths::QUESTION,
+            &TextDocument::new(text).with_media_type(MediaType::markdown()),
+        )
     }
 
     /// The answer (raw text, parsed value, backend, latency) at `qa/answer`.
@@ -334,7 +400,10 @@ impl RerunLogger {
             answer.raw, answer.backend, answer.ms, answer.question
         );
         self.set_frame(frame);
-        self.log(paths::ANSWER, &TextDocument::new(text).with_media_type(MediaType::markdown()))
+        self.log(
+            paths::ANSWER,
+            &TextDocument::new(text).with_media_type(MediaType::markdown()),
+        )
     }
 
     /// Clears an entity and its children from `frame` on (used when a revision removes a

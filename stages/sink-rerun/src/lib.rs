@@ -24,6 +24,8 @@ pub mod scene;
 
 pub use error::SinkError;
 pub use items::{CAMERA_TO_Z_UP, ROOT_CAMERA_COLOUR};
-pub use logger::{LogStats, LoggerOptions, RerunLogger, FRAME_TIMELINE, VIDEO_TIMELINE, WALL_TIMELINE};
+pub use logger::{
+    LogStats, LoggerOptions, RerunLogger, FRAME_TIMELINE, VIDEO_TIMELINE, WALL_TIMELINE,
+};
 pub use mode::{SinkMode, DEFAULT_CONNECT_URL, SDK_VERSION};
 pub use scene::SceneSink;

@@ -83,8 +83,10 @@ impl RerunLogger {
     /// [`SinkError::ViewerNotInstalled`] when no viewer binary is found; `connect` does not
     /// wait for the viewer (data is buffered and a failed delivery shows at [`Self::finish`]).
     pub fn open(mode: SinkMode, options: LoggerOptions) -> Result<Self, SinkError> {
-        let app_id = rerun::ApplicationId::try_from(options.application_id.clone())
-            .map_err(|e| SinkError::Mode(format!("application id {:?}: {e}", options.application_id)))?;
+        let app_id =
+            rerun::ApplicationId::try_from(options.application_id.clone()).map_err(|e| {
+                SinkError::Mode(format!("application id {:?}: {e}", options.application_id))
+            })?;
         let mut builder = RecordingStreamBuilder::new(app_id);
         if let Some(name) = &options.recording_name {
             builder = builder.recording_name(name.clone());
@@ -121,7 +123,12 @@ impl RerunLogger {
                 builder.spawn_opts(&opts)?
             }
         };
-        let mut logger = Self { rec, mode, options, stats: LogStats::default() };
+        let mut logger = Self {
+            rec,
+            mode,
+            options,
+            stats: LogStats::default(),
+        };
         crate::items::log_static_setup(&mut logger);
         Ok(logger)
     }
@@ -248,7 +255,13 @@ impl RerunLogger {
 fn check_written(path: &PathBuf) -> Result<(), SinkError> {
     match std::fs::metadata(path) {
         Ok(m) if m.len() > 0 => Ok(()),
-        Ok(_) => Err(SinkError::NotWritten { path: path.clone(), reason: "file is empty".into() }),
-        Err(e) => Err(SinkError::NotWritten { path: path.clone(), reason: e.to_string() }),
+        Ok(_) => Err(SinkError::NotWritten {
+            path: path.clone(),
+            reason: "file is empty".into(),
+        }),
+        Err(e) => Err(SinkError::NotWritten {
+            path: path.clone(),
+            reason: e.to_string(),
+        }),
     }
 }

@@ -43,7 +43,9 @@ impl SinkMode {
         let target = target.map(str::trim).filter(|t| !t.is_empty());
         match mode.trim() {
             "save" => match target {
-                Some(path) => Ok(SinkMode::Save { path: PathBuf::from(path) }),
+                Some(path) => Ok(SinkMode::Save {
+                    path: PathBuf::from(path),
+                }),
                 None => Err(SinkError::Mode("`save` needs a file path".into())),
             },
             "connect" => {
@@ -86,7 +88,9 @@ pub fn find_viewer(explicit: Option<&Path>) -> Result<PathBuf, SinkError> {
         return if is_executable(path) {
             Ok(path.to_path_buf())
         } else {
-            Err(SinkError::ViewerNotInstalled { searched: format!("{} does not exist or is not executable", path.display()) })
+            Err(SinkError::ViewerNotInstalled {
+                searched: format!("{} does not exist or is not executable", path.display()),
+            })
         };
     }
     let mut searched = Vec::new();
@@ -106,7 +110,9 @@ pub fn find_viewer(explicit: Option<&Path>) -> Result<PathBuf, SinkError> {
         }
     }
     searched.push("`rerun` on PATH".into());
-    Err(SinkError::ViewerNotInstalled { searched: searched.join(", ") })
+    Err(SinkError::ViewerNotInstalled {
+        searched: searched.join(", "),
+    })
 }
 
 fn is_executable(path: &Path) -> bool {
@@ -116,7 +122,10 @@ fn is_executable(path: &Path) -> bool {
 
 /// The viewer's `--version` line, when it runs.
 pub fn viewer_version(executable: &Path) -> Option<String> {
-    let out = std::process::Command::new(executable).arg("--version").output().ok()?;
+    let out = std::process::Command::new(executable)
+        .arg("--version")
+        .output()
+        .ok()?;
     let text = String::from_utf8_lossy(&out.stdout);
     text.lines().next().map(str::to_owned)
 }
@@ -129,26 +138,52 @@ mod tests {
     fn parses_modes() {
         assert_eq!(
             "save:/tmp/x.rrd".parse::<SinkMode>().ok(),
-            Some(SinkMode::Save { path: "/tmp/x.rrd".into() })
+            Some(SinkMode::Save {
+                path: "/tmp/x.rrd".into()
+            })
         );
         assert_eq!(
             SinkMode::from_params("connect", None).ok(),
-            Some(SinkMode::Connect { url: DEFAULT_CONNECT_URL.into() })
+            Some(SinkMode::Connect {
+                url: DEFAULT_CONNECT_URL.into()
+            })
         );
         assert_eq!(
-            "connect:rerun+http://10.0.0.2:9000/proxy".parse::<SinkMode>().ok(),
-            Some(SinkMode::Connect { url: "rerun+http://10.0.0.2:9000/proxy".into() })
+            "connect:rerun+http://10.0.0.2:9000/proxy"
+                .parse::<SinkMode>()
+                .ok(),
+            Some(SinkMode::Connect {
+                url: "rerun+http://10.0.0.2:9000/proxy".into()
+            })
         );
-        assert!(matches!("spawn".parse::<SinkMode>(), Ok(SinkMode::Spawn { executable: None, .. })));
-        assert!(matches!("save".parse::<SinkMode>(), Err(SinkError::Mode(_))));
-        assert!(matches!("connect:http://x".parse::<SinkMode>(), Err(SinkError::Mode(_))));
-        assert!(matches!("print".parse::<SinkMode>(), Err(SinkError::Mode(_))));
+        assert!(matches!(
+            "spawn".parse::<SinkMode>(),
+            Ok(SinkMode::Spawn {
+                executable: None,
+                ..
+            })
+        ));
+        assert!(matches!(
+            "save".parse::<SinkMode>(),
+            Err(SinkError::Mode(_))
+        ));
+        assert!(matches!(
+            "connect:http://x".parse::<SinkMode>(),
+            Err(SinkError::Mode(_))
+        ));
+        assert!(matches!(
+            "print".parse::<SinkMode>(),
+            Err(SinkError::Mode(_))
+        ));
     }
 
     #[test]
     fn missing_viewer_is_a_clear_error() {
         let err = find_viewer(Some(Path::new("/nonexistent/rerun"))).err();
         let text = err.map(|e| e.to_string()).unwrap_or_default();
-        assert!(text.contains("not installed") && text.contains("tools/fetch-rerun.sh"), "{text}");
+        assert!(
+            text.contains("not installed") && text.contains("tools/fetch-rerun.sh"),
+            "{text}"
+        );
     }
 }

@@ -100,8 +100,14 @@ mod tests {
 
     #[test]
     fn object_paths_are_single_parts() {
-        assert_eq!(object(3, "dining table"), "world/root/objects/3_dining_table");
-        assert_eq!(object_points(3, "tv/monitor", 12), "world/root/objects/3_tv_monitor/points/12");
+        assert_eq!(
+            object(3, "dining table"),
+            "world/root/objects/3_dining_table"
+        );
+        assert_eq!(
+            object_points(3, "tv/monitor", 12),
+            "world/root/objects/3_tv_monitor/points/12"
+        );
         assert_eq!(path_safe(""), "_");
         assert_eq!(camera(7), "world/root/cameras/7");
     }

@@ -54,7 +54,9 @@ pub struct EntitySummary {
 impl EntitySummary {
     /// Instance count of the component in its latest row.
     pub fn latest(&self, component: &str) -> Option<usize> {
-        self.instances.get(component).and_then(|v| v.last().copied())
+        self.instances
+            .get(component)
+            .and_then(|v| v.last().copied())
     }
 
     /// Whether any row carries the component.
@@ -75,12 +77,19 @@ pub struct RrdSummary {
 impl RrdSummary {
     /// The entity at `path` (with or without the leading `/`).
     pub fn entity(&self, path: &str) -> Option<&EntitySummary> {
-        let key = if path.starts_with('/') { path.to_owned() } else { format!("/{path}") };
+        let key = if path.starts_with('/') {
+            path.to_owned()
+        } else {
+            format!("/{path}")
+        };
         self.entities.get(&key)
     }
 
     /// Entities strictly below `prefix` (children at any depth).
-    pub fn children<'a>(&'a self, prefix: &str) -> impl Iterator<Item = (&'a String, &'a EntitySummary)> + 'a {
+    pub fn children<'a>(
+        &'a self,
+        prefix: &str,
+    ) -> impl Iterator<Item = (&'a String, &'a EntitySummary)> + 'a {
         let p = format!("/{}/", prefix.trim_matches('/'));
         self.entities.iter().filter(move |(k, _)| k.starts_with(&p))
     }
@@ -99,7 +108,8 @@ pub fn read_summary(rrd: &Path) -> Result<RrdSummary, SinkError> {
             continue;
         }
         // (row id, instances) per component, sorted by row id across chunks.
-        let mut rows: BTreeMap<String, BTreeMap<String, Vec<(rerun::log::RowId, usize)>>> = BTreeMap::new();
+        let mut rows: BTreeMap<String, BTreeMap<String, Vec<(rerun::log::RowId, usize)>>> =
+            BTreeMap::new();
         for chunk in store.iter_physical_chunks() {
             let path = chunk.entity_path().to_string();
             let entity = summary.entities.entry(path.clone()).or_default();
@@ -124,7 +134,9 @@ pub fn read_summary(rrd: &Path) -> Result<RrdSummary, SinkError> {
             let entity = summary.entities.entry(path).or_default();
             for (component, mut counts) in components {
                 counts.sort_by_key(|(row, _)| *row);
-                entity.instances.insert(component, counts.into_iter().map(|(_, n)| n).collect());
+                entity
+                    .instances
+                    .insert(component, counts.into_iter().map(|(_, n)| n).collect());
             }
             entity.timelines.sort();
         }

@@ -123,7 +123,10 @@ impl SceneSink {
         let Some(all) = xyz_from_le_bytes(xyz) else {
             return Err(self.logger.fail(SinkError::BadPayload {
                 entity: format!("object points of frame {}", points.index),
-                reason: format!("{} bytes is not a whole number of xyz f32 triples", xyz.len()),
+                reason: format!(
+                    "{} bytes is not a whole number of xyz f32 triples",
+                    xyz.len()
+                ),
             }));
         };
         let mut clouds = Vec::with_capacity(points.objects.len());
@@ -189,7 +192,8 @@ impl SceneSink {
 
     /// `MemoryImage` message (header + RGB8 pixels).
     pub fn on_memory_image(&mut self, image: &MemoryImage, pixels: &[u8]) -> Result<(), SinkError> {
-        self.logger.log_memory_image(image, pixels, self.latest_frame)
+        self.logger
+            .log_memory_image(image, pixels, self.latest_frame)
     }
 
     /// `Query` message.
@@ -214,13 +218,20 @@ impl SceneSink {
             .collect();
         for frame in missing {
             let n = self.clouds.get(&frame).map_or(0, Vec::len);
-            self.logger.skip(format!("{n} detection clouds of frame {frame}: frame has no pose"));
+            self.logger.skip(format!(
+                "{n} detection clouds of frame {frame}: frame has no pose"
+            ));
         }
         if self.memory.is_none() && self.poses.is_some() {
             for cloud in self.root_clouds() {
                 let entity = paths::unassigned(cloud.frame, cloud.detection);
                 self.logger.count_unassigned();
-                let _ = self.logger.log_cloud(&entity, &cloud.points_in_root, UNASSIGNED_COLOUR, cloud.frame);
+                let _ = self.logger.log_cloud(
+                    &entity,
+                    &cloud.points_in_root,
+                    UNASSIGNED_COLOUR,
+                    cloud.frame,
+                );
             }
         }
         self.logger.finish()
@@ -242,17 +253,29 @@ impl SceneSink {
     }
 
     fn log_cameras(&mut self) -> Result<(), SinkError> {
-        let Some(poses) = self.poses.clone() else { return Ok(()) };
+        let Some(poses) = self.poses.clone() else {
+            return Ok(());
+        };
         let mut first_error = None;
         let mut now = BTreeSet::new();
         for (frame, root_from_camera) in &poses.poses {
             now.insert(*frame);
-            let result = self.logger.log_camera(*frame, root_from_camera, self.intrinsics.as_ref(), *frame == poses.root);
+            let result = self.logger.log_camera(
+                *frame,
+                root_from_camera,
+                self.intrinsics.as_ref(),
+                *frame == poses.root,
+            );
             if let Err(e) = result {
                 first_error.get_or_insert(e);
             }
         }
-        for stale in self.logged_cameras.difference(&now).copied().collect::<Vec<_>>() {
+        for stale in self
+            .logged_cameras
+            .difference(&now)
+            .copied()
+            .collect::<Vec<_>>()
+        {
             let _ = self.logger.clear(&paths::camera(stale), self.latest_frame);
         }
         self.logged_cameras = now;
@@ -263,17 +286,27 @@ impl SceneSink {
     fn root_clouds(&self) -> Vec<Cloud> {
         let mut out = Vec::new();
         for (frame, clouds) in &self.clouds {
-            let Some(root_from_camera) = self.pose_of(*frame) else { continue };
+            let Some(root_from_camera) = self.pose_of(*frame) else {
+                continue;
+            };
             for c in clouds {
                 let points_in_root = c
                     .points_in_camera
                     .iter()
                     .map(|p| {
-                        let q = transform_point(&root_from_camera, [p[0] as f64, p[1] as f64, p[2] as f64]);
+                        let q = transform_point(
+                            &root_from_camera,
+                            [p[0] as f64, p[1] as f64, p[2] as f64],
+                        );
                         [q[0] as f32, q[1] as f32, q[2] as f32]
                     })
                     .collect();
-                out.push(Cloud { frame: *frame, detection: c.detection, label: c.label.clone(), points_in_root });
+                out.push(Cloud {
+                    frame: *frame,
+                    detection: c.detection,
+                    label: c.label.clone(),
+                    points_in_root,
+                });
             }
         }
         out
@@ -282,7 +315,9 @@ impl SceneSink {
     /// (Re-)logs every placed cloud under its memory object, or grey when none matches.
     /// Detections of one frame that fall into the same object are merged into one entity.
     fn log_clouds(&mut self) -> Result<(), SinkError> {
-        let Some(memory) = self.memory.clone() else { return Ok(()) };
+        let Some(memory) = self.memory.clone() else {
+            return Ok(());
+        };
         let clouds = self.root_clouds();
         let owners = assign_clouds(&clouds, &memory);
         let by_id: BTreeMap<u32, &sm_memory::MemoryObject> =
@@ -298,7 +333,10 @@ impl SceneSink {
                 ),
                 None => {
                     unassigned += 1;
-                    (paths::unassigned(cloud.frame, cloud.detection), UNASSIGNED_COLOUR)
+                    (
+                        paths::unassigned(cloud.frame, cloud.detection),
+                        UNASSIGNED_COLOUR,
+                    )
                 }
             };
             grouped
@@ -310,13 +348,22 @@ impl SceneSink {
         let mut first_error = None;
         for (entity, (rgb, frame, points)) in &grouped {
             // An entity cleared by an earlier pass must be re-logged after that clear.
-            let at = if self.cleared.contains(entity) { (*frame).max(self.latest_frame) } else { *frame };
+            let at = if self.cleared.contains(entity) {
+                (*frame).max(self.latest_frame)
+            } else {
+                *frame
+            };
             if let Err(e) = self.logger.log_cloud(entity, points, *rgb, at) {
                 first_error.get_or_insert(e);
             }
         }
         let now: BTreeSet<String> = grouped.into_keys().collect();
-        for stale in self.logged_clouds.difference(&now).cloned().collect::<Vec<_>>() {
+        for stale in self
+            .logged_clouds
+            .difference(&now)
+            .cloned()
+            .collect::<Vec<_>>()
+        {
             let _ = self.logger.clear(&stale, self.latest_frame);
             self.cleared.insert(stale);
         }

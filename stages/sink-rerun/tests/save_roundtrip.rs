@@ -11,33 +11,59 @@ fn saved_recording_verifies_and_contains_the_run() {
     let cli = common::rerun_bin();
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("out/run.rrd");
-    let mut sink = SceneSink::open(SinkMode::Save { path: path.clone() }, LoggerOptions::default())
-        .expect("open");
+    let mut sink = SceneSink::open(
+        SinkMode::Save { path: path.clone() },
+        LoggerOptions::default(),
+    )
+    .expect("open");
     common::feed(&mut sink);
     let stats = sink.finish().expect("finish");
-    assert_eq!((stats.failed, stats.skipped, stats.unassigned_clouds), (0, 0, 0), "{stats:?}");
+    assert_eq!(
+        (stats.failed, stats.skipped, stats.unassigned_clouds),
+        (0, 0, 0),
+        "{stats:?}"
+    );
 
     verify_with_cli(&cli, &path).expect("rerun rrd verify");
     let summary = read_summary(&path).expect("read back");
-    assert!(summary.has_blueprint, "the default layout is saved with the recording");
+    assert!(
+        summary.has_blueprint,
+        "the default layout is saved with the recording"
+    );
 
-    let entity = |p: &str| summary.entity(p).unwrap_or_else(|| panic!("missing {p}: {:?}", summary.entities.keys()));
+    let entity = |p: &str| {
+        summary
+            .entity(p)
+            .unwrap_or_else(|| panic!("missing {p}: {:?}", summary.entities.keys()))
+    };
 
     // Frames and depth: one row per frame, on the frame timeline and wall time.
     let image = entity(paths::FRAME_IMAGE);
     assert_eq!(image.rows, 2);
     for t in ["frame", "wall_time", "video_time"] {
-        assert!(image.timelines.iter().any(|x| x == t), "{t} in {:?}", image.timelines);
+        assert!(
+            image.timelines.iter().any(|x| x == t),
+            "{t} in {:?}",
+            image.timelines
+        );
     }
     let depth = entity(paths::FRAME_DEPTH);
     assert_eq!(depth.rows, 2);
     assert!(depth.has("DepthImage:meter"));
-    assert_eq!(entity(paths::DETECTIONS).instances["Boxes2D:half_sizes"], vec![2, 2]);
+    assert_eq!(
+        entity(paths::DETECTIONS).instances["Boxes2D:half_sizes"],
+        vec![2, 2]
+    );
     assert_eq!(entity(paths::DETECTIONS).latest("Boxes2D:labels"), Some(2));
 
     // One camera entity with a pose and a pinhole per key frame, nothing else below.
     let cameras: Vec<_> = summary.children(paths::CAMERAS).collect();
-    assert_eq!(cameras.len(), common::KEY_FRAMES.len(), "{:?}", cameras.iter().map(|c| c.0).collect::<Vec<_>>());
+    assert_eq!(
+        cameras.len(),
+        common::KEY_FRAMES.len(),
+        "{:?}",
+        cameras.iter().map(|c| c.0).collect::<Vec<_>>()
+    );
     for frame in common::KEY_FRAMES {
         let cam = entity(&paths::camera(frame));
         assert!(cam.has("Transform3D:translation") && cam.has("Transform3D:mat3x3"));

@@ -11,14 +11,33 @@ pub const SCENE: StageDescriptor = StageDescriptor {
     inputs: &[],
     outputs: &[
         PortDecl::output("frames", "Frame", "every frame once, as a frame store"),
-        PortDecl::output("depth", "Depth", "sensor depth per frame (metres), as a frame store"),
+        PortDecl::output(
+            "depth",
+            "Depth",
+            "sensor depth per frame (metres), as a frame store",
+        ),
         PortDecl::output("camera", "Camera", "pinhole intrinsics, one message"),
     ],
     params: &[
         ParamDecl::new("path", ParamType::Path, None, "scene directory"),
-        ParamDecl::new("max_frames", ParamType::Int, Some("0"), "publish at most this many frames (0 = all)"),
-        ParamDecl::new("stride", ParamType::Int, Some("1"), "publish every n-th frame"),
-        ParamDecl::new("fps", ParamType::Float, Some("30.0"), "frame rate of the recording, for timestamps"),
+        ParamDecl::new(
+            "max_frames",
+            ParamType::Int,
+            Some("0"),
+            "publish at most this many frames (0 = all)",
+        ),
+        ParamDecl::new(
+            "stride",
+            ParamType::Int,
+            Some("1"),
+            "publish every n-th frame",
+        ),
+        ParamDecl::new(
+            "fps",
+            ParamType::Float,
+            Some("30.0"),
+            "frame rate of the recording, for timestamps",
+        ),
     ],
 };
 
@@ -29,14 +48,43 @@ pub const VIDEO: StageDescriptor = StageDescriptor {
     inputs: &[],
     outputs: &[
         PortDecl::output("frames", "Frame", "decoded frames, as a frame store"),
-        PortDecl::output("camera", "Camera", "intrinsics from the horizontal field of view"),
+        PortDecl::output(
+            "camera",
+            "Camera",
+            "intrinsics from the horizontal field of view",
+        ),
     ],
     params: &[
-        ParamDecl::new("path", ParamType::Path, None, "video file (anything ffmpeg reads)"),
-        ParamDecl::new("fps", ParamType::Float, Some("5.0"), "frames per second to sample"),
-        ParamDecl::new("width", ParamType::Int, Some("640"), "output width (height keeps the aspect ratio)"),
-        ParamDecl::new("hfov_deg", ParamType::Float, Some("65.0"), "horizontal field of view of the camera"),
-        ParamDecl::new("max_frames", ParamType::Int, Some("600"), "stop after this many frames"),
+        ParamDecl::new(
+            "path",
+            ParamType::Path,
+            None,
+            "video file (anything ffmpeg reads)",
+        ),
+        ParamDecl::new(
+            "fps",
+            ParamType::Float,
+            Some("5.0"),
+            "frames per second to sample",
+        ),
+        ParamDecl::new(
+            "width",
+            ParamType::Int,
+            Some("640"),
+            "output width (height keeps the aspect ratio)",
+        ),
+        ParamDecl::new(
+            "hfov_deg",
+            ParamType::Float,
+            Some("65.0"),
+            "horizontal field of view of the camera",
+        ),
+        ParamDecl::new(
+            "max_frames",
+            ParamType::Int,
+            Some("600"),
+            "stop after this many frames",
+        ),
     ],
 };
 
@@ -45,12 +93,31 @@ pub const QUERY: StageDescriptor = StageDescriptor {
     binary: BINARY,
     doc: "Publishes the question (text, options, type)",
     inputs: &[],
-    outputs: &[PortDecl::output("query", "Query", "the question, one message")],
+    outputs: &[PortDecl::output(
+        "query",
+        "Query",
+        "the question, one message",
+    )],
     params: &[
         ParamDecl::new("text", ParamType::String, None, "the question"),
-        ParamDecl::new("options", ParamType::StringList, Some("[]"), "multiple-choice options, e.g. [\"A. chair\"]"),
-        ParamDecl::new("question_type", ParamType::String, Some("\"\""), "VSI-Bench question type, when known"),
-        ParamDecl::new("id", ParamType::String, Some("\"\""), "question id, when known"),
+        ParamDecl::new(
+            "options",
+            ParamType::StringList,
+            Some("[]"),
+            "multiple-choice options, e.g. [\"A. chair\"]",
+        ),
+        ParamDecl::new(
+            "question_type",
+            ParamType::String,
+            Some("\"\""),
+            "VSI-Bench question type, when known",
+        ),
+        ParamDecl::new(
+            "id",
+            ParamType::String,
+            Some("\"\""),
+            "question id, when known",
+        ),
     ],
 };
 

@@ -35,15 +35,28 @@ impl Stage for SceneSource {
     type Params = SceneParams;
 
     fn new(p: SceneParams, _config: &NodeConfig) -> anyhow::Result<Self> {
-        let scene = SceneDir::open(&p.path).with_context(|| format!("opening scene {}", p.path.display()))?;
-        anyhow::ensure!(p.stride >= 1, "parameter stride must be >= 1, got {}", p.stride);
+        let scene = SceneDir::open(&p.path)
+            .with_context(|| format!("opening scene {}", p.path.display()))?;
+        anyhow::ensure!(
+            p.stride >= 1,
+            "parameter stride must be >= 1, got {}",
+            p.stride
+        );
         anyhow::ensure!(p.fps > 0.0, "parameter fps must be > 0, got {}", p.fps);
         let mut indices: Vec<usize> = (0..scene.len()).step_by(p.stride as usize).collect();
         if p.max_frames > 0 {
             indices.truncate(p.max_frames as usize);
         }
-        anyhow::ensure!(!indices.is_empty(), "scene {} has no frames", p.path.display());
-        Ok(SceneSource { scene, indices, fps: p.fps })
+        anyhow::ensure!(
+            !indices.is_empty(),
+            "scene {} has no frames",
+            p.path.display()
+        );
+        Ok(SceneSource {
+            scene,
+            indices,
+            fps: p.fps,
+        })
     }
 
     fn port_options(&self) -> PortOptions {
@@ -56,8 +69,14 @@ impl Stage for SceneSource {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let cam = *self.scene.camera();
-        let intrinsics =
-            CameraIntrinsics { fx: cam.fx, fy: cam.fy, cx: cam.cx, cy: cam.cy, width: cam.width, height: cam.height };
+        let intrinsics = CameraIntrinsics {
+            fx: cam.fx,
+            fy: cam.fy,
+            cx: cam.cx,
+            cy: cam.cy,
+            width: cam.width,
+            height: cam.height,
+        };
         let mut camera = ctx.output("camera")?;
         camera.send(&intrinsics)?;
         camera.close()?;
@@ -69,7 +88,10 @@ impl Stage for SceneSource {
             if ctx.should_stop() {
                 return Err(sm_runtime::TransportError::Stopped.into());
             }
-            let img = self.scene.frame(i).with_context(|| format!("reading frame {i}"))?;
+            let img = self
+                .scene
+                .frame(i)
+                .with_context(|| format!("reading frame {i}"))?;
             anyhow::ensure!(
                 img.width() == cam.width && img.height() == cam.height,
                 "frame {i} is {}x{} but camera.json says {}x{}",
@@ -89,7 +111,11 @@ impl Stage for SceneSource {
             let raw = img.as_raw();
             frames.publish(i as u64, &meta, raw.len(), |buf| buf.copy_from_slice(raw))?;
             if has_depth {
-                if let Some(d) = self.scene.depth(i).with_context(|| format!("reading depth of frame {i}"))? {
+                if let Some(d) = self
+                    .scene
+                    .depth(i)
+                    .with_context(|| format!("reading depth of frame {i}"))?
+                {
                     let meta = Depth {
                         index: i as u64,
                         width: cam.width,
@@ -108,7 +134,11 @@ impl Stage for SceneSource {
                 progress::report("frames", n as u64 + 1, Some(total));
             }
         }
-        tracing::info!("published {} frames (store: {} MiB)", frames.published(), frames.shm_bytes() >> 20);
+        tracing::info!(
+            "published {} frames (store: {} MiB)",
+            frames.published(),
+            frames.shm_bytes() >> 20
+        );
         depth.finish()?;
         frames.finish()?;
         Ok(())
@@ -135,7 +165,11 @@ impl Stage for VideoSource {
     type Params = VideoParams;
 
     fn new(p: VideoParams, _config: &NodeConfig) -> anyhow::Result<Self> {
-        anyhow::ensure!(p.width >= 16 && p.width % 2 == 0, "parameter width must be an even number >= 16, got {}", p.width);
+        anyhow::ensure!(
+            p.width >= 16 && p.width % 2 == 0,
+            "parameter width must be an even number >= 16, got {}",
+            p.width
+        );
         anyhow::ensure!(p.fps > 0.0, "parameter fps must be > 0, got {}", p.fps);
         let video = VideoFrames::open(&p.path, p.fps, p.width as u32)?;
         Ok(VideoSource { video, params: p })
@@ -157,7 +191,9 @@ impl Stage for VideoSource {
             if ctx.should_stop() {
                 return Err(sm_runtime::TransportError::Stopped.into());
             }
-            let Some(pixels) = self.video.next_frame()? else { break };
+            let Some(pixels) = self.video.next_frame()? else {
+                break;
+            };
             let meta = Frame {
                 index: i,
                 timestamp_ns: (i as f64 / self.params.fps * 1e9) as u64,
@@ -197,10 +233,18 @@ impl Stage for QuerySource {
     type Params = QueryParams;
 
     fn new(p: QueryParams, _config: &NodeConfig) -> anyhow::Result<Self> {
-        anyhow::ensure!(!p.text.trim().is_empty(), "parameter text (the question) is empty");
+        anyhow::ensure!(
+            !p.text.trim().is_empty(),
+            "parameter text (the question) is empty"
+        );
         let opt = |s: String| if s.is_empty() { None } else { Some(s) };
         Ok(QuerySource {
-            query: Query { id: opt(p.id), text: p.text, options: p.options, question_type: opt(p.question_type) },
+            query: Query {
+                id: opt(p.id),
+                text: p.text,
+                options: p.options,
+                question_type: opt(p.question_type),
+            },
         })
     }
 

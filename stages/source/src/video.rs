@@ -14,7 +14,10 @@ pub enum VideoError {
     #[error("ffprobe/ffmpeg could not read {path}: {message}")]
     Probe { path: PathBuf, message: String },
     #[error("reading frames of {path} from ffmpeg: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// Decoded frames of a video, `width x height` RGB8 each.
@@ -26,21 +29,41 @@ pub struct VideoFrames {
 }
 
 fn has_command(name: &str) -> bool {
-    Command::new(name).arg("-version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok()
+    Command::new(name)
+        .arg("-version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok()
 }
 
 /// Width and height of the first video stream (ffprobe).
 fn probe(path: &Path) -> Result<(u32, u32), VideoError> {
     let out = Command::new("ffprobe")
-        .args(["-v", "error", "-select_streams", "v:0", "-show_entries", "stream=width,height", "-of", "csv=p=0:s=x"])
+        .args([
+            "-v",
+            "error",
+            "-select_streams",
+            "v:0",
+            "-show_entries",
+            "stream=width,height",
+            "-of",
+            "csv=p=0:s=x",
+        ])
         .arg(path)
         .output()
         .map_err(|_| VideoError::NoFfmpeg)?;
     let text = String::from_utf8_lossy(&out.stdout);
-    let dims = text.trim().split_once('x').and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
+    let dims = text
+        .trim()
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
     match dims {
         Some(d) if out.status.success() => Ok(d),
-        _ => Err(VideoError::Probe { path: path.to_path_buf(), message: String::from_utf8_lossy(&out.stderr).trim().to_string() }),
+        _ => Err(VideoError::Probe {
+            path: path.to_path_buf(),
+            message: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        }),
     }
 }
 
@@ -65,26 +88,49 @@ impl VideoFrames {
         let child = Command::new("ffmpeg")
             .args(["-v", "error", "-nostdin", "-i"])
             .arg(path)
-            .args(["-vf", &format!("fps={fps},scale={width}:{height}"), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+            .args([
+                "-vf",
+                &format!("fps={fps},scale={width}:{height}"),
+                "-f",
+                "rawvideo",
+                "-pix_fmt",
+                "rgb24",
+                "-",
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
-            .map_err(|e| VideoError::Io { path: path.to_path_buf(), source: e })?;
-        Ok(VideoFrames { child, path: path.to_path_buf(), width, height })
+            .map_err(|e| VideoError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            })?;
+        Ok(VideoFrames {
+            child,
+            path: path.to_path_buf(),
+            width,
+            height,
+        })
     }
 
     /// The next frame's pixels, `None` at the end of the video.
     pub fn next_frame(&mut self) -> Result<Option<Vec<u8>>, VideoError> {
         let n = self.width as usize * self.height as usize * 3;
         let mut buf = vec![0u8; n];
-        let Some(out) = self.child.stdout.as_mut() else { return Ok(None) };
+        let Some(out) = self.child.stdout.as_mut() else {
+            return Ok(None);
+        };
         let mut filled = 0;
         while filled < n {
             match out.read(&mut buf[filled..]) {
                 Ok(0) => break,
                 Ok(k) => filled += k,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                Err(e) => return Err(VideoError::Io { path: self.path.clone(), source: e }),
+                Err(e) => {
+                    return Err(VideoError::Io {
+                        path: self.path.clone(),
+                        source: e,
+                    })
+                }
             }
         }
         if filled < n {
@@ -102,7 +148,11 @@ impl Drop for VideoFrames {
 }
 
 /// Pinhole intrinsics from a horizontal field of view, principal point at the centre.
-pub fn intrinsics_from_hfov(width: u32, height: u32, hfov_deg: f64) -> sm_messages::CameraIntrinsics {
+pub fn intrinsics_from_hfov(
+    width: u32,
+    height: u32,
+    hfov_deg: f64,
+) -> sm_messages::CameraIntrinsics {
     let fx = width as f64 / 2.0 / (hfov_deg.to_radians() / 2.0).tan();
     sm_messages::CameraIntrinsics {
         fx,
@@ -128,7 +178,12 @@ mod tests {
 
     #[test]
     fn missing_video_is_a_clear_error() {
-        let e = VideoFrames::open(Path::new("/nonexistent/clip.mp4"), 5.0, 640).err().map(|e| e.to_string());
-        assert_eq!(e.as_deref(), Some("video file /nonexistent/clip.mp4 does not exist"));
+        let e = VideoFrames::open(Path::new("/nonexistent/clip.mp4"), 5.0, 640)
+            .err()
+            .map(|e| e.to_string());
+        assert_eq!(
+            e.as_deref(),
+            Some("video file /nonexistent/clip.mp4 does not exist")
+        );
     }
 }

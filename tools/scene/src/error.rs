@@ -46,7 +46,11 @@ pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) ->
     move |source| SceneError::Io { path, source }
 }
 
-pub(crate) fn invalid(path: impl Into<PathBuf>, field: &str, reason: impl Into<String>) -> SceneError {
+pub(crate) fn invalid(
+    path: impl Into<PathBuf>,
+    field: &str,
+    reason: impl Into<String>,
+) -> SceneError {
     SceneError::Invalid {
         path: path.into(),
         field: field.to_string(),

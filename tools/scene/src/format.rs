@@ -49,7 +49,8 @@ pub struct PosesFile {
     pub frames: Vec<FramePose>,
 }
 
-pub const POSE_CONVENTION: &str = "world_from_camera, row-major 4x4, metres; camera x right, y down, z forward; world z up";
+pub const POSE_CONVENTION: &str =
+    "world_from_camera, row-major 4x4, metres; camera x right, y down, z forward; world z up";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FramePose {

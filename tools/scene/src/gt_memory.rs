@@ -25,11 +25,20 @@ pub fn memory_from_scene_gt(scene_dir: &Path) -> Result<Memory> {
         reason: "required for the ground-truth memory".into(),
     };
     let objects = scene.objects()?.ok_or_else(|| missing("gt/objects.json"))?;
-    let vis = scene.visibility()?.ok_or_else(|| missing("gt/visibility.json"))?;
+    let vis = scene
+        .visibility()?
+        .ok_or_else(|| missing("gt/visibility.json"))?;
     let info = scene.info()?.ok_or_else(|| missing("gt/scene.json"))?;
     let cam = scene.camera();
     let min_pixels = appearance_min_pixels(cam.width, cam.height);
-    Ok(memory_from_parts(&objects, &vis, info.room_min, info.room_max, info.floor_area_m2, min_pixels))
+    Ok(memory_from_parts(
+        &objects,
+        &vis,
+        info.room_min,
+        info.room_max,
+        info.floor_area_m2,
+        min_pixels,
+    ))
 }
 
 /// Minimum pixel count for an appearance at this image size.
@@ -56,7 +65,11 @@ pub fn memory_from_parts(
             let frames_seen: Vec<u64> = vis
                 .frames
                 .iter()
-                .filter(|f| f.visible.iter().any(|v| v.id == o.id && v.pixels >= min_pixels))
+                .filter(|f| {
+                    f.visible
+                        .iter()
+                        .any(|v| v.id == o.id && v.pixels >= min_pixels)
+                })
                 .map(|f| f.index)
                 .collect();
             MemoryObject {

@@ -39,7 +39,8 @@ impl SceneModel {
     pub fn from_layout(layout: &Memory) -> Result<SceneModel> {
         for o in &layout.objects {
             let b = &o.bbox;
-            let finite = b.centre.iter().chain(b.size.iter()).all(|v| v.is_finite()) && b.yaw.is_finite();
+            let finite =
+                b.centre.iter().chain(b.size.iter()).all(|v| v.is_finite()) && b.yaw.is_finite();
             if !finite || b.size.iter().any(|s| *s < 0.0) {
                 return Err(SceneError::Layout(format!(
                     "object {} ({}) has a non-finite or negative box",
@@ -106,7 +107,11 @@ impl SceneModel {
             let half = sides[k] / 2.0;
             let cmin = hi[k] + WALL_MARGIN.min(half) - half;
             let cmax = lo[k] - WALL_MARGIN.min(half) + half;
-            let centre = if cmin <= cmax { want.clamp(cmin, cmax) } else { fp_mid };
+            let centre = if cmin <= cmax {
+                want.clamp(cmin, cmax)
+            } else {
+                fp_mid
+            };
             min_xy[k] = centre - half;
         }
         let floor = lo[2];
@@ -167,18 +172,90 @@ struct Kind {
 }
 
 const KINDS: &[Kind] = &[
-    Kind { label: "chair", size: [0.52, 0.45, 0.91], elevation: 0.0, wall: false, max_count: 4 },
-    Kind { label: "table", size: [0.91, 0.56, 0.71], elevation: 0.0, wall: false, max_count: 2 },
-    Kind { label: "sofa", size: [1.81, 0.97, 0.81], elevation: 0.0, wall: true, max_count: 2 },
-    Kind { label: "tv", size: [0.91, 0.05, 0.55], elevation: 1.0, wall: true, max_count: 1 },
-    Kind { label: "stool", size: [0.42, 0.36, 0.43], elevation: 0.0, wall: false, max_count: 3 },
-    Kind { label: "bed", size: [2.1, 1.54, 0.57], elevation: 0.0, wall: true, max_count: 1 },
-    Kind { label: "refrigerator", size: [0.69, 0.61, 1.76], elevation: 0.0, wall: true, max_count: 1 },
-    Kind { label: "washer", size: [0.64, 0.6, 0.86], elevation: 0.0, wall: true, max_count: 1 },
-    Kind { label: "fireplace", size: [1.59, 0.6, 1.21], elevation: 0.0, wall: true, max_count: 1 },
-    Kind { label: "toilet", size: [0.63, 0.38, 0.76], elevation: 0.0, wall: true, max_count: 1 },
-    Kind { label: "bathtub", size: [1.65, 0.71, 0.57], elevation: 0.0, wall: true, max_count: 1 },
-    Kind { label: "dishwasher", size: [0.64, 0.62, 0.91], elevation: 0.0, wall: true, max_count: 1 },
+    Kind {
+        label: "chair",
+        size: [0.52, 0.45, 0.91],
+        elevation: 0.0,
+        wall: false,
+        max_count: 4,
+    },
+    Kind {
+        label: "table",
+        size: [0.91, 0.56, 0.71],
+        elevation: 0.0,
+        wall: false,
+        max_count: 2,
+    },
+    Kind {
+        label: "sofa",
+        size: [1.81, 0.97, 0.81],
+        elevation: 0.0,
+        wall: true,
+        max_count: 2,
+    },
+    Kind {
+        label: "tv",
+        size: [0.91, 0.05, 0.55],
+        elevation: 1.0,
+        wall: true,
+        max_count: 1,
+    },
+    Kind {
+        label: "stool",
+        size: [0.42, 0.36, 0.43],
+        elevation: 0.0,
+        wall: false,
+        max_count: 3,
+    },
+    Kind {
+        label: "bed",
+        size: [2.1, 1.54, 0.57],
+        elevation: 0.0,
+        wall: true,
+        max_count: 1,
+    },
+    Kind {
+        label: "refrigerator",
+        size: [0.69, 0.61, 1.76],
+        elevation: 0.0,
+        wall: true,
+        max_count: 1,
+    },
+    Kind {
+        label: "washer",
+        size: [0.64, 0.6, 0.86],
+        elevation: 0.0,
+        wall: true,
+        max_count: 1,
+    },
+    Kind {
+        label: "fireplace",
+        size: [1.59, 0.6, 1.21],
+        elevation: 0.0,
+        wall: true,
+        max_count: 1,
+    },
+    Kind {
+        label: "toilet",
+        size: [0.63, 0.38, 0.76],
+        elevation: 0.0,
+        wall: true,
+        max_count: 1,
+    },
+    Kind {
+        label: "bathtub",
+        size: [1.65, 0.71, 0.57],
+        elevation: 0.0,
+        wall: true,
+        max_count: 1,
+    },
+    Kind {
+        label: "dishwasher",
+        size: [0.64, 0.62, 0.91],
+        elevation: 0.0,
+        wall: true,
+        max_count: 1,
+    },
 ];
 
 /// A seeded random furnished room (for `smrun scene render --random`): 3.5–7 m by 3–6 m,
@@ -213,9 +290,17 @@ pub fn random_layout(seed: u64) -> Memory {
             let along_y = span(&mut rng, d / 2.0 - size[0] / 2.0);
             match wall {
                 0 => (along_x, -d / 2.0 + size[1] / 2.0 + gap, 0.0),
-                1 => (w / 2.0 - size[1] / 2.0 - gap, along_y, std::f64::consts::FRAC_PI_2),
+                1 => (
+                    w / 2.0 - size[1] / 2.0 - gap,
+                    along_y,
+                    std::f64::consts::FRAC_PI_2,
+                ),
                 2 => (along_x, d / 2.0 - size[1] / 2.0 - gap, std::f64::consts::PI),
-                _ => (-w / 2.0 + size[1] / 2.0 + gap, along_y, -std::f64::consts::FRAC_PI_2),
+                _ => (
+                    -w / 2.0 + size[1] / 2.0 + gap,
+                    along_y,
+                    -std::f64::consts::FRAC_PI_2,
+                ),
             }
         } else {
             let m = 0.7;
@@ -230,9 +315,14 @@ pub fn random_layout(seed: u64) -> Memory {
             size,
             yaw: crate::math::wrap_angle(yaw),
         };
-        let inside = b.corners().iter().all(|c| c[0].abs() <= w / 2.0 && c[1].abs() <= d / 2.0);
+        let inside = b
+            .corners()
+            .iter()
+            .all(|c| c[0].abs() <= w / 2.0 && c[1].abs() <= d / 2.0);
         // Keep 0.15 m between objects so that distance questions are not all zeros.
-        let clear = placed.iter().all(|(_, o)| sm_memory::geometry::footprint_distance(o, &b) > 0.15);
+        let clear = placed
+            .iter()
+            .all(|(_, o)| sm_memory::geometry::footprint_distance(o, &b) > 0.15);
         if inside && clear {
             counts[k] += 1;
             placed.push((k, b));

@@ -30,5 +30,8 @@ pub use layout::{random_layout, SceneModel};
 pub use questions::{generate_questions, generate_questions_with, QuestionOptions};
 pub use reader::SceneDir;
 pub use render::{render_scene, RenderOptions, RenderSummary, Renderer};
-pub use score::{aggregate, exact_match, format_table, mean_relative_accuracy, score_question, write_results, QuestionResult, Scores};
+pub use score::{
+    aggregate, exact_match, format_table, mean_relative_accuracy, score_question, write_results,
+    QuestionResult, Scores,
+};
 pub use writer::SceneWriter;

@@ -60,7 +60,11 @@ impl Rigid {
 
     /// Rotation part applied to a direction.
     pub fn rotate(&self, v: V3) -> V3 {
-        [dot(self.rot[0], v), dot(self.rot[1], v), dot(self.rot[2], v)]
+        [
+            dot(self.rot[0], v),
+            dot(self.rot[1], v),
+            dot(self.rot[2], v),
+        ]
     }
 
     pub fn apply(&self, p: V3) -> V3 {

@@ -96,7 +96,13 @@ struct Gen<'a> {
 }
 
 impl Gen<'_> {
-    fn push(&mut self, qtype: &'static str, question: String, options: Option<Vec<String>>, gt: String) {
+    fn push(
+        &mut self,
+        qtype: &'static str,
+        question: String,
+        options: Option<Vec<String>>,
+        gt: String,
+    ) {
         let n = self.counter.entry(qtype).or_insert(0);
         self.out.push(Question {
             id: format!("{}-{}-{}", self.scene, qtype, n),
@@ -110,7 +116,11 @@ impl Gen<'_> {
     }
 
     /// Shuffles `choices` (which contain `answer`) into lettered options.
-    fn multiple_choice(&mut self, mut choices: Vec<String>, answer: &str) -> Option<(Vec<String>, String)> {
+    fn multiple_choice(
+        &mut self,
+        mut choices: Vec<String>,
+        answer: &str,
+    ) -> Option<(Vec<String>, String)> {
         choices.shuffle(&mut self.rng);
         let pos = choices.iter().position(|c| c == answer)?;
         let options = choices
@@ -134,7 +144,12 @@ pub fn generate_questions(memory: &Memory, scene: &str, seed: u64) -> Vec<Questi
 }
 
 /// [`generate_questions`] with explicit settings.
-pub fn generate_questions_with(memory: &Memory, scene: &str, seed: u64, opts: &QuestionOptions) -> Vec<Question> {
+pub fn generate_questions_with(
+    memory: &Memory,
+    scene: &str,
+    seed: u64,
+    opts: &QuestionOptions,
+) -> Vec<Question> {
     let tracked = memory.objects.iter().any(|o| o.first_seen_frame.is_some());
     // Categories in a stable (sorted) order.
     let mut by_name: BTreeMap<String, Vec<&MemoryObject>> = BTreeMap::new();
@@ -243,7 +258,10 @@ fn rel_distance(g: &mut Gen, cats: &[&Category], uniques: &[(&str, &MemoryObject
             let mut pick: Vec<&&Category> = others.clone();
             pick.shuffle(&mut g.rng);
             pick.truncate(4);
-            let mut ds: Vec<(f64, &str)> = pick.iter().map(|c| (category_distance(target, c), c.name.as_str())).collect();
+            let mut ds: Vec<(f64, &str)> = pick
+                .iter()
+                .map(|c| (category_distance(target, c), c.name.as_str()))
+                .collect();
             ds.sort_by(|a, b| a.0.total_cmp(&b.0));
             let gap = ds[1].0 - ds[0].0;
             if gap < REL_DISTANCE_GAP_M || gap < REL_DISTANCE_GAP_FRACTION * ds[1].0 {
@@ -332,21 +350,30 @@ fn rel_direction(g: &mut Gen, uniques: &[(&str, &MemoryObject)]) {
     }
     for (p, o, q, v) in g.sample(easy, g.max) {
         let text = format!("If I am standing by the {p} and facing the {o}, is the {q} to the left or the right of the {o}?");
-        let choices = relations::Side::ALL.iter().map(|s| s.as_str().to_string()).collect();
+        let choices = relations::Side::ALL
+            .iter()
+            .map(|s| s.as_str().to_string())
+            .collect();
         if let Some((options, gt)) = g.multiple_choice(choices, v) {
             g.push("object_rel_direction_easy", text, Some(options), gt);
         }
     }
     for (p, o, q, v) in g.sample(medium, g.max) {
         let text = format!("If I am standing by the {p} and facing the {o}, is the {q} to my left, right, or back? An object is to my back if I would have to turn at least 135 degrees in order to face it.");
-        let choices = relations::Direction::ALL.iter().map(|s| s.as_str().to_string()).collect();
+        let choices = relations::Direction::ALL
+            .iter()
+            .map(|s| s.as_str().to_string())
+            .collect();
         if let Some((options, gt)) = g.multiple_choice(choices, v) {
             g.push("object_rel_direction_medium", text, Some(options), gt);
         }
     }
     for (p, o, q, v) in g.sample(hard, g.max) {
         let text = format!("If I am standing by the {p} and facing the {o}, is the {q} to my front-left, front-right, back-left, or back-right? The directions refer to the quadrants of a Cartesian plane (if I am standing at the origin and facing along the positive y-axis).");
-        let choices = relations::Quadrant::ALL.iter().map(|s| s.as_str().to_string()).collect();
+        let choices = relations::Quadrant::ALL
+            .iter()
+            .map(|s| s.as_str().to_string())
+            .collect();
         if let Some((options, gt)) = g.multiple_choice(choices, v) {
             g.push("object_rel_direction_hard", text, Some(options), gt);
         }
@@ -354,7 +381,10 @@ fn rel_direction(g: &mut Gen, uniques: &[(&str, &MemoryObject)]) {
 }
 
 fn appearance_order(g: &mut Gen, cats: &[&Category]) {
-    let seen: Vec<(&str, u64)> = cats.iter().filter_map(|c| c.first_seen().map(|f| (c.name.as_str(), f))).collect();
+    let seen: Vec<(&str, u64)> = cats
+        .iter()
+        .filter_map(|c| c.first_seen().map(|f| (c.name.as_str(), f)))
+        .collect();
     if seen.len() < 4 {
         return;
     }
@@ -369,7 +399,10 @@ fn appearance_order(g: &mut Gen, cats: &[&Category]) {
         pick.truncate(4);
         let mut ordered = pick.clone();
         ordered.sort_by_key(|p| p.1);
-        if ordered.windows(2).any(|w| w[1].1 < w[0].1 + APPEARANCE_MIN_GAP) {
+        if ordered
+            .windows(2)
+            .any(|w| w[1].1 < w[0].1 + APPEARANCE_MIN_GAP)
+        {
             continue;
         }
         let answer: Vec<&str> = ordered.iter().map(|p| p.0).collect();
@@ -404,7 +437,8 @@ fn title_case(s: &str) -> String {
     s.split(' ')
         .map(|w| {
             let mut c = w.chars();
-            c.next().map_or(String::new(), |f| f.to_uppercase().chain(c).collect())
+            c.next()
+                .map_or(String::new(), |f| f.to_uppercase().chain(c).collect())
         })
         .collect::<Vec<_>>()
         .join(" ")
@@ -420,12 +454,18 @@ fn route_planning(g: &mut Gen, uniques: &[(&str, &MemoryObject)]) {
         if made >= want {
             break;
         }
-        let extra = if uniques.len() >= 4 { g.rng.random_range(0..=1) } else { 0 };
+        let extra = if uniques.len() >= 4 {
+            g.rng.random_range(0..=1)
+        } else {
+            0
+        };
         let mut pick = uniques.to_vec();
         pick.shuffle(&mut g.rng);
         pick.truncate(3 + extra);
         // start, facing (= first waypoint), [waypoint], destination.
-        let legs_ok = pick.windows(2).all(|w| box_distance(&w[0].1.bbox, &w[1].1.bbox) >= DIRECTION_MIN_DIST);
+        let legs_ok = pick
+            .windows(2)
+            .all(|w| box_distance(&w[0].1.bbox, &w[1].1.bbox) >= DIRECTION_MIN_DIST);
         if !legs_ok {
             continue;
         }
@@ -450,17 +490,29 @@ fn route_planning(g: &mut Gen, uniques: &[(&str, &MemoryObject)]) {
             k += 1;
             actions.push(format!("{k}. Go forward until the {w}"));
         }
-        let actions_text = format!("{}. You have reached the final destination.", actions.join(" "));
+        let actions_text = format!(
+            "{}. You have reached the final destination.",
+            actions.join(" ")
+        );
         let answer: Vec<String> = turns.iter().map(|t| title_case(t.value.as_str())).collect();
         let answer_text = answer.join(", ");
         // Distractors: other turn sequences of the same length.
-        let all_turns: Vec<String> = relations::Turn::ALL.iter().map(|t| title_case(t.as_str())).collect();
+        let all_turns: Vec<String> = relations::Turn::ALL
+            .iter()
+            .map(|t| title_case(t.as_str()))
+            .collect();
         let mut seqs: Vec<String> = vec![String::new()];
         for _ in 0..turns.len() {
             seqs = seqs
                 .iter()
                 .flat_map(|s| {
-                    all_turns.iter().map(move |t| if s.is_empty() { t.clone() } else { format!("{s}, {t}") })
+                    all_turns.iter().map(move |t| {
+                        if s.is_empty() {
+                            t.clone()
+                        } else {
+                            format!("{s}, {t}")
+                        }
+                    })
                 })
                 .collect();
         }

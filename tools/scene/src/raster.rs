@@ -124,7 +124,11 @@ pub fn rasterise(camera: &Camera, world_from_camera: &Rigid, faces: &[Face], out
         let b = n[1] / (fy * h);
         let c = (n[2] - n[0] * cx / fx - n[1] * cy / fy) / h;
         proj.clear();
-        proj.extend(clipped.iter().map(|p| [fx * p[0] / p[2] + cx, fy * p[1] / p[2] + cy]));
+        proj.extend(
+            clipped
+                .iter()
+                .map(|p| [fx * p[0] / p[2] + cx, fy * p[1] / p[2] + cy]),
+        );
         fill_convex(&proj, fi as u32, [a, b, c], out);
     }
 }

@@ -129,7 +129,10 @@ impl SceneDir {
     /// Instance ids of frame `index` (0 = room/background), `None` without `gt/instances/`.
     pub fn instances(&self, index: usize) -> Result<Option<Vec<u16>>> {
         self.frame_path(index)?;
-        let path = self.root.join("gt/instances").join(format!("{index:06}.png"));
+        let path = self
+            .root
+            .join("gt/instances")
+            .join(format!("{index:06}.png"));
         if !path.exists() {
             return Ok(None);
         }
@@ -274,7 +277,10 @@ fn validate_camera(c: &Camera, path: &Path) -> Result<()> {
     if c.width == 0 || c.height == 0 {
         return Err(invalid(path, "width/height", "must be non-zero"));
     }
-    for (name, v) in [("depth_scale", c.depth_scale), ("gt_depth_scale", c.gt_depth_scale)] {
+    for (name, v) in [
+        ("depth_scale", c.depth_scale),
+        ("gt_depth_scale", c.gt_depth_scale),
+    ] {
         if let Some(v) = v {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(path, name, format!("must be positive, found {v}")));

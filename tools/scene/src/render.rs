@@ -18,7 +18,9 @@ use crate::layout::SceneModel;
 use crate::math::{dot, normalize, sub, Rigid, V3};
 use crate::raster::{rasterise, Face, Raster, NO_FACE};
 use crate::sensor::{simulate, SensorModel};
-use crate::texture::{ceiling_texture, floor_texture, object_texture, wall_texture, Photos, Texture};
+use crate::texture::{
+    ceiling_texture, floor_texture, object_texture, wall_texture, Photos, Texture,
+};
 use crate::trajectory::plan_walk;
 use crate::writer::SceneWriter;
 
@@ -111,7 +113,13 @@ pub fn oriented_box(o: &crate::format::GtObject) -> OrientedBox {
 }
 
 impl Renderer {
-    pub fn new(model: &SceneModel, photos: &Photos, camera: Camera, texture_detail: f64, seed: u64) -> Renderer {
+    pub fn new(
+        model: &SceneModel,
+        photos: &Photos,
+        camera: Camera,
+        texture_detail: f64,
+        seed: u64,
+    ) -> Renderer {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7e47_0000_0000_0001);
         let detail = texture_detail.clamp(0.05, 2.0);
         let px = |n: f64| ((n * detail).round() as usize).max(8);
@@ -126,8 +134,18 @@ impl Renderer {
             textures.push(wall_texture(&mut rng, photos, px(1024.0), span.max(8.0)));
         }
         let mut faces = vec![
-            Face::quad([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]], 0, 0, [0.0, 0.0]),
-            Face::quad([[x0, y0, h], [x0, y1, h], [x1, y1, h], [x1, y0, h]], 0, 1, [0.0, 0.0]),
+            Face::quad(
+                [[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]],
+                0,
+                0,
+                [0.0, 0.0],
+            ),
+            Face::quad(
+                [[x0, y0, h], [x0, y1, h], [x1, y1, h], [x1, y0, h]],
+                0,
+                1,
+                [0.0, 0.0],
+            ),
         ];
         // Walls counter-clockwise seen from above; (a, b) = bottom-left, bottom-right seen
         // from inside, so the normal up x (b - a) points into the room.
@@ -136,7 +154,12 @@ impl Renderer {
             let a = corners[k];
             let b = corners[(k + 1) % 4];
             faces.push(Face::quad(
-                [[a[0], a[1], h], [b[0], b[1], h], [b[0], b[1], 0.0], [a[0], a[1], 0.0]],
+                [
+                    [a[0], a[1], h],
+                    [b[0], b[1], h],
+                    [b[0], b[1], 0.0],
+                    [a[0], a[1], 0.0],
+                ],
                 0,
                 2 + k,
                 [0.0, 0.0],
@@ -153,8 +176,18 @@ impl Renderer {
             max_instance = max_instance.max(inst);
             let top = |p: [f64; 2]| [p[0], p[1], zh];
             let bot = |p: [f64; 2]| [p[0], p[1], zl];
-            faces.push(Face::quad([top(f[0]), top(f[1]), top(f[2]), top(f[3])], inst, material, [0.1, 0.2]));
-            faces.push(Face::quad([bot(f[0]), bot(f[3]), bot(f[2]), bot(f[1])], inst, material, [0.5, 0.1]));
+            faces.push(Face::quad(
+                [top(f[0]), top(f[1]), top(f[2]), top(f[3])],
+                inst,
+                material,
+                [0.1, 0.2],
+            ));
+            faces.push(Face::quad(
+                [bot(f[0]), bot(f[3]), bot(f[2]), bot(f[1])],
+                inst,
+                material,
+                [0.5, 0.1],
+            ));
             for i in 0..4 {
                 let (p, q) = (f[i], f[(i + 1) % 4]);
                 faces.push(Face::quad(
@@ -222,8 +255,16 @@ impl Renderer {
                 let face = &self.faces[fi as usize];
                 let z = 1.0 / raster.inv_z[i] as f64;
                 let uf = u as f64;
-                let dir = [row_d[0] + uf * du[0], row_d[1] + uf * du[1], row_d[2] + uf * du[2]];
-                let p = [eye[0] + z * dir[0], eye[1] + z * dir[1], eye[2] + z * dir[2]];
+                let dir = [
+                    row_d[0] + uf * du[0],
+                    row_d[1] + uf * du[1],
+                    row_d[2] + uf * du[2],
+                ];
+                let p = [
+                    eye[0] + z * dir[0],
+                    eye[1] + z * dir[1],
+                    eye[2] + z * dir[2],
+                ];
                 let (ou, ov, sun) = face_consts[fi as usize];
                 let s = dot(p, face.u_axis) - ou;
                 let t = dot(p, face.v_axis) - ov;
@@ -279,7 +320,13 @@ pub fn render_scene(layout: &Memory, opts: &RenderOptions, out: &Path) -> Result
     for (i, pose) in walk.world_from_camera.iter().enumerate() {
         let t0 = Instant::now();
         let view = renderer.render(pose, &mut raster);
-        let sensor = simulate(&view.depth, camera.width as usize, camera.fx, &opts.sensor, opts.seed.wrapping_mul(1_000_003).wrapping_add(i as u64));
+        let sensor = simulate(
+            &view.depth,
+            camera.width as usize,
+            camera.fx,
+            &opts.sensor,
+            opts.seed.wrapping_mul(1_000_003).wrapping_add(i as u64),
+        );
         render_s += t0.elapsed().as_secs_f64();
         writer.write_frame(i, &view.rgb)?;
         writer.write_depth(i, &sensor)?;
@@ -311,7 +358,14 @@ pub fn render_scene(layout: &Memory, opts: &RenderOptions, out: &Path) -> Result
         floor_area_m2: model.floor_area_m2(),
     })?;
     let min_pixels = crate::gt_memory::appearance_min_pixels(camera.width, camera.height);
-    let memory = crate::gt_memory::memory_from_parts(&model.objects, &visibility, model.room_min, model.room_max, model.floor_area_m2(), min_pixels);
+    let memory = crate::gt_memory::memory_from_parts(
+        &model.objects,
+        &visibility,
+        model.room_min,
+        model.room_max,
+        model.floor_area_m2(),
+        min_pixels,
+    );
     writer.write_memory(&memory)?;
     let mut n_questions = 0;
     if opts.questions {
@@ -319,7 +373,8 @@ pub fn render_scene(layout: &Memory, opts: &RenderOptions, out: &Path) -> Result
         n_questions = qs.len();
         writer.write_questions(&qs)?;
     }
-    let mut frames_per_object: Vec<(u32, usize)> = model.objects.iter().map(|o| (o.id, 0)).collect();
+    let mut frames_per_object: Vec<(u32, usize)> =
+        model.objects.iter().map(|o| (o.id, 0)).collect();
     let mut frames_without_objects = 0;
     for f in &visibility.frames {
         if f.visible.is_empty() {

@@ -45,32 +45,35 @@ pub fn exact_match(prediction: &str, letter: &str) -> f64 {
     }
 }
 
-/// The ten MRA thresholds 0.50, 0.55, ..., 0.95.
+/// The ten MRA thresholds 0.50, 0.55, ..., 0.95, bit-for-bit as VSI-Bench's
+/// `np.linspace(0.5, 0.95, 10)` computes them (`i * step + 0.5`, last = 0.95), so that
+/// boundary cases round the same way (e.g. |12 − 10| / 10 = 0.2 fails t = 0.8 because
+/// 1 − 0.8 = 0.19999999999999996 in binary floating point: VSI-Bench scores it 0.6).
 pub fn mra_thresholds() -> [f64; 10] {
+    let step = (0.95 - 0.5) / 9.0;
     let mut t = [0.0; 10];
     for (i, x) in t.iter_mut().enumerate() {
-        *x = 0.5 + 0.05 * i as f64;
+        *x = i as f64 * step + 0.5;
     }
+    t[9] = 0.95;
     t
 }
 
 /// Mean Relative Accuracy of a numeric prediction against `gt` (0 when unparseable).
 pub fn mean_relative_accuracy(prediction: &str, gt: f64) -> f64 {
     match first_word(prediction).parse::<f64>() {
-        Ok(p) if p.is_finite() => mra_value(p, gt),
-        _ => 0.0,
+        Ok(p) => mra_value(p, gt),
+        Err(_) => 0.0,
     }
 }
 
-/// MRA of a number.
+/// MRA of a number: the fraction of thresholds t with |pred − gt| / gt ≤ 1 − t.
 pub fn mra_value(pred: f64, gt: f64) -> f64 {
     if !(pred.is_finite() && gt.is_finite()) || gt == 0.0 {
         return 0.0;
     }
-    let rel = (pred - gt).abs() / gt.abs();
-    // A small tolerance so that exact boundary cases (e.g. rel = 0.05) count as VSI-Bench's
-    // decimal thresholds intend despite binary rounding of 1 - t.
-    let hits = mra_thresholds().iter().filter(|t| rel <= 1.0 - **t + 1e-12).count();
+    let rel = (pred - gt).abs() / gt;
+    let hits = mra_thresholds().iter().filter(|t| rel <= 1.0 - **t).count();
     hits as f64 / 10.0
 }
 
@@ -207,12 +210,23 @@ pub fn format_table(rows: &[(String, Scores)]) -> String {
     let _ = writeln!(s, " {:>7}", "All");
     for (name, sc) in rows {
         let _ = write!(s, "{name:<name_w$}");
-        let cell = |t: &str| sc.tasks.get(t).map_or("-".to_string(), |v| format!("{v:.1}"));
+        let cell = |t: &str| {
+            sc.tasks
+                .get(t)
+                .map_or("-".to_string(), |v| format!("{v:.1}"))
+        };
         for (_, t) in &TABLE_COLUMNS[..6] {
             let _ = write!(s, " {:>7}", cell(t));
         }
-        let six: Vec<f64> = TABLE_COLUMNS[..6].iter().filter_map(|(_, t)| sc.tasks.get(*t).copied()).collect();
-        let avg = if six.is_empty() { "-".to_string() } else { format!("{:.1}", six.iter().sum::<f64>() / six.len() as f64) };
+        let six: Vec<f64> = TABLE_COLUMNS[..6]
+            .iter()
+            .filter_map(|(_, t)| sc.tasks.get(*t).copied())
+            .collect();
+        let avg = if six.is_empty() {
+            "-".to_string()
+        } else {
+            format!("{:.1}", six.iter().sum::<f64>() / six.len() as f64)
+        };
         let _ = write!(s, " {avg:>7} |");
         for (_, t) in &TABLE_COLUMNS[6..] {
             let _ = write!(s, " {:>7}", cell(t));
@@ -244,4 +258,95 @@ pub fn write_results(path: &Path, results: &[QuestionResult]) -> Result<Scores> 
     };
     crate::writer::write_json(path, &file)?;
     Ok(scores)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn q(t: &str, gt: &str, mc: bool) -> Question {
+        Question {
+            id: format!("{t}-{gt}"),
+            scene_name: None,
+            question_type: t.into(),
+            question: String::new(),
+            options: mc.then(|| vec!["A. x".into(), "B. y".into(), "C. z".into()]),
+            ground_truth: gt.into(),
+        }
+    }
+
+    #[test]
+    fn mra_hand_values() {
+        // gt 10: relative errors and the thresholds they pass.
+        assert_eq!(mean_relative_accuracy("10", 10.0), 1.0);
+        assert_eq!(mean_relative_accuracy("10.5 meters", 10.0), 1.0); // 0.05 <= 1 - 0.95
+        assert_eq!(mean_relative_accuracy("9", 10.0), 0.9); // 0.1: all but t = 0.95
+        assert_eq!(mean_relative_accuracy("11.", 10.0), 0.9);
+        assert_eq!(mean_relative_accuracy("12", 10.0), 0.6); // float boundary, as VSI-Bench
+        assert_eq!(mean_relative_accuracy("13", 10.0), 0.5); // 0.3: t = 0.5 .. 0.7
+        assert_eq!(mean_relative_accuracy("15", 10.0), 0.1); // 0.5: only t = 0.5
+        assert_eq!(mean_relative_accuracy("16", 10.0), 0.0);
+        assert_eq!(mean_relative_accuracy("2.2", 2.0), 0.9);
+        // Unparseable predictions score 0.
+        assert_eq!(mean_relative_accuracy("about 10", 10.0), 0.0);
+        assert_eq!(mean_relative_accuracy("ten", 10.0), 0.0);
+        assert_eq!(mean_relative_accuracy("", 10.0), 0.0);
+        assert_eq!(mean_relative_accuracy("nan", 10.0), 0.0);
+        assert_eq!(mean_relative_accuracy("inf", 10.0), 0.0);
+        let t = mra_thresholds();
+        assert_eq!(t.len(), 10);
+        assert!((t[0] - 0.5).abs() < 1e-12 && t[9] == 0.95);
+    }
+
+    #[test]
+    fn exact_match_first_word() {
+        assert_eq!(exact_match("A", "A"), 1.0);
+        assert_eq!(exact_match("a.", "A"), 1.0);
+        assert_eq!(exact_match("B. table", "B"), 1.0);
+        assert_eq!(exact_match("B.. because", "B"), 1.0);
+        assert_eq!(exact_match("The answer is B", "B"), 0.0);
+        assert_eq!(exact_match("C", "B"), 0.0);
+        assert_eq!(exact_match("", "B"), 0.0);
+        assert_eq!(exact_match("Btable", "B"), 0.0);
+        assert_eq!(first_word("left. It is"), "left");
+    }
+
+    #[test]
+    fn aggregation_merges_direction_levels() {
+        let mut rs = vec![
+            QuestionResult::new(&q("object_counting", "4", false), "4"), // 1.0
+            QuestionResult::new(&q("object_counting", "4", false), "5"), // rel 0.25: t = 0.50 .. 0.75 -> 0.6
+            QuestionResult::new(&q("object_rel_direction_easy", "A", true), "A"),
+            QuestionResult::new(&q("object_rel_direction_medium", "B", true), "A"),
+            QuestionResult::new(&q("object_rel_direction_hard", "C", true), "c"),
+            QuestionResult::new(&q("object_rel_direction_hard", "C", true), "D"),
+            QuestionResult::new(&q("route_planning", "B", true), "B. Turn Left"),
+        ];
+        assert_eq!(rs[1].score, 0.6);
+        let s = aggregate(&rs);
+        assert!((s.tasks["object_counting"] - 80.0).abs() < 1e-9);
+        // Levels: easy 100, medium 0, hard 50 -> 50.
+        assert!((s.tasks[REL_DIRECTION_TASK] - 50.0).abs() < 1e-9);
+        assert!(!s.tasks.contains_key("object_rel_direction_easy"));
+        assert_eq!(s.rel_direction_levels.len(), 3);
+        assert!((s.tasks["route_planning"] - 100.0).abs() < 1e-9);
+        assert!((s.overall - (80.0 + 50.0 + 100.0) / 3.0).abs() < 1e-9);
+        assert_eq!(s.counts["object_rel_direction_hard"], 2);
+        let table = format_table(&[("oracle".into(), s.clone())]);
+        assert!(table.contains("A.D.") && table.contains("Ap.Or.") && table.contains("R.P."));
+        let row = table.lines().nth(1).unwrap();
+        assert!(row.starts_with("oracle"));
+        // O.C. 80.0 and R.Dr. 50.0; Avg of the six present = (50 + 80) / 2.
+        assert!(row.contains("80.0") && row.contains("65.0"));
+        // results.json round trip.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("results.json");
+        rs.truncate(7);
+        let written = write_results(&path, &rs).unwrap();
+        let back: ResultsFile =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(back.questions.len(), 7);
+        assert_eq!(back.tasks, written.tasks);
+        assert_eq!(back.overall, written.overall);
+    }
 }

@@ -90,7 +90,11 @@ impl Photos {
             }
         };
         let px = img.get_pixel(mirror(x as i64, w) as u32, mirror(y as i64, h) as u32);
-        [px[0] as f32 / 255.0, px[1] as f32 / 255.0, px[2] as f32 / 255.0]
+        [
+            px[0] as f32 / 255.0,
+            px[1] as f32 / 255.0,
+            px[2] as f32 / 255.0,
+        ]
     }
 }
 
@@ -146,7 +150,11 @@ impl Noise {
 
 fn hsv(h: f64, s: f64, v: f64) -> [f32; 3] {
     let c = sm_memory::colour::hsv_to_rgb(h, s, v);
-    [c[0] as f32 / 255.0, c[1] as f32 / 255.0, c[2] as f32 / 255.0]
+    [
+        c[0] as f32 / 255.0,
+        c[1] as f32 / 255.0,
+        c[2] as f32 / 255.0,
+    ]
 }
 
 /// Object texture: a tinted photograph crop modulated by noise and, for some objects, a
@@ -156,7 +164,11 @@ pub fn object_texture(rng: &mut ChaCha8Rng, photos: &Photos, size: usize) -> Tex
     let photo = rng.random_range(0..PHOTO_FILES.len());
     let zoom = rng.random_range(0.6..1.6);
     let (ox, oy) = (rng.random_range(0.0..400.0), rng.random_range(0.0..400.0));
-    let tint = hsv(rng.random_range(0.0..360.0), rng.random_range(0.4..0.9), 1.0);
+    let tint = hsv(
+        rng.random_range(0.0..360.0),
+        rng.random_range(0.4..0.9),
+        1.0,
+    );
     let tint_mix: f32 = rng.random_range(0.3..0.7);
     let pattern = rng.random_range(0..3);
     let period = rng.random_range(12.0..40.0);
@@ -167,7 +179,11 @@ pub fn object_texture(rng: &mut ChaCha8Rng, photos: &Photos, size: usize) -> Tex
     for y in 0..size {
         for x in 0..size {
             let (xf, yf) = (x as f64, y as f64);
-            let p = photos.sample(photo, ox + xf * zoom * 512.0 / s, oy + yf * zoom * 512.0 / s);
+            let p = photos.sample(
+                photo,
+                ox + xf * zoom * 512.0 / s,
+                oy + yf * zoom * 512.0 / s,
+            );
             let luma = 0.3 * p[0] + 0.59 * p[1] + 0.11 * p[2];
             let n = noise.fbm(xf, yf, s, 4, 4);
             let along = (xf * ca + yf * sa) / period;
@@ -203,7 +219,11 @@ pub fn object_texture(rng: &mut ChaCha8Rng, photos: &Photos, size: usize) -> Tex
 pub fn floor_texture(rng: &mut ChaCha8Rng, size: usize, metres: f64) -> Texture {
     let noise = Noise { seed: rng.random() };
     let hue = rng.random_range(20.0..45.0);
-    let base = hsv(hue, rng.random_range(0.35..0.65), rng.random_range(0.45..0.75));
+    let base = hsv(
+        hue,
+        rng.random_range(0.35..0.65),
+        rng.random_range(0.45..0.75),
+    );
     let plank_w = 0.18; // metres
     let tpm = size as f64 / metres;
     let mut texels = Vec::with_capacity(size * size);
@@ -214,11 +234,19 @@ pub fn floor_texture(rng: &mut ChaCha8Rng, size: usize, metres: f64) -> Texture 
             let v_m = yf / tpm;
             let plank = (v_m / plank_w).floor() as i64;
             let tone = 0.75 + 0.5 * noise.lattice(plank, 7, 1 << 20);
-            let seam = if (v_m / plank_w).fract() < 0.04 { 0.55 } else { 1.0 };
+            let seam = if (v_m / plank_w).fract() < 0.04 {
+                0.55
+            } else {
+                1.0
+            };
             // Planks end at staggered positions along u.
             let plank_len = 1.2 * tpm;
             let shift = noise.lattice(plank, 3, 1 << 20) as f64 * plank_len;
-            let end = if ((xf + shift) / plank_len).fract() < 0.01 { 0.6 } else { 1.0 };
+            let end = if ((xf + shift) / plank_len).fract() < 0.01 {
+                0.6
+            } else {
+                1.0
+            };
             let grain = noise.fbm(xf, yf * 8.0, s, 8, 3);
             let fine = noise.fbm(xf * 3.0, yf * 3.0, s * 3.0, 16, 2);
             let m = tone as f64 * seam * end * (0.7 + 0.4 * grain as f64 + 0.2 * fine as f64);
@@ -242,7 +270,11 @@ pub fn floor_texture(rng: &mut ChaCha8Rng, size: usize, metres: f64) -> Texture 
 pub fn wall_texture(rng: &mut ChaCha8Rng, photos: &Photos, width: usize, metres: f64) -> Texture {
     let height = width / 2;
     let noise = Noise { seed: rng.random() };
-    let base = hsv(rng.random_range(0.0..360.0), rng.random_range(0.05..0.3), rng.random_range(0.7..0.9));
+    let base = hsv(
+        rng.random_range(0.0..360.0),
+        rng.random_range(0.05..0.3),
+        rng.random_range(0.7..0.9),
+    );
     let tpm = width as f64 / metres;
     let mut texels = vec![[0.0f32; 3]; width * height];
     let s = width as f64;

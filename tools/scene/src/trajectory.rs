@@ -56,7 +56,10 @@ struct Grid {
 impl Grid {
     fn centre(&self, c: usize) -> [f64; 2] {
         let (ix, iy) = (c % self.nx, c / self.nx);
-        [self.x0 + (ix as f64 + 0.5) * CELL, self.y0 + (iy as f64 + 0.5) * CELL]
+        [
+            self.x0 + (ix as f64 + 0.5) * CELL,
+            self.y0 + (iy as f64 + 0.5) * CELL,
+        ]
     }
 
     fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
@@ -274,7 +277,14 @@ fn path_length(p: &[[f64; 2]]) -> f64 {
 }
 
 /// Object pixels seen from `pos` looking along `yaw` in a small probe render.
-fn object_pixels(camera: &Camera, faces: &[Face], pos: [f64; 2], eye: f64, yaw: f64, probe: &mut Raster) -> usize {
+fn object_pixels(
+    camera: &Camera,
+    faces: &[Face],
+    pos: [f64; 2],
+    eye: f64,
+    yaw: f64,
+    probe: &mut Raster,
+) -> usize {
     let s = probe.width as f64 / camera.width as f64;
     let cam = Camera {
         fx: camera.fx * s,
@@ -295,10 +305,21 @@ fn object_pixels(camera: &Camera, faces: &[Face], pos: [f64; 2], eye: f64, yaw: 
 }
 
 /// Plans `frames` camera poses through the room.
-pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: usize, seed: u64) -> Walk {
+pub fn plan_walk(
+    model: &SceneModel,
+    faces: &[Face],
+    camera: &Camera,
+    frames: usize,
+    seed: u64,
+) -> Walk {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a1c_0000_0000_0001);
     let eye_base: f64 = rng.random_range(1.35..1.6);
-    let levels = [(0.45, 0.35, 0.15), (0.35, 0.2, 0.15), (0.3, 0.15, 1.0), (0.25, 0.0, f64::INFINITY)];
+    let levels = [
+        (0.45, 0.35, 0.15),
+        (0.35, 0.2, 0.15),
+        (0.3, 0.15, 1.0),
+        (0.25, 0.0, f64::INFINITY),
+    ];
     let mut grid = build_grid(model, levels[0].0, levels[0].1, levels[0].2);
     for &(w, c, t) in &levels[1..] {
         if grid.free.iter().filter(|f| **f).count() >= 100 {
@@ -325,7 +346,10 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
         'search: for d in [1.6, 1.2, 2.2, 0.9, 2.8] {
             for k in [0i32, 1, -1, 2, -2, 3, -3, 4, -4, 5, -5, 6] {
                 let a = base + k as f64 * PI / 6.0;
-                let p = [oc[0] + (radius + d) * a.cos(), oc[1] + (radius + d) * a.sin()];
+                let p = [
+                    oc[0] + (radius + d) * a.cos(),
+                    oc[1] + (radius + d) * a.sin(),
+                ];
                 if let Some(c) = grid.cell_of(p) {
                     if grid.free[c] {
                         chosen = Some(c);
@@ -337,10 +361,20 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
         let cell = chosen.unwrap_or_else(|| grid.nearest_free(oc));
         let pos = grid.centre(cell);
         let yaw = (oc[1] - pos[1]).atan2(oc[0] - pos[0]);
-        let horiz = ((oc[0] - pos[0]).powi(2) + (oc[1] - pos[1]).powi(2)).sqrt().max(0.3);
+        let horiz = ((oc[0] - pos[0]).powi(2) + (oc[1] - pos[1]).powi(2))
+            .sqrt()
+            .max(0.3);
         let pitch = (o.centre[2] - eye_base).atan2(horiz).clamp(-0.7, 0.1);
         let around = (pos[1] - centre[1]).atan2(pos[0] - centre[0]);
-        stops.push((around, Stop { pos, yaw, pitch, wall: false }));
+        stops.push((
+            around,
+            Stop {
+                pos,
+                yaw,
+                pitch,
+                wall: false,
+            },
+        ));
     }
     if stops.is_empty() {
         // An empty room: four corners of the free space.
@@ -348,7 +382,15 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
             let a = k as f64 * PI / 2.0 + PI / 4.0;
             let p = [centre[0] + a.cos(), centre[1] + a.sin()];
             let pos = grid.centre(grid.nearest_free(p));
-            stops.push((a, Stop { pos, yaw: a + PI, pitch: -0.1, wall: false }));
+            stops.push((
+                a,
+                Stop {
+                    pos,
+                    yaw: a + PI,
+                    pitch: -0.1,
+                    wall: false,
+                },
+            ));
         }
     }
     stops.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -391,7 +433,11 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
     // Paths between consecutive stops.
     let cells: Vec<usize> = tour
         .iter()
-        .map(|s| grid.cell_of(s.pos).filter(|c| grid.free[*c]).unwrap_or_else(|| grid.nearest_free(s.pos)))
+        .map(|s| {
+            grid.cell_of(s.pos)
+                .filter(|c| grid.free[*c])
+                .unwrap_or_else(|| grid.nearest_free(s.pos))
+        })
         .collect();
     let legs: Vec<Vec<[f64; 2]>> = cells.windows(2).map(|w| astar(&grid, w[0], w[1])).collect();
     let total_len: f64 = legs.iter().map(|l| path_length(l)).sum();
@@ -400,12 +446,15 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
     // slow turns and long dwells; as a last resort the controls are subsampled evenly (which
     // keeps the revisit at the end).
     let n_stops = tour.len();
-    let dwell0 = ((frames as f64 * 0.3) / n_stops as f64).round().clamp(2.0, 10.0) as usize;
+    let dwell0 = ((frames as f64 * 0.3) / n_stops as f64)
+        .round()
+        .clamp(2.0, 10.0) as usize;
     let mut plan: Option<(f64, Vec<Control>)> = None;
     'fit: for turn_deg in [9.0, 12.0, 16.0] {
         let turn = turn_deg * PI / 180.0;
         for dwell in [dwell0, dwell0.div_ceil(2), 2, 1] {
-            let count = |step: f64| build_controls(&tour, &legs, step, dwell, turn, &mut rng.clone()).len();
+            let count =
+                |step: f64| build_controls(&tour, &legs, step, dwell, turn, &mut rng.clone()).len();
             if count(MAX_STEP) > frames {
                 continue;
             }
@@ -422,14 +471,24 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
                     }
                 }
             }
-            plan = Some((hi, build_controls(&tour, &legs, hi, dwell, turn, &mut rng.clone())));
+            plan = Some((
+                hi,
+                build_controls(&tour, &legs, hi, dwell, turn, &mut rng.clone()),
+            ));
             break 'fit;
         }
     }
     let (step, mut controls) = match plan {
         Some(p) => p,
         None => {
-            let all = build_controls(&tour, &legs, MAX_STEP, 1, 16.0 * PI / 180.0, &mut rng.clone());
+            let all = build_controls(
+                &tour,
+                &legs,
+                MAX_STEP,
+                1,
+                16.0 * PI / 180.0,
+                &mut rng.clone(),
+            );
             let picked = (0..frames).map(|i| all[i * all.len() / frames]).collect();
             (MAX_STEP, picked)
         }
@@ -462,7 +521,13 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
     let syaw = gaussian_smooth(&yaw_unwrapped, 1.5);
     let spitch = gaussian_smooth(&controls.iter().map(|c| c.pitch).collect::<Vec<_>>(), 2.0);
     let jitter: Vec<[f64; 3]> = (0..6)
-        .map(|_| [rng.random_range(0.0..PI * 2.0), rng.random_range(0.05..0.25), rng.random_range(0.5..1.0)])
+        .map(|_| {
+            [
+                rng.random_range(0.0..PI * 2.0),
+                rng.random_range(0.05..0.25),
+                rng.random_range(0.5..1.0),
+            ]
+        })
         .collect();
     let wobble = |t: f64, k: usize| -> f64 {
         let a = jitter[k];
@@ -476,7 +541,11 @@ pub fn plan_walk(model: &SceneModel, faces: &[Face], camera: &Camera, frames: us
         let yaw = syaw[i] + 1.5 * deg * wobble(t, 1);
         let pitch = spitch[i] + 1.5 * deg * wobble(t, 2);
         let roll = 1.5 * deg * wobble(t, 3);
-        let p = [sx[i] + 0.015 * wobble(t, 4), sy[i] + 0.015 * wobble(t, 5), eye];
+        let p = [
+            sx[i] + 0.015 * wobble(t, 4),
+            sy[i] + 0.015 * wobble(t, 5),
+            eye,
+        ];
         poses.push(Rigid::world_from_camera(p, yaw, pitch, roll));
     }
     Walk {
@@ -513,16 +582,28 @@ fn build_controls(
         while wrap_angle(stop.yaw - yaw).abs() > max_turn && guard < 40 {
             yaw += wrap_angle(stop.yaw - yaw).clamp(-max_turn, max_turn);
             pitch += (stop.pitch - pitch).clamp(-0.05, 0.05);
-            out.push(Control { pos: stop.pos, yaw, pitch });
+            out.push(Control {
+                pos: stop.pos,
+                yaw,
+                pitch,
+            });
             guard += 1;
         }
-        let amp: f64 = if stop.wall { 0.05 } else { rng.random_range(0.1..0.2) };
+        let amp: f64 = if stop.wall {
+            0.05
+        } else {
+            rng.random_range(0.1..0.2)
+        };
         let n = if stop.wall { dwell.max(3) } else { dwell };
         for k in 0..n {
             let ph = k as f64 / n.max(1) as f64 * PI * 2.0;
             yaw = stop.yaw + amp * ph.sin();
             pitch += (stop.pitch - pitch).clamp(-0.05, 0.05);
-            out.push(Control { pos: stop.pos, yaw, pitch });
+            out.push(Control {
+                pos: stop.pos,
+                yaw,
+                pitch,
+            });
         }
         // Walk to the next stop.
         if let Some(leg) = legs.get(i) {
@@ -535,7 +616,11 @@ fn build_controls(
                     yaw += wrap_angle(want - yaw).clamp(-max_turn, max_turn);
                 }
                 pitch += (walk_pitch - pitch).clamp(-0.04, 0.04);
-                out.push(Control { pos: pts[j], yaw, pitch });
+                out.push(Control {
+                    pos: pts[j],
+                    yaw,
+                    pitch,
+                });
             }
         }
     }
@@ -544,7 +629,9 @@ fn build_controls(
 
 fn gaussian_smooth(v: &[f64], sigma: f64) -> Vec<f64> {
     let r = (3.0 * sigma).ceil() as i64;
-    let w: Vec<f64> = (-r..=r).map(|k| (-(k * k) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let w: Vec<f64> = (-r..=r)
+        .map(|k| (-(k * k) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let n = v.len() as i64;
     (0..n)
         .map(|i| {

@@ -38,7 +38,8 @@ impl SceneWriter {
 
     pub fn write_frame(&self, index: usize, rgb: &RgbImage) -> Result<()> {
         let path = self.root.join("frames").join(format!("{index:06}.png"));
-        rgb.save(&path).map_err(|source| SceneError::Image { path, source })
+        rgb.save(&path)
+            .map_err(|source| SceneError::Image { path, source })
     }
 
     /// Sensor depth in metres (0 or non-finite = hole), quantised with `depth_scale`.
@@ -56,7 +57,10 @@ impl SceneWriter {
     }
 
     pub fn write_instances(&self, index: usize, ids: &[u16]) -> Result<()> {
-        let path = self.root.join("gt/instances").join(format!("{index:06}.png"));
+        let path = self
+            .root
+            .join("gt/instances")
+            .join(format!("{index:06}.png"));
         self.write_u16(&path, ids.to_vec())
     }
 

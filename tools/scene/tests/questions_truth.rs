@@ -45,7 +45,14 @@ fn layout() -> Memory {
 }
 
 fn questions() -> Vec<Question> {
-    generate_questions_with(&layout(), "hand", 11, &QuestionOptions { max_per_type: usize::MAX })
+    generate_questions_with(
+        &layout(),
+        "hand",
+        11,
+        &QuestionOptions {
+            max_per_type: usize::MAX,
+        },
+    )
 }
 
 fn of_type<'a>(qs: &'a [Question], t: &str) -> Vec<&'a Question> {
@@ -123,12 +130,24 @@ fn counting_size_and_room_match_hand_values() {
 
     let sizes: BTreeMap<String, String> = of_type(&qs, "object_size_estimation")
         .iter()
-        .map(|q| (between(&q.question, "height) of the ", ", measured").to_string(), q.ground_truth.clone()))
+        .map(|q| {
+            (
+                between(&q.question, "height) of the ", ", measured").to_string(),
+                q.ground_truth.clone(),
+            )
+        })
         .collect();
-    let expected: BTreeMap<String, String> = [("bed", "200"), ("fireplace", "150"), ("sofa", "200"), ("table", "100"), ("tv", "100"), ("washer", "90")]
-        .iter()
-        .map(|(a, b)| (a.to_string(), b.to_string()))
-        .collect();
+    let expected: BTreeMap<String, String> = [
+        ("bed", "200"),
+        ("fireplace", "150"),
+        ("sofa", "200"),
+        ("table", "100"),
+        ("tv", "100"),
+        ("washer", "90"),
+    ]
+    .iter()
+    .map(|(a, b)| (a.to_string(), b.to_string()))
+    .collect();
     assert_eq!(sizes, expected, "chair is not unique and must be skipped");
 
     let room = of_type(&qs, "room_size_estimation");
@@ -167,17 +186,30 @@ fn rel_distance_answers_the_closest_category() {
     assert!(!rel.is_empty());
     for q in &rel {
         let target = unique(between(&q.question, "is the closest to the ", "?"));
-        let choices: Vec<&str> = between(&q.question, "which of these objects (", ")").split(", ").collect();
+        let choices: Vec<&str> = between(&q.question, "which of these objects (", ")")
+            .split(", ")
+            .collect();
         assert_eq!(choices.len(), 4);
-        let dist = |name: &str| objects_named(name).iter().map(|o| aabb_distance(target, o)).fold(f64::INFINITY, f64::min);
-        let best = choices.iter().min_by(|a, b| dist(a).total_cmp(&dist(b))).unwrap();
+        let dist = |name: &str| {
+            objects_named(name)
+                .iter()
+                .map(|o| aabb_distance(target, o))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let best = choices
+            .iter()
+            .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+            .unwrap();
         assert_eq!(answer_text(q), *best, "{}", q.question);
         let opts = q.options.as_ref().unwrap();
         assert_eq!(opts.len(), 4);
         assert!(opts[0].starts_with("A. ") && opts[3].starts_with("D. "));
     }
     // Chair (0.35 m from the sofa) wins whenever it is offered for the sofa.
-    let sofa_chair: Vec<_> = rel.iter().filter(|q| q.question.ends_with("closest to the sofa?") && q.question.contains("chair")).collect();
+    let sofa_chair: Vec<_> = rel
+        .iter()
+        .filter(|q| q.question.ends_with("closest to the sofa?") && q.question.contains("chair"))
+        .collect();
     for q in sofa_chair {
         assert_eq!(answer_text(q), "chair");
     }
@@ -191,7 +223,12 @@ fn rel_direction_levels_follow_vsibench_conventions() {
         let o = between(&q.question, "facing the ", ", is the ");
         let rest = &q.question[q.question.find(", is the ").unwrap() + 9..];
         let qn = &rest[..rest.find(" to ").unwrap()];
-        (unique(p).1, unique(o).1, unique(qn).1, (p.to_string(), o.to_string(), qn.to_string()))
+        (
+            unique(p).1,
+            unique(o).1,
+            unique(qn).1,
+            (p.to_string(), o.to_string(), qn.to_string()),
+        )
     };
     let mut fixed = 0;
     for q in of_type(&qs, "object_rel_direction_easy") {
@@ -251,7 +288,9 @@ fn appearance_order_follows_first_sightings() {
     let app = of_type(&qs, "obj_appearance_order");
     assert!(!app.is_empty());
     for q in app {
-        let listed: Vec<&str> = between(&q.question, "in the video: ", "?").split(", ").collect();
+        let listed: Vec<&str> = between(&q.question, "in the video: ", "?")
+            .split(", ")
+            .collect();
         assert_eq!(listed.len(), 4);
         let mut sorted = listed.clone();
         sorted.sort_by_key(|n| first(n));
@@ -281,7 +320,11 @@ fn route_turns_follow_the_heading() {
         let mut turns = Vec::new();
         for k in 1..pos.len() - 1 {
             // At waypoint k, heading = pos[k] - pos[k-1]; turn towards pos[k+1].
-            let ahead = [2.0 * pos[k][0] - pos[k - 1][0], 2.0 * pos[k][1] - pos[k - 1][1], 0.0];
+            let ahead = [
+                2.0 * pos[k][0] - pos[k - 1][0],
+                2.0 * pos[k][1] - pos[k - 1][1],
+                0.0,
+            ];
             let a = angle(pos[k], ahead, pos[k + 1]);
             turns.push(if a.abs() >= 135.0 {
                 "Turn Back"
@@ -292,6 +335,8 @@ fn route_turns_follow_the_heading() {
             });
         }
         assert_eq!(answer_text(q), turns.join(", "), "{}", q.question);
-        assert!(q.question.ends_with("You have reached the final destination."));
+        assert!(q
+            .question
+            .ends_with("You have reached the final destination."));
     }
 }

@@ -48,7 +48,11 @@ fn cast(model: &SceneModel, eye: V3, dir: V3) -> (f64, u16) {
     for o in &model.objects {
         // Slab test in the box's frame.
         let (s, c) = o.yaw.sin_cos();
-        let rel = [eye[0] - o.centre[0], eye[1] - o.centre[1], eye[2] - o.centre[2]];
+        let rel = [
+            eye[0] - o.centre[0],
+            eye[1] - o.centre[1],
+            eye[2] - o.centre[2],
+        ];
         let p = [c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], rel[2]];
         let d = [c * dir[0] + s * dir[1], -s * dir[0] + c * dir[1], dir[2]];
         let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -86,7 +90,11 @@ fn depth_equals_analytic_ray_distance_to_plane_and_box() {
     let mut expected = vec![(0.0, 0u16); w * h];
     for v in 0..h {
         for u in 0..w {
-            let rc = [(u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy, 1.0];
+            let rc = [
+                (u as f64 - camera.cx) / camera.fx,
+                (v as f64 - camera.cy) / camera.fy,
+                1.0,
+            ];
             let dir = pose.rotate(rc);
             expected[v * w + u] = cast(&model, pose.trans, dir);
         }
@@ -97,13 +105,20 @@ fn depth_equals_analytic_ray_distance_to_plane_and_box() {
             let i = v * w + u;
             let id = expected[i].1;
             // Skip silhouette pixels, where the coverage rule decides.
-            if [i - 1, i + 1, i - w, i + w].iter().any(|&j| expected[j].1 != id) {
+            if [i - 1, i + 1, i - w, i + w]
+                .iter()
+                .any(|&j| expected[j].1 != id)
+            {
                 continue;
             }
             let z = expected[i].0;
             assert_eq!(view.instances[i], id, "instance at ({u},{v})");
             let err = (view.depth[i] as f64 - z).abs();
-            assert!(err < 1e-5 * z.max(1.0), "depth at ({u},{v}): {} vs {z}", view.depth[i]);
+            assert!(
+                err < 1e-5 * z.max(1.0),
+                "depth at ({u},{v}): {} vs {z}",
+                view.depth[i]
+            );
             if id == 1 {
                 box_px += 1;
             } else {
@@ -126,7 +141,11 @@ fn depth_of_a_fronto_parallel_wall_is_constant() {
     let mut raster = renderer.raster();
     let view = renderer.render(&pose, &mut raster);
     let centre = 24 * 64 + 32;
-    assert!((view.depth[centre] - 3.5).abs() < 1e-5, "{}", view.depth[centre]);
+    assert!(
+        (view.depth[centre] - 3.5).abs() < 1e-5,
+        "{}",
+        view.depth[centre]
+    );
     assert_eq!(view.instances[centre], 0);
 }
 
@@ -143,7 +162,11 @@ fn small_layout() -> Memory {
             id: i as u32,
             label: label.into(),
             colour: [0, 0, 0],
-            bbox: OrientedBox { centre: c, size: s, yaw },
+            bbox: OrientedBox {
+                centre: c,
+                size: s,
+                yaw,
+            },
             point_count: 0,
             frames_seen: vec![],
             first_seen_frame: None,
@@ -194,7 +217,8 @@ fn rendered_scene_is_self_consistent() {
                 *counts.entry(id as u32).or_insert(0u64) += 1;
             }
         }
-        let listed: std::collections::BTreeMap<u32, u64> = fv.visible.iter().map(|v| (v.id, v.pixels)).collect();
+        let listed: std::collections::BTreeMap<u32, u64> =
+            fv.visible.iter().map(|v| (v.id, v.pixels)).collect();
         assert_eq!(counts, listed, "frame {i}");
 
         // Box corners (pulled 15% of the way to the centre, so that they are a few pixels
@@ -230,7 +254,11 @@ fn rendered_scene_is_self_consistent() {
                 if surface < q[2] - extent {
                     continue;
                 }
-                assert_eq!(ids[k] as u32, o.id, "frame {i} object {} corner {c:?}", o.id);
+                assert_eq!(
+                    ids[k] as u32, o.id,
+                    "frame {i} object {} corner {c:?}",
+                    o.id
+                );
                 corner_checks += 1;
             }
         }
@@ -239,12 +267,20 @@ fn rendered_scene_is_self_consistent() {
     // Sensor depth exists, has holes, and follows the exact depth within the noise model.
     let gt = scene.gt_depth(5).unwrap().unwrap();
     let sensor = scene.depth(5).unwrap().unwrap();
-    let valid: Vec<(f32, f32)> = gt.iter().zip(&sensor).filter(|(_, s)| **s > 0.0).map(|(g, s)| (*g, *s)).collect();
+    let valid: Vec<(f32, f32)> = gt
+        .iter()
+        .zip(&sensor)
+        .filter(|(_, s)| **s > 0.0)
+        .map(|(g, s)| (*g, *s))
+        .collect();
     assert!(valid.len() > w * h / 3);
     assert!(valid.len() < w * h);
     for (g, s) in valid {
         let sigma = 0.01 * (g as f64).powi(2);
-        assert!(((s - g) as f64).abs() < 6.0 * sigma + 0.01 * (g as f64).powi(2), "{g} vs {s}");
+        assert!(
+            ((s - g) as f64).abs() < 6.0 * sigma + 0.01 * (g as f64).powi(2),
+            "{g} vs {s}"
+        );
     }
 }
 
@@ -254,7 +290,16 @@ fn walk_is_handheld_like_sees_objects_and_revisits() {
     let summary = render_small(tmp.path(), 90, 64);
     let scene = SceneDir::open(tmp.path()).unwrap();
     let poses = scene.poses().unwrap().unwrap();
-    let pos: Vec<[f64; 3]> = poses.iter().map(|p| [p.world_from_camera[0][3], p.world_from_camera[1][3], p.world_from_camera[2][3]]).collect();
+    let pos: Vec<[f64; 3]> = poses
+        .iter()
+        .map(|p| {
+            [
+                p.world_from_camera[0][3],
+                p.world_from_camera[1][3],
+                p.world_from_camera[2][3],
+            ]
+        })
+        .collect();
     for p in &pos {
         assert!((1.2..=1.7).contains(&p[2]), "eye height {}", p[2]);
     }
@@ -270,7 +315,9 @@ fn walk_is_handheld_like_sees_objects_and_revisits() {
     // Revisit: a pose in the last fifth is within 0.5 m of one in the first fifth.
     let n = pos.len();
     let close = pos[n * 4 / 5..].iter().any(|a| {
-        pos[..n / 5].iter().any(|b| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() < 0.5)
+        pos[..n / 5]
+            .iter()
+            .any(|b| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() < 0.5)
     });
     assert!(close, "no revisit");
     // Deterministic per seed.

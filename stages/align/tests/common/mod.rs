@@ -29,7 +29,11 @@ pub struct SceneBox {
 
 impl SceneBox {
     pub fn centre(&self) -> [f64; 3] {
-        [0.5 * (self.lo[0] + self.hi[0]), 0.5 * (self.lo[1] + self.hi[1]), 0.5 * (self.lo[2] + self.hi[2])]
+        [
+            0.5 * (self.lo[0] + self.hi[0]),
+            0.5 * (self.lo[1] + self.hi[1]),
+            0.5 * (self.lo[2] + self.hi[2]),
+        ]
     }
 }
 
@@ -100,7 +104,12 @@ pub fn render(world_from_camera: &Isometry3<f64>, boxes: &[SceneBox]) -> (Vec<f3
 }
 
 pub fn label_of(boxes: &[SceneBox]) -> impl FnMut(u32) -> Option<String> + '_ {
-    move |id| boxes.iter().find(|b| b.id == id).map(|b| b.label.to_string())
+    move |id| {
+        boxes
+            .iter()
+            .find(|b| b.id == id)
+            .map(|b| b.label.to_string())
+    }
 }
 
 /// A small deterministic generator for test noise (splitmix64).

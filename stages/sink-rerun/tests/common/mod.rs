@@ -8,8 +8,8 @@ use std::path::PathBuf;
 
 use sm_memory::{Memory, MemoryObject, OrientedBox, MEMORY_VERSION};
 use sm_messages::{
-    Answer, CameraIntrinsics, Depth, Detection, Detections, Frame, Mat4, MemoryImage,
-    ObjectPoints, ObjectPointsEntry, PixelFormat, Poses, Query, Tree, TreeEdge,
+    Answer, CameraIntrinsics, Depth, Detection, Detections, Frame, Mat4, MemoryImage, ObjectPoints,
+    ObjectPointsEntry, PixelFormat, Poses, Query, Tree, TreeEdge,
 };
 use sm_sink_rerun::SceneSink;
 
@@ -45,7 +45,14 @@ fn camera_pose(x: f64) -> Mat4 {
 }
 
 pub fn intrinsics() -> CameraIntrinsics {
-    CameraIntrinsics { fx: 30.0, fy: 30.0, cx: 16.0, cy: 12.0, width: W, height: H }
+    CameraIntrinsics {
+        fx: 30.0,
+        fy: 30.0,
+        cx: 16.0,
+        cy: 12.0,
+        width: W,
+        height: H,
+    }
 }
 
 /// Root camera looks along world +y, levelled: world x = cam x, world y = cam z, world z = -cam y.
@@ -58,7 +65,11 @@ pub fn memory() -> Memory {
         id,
         label: label.into(),
         colour,
-        bbox: OrientedBox { centre, size: [0.6, 0.6, 0.8], yaw: 0.3 },
+        bbox: OrientedBox {
+            centre,
+            size: [0.6, 0.6, 0.8],
+            yaw: 0.3,
+        },
         point_count: (2 * POINTS_PER_CLOUD) as u64,
         frames_seen: vec![0, 1],
         first_seen_frame: Some(0),
@@ -85,10 +96,22 @@ fn cloud_in_camera(frame: u64, centre_in_root: [f64; 3]) -> Vec<[f32; 3]> {
     let mut out = Vec::new();
     for i in 0..POINTS_PER_CLOUD {
         let o = (i as f64 / POINTS_PER_CLOUD as f64 - 0.5) * 0.2;
-        let p = [centre_in_root[0] + o, centre_in_root[1] - o, centre_in_root[2] + o];
-        let d = [p[0] - root_from_camera[0][3], p[1] - root_from_camera[1][3], p[2] - root_from_camera[2][3]];
+        let p = [
+            centre_in_root[0] + o,
+            centre_in_root[1] - o,
+            centre_in_root[2] + o,
+        ];
+        let d = [
+            p[0] - root_from_camera[0][3],
+            p[1] - root_from_camera[1][3],
+            p[2] - root_from_camera[2][3],
+        ];
         let q: Vec<f32> = (0..3)
-            .map(|c| (root_from_camera[0][c] * d[0] + root_from_camera[1][c] * d[1] + root_from_camera[2][c] * d[2]) as f32)
+            .map(|c| {
+                (root_from_camera[0][c] * d[0]
+                    + root_from_camera[1][c] * d[1]
+                    + root_from_camera[2][c] * d[2]) as f32
+            })
             .collect();
         out.push([q[0], q[1], q[2]]);
     }
@@ -106,24 +129,54 @@ pub fn feed(sink: &mut SceneSink) {
     })
     .expect("query");
     for index in 0..2u64 {
-        let frame = Frame { index, timestamp_ns: index * 33_000_000, width: W, height: H, format: PixelFormat::Rgb8, total: Some(2) };
-        let pixels: Vec<u8> = (0..W * H * 3).map(|i| (i % 251) as u8 ^ (index as u8 * 40)).collect();
+        let frame = Frame {
+            index,
+            timestamp_ns: index * 33_000_000,
+            width: W,
+            height: H,
+            format: PixelFormat::Rgb8,
+            total: Some(2),
+        };
+        let pixels: Vec<u8> = (0..W * H * 3)
+            .map(|i| (i % 251) as u8 ^ (index as u8 * 40))
+            .collect();
         sink.on_frame(&frame, &pixels).expect("frame");
-        let depth = Depth { index, width: W, height: H, source: "sensor".into(), metric: true };
-        let depth_px: Vec<u8> = (0..W * H).flat_map(|i| (1.0_f32 + i as f32 * 0.001).to_le_bytes()).collect();
+        let depth = Depth {
+            index,
+            width: W,
+            height: H,
+            source: "sensor".into(),
+            metric: true,
+        };
+        let depth_px: Vec<u8> = (0..W * H)
+            .flat_map(|i| (1.0_f32 + i as f32 * 0.001).to_le_bytes())
+            .collect();
         sink.on_depth(&depth, &depth_px).expect("depth");
         sink.on_detections(&Detections {
             index,
             detections: vec![
-                Detection { bbox: [2.0, 3.0, 12.0, 15.0], label: "chair".into(), score: 0.91 },
-                Detection { bbox: [14.0, 4.0, 30.0, 20.0], label: "dining table".into(), score: 0.77 },
+                Detection {
+                    bbox: [2.0, 3.0, 12.0, 15.0],
+                    label: "chair".into(),
+                    score: 0.91,
+                },
+                Detection {
+                    bbox: [14.0, 4.0, 30.0, 20.0],
+                    label: "dining table".into(),
+                    score: 0.77,
+                },
             ],
             source: "detect.test".into(),
         })
         .expect("detections");
         let chair = cloud_in_camera(index, [0.0, 0.0, 2.0]);
         let table = cloud_in_camera(index, [1.0, 0.0, 3.0]);
-        let xyz: Vec<u8> = chair.iter().chain(&table).flatten().flat_map(|v| v.to_le_bytes()).collect();
+        let xyz: Vec<u8> = chair
+            .iter()
+            .chain(&table)
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
         let entry = |detection: u32, label: &str, offset: u64| ObjectPointsEntry {
             detection,
             label: label.into(),
@@ -133,7 +186,13 @@ pub fn feed(sink: &mut SceneSink) {
             count: POINTS_PER_CLOUD as u64,
         };
         sink.on_object_points(
-            &ObjectPoints { index, objects: vec![entry(0, "chair", 0), entry(1, "dining table", POINTS_PER_CLOUD as u64)] },
+            &ObjectPoints {
+                index,
+                objects: vec![
+                    entry(0, "chair", 0),
+                    entry(1, "dining table", POINTS_PER_CLOUD as u64),
+                ],
+            },
             &xyz,
         )
         .expect("points");
@@ -141,14 +200,29 @@ pub fn feed(sink: &mut SceneSink) {
     sink.on_tree(&Tree {
         root: 0,
         edges: vec![
-            TreeEdge { a: 0, b: 1, weight: 0.93, inliers: 120, rmse_m: 0.02 },
-            TreeEdge { a: 0, b: 2, weight: 0.81, inliers: 80, rmse_m: 0.03 },
+            TreeEdge {
+                a: 0,
+                b: 1,
+                weight: 0.93,
+                inliers: 120,
+                rmse_m: 0.02,
+            },
+            TreeEdge {
+                a: 0,
+                b: 2,
+                weight: 0.81,
+                inliers: 80,
+                rmse_m: 0.03,
+            },
         ],
     })
     .expect("tree");
     sink.on_poses(&Poses {
         root: 0,
-        poses: KEY_FRAMES.iter().map(|&f| (f, camera_pose(f as f64 * 0.5))).collect(),
+        poses: KEY_FRAMES
+            .iter()
+            .map(|&f| (f, camera_pose(f as f64 * 0.5)))
+            .collect(),
         unaligned: vec![],
     })
     .expect("poses");
@@ -156,7 +230,12 @@ pub fn feed(sink: &mut SceneSink) {
     let (bw, bh) = (16u32, 16u32);
     let bev: Vec<u8> = (0..bw * bh * 3).map(|i| (i * 7 % 256) as u8).collect();
     sink.on_memory_image(
-        &MemoryImage { width: bw, height: bh, text: "chair #1 ...".into(), format: "bev+text".into() },
+        &MemoryImage {
+            width: bw,
+            height: bh,
+            text: "chair #1 ...".into(),
+            format: "bev+text".into(),
+        },
         &bev,
     )
     .expect("bev");

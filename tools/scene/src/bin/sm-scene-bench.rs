@@ -60,7 +60,8 @@ fn main() -> Result<()> {
     let args = parse_args()?;
     if let Some(meta) = &args.vsibench {
         let out = args.out.clone().context("--vsibench needs --out")?;
-        let scenes = sm_memory::vsibench::load(meta).with_context(|| format!("loading {}", meta.display()))?;
+        let scenes = sm_memory::vsibench::load(meta)
+            .with_context(|| format!("loading {}", meta.display()))?;
         let started = Instant::now();
         let mut frames = 0;
         for (id, layout) in scenes.iter().take(args.count) {
@@ -74,7 +75,8 @@ fn main() -> Result<()> {
                 source: format!("vsibench:{}#{id}", meta.display()),
                 ..RenderOptions::default()
             };
-            let s = render_scene(layout, &opts, &out.join(id)).with_context(|| format!("rendering scene {id}"))?;
+            let s = render_scene(layout, &opts, &out.join(id))
+                .with_context(|| format!("rendering scene {id}"))?;
             frames += s.frames;
             let min_frames = s.frames_per_object.iter().map(|e| e.1).min().unwrap_or(0);
             println!(
@@ -89,14 +91,18 @@ fn main() -> Result<()> {
             );
         }
         let secs = started.elapsed().as_secs_f64();
-        println!("{}", serde_json::json!({"scenes": args.count.min(scenes.len()), "frames": frames, "seconds": secs, "frames_per_s": frames as f64 / secs}));
+        println!(
+            "{}",
+            serde_json::json!({"scenes": args.count.min(scenes.len()), "frames": frames, "seconds": secs, "frames_per_s": frames as f64 / secs})
+        );
         return Ok(());
     }
 
     // In-memory benchmark.
     let layout = random_layout(args.seed);
     let model = SceneModel::from_layout(&layout)?;
-    let photos = Photos::load(&args.images).with_context(|| format!("photos in {}", args.images.display()))?;
+    let photos = Photos::load(&args.images)
+        .with_context(|| format!("photos in {}", args.images.display()))?;
     let camera = Camera::default_for(args.width, args.height);
     let t_setup = Instant::now();
     let renderer = Renderer::new(&model, &photos, camera, 1.0, args.seed);
@@ -112,11 +118,20 @@ fn main() -> Result<()> {
         let t0 = Instant::now();
         let view = renderer.render(pose, &mut raster);
         let t1 = Instant::now();
-        let depth = simulate(&view.depth, args.width as usize, camera.fx, &sensor, i as u64);
+        let depth = simulate(
+            &view.depth,
+            args.width as usize,
+            camera.fx,
+            &sensor,
+            i as u64,
+        );
         let t2 = Instant::now();
         render_s += (t1 - t0).as_secs_f64();
         sensor_s += (t2 - t1).as_secs_f64();
-        checksum = checksum.wrapping_add(view.rgb.as_raw().iter().map(|v| *v as u64).sum::<u64>() + depth.iter().filter(|d| **d > 0.0).count() as u64);
+        checksum = checksum.wrapping_add(
+            view.rgb.as_raw().iter().map(|v| *v as u64).sum::<u64>()
+                + depth.iter().filter(|d| **d > 0.0).count() as u64,
+        );
     }
     let n = walk.world_from_camera.len() as f64;
     println!(

@@ -1,0 +1,177 @@
+//! `smrun scene`, `smrun memory`: the scene renderer and ground-truth memories.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+
+use crate::Exit;
+
+/// The repository's data folder (textures, VSI-Bench layouts): `SM_DATA_DIR`, else the
+/// `data/` folder of the source tree this binary was built from.
+pub fn data_dir() -> PathBuf {
+    std::env::var_os("SM_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data"))
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SceneCommand {
+    /// Render a room layout into a scene directory with full ground truth and questions.
+    Render(RenderArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// VSI-Bench meta-info file with real room layouts.
+    #[arg(long, conflicts_with = "random", requires = "scene")]
+    pub vsibench: Option<PathBuf>,
+    /// Scene id in the VSI-Bench file (or `all`, or a number N for the first N scenes).
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// A seeded random layout instead of a real one.
+    #[arg(long)]
+    pub random: bool,
+    /// Frames to render.
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output directory (one sub-directory per scene when several are rendered).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print one JSON summary per scene.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum MemoryCommand {
+    /// The ground-truth memory of a VSI-Bench layout.
+    FromVsibench {
+        meta: PathBuf,
+        #[arg(long)]
+        scene: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// The ground-truth memory of a rendered scene directory (from its gt/).
+    FromScene {
+        scene: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn usage(e: impl std::fmt::Display) -> Exit {
+    Exit::usage(e.to_string())
+}
+
+pub fn scene(cmd: SceneCommand) -> Result<(), Exit> {
+    let SceneCommand::Render(a) = cmd;
+    let mut jobs: Vec<(String, sm_memory::Memory, String)> = Vec::new();
+    if a.random {
+        let layout = sm_scene::random_layout(a.seed);
+        jobs.push((
+            format!("random-{}", a.seed),
+            layout,
+            format!("random:{}", a.seed),
+        ));
+    } else {
+        let meta = a
+            .vsibench
+            .as_ref()
+            .ok_or_else(|| usage("give --vsibench META.json --scene ID, or --random"))?;
+        let scene = a.scene.as_deref().unwrap_or_default();
+        let all = sm_memory::vsibench::load(meta).map_err(usage)?;
+        let file = meta
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let picked: Vec<(String, sm_memory::Memory)> = if scene == "all" {
+            all
+        } else if let Ok(n) = scene.parse::<usize>().map_err(|_| ()).and_then(|n| {
+            if n < 10_000 {
+                Ok(n)
+            } else {
+                Err(())
+            }
+        }) {
+            if all.iter().any(|(id, _)| id == scene) {
+                all.into_iter().filter(|(id, _)| id == scene).collect()
+            } else {
+                all.into_iter().take(n).collect()
+            }
+        } else {
+            let found: Vec<_> = all.into_iter().filter(|(id, _)| id == scene).collect();
+            if found.is_empty() {
+                return Err(usage(format!(
+                    "--scene {scene}: no such scene in {}",
+                    meta.display()
+                )));
+            }
+            found
+        };
+        for (id, m) in picked {
+            let source = format!("vsibench:{file}#{id}");
+            jobs.push((id, m, source));
+        }
+    }
+    let several = jobs.len() > 1;
+    let bar = (several && !a.json).then(|| crate::progress_bar(jobs.len() as u64, "scenes"));
+    for (i, (name, layout, source)) in jobs.into_iter().enumerate() {
+        let out = if several {
+            a.out.join(&name)
+        } else {
+            a.out.clone()
+        };
+        let opts = sm_scene::RenderOptions {
+            frames: a.frames,
+            seed: a.seed.wrapping_add(i as u64),
+            images_dir: data_dir().join("images"),
+            name: name.clone(),
+            source,
+            ..Default::default()
+        };
+        let summary = sm_scene::render_scene(&layout, &opts, &out)
+            .with_context(|| format!("rendering {name}"))?;
+        if a.json {
+            println!(
+                "{}",
+                serde_json::json!({ "scene": name, "out": out, "summary": summary })
+            );
+        } else if let Some(b) = &bar {
+            b.inc(1);
+        } else {
+            eprintln!(
+                "rendered {name}: {} frames, {} objects, {} questions, {:.1} frames/s -> {}",
+                summary.frames,
+                summary.objects,
+                summary.questions,
+                summary.fps,
+                out.display()
+            );
+        }
+    }
+    if let Some(b) = bar {
+        b.finish();
+    }
+    Ok(())
+}
+
+pub fn memory(cmd: MemoryCommand) -> Result<(), Exit> {
+    let (memory, out) = match cmd {
+        MemoryCommand::FromVsibench { meta, scene, out } => (
+            sm_memory::vsibench::load_scene(&meta, &scene).map_err(usage)?,
+            out,
+        ),
+        MemoryCommand::FromScene { scene, out } => {
+            (sm_scene::memory_from_scene_gt(&scene).map_err(usage)?, out)
+        }
+    };
+    memory
+        .save(&out)
+        .map_err(|e| Exit::failure(e.to_string()))?;
+    eprintln!("wrote {} ({} objects)", out.display(), memory.objects.len());
+    Ok(())
+}

@@ -1,0 +1,338 @@
+//! Refinement, fusion and the benchmark on ray-cast synthetic rooms.
+
+mod common;
+
+use common::{intrinsics, label_of, look_at, render, SceneBox, H, W};
+use nalgebra::{Isometry3, Point3};
+use sm_align::bench::{run_align_bench, BenchFrame, BenchParams, BenchScene, OracleMatcher};
+use sm_align::oracle::{
+    covisibility_similarity, objects_from_instance_mask, oracle_matches, OracleFrame,
+};
+use sm_align::refine::{refine_geometry, BoxSource, RefineParams};
+use sm_align::{fuse_objects, DepthView, FrameObjects, FusionParams};
+use sm_memory::{MemoryObject, OrientedBox};
+
+fn room() -> Vec<SceneBox> {
+    vec![
+        SceneBox {
+            id: 1,
+            label: "chair",
+            lo: [0.8, 2.0, 0.0],
+            hi: [1.3, 2.5, 0.9],
+        },
+        SceneBox {
+            id: 2,
+            label: "chair",
+            lo: [2.6, 2.2, 0.0],
+            hi: [3.1, 2.7, 0.9],
+        },
+        SceneBox {
+            id: 3,
+            label: "table",
+            lo: [1.6, 3.0, 0.0],
+            hi: [2.6, 3.8, 0.75],
+        },
+        // A screen that hides chair 1 from camera D only; it has no label, so no detector
+        // ever reports it.
+        SceneBox {
+            id: 9,
+            label: "",
+            lo: [0.2, 1.0, 0.0],
+            hi: [0.9, 1.1, 1.6],
+        },
+    ]
+}
+
+fn labels(boxes: &[SceneBox]) -> impl FnMut(u32) -> Option<String> + '_ {
+    let mut inner = label_of(boxes);
+    move |id| inner(id).filter(|l| !l.is_empty())
+}
+
+struct Rendered {
+    pose: Isometry3<f64>,
+    depth: Vec<f32>,
+    ids: Vec<u32>,
+}
+
+fn shoot(eye: [f64; 3], target: [f64; 3], boxes: &[SceneBox]) -> Rendered {
+    let pose = look_at(eye, target);
+    let (depth, ids) = render(&pose, boxes);
+    Rendered { pose, depth, ids }
+}
+
+fn iou(mask: &[u32], ids: &[u32], id: u32) -> f64 {
+    let truth: std::collections::HashSet<u32> = ids
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| **v == id)
+        .map(|(i, _)| i as u32)
+        .collect();
+    let got: std::collections::HashSet<u32> = mask.iter().copied().collect();
+    let inter = truth.intersection(&got).count() as f64;
+    let union = truth.union(&got).count() as f64;
+    if union == 0.0 {
+        0.0
+    } else {
+        inter / union
+    }
+}
+
+#[test]
+fn refinement_recovers_object_hidden_from_detector() {
+    let boxes = room();
+    let k = intrinsics();
+    let a = shoot([1.0, 0.0, 1.4], [1.2, 2.5, 0.5], &boxes);
+    let b = shoot([2.0, 0.2, 1.4], [1.5, 2.6, 0.5], &boxes);
+    let c = shoot([1.0, 0.0, 1.4], [1.0, -3.0, 1.0], &boxes); // looks away
+    let d = shoot([0.3, 0.0, 1.0], [1.05, 2.25, 0.45], &boxes); // chair 1 behind the screen
+    let shots = [&a, &b, &c, &d];
+    let views: Vec<DepthView> = shots
+        .iter()
+        .map(|s| DepthView::new(W, H, &s.depth).expect("depth"))
+        .collect();
+    let root_from_world = a.pose.inverse();
+    let mut frames: Vec<FrameObjects> = shots
+        .iter()
+        .zip(&views)
+        .enumerate()
+        .map(|(i, (s, v))| FrameObjects {
+            index: 10 * i as u64,
+            intrinsics: k,
+            depth: *v,
+            root_from_camera: Some(root_from_world * s.pose),
+            objects: objects_from_instance_mask(&s.ids, v, &k, 5, labels(&boxes)),
+        })
+        .collect();
+    let chair_in_b = frames[1]
+        .objects
+        .iter()
+        .position(|o| o.label == "chair" && o.bbox[0] < 60.0);
+    assert!(
+        chair_in_b.is_some(),
+        "chair 1 must be visible in B for this test"
+    );
+    let d_chairs_before = frames[3].objects.len();
+    // The detector misses chair 1 in frame B.
+    let missed = frames[1].objects.remove(chair_in_b.unwrap_or(0));
+    let oracle: Vec<OracleFrame> = shots
+        .iter()
+        .zip(&views)
+        .map(|(s, v)| OracleFrame {
+            intrinsics: k,
+            depth: *v,
+            world_from_camera: s.pose,
+        })
+        .collect();
+    let report = refine_geometry(&mut frames, &RefineParams::default(), |s, t| {
+        Some(oracle_matches(
+            &oracle[s],
+            &oracle[t],
+            2,
+            0.3,
+            (s * 7 + t) as u64,
+        ))
+    });
+    assert_eq!(report.len(), 1, "recoveries: {report:?}");
+    let r = &report[0];
+    assert_eq!((r.frame, r.from_frame, r.label.as_str()), (10, 0, "chair"));
+    assert_eq!(r.box_source, BoxSource::Matches);
+    let overlap = iou(&r.mask, &b.ids, 1);
+    let truth_px = b.ids.iter().filter(|&&v| v == 1).count();
+    let in_truth = r.mask.iter().filter(|&&i| b.ids[i as usize] == 1).count();
+    eprintln!(
+        "mask {} px, {} on the chair, chair has {} px, IoU {overlap:.3}, box {:?}",
+        r.mask.len(),
+        in_truth,
+        truth_px,
+        r.bbox
+    );
+    assert!(
+        overlap > 0.7,
+        "mask IoU with the true chair pixels {overlap:.3}"
+    );
+    let recovered = frames[1].objects.last().expect("appended");
+    assert_eq!(recovered.recovered_from, Some(0));
+    let centroid = |pts: &[Point3<f64>]| {
+        pts.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / pts.len() as f64
+    };
+    let err = (centroid(&recovered.points_in_camera) - centroid(&missed.points_in_camera)).norm();
+    assert!(err < 0.05, "recovered points centroid off by {err:.3} m");
+    // Nothing was recovered in the frame looking away, nor behind the screen.
+    assert!(frames[2].objects.iter().all(|o| o.recovered_from.is_none()));
+    assert_eq!(frames[3].objects.len(), d_chairs_before);
+}
+
+fn gt_objects(boxes: &[SceneBox]) -> Vec<MemoryObject> {
+    boxes
+        .iter()
+        .filter(|b| !b.label.is_empty())
+        .map(|b| MemoryObject {
+            id: b.id,
+            label: b.label.to_string(),
+            colour: [0, 0, 0],
+            bbox: OrientedBox {
+                centre: b.centre(),
+                size: [b.hi[0] - b.lo[0], b.hi[1] - b.lo[1], b.hi[2] - b.lo[2]],
+                yaw: 0.0,
+            },
+            point_count: 0,
+            frames_seen: vec![],
+            first_seen_frame: None,
+        })
+        .collect()
+}
+
+#[test]
+fn fusion_merges_two_views_into_one_levelled_object() {
+    let boxes = room();
+    let k = intrinsics();
+    let a = shoot([1.0, 0.0, 1.4], [1.2, 2.5, 0.5], &boxes);
+    let b = shoot([2.0, 0.2, 1.4], [1.5, 2.6, 0.5], &boxes);
+    let views = [
+        DepthView::new(W, H, &a.depth).expect("d"),
+        DepthView::new(W, H, &b.depth).expect("d"),
+    ];
+    let root_from_world = a.pose.inverse();
+    let frames: Vec<FrameObjects> = [&a, &b]
+        .iter()
+        .zip(&views)
+        .enumerate()
+        .map(|(i, (s, v))| FrameObjects {
+            index: [4, 9][i],
+            intrinsics: k,
+            depth: *v,
+            root_from_camera: Some(root_from_world * s.pose),
+            objects: objects_from_instance_mask(&s.ids, v, &k, 20, labels(&boxes)),
+        })
+        .collect();
+    let fusion = fuse_objects(&frames, &FusionParams::default()).expect("fusion");
+    assert_eq!(fusion.levelling.source, "floor_plane");
+    let chairs: Vec<_> = fusion
+        .objects
+        .iter()
+        .filter(|o| o.label == "chair")
+        .collect();
+    let seen_chair_ids: std::collections::BTreeSet<u32> = [&a, &b]
+        .iter()
+        .flat_map(|s| s.ids.iter().copied())
+        .filter(|&i| i == 1 || i == 2)
+        .collect();
+    assert_eq!(
+        chairs.len(),
+        seen_chair_ids.len(),
+        "one fused chair per chair seen"
+    );
+    let chair1 = chairs
+        .iter()
+        .find(|o| o.frames_seen == vec![4, 9])
+        .expect("chair 1 fused from both frames");
+    assert_eq!(chair1.first_seen_frame, 4);
+    assert_eq!(chair1.members.len(), 2);
+    // Memory frame -> world: world_from_root (truth) * root_from_memory.
+    let world_from_memory = a.pose * fusion.levelling.world_from_root.inverse();
+    let c = world_from_memory * Point3::from(chair1.bbox.centre);
+    let err = (c - Point3::from(boxes[0].centre())).norm();
+    assert!(err < 0.1, "chair centre error {err:.3} m");
+    // Levelled: +z up and z = 0 on the floor, so the chair's centre is at half its height.
+    assert!(
+        (chair1.bbox.centre[2] - 0.45).abs() < 0.05,
+        "centre z {}",
+        chair1.bbox.centre[2]
+    );
+    assert!(
+        (chair1.bbox.size[2] - 0.9).abs() < 0.08,
+        "height {}",
+        chair1.bbox.size[2]
+    );
+    let memory = fusion.to_memory(4, "test");
+    assert_eq!(memory.up_axis, [0.0, 0.0, 1.0]);
+    let colours: std::collections::HashSet<[u8; 3]> =
+        memory.objects.iter().map(|o| o.colour).collect();
+    assert_eq!(colours.len(), memory.objects.len());
+}
+
+#[test]
+fn bench_on_synthetic_revisit_room() {
+    let boxes = room();
+    let k = intrinsics();
+    let mut stops = Vec::new();
+    for (pass, xs) in [[0.6, 1.2, 1.8, 2.4, 3.0], [2.9, 2.3, 1.7, 1.1, 0.5]]
+        .iter()
+        .enumerate()
+    {
+        for &x in xs {
+            let y = -0.2 * pass as f64;
+            stops.push(([x, y, 1.4], [x + 0.1, 3.0, 0.4]));
+        }
+    }
+    let shots: Vec<Rendered> = stops.iter().map(|(e, t)| shoot(*e, *t, &boxes)).collect();
+    let frames: Vec<BenchFrame> = shots
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let v = DepthView::new(W, H, &s.depth).expect("depth");
+            BenchFrame {
+                index: 15 * i as u64,
+                intrinsics: k,
+                depth: s.depth.clone(),
+                objects: objects_from_instance_mask(&s.ids, &v, &k, 20, labels(&boxes)),
+                gt_world_from_camera: s.pose,
+            }
+        })
+        .collect();
+    let oracle: Vec<OracleFrame> = shots
+        .iter()
+        .map(|s| OracleFrame {
+            intrinsics: k,
+            depth: DepthView::new(W, H, &s.depth).expect("depth"),
+            world_from_camera: s.pose,
+        })
+        .collect();
+    let similarity = covisibility_similarity(&oracle, 4);
+    let scene = BenchScene {
+        name: "synthetic-revisit".into(),
+        frames,
+        similarity,
+        gt_objects: gt_objects(&boxes),
+    };
+    let mut matcher = OracleMatcher {
+        stride_px: 3,
+        noise_px: 0.5,
+        seed: 11,
+    };
+    let params = BenchParams {
+        oracle: vec![
+            "depth:sensor".into(),
+            "detect.oracle".into(),
+            "matches.oracle".into(),
+            "similarity.oracle".into(),
+        ],
+        ..BenchParams::default()
+    };
+    let report =
+        run_align_bench(std::slice::from_ref(&scene), &mut matcher, &params).expect("bench");
+    let json = report.to_json();
+    eprintln!("{json}");
+    let v: serde_json::Value = serde_json::from_str(&json).expect("json");
+    for key in [
+        "mst_ate_m",
+        "sequential_ate_m",
+        "object_centre_error_m",
+        "count_accuracy",
+        "scenes",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    let s = &report.scenes[0];
+    assert!(
+        s.mst_unaligned.is_empty(),
+        "unaligned {:?}",
+        s.mst_unaligned
+    );
+    let mst = report.mst_ate_m.expect("ate");
+    assert!(mst < 0.05, "mst ATE {mst}");
+    let obj = report.object_centre_error_m.expect("object error");
+    assert!(obj < 0.15, "object centre error {obj}");
+    assert_eq!(s.fused_objects, 3, "report {s:?}");
+    assert!(report.count_accuracy.expect("counts") >= 0.8);
+}
