@@ -31,6 +31,8 @@ pub enum Command {
     /// Render scenes from real room layouts.
     #[command(subcommand)]
     Scene(crate::tools::SceneCommand),
+    /// Answer one question over a saved spatial memory.
+    Ask(crate::tools::AskArgs),
     /// Ground-truth spatial memories.
     #[command(subcommand)]
     Memory(crate::tools::MemoryCommand),

@@ -67,6 +67,7 @@ fn main() -> ExitCode {
         Command::Bench(b) => cli::bench(b),
         Command::Scene(c) => tools::scene(c),
         Command::Memory(c) => tools::memory(c),
+        Command::Ask(a) => tools::ask(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

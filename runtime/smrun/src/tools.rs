@@ -175,3 +175,35 @@ pub fn memory(cmd: MemoryCommand) -> Result<(), Exit> {
     eprintln!("wrote {} ({} objects)", out.display(), memory.objects.len());
     Ok(())
 }
+
+#[derive(Debug, Args)]
+pub struct AskArgs {
+    /// A saved spatial memory (memory.json).
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// The question.
+    #[arg(long)]
+    pub question: String,
+    /// A multiple-choice option, e.g. "A. chair" (repeat for each).
+    #[arg(long = "option")]
+    pub options: Vec<String>,
+    /// Answering backend.
+    #[arg(long, default_value = "geometric", value_parser = ["geometric"])]
+    pub backend: String,
+    /// Print `{"answer": PARSED, "raw": TEXT, "ms": t}`.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn ask(a: &AskArgs) -> Result<(), Exit> {
+    use sm_answer::Answerer;
+    let memory = sm_memory::Memory::load(&a.memory).map_err(usage)?;
+    let ask = sm_answer::Ask { question: a.question.clone(), options: a.options.clone() };
+    let out = sm_answer::GeometricAnswerer.answer(&memory, &ask);
+    if a.json {
+        println!("{}", out.to_json());
+    } else {
+        println!("{}", out.raw);
+    }
+    Ok(())
+}

@@ -33,6 +33,11 @@ pub struct FilterParams {
     pub motion_px: f64,
     /// A frame with fewer keypoints than this cannot be tracked: candidate.
     pub min_keypoints: usize,
+    /// Longer side of the image SSIM compares. SSIM punishes misalignment hard (a 1 px shift
+    /// of a 320 px photo already gives 0.78-0.83), so it runs on a smaller image where a few
+    /// pixels of camera motion stay "similar" (1 px: 0.96-0.98, 3 px: 0.75-0.89, 8 px:
+    /// 0.38-0.55 at 80 px, measured on data/images).
+    pub ssim_side: u32,
     /// Candidates whose SSIM to the last kept frame is below this are kept.
     pub ssim_keep_below: f64,
 }
@@ -40,14 +45,15 @@ pub struct FilterParams {
 impl Default for FilterParams {
     fn default() -> Self {
         Self {
-            max_side: 320,
+            max_side: 160,
             fast_threshold: 20,
-            max_keypoints: 400,
+            max_keypoints: 300,
             max_hamming: 60,
             min_tracked_fraction: 0.35,
-            motion_px: 8.0,
+            motion_px: 4.0,
             min_keypoints: 12,
-            ssim_keep_below: 0.85,
+            ssim_side: 80,
+            ssim_keep_below: 0.7,
         }
     }
 }
@@ -82,6 +88,8 @@ pub struct Decision {
 #[derive(Debug, Clone)]
 pub struct Prepared {
     pub gray: Gray,
+    /// The image SSIM compares.
+    pub small: Gray,
     pub keypoints: Vec<Keypoint>,
     pub descriptors: Vec<Descriptor>,
 }
@@ -92,6 +100,7 @@ impl Prepared {
         let keypoints = fast_corners(&gray, p.fast_threshold, PATCH_RADIUS as usize + 1, p.max_keypoints);
         let descriptors = brief(&gray.box_blur(2), &keypoints);
         Ok(Self {
+            small: gray.shrink_to(p.ssim_side as usize),
             gray,
             keypoints,
             descriptors,
@@ -202,7 +211,7 @@ impl RedundancyFilter {
         }
         self.stats.candidates += 1;
         let t1 = Instant::now();
-        let s = ssim(&kept_frame.gray, &frame.gray)?;
+        let s = ssim(&kept_frame.small, &frame.small)?;
         self.stats.ssim_ms += t1.elapsed().as_secs_f64() * 1e3;
         self.stats.ssim_calls += 1;
         if s < self.params.ssim_keep_below {
@@ -260,7 +269,7 @@ pub fn ssim_every_frame(
     let mut kept = Vec::new();
     let mut last: Option<Gray> = None;
     for (i, (w, h, rgb)) in frames.iter().enumerate() {
-        let g = Gray::from_rgb(*w, *h, rgb, params.max_side)?;
+        let g = Gray::from_rgb(*w, *h, rgb, params.max_side)?.shrink_to(params.ssim_side as usize);
         let keep = match &last {
             None => true,
             Some(l) => ssim(l, &g)? < params.ssim_keep_below,

@@ -58,6 +58,35 @@ impl Gray {
         })
     }
 
+    /// Box-averaged by the smallest integer factor that brings the longer side to at most
+    /// `max_side` (a copy when it already fits).
+    pub fn shrink_to(&self, max_side: usize) -> Gray {
+        let f = self.width.max(self.height).div_ceil(max_side.max(1)).max(1);
+        if f == 1 {
+            return self.clone();
+        }
+        let (ow, oh) = ((self.width / f).max(1), (self.height / f).max(1));
+        let mut data = vec![0u8; ow * oh];
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let mut sum = 0u32;
+                let mut n = 0u32;
+                for y in oy * f..((oy + 1) * f).min(self.height) {
+                    for x in ox * f..((ox + 1) * f).min(self.width) {
+                        sum += self.at(x, y) as u32;
+                        n += 1;
+                    }
+                }
+                data[oy * ow + ox] = ((sum + n / 2) / n.max(1)) as u8;
+            }
+        }
+        Gray {
+            width: ow,
+            height: oh,
+            data,
+        }
+    }
+
     /// Mean over a (2r+1)² box at every pixel (borders clamped), via an integral image.
     pub fn box_blur(&self, r: usize) -> Gray {
         let (w, h) = (self.width, self.height);

@@ -62,15 +62,16 @@ fn a_cut_is_kept() {
 #[test]
 fn small_translation_follows_the_threshold() {
     let img = load("motorcycle_left.png");
+    // 6 px at 320 = 3 px at the 160 px working resolution.
     let a = crop(&img, 200, 100);
-    let b = crop(&img, 203, 100);
+    let b = crop(&img, 206, 100);
     // Motion of 3 px is measured as such.
     let p = FilterParams::default();
     let m = motion(&Prepared::new(320, 240, &a, &p).unwrap(), &Prepared::new(320, 240, &b, &p).unwrap(), p.max_hamming);
     assert!((m.median_px - 3.0).abs() < 0.5, "{m:?}");
     assert!(m.tracked_fraction > 0.5, "{m:?}");
     // Below the motion threshold: no SSIM, dropped as a near-duplicate.
-    let mut lax = RedundancyFilter::new(FilterParams { motion_px: 8.0, ..p.clone() });
+    let mut lax = RedundancyFilter::new(FilterParams { motion_px: 4.0, ..p.clone() });
     lax.push(0, 320, 240, &a).unwrap();
     let d = lax.push(1, 320, 240, &b).unwrap();
     assert!(!d.candidate && !d.kept, "{d:?}");
@@ -79,12 +80,13 @@ fn small_translation_follows_the_threshold() {
     strict.push(0, 320, 240, &a).unwrap();
     let d = strict.push(1, 320, 240, &b).unwrap();
     assert!(d.candidate && d.ssim.is_some(), "{d:?}");
-    // Motion accumulates since the last kept frame: 3 px steps cross 8 px at the third step.
-    let mut slow = RedundancyFilter::new(FilterParams { motion_px: 8.0, ssim_keep_below: 1.0, ..p });
+    // Motion accumulates since the last kept frame: 3 px steps cross 4 px at the second
+    // step; keeping that frame resets the sum.
+    let mut slow = RedundancyFilter::new(FilterParams { motion_px: 4.0, ssim_keep_below: 1.0, ..p });
     let steps: Vec<bool> = (0..4)
-        .map(|k| slow.push(k, 320, 240, &crop(&img, 200 + 3 * k as u32, 100)).unwrap().candidate)
+        .map(|k| slow.push(k, 320, 240, &crop(&img, 200 + 6 * k as u32, 100)).unwrap().candidate)
         .collect();
-    assert_eq!(steps, vec![true, false, false, true]);
+    assert_eq!(steps, vec![true, false, true, false]);
 }
 
 #[test]
@@ -92,10 +94,10 @@ fn timings_compare_both_strategies() {
     let coffee = load("coffee.png");
     let cat = load("chelsea.png");
     let mut frames: Vec<Vec<u8>> = Vec::new();
-    for k in 0..6 {
+    for k in [0, 1, 1, 2, 2, 3] {
         frames.push(crop(&coffee, 100 + k, 60));
     }
-    for k in 0..6 {
+    for k in [0, 1, 1, 2, 2, 3] {
         frames.push(crop(&cat, 60 + k, 30));
     }
     let refs: Vec<(u32, u32, &[u8])> = frames.iter().map(|f| (320, 240, f.as_slice())).collect();

@@ -24,6 +24,21 @@ pub fn transform_point(a_from_b: &Mat4, p: [f64; 3]) -> [f64; 3] {
     out
 }
 
+/// Inverse of a rigid transform (`b_from_a` from `a_from_b`): `[R^T | -R^T t]`. Only
+/// valid for rotation + translation; the sink uses it for synthetic scenes and checks.
+pub fn rigid_inverse(a_from_b: &Mat4) -> Mat4 {
+    let mut out = IDENTITY;
+    for r in 0..3 {
+        for c in 0..3 {
+            out[r][c] = a_from_b[c][r];
+        }
+    }
+    for r in 0..3 {
+        out[r][3] = -(0..3).map(|k| out[r][k] * a_from_b[k][3]).sum::<f64>();
+    }
+    out
+}
+
 /// Translation column: where `b`'s origin lies in `a` (a camera centre for `root_from_camera`).
 pub fn translation(a_from_b: &Mat4) -> [f64; 3] {
     [a_from_b[0][3], a_from_b[1][3], a_from_b[2][3]]
@@ -61,7 +76,7 @@ pub const IDENTITY: Mat4 = [
 
 /// Reads little-endian `f32` xyz triples; `None` when the length is not a multiple of 12.
 pub fn xyz_from_le_bytes(bytes: &[u8]) -> Option<Vec<[f32; 3]>> {
-    if bytes.len() % 12 != 0 {
+    if !bytes.len().is_multiple_of(12) {
         return None;
     }
     Some(
@@ -98,6 +113,17 @@ mod tests {
         let stepwise = transform_point(&a_from_b, transform_point(&b_from_c, p));
         for i in 0..3 {
             assert!((direct[i] - stepwise[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn rigid_inverse_undoes_the_transform() {
+        let a_from_b = compose(&pose(0.7, [1.0, -2.0, 0.5]), &pose(-0.2, [0.0, 0.3, 0.0]));
+        let b_from_a = rigid_inverse(&a_from_b);
+        let p = [0.3, 0.2, -1.0];
+        let back = transform_point(&b_from_a, transform_point(&a_from_b, p));
+        for i in 0..3 {
+            assert!((back[i] - p[i]).abs() < 1e-12);
         }
     }
 

@@ -30,6 +30,9 @@ struct CameraCloud {
     points_in_camera: Vec<[f32; 3]>,
 }
 
+/// Points of one entity: colour, observing frame, points in the root frame.
+type GroupedCloud = ([u8; 3], u64, Vec<[f32; 3]>);
+
 /// Stateful sink over a [`RerunLogger`]; see the module docs.
 pub struct SceneSink {
     logger: RerunLogger,
@@ -322,8 +325,7 @@ impl SceneSink {
         let owners = assign_clouds(&clouds, &memory);
         let by_id: BTreeMap<u32, &sm_memory::MemoryObject> =
             memory.objects.iter().map(|o| (o.id, o)).collect();
-        // entity -> (colour, observing frame, points)
-        let mut grouped: BTreeMap<String, ([u8; 3], u64, Vec<[f32; 3]>)> = BTreeMap::new();
+        let mut grouped: BTreeMap<String, GroupedCloud> = BTreeMap::new();
         let mut unassigned = 0;
         for (cloud, owner) in clouds.into_iter().zip(owners) {
             let (entity, rgb) = match owner.and_then(|id| by_id.get(&id)) {
