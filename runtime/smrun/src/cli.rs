@@ -31,6 +31,8 @@ pub enum Command {
     /// Render scenes from real room layouts.
     #[command(subcommand)]
     Scene(crate::tools::SceneCommand),
+    /// Run a graph on rendered scenes and score it with VSI-Bench's metrics.
+    Eval(crate::eval::EvalArgs),
     /// Answer one question over a saved spatial memory.
     Ask(crate::tools::AskArgs),
     /// Ground-truth spatial memories.
@@ -51,6 +53,9 @@ pub struct RunArgs {
     /// The question (sets the parameter named by the graph's `query`).
     #[arg(long)]
     pub query: Option<String>,
+    /// A multiple-choice option for --query, e.g. "A. chair" (repeat for each).
+    #[arg(long = "option", requires = "query")]
+    pub options: Vec<String>,
     /// Output folder (default: a new folder under runs/).
     #[arg(long)]
     pub out: Option<PathBuf>,

@@ -2,6 +2,7 @@
 //! (benchmarks, scene rendering, evaluation, asking a saved memory).
 
 mod cli;
+mod eval;
 mod registry;
 mod run;
 mod tools;
@@ -68,6 +69,7 @@ fn main() -> ExitCode {
         Command::Scene(c) => tools::scene(c),
         Command::Memory(c) => tools::memory(c),
         Command::Ask(a) => tools::ask(&a),
+        Command::Eval(a) => eval::eval(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -77,16 +77,59 @@ fn find_binary(name: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// The question handed to a graph: its text plus, when the graph's query node has those
+/// parameters, the options, the question type and the id.
+#[derive(Debug, Clone, Default)]
+pub struct QuerySpec {
+    pub text: String,
+    pub options: Vec<String>,
+    pub question_type: Option<String>,
+    pub id: Option<String>,
+}
+
+/// One graph run, as the CLI or `smrun eval` asks for it.
+#[derive(Debug, Clone, Default)]
+pub struct RunRequest {
+    pub graph: PathBuf,
+    pub set: Vec<String>,
+    pub input: Option<PathBuf>,
+    pub query: Option<QuerySpec>,
+    pub out: Option<PathBuf>,
+    pub timeout: Option<Duration>,
+    /// Send node output to `OUT/log.txt` instead of the terminal, and draw nothing.
+    pub quiet: bool,
+}
+
 pub fn run(args: &RunArgs) -> Result<(), Exit> {
+    let req = RunRequest {
+        graph: args.graph.clone(),
+        set: args.set.clone(),
+        input: args.input.clone(),
+        query: args.query.clone().map(|text| QuerySpec {
+            text,
+            options: args.options.clone(),
+            ..Default::default()
+        }),
+        out: args.out.clone(),
+        timeout: args.timeout.map(Duration::from_secs),
+        quiet: false,
+    };
+    let out_dir = execute(&req)?;
+    print_answer(&out_dir);
+    Ok(())
+}
+
+/// Validates, launches and supervises a graph; returns its output folder.
+pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
     let registry = registry();
-    let mut overrides = parse_overrides(&args.set)?;
+    let mut overrides = parse_overrides(&req.set)?;
     // `--input` and `--query` set the parameters the graph names; read the header first.
-    let header = load(&args.graph, &registry, &overrides)?;
-    if let Some(input) = &args.input {
+    let header = load(&req.graph, &registry, &overrides)?;
+    if let Some(input) = &req.input {
         let target = header.input_param.as_deref().ok_or_else(|| {
             Exit::usage(format!(
                 "--input: graph {} declares no input parameter ([graph] input = \"NODE.PARAM\")",
-                args.graph.display()
+                req.graph.display()
             ))
         })?;
         let abs = std::path::absolute(input).unwrap_or_else(|_| input.clone());
@@ -96,22 +139,54 @@ pub fn run(args: &RunArgs) -> Result<(), Exit> {
                 .map_err(|e| Exit::usage(e.to_string()))?,
         );
     }
-    if let Some(query) = &args.query {
+    if let Some(q) = &req.query {
         let target = header.query_param.as_deref().ok_or_else(|| {
             Exit::usage(format!(
                 "--query: graph {} declares no query parameter ([graph] query = \"NODE.PARAM\")",
-                args.graph.display()
+                req.graph.display()
             ))
         })?;
-        overrides.push(
-            Override::from_target(target, toml::Value::String(query.clone()), "--query")
-                .map_err(|e| Exit::usage(e.to_string()))?,
-        );
+        let mut push = |target: &str, value: toml::Value, arg: &str| -> Result<(), Exit> {
+            overrides.push(
+                Override::from_target(target, value, arg)
+                    .map_err(|e| Exit::usage(e.to_string()))?,
+            );
+            Ok(())
+        };
+        push(target, toml::Value::String(q.text.clone()), "--query")?;
+        let node = target.split_once('.').map(|(n, _)| n).unwrap_or_default();
+        let has = |param: &str| {
+            header
+                .nodes
+                .iter()
+                .find(|n| n.id == node)
+                .is_some_and(|n| n.params.get(param).is_some())
+        };
+        if !q.options.is_empty() {
+            if !has("options") {
+                return Err(Exit::usage(format!(
+                    "--option: query node \"{node}\" has no parameter \"options\""
+                )));
+            }
+            let list =
+                toml::Value::Array(q.options.iter().cloned().map(toml::Value::String).collect());
+            push(&format!("{node}.options"), list, "--option")?;
+        }
+        if let (Some(t), true) = (&q.question_type, has("question_type")) {
+            push(
+                &format!("{node}.question_type"),
+                toml::Value::String(t.clone()),
+                "question_type",
+            )?;
+        }
+        if let (Some(id), true) = (&q.id, has("id")) {
+            push(&format!("{node}.id"), toml::Value::String(id.clone()), "id")?;
+        }
     }
-    let graph = load(&args.graph, &registry, &overrides)?;
+    let graph = load(&req.graph, &registry, &overrides)?;
 
     let run_id = new_run_id();
-    let out_dir = args
+    let out_dir = req
         .out
         .clone()
         .unwrap_or_else(|| default_out_dir(&graph, &run_id));
@@ -137,30 +212,46 @@ pub fn run(args: &RunArgs) -> Result<(), Exit> {
     }
 
     let mut opts = RunOptions::new(&out_dir);
-    opts.timeout = args.timeout.map(Duration::from_secs);
+    opts.timeout = req.timeout;
     let cleanup_prefix = prefix.clone();
     opts.cleanup = Some(Box::new(move || {
         sm_runtime::remove_stale_nodes(&cleanup_prefix)
             .map(|_| ())
             .map_err(|e| e.into())
     }));
-    let progress = attach_progress(&mut opts);
+    let progress = if req.quiet {
+        let log = std::sync::Mutex::new(
+            std::fs::File::create(out_dir.join("log.txt"))
+                .with_context(|| format!("cannot create {}/log.txt", out_dir.display()))?,
+        );
+        opts.on_log = Some(Box::new(move |line| {
+            use std::io::Write;
+            if let Ok(mut f) = log.lock() {
+                let _ = writeln!(f, "[{}] {}", line.node, line.line);
+            }
+        }));
+        opts.on_progress = Some(Box::new(|_, _| {}));
+        None
+    } else {
+        eprintln!(
+            "smrun: graph \"{}\" ({} nodes), output in {}",
+            graph.name,
+            specs.len(),
+            out_dir.display()
+        );
+        attach_progress(&mut opts)
+    };
 
-    eprintln!(
-        "smrun: graph \"{}\" ({} nodes), output in {}",
-        graph.name,
-        specs.len(),
-        out_dir.display()
-    );
     let result = sm_supervisor::run_graph(&specs, &opts);
     if let Some(p) = progress {
         p.clear().ok();
     }
     match result {
         Ok(report) => {
-            eprintln!("smrun: done; stats in {}", report.stats_path.display());
-            print_answer(&out_dir);
-            Ok(())
+            if !req.quiet {
+                eprintln!("smrun: done; stats in {}", report.stats_path.display());
+            }
+            Ok(out_dir)
         }
         Err(e) => {
             if let Some(r) = e.report() {

@@ -198,7 +198,10 @@ pub struct AskArgs {
 pub fn ask(a: &AskArgs) -> Result<(), Exit> {
     use sm_answer::Answerer;
     let memory = sm_memory::Memory::load(&a.memory).map_err(usage)?;
-    let ask = sm_answer::Ask { question: a.question.clone(), options: a.options.clone() };
+    let ask = sm_answer::Ask {
+        question: a.question.clone(),
+        options: a.options.clone(),
+    };
     let out = sm_answer::GeometricAnswerer.answer(&memory, &ask);
     if a.json {
         println!("{}", out.to_json());

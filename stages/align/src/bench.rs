@@ -247,8 +247,12 @@ impl PairCache {
     }
 }
 
+/// ATE over the aligned frames; `None` when fewer than two frames were aligned (a lone
+/// root would score a meaningless 0).
 fn ate_of(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Option<crate::metrics::Ate> {
-    camera_centre_ate(&alignment.aligned(), gt).ok()
+    camera_centre_ate(&alignment.aligned(), gt)
+        .ok()
+        .filter(|a| a.matched >= 2 || gt.len() < 2)
 }
 
 /// Runs one scene: MST and sequential alignment on the same key frames, refinement and

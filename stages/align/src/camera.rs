@@ -130,3 +130,45 @@ pub fn check_intrinsics(k: &CameraIntrinsics) -> Result<(), AlignError> {
         Err(AlignError::InvalidInput(format!("bad intrinsics {k:?}")))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k() -> CameraIntrinsics {
+        CameraIntrinsics {
+            fx: 100.0,
+            fy: 110.0,
+            cx: 31.5,
+            cy: 23.5,
+            width: 64,
+            height: 48,
+        }
+    }
+
+    #[test]
+    fn project_inverts_unproject() {
+        let p = unproject(&k(), 10.25, 40.5, 2.5);
+        let uv = project(&k(), &p).expect("in front");
+        assert!((uv[0] - 10.25).abs() < 1e-12 && (uv[1] - 40.5).abs() < 1e-12);
+        assert!(project(&k(), &Point3::new(0.0, 0.0, -1.0)).is_none());
+    }
+
+    #[test]
+    fn sampling_interpolates_smooth_depth_but_not_across_edges() {
+        let (w, h) = (4usize, 3usize);
+        let mut d = vec![2.0f32; w * h];
+        d[1] = 2.02; // smooth
+        d[2] = 5.0; // an edge to the background
+        d[w + 3] = 0.0; // invalid
+        let v = DepthView::new(w as u32, h as u32, &d).expect("view");
+        let s = v.sample(0.5, 0.0).expect("valid");
+        assert!((s - 2.01).abs() < 1e-6, "{s}");
+        // Across the edge: nearest pixel, never a blend like 3.5.
+        let e = v.sample(1.4, 0.0).expect("valid");
+        assert!((e - 2.02).abs() < 1e-6, "{e}");
+        assert!(v.at(3, 1).is_none());
+        assert!(v.sample(10.0, 0.0).is_none());
+        assert!(DepthView::new(5, 3, &d).is_err());
+    }
+}

@@ -39,8 +39,8 @@ pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     lower
 }
 
-/// Minimum-area rectangle: `(centre, [size along yaw, size across], yaw)`, yaw in
-/// `(-π/2, π/2]`.
+/// Minimum-area rectangle: `(centre, [size along yaw, size across], yaw)`, the first size
+/// the longer, yaw in `(-π/2, π/2]`.
 pub fn min_area_rectangle(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2], f64)> {
     let hull = convex_hull(points);
     if hull.is_empty() {
@@ -73,7 +73,12 @@ pub fn min_area_rectangle(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2], f6
         }
     }
     let (_, centre, mut size, mut yaw) = best?;
-    // A rectangle is symmetric under half turns and, swapping sizes, quarter turns.
+    // A rectangle is symmetric under half turns and, swapping sizes, quarter turns: local x
+    // is the longer side so that the yaw is unique.
+    if size[1] > size[0] {
+        size = [size[1], size[0]];
+        yaw += std::f64::consts::FRAC_PI_2;
+    }
     while yaw > std::f64::consts::FRAC_PI_2 {
         yaw -= std::f64::consts::PI;
     }
@@ -133,4 +138,48 @@ pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64) -> Option<Oriente
         ],
         yaw,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn min_area_rectangle_recovers_rotated_footprint() {
+        let yaw = 0.4f64;
+        let (s, c) = yaw.sin_cos();
+        let mut pts = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=10 {
+                let (u, v) = (-0.6 + 1.2 * i as f64 / 20.0, -0.25 + 0.5 * j as f64 / 10.0);
+                pts.push(Point3::new(
+                    2.0 + c * u - s * v,
+                    1.0 + s * u + c * v,
+                    0.3 * (i % 3) as f64,
+                ));
+            }
+        }
+        let b = oriented_box(&pts, 0.01).expect("box");
+        assert!((b.yaw - yaw).abs() < 1e-6, "yaw {}", b.yaw);
+        assert!(
+            (b.size[0] - 1.2).abs() < 1e-6 && (b.size[1] - 0.5).abs() < 1e-6,
+            "{:?}",
+            b.size
+        );
+        assert!((b.centre[0] - 2.0).abs() < 1e-6 && (b.centre[1] - 1.0).abs() < 1e-6);
+        assert!((b.centre[2] - 0.3).abs() < 1e-6 && (b.size[2] - 0.6).abs() < 1e-6);
+    }
+
+    #[test]
+    fn hull_of_square_with_interior_points() {
+        let pts = [
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [1.0, 1.0],
+            [0.0, 1.0],
+            [0.5, 0.5],
+            [0.2, 0.7],
+        ];
+        assert_eq!(convex_hull(&pts).len(), 4);
+    }
 }

@@ -359,3 +359,15 @@ impl Fusion {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn colours_are_unique() {
+        let c = unique_colours(300);
+        let set: std::collections::HashSet<_> = c.iter().collect();
+        assert_eq!(set.len(), 300);
+    }
+}

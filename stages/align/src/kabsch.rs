@@ -130,3 +130,55 @@ pub fn from_mat4(m: &[[f64; 4]; 4]) -> Result<Isometry3<f64>, AlignError> {
         rotation,
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mat4_round_trip_and_exact_fit() {
+        let t = Isometry3::from_parts(
+            Translation3::new(0.5, -1.0, 2.0),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.2, 1.1)),
+        );
+        let back = from_mat4(&to_mat4(&t)).expect("rigid");
+        assert!((back.translation.vector - t.translation.vector).norm() < 1e-12);
+        assert!(back.rotation.angle_to(&t.rotation) < 1e-9);
+        let a: Vec<_> = (0..6)
+            .map(|i| Point3::new(i as f64, (i * i) as f64 * 0.1, 1.0 + (i % 2) as f64))
+            .collect();
+        let b: Vec<_> = a.iter().map(|p| t * p).collect();
+        let fit = fit_rigid(&a, &b).expect("fit");
+        assert!(fit.b_from_a.rotation.angle_to(&t.rotation) < 1e-9);
+        assert!(fit.spread_m[1] > 0.1);
+        let mut bad = to_mat4(&t);
+        bad[0][0] = 3.0;
+        assert!(from_mat4(&bad).is_err());
+    }
+
+    #[test]
+    fn reflection_is_never_returned() {
+        // Mirror-image sets: the best proper rotation, not a reflection.
+        let a: Vec<_> = [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [1.0, 1.0, 1.0],
+        ]
+        .iter()
+        .map(|p| Point3::from(*p))
+        .collect();
+        let b: Vec<_> = a.iter().map(|p| Point3::new(-p.x, p.y, p.z)).collect();
+        let fit = fit_rigid(&a, &b).expect("fit");
+        assert!(
+            (fit.b_from_a
+                .rotation
+                .to_rotation_matrix()
+                .matrix()
+                .determinant()
+                - 1.0)
+                .abs()
+                < 1e-9
+        );
+    }
+}

@@ -277,3 +277,23 @@ pub fn estimate_levelling(
         floor_area_m2: None,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn levelling_maps_up_to_z_and_forward_to_y() {
+        // Root camera pitched down by 30 degrees: up in camera coordinates is tilted.
+        let p = 30f64.to_radians();
+        let up = Vector3::new(0.0, -p.cos(), p.sin());
+        let t = levelling_transform(&up, Some(-1.5)).expect("levelling");
+        assert!((t.rotation * up - Vector3::z()).norm() < 1e-9);
+        let fwd = t.rotation * Vector3::z();
+        assert!(fwd.x.abs() < 1e-9 && fwd.y > 0.0);
+        let right = t.rotation * Vector3::x();
+        assert!((right - Vector3::x()).norm() < 1e-9);
+        // Camera 1.5 m above the floor (offset -1.5 along up) sits at z = 1.5.
+        assert!(((t * Point3::origin()).z - 1.5).abs() < 1e-9);
+    }
+}

@@ -297,7 +297,7 @@ fn bench_on_synthetic_revisit_room() {
     };
     let mut matcher = OracleMatcher {
         stride_px: 3,
-        noise_px: std::env::var("NPX").ok().and_then(|v| v.parse().ok()).unwrap_or(0.5),
+        noise_px: 0.5,
         seed: 11,
     };
     let params = BenchParams {

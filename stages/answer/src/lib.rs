@@ -17,6 +17,7 @@ pub mod prompt;
 pub mod question;
 
 pub use geometric::{AnswerError, GeometricAnswerer};
+pub use openai::{OpenAiAnswerer, OpenAiConfig, VlmError};
 pub use options::{first_number, first_option_letter, parse_options, Choice};
 pub use question::{parse_question, Query, QuestionError};
 

@@ -61,20 +61,28 @@ impl Default for OpenAiConfig {
 
 #[derive(Debug, thiserror::Error)]
 pub enum VlmError {
-    #[error("OpenAI-compatible endpoint {url} is down or unreachable ({attempts} attempts): {message}")]
+    #[error(
+        "OpenAI-compatible endpoint {url} is down or unreachable ({attempts} attempts): {message}"
+    )]
     Unreachable {
         url: String,
         attempts: u32,
         message: String,
     },
-    #[error("OpenAI-compatible endpoint {url} did not answer within {timeout:?} ({attempts} attempts)")]
+    #[error(
+        "OpenAI-compatible endpoint {url} did not answer within {timeout:?} ({attempts} attempts)"
+    )]
     Timeout {
         url: String,
         timeout: Duration,
         attempts: u32,
     },
     #[error("OpenAI-compatible endpoint {url} answered HTTP {status}: {body}")]
-    Http { url: String, status: u16, body: String },
+    Http {
+        url: String,
+        status: u16,
+        body: String,
+    },
     #[error("OpenAI-compatible endpoint {url} sent a reply without a message: {message}")]
     BadReply { url: String, message: String },
     #[error("{url}: https needs a TLS build; use a plain http:// endpoint")]
@@ -139,7 +147,9 @@ impl OpenAiAnswerer {
     /// Send one chat request (with retries) and return the reply text.
     pub fn chat(&self, prompt: &str, png: Option<&[u8]>) -> Result<String, VlmError> {
         if self.url.starts_with("https://") {
-            return Err(VlmError::NoTls { url: self.url.clone() });
+            return Err(VlmError::NoTls {
+                url: self.url.clone(),
+            });
         }
         let body = self.request_body(prompt, png).to_string();
         let attempts = self.config.retries + 1;
@@ -167,7 +177,10 @@ impl OpenAiAnswerer {
 
     /// One attempt; the flag says whether retrying may help.
     fn once(&self, body: &str, attempt: u32) -> Result<String, (VlmError, bool)> {
-        let mut req = self.agent.post(&self.url).header("Content-Type", "application/json");
+        let mut req = self
+            .agent
+            .post(&self.url)
+            .header("Content-Type", "application/json");
         if let Some(key) = &self.config.api_key {
             req = req.header("Authorization", format!("Bearer {key}"));
         }
@@ -241,7 +254,11 @@ impl OpenAiAnswerer {
     }
 
     /// Prompt the endpoint with an already rendered visual prompt.
-    pub fn answer_prompt(&self, vp: &VisualPrompt, ask: &Ask) -> Result<(String, Parsed), VlmError> {
+    pub fn answer_prompt(
+        &self,
+        vp: &VisualPrompt,
+        ask: &Ask,
+    ) -> Result<(String, Parsed), VlmError> {
         let prompt = build_prompt(ask, &vp.text, vp.png.is_some());
         let raw = self.chat(&prompt, vp.png.as_deref())?;
         let parsed = parse_reply(&raw, &ask.options);
@@ -258,7 +275,11 @@ impl Answerer for OpenAiAnswerer {
         let t0 = Instant::now();
         let (raw, parsed, error) = match self.try_answer(memory, ask) {
             Ok((raw, parsed)) => (raw, parsed, None),
-            Err(e) => (format!("unknown ({e})"), Parsed::Unknown, Some(e.to_string())),
+            Err(e) => (
+                format!("unknown ({e})"),
+                Parsed::Unknown,
+                Some(e.to_string()),
+            ),
         };
         AnswerOutput {
             raw,
@@ -306,8 +327,14 @@ mod tests {
 
     #[test]
     fn urls_and_replies() {
-        assert_eq!(completions_url("http://h:1"), "http://h:1/v1/chat/completions");
-        assert_eq!(completions_url("http://h:1/v1/"), "http://h:1/v1/chat/completions");
+        assert_eq!(
+            completions_url("http://h:1"),
+            "http://h:1/v1/chat/completions"
+        );
+        assert_eq!(
+            completions_url("http://h:1/v1/"),
+            "http://h:1/v1/chat/completions"
+        );
         assert_eq!(
             completions_url("http://h:1/v1/chat/completions"),
             "http://h:1/v1/chat/completions"

@@ -145,7 +145,9 @@ impl Model {
             return Err(OnnxError::ModelMissing { path });
         }
         let actual = sha256_file(&path)?;
-        Model::commit(entry, path, &actual, options, |builder, path| builder.commit_from_file(path))
+        Model::commit(entry, path, &actual, options, |builder, path| {
+            builder.commit_from_file(path)
+        })
     }
 
     /// Loads a model from bytes in memory (e.g. a graph built with [`crate::writer`]); the
@@ -153,7 +155,9 @@ impl Model {
     pub fn from_bytes(entry: &ModelEntry, bytes: &[u8], options: &LoadOptions) -> Result<Model> {
         let actual = crate::checksum::sha256_bytes(bytes);
         let path = PathBuf::from(format!("<memory:{}>", entry.file));
-        Model::commit(entry, path, &actual, options, |builder, _| builder.commit_from_memory(bytes))
+        Model::commit(entry, path, &actual, options, |builder, _| {
+            builder.commit_from_memory(bytes)
+        })
     }
 
     fn commit(

@@ -19,15 +19,26 @@ impl Embedder {
     /// Loads `embed.mobilenetv2` from the project's manifest.
     pub fn load(batch_size: usize) -> Result<Embedder> {
         let manifest = Manifest::discover()?;
-        Embedder::from_model(Model::from_manifest(&manifest, KIND, &Default::default())?, batch_size)
+        Embedder::from_model(
+            Model::from_manifest(&manifest, KIND, &Default::default())?,
+            batch_size,
+        )
     }
 
     pub fn from_model(model: Model, batch_size: usize) -> Result<Embedder> {
-        let prep = model.entry().preprocessing.clone().ok_or_else(|| PerceiveError::Model {
-            model: model.name().to_string(),
-            message: String::from("manifest entry has no [preprocessing]"),
-        })?;
-        Ok(Embedder { model, prep, batch_size })
+        let prep = model
+            .entry()
+            .preprocessing
+            .clone()
+            .ok_or_else(|| PerceiveError::Model {
+                model: model.name().to_string(),
+                message: String::from("manifest entry has no [preprocessing]"),
+            })?;
+        Ok(Embedder {
+            model,
+            prep,
+            batch_size,
+        })
     }
 
     /// One unit-length embedding per frame.
@@ -38,10 +49,17 @@ impl Embedder {
         for range in chunks(frames.len(), self.batch_size, fixed_batch(&self.model)) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
-            let outputs = self.model.run(&[Input::f32(&input_name, self.prep.batch_shape(batch.len()), &tensor)])?;
+            let outputs = self.model.run(&[Input::f32(
+                &input_name,
+                self.prep.batch_shape(batch.len()),
+                &tensor,
+            )])?;
             let (shape, values) = outputs.f32(&output_name, 2)?;
             if shape[0] != batch.len() || shape[1] == 0 {
-                return Err(PerceiveError::Model { model: KIND.to_string(), message: format!("embedding shape {shape:?}") });
+                return Err(PerceiveError::Model {
+                    model: KIND.to_string(),
+                    message: format!("embedding shape {shape:?}"),
+                });
             }
             all.extend(values.chunks_exact(shape[1]).map(l2_normalised));
         }
@@ -61,7 +79,11 @@ pub fn l2_normalised(v: &[f32]) -> Vec<f32> {
 
 /// Cosine similarity of two vectors.
 pub fn cosine(a: &[f32], b: &[f32]) -> f64 {
-    let dot: f64 = a.iter().zip(b).map(|(x, y)| f64::from(*x) * f64::from(*y)).sum();
+    let dot: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(*x) * f64::from(*y))
+        .sum();
     let na: f64 = a.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
     let nb: f64 = b.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
     if na > 0.0 && nb > 0.0 {
@@ -74,7 +96,11 @@ pub fn cosine(a: &[f32], b: &[f32]) -> f64 {
 /// Row-major cosine similarity matrix of the key frames' embeddings.
 pub fn similarity_matrix(indices: &[u64], embeddings: &[Vec<f32>]) -> Result<Similarity> {
     if indices.len() != embeddings.len() {
-        return Err(input(format!("{} frame indices for {} embeddings", indices.len(), embeddings.len())));
+        return Err(input(format!(
+            "{} frame indices for {} embeddings",
+            indices.len(),
+            embeddings.len()
+        )));
     }
     let n = indices.len();
     let mut matrix = vec![0.0; n * n];
@@ -85,7 +111,10 @@ pub fn similarity_matrix(indices: &[u64], embeddings: &[Vec<f32>]) -> Result<Sim
             matrix[j * n + i] = c;
         }
     }
-    Ok(Similarity { indices: indices.to_vec(), matrix })
+    Ok(Similarity {
+        indices: indices.to_vec(),
+        matrix,
+    })
 }
 
 #[cfg(test)]
@@ -94,7 +123,11 @@ mod tests {
 
     #[test]
     fn matrix_is_symmetric_with_unit_diagonal() {
-        let e = vec![l2_normalised(&[1.0, 0.0]), l2_normalised(&[1.0, 1.0]), vec![0.0, 2.0]];
+        let e = vec![
+            l2_normalised(&[1.0, 0.0]),
+            l2_normalised(&[1.0, 1.0]),
+            vec![0.0, 2.0],
+        ];
         let s = similarity_matrix(&[3, 5, 9], &e).expect("ok");
         assert!((s.matrix[0] - 1.0).abs() < 1e-9 && (s.matrix[4] - 1.0).abs() < 1e-9);
         assert!((s.matrix[1] - 0.5f64.sqrt()).abs() < 1e-6);

@@ -17,19 +17,30 @@ pub struct RgbImage {
 impl RgbImage {
     pub fn new(width: u32, height: u32, rgb: Vec<u8>) -> Result<RgbImage> {
         if rgb.len() != width as usize * height as usize * 3 || width == 0 || height == 0 {
-            return Err(input(format!("{width}x{height} RGB needs {} bytes, got {}", width as usize * height as usize * 3, rgb.len())));
+            return Err(input(format!(
+                "{width}x{height} RGB needs {} bytes, got {}",
+                width as usize * height as usize * 3,
+                rgb.len()
+            )));
         }
         Ok(RgbImage { width, height, rgb })
     }
 
     pub fn view(&self) -> ImageRef<'_> {
-        ImageRef { rgb: &self.rgb, width: self.width, height: self.height }
+        ImageRef {
+            rgb: &self.rgb,
+            width: self.width,
+            height: self.height,
+        }
     }
 
     /// The top-left `width x height` part.
     pub fn crop(&self, width: u32, height: u32) -> Result<RgbImage> {
         if width > self.width || height > self.height || width == 0 || height == 0 {
-            return Err(input(format!("cannot crop {}x{} to {width}x{height}", self.width, self.height)));
+            return Err(input(format!(
+                "cannot crop {}x{} to {width}x{height}",
+                self.width, self.height
+            )));
         }
         let mut rgb = Vec::with_capacity(width as usize * height as usize * 3);
         for y in 0..height as usize {
@@ -42,7 +53,10 @@ impl RgbImage {
 
 /// Loads any PNG/JPEG as RGB8.
 pub fn load_rgb(path: &Path) -> Result<RgbImage> {
-    let image = image::open(path).map_err(|e| PerceiveError::Image { path: path.to_path_buf(), message: e.to_string() })?;
+    let image = image::open(path).map_err(|e| PerceiveError::Image {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     let rgb = image.to_rgb8();
     let (width, height) = rgb.dimensions();
     RgbImage::new(width, height, rgb.into_raw())
@@ -50,7 +64,10 @@ pub fn load_rgb(path: &Path) -> Result<RgbImage> {
 
 /// Loads a 16-bit single-channel depth PNG (raw sensor units): `(width, height, values)`.
 pub fn load_depth_u16(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
-    let image = image::open(path).map_err(|e| PerceiveError::Image { path: path.to_path_buf(), message: e.to_string() })?;
+    let image = image::open(path).map_err(|e| PerceiveError::Image {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     match image {
         image::DynamicImage::ImageLuma16(buffer) => {
             let (w, h) = buffer.dimensions();
@@ -58,7 +75,10 @@ pub fn load_depth_u16(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
         }
         other => Err(PerceiveError::Image {
             path: path.to_path_buf(),
-            message: format!("expected a 16-bit grayscale depth image, got {:?}", other.color()),
+            message: format!(
+                "expected a 16-bit grayscale depth image, got {:?}",
+                other.color()
+            ),
         }),
     }
 }

@@ -15,7 +15,10 @@ fn best_cup(kind: &str) -> (f32, f32) {
         .max_by(|a, b| a.score.total_cmp(&b.score))
         .unwrap_or_else(|| panic!("{kind}: no cup in {detections:?}"));
     for d in &detections {
-        assert!(d.bbox[0] >= 0.0 && d.bbox[2] <= 600.0 && d.bbox[1] >= 0.0 && d.bbox[3] <= 400.0, "{d:?}");
+        assert!(
+            d.bbox[0] >= 0.0 && d.bbox[2] <= 600.0 && d.bbox[1] >= 0.0 && d.bbox[3] <= 400.0,
+            "{d:?}"
+        );
         assert!(d.bbox[2] > d.bbox[0] && d.bbox[3] > d.bbox[1], "{d:?}");
     }
     (cup.score, iou(cup.bbox, common::COFFEE_CUP))
@@ -40,7 +43,14 @@ fn batches_give_the_same_detections_as_single_frames() {
     let coffee = common::image("images/coffee.png");
     let tum = common::image("rgbd/TUM_color.png");
     let frames = [coffee.view(), tum.view(), coffee.view()];
-    let mut batched = load_detector("detect.centernet", DetectConfig { batch_size: 3, ..DetectConfig::default() }).expect("detector");
+    let mut batched = load_detector(
+        "detect.centernet",
+        DetectConfig {
+            batch_size: 3,
+            ..DetectConfig::default()
+        },
+    )
+    .expect("detector");
     let all = batched.detect(&frames).expect("detect");
     assert_eq!(all.len(), 3);
     assert_eq!(all[0], all[2]);

@@ -39,14 +39,31 @@ fn matching_restricted_to_boxes_keeps_keypoints_inside() {
     let (_, _, all) = xfeat.match_frames(&left, &right, None).expect("match");
     let left_box = [[200.0f32, 100.0, 500.0, 400.0]];
     let right_box = [[150.0f32, 100.0, 450.0, 400.0]];
-    let (a, b, inside) = xfeat.match_frames(&left, &right, Some((&left_box, &right_box))).expect("match");
-    assert!(!inside.is_empty() && inside.len() < all.len(), "{} of {}", inside.len(), all.len());
+    let (a, b, inside) = xfeat
+        .match_frames(&left, &right, Some((&left_box, &right_box)))
+        .expect("match");
+    assert!(
+        !inside.is_empty() && inside.len() < all.len(),
+        "{} of {}",
+        inside.len(),
+        all.len()
+    );
     for m in &inside {
         let (p, q) = (a.keypoints[m.a], b.keypoints[m.b]);
-        assert!(p[0] >= 200.0 && p[0] < 500.0 && p[1] >= 100.0 && p[1] < 400.0, "{p:?}");
-        assert!(q[0] >= 150.0 && q[0] < 450.0 && q[1] >= 100.0 && q[1] < 400.0, "{q:?}");
+        assert!(
+            p[0] >= 200.0 && p[0] < 500.0 && p[1] >= 100.0 && p[1] < 400.0,
+            "{p:?}"
+        );
+        assert!(
+            q[0] >= 150.0 && q[0] < 450.0 && q[1] >= 100.0 && q[1] < 400.0,
+            "{q:?}"
+        );
         assert!(m.cosine > 0.82);
     }
-    let norms: Vec<f32> = a.descriptors.chunks(a.dim).map(|d| d.iter().map(|x| x * x).sum::<f32>().sqrt()).collect();
+    let norms: Vec<f32> = a
+        .descriptors
+        .chunks(a.dim)
+        .map(|d| d.iter().map(|x| x * x).sum::<f32>().sqrt())
+        .collect();
     assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-4));
 }

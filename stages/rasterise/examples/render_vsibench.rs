@@ -31,7 +31,8 @@ fn main() -> ExitCode {
         })
         .and_then(|vp| {
             print!("{}", vp.text);
-            std::fs::write(&args[3], vp.png.unwrap_or_default()).map_err(|e| format!("{}: {e}", args[3]))
+            std::fs::write(&args[3], vp.png.unwrap_or_default())
+                .map_err(|e| format!("{}: {e}", args[3]))
         });
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -179,7 +179,11 @@ pub fn camera_pose_xy(memory: &Memory) -> Option<(P2, P2)> {
 }
 
 /// The transform `render_bev` uses for these inputs (for tests and overlays).
-pub fn bev_transform(memory: &Memory, options: &BevOptions, points: Option<&[ObjectPoints]>) -> BevTransform {
+pub fn bev_transform(
+    memory: &Memory,
+    options: &BevOptions,
+    points: Option<&[ObjectPoints]>,
+) -> BevTransform {
     layout(memory, options, points).transform
 }
 
@@ -240,7 +244,14 @@ pub fn render_bev(
                 let r = i64::from(options.point_radius_px);
                 for p in &op.points {
                     let [px, py] = t.world_to_pixel([p[0], p[1]]);
-                    fill_rect(&mut img, px as i64 - r, py as i64 - r, px as i64 + r + 1, py as i64 + r + 1, colour);
+                    fill_rect(
+                        &mut img,
+                        px as i64 - r,
+                        py as i64 - r,
+                        px as i64 + r + 1,
+                        py as i64 + r + 1,
+                        colour,
+                    );
                 }
             }
             (Some(_), _) => outline(&mut img, &poly, colour, s),
@@ -261,8 +272,19 @@ pub fn render_bev(
                 continue;
             }
             let [cx, cy] = t.world_to_pixel(o.bbox.centre_xy());
-            let ink = if luminance(o.colour) > 140.0 { BLACK } else { WHITE };
-            draw_text(&mut img, (cx - tw / 2.0) as i64, (cy - th / 2.0) as i64, &label, s, ink);
+            let ink = if luminance(o.colour) > 140.0 {
+                BLACK
+            } else {
+                WHITE
+            };
+            draw_text(
+                &mut img,
+                (cx - tw / 2.0) as i64,
+                (cy - th / 2.0) as i64,
+                &label,
+                s,
+                ink,
+            );
         }
     }
 
@@ -302,7 +324,14 @@ fn draw_grid(img: &mut RgbImage, t: &BevTransform, s: u32, (x0, y0, x1, y1): (i6
         if k % every_y == 0 {
             let text = k.to_string();
             let w = i64::from(text_width(&text, s));
-            draw_text(img, x0 - w - i64::from(2 * s), py - i64::from(GLYPH_H * s / 2), &text, s, LABEL);
+            draw_text(
+                img,
+                x0 - w - i64::from(2 * s),
+                py - i64::from(GLYPH_H * s / 2),
+                &text,
+                s,
+                LABEL,
+            );
         }
     }
 }
@@ -335,7 +364,7 @@ fn draw_camera(img: &mut RgbImage, t: &BevTransform, p: P2, h: P2, s: u32) {
 
 /// Legend panel: per object a colour swatch, its index and label.
 fn draw_legend(img: &mut RgbImage, memory: &Memory, x: u32, s: u32) {
-    let (w, h) = (img.width(), img.height());
+    let h = img.height();
     let x = i64::from(x);
     vline(img, x, 0, i64::from(h), AXIS);
     let line_h = i64::from((GLYPH_H + 4) * s);
@@ -343,17 +372,35 @@ fn draw_legend(img: &mut RgbImage, memory: &Memory, x: u32, s: u32) {
     let max_rows = ((i64::from(h) - i64::from(4 * s)) / line_h).max(1);
     let n = memory.objects.len() as i64;
     let shown = if n > max_rows { max_rows - 1 } else { n };
-    for (i, o) in memory.objects.iter().enumerate().take(shown.max(0) as usize) {
+    for (i, o) in memory
+        .objects
+        .iter()
+        .enumerate()
+        .take(shown.max(0) as usize)
+    {
         let y = i64::from(4 * s) + i as i64 * line_h;
         let sx = x + i64::from(4 * s);
         fill_rect(img, sx, y, sx + sw, y + sw, Rgb(o.colour));
-        draw_text(img, sx + sw + i64::from(3 * s), y, &legend_entry(i, &o.label), s, BLACK);
+        draw_text(
+            img,
+            sx + sw + i64::from(3 * s),
+            y,
+            &legend_entry(i, &o.label),
+            s,
+            BLACK,
+        );
     }
     if n > shown {
         let y = i64::from(4 * s) + shown * line_h;
-        draw_text(img, x + i64::from(4 * s), y, &format!("+{} more", n - shown), s, LABEL);
+        draw_text(
+            img,
+            x + i64::from(4 * s),
+            y,
+            &format!("+{} more", n - shown),
+            s,
+            LABEL,
+        );
     }
-    let _ = w;
 }
 
 fn fill_rect(img: &mut RgbImage, x0: i64, y0: i64, x1: i64, y1: i64, c: Rgb<u8>) {

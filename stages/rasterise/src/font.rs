@@ -79,7 +79,12 @@ pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: u32, col
                 }
                 for dy in 0..s {
                     for dx in 0..s {
-                        put(img, gx + i64::from(col) * s + dx, y + row as i64 * s + dy, colour);
+                        put(
+                            img,
+                            gx + i64::from(col) * s + dx,
+                            y + row as i64 * s + dy,
+                            colour,
+                        );
                     }
                 }
             }
@@ -89,7 +94,11 @@ pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: u32, col
 
 /// Set a pixel if it lies inside the image.
 pub fn put(img: &mut RgbImage, x: i64, y: i64, colour: Rgb<u8>) {
-    if x >= 0 && y >= 0 && (x as u64) < u64::from(img.width()) && (y as u64) < u64::from(img.height()) {
+    if x >= 0
+        && y >= 0
+        && (x as u64) < u64::from(img.width())
+        && (y as u64) < u64::from(img.height())
+    {
         img.put_pixel(x as u32, y as u32, colour);
     }
 }
@@ -110,7 +119,9 @@ mod tests {
             .map(|(x, y, _)| (x, y))
             .collect();
         assert!(!dark.is_empty());
-        assert!(dark.iter().all(|(x, y)| *x >= 1 && *x < 1 + w && *y >= 1 && *y < 8));
+        assert!(dark
+            .iter()
+            .all(|(x, y)| *x >= 1 && *x < 1 + w && *y >= 1 && *y < 8));
         // Off-image text is clipped, not a panic.
         draw_text(&mut img, -20, -3, "HELLO", 2, Rgb([0, 0, 0]));
     }

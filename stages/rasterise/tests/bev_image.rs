@@ -94,8 +94,18 @@ fn png_decodes_with_requested_size_and_colours_at_boxes() {
         let [cx, cy] = t.world_to_pixel([1.0, 2.0]);
         assert_eq!(img.get_pixel(cx as u32, cy as u32).0, [0, 0, 0]);
         // Its heading triangle points to +y (up in the image): black above, not below.
-        let above = img.get_pixel(cx as u32, (cy - 8.0 * (w.min(h) / 320).max(1) as f64) as u32).0;
-        let below = img.get_pixel(cx as u32, (cy + 8.0 * (w.min(h) / 320).max(1) as f64) as u32).0;
+        let above = img
+            .get_pixel(
+                cx as u32,
+                (cy - 8.0 * (w.min(h) / 320).max(1) as f64) as u32,
+            )
+            .0;
+        let below = img
+            .get_pixel(
+                cx as u32,
+                (cy + 8.0 * (w.min(h) / 320).max(1) as f64) as u32,
+            )
+            .0;
         assert_eq!(above, [0, 0, 0]);
         assert_ne!(below, [0, 0, 0]);
     }
@@ -108,9 +118,17 @@ fn text_block_has_metric_coordinates() {
     assert!(vp.png.is_none());
     assert!(vp.text.contains("1. bed"), "{}", vp.text);
     assert!(vp.text.contains("centre (4.00, 1.00, 0.40)"), "{}", vp.text);
-    assert!(vp.text.contains("x -1.00..1.00, y -0.80..0.80"), "{}", vp.text);
+    assert!(
+        vp.text.contains("x -1.00..1.00, y -0.80..0.80"),
+        "{}",
+        vp.text
+    );
     assert!(vp.text.contains("floor area 48.8"), "{}", vp.text);
-    assert!(vp.text.contains("camera: at (1.00, 2.00), heading 90°"), "{}", vp.text);
+    assert!(
+        vp.text.contains("camera: at (1.00, 2.00), heading 90°"),
+        "{}",
+        vp.text
+    );
     assert_eq!(vp.text.lines().count(), 6);
 }
 

@@ -15,6 +15,7 @@ pub mod eval;
 pub mod iterative;
 pub mod kernel;
 pub mod samplers;
+pub mod scene_dir;
 pub mod similarity;
 
 pub use budget::KeyFrameSelector;
@@ -29,6 +30,7 @@ pub use samplers::{
     sampler_by_name, uniform_positions, AllSampler, ExhaustiveSampler, IterativeSampler, Sampler,
     Selection, UniformSampler,
 };
+pub use scene_dir::{load_scene, SceneData, SceneQuestion};
 pub use similarity::{
     ColourHistogram, FrameSource, HistogramSimilarity, MemoryFrames, PrecomputedSimilarity,
     WindowSimilarity,

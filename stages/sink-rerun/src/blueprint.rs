@@ -5,6 +5,8 @@
 //! out of the main 3D view (hidden by default) and shown in a second tab, "Chain
 //! (comparison)", that draws the same room with the chain instead of the tree. The user can
 //! also drag `world/root/chain` into the main view.
+//!
+//! The time panel shows the `frame` timeline in "following" mode.
 
 use rerun::blueprint::{
     Blueprint, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextDocumentView, TimePanel,
@@ -61,5 +63,11 @@ pub fn default_blueprint() -> Blueprint {
         Horizontal::new([left.into(), middle.into(), right.into()])
             .with_column_shares([1.0, 2.0, 1.0]),
     )
-    .with_time_panel(TimePanel::new().with_timeline("frame"))
+    .with_time_panel(
+        // Following: a saved run opens on its final state (fused boxes, BEV, answer) and a
+        // live run tracks the newest frame; scrubbing back still replays the growth.
+        TimePanel::new()
+            .with_timeline(crate::logger::FRAME_TIMELINE)
+            .with_play_state(rerun::blueprint::components::PlayState::Following),
+    )
 }

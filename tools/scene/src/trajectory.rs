@@ -276,13 +276,17 @@ fn path_length(p: &[[f64; 2]]) -> f64 {
         .sum()
 }
 
-/// Object pixels seen from `pos` looking along `yaw` in a small probe render.
+/// Pixels of `target` (or of any object when `None`) seen from `pos` looking along
+/// `yaw` at `pitch` in a small probe render.
+#[allow(clippy::too_many_arguments)]
 fn object_pixels(
     camera: &Camera,
     faces: &[Face],
     pos: [f64; 2],
     eye: f64,
     yaw: f64,
+    pitch: f64,
+    target: Option<u16>,
     probe: &mut Raster,
 ) -> usize {
     let s = probe.width as f64 / camera.width as f64;
@@ -295,12 +299,20 @@ fn object_pixels(
         height: probe.height as u32,
         ..*camera
     };
-    let pose = Rigid::world_from_camera([pos[0], pos[1], eye], yaw, -0.1, 0.0);
+    let pose = Rigid::world_from_camera([pos[0], pos[1], eye], yaw, pitch, 0.0);
     rasterise(&cam, &pose, faces, probe);
     probe
         .face
         .iter()
-        .filter(|&&f| f != crate::raster::NO_FACE && faces[f as usize].instance != 0)
+        .filter(|&&f| {
+            f != crate::raster::NO_FACE && {
+                let inst = faces[f as usize].instance;
+                match target {
+                    Some(t) => inst == t,
+                    None => inst != 0,
+                }
+            }
+        })
         .count()
 }
 
@@ -336,13 +348,26 @@ pub fn plan_walk(
         (model.room_min[1] + model.room_max[1]) / 2.0,
     ];
 
-    // A viewpoint per object.
+    // A viewpoint per object: among free spots 0.9-2.8 m from it, the first (in order of
+    // preference: facing it from the room centre, at 1.6 m) from which a probe render shows
+    // enough of it, else the one that shows most.
+    let mut probe = Raster::new(64, 48);
+    let good = probe.width * probe.height / 25;
     let mut stops: Vec<(f64, Stop)> = Vec::new();
     for o in &model.objects {
         let oc = [o.centre[0], o.centre[1]];
         let radius = 0.5 * (o.size[0].powi(2) + o.size[1].powi(2)).sqrt();
         let base = (centre[1] - oc[1]).atan2(centre[0] - oc[0]);
-        let mut chosen = None;
+        let view_from = |pos: [f64; 2]| {
+            let yaw = (oc[1] - pos[1]).atan2(oc[0] - pos[0]);
+            let horiz = ((oc[0] - pos[0]).powi(2) + (oc[1] - pos[1]).powi(2))
+                .sqrt()
+                .max(0.3);
+            let pitch = (o.centre[2] - eye_base).atan2(horiz).clamp(-0.7, 0.1);
+            (yaw, pitch)
+        };
+        let inst = o.id.min(u16::MAX as u32) as u16;
+        let mut best: Option<(usize, usize)> = None;
         'search: for d in [1.6, 1.2, 2.2, 0.9, 2.8] {
             for k in [0i32, 1, -1, 2, -2, 3, -3, 4, -4, 5, -5, 6] {
                 let a = base + k as f64 * PI / 6.0;
@@ -350,21 +375,32 @@ pub fn plan_walk(
                     oc[0] + (radius + d) * a.cos(),
                     oc[1] + (radius + d) * a.sin(),
                 ];
-                if let Some(c) = grid.cell_of(p) {
-                    if grid.free[c] {
-                        chosen = Some(c);
-                        break 'search;
-                    }
+                let Some(c) = grid.cell_of(p).filter(|c| grid.free[*c]) else {
+                    continue;
+                };
+                let pos = grid.centre(c);
+                let (yaw, pitch) = view_from(pos);
+                let n = object_pixels(
+                    camera,
+                    faces,
+                    pos,
+                    eye_base,
+                    yaw,
+                    pitch,
+                    Some(inst),
+                    &mut probe,
+                );
+                if best.is_none_or(|b| n > b.1) {
+                    best = Some((c, n));
+                }
+                if n >= good {
+                    break 'search;
                 }
             }
         }
-        let cell = chosen.unwrap_or_else(|| grid.nearest_free(oc));
+        let cell = best.map_or_else(|| grid.nearest_free(oc), |b| b.0);
         let pos = grid.centre(cell);
-        let yaw = (oc[1] - pos[1]).atan2(oc[0] - pos[0]);
-        let horiz = ((oc[0] - pos[0]).powi(2) + (oc[1] - pos[1]).powi(2))
-            .sqrt()
-            .max(0.3);
-        let pitch = (o.centre[2] - eye_base).atan2(horiz).clamp(-0.7, 0.1);
+        let (yaw, pitch) = view_from(pos);
         let around = (pos[1] - centre[1]).atan2(pos[0] - centre[0]);
         stops.push((
             around,
@@ -376,28 +412,35 @@ pub fn plan_walk(
             },
         ));
     }
-    if stops.is_empty() {
-        // An empty room: four corners of the free space.
-        for k in 0..4 {
-            let a = k as f64 * PI / 2.0 + PI / 4.0;
-            let p = [centre[0] + a.cos(), centre[1] + a.sin()];
-            let pos = grid.centre(grid.nearest_free(p));
-            stops.push((
-                a,
-                Stop {
-                    pos,
-                    yaw: a + PI,
-                    pitch: -0.1,
-                    wall: false,
-                },
-            ));
-        }
+    // Room stops: four spots between the centre and the corners, looking across the room,
+    // so that the walk covers the room even when it has few objects.
+    let half = [
+        (model.room_max[0] - model.room_min[0]) / 2.0,
+        (model.room_max[1] - model.room_min[1]) / 2.0,
+    ];
+    for k in 0..4 {
+        let (sx, sy) = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)][k];
+        let p = [
+            centre[0] + sx * 0.45 * half[0],
+            centre[1] + sy * 0.45 * half[1],
+        ];
+        let pos = grid.centre(grid.nearest_free(p));
+        let yaw = (centre[1] - sy * half[1] - pos[1]).atan2(centre[0] - sx * half[0] - pos[0]);
+        let around = (pos[1] - centre[1]).atan2(pos[0] - centre[0]);
+        stops.push((
+            around,
+            Stop {
+                pos,
+                yaw,
+                pitch: -0.2,
+                wall: false,
+            },
+        ));
     }
     stops.sort_by(|a, b| a.0.total_cmp(&b.0));
     let rot = rng.random_range(0..stops.len());
     stops.rotate_left(rot);
     let mut tour: Vec<Stop> = Vec::new();
-    let mut probe = Raster::new(64, 48);
     let mut glances = 0usize;
     for (i, (_, s)) in stops.iter().enumerate() {
         tour.push(*s);
@@ -407,7 +450,7 @@ pub fn plan_walk(
             let mut best = (usize::MAX, 0.0);
             for k in 0..12 {
                 let yaw = s.yaw + k as f64 * PI / 6.0;
-                let n = object_pixels(camera, faces, s.pos, eye, yaw, &mut probe);
+                let n = object_pixels(camera, faces, s.pos, eye, yaw, -0.1, None, &mut probe);
                 if n < best.0 {
                     best = (n, yaw);
                 }

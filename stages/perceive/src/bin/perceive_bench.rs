@@ -17,7 +17,13 @@ use sm_perceive::matching::{bench_match, XFeat, XFeatConfig};
 use sm_perceive::objects::{points_in_camera_for_frame, ObjectParams};
 use sm_perceive::{load_depth_u16, load_rgb, RgbImage};
 
-const MODELS: [&str; 5] = ["detect.centernet", "detect.nanodet", "embed.mobilenetv2", "match.xfeat", "objects.depth_cluster"];
+const MODELS: [&str; 5] = [
+    "detect.centernet",
+    "detect.nanodet",
+    "embed.mobilenetv2",
+    "match.xfeat",
+    "objects.depth_cluster",
+];
 
 fn repo_file(relative: &str) -> Result<PathBuf> {
     for root in sm_onnx::search_roots() {
@@ -30,7 +36,10 @@ fn repo_file(relative: &str) -> Result<PathBuf> {
 }
 
 fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned()
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
 }
 
 /// Peak resident set size of this process, from /proc (MiB).
@@ -65,19 +74,34 @@ fn bench_model(name: &str, runs: usize, batch: usize) -> Result<serde_json::Valu
     let load_start = Instant::now();
     let ms = match name {
         "detect.centernet" | "detect.nanodet" => {
-            let mut detector = load_detector(name, DetectConfig { batch_size: batch, ..DetectConfig::default() })?;
-            time_per_frame(runs, views.len(), || detector.detect(&views).map(|_| ()).map_err(Into::into))?
+            let mut detector = load_detector(
+                name,
+                DetectConfig {
+                    batch_size: batch,
+                    ..DetectConfig::default()
+                },
+            )?;
+            time_per_frame(runs, views.len(), || {
+                detector.detect(&views).map(|_| ()).map_err(Into::into)
+            })?
         }
         "embed.mobilenetv2" => {
             let mut embedder = Embedder::load(batch)?;
-            time_per_frame(runs, views.len(), || embedder.embed(&views).map(|_| ()).map_err(Into::into))?
+            time_per_frame(runs, views.len(), || {
+                embedder.embed(&views).map(|_| ()).map_err(Into::into)
+            })?
         }
         "match.xfeat" => {
             let left = load_rgb(&repo_file("data/images/motorcycle_left.png")?)?;
             let right = load_rgb(&repo_file("data/images/motorcycle_right.png")?)?;
             let mut xfeat = XFeat::load(XFeatConfig::default())?;
             // A pair = two frames.
-            time_per_frame(runs, 2, || xfeat.match_frames(&left, &right, None).map(|_| ()).map_err(Into::into))?
+            time_per_frame(runs, 2, || {
+                xfeat
+                    .match_frames(&left, &right, None)
+                    .map(|_| ())
+                    .map_err(Into::into)
+            })?
         }
         "objects.depth_cluster" => {
             let (w, h, raw) = load_depth_u16(&repo_file("data/rgbd/TUM_depth.png")?)?;
@@ -85,9 +109,20 @@ fn bench_model(name: &str, runs: usize, batch: usize) -> Result<serde_json::Valu
             let tum = load_rgb(&repo_file("data/rgbd/TUM_color.png")?)?;
             let mut detector = load_detector("detect.centernet", DetectConfig::default())?;
             let detections = detector.detect(&[tum.view()])?.remove(0);
-            let camera = sm_messages::CameraIntrinsics { fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5, width: w, height: h };
+            let camera = sm_messages::CameraIntrinsics {
+                fx: 525.0,
+                fy: 525.0,
+                cx: 319.5,
+                cy: 239.5,
+                width: w,
+                height: h,
+            };
             let params = ObjectParams::default();
-            time_per_frame(runs, 1, || points_in_camera_for_frame(0, &detections, None, &depth, &camera, &params).map(|_| ()).map_err(Into::into))?
+            time_per_frame(runs, 1, || {
+                points_in_camera_for_frame(0, &detections, None, &depth, &camera, &params)
+                    .map(|_| ())
+                    .map_err(Into::into)
+            })?
         }
         other => bail!("unknown model `{other}` (one of {MODELS:?})"),
     };
@@ -103,8 +138,16 @@ fn bench_model(name: &str, runs: usize, batch: usize) -> Result<serde_json::Valu
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let runs: usize = arg(&args, "--runs").map(|s| s.parse()).transpose().context("--runs")?.unwrap_or(10);
-    let batch: usize = arg(&args, "--batch").map(|s| s.parse()).transpose().context("--batch")?.unwrap_or(1);
+    let runs: usize = arg(&args, "--runs")
+        .map(|s| s.parse())
+        .transpose()
+        .context("--runs")?
+        .unwrap_or(10);
+    let batch: usize = arg(&args, "--batch")
+        .map(|s| s.parse())
+        .transpose()
+        .context("--batch")?
+        .unwrap_or(1);
     match args.get(1).map(String::as_str) {
         Some("model") => {
             let name = args.get(2).context("usage: perceive-bench model NAME")?;

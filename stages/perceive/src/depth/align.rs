@@ -19,7 +19,11 @@ pub enum MetricCue<'a> {
     /// A metric map of the same size (0 = invalid), e.g. a sensor frame with holes.
     Dense(&'a DepthMap),
     /// An object of known real height in a box: `z ~= fy * height_m / box height`.
-    KnownHeight { bbox: [f32; 4], height_m: f32, fy: f32 },
+    KnownHeight {
+        bbox: [f32; 4],
+        height_m: f32,
+        fy: f32,
+    },
 }
 
 /// The fitted transform and how well it explains the cue.
@@ -36,7 +40,12 @@ pub struct Alignment {
 pub fn align_depth(prediction: &DepthMap, cue: &MetricCue<'_>) -> Result<(DepthMap, Alignment)> {
     if prediction.kind == OutputKind::Metric {
         let samples = prediction.values.iter().filter(|v| **v > 0.0).count();
-        let alignment = Alignment { scale: 1.0, shift: 0.0, samples, median_abs_error_m: 0.0 };
+        let alignment = Alignment {
+            scale: 1.0,
+            shift: 0.0,
+            samples,
+            median_abs_error_m: 0.0,
+        };
         return Ok((prediction.clone(), alignment));
     }
     let pairs = cue_pairs(prediction, cue)?;
@@ -45,14 +54,22 @@ pub fn align_depth(prediction: &DepthMap, cue: &MetricCue<'_>) -> Result<(DepthM
         _ => z,
     };
     let targets: Vec<(f64, f64)> = pairs.iter().map(|&(p, z)| (p, to_target(z))).collect();
-    let scale_only = matches!(cue, MetricCue::KnownHeight { .. }) || targets.len() < MIN_AFFINE_SAMPLES;
-    let (mut s, mut t) = fit(&targets, scale_only).ok_or_else(|| input("metric cue gives no usable sample for alignment"))?;
+    let scale_only =
+        matches!(cue, MetricCue::KnownHeight { .. }) || targets.len() < MIN_AFFINE_SAMPLES;
+    let (mut s, mut t) = fit(&targets, scale_only)
+        .ok_or_else(|| input("metric cue gives no usable sample for alignment"))?;
     // One trimming round: refit on the 80% best-explained samples (holes, edges, reflections).
     if targets.len() >= MIN_AFFINE_SAMPLES {
-        let mut residuals: Vec<(f64, usize)> =
-            targets.iter().enumerate().map(|(i, &(p, y))| ((s * p + t - y).abs(), i)).collect();
+        let mut residuals: Vec<(f64, usize)> = targets
+            .iter()
+            .enumerate()
+            .map(|(i, &(p, y))| ((s * p + t - y).abs(), i))
+            .collect();
         residuals.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let keep: Vec<(f64, f64)> = residuals[..(residuals.len() * 4 / 5).max(2)].iter().map(|&(_, i)| targets[i]).collect();
+        let keep: Vec<(f64, f64)> = residuals[..(residuals.len() * 4 / 5).max(2)]
+            .iter()
+            .map(|&(_, i)| targets[i])
+            .collect();
         if let Some(refit) = fit(&keep, scale_only) {
             (s, t) = refit;
         }
@@ -75,11 +92,28 @@ pub fn align_depth(prediction: &DepthMap, cue: &MetricCue<'_>) -> Result<(DepthM
             0.0
         }
     };
-    let values: Vec<f32> = prediction.values.iter().map(|&p| metric(f64::from(p))).collect();
-    let mut errors: Vec<f64> = pairs.iter().map(|&(p, z)| (f64::from(metric(p)) - z).abs()).collect();
+    let values: Vec<f32> = prediction
+        .values
+        .iter()
+        .map(|&p| metric(f64::from(p)))
+        .collect();
+    let mut errors: Vec<f64> = pairs
+        .iter()
+        .map(|&(p, z)| (f64::from(metric(p)) - z).abs())
+        .collect();
     errors.sort_by(f64::total_cmp);
-    let alignment = Alignment { scale: s, shift: t, samples: pairs.len(), median_abs_error_m: errors[errors.len() / 2] };
-    let map = DepthMap { width: prediction.width, height: prediction.height, values, kind: OutputKind::Metric };
+    let alignment = Alignment {
+        scale: s,
+        shift: t,
+        samples: pairs.len(),
+        median_abs_error_m: errors[errors.len() / 2],
+    };
+    let map = DepthMap {
+        width: prediction.width,
+        height: prediction.height,
+        values,
+        kind: OutputKind::Metric,
+    };
     Ok((map, alignment))
 }
 
@@ -118,7 +152,9 @@ fn cue_pairs(prediction: &DepthMap, cue: &MetricCue<'_>) -> Result<Vec<(f64, f64
         MetricCue::KnownHeight { bbox, height_m, fy } => {
             let box_h = bbox[3] - bbox[1];
             if !(box_h > 1.0 && *height_m > 0.0 && *fy > 0.0) {
-                return Err(input(format!("known-height cue needs a box taller than 1 px, got {bbox:?}")));
+                return Err(input(format!(
+                    "known-height cue needs a box taller than 1 px, got {bbox:?}"
+                )));
             }
             let z = fy * height_m / box_h;
             // The central half of the box: the object, not its surroundings.
@@ -154,7 +190,10 @@ fn fit(samples: &[(f64, f64)], scale_only: bool) -> Option<(f64, f64)> {
         let py: f64 = samples.iter().map(|(p, y)| p * y).sum();
         return (pp > 0.0).then(|| (py / pp, 0.0));
     }
-    let (mp, my) = (samples.iter().map(|s| s.0).sum::<f64>() / n, samples.iter().map(|s| s.1).sum::<f64>() / n);
+    let (mp, my) = (
+        samples.iter().map(|s| s.0).sum::<f64>() / n,
+        samples.iter().map(|s| s.1).sum::<f64>() / n,
+    );
     let var: f64 = samples.iter().map(|(p, _)| (p - mp).powi(2)).sum();
     if var <= f64::EPSILON * n {
         return fit(samples, true);
@@ -170,14 +209,22 @@ mod tests {
 
     fn disparity_map(truth: &[f32]) -> DepthMap {
         // A model output 3 * (1/z) + 0.5, as an affine-invariant disparity model gives.
-        DepthMap { width: truth.len() as u32, height: 1, values: truth.iter().map(|z| 3.0 / z + 0.5).collect(), kind: OutputKind::RelativeDisparity }
+        DepthMap {
+            width: truth.len() as u32,
+            height: 1,
+            values: truth.iter().map(|z| 3.0 / z + 0.5).collect(),
+            kind: OutputKind::RelativeDisparity,
+        }
     }
 
     #[test]
     fn disparity_with_scale_and_shift_is_recovered_from_sparse_depth() {
         let truth: Vec<f32> = (0..40).map(|i| 1.0 + i as f32 * 0.1).collect();
         let pred = disparity_map(&truth);
-        let mut sparse: Vec<(u32, u32, f32)> = (0..40).step_by(2).map(|i| (i, 0, truth[i as usize])).collect();
+        let mut sparse: Vec<(u32, u32, f32)> = (0..40)
+            .step_by(2)
+            .map(|i| (i, 0, truth[i as usize]))
+            .collect();
         sparse[3].2 = 50.0; // one wild sensor reading
         let (map, a) = align_depth(&pred, &MetricCue::Sparse(&sparse)).expect("aligned");
         for (z, t) in map.values.iter().zip(&truth) {
@@ -189,8 +236,17 @@ mod tests {
     #[test]
     fn known_height_fixes_scale_of_relative_depth() {
         // Relative depth = z / 4 everywhere; a 1 m tall object 100 px tall at fy 500 => z = 5.
-        let pred = DepthMap { width: 20, height: 200, values: vec![1.25; 4000], kind: OutputKind::RelativeDepth };
-        let cue = MetricCue::KnownHeight { bbox: [0.0, 50.0, 20.0, 150.0], height_m: 1.0, fy: 500.0 };
+        let pred = DepthMap {
+            width: 20,
+            height: 200,
+            values: vec![1.25; 4000],
+            kind: OutputKind::RelativeDepth,
+        };
+        let cue = MetricCue::KnownHeight {
+            bbox: [0.0, 50.0, 20.0, 150.0],
+            height_m: 1.0,
+            fy: 500.0,
+        };
         let (map, a) = align_depth(&pred, &cue).expect("aligned");
         assert!((a.scale - 4.0).abs() < 1e-9);
         assert!((map.values[0] - 5.0).abs() < 1e-5);

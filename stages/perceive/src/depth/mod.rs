@@ -24,7 +24,9 @@ impl DepthMap {
     /// Value at a pixel (no bounds panic: outside is `None`).
     pub fn at(&self, x: u32, y: u32) -> Option<f32> {
         if x < self.width && y < self.height {
-            self.values.get(y as usize * self.width as usize + x as usize).copied()
+            self.values
+                .get(y as usize * self.width as usize + x as usize)
+                .copied()
         } else {
             None
         }

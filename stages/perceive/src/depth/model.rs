@@ -49,19 +49,36 @@ impl DepthModel {
 
     /// Checks a loaded model's entry for the depth signature and reads its settings.
     pub fn from_model(model: Model, batch_size: usize) -> Result<DepthModel> {
-        let fail = |message: String| PerceiveError::Model { model: model.name().to_string(), message };
+        let fail = |message: String| PerceiveError::Model {
+            model: model.name().to_string(),
+            message,
+        };
         let entry = model.entry();
-        let prep = entry.preprocessing.clone().ok_or_else(|| fail(String::from("manifest entry has no [preprocessing]")))?;
+        let prep = entry
+            .preprocessing
+            .clone()
+            .ok_or_else(|| fail(String::from("manifest entry has no [preprocessing]")))?;
         let kind_text = entry.output_kind.as_deref().unwrap_or("");
         let kind = OutputKind::parse(kind_text).ok_or_else(|| {
-            fail(format!("output_kind `{kind_text}` must be metric, relative_depth or relative_disparity"))
+            fail(format!(
+                "output_kind `{kind_text}` must be metric, relative_depth or relative_disparity"
+            ))
         })?;
-        let input_ok = entry.inputs.len() == 1 && entry.inputs[0].shape.len() == 4 && entry.inputs[0].shape[1] == 3;
+        let input_ok = entry.inputs.len() == 1
+            && entry.inputs[0].shape.len() == 4
+            && entry.inputs[0].shape[1] == 3;
         let output_ok = entry.outputs.first().is_some_and(|o| o.shape.len() == 3);
         if !input_ok || !output_ok {
-            return Err(fail(String::from("expected one input [b,3,H,W] and an output [b,H,W]")));
+            return Err(fail(String::from(
+                "expected one input [b,3,H,W] and an output [b,H,W]",
+            )));
         }
-        Ok(DepthModel { model, prep, kind, batch_size })
+        Ok(DepthModel {
+            model,
+            prep,
+            kind,
+            batch_size,
+        })
     }
 
     pub fn kind(&self) -> OutputKind {
@@ -80,7 +97,11 @@ impl DepthModel {
         for range in chunks(frames.len(), self.batch_size, fixed_batch(&self.model)) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
-            let outputs = self.model.run(&[Input::f32(&input_name, self.prep.batch_shape(batch.len()), &tensor)])?;
+            let outputs = self.model.run(&[Input::f32(
+                &input_name,
+                self.prep.batch_shape(batch.len()),
+                &tensor,
+            )])?;
             let (shape, values) = outputs.f32(&output_name, 3)?;
             let (oh, ow) = (shape[1], shape[2]);
             if shape[0] != batch.len() || oh == 0 || ow == 0 {
@@ -90,8 +111,14 @@ impl DepthModel {
                 });
             }
             for (frame, plane) in batch.iter().zip(values.chunks_exact(oh * ow)) {
-                let resized = resize_plane(plane, ow, oh, frame.width as usize, frame.height as usize);
-                maps.push(DepthMap { width: frame.width, height: frame.height, values: resized, kind: self.kind });
+                let resized =
+                    resize_plane(plane, ow, oh, frame.width as usize, frame.height as usize);
+                maps.push(DepthMap {
+                    width: frame.width,
+                    height: frame.height,
+                    values: resized,
+                    kind: self.kind,
+                });
             }
         }
         Ok(maps)

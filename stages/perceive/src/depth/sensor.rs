@@ -8,15 +8,40 @@ pub const SENSOR_KIND: &str = "depth.sensor";
 
 /// `metres = value / units_per_metre` (TUM and most Kinect-style datasets: 5000; RealSense
 /// and ScanNet: 1000).
-pub fn depth_from_u16(values: &[u16], width: u32, height: u32, units_per_metre: f32) -> Result<DepthMap> {
+pub fn depth_from_u16(
+    values: &[u16],
+    width: u32,
+    height: u32,
+    units_per_metre: f32,
+) -> Result<DepthMap> {
     if values.len() != width as usize * height as usize {
-        return Err(input(format!("depth has {} values, {width}x{height} needs {}", values.len(), width as usize * height as usize)));
+        return Err(input(format!(
+            "depth has {} values, {width}x{height} needs {}",
+            values.len(),
+            width as usize * height as usize
+        )));
     }
     if !(units_per_metre.is_finite() && units_per_metre > 0.0) {
-        return Err(input(format!("depth scale must be positive, got {units_per_metre}")));
+        return Err(input(format!(
+            "depth scale must be positive, got {units_per_metre}"
+        )));
     }
-    let values = values.iter().map(|&v| if v == 0 { 0.0 } else { f32::from(v) / units_per_metre }).collect();
-    Ok(DepthMap { width, height, values, kind: OutputKind::Metric })
+    let values = values
+        .iter()
+        .map(|&v| {
+            if v == 0 {
+                0.0
+            } else {
+                f32::from(v) / units_per_metre
+            }
+        })
+        .collect();
+    Ok(DepthMap {
+        width,
+        height,
+        values,
+        kind: OutputKind::Metric,
+    })
 }
 
 #[cfg(test)]

@@ -26,12 +26,25 @@ impl CenterNet {
     }
 
     /// Wraps an already loaded model with the CenterNet signature.
-    pub fn from_model(model: Model, labels: Vec<String>, config: DetectConfig) -> Result<CenterNet> {
-        let prep = model.entry().preprocessing.clone().ok_or_else(|| PerceiveError::Model {
-            model: model.name().to_string(),
-            message: String::from("manifest entry has no [preprocessing]"),
-        })?;
-        Ok(CenterNet { model, labels, prep, config })
+    pub fn from_model(
+        model: Model,
+        labels: Vec<String>,
+        config: DetectConfig,
+    ) -> Result<CenterNet> {
+        let prep = model
+            .entry()
+            .preprocessing
+            .clone()
+            .ok_or_else(|| PerceiveError::Model {
+                model: model.name().to_string(),
+                message: String::from("manifest entry has no [preprocessing]"),
+            })?;
+        Ok(CenterNet {
+            model,
+            labels,
+            prep,
+            config,
+        })
     }
 }
 
@@ -44,15 +57,26 @@ impl Detector for CenterNet {
         let input_name = self.model.entry().inputs[0].name.clone();
         let output_name = self.model.entry().outputs[0].name.clone();
         let mut all = Vec::with_capacity(frames.len());
-        for range in chunks(frames.len(), self.config.batch_size, fixed_batch(&self.model)) {
+        for range in chunks(
+            frames.len(),
+            self.config.batch_size,
+            fixed_batch(&self.model),
+        ) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
-            let outputs = self.model.run(&[Input::f32(&input_name, self.prep.batch_shape(batch.len()), &tensor)])?;
+            let outputs = self.model.run(&[Input::f32(
+                &input_name,
+                self.prep.batch_shape(batch.len()),
+                &tensor,
+            )])?;
             let (shape, rows) = outputs.f32(&output_name, 3)?;
             if shape[2] != 6 || shape[0] != batch.len() {
                 return Err(PerceiveError::Model {
                     model: KIND.to_string(),
-                    message: format!("detections have shape {shape:?}, expected [{}, N, 6]", batch.len()),
+                    message: format!(
+                        "detections have shape {shape:?}, expected [{}, N, 6]",
+                        batch.len()
+                    ),
                 });
             }
             let per_frame = shape[1] * 6;
@@ -63,7 +87,11 @@ impl Detector for CenterNet {
                     .chunks_exact(6)
                     .filter(|r| r[4].is_finite() && r[5] >= 0.0)
                     .map(|r| Detection {
-                        bbox: clamp_box([r[0] * sx, r[1] * sy, r[2] * sx, r[3] * sy], frame.width, frame.height),
+                        bbox: clamp_box(
+                            [r[0] * sx, r[1] * sy, r[2] * sx, r[3] * sy],
+                            frame.width,
+                            frame.height,
+                        ),
                         label: label_of(&self.labels, r[5].round() as usize),
                         score: r[4],
                     })

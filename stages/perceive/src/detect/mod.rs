@@ -33,7 +33,12 @@ pub struct DetectConfig {
 
 impl Default for DetectConfig {
     fn default() -> Self {
-        DetectConfig { score_threshold: 0.3, iou_threshold: 0.6, max_detections: 100, batch_size: 4 }
+        DetectConfig {
+            score_threshold: 0.3,
+            iou_threshold: 0.6,
+            max_detections: 100,
+            batch_size: 4,
+        }
     }
 }
 
@@ -66,22 +71,43 @@ pub(crate) fn finish(mut candidates: Vec<Detection>, config: &DetectConfig) -> V
 
 /// The fixed batch dimension of a model's first input, if it has one.
 pub(crate) fn fixed_batch(model: &sm_onnx::Model) -> Option<usize> {
-    model.entry().inputs.first().and_then(|t| t.shape.first()).and_then(|&d| usize::try_from(d).ok()).filter(|&d| d > 0)
+    model
+        .entry()
+        .inputs
+        .first()
+        .and_then(|t| t.shape.first())
+        .and_then(|&d| usize::try_from(d).ok())
+        .filter(|&d| d > 0)
 }
 
 /// Splits frames into model calls: chunks of `batch_size`, further split to the model's
 /// fixed batch dimension when it has one.
-pub(crate) fn chunks(count: usize, batch_size: usize, fixed: Option<usize>) -> Vec<std::ops::Range<usize>> {
+pub(crate) fn chunks(
+    count: usize,
+    batch_size: usize,
+    fixed: Option<usize>,
+) -> Vec<std::ops::Range<usize>> {
     let size = fixed.map_or(batch_size.max(1), |f| f.min(batch_size.max(1)));
-    (0..count).step_by(size).map(|start| start..(start + size).min(count)).collect()
+    (0..count)
+        .step_by(size)
+        .map(|start| start..(start + size).min(count))
+        .collect()
 }
 
 /// Clamps a box to the frame.
 pub(crate) fn clamp_box(b: [f32; 4], width: u32, height: u32) -> [f32; 4] {
     let (w, h) = (width as f32, height as f32);
-    [b[0].clamp(0.0, w), b[1].clamp(0.0, h), b[2].clamp(0.0, w), b[3].clamp(0.0, h)]
+    [
+        b[0].clamp(0.0, w),
+        b[1].clamp(0.0, h),
+        b[2].clamp(0.0, w),
+        b[3].clamp(0.0, h),
+    ]
 }
 
 pub(crate) fn label_of(labels: &[String], class: usize) -> String {
-    labels.get(class).cloned().unwrap_or_else(|| format!("class_{class}"))
+    labels
+        .get(class)
+        .cloned()
+        .unwrap_or_else(|| format!("class_{class}"))
 }

@@ -34,18 +34,40 @@ impl NanoDet {
     /// Wraps a loaded model whose manifest lists the score outputs first, then the
     /// distance outputs, each finest stride first.
     pub fn from_model(model: Model, labels: Vec<String>, config: DetectConfig) -> Result<NanoDet> {
-        let fail = |message: &str| PerceiveError::Model { model: model.name().to_string(), message: message.to_string() };
-        let prep = model.entry().preprocessing.clone().ok_or_else(|| fail("manifest entry has no [preprocessing]"))?;
+        let fail = |message: &str| PerceiveError::Model {
+            model: model.name().to_string(),
+            message: message.to_string(),
+        };
+        let prep = model
+            .entry()
+            .preprocessing
+            .clone()
+            .ok_or_else(|| fail("manifest entry has no [preprocessing]"))?;
         let outputs = &model.entry().outputs;
-        if outputs.is_empty() || outputs.len() % 2 != 0 {
-            return Err(fail("expected score outputs then distance outputs, one of each per stride"));
+        if outputs.is_empty() || !outputs.len().is_multiple_of(2) {
+            return Err(fail(
+                "expected score outputs then distance outputs, one of each per stride",
+            ));
         }
         let levels = outputs.len() / 2;
-        let heads = (0..levels).map(|i| (outputs[i].name.clone(), outputs[levels + i].name.clone())).collect();
-        Ok(NanoDet { model, labels, prep, config, heads })
+        let heads = (0..levels)
+            .map(|i| (outputs[i].name.clone(), outputs[levels + i].name.clone()))
+            .collect();
+        Ok(NanoDet {
+            model,
+            labels,
+            prep,
+            config,
+            heads,
+        })
     }
 
-    fn decode_frame(&self, outputs: &sm_onnx::Outputs, slot: usize, frame: &ImageRef<'_>) -> Result<Vec<Detection>> {
+    fn decode_frame(
+        &self,
+        outputs: &sm_onnx::Outputs,
+        slot: usize,
+        frame: &ImageRef<'_>,
+    ) -> Result<Vec<Detection>> {
         let sx = frame.width as f32 / self.prep.width as f32;
         let sy = frame.height as f32 / self.prep.height as f32;
         let mut candidates = Vec::new();
@@ -65,7 +87,9 @@ impl NanoDet {
             let dists = &dists[slot * cells * 4 * BINS..(slot + 1) * cells * 4 * BINS];
             for cell in 0..cells {
                 let row = &scores[cell * classes..(cell + 1) * classes];
-                let Some((class, &score)) = row.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else {
+                let Some((class, &score)) =
+                    row.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))
+                else {
                     continue;
                 };
                 if score < self.config.score_threshold {
@@ -116,10 +140,18 @@ impl Detector for NanoDet {
     fn detect(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<Vec<Detection>>> {
         let input_name = self.model.entry().inputs[0].name.clone();
         let mut all = Vec::with_capacity(frames.len());
-        for range in chunks(frames.len(), self.config.batch_size, fixed_batch(&self.model)) {
+        for range in chunks(
+            frames.len(),
+            self.config.batch_size,
+            fixed_batch(&self.model),
+        ) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
-            let outputs = self.model.run(&[Input::f32(&input_name, self.prep.batch_shape(batch.len()), &tensor)])?;
+            let outputs = self.model.run(&[Input::f32(
+                &input_name,
+                self.prep.batch_shape(batch.len()),
+                &tensor,
+            )])?;
             for (slot, frame) in batch.iter().enumerate() {
                 all.push(self.decode_frame(&outputs, slot, frame)?);
             }

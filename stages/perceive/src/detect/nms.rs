@@ -21,7 +21,9 @@ pub fn nms_per_class(mut candidates: Vec<Detection>, iou_threshold: f32) -> Vec<
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
     let mut kept: Vec<Detection> = Vec::new();
     for candidate in candidates {
-        let suppressed = kept.iter().any(|k| k.label == candidate.label && iou(k.bbox, candidate.bbox) > iou_threshold);
+        let suppressed = kept
+            .iter()
+            .any(|k| k.label == candidate.label && iou(k.bbox, candidate.bbox) > iou_threshold);
         if !suppressed {
             kept.push(candidate);
         }
@@ -34,7 +36,11 @@ mod tests {
     use super::*;
 
     fn det(bbox: [f32; 4], label: &str, score: f32) -> Detection {
-        Detection { bbox, label: label.to_string(), score }
+        Detection {
+            bbox,
+            label: label.to_string(),
+            score,
+        }
     }
 
     #[test]

@@ -21,7 +21,11 @@ pub fn oracle_detections<T: Copy + Into<u32>>(
     min_pixels: usize,
 ) -> Result<Vec<Detection>> {
     if ids.len() != width as usize * height as usize {
-        return Err(input(format!("instance image has {} pixels, {width}x{height} needs {}", ids.len(), width as usize * height as usize)));
+        return Err(input(format!(
+            "instance image has {} pixels, {width}x{height} needs {}",
+            ids.len(),
+            width as usize * height as usize
+        )));
     }
     // id -> (x1, y1, x2, y2, count)
     let mut extents: BTreeMap<u32, (u32, u32, u32, u32, usize)> = BTreeMap::new();
@@ -43,11 +47,18 @@ pub fn oracle_detections<T: Copy + Into<u32>>(
         .filter(|(_, e)| e.4 >= min_pixels.max(1))
         .filter_map(|(id, e)| {
             labels.get(&id).map(|label| {
-                (e.4, Detection { bbox: [e.0 as f32, e.1 as f32, (e.2 + 1) as f32, (e.3 + 1) as f32], label: label.clone(), score: 1.0 })
+                (
+                    e.4,
+                    Detection {
+                        bbox: [e.0 as f32, e.1 as f32, (e.2 + 1) as f32, (e.3 + 1) as f32],
+                        label: label.clone(),
+                        score: 1.0,
+                    },
+                )
             })
         })
         .collect();
-    found.sort_by(|a, b| b.0.cmp(&a.0));
+    found.sort_by_key(|f| std::cmp::Reverse(f.0));
     Ok(found.into_iter().map(|(_, d)| d).collect())
 }
 
@@ -62,8 +73,14 @@ mod tests {
         let labels = BTreeMap::from([(1, String::from("chair")), (2, String::from("table"))]);
         let d = oracle_detections(&ids, 4, 3, &labels, 1).expect("ok");
         assert_eq!(d.len(), 2);
-        assert_eq!((d[0].label.as_str(), d[0].bbox), ("chair", [1.0, 0.0, 3.0, 2.0]));
-        assert_eq!((d[1].label.as_str(), d[1].bbox), ("table", [0.0, 2.0, 1.0, 3.0]));
+        assert_eq!(
+            (d[0].label.as_str(), d[0].bbox),
+            ("chair", [1.0, 0.0, 3.0, 2.0])
+        );
+        assert_eq!(
+            (d[1].label.as_str(), d[1].bbox),
+            ("table", [0.0, 2.0, 1.0, 3.0])
+        );
         assert!(oracle_detections(&ids, 5, 3, &labels, 1).is_err());
     }
 }

@@ -24,12 +24,21 @@ pub struct BenchMatch {
 }
 
 /// Runs XFeat on the pair `repeats` times after one warm-up run (at least once).
-pub fn bench_match(left: &Path, right: &Path, disparity: Option<&Path>, config: XFeatConfig, repeats: usize) -> Result<BenchMatch> {
+pub fn bench_match(
+    left: &Path,
+    right: &Path,
+    disparity: Option<&Path>,
+    config: XFeatConfig,
+    repeats: usize,
+) -> Result<BenchMatch> {
     let (left, right) = (load_rgb(left)?, load_rgb(right)?);
     let truth = disparity.map(|p| read_npz_f32(p, "arr_0")).transpose()?;
     if let Some(t) = &truth {
         if t.shape != [left.height as usize, left.width as usize] {
-            return Err(input(format!("disparity shape {:?} does not match the {}x{} left image", t.shape, left.width, left.height)));
+            return Err(input(format!(
+                "disparity shape {:?} does not match the {}x{} left image",
+                t.shape, left.width, left.height
+            )));
         }
     }
     let mut xfeat = XFeat::load(config)?;
@@ -49,14 +58,21 @@ pub fn bench_match(left: &Path, right: &Path, disparity: Option<&Path>, config: 
                 let (pl, pr) = (a.keypoints[m.a], b.keypoints[m.b]);
                 let (x, y) = (pl[0].round() as usize, pl[1].round() as usize);
                 let d = *t.data.get(y * left.width as usize + x)?;
-                d.is_finite().then(|| (f64::from(pl[0] - pr[0]) - f64::from(d)).abs())
+                d.is_finite()
+                    .then(|| (f64::from(pl[0] - pr[0]) - f64::from(d)).abs())
             })
             .collect();
         errors.sort_by(f64::total_cmp);
         if !errors.is_empty() {
             median = Some(errors[errors.len() / 2]);
-            within = Some(errors.iter().filter(|e| **e <= 3.0).count() as f64 / errors.len() as f64);
+            within =
+                Some(errors.iter().filter(|e| **e <= 3.0).count() as f64 / errors.len() as f64);
         }
     }
-    Ok(BenchMatch { matches: matches.len(), median_disparity_error_px: median, within_3px: within, ms: times[times.len() / 2] })
+    Ok(BenchMatch {
+        matches: matches.len(),
+        median_disparity_error_px: median,
+        within_3px: within,
+        ms: times[times.len() / 2],
+    })
 }

@@ -14,7 +14,11 @@ pub struct MutualMatcher {
 }
 
 fn spec(name: &str, dtype: DType, shape: &[i64]) -> TensorSpec {
-    TensorSpec { name: name.to_string(), dtype, shape: shape.to_vec() }
+    TensorSpec {
+        name: name.to_string(),
+        dtype,
+        shape: shape.to_vec(),
+    }
 }
 
 impl MutualMatcher {
@@ -27,11 +31,31 @@ impl MutualMatcher {
             .output("a_to_b", DType::Int64, &[-1])
             .output("b_to_a", DType::Int64, &[-1])
             .output("best", DType::Float32, &[-1])
-            .node("Transpose", &["b"], &["b_t"], vec![Attribute::ints("perm", &[1, 0])])
+            .node(
+                "Transpose",
+                &["b"],
+                &["b_t"],
+                vec![Attribute::ints("perm", &[1, 0])],
+            )
             .node("MatMul", &["a", "b_t"], &["similarity"], vec![])
-            .node("ArgMax", &["similarity"], &["a_to_b"], vec![Attribute::int("axis", 1), Attribute::int("keepdims", 0)])
-            .node("ArgMax", &["similarity"], &["b_to_a"], vec![Attribute::int("axis", 0), Attribute::int("keepdims", 0)])
-            .node("ReduceMax", &["similarity"], &["best"], vec![Attribute::ints("axes", &[1]), Attribute::int("keepdims", 0)]);
+            .node(
+                "ArgMax",
+                &["similarity"],
+                &["a_to_b"],
+                vec![Attribute::int("axis", 1), Attribute::int("keepdims", 0)],
+            )
+            .node(
+                "ArgMax",
+                &["similarity"],
+                &["b_to_a"],
+                vec![Attribute::int("axis", 0), Attribute::int("keepdims", 0)],
+            )
+            .node(
+                "ReduceMax",
+                &["similarity"],
+                &["best"],
+                vec![Attribute::ints("axes", &[1]), Attribute::int("keepdims", 0)],
+            );
         let bytes = g.to_model_bytes(17);
         let entry = ModelEntry {
             name: String::from("match.mutual_nn"),
@@ -43,11 +67,21 @@ impl MutualMatcher {
             description: String::from("cosine mutual nearest neighbours"),
             labels: None,
             output_kind: None,
-            inputs: vec![spec("a", DType::Float32, &[-1, d]), spec("b", DType::Float32, &[-1, d])],
-            outputs: vec![spec("a_to_b", DType::Int64, &[-1]), spec("b_to_a", DType::Int64, &[-1]), spec("best", DType::Float32, &[-1])],
+            inputs: vec![
+                spec("a", DType::Float32, &[-1, d]),
+                spec("b", DType::Float32, &[-1, d]),
+            ],
+            outputs: vec![
+                spec("a_to_b", DType::Int64, &[-1]),
+                spec("b_to_a", DType::Int64, &[-1]),
+                spec("best", DType::Float32, &[-1]),
+            ],
             preprocessing: None,
         };
-        Ok(MutualMatcher { model: Model::from_bytes(&entry, &bytes, &LoadOptions::default())?, dim })
+        Ok(MutualMatcher {
+            model: Model::from_bytes(&entry, &bytes, &LoadOptions::default())?,
+            dim,
+        })
     }
 
     /// `(i in a, j in b, cosine)` for every mutual nearest pair above `min_cosine`. The
@@ -56,16 +90,27 @@ impl MutualMatcher {
         self.dim
     }
 
-    pub fn matches(&mut self, a: &[f32], b: &[f32], min_cosine: f32) -> Result<Vec<(usize, usize, f32)>> {
+    pub fn matches(
+        &mut self,
+        a: &[f32],
+        b: &[f32],
+        min_cosine: f32,
+    ) -> Result<Vec<(usize, usize, f32)>> {
         let (n, m) = (a.len() / self.dim.max(1), b.len() / self.dim.max(1));
         if n == 0 || m == 0 {
             return Ok(Vec::new());
         }
-        let out = self.model.run(&[Input::f32("a", vec![n, self.dim], a), Input::f32("b", vec![m, self.dim], b)])?;
+        let out = self.model.run(&[
+            Input::f32("a", vec![n, self.dim], a),
+            Input::f32("b", vec![m, self.dim], b),
+        ])?;
         let ints = |name: &str| -> Result<Vec<i64>> {
             match &out.get(name)?.data {
                 TensorData::I64(v) => Ok(v.clone()),
-                TensorData::F32(_) => Err(PerceiveError::Model { model: String::from("match.mutual_nn"), message: format!("{name} is not int64") }),
+                TensorData::F32(_) => Err(PerceiveError::Model {
+                    model: String::from("match.mutual_nn"),
+                    message: format!("{name} is not int64"),
+                }),
             }
         };
         let (a_to_b, b_to_a) = (ints("a_to_b")?, ints("b_to_a")?);
@@ -73,7 +118,9 @@ impl MutualMatcher {
         let mut pairs = Vec::new();
         for (i, &j) in a_to_b.iter().enumerate() {
             let Ok(j) = usize::try_from(j) else { continue };
-            if b_to_a.get(j).and_then(|&back| usize::try_from(back).ok()) == Some(i) && best[i] > min_cosine {
+            if b_to_a.get(j).and_then(|&back| usize::try_from(back).ok()) == Some(i)
+                && best[i] > min_cosine
+            {
                 pairs.push((i, j, best[i]));
             }
         }

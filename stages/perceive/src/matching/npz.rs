@@ -14,18 +14,26 @@ pub struct NpyArray {
 
 /// Reads member `key` (e.g. `arr_0`, with or without `.npy`) of an `.npz` file.
 pub fn read_npz_f32(path: &Path, key: &str) -> Result<NpyArray> {
-    let fail = |message: String| PerceiveError::File { path: path.to_path_buf(), message };
+    let fail = |message: String| PerceiveError::File {
+        path: path.to_path_buf(),
+        message,
+    };
     let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
-    let member = zip_member(&bytes, &format!("{}.npy", key.trim_end_matches(".npy"))).map_err(&fail)?;
+    let member =
+        zip_member(&bytes, &format!("{}.npy", key.trim_end_matches(".npy"))).map_err(&fail)?;
     parse_npy(&member).map_err(fail)
 }
 
 fn u16_at(b: &[u8], at: usize) -> std::result::Result<usize, String> {
-    b.get(at..at + 2).map(|s| usize::from(u16::from_le_bytes([s[0], s[1]]))).ok_or_else(|| String::from("truncated zip"))
+    b.get(at..at + 2)
+        .map(|s| usize::from(u16::from_le_bytes([s[0], s[1]])))
+        .ok_or_else(|| String::from("truncated zip"))
 }
 
 fn u32_at(b: &[u8], at: usize) -> std::result::Result<usize, String> {
-    b.get(at..at + 4).map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]) as usize).ok_or_else(|| String::from("truncated zip"))
+    b.get(at..at + 4)
+        .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]) as usize)
+        .ok_or_else(|| String::from("truncated zip"))
 }
 
 /// The uncompressed bytes of one zip member, found through the central directory.
@@ -48,9 +56,15 @@ fn zip_member(zip: &[u8], name: &str) -> std::result::Result<Vec<u8>, String> {
         let method = u16_at(zip, at + 10)?;
         let compressed = u32_at(zip, at + 20)?;
         let size = u32_at(zip, at + 24)?;
-        let (name_len, extra_len, comment_len) = (u16_at(zip, at + 28)?, u16_at(zip, at + 30)?, u16_at(zip, at + 32)?);
+        let (name_len, extra_len, comment_len) = (
+            u16_at(zip, at + 28)?,
+            u16_at(zip, at + 30)?,
+            u16_at(zip, at + 32)?,
+        );
         let local = u32_at(zip, at + 42)?;
-        let member_name = zip.get(at + 46..at + 46 + name_len).ok_or_else(|| String::from("truncated zip"))?;
+        let member_name = zip
+            .get(at + 46..at + 46 + name_len)
+            .ok_or_else(|| String::from("truncated zip"))?;
         let member_name = String::from_utf8_lossy(member_name).to_string();
         at += 46 + name_len + extra_len + comment_len;
         if member_name != name {
@@ -64,7 +78,9 @@ fn zip_member(zip: &[u8], name: &str) -> std::result::Result<Vec<u8>, String> {
             return Err(String::from("corrupt zip local header"));
         }
         let data_at = local + 30 + u16_at(zip, local + 26)? + u16_at(zip, local + 28)?;
-        let data = zip.get(data_at..data_at + compressed).ok_or_else(|| String::from("truncated zip member"))?;
+        let data = zip
+            .get(data_at..data_at + compressed)
+            .ok_or_else(|| String::from("truncated zip member"))?;
         let out = match method {
             0 => data.to_vec(),
             8 => miniz_oxide::inflate::decompress_to_vec_with_limit(data, size)
@@ -72,7 +88,10 @@ fn zip_member(zip: &[u8], name: &str) -> std::result::Result<Vec<u8>, String> {
             other => return Err(format!("zip compression method {other} is not supported")),
         };
         if out.len() != size {
-            return Err(format!("{name}: {} bytes inflated, header says {size}", out.len()));
+            return Err(format!(
+                "{name}: {} bytes inflated, header says {size}",
+                out.len()
+            ));
         }
         return Ok(out);
     }
@@ -88,10 +107,14 @@ fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
         2 | 3 => (u32_at(bytes, 8)?, 12),
         v => return Err(format!("unsupported .npy version {v}")),
     };
-    let header = bytes.get(header_at..header_at + header_len).ok_or_else(|| String::from("truncated .npy header"))?;
+    let header = bytes
+        .get(header_at..header_at + header_len)
+        .ok_or_else(|| String::from("truncated .npy header"))?;
     let header = String::from_utf8_lossy(header);
     if !header.contains("'descr': '<f4'") {
-        return Err(format!("only little-endian float32 arrays are supported, header: {header}"));
+        return Err(format!(
+            "only little-endian float32 arrays are supported, header: {header}"
+        ));
     }
     if header.contains("'fortran_order': True") {
         return Err(String::from("Fortran-order arrays are not supported"));
@@ -106,14 +129,20 @@ fn parse_npy(bytes: &[u8]) -> std::result::Result<NpyArray, String> {
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>().map_err(|e| format!("bad shape `{shape_text}`: {e}")))
+        .map(|s| {
+            s.parse::<usize>()
+                .map_err(|e| format!("bad shape `{shape_text}`: {e}"))
+        })
         .collect::<std::result::Result<_, _>>()?;
     let count: usize = shape.iter().product();
     let body = &bytes[header_at + header_len..];
     if body.len() != count * 4 {
         return Err(format!("{} data bytes for shape {shape:?}", body.len()));
     }
-    let data = body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let data = body
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
     Ok(NpyArray { shape, data })
 }
 
@@ -166,7 +195,10 @@ mod tests {
 
     #[test]
     fn stored_member_round_trips() {
-        let zip = stored_zip("arr_0.npy", &npy("(2, 3)", &[1.0, 2.0, 3.0, 4.0, 5.0, f32::INFINITY]));
+        let zip = stored_zip(
+            "arr_0.npy",
+            &npy("(2, 3)", &[1.0, 2.0, 3.0, 4.0, 5.0, f32::INFINITY]),
+        );
         let member = zip_member(&zip, "arr_0.npy").expect("member");
         let array = parse_npy(&member).expect("npy");
         assert_eq!(array.shape, vec![2, 3]);

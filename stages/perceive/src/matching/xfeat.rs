@@ -30,7 +30,12 @@ pub struct XFeatConfig {
 
 impl Default for XFeatConfig {
     fn default() -> Self {
-        XFeatConfig { top_k: 4096, detection_threshold: 0.05, min_cosine: 0.82, batch_size: 2 }
+        XFeatConfig {
+            top_k: 4096,
+            detection_threshold: 0.05,
+            min_cosine: 0.82,
+            batch_size: 2,
+        }
     }
 }
 
@@ -43,6 +48,9 @@ pub struct Features {
     pub descriptors: Vec<f32>,
     pub dim: usize,
 }
+
+/// Boxes to restrict matching to: `(left frame boxes, right frame boxes)`.
+pub type BoxPair<'a> = (&'a [[f32; 4]], &'a [[f32; 4]]);
 
 /// A match between keypoint `a` of the first frame and `b` of the second.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,23 +71,43 @@ impl XFeat {
     /// Loads `match.xfeat` from the project's manifest.
     pub fn load(config: XFeatConfig) -> Result<XFeat> {
         let manifest = Manifest::discover()?;
-        XFeat::from_model(Model::from_manifest(&manifest, KIND, &Default::default())?, config)
+        XFeat::from_model(
+            Model::from_manifest(&manifest, KIND, &Default::default())?,
+            config,
+        )
     }
 
     pub fn from_model(model: Model, config: XFeatConfig) -> Result<XFeat> {
-        let prep = model.entry().preprocessing.clone().ok_or_else(|| PerceiveError::Model {
-            model: model.name().to_string(),
-            message: String::from("manifest entry has no [preprocessing]"),
-        })?;
-        Ok(XFeat { model, prep, matcher: None, config })
+        let prep = model
+            .entry()
+            .preprocessing
+            .clone()
+            .ok_or_else(|| PerceiveError::Model {
+                model: model.name().to_string(),
+                message: String::from("manifest entry has no [preprocessing]"),
+            })?;
+        Ok(XFeat {
+            model,
+            prep,
+            matcher: None,
+            config,
+        })
     }
 
     /// Features of each frame. Frames are cropped (top-left, coordinates unchanged) to
     /// multiples of 32. `boxes[i]`, when given, keeps only keypoints inside frame `i`'s boxes.
-    pub fn features(&mut self, frames: &[&RgbImage], boxes: Option<&[Vec<[f32; 4]>]>) -> Result<Vec<Features>> {
+    pub fn features(
+        &mut self,
+        frames: &[&RgbImage],
+        boxes: Option<&[Vec<[f32; 4]>]>,
+    ) -> Result<Vec<Features>> {
         if let Some(boxes) = boxes {
             if boxes.len() != frames.len() {
-                return Err(input(format!("{} box lists for {} frames", boxes.len(), frames.len())));
+                return Err(input(format!(
+                    "{} box lists for {} frames",
+                    boxes.len(),
+                    frames.len()
+                )));
             }
         }
         let cropped: Vec<RgbImage> = frames
@@ -87,7 +115,10 @@ impl XFeat {
             .map(|f| {
                 let (w, h) = (f.width / ALIGN * ALIGN, f.height / ALIGN * ALIGN);
                 if w == 0 || h == 0 {
-                    Err(input(format!("frame {}x{} is smaller than {ALIGN}x{ALIGN}", f.width, f.height)))
+                    Err(input(format!(
+                        "frame {}x{} is smaller than {ALIGN}x{ALIGN}",
+                        f.width, f.height
+                    )))
                 } else {
                     f.crop(w, h)
                 }
@@ -99,7 +130,11 @@ impl XFeat {
             // A batch: consecutive frames of one size, at most batch_size.
             let (w, h) = (cropped[start].width, cropped[start].height);
             let mut end = start + 1;
-            while end < cropped.len() && end - start < self.config.batch_size.max(1) && cropped[end].width == w && cropped[end].height == h {
+            while end < cropped.len()
+                && end - start < self.config.batch_size.max(1)
+                && cropped[end].width == w
+                && cropped[end].height == h
+            {
                 end += 1;
             }
             let batch = &cropped[start..end];
@@ -108,13 +143,18 @@ impl XFeat {
             prep.height = h;
             let views: Vec<_> = batch.iter().map(RgbImage::view).collect();
             let tensor = prep.batch_tensor(&views)?;
-            let outputs = self.model.run(&[Input::f32("image", prep.batch_shape(batch.len()), &tensor)])?;
+            let outputs =
+                self.model
+                    .run(&[Input::f32("image", prep.batch_shape(batch.len()), &tensor)])?;
             let (feat_shape, feats) = outputs.f32("feats", 4)?;
             let (logit_shape, logits) = outputs.f32("keypoint_logits", 4)?;
             let (rel_shape, reliability) = outputs.f32("heatmap", 4)?;
             let (h8, w8) = (h as usize / CELL, w as usize / CELL);
             let dim = feat_shape[1];
-            if logit_shape[1..] != [CELL * CELL + 1, h8, w8] || feat_shape[2..] != [h8, w8] || rel_shape[1..] != [1, h8, w8] {
+            if logit_shape[1..] != [CELL * CELL + 1, h8, w8]
+                || feat_shape[2..] != [h8, w8]
+                || rel_shape[1..] != [1, h8, w8]
+            {
                 return Err(PerceiveError::Model {
                     model: KIND.to_string(),
                     message: format!("unexpected output shapes {feat_shape:?} {logit_shape:?} {rel_shape:?} for {w}x{h}"),
@@ -126,7 +166,15 @@ impl XFeat {
                 let frame_logits = &logits[slot * 65 * cells..(slot + 1) * 65 * cells];
                 let frame_rel = &reliability[slot * cells..(slot + 1) * cells];
                 let frame_boxes = boxes.map(|b| b[start + slot].as_slice());
-                out.push(self.frame_features(frame_feats, frame_logits, frame_rel, dim, w8, h8, frame_boxes));
+                out.push(self.frame_features(
+                    frame_feats,
+                    frame_logits,
+                    frame_rel,
+                    dim,
+                    w8,
+                    h8,
+                    frame_boxes,
+                ));
             }
             start = end;
         }
@@ -134,12 +182,28 @@ impl XFeat {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn frame_features(&self, feats: &[f32], logits: &[f32], reliability: &[f32], dim: usize, w8: usize, h8: usize, boxes: Option<&[[f32; 4]]>) -> Features {
+    fn frame_features(
+        &self,
+        feats: &[f32],
+        logits: &[f32],
+        reliability: &[f32],
+        dim: usize,
+        w8: usize,
+        h8: usize,
+        boxes: Option<&[[f32; 4]]>,
+    ) -> Features {
         let (w, h) = (w8 * CELL, h8 * CELL);
         let heat = full_resolution_heatmap(logits, w8, h8);
         let peaks = nms5(&heat, w, h, self.config.detection_threshold);
         let inside = |x: usize, y: usize| {
-            boxes.is_none_or(|bs| bs.iter().any(|b| (x as f32) >= b[0] && (x as f32) < b[2] && (y as f32) >= b[1] && (y as f32) < b[3]))
+            boxes.is_none_or(|bs| {
+                bs.iter().any(|b| {
+                    (x as f32) >= b[0]
+                        && (x as f32) < b[2]
+                        && (y as f32) >= b[1]
+                        && (y as f32) < b[3]
+                })
+            })
         };
         let mut scored: Vec<(f32, usize, usize)> = peaks
             .into_iter()
@@ -152,9 +216,23 @@ impl XFeat {
         scored.sort_by(|a, b| b.0.total_cmp(&a.0));
         scored.truncate(self.config.top_k);
         let normalised = normalise_channels(feats, dim, w8 * h8);
-        let mut features = Features { keypoints: Vec::new(), scores: Vec::new(), descriptors: Vec::new(), dim };
+        let mut features = Features {
+            keypoints: Vec::new(),
+            scores: Vec::new(),
+            descriptors: Vec::new(),
+            dim,
+        };
         for (score, x, y) in scored {
-            let d = crate::embed::l2_normalised(&sample(&normalised, dim, w8, h8, x as f32, y as f32, w, h));
+            let d = crate::embed::l2_normalised(&sample(
+                &normalised,
+                dim,
+                w8,
+                h8,
+                x as f32,
+                y as f32,
+                w,
+                h,
+            ));
             features.keypoints.push([x as f32, y as f32]);
             features.scores.push(score);
             features.descriptors.extend(d);
@@ -165,7 +243,10 @@ impl XFeat {
     /// Mutual nearest neighbour matches between two frames' features.
     pub fn match_features(&mut self, a: &Features, b: &Features) -> Result<Vec<Match>> {
         if a.dim != b.dim {
-            return Err(input(format!("descriptor sizes differ: {} vs {}", a.dim, b.dim)));
+            return Err(input(format!(
+                "descriptor sizes differ: {} vs {}",
+                a.dim, b.dim
+            )));
         }
         if self.matcher.as_ref().is_none_or(|m| m.dim() != a.dim) {
             self.matcher = Some(MutualMatcher::new(a.dim)?);
@@ -174,11 +255,19 @@ impl XFeat {
             return Ok(Vec::new());
         };
         let pairs = matcher.matches(&a.descriptors, &b.descriptors, self.config.min_cosine)?;
-        Ok(pairs.into_iter().map(|(a, b, cosine)| Match { a, b, cosine }).collect())
+        Ok(pairs
+            .into_iter()
+            .map(|(a, b, cosine)| Match { a, b, cosine })
+            .collect())
     }
 
     /// Features of both frames (one batch) and their matches.
-    pub fn match_frames(&mut self, left: &RgbImage, right: &RgbImage, boxes: Option<(&[[f32; 4]], &[[f32; 4]])>) -> Result<(Features, Features, Vec<Match>)> {
+    pub fn match_frames(
+        &mut self,
+        left: &RgbImage,
+        right: &RgbImage,
+        boxes: Option<BoxPair<'_>>,
+    ) -> Result<(Features, Features, Vec<Match>)> {
         let box_lists = boxes.map(|(l, r)| vec![l.to_vec(), r.to_vec()]);
         let mut features = self.features(&[left, right], box_lists.as_deref())?;
         let (Some(b), Some(a)) = (features.pop(), features.pop()) else {
@@ -221,7 +310,10 @@ fn nms5(heat: &[f32], w: usize, h: usize, threshold: f32) -> Vec<(usize, usize)>
     for y in 0..h {
         for x in 0..w {
             let (lo, hi) = (x.saturating_sub(R), (x + R).min(w - 1));
-            row_max[y * w + x] = heat[y * w + lo..=y * w + hi].iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            row_max[y * w + x] = heat[y * w + lo..=y * w + hi]
+                .iter()
+                .copied()
+                .fold(f32::NEG_INFINITY, f32::max);
         }
     }
     let mut peaks = Vec::new();
@@ -242,7 +334,10 @@ fn nms5(heat: &[f32], w: usize, h: usize, threshold: f32) -> Vec<(usize, usize)>
 fn normalise_channels(feats: &[f32], dim: usize, cells: usize) -> Vec<f32> {
     let mut out = feats.to_vec();
     for cell in 0..cells {
-        let norm = (0..dim).map(|c| feats[c * cells + cell].powi(2)).sum::<f32>().sqrt();
+        let norm = (0..dim)
+            .map(|c| feats[c * cells + cell].powi(2))
+            .sum::<f32>()
+            .sqrt();
         if norm > 0.0 {
             for c in 0..dim {
                 out[c * cells + cell] /= norm;
@@ -256,7 +351,16 @@ fn normalise_channels(feats: &[f32], dim: usize, cells: usize) -> Vec<f32> {
 /// grid convention of XFeat's sparse interpolation (`grid_sample`, `align_corners=False`,
 /// `grid = 2x/(W-1) - 1`), clamped at the borders.
 #[allow(clippy::too_many_arguments)]
-fn sample(map: &[f32], dim: usize, w8: usize, h8: usize, x: f32, y: f32, w: usize, h: usize) -> Vec<f32> {
+fn sample(
+    map: &[f32],
+    dim: usize,
+    w8: usize,
+    h8: usize,
+    x: f32,
+    y: f32,
+    w: usize,
+    h: usize,
+) -> Vec<f32> {
     let u = (x * w8 as f32 / (w.max(2) - 1) as f32 - 0.5).clamp(0.0, (w8 - 1) as f32);
     let v = (y * h8 as f32 / (h.max(2) - 1) as f32 - 0.5).clamp(0.0, (h8 - 1) as f32);
     let (u0, v0) = (u.floor() as usize, v.floor() as usize);
@@ -283,7 +387,11 @@ mod tests {
         let mut logits = vec![0.0f32; 65];
         logits[9] = 10.0;
         let heat = full_resolution_heatmap(&logits, 1, 1);
-        let (best, _) = heat.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("non-empty");
+        let (best, _) = heat
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .expect("non-empty");
         assert_eq!(best, 8 + 1);
     }
 

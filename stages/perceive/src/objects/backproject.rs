@@ -22,13 +22,23 @@ pub struct ObjectParams {
 
 impl Default for ObjectParams {
     fn default() -> Self {
-        ObjectParams { mask: MaskParams::default(), outlier_k: 3.0, stride: 2, min_points: 20 }
+        ObjectParams {
+            mask: MaskParams::default(),
+            outlier_k: 3.0,
+            stride: 2,
+            min_points: 20,
+        }
     }
 }
 
 /// `points_in_camera` of the masked pixels (pixel centres at integer coordinates, the
 /// convention of `cx = (width - 1) / 2`), every `stride`-th pixel.
-pub fn backproject(depth: &DepthMap, mask: &BoxMask, camera: &CameraIntrinsics, stride: u32) -> Vec<[f32; 3]> {
+pub fn backproject(
+    depth: &DepthMap,
+    mask: &BoxMask,
+    camera: &CameraIntrinsics,
+    stride: u32,
+) -> Vec<[f32; 3]> {
     let stride = stride.max(1);
     mask.pixels()
         .filter(|(x, y)| x % stride == 0 && y % stride == 0)
@@ -36,7 +46,11 @@ pub fn backproject(depth: &DepthMap, mask: &BoxMask, camera: &CameraIntrinsics, 
             let z = depth.at(x, y)?;
             (z > 0.0 && z.is_finite()).then(|| {
                 let zf = f64::from(z);
-                [((f64::from(x) - camera.cx) * zf / camera.fx) as f32, ((f64::from(y) - camera.cy) * zf / camera.fy) as f32, z]
+                [
+                    ((f64::from(x) - camera.cx) * zf / camera.fx) as f32,
+                    ((f64::from(y) - camera.cy) * zf / camera.fy) as f32,
+                    z,
+                ]
             })
         })
         .collect()
@@ -54,14 +68,23 @@ pub fn points_in_camera_for_frame(
     params: &ObjectParams,
 ) -> Result<(ObjectPoints, Vec<[f32; 3]>)> {
     if depth.kind != OutputKind::Metric {
-        return Err(input("object points need metric depth: align relative depth first"));
+        return Err(input(
+            "object points need metric depth: align relative depth first",
+        ));
     }
     if camera.fx <= 0.0 || camera.fy <= 0.0 {
-        return Err(input(format!("invalid intrinsics fx={} fy={}", camera.fx, camera.fy)));
+        return Err(input(format!(
+            "invalid intrinsics fx={} fy={}",
+            camera.fx, camera.fy
+        )));
     }
     if let Some(masks) = masks {
         if masks.len() != detections.len() {
-            return Err(input(format!("{} masks for {} detections", masks.len(), detections.len())));
+            return Err(input(format!(
+                "{} masks for {} detections",
+                masks.len(),
+                detections.len()
+            )));
         }
     }
     let mut objects = Vec::new();
@@ -99,9 +122,27 @@ mod tests {
 
     #[test]
     fn centre_pixel_projects_onto_the_optical_axis() {
-        let depth = DepthMap { width: 3, height: 3, values: vec![2.0; 9], kind: OutputKind::Metric };
-        let mask = BoxMask { x0: 0, y0: 0, width: 3, height: 3, bits: vec![true; 9] };
-        let camera = CameraIntrinsics { fx: 2.0, fy: 4.0, cx: 1.0, cy: 1.0, width: 3, height: 3 };
+        let depth = DepthMap {
+            width: 3,
+            height: 3,
+            values: vec![2.0; 9],
+            kind: OutputKind::Metric,
+        };
+        let mask = BoxMask {
+            x0: 0,
+            y0: 0,
+            width: 3,
+            height: 3,
+            bits: vec![true; 9],
+        };
+        let camera = CameraIntrinsics {
+            fx: 2.0,
+            fy: 4.0,
+            cx: 1.0,
+            cy: 1.0,
+            width: 3,
+            height: 3,
+        };
         let p = backproject(&depth, &mask, &camera, 1);
         assert_eq!(p[4], [0.0, 0.0, 2.0]);
         assert_eq!(p[0], [-1.0, -0.5, 2.0]);

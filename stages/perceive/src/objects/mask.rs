@@ -27,7 +27,12 @@ impl BoxMask {
             .iter()
             .enumerate()
             .filter(|(_, b)| **b)
-            .map(move |(i, _)| (self.x0 + (i as u32 % self.width), self.y0 + (i as u32 / self.width)))
+            .map(move |(i, _)| {
+                (
+                    self.x0 + (i as u32 % self.width),
+                    self.y0 + (i as u32 / self.width),
+                )
+            })
     }
 }
 
@@ -44,7 +49,11 @@ pub struct MaskParams {
 
 impl Default for MaskParams {
     fn default() -> Self {
-        MaskParams { min_gap_m: 0.08, relative_gap: 0.04, border_weight: 0.15 }
+        MaskParams {
+            min_gap_m: 0.08,
+            relative_gap: 0.04,
+            border_weight: 0.15,
+        }
     }
 }
 
@@ -56,7 +65,13 @@ pub fn dominant_depth_mask(depth: &DepthMap, bbox: [f32; 4], params: &MaskParams
     let x1 = bbox[2].ceil().clamp(0.0, depth.width as f32) as u32;
     let y1 = bbox[3].ceil().clamp(0.0, depth.height as f32) as u32;
     let (w, h) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
-    let mut mask = BoxMask { x0, y0, width: w, height: h, bits: vec![false; w as usize * h as usize] };
+    let mut mask = BoxMask {
+        x0,
+        y0,
+        width: w,
+        height: h,
+        bits: vec![false; w as usize * h as usize],
+    };
     if w == 0 || h == 0 {
         return mask;
     }
@@ -123,11 +138,18 @@ mod tests {
             }
         }
         values[7 * 20 + 7] = 0.0;
-        let depth = DepthMap { width: 20, height: 20, values, kind: OutputKind::Metric };
+        let depth = DepthMap {
+            width: 20,
+            height: 20,
+            values,
+            kind: OutputKind::Metric,
+        };
         // The box is loose: 14x14 around a 10x10 object (more wall pixels than object ones
         // would be 96 vs 100; the wall is at the border, so centrality decides).
         let mask = dominant_depth_mask(&depth, [3.0, 3.0, 17.0, 17.0], &MaskParams::default());
         assert_eq!(mask.count(), 99);
-        assert!(mask.pixels().all(|(x, y)| (5..15).contains(&x) && (5..15).contains(&y)));
+        assert!(mask
+            .pixels()
+            .all(|(x, y)| (5..15).contains(&x) && (5..15).contains(&y)));
     }
 }

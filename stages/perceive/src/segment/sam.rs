@@ -25,7 +25,12 @@ pub struct SamConfig {
 
 impl Default for SamConfig {
     fn default() -> Self {
-        SamConfig { encoder: String::from("segment.sam.encoder"), decoder: String::from("segment.sam.decoder"), mask_threshold: 0.0, batch_size: 1 }
+        SamConfig {
+            encoder: String::from("segment.sam.encoder"),
+            decoder: String::from("segment.sam.decoder"),
+            mask_threshold: 0.0,
+            batch_size: 1,
+        }
     }
 }
 
@@ -54,19 +59,41 @@ impl Sam {
     }
 
     pub fn from_models(encoder: Model, decoder: Model, config: SamConfig) -> Result<Sam> {
-        let prep = encoder.entry().preprocessing.clone().ok_or_else(|| PerceiveError::Model {
-            model: encoder.name().to_string(),
-            message: String::from("manifest entry has no [preprocessing]"),
-        })?;
-        for name in ["image_embeddings", "point_coords", "point_labels", "mask_input", "has_mask_input", "orig_im_size"] {
+        let prep = encoder
+            .entry()
+            .preprocessing
+            .clone()
+            .ok_or_else(|| PerceiveError::Model {
+                model: encoder.name().to_string(),
+                message: String::from("manifest entry has no [preprocessing]"),
+            })?;
+        for name in [
+            "image_embeddings",
+            "point_coords",
+            "point_labels",
+            "mask_input",
+            "has_mask_input",
+            "orig_im_size",
+        ] {
             if decoder.entry().input(name).is_none() {
-                return Err(PerceiveError::Model { model: decoder.name().to_string(), message: format!("decoder entry lacks input `{name}`") });
+                return Err(PerceiveError::Model {
+                    model: decoder.name().to_string(),
+                    message: format!("decoder entry lacks input `{name}`"),
+                });
             }
         }
         if decoder.entry().output("masks").is_none() {
-            return Err(PerceiveError::Model { model: decoder.name().to_string(), message: String::from("decoder entry lacks output `masks`") });
+            return Err(PerceiveError::Model {
+                model: decoder.name().to_string(),
+                message: String::from("decoder entry lacks output `masks`"),
+            });
         }
-        Ok(Sam { encoder, decoder, prep, config })
+        Ok(Sam {
+            encoder,
+            decoder,
+            prep,
+            config,
+        })
     }
 
     /// Longer side of the encoder input.
@@ -106,7 +133,11 @@ impl Sam {
         let side = self.side() as usize;
         let rank = self.encoder.entry().inputs[0].shape.len();
         let mut all = Vec::with_capacity(frames.len());
-        for range in chunks(frames.len(), self.config.batch_size, fixed_batch(&self.encoder)) {
+        for range in chunks(
+            frames.len(),
+            self.config.batch_size,
+            fixed_batch(&self.encoder),
+        ) {
             let batch = &frames[range];
             let per = side * side * 3;
             let mut tensor = vec![0.0f32; per * batch.len()];
@@ -120,10 +151,15 @@ impl Sam {
             if rank == 3 {
                 shape.remove(0); // exports that take one un-batched image
             }
-            let outputs = self.encoder.run(&[Input::f32(&input_name, shape, &tensor)])?;
+            let outputs = self
+                .encoder
+                .run(&[Input::f32(&input_name, shape, &tensor)])?;
             let embedding = outputs.get(&output_name)?;
             let sm_onnx::TensorData::F32(data) = &embedding.data else {
-                return Err(PerceiveError::Model { model: self.encoder.name().to_string(), message: String::from("embeddings are not float32") });
+                return Err(PerceiveError::Model {
+                    model: self.encoder.name().to_string(),
+                    message: String::from("embeddings are not float32"),
+                });
             };
             let per_frame = data.len() / batch.len();
             let mut frame_shape = embedding.shape.clone();
@@ -131,14 +167,23 @@ impl Sam {
                 *first = 1;
             }
             for (frame, chunk) in batch.iter().zip(data.chunks_exact(per_frame.max(1))) {
-                all.push(ImageEmbedding { shape: frame_shape.clone(), data: chunk.to_vec(), width: frame.width, height: frame.height });
+                all.push(ImageEmbedding {
+                    shape: frame_shape.clone(),
+                    data: chunk.to_vec(),
+                    width: frame.width,
+                    height: frame.height,
+                });
             }
         }
         Ok(all)
     }
 
     /// One mask per box (frame pixels), cut to the box.
-    pub fn masks(&mut self, embedding: &ImageEmbedding, boxes: &[[f32; 4]]) -> Result<Vec<BoxMask>> {
+    pub fn masks(
+        &mut self,
+        embedding: &ImageEmbedding,
+        boxes: &[[f32; 4]],
+    ) -> Result<Vec<BoxMask>> {
         let scale = self.side() as f32 / embedding.width.max(embedding.height) as f32;
         let (w, h) = (embedding.width as usize, embedding.height as usize);
         let mask_input = vec![0.0f32; 256 * 256];
@@ -161,27 +206,50 @@ impl Sam {
             let (shape, masks) = outputs.f32("masks", 4)?;
             let (k, mh, mw) = (shape[1], shape[2], shape[3]);
             if k == 0 || mh == 0 || mw == 0 {
-                return Err(PerceiveError::Model { model: self.decoder.name().to_string(), message: format!("empty masks {shape:?}") });
+                return Err(PerceiveError::Model {
+                    model: self.decoder.name().to_string(),
+                    message: format!("empty masks {shape:?}"),
+                });
             }
             // Several candidates: the one the decoder rates best.
             let best = match outputs.f32("iou_predictions", 2) {
-                Ok((_, iou)) if iou.len() == k => iou.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i),
+                Ok((_, iou)) if iou.len() == k => iou
+                    .iter()
+                    .enumerate()
+                    .max_by(|a, b| a.1.total_cmp(b.1))
+                    .map_or(0, |(i, _)| i),
                 _ => 0,
             };
             let plane = &masks[best * mh * mw..(best + 1) * mh * mw];
-            let full = if (mw, mh) == (w, h) { plane.to_vec() } else { resize_plane(plane, mw, mh, w, h) };
+            let full = if (mw, mh) == (w, h) {
+                plane.to_vec()
+            } else {
+                resize_plane(plane, mw, mh, w, h)
+            };
             out.push(cut_to_box(&full, w, h, *b, self.config.mask_threshold));
         }
         Ok(out)
     }
 
     /// Masks for every frame's boxes (frames encoded in batches).
-    pub fn segment(&mut self, frames: &[ImageRef<'_>], boxes: &[Vec<[f32; 4]>]) -> Result<Vec<Vec<BoxMask>>> {
+    pub fn segment(
+        &mut self,
+        frames: &[ImageRef<'_>],
+        boxes: &[Vec<[f32; 4]>],
+    ) -> Result<Vec<Vec<BoxMask>>> {
         if frames.len() != boxes.len() {
-            return Err(input(format!("{} box lists for {} frames", boxes.len(), frames.len())));
+            return Err(input(format!(
+                "{} box lists for {} frames",
+                boxes.len(),
+                frames.len()
+            )));
         }
         let embeddings = self.encode(frames)?;
-        embeddings.iter().zip(boxes).map(|(e, b)| self.masks(e, b)).collect()
+        embeddings
+            .iter()
+            .zip(boxes)
+            .map(|(e, b)| self.masks(e, b))
+            .collect()
     }
 }
 
@@ -197,5 +265,11 @@ fn cut_to_box(full: &[f32], w: usize, h: usize, b: [f32; 4], threshold: f32) -> 
             bits.push(full[y * w + x] > threshold);
         }
     }
-    BoxMask { x0: x0 as u32, y0: y0 as u32, width: bw as u32, height: bh as u32, bits }
+    BoxMask {
+        x0: x0 as u32,
+        y0: y0 as u32,
+        width: bw as u32,
+        height: bh as u32,
+        bits,
+    }
 }

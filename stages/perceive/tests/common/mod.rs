@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use sm_perceive::{load_rgb, RgbImage};
 
 pub fn data(relative: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data").join(relative)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data")
+        .join(relative)
 }
 
 pub fn image(relative: &str) -> RgbImage {

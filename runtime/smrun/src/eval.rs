@@ -1,0 +1,250 @@
+//! `smrun eval`: runs a graph on rendered scenes and scores its answers with VSI-Bench's
+//! metrics, printing a table in the layout of the paper's Table 1.
+//!
+//! Two ways to spend compute:
+//! - `--per-question`: the graph runs once per question (grounding, key frames and memory
+//!   are specific to that question), exactly as a user's query would run.
+//! - default: the graph runs once per scene with all of that scene's questions as the query
+//!   text (so grounding sees every object they mention), and each question is then answered
+//!   over the memory that run wrote (`OUT/memory.json`) by the geometric answerer.
+//!
+//! `--ground-truth-memory` skips the graph and answers over each scene's `gt/memory.json`:
+//! the "ground-truth spatial memory" row.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use sm_answer::Answerer;
+use sm_scene::{Question, QuestionResult, SceneDir};
+
+use crate::run::{execute, QuerySpec, RunRequest};
+use crate::Exit;
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The graph to evaluate (omit with --ground-truth-memory).
+    pub graph: Option<PathBuf>,
+    /// Scene directories (rendered with `smrun scene render`), or folders holding them.
+    #[arg(long, num_args = 1.., required = true)]
+    pub scenes: Vec<PathBuf>,
+    /// Output folder: results.json, table.txt and one run folder per scene or question.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Run the graph once per question instead of once per scene.
+    #[arg(long)]
+    pub per_question: bool,
+    /// Answer over each scene's ground-truth memory instead of running a graph.
+    #[arg(long, conflicts_with = "graph")]
+    pub ground_truth_memory: bool,
+    /// At most this many questions per scene (0 = all).
+    #[arg(long, default_value_t = 0)]
+    pub max_questions: usize,
+    /// Row name in the table (default: the graph's file name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Parameter overrides for the graph, NODE.PARAM=VALUE.
+    #[arg(long = "set")]
+    pub set: Vec<String>,
+    /// Stop a graph run after this many seconds.
+    #[arg(long, default_value_t = 600)]
+    pub timeout: u64,
+}
+
+/// Scene directories under the given paths (a path with `frames/` is a scene itself).
+fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Exit> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.join("frames").is_dir() {
+            out.push(p.clone());
+            continue;
+        }
+        let entries = std::fs::read_dir(p)
+            .map_err(|e| Exit::usage(format!("--scenes {}: {e}", p.display())))?;
+        let mut found: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|d| d.join("frames").is_dir())
+            .collect();
+        found.sort();
+        if found.is_empty() {
+            return Err(Exit::usage(format!(
+                "--scenes {}: not a scene directory and holds none",
+                p.display()
+            )));
+        }
+        out.extend(found);
+    }
+    Ok(out)
+}
+
+/// The prediction text a question is scored on.
+fn prediction(answer: &serde_json::Value) -> String {
+    match answer.get("parsed").or_else(|| answer.get("answer")) {
+        Some(serde_json::Value::String(s)) => s.clone(),
+        Some(serde_json::Value::Number(n)) => n.to_string(),
+        _ => answer
+            .get("raw")
+            .and_then(|r| r.as_str())
+            .unwrap_or_default()
+            .to_string(),
+    }
+}
+
+fn answer_over(memory: &sm_memory::Memory, q: &Question) -> String {
+    let ask = sm_answer::Ask {
+        question: q.question.clone(),
+        options: q.options.clone().unwrap_or_default(),
+    };
+    let out = sm_answer::GeometricAnswerer.answer(memory, &ask);
+    prediction(&out.to_json())
+}
+
+pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
+    if a.graph.is_none() && !a.ground_truth_memory {
+        return Err(Exit::usage(
+            "give a GRAPH to evaluate, or --ground-truth-memory",
+        ));
+    }
+    let scenes = collect_scenes(&a.scenes)?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| Exit::usage(format!("--out {}: {e}", a.out.display())))?;
+    let mut work: Vec<(PathBuf, String, Vec<Question>)> = Vec::new();
+    for s in &scenes {
+        let dir = SceneDir::open(s).map_err(|e| Exit::usage(e.to_string()))?;
+        let mut qs = dir.questions().map_err(|e| Exit::usage(e.to_string()))?;
+        if a.max_questions > 0 {
+            qs.truncate(a.max_questions);
+        }
+        work.push((s.clone(), dir.name(), qs));
+    }
+    let total: usize = work.iter().map(|w| w.2.len()).sum();
+    let bar = crate::progress_bar(total as u64, "questions");
+    let mut results: Vec<QuestionResult> = Vec::new();
+    let mut failures = 0usize;
+    for (scene_path, name, questions) in &work {
+        if a.ground_truth_memory {
+            let memory = sm_memory::Memory::load(scene_path.join("gt/memory.json"))
+                .map_err(|e| Exit::usage(e.to_string()))?;
+            for q in questions {
+                results.push(QuestionResult::new(q, answer_over(&memory, q)));
+                bar.inc(1);
+            }
+            continue;
+        }
+        let graph = a.graph.clone().unwrap_or_default();
+        if a.per_question {
+            for q in questions {
+                let started = Instant::now();
+                let req = RunRequest {
+                    graph: graph.clone(),
+                    set: a.set.clone(),
+                    input: Some(scene_path.clone()),
+                    query: Some(QuerySpec {
+                        text: q.question.clone(),
+                        options: q.options.clone().unwrap_or_default(),
+                        question_type: Some(q.question_type.clone()),
+                        id: Some(q.id.clone()),
+                    }),
+                    out: Some(a.out.join("runs").join(name).join(&q.id)),
+                    timeout: Some(std::time::Duration::from_secs(a.timeout)),
+                    quiet: true,
+                };
+                let pred = match execute(&req) {
+                    Ok(out) => read_answer(&out),
+                    Err(e) => {
+                        failures += 1;
+                        bar.println(format!("{}: {}: {}", name, q.id, e.message));
+                        String::new()
+                    }
+                };
+                let mut r = QuestionResult::new(q, pred);
+                r.seconds = Some(started.elapsed().as_secs_f64());
+                results.push(r);
+                bar.inc(1);
+            }
+        } else {
+            let started = Instant::now();
+            let mut seen = BTreeSet::new();
+            let text: Vec<&str> = questions
+                .iter()
+                .map(|q| q.question.as_str())
+                .filter(|t| seen.insert(*t))
+                .collect();
+            let req = RunRequest {
+                graph: graph.clone(),
+                set: a.set.clone(),
+                input: Some(scene_path.clone()),
+                query: Some(QuerySpec {
+                    text: text.join(" "),
+                    ..Default::default()
+                }),
+                out: Some(a.out.join("runs").join(name)),
+                timeout: Some(std::time::Duration::from_secs(a.timeout)),
+                quiet: true,
+            };
+            let memory = match execute(&req) {
+                Ok(out) => {
+                    sm_memory::Memory::load(out.join("memory.json")).map_err(|e| e.to_string())
+                }
+                Err(e) => Err(e.message),
+            };
+            let secs = started.elapsed().as_secs_f64() / questions.len().max(1) as f64;
+            match memory {
+                Ok(m) => {
+                    for q in questions {
+                        let mut r = QuestionResult::new(q, answer_over(&m, q));
+                        r.seconds = Some(secs);
+                        results.push(r);
+                        bar.inc(1);
+                    }
+                }
+                Err(e) => {
+                    failures += 1;
+                    bar.println(format!("{name}: graph failed: {e}"));
+                    for q in questions {
+                        results.push(QuestionResult::new(q, ""));
+                        bar.inc(1);
+                    }
+                }
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let scores = sm_scene::write_results(&a.out.join("results.json"), &results)
+        .map_err(|e| Exit::failure(e.to_string()))?;
+    let row = a
+        .name
+        .clone()
+        .unwrap_or_else(|| match (&a.graph, a.ground_truth_memory) {
+            (_, true) => "ground-truth memory".to_string(),
+            (Some(g), _) => g
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            _ => String::new(),
+        });
+    let table = sm_scene::format_table(&[(row, scores)]);
+    let _ = std::fs::write(a.out.join("table.txt"), &table);
+    print!("{table}");
+    if !table.ends_with('\n') {
+        println!();
+    }
+    eprintln!(
+        "{} scenes, {} questions, {} failed graph runs; results in {}",
+        work.len(),
+        results.len(),
+        failures,
+        a.out.join("results.json").display()
+    );
+    Ok(())
+}
+
+fn read_answer(out: &Path) -> String {
+    std::fs::read_to_string(out.join("answer.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .map(|v| prediction(&v))
+        .unwrap_or_default()
+}
