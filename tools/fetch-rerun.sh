@@ -6,6 +6,7 @@
 #
 # Usage: tools/fetch-rerun.sh            (from anywhere inside the repository)
 #        RERUN_VERSION=0.36.3 tools/fetch-rerun.sh
+#        RERUN_WHEEL=/path/rerun_sdk-0.36.3-...whl tools/fetch-rerun.sh   (offline)
 set -euo pipefail
 
 VERSION="${RERUN_VERSION:-0.36.3}"
@@ -27,8 +28,16 @@ case "$(uname -m)" in
     *) echo "fetch-rerun: unsupported machine $(uname -m)" >&2; exit 1 ;;
 esac
 
-WHEEL="$(ls "$CACHE/wheels"/rerun_sdk-"$VERSION"-*.whl 2>/dev/null | head -n1 || true)"
+WHEEL="${RERUN_WHEEL:-}"
 if [[ -z "$WHEEL" ]]; then
+    WHEEL="$(ls "$CACHE/wheels"/rerun_sdk-"$VERSION"-*.whl 2>/dev/null | head -n1 || true)"
+fi
+if [[ -z "$WHEEL" ]]; then
+    if ! python3 -m pip --version >/dev/null 2>&1; then
+        echo "fetch-rerun: python3 -m pip is not available; download rerun_sdk-$VERSION-*-$PLATFORM.whl" \
+             "from https://pypi.org/project/rerun-sdk/$VERSION/#files and pass RERUN_WHEEL=PATH" >&2
+        exit 1
+    fi
     # --only-binary/--platform make pip pick the manylinux wheel regardless of the local
     # Python version (the wheel is abi3, so any CPython 3 tag matches).
     python3 -m pip download --no-deps --only-binary=:all: --platform "$PLATFORM" \

@@ -26,7 +26,7 @@ pub struct FrameStoreWriter {
 impl FrameStoreWriter {
     /// Service sizing of a store of `capacity` frames of at most `max_message_bytes`.
     pub fn options(capacity: usize, max_message_bytes: usize) -> OutputOptions {
-        OutputOptions { initial_max_len: max_message_bytes.max(1), buffer: 4, max_borrowed: capacity.max(1) + 2 }
+        OutputOptions { initial_max_len: max_message_bytes.max(1), buffer: 4, max_borrowed: capacity.max(1) + 2, growable: false }
     }
 
     pub(crate) fn new(port: OutputPort, prefix: String) -> Self {

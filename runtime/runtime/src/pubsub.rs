@@ -45,11 +45,15 @@ pub struct OutputOptions {
     pub buffer: usize,
     /// Messages a consumer may hold (borrowed) at once.
     pub max_borrowed: usize,
+    /// Whether the segment may grow past `initial_max_len`. A growable segment reserves
+    /// (sparse, not resident) address space for growth; a fixed one is exactly
+    /// `chunks x initial_max_len` and rejects larger messages.
+    pub growable: bool,
 }
 
 impl Default for OutputOptions {
     fn default() -> Self {
-        OutputOptions { initial_max_len: 64 * 1024, buffer: 4, max_borrowed: 2 }
+        OutputOptions { initial_max_len: 64 * 1024, buffer: 4, max_borrowed: 2, growable: true }
     }
 }
 
@@ -118,7 +122,7 @@ impl OutputPort {
         let publisher = factory
             .publisher_builder()
             .initial_max_slice_len(options.initial_max_len.max(1))
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .allocation_strategy(if options.growable { AllocationStrategy::PowerOfTwo } else { AllocationStrategy::Static })
             .max_loaned_samples(2)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .create()

@@ -7,5 +7,7 @@ pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.extend(sm_runtime::TEST_DESCRIPTORS);
     r.extend(sm_source::DESCRIPTORS);
+    r.extend(sm_rasterise::stage::DESCRIPTORS);
+    r.extend(sm_answer::stage::DESCRIPTORS);
     r
 }

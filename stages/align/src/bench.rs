@@ -2,7 +2,7 @@
 //! The verb loads scenes and supplies a matcher; this module does the rest and returns the
 //! JSON report.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::time::Instant;
 
 use nalgebra::Isometry3;
@@ -27,6 +27,9 @@ pub struct BenchFrame {
     pub intrinsics: CameraIntrinsics,
     /// Row-major metres, `intrinsics.width * intrinsics.height` values.
     pub depth: Vec<f32>,
+    /// Exact depth when the scene has it: only oracles read it (true correspondences do
+    /// not depend on the sensor's noise).
+    pub gt_depth: Option<Vec<f32>>,
     /// Detected objects with points in this camera.
     pub objects: Vec<ObservedObject>,
     /// Ground truth, in the same world frame as `BenchScene::gt_objects`.
@@ -80,8 +83,12 @@ impl PairMatcher for OracleMatcher {
             let f = scene.frames.get(i).ok_or_else(|| format!("no frame {i}"))?;
             Ok(OracleFrame {
                 intrinsics: f.intrinsics,
-                depth: DepthView::new(f.intrinsics.width, f.intrinsics.height, &f.depth)
-                    .map_err(|e| e.to_string())?,
+                depth: DepthView::new(
+                    f.intrinsics.width,
+                    f.intrinsics.height,
+                    f.gt_depth.as_deref().unwrap_or(&f.depth),
+                )
+                .map_err(|e| e.to_string())?,
                 world_from_camera: f.gt_world_from_camera,
             })
         };
@@ -133,6 +140,9 @@ pub struct SceneReport {
     /// Distinct pairs aligned (MST and sequential together) and how many failed.
     pub pairs_aligned: usize,
     pub pairs_failed: usize,
+    /// Failed pairs by reason (`too_few_matches`, `too_few_inliers`, `degenerate`,
+    /// `invalid_input`).
+    pub failures: BTreeMap<String, usize>,
     /// Mean pairwise alignment time (lift + RANSAC + refit), excluding matching.
     pub ms_per_pair: f64,
     pub ms_matching_per_pair: f64,
@@ -335,6 +345,12 @@ pub fn run_scene(
     };
     let counts = count_accuracy(&memory.objects, &scene.gt_objects);
     let failed = cache.results.values().filter(|r| r.is_err()).count();
+    let mut failures: BTreeMap<String, usize> = BTreeMap::new();
+    for r in cache.results.values() {
+        if let Err(f) = r {
+            *failures.entry(f.kind().to_string()).or_default() += 1;
+        }
+    }
     Ok(SceneReport {
         name: scene.name.clone(),
         key_frames: n,
@@ -345,6 +361,7 @@ pub fn run_scene(
         mst_root: indices[mst.root],
         pairs_aligned: cache.results.len(),
         pairs_failed: failed,
+        failures,
         ms_per_pair: if cache.computed == 0 {
             0.0
         } else {

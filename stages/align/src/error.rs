@@ -29,6 +29,18 @@ pub enum PairFailure {
     InvalidInput(String),
 }
 
+impl PairFailure {
+    /// Short machine-readable name of the reason.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            PairFailure::TooFewMatches { .. } => "too_few_matches",
+            PairFailure::TooFewInliers { .. } => "too_few_inliers",
+            PairFailure::Degenerate(_) => "degenerate",
+            PairFailure::InvalidInput(_) => "invalid_input",
+        }
+    }
+}
+
 /// Errors in the caller's input to the multi-frame functions.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum AlignError {

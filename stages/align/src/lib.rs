@@ -19,6 +19,9 @@ pub mod objects;
 pub mod oracle;
 pub mod pairwise;
 pub mod refine;
+pub mod reprojection;
+#[cfg(feature = "scene")]
+pub mod scene_input;
 pub mod tree;
 
 pub use bench::{
@@ -30,6 +33,6 @@ pub use fusion::{fuse_objects, FusedObject, Fusion, FusionParams};
 pub use level::{Levelling, UpSource};
 pub use metrics::{camera_centre_ate, count_accuracy, match_objects, Ate};
 pub use objects::{FrameObjects, ObservedObject};
-pub use pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
+pub use pairwise::{align_pair, DepthNoise, FrameView, PairAlignment, PairParams, PixelMatch};
 pub use refine::{refine_geometry, Recovery, RefineParams};
 pub use tree::{align_mst, align_sequential, Alignment, MstParams};

@@ -4,11 +4,12 @@
 use nalgebra::{Isometry3, Point3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sm_messages::CameraIntrinsics;
+use sm_messages::{CameraIntrinsics, Detections, Grounding};
 
 use crate::camera::{check_intrinsics, unproject, DepthView};
 use crate::error::PairFailure;
 use crate::kabsch::fit_rigid_weighted;
+use crate::reprojection::{refine_reprojection, ReprojectionParams};
 
 /// One pixel correspondence: pixel in frame a, pixel in frame b, matcher score.
 pub type PixelMatch = ([f32; 2], [f32; 2], f32);
@@ -32,6 +33,47 @@ pub struct Correspondence {
     pub weight: f64,
 }
 
+/// Depth error model, `σ(z) = abs + rel·z + quad·z²` metres: inlier thresholds and fit
+/// weights follow it, because a far match is much less certain than a near one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthNoise {
+    pub abs_m: f64,
+    pub rel: f64,
+    pub quad_per_m: f64,
+}
+
+impl DepthNoise {
+    /// Rendered exact depth: only pixel quantisation and interpolation.
+    pub const EXACT: DepthNoise = DepthNoise {
+        abs_m: 0.004,
+        rel: 0.003,
+        quad_per_m: 0.0,
+    };
+    /// Structured-light sensors (Kinect v1 / PrimeSense, TUM RGB-D, sm-scene's simulated
+    /// sensor): about 1 cm at 1 m, growing with z².
+    pub const STRUCTURED_LIGHT: DepthNoise = DepthNoise {
+        abs_m: 0.003,
+        rel: 0.0,
+        quad_per_m: 0.01,
+    };
+    /// Monocular metric depth models: a few percent of the range.
+    pub const MONOCULAR: DepthNoise = DepthNoise {
+        abs_m: 0.01,
+        rel: 0.05,
+        quad_per_m: 0.0,
+    };
+
+    pub fn sigma(&self, z: f64) -> f64 {
+        let z = z.abs();
+        self.abs_m + self.rel * z + self.quad_per_m * z * z
+    }
+
+    /// Variance of the residual of one correspondence (both ends noisy).
+    fn pair_variance(&self, c: &Correspondence) -> f64 {
+        self.sigma(c.a.z).powi(2) + self.sigma(c.b.z).powi(2)
+    }
+}
+
 /// Tuning of [`align_pair`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairParams {
@@ -41,9 +83,11 @@ pub struct PairParams {
     pub min_inliers: usize,
     /// Inliers / usable correspondences below this is also too few inliers.
     pub min_inlier_ratio: f64,
-    /// Inlier threshold: `abs + rel * mean depth` metres, since depth error grows with range.
-    pub inlier_abs_m: f64,
-    pub inlier_rel: f64,
+    /// Depth error model of the frames' depth source.
+    pub depth_noise: DepthNoise,
+    /// A residual within this many standard deviations (of both ends' depth error) is an
+    /// inlier.
+    pub inlier_sigmas: f64,
     pub max_iterations: usize,
     /// RANSAC stops early once this confidence of having drawn an all-inlier sample.
     pub confidence: f64,
@@ -58,6 +102,8 @@ pub struct PairParams {
     pub require_both_in_boxes: bool,
     /// When too few matches fall in boxes, use all matches rather than fail.
     pub fallback_to_all_matches: bool,
+    /// Refine the RANSAC transform on the pixels' reprojection error (`None`: Kabsch only).
+    pub reprojection: Option<ReprojectionParams>,
 }
 
 impl Default for PairParams {
@@ -66,8 +112,8 @@ impl Default for PairParams {
             min_matches: 12,
             min_inliers: 10,
             min_inlier_ratio: 0.25,
-            inlier_abs_m: 0.02,
-            inlier_rel: 0.01,
+            depth_noise: DepthNoise::STRUCTURED_LIGHT,
+            inlier_sigmas: 2.5,
             max_iterations: 500,
             confidence: 0.999,
             seed: 0x5EED_A11C,
@@ -76,6 +122,7 @@ impl Default for PairParams {
             box_margin_px: 4.0,
             require_both_in_boxes: true,
             fallback_to_all_matches: true,
+            reprojection: Some(ReprojectionParams::default()),
         }
     }
 }
@@ -92,6 +139,23 @@ pub struct PairAlignment {
     pub rmse_m: f64,
     /// Whether the box filter was applied (false when it fell back to all matches).
     pub box_filtered: bool,
+}
+
+/// Boxes of a frame's detections whose label is a target or cue of the question (paper
+/// §5.1); every box when the grounding names no label.
+pub fn task_boxes(detections: &Detections, grounding: &Grounding) -> Vec<[f32; 4]> {
+    let wanted: Vec<&str> = grounding
+        .targets
+        .iter()
+        .chain(&grounding.cues)
+        .map(|l| l.label.as_str())
+        .collect();
+    detections
+        .detections
+        .iter()
+        .filter(|d| wanted.is_empty() || wanted.contains(&d.label.as_str()))
+        .map(|d| d.bbox)
+        .collect()
 }
 
 fn in_any_box(p: [f32; 2], boxes: &[[f32; 4]], margin: f32) -> bool {
@@ -184,12 +248,30 @@ pub fn align_pair(
         box_filtered = false;
     }
     let mut out = ransac_rigid(&corr, params)?;
+    if let Some(rp) = &params.reprojection {
+        let (inliers, _) = classify(&corr, &out.b_from_a, params);
+        if let Some(t) = refine_reprojection(
+            &corr,
+            &inliers,
+            &a.intrinsics,
+            &b.intrinsics,
+            out.b_from_a,
+            rp,
+        ) {
+            // Keep the refinement only if the 3D evidence still supports it.
+            if let Ok(refined) = finish(&corr, t, params) {
+                if refined.inliers as f64 >= 0.9 * out.inliers as f64 {
+                    out = refined;
+                }
+            }
+        }
+    }
     out.box_filtered = box_filtered;
     Ok(out)
 }
 
 fn threshold(c: &Correspondence, params: &PairParams) -> f64 {
-    params.inlier_abs_m + params.inlier_rel * 0.5 * (c.a.z.abs() + c.b.z.abs())
+    params.inlier_sigmas * params.depth_noise.pair_variance(c).sqrt()
 }
 
 fn classify(corr: &[Correspondence], t: &Isometry3<f64>, params: &PairParams) -> (Vec<usize>, f64) {
@@ -300,7 +382,13 @@ pub fn ransac_rigid(
         }
         let pa: Vec<_> = inliers.iter().map(|&i| corr[i].a).collect();
         let pb: Vec<_> = inliers.iter().map(|&i| corr[i].b).collect();
-        let w: Vec<_> = inliers.iter().map(|&i| corr[i].weight.max(1e-6)).collect();
+        // Matcher confidence over residual variance: inverse-variance weighting.
+        let w: Vec<_> = inliers
+            .iter()
+            .map(|&i| {
+                corr[i].weight.max(1e-6) / params.depth_noise.pair_variance(&corr[i]).max(1e-12)
+            })
+            .collect();
         let fit =
             fit_rigid_weighted(&pa, &pb, &w).map_err(|e| PairFailure::Degenerate(e.to_string()))?;
         if fit.spread_m[1] < params.min_spread_m {
@@ -328,6 +416,16 @@ pub fn ransac_rigid(
     let Some(b_from_a) = transform else {
         return Err(PairFailure::Degenerate("no refit possible".into()));
     };
+    finish(corr, b_from_a, params)
+}
+
+/// Final inliers, support checks and RMSE of a transform.
+fn finish(
+    corr: &[Correspondence],
+    b_from_a: Isometry3<f64>,
+    params: &PairParams,
+) -> Result<PairAlignment, PairFailure> {
+    let min_by_ratio = (params.min_inlier_ratio * corr.len() as f64).ceil() as usize;
     let (inliers, _) = classify(corr, &b_from_a, params);
     if inliers.len() < params.min_inliers.max(3) || inliers.len() < min_by_ratio {
         return Err(PairFailure::TooFewInliers {

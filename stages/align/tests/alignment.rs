@@ -29,6 +29,13 @@ fn trans_err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> f64 {
     (a.translation.vector - b.translation.vector).norm()
 }
 
+fn exact_params() -> PairParams {
+    PairParams {
+        depth_noise: sm_align::DepthNoise::EXACT,
+        ..PairParams::default()
+    }
+}
+
 #[test]
 fn ransac_kabsch_recovers_transform_with_30_percent_outliers() {
     let truth = iso([0.4, -0.2, 1.1], [0.1, 0.5, -0.2]);
@@ -55,7 +62,7 @@ fn ransac_kabsch_recovers_transform_with_30_percent_outliers() {
         corr.push(Correspondence { a, b, weight: 1.0 });
     }
     assert_eq!(outliers, 60);
-    let out = ransac_rigid(&corr, &PairParams::default()).expect("alignment");
+    let out = ransac_rigid(&corr, &exact_params()).expect("alignment");
     assert!(
         rot_err_deg(&out.b_from_a, &truth) < 0.5,
         "rotation error {}",
@@ -73,7 +80,7 @@ fn ransac_kabsch_recovers_transform_with_30_percent_outliers() {
     );
     assert!(out.rmse_m < 0.015, "rmse {}", out.rmse_m);
     // Deterministic: the same seed gives the same answer.
-    let again = ransac_rigid(&corr, &PairParams::default()).expect("alignment");
+    let again = ransac_rigid(&corr, &exact_params()).expect("alignment");
     assert_eq!(out, again);
 }
 

@@ -275,6 +275,7 @@ fn bench_on_synthetic_revisit_room() {
                 index: 15 * i as u64,
                 intrinsics: k,
                 depth: s.depth.clone(),
+                gt_depth: None,
                 objects: objects_from_instance_mask(&s.ids, &v, &k, 20, labels(&boxes)),
                 gt_world_from_camera: s.pose,
             }
@@ -335,4 +336,66 @@ fn bench_on_synthetic_revisit_room() {
     assert!(obj < 0.15, "object centre error {obj}");
     assert_eq!(s.fused_objects, 3, "report {s:?}");
     assert!(report.count_accuracy.expect("counts") >= 0.8);
+}
+
+#[test]
+fn pairwise_alignment_on_rendered_depth() {
+    let boxes = room();
+    let k = intrinsics();
+    let a = shoot([1.0, 0.0, 1.4], [1.2, 2.5, 0.5], &boxes);
+    let b = shoot([2.0, 0.2, 1.4], [1.5, 2.6, 0.5], &boxes);
+    let (da, db) = (
+        DepthView::new(W, H, &a.depth).expect("d"),
+        DepthView::new(W, H, &b.depth).expect("d"),
+    );
+    let oa = objects_from_instance_mask(&a.ids, &da, &k, 20, labels(&boxes));
+    let ob = objects_from_instance_mask(&b.ids, &db, &k, 20, labels(&boxes));
+    let (ba, bb): (Vec<_>, Vec<_>) = (
+        oa.iter().map(|o| o.bbox).collect(),
+        ob.iter().map(|o| o.bbox).collect(),
+    );
+    let va = sm_align::FrameView {
+        intrinsics: k,
+        depth: da,
+        boxes: &ba,
+    };
+    let vb = sm_align::FrameView {
+        intrinsics: k,
+        depth: db,
+        boxes: &bb,
+    };
+    let fa = OracleFrame {
+        intrinsics: k,
+        depth: da,
+        world_from_camera: a.pose,
+    };
+    let fb = OracleFrame {
+        intrinsics: k,
+        depth: db,
+        world_from_camera: b.pose,
+    };
+    let matches = oracle_matches(&fa, &fb, 2, 0.3, 5);
+    let params = sm_align::PairParams {
+        depth_noise: sm_align::DepthNoise::EXACT,
+        ..sm_align::PairParams::default()
+    };
+    let out = sm_align::align_pair(&va, &vb, &matches, &params).expect("aligned");
+    let truth = b.pose.inverse() * a.pose;
+    let terr = (out.b_from_a.translation.vector - truth.translation.vector).norm();
+    let rerr = out.b_from_a.rotation.angle_to(&truth.rotation).to_degrees();
+    assert!(out.box_filtered);
+    assert!(
+        terr < 0.03 && rerr < 1.0,
+        "translation {terr:.4} m, rotation {rerr:.3} deg"
+    );
+    // Matches paired with the wrong pixels (shifted by 37 in the list) must be refused.
+    let shuffled: Vec<_> = (0..matches.len())
+        .map(|i| (matches[i].0, matches[(i + 37) % matches.len()].1, 1.0))
+        .collect();
+    assert!(sm_align::align_pair(&va, &vb, &shuffled, &params).is_err());
+    // No matches at all: too few.
+    assert!(matches!(
+        sm_align::align_pair(&va, &vb, &[], &params),
+        Err(sm_align::PairFailure::TooFewMatches { .. })
+    ));
 }

@@ -115,6 +115,25 @@ pub trait Answerer {
     fn answer(&self, memory: &Memory, ask: &Ask) -> AnswerOutput;
 }
 
+/// Backend kinds this crate provides (short names `geometric` and `openai` also work).
+pub const BACKENDS: [&str; 2] = [geometric::BACKEND, openai::BACKEND];
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown answer backend `{0}` (expected one of: answer.geometric, vlm.openai)")]
+pub struct UnknownBackend(pub String);
+
+/// The backend for a stage kind; `openai` configures `vlm.openai`.
+pub fn backend(
+    kind: &str,
+    openai: &OpenAiConfig,
+) -> Result<Box<dyn Answerer + Send + Sync>, UnknownBackend> {
+    match kind.trim() {
+        "answer.geometric" | "geometric" => Ok(Box::new(GeometricAnswerer)),
+        "vlm.openai" | "openai" => Ok(Box::new(OpenAiAnswerer::new(openai.clone()))),
+        other => Err(UnknownBackend(other.to_string())),
+    }
+}
+
 /// Read the answer out of a backend's free-text reply: the first option letter when the
 /// question has options, else the first number.
 pub fn parse_reply(reply: &str, options: &[String]) -> Parsed {
@@ -161,4 +180,28 @@ mod tests {
         assert_eq!(parse_reply("no", &[]), Parsed::Unknown);
         assert_eq!(Parsed::Unknown.to_json(), Value::Null);
     }
+
+    #[test]
+    fn backends_by_name() {
+        let cfg = OpenAiConfig::default();
+        assert_eq!(
+            backend("geometric", &cfg).unwrap().backend(),
+            "answer.geometric"
+        );
+        assert_eq!(backend("vlm.openai", &cfg).unwrap().backend(), "vlm.openai");
+        assert!(backend("vlm.llama", &cfg).is_err());
+        let out = AnswerOutput {
+            raw: "B. tv".into(),
+            parsed: Parsed::Letter('B'),
+            ms: 1.5,
+            backend: "answer.geometric".into(),
+            error: None,
+        };
+        let j = out.to_json();
+        assert_eq!(j["answer"], "B");
+        assert_eq!(j["raw"], "B. tv");
+        let msg = out.to_message(Some("q1".into()), "Which?");
+        assert_eq!(msg.parsed, Some(Value::String("B".into())));
+    }
 }
+pub mod stage;

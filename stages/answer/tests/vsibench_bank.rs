@@ -11,7 +11,8 @@ use sm_scene::score::{is_numeric, score_question};
 use sm_scene::{generate_questions, Question};
 
 fn meta_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/vsibench/arkitscenes_meta_info_val.json")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data/vsibench/arkitscenes_meta_info_val.json")
 }
 
 /// Per question type: (sum of scores, count, unknown answers).
@@ -31,7 +32,9 @@ fn run_bank(scenes: &[(String, Memory)]) -> BTreeMap<String, (f64, usize, usize)
                 _ => out.raw.clone(),
             };
             let score = score_question(q, &prediction);
-            let e = per_type.entry(q.question_type.clone()).or_insert((0.0, 0, 0));
+            let e = per_type
+                .entry(q.question_type.clone())
+                .or_insert((0.0, 0, 0));
             e.0 += score;
             e.1 += 1;
             if out.parsed == Parsed::Unknown {
@@ -55,7 +58,10 @@ fn check(per_type: &BTreeMap<String, (f64, usize, usize)>, expected_types: &[&st
     let summary: BTreeMap<&str, serde_json::Value> = per_type
         .iter()
         .map(|(t, (s, n, u))| {
-            (t.as_str(), serde_json::json!({"score": s / *n as f64, "n": n, "unknown": u}))
+            (
+                t.as_str(),
+                serde_json::json!({"score": s / *n as f64, "n": n, "unknown": u}),
+            )
         })
         .collect();
     println!("{}", serde_json::to_string(&summary).unwrap_or_default());

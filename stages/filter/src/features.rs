@@ -5,8 +5,22 @@ use crate::gray::Gray;
 
 /// Bresenham circle of radius 3 used by FAST, clockwise from 12 o'clock.
 const CIRCLE: [(i32, i32); 16] = [
-    (0, -3), (1, -3), (2, -2), (3, -1), (3, 0), (3, 1), (2, 2), (1, 3),
-    (0, 3), (-1, 3), (-2, 2), (-3, 1), (-3, 0), (-3, -1), (-2, -2), (-1, -3),
+    (0, -3),
+    (1, -3),
+    (2, -2),
+    (3, -1),
+    (3, 0),
+    (3, 1),
+    (2, 2),
+    (1, 3),
+    (0, 3),
+    (-1, 3),
+    (-2, 2),
+    (-3, 1),
+    (-3, 0),
+    (-3, -1),
+    (-2, -2),
+    (-1, -3),
 ];
 
 /// Half-size of the BRIEF patch (31 × 31).
@@ -193,7 +207,11 @@ mod tests {
                 data[y * w + x] = 220;
             }
         }
-        Gray { width: w, height: h, data }
+        Gray {
+            width: w,
+            height: h,
+            data,
+        }
     }
 
     #[test]
@@ -209,9 +227,16 @@ mod tests {
         let k = fast_corners(&square_image(), 40, 3, 100);
         assert_eq!(k.len(), 4, "{k:?}");
         for c in &k {
-            assert!((c.x == 20 || c.x == 43) && (c.y == 20 || c.y == 43), "{c:?}");
+            assert!(
+                (c.x == 20 || c.x == 43) && (c.y == 20 || c.y == 43),
+                "{c:?}"
+            );
         }
-        let flat = Gray { width: 32, height: 32, data: vec![9; 1024] };
+        let flat = Gray {
+            width: 32,
+            height: 32,
+            data: vec![9; 1024],
+        };
         assert!(fast_corners(&flat, 10, 3, 100).is_empty());
     }
 

@@ -97,7 +97,12 @@ pub struct Prepared {
 impl Prepared {
     pub fn new(width: u32, height: u32, rgb: &[u8], p: &FilterParams) -> Result<Self, FilterError> {
         let gray = Gray::from_rgb(width, height, rgb, p.max_side)?;
-        let keypoints = fast_corners(&gray, p.fast_threshold, PATCH_RADIUS as usize + 1, p.max_keypoints);
+        let keypoints = fast_corners(
+            &gray,
+            p.fast_threshold,
+            PATCH_RADIUS as usize + 1,
+            p.max_keypoints,
+        );
         let descriptors = brief(&gray.box_blur(2), &keypoints);
         Ok(Self {
             small: gray.shrink_to(p.ssim_side as usize),
@@ -119,7 +124,11 @@ pub fn motion(a: &Prepared, b: &Prepared, max_hamming: u32) -> Motion {
         })
         .collect();
     d.sort_by(f64::total_cmp);
-    let median_px = if d.is_empty() { f64::INFINITY } else { d[d.len() / 2] };
+    let median_px = if d.is_empty() {
+        f64::INFINITY
+    } else {
+        d[d.len() / 2]
+    };
     Motion {
         keypoints: a.keypoints.len(),
         matches: matches.len(),
@@ -177,10 +186,19 @@ impl RedundancyFilter {
     }
 
     /// Decides one RGB8 frame. The first frame is always kept.
-    pub fn push(&mut self, index: u64, width: u32, height: u32, rgb: &[u8]) -> Result<Decision, FilterError> {
+    pub fn push(
+        &mut self,
+        index: u64,
+        width: u32,
+        height: u32,
+        rgb: &[u8],
+    ) -> Result<Decision, FilterError> {
         let t0 = Instant::now();
         let frame = Prepared::new(width, height, rgb, &self.params)?;
-        let m = self.previous.as_ref().map(|prev| motion(prev, &frame, self.params.max_hamming));
+        let m = self
+            .previous
+            .as_ref()
+            .map(|prev| motion(prev, &frame, self.params.max_hamming));
         self.stats.feature_ms += t0.elapsed().as_secs_f64() * 1e3;
         self.stats.frames += 1;
 
@@ -189,9 +207,15 @@ impl RedundancyFilter {
         };
         let p = &self.params;
         let (candidate, step) = match m {
-            Some(m) if m.keypoints >= p.min_keypoints && frame.keypoints.len() >= p.min_keypoints => {
+            Some(m)
+                if m.keypoints >= p.min_keypoints && frame.keypoints.len() >= p.min_keypoints =>
+            {
                 let lost = m.tracked_fraction < p.min_tracked_fraction;
-                let step = if m.median_px.is_finite() { m.median_px } else { 0.0 };
+                let step = if m.median_px.is_finite() {
+                    m.median_px
+                } else {
+                    0.0
+                };
                 (lost || self.accumulated_px + step > p.motion_px, step)
             }
             // Too little texture to track: let SSIM decide.
@@ -230,7 +254,14 @@ impl RedundancyFilter {
         }
     }
 
-    fn keep(&mut self, index: u64, frame: Prepared, s: Option<f64>, m: Option<Motion>, candidate: bool) -> Decision {
+    fn keep(
+        &mut self,
+        index: u64,
+        frame: Prepared,
+        s: Option<f64>,
+        m: Option<Motion>,
+        candidate: bool,
+    ) -> Decision {
         let acc = self.accumulated_px;
         self.accumulated_px = 0.0;
         self.kept.push(index);
@@ -297,7 +328,10 @@ pub struct FilterTimings {
 }
 
 /// Runs both on the same frames (positions are the indices).
-pub fn compare_timings(frames: &[(u32, u32, &[u8])], params: &FilterParams) -> Result<FilterTimings, FilterError> {
+pub fn compare_timings(
+    frames: &[(u32, u32, &[u8])],
+    params: &FilterParams,
+) -> Result<FilterTimings, FilterError> {
     let t0 = Instant::now();
     let mut f = RedundancyFilter::new(params.clone());
     for (i, (w, h, rgb)) in frames.iter().enumerate() {
@@ -311,7 +345,11 @@ pub fn compare_timings(frames: &[(u32, u32, &[u8])], params: &FilterParams) -> R
         frames: frames.len(),
         hierarchical_ms,
         ssim_every_frame_ms: every_ms,
-        time_saved_fraction: if every_ms > 0.0 { 1.0 - hierarchical_ms / every_ms } else { 0.0 },
+        time_saved_fraction: if every_ms > 0.0 {
+            1.0 - hierarchical_ms / every_ms
+        } else {
+            0.0
+        },
         hierarchical_kept_fraction: stats.kept as f64 / n,
         ssim_every_frame_kept_fraction: kept.len() as f64 / n,
         ssim_calls: stats.ssim_calls,

@@ -20,7 +20,12 @@ impl Gray {
 
     /// BT.601 luma of an RGB8 frame, box-averaged by the smallest integer factor that brings
     /// the longer side to at most `max_side` (0 = no downscaling).
-    pub fn from_rgb(width: u32, height: u32, rgb: &[u8], max_side: u32) -> Result<Self, FilterError> {
+    pub fn from_rgb(
+        width: u32,
+        height: u32,
+        rgb: &[u8],
+        max_side: u32,
+    ) -> Result<Self, FilterError> {
         let (w, h) = (width as usize, height as usize);
         if w == 0 || h == 0 || rgb.len() < w * h * 3 {
             return Err(FilterError::BadFrame {
@@ -44,7 +49,8 @@ impl Gray {
                 for y in oy * f..((oy + 1) * f).min(h) {
                     for x in ox * f..((ox + 1) * f).min(w) {
                         let p = (y * w + x) * 3;
-                        sum += 299 * rgb[p] as u32 + 587 * rgb[p + 1] as u32 + 114 * rgb[p + 2] as u32;
+                        sum +=
+                            299 * rgb[p] as u32 + 587 * rgb[p + 1] as u32 + 114 * rgb[p + 2] as u32;
                         n += 1000;
                     }
                 }

@@ -12,8 +12,8 @@ pub mod ssim;
 
 pub use features::{brief, fast_corners, hamming, match_mutual, Descriptor, Keypoint};
 pub use filter::{
-    compare_timings, motion, ssim_every_frame, Decision, FilterParams, FilterStats, FilterTimings, Motion,
-    Prepared, RedundancyFilter,
+    compare_timings, motion, ssim_every_frame, Decision, FilterParams, FilterStats, FilterTimings,
+    Motion, Prepared, RedundancyFilter,
 };
 pub use gray::Gray;
 pub use ssim::ssim;
@@ -22,7 +22,14 @@ pub use ssim::ssim;
 #[derive(Debug, thiserror::Error)]
 pub enum FilterError {
     #[error("bad frame {width}x{height} with {bytes} bytes of RGB8")]
-    BadFrame { width: u32, height: u32, bytes: usize },
+    BadFrame {
+        width: u32,
+        height: u32,
+        bytes: usize,
+    },
     #[error("images differ in size: {a:?} vs {b:?}")]
-    SizeMismatch { a: (usize, usize), b: (usize, usize) },
+    SizeMismatch {
+        a: (usize, usize),
+        b: (usize, usize),
+    },
 }

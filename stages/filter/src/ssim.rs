@@ -59,7 +59,11 @@ pub fn ssim(a: &Gray, b: &Gray) -> Result<f64, FilterError> {
     let bb: Vec<f32> = fb.iter().map(|v| v * v).collect();
     let ab: Vec<f32> = fa.iter().zip(&fb).map(|(x, y)| x * y).collect();
     let (ma, mb) = (blur(&fa, w, h, &taps), blur(&fb, w, h, &taps));
-    let (saa, sbb, sab) = (blur(&aa, w, h, &taps), blur(&bb, w, h, &taps), blur(&ab, w, h, &taps));
+    let (saa, sbb, sab) = (
+        blur(&aa, w, h, &taps),
+        blur(&bb, w, h, &taps),
+        blur(&ab, w, h, &taps),
+    );
     let c1 = (0.01f64 * 255.0).powi(2);
     let c2 = (0.03f64 * 255.0).powi(2);
     let mut total = 0.0f64;
@@ -68,7 +72,8 @@ pub fn ssim(a: &Gray, b: &Gray) -> Result<f64, FilterError> {
         let vx = (saa[i] as f64 - mx * mx).max(0.0);
         let vy = (sbb[i] as f64 - my * my).max(0.0);
         let cxy = sab[i] as f64 - mx * my;
-        total += ((2.0 * mx * my + c1) * (2.0 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2));
+        total +=
+            ((2.0 * mx * my + c1) * (2.0 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2));
     }
     Ok(total / (w * h) as f64)
 }

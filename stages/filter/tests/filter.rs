@@ -5,13 +5,17 @@ use std::path::Path;
 use sm_filter::*;
 
 fn load(name: &str) -> image::RgbImage {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/images").join(name);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data/images")
+        .join(name);
     image::open(&p).expect("test image").to_rgb8()
 }
 
 /// A 320 × 240 crop at (x, y): the working resolution, so pixel shifts stay exact.
 fn crop(img: &image::RgbImage, x: u32, y: u32) -> Vec<u8> {
-    image::imageops::crop_imm(img, x, y, 320, 240).to_image().into_raw()
+    image::imageops::crop_imm(img, x, y, 320, 240)
+        .to_image()
+        .into_raw()
 }
 
 #[test]
@@ -67,24 +71,42 @@ fn small_translation_follows_the_threshold() {
     let b = crop(&img, 206, 100);
     // Motion of 3 px is measured as such.
     let p = FilterParams::default();
-    let m = motion(&Prepared::new(320, 240, &a, &p).unwrap(), &Prepared::new(320, 240, &b, &p).unwrap(), p.max_hamming);
+    let m = motion(
+        &Prepared::new(320, 240, &a, &p).unwrap(),
+        &Prepared::new(320, 240, &b, &p).unwrap(),
+        p.max_hamming,
+    );
     assert!((m.median_px - 3.0).abs() < 0.5, "{m:?}");
     assert!(m.tracked_fraction > 0.5, "{m:?}");
     // Below the motion threshold: no SSIM, dropped as a near-duplicate.
-    let mut lax = RedundancyFilter::new(FilterParams { motion_px: 4.0, ..p.clone() });
+    let mut lax = RedundancyFilter::new(FilterParams {
+        motion_px: 4.0,
+        ..p.clone()
+    });
     lax.push(0, 320, 240, &a).unwrap();
     let d = lax.push(1, 320, 240, &b).unwrap();
     assert!(!d.candidate && !d.kept, "{d:?}");
     // Above it: flagged and checked by SSIM.
-    let mut strict = RedundancyFilter::new(FilterParams { motion_px: 2.0, ..p.clone() });
+    let mut strict = RedundancyFilter::new(FilterParams {
+        motion_px: 2.0,
+        ..p.clone()
+    });
     strict.push(0, 320, 240, &a).unwrap();
     let d = strict.push(1, 320, 240, &b).unwrap();
     assert!(d.candidate && d.ssim.is_some(), "{d:?}");
     // Motion accumulates since the last kept frame: 3 px steps cross 4 px at the second
     // step; keeping that frame resets the sum.
-    let mut slow = RedundancyFilter::new(FilterParams { motion_px: 4.0, ssim_keep_below: 1.0, ..p });
+    let mut slow = RedundancyFilter::new(FilterParams {
+        motion_px: 4.0,
+        ssim_keep_below: 1.0,
+        ..p
+    });
     let steps: Vec<bool> = (0..4)
-        .map(|k| slow.push(k, 320, 240, &crop(&img, 200 + 6 * k as u32, 100)).unwrap().candidate)
+        .map(|k| {
+            slow.push(k, 320, 240, &crop(&img, 200 + 6 * k as u32, 100))
+                .unwrap()
+                .candidate
+        })
         .collect();
     assert_eq!(steps, vec![true, false, true, false]);
 }
@@ -103,7 +125,13 @@ fn timings_compare_both_strategies() {
     let refs: Vec<(u32, u32, &[u8])> = frames.iter().map(|f| (320, 240, f.as_slice())).collect();
     let t = compare_timings(&refs, &FilterParams::default()).unwrap();
     assert_eq!(t.frames, 12);
-    assert!((t.hierarchical_kept_fraction - 2.0 / 12.0).abs() < 1e-9, "{t:?}");
-    assert!((t.ssim_every_frame_kept_fraction - 2.0 / 12.0).abs() < 1e-9, "{t:?}");
+    assert!(
+        (t.hierarchical_kept_fraction - 2.0 / 12.0).abs() < 1e-9,
+        "{t:?}"
+    );
+    assert!(
+        (t.ssim_every_frame_kept_fraction - 2.0 / 12.0).abs() < 1e-9,
+        "{t:?}"
+    );
     assert!(t.ssim_calls < 12 - 1, "{t:?}");
 }

@@ -16,12 +16,19 @@ pub fn cosine(a: &[f32], b: &[f32]) -> f64 {
     if a.len() != b.len() {
         return 0.0;
     }
-    a.iter().zip(b).map(|(x, y)| (*x as f64) * (*y as f64)).sum()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x as f64) * (*y as f64))
+        .sum()
 }
 
 /// Scales a vector to unit length (left as is when it is zero).
 pub fn l2_normalise(v: &mut [f32]) {
-    let n = v.iter().map(|x| (*x as f64) * (*x as f64)).sum::<f64>().sqrt();
+    let n = v
+        .iter()
+        .map(|x| (*x as f64) * (*x as f64))
+        .sum::<f64>()
+        .sqrt();
     if n > 0.0 {
         v.iter_mut().for_each(|x| *x = (*x as f64 / n) as f32);
     }
@@ -84,7 +91,9 @@ impl<E: TextEmbedder> LabelMapper<E> {
         prior: &[(&str, &str)],
     ) -> Result<Self, GroundingError> {
         if labels.is_empty() {
-            return Err(GroundingError::Vocabulary("empty detector vocabulary".into()));
+            return Err(GroundingError::Vocabulary(
+                "empty detector vocabulary".into(),
+            ));
         }
         let refs: Vec<&str> = labels.iter().map(String::as_str).collect();
         let label_vectors = embedder.embed(&refs)?;

@@ -140,7 +140,10 @@ impl<E: TextEmbedder> LexicalGrounder<E> {
             let Some(v) = self.mapper.label_vector(label) else {
                 continue;
             };
-            let to_targets = target_vecs.iter().map(|t| cosine(v, t)).fold(f64::MIN, f64::max);
+            let to_targets = target_vecs
+                .iter()
+                .map(|t| cosine(v, t))
+                .fold(f64::MIN, f64::max);
             let mut relevance = to_targets.max(cosine(v, &question_vec)).clamp(0.0, 1.0);
             if targets.is_empty() {
                 // No target (room size): every visible object bounds the space.

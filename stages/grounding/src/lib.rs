@@ -16,10 +16,14 @@ pub mod wordpiece;
 
 use std::path::{Path, PathBuf};
 
-pub use embed::{cosine, l2_normalise, LabelMapper, LabelMatch, MatchVia, TextEmbedder, SYNONYM_PRIOR};
+pub use embed::{
+    cosine, l2_normalise, LabelMapper, LabelMatch, MatchVia, TextEmbedder, SYNONYM_PRIOR,
+};
 pub use lexical::{ranked_labels, target_weight, GroundingResult, LexicalGrounder, LexicalParams};
 pub use minilm::{minilm_entry, MiniLm, MINILM_DIM, MINILM_NAME, MINILM_SHA256};
-pub use parse::{free_form_phrases, parse_question, ObjectPhrase, ParsedQuestion, PhraseRole, QuestionKind};
+pub use parse::{
+    free_form_phrases, parse_question, ObjectPhrase, ParsedQuestion, PhraseRole, QuestionKind,
+};
 pub use vlm::{parse_vlm_reply, vlm_grounding, vlm_prompt, ReplyObject, VlmReply};
 pub use wordpiece::{Encoding, WordPiece};
 
@@ -56,7 +60,10 @@ pub fn read_labels(path: &Path) -> Result<Vec<String>, GroundingError> {
         .map(str::to_string)
         .collect();
     if labels.is_empty() {
-        return Err(GroundingError::Vocabulary(format!("{} has no labels", path.display())));
+        return Err(GroundingError::Vocabulary(format!(
+            "{} has no labels",
+            path.display()
+        )));
     }
     Ok(labels)
 }

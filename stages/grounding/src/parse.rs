@@ -101,7 +101,11 @@ fn phrase(text: &str, role: PhraseRole) -> ObjectPhrase {
 
 /// Lower-case, trim, drop a leading article and the "(s)" plural marker.
 fn clean(text: &str) -> String {
-    let mut t = text.trim().trim_matches(|c: char| c == '.' || c == ',' || c == '?').trim().to_lowercase();
+    let mut t = text
+        .trim()
+        .trim_matches(|c: char| c == '.' || c == ',' || c == '?')
+        .trim()
+        .to_lowercase();
     t = t.replace("(s)", "");
     for article in ["the ", "a ", "an "] {
         if let Some(rest) = t.strip_prefix(article) {
@@ -161,10 +165,14 @@ fn parse_template(t: &str) -> Option<ParsedQuestion> {
     }
     if t.contains("which of these objects (") {
         let choices = between(t, "which of these objects (", ")")?;
-        let reference = between(t, "closest to the ", "?")
-            .or_else(|| between(t, "farthest from the ", "?"))?;
+        let reference =
+            between(t, "closest to the ", "?").or_else(|| between(t, "farthest from the ", "?"))?;
         let mut phrases = vec![phrase(reference, Reference)];
-        phrases.extend(split_list(choices).into_iter().map(|text| ObjectPhrase { text, role: Choice }));
+        phrases.extend(
+            split_list(choices)
+                .into_iter()
+                .map(|text| ObjectPhrase { text, role: Choice }),
+        );
         return q(RelDistance, phrases);
     }
     if t.starts_with("If I am standing by the ") {
@@ -180,7 +188,11 @@ fn parse_template(t: &str) -> Option<ParsedQuestion> {
         };
         return q(
             kind,
-            vec![phrase(queried, Subject), phrase(p, Standpoint), phrase(o, Reference)],
+            vec![
+                phrase(queried, Subject),
+                phrase(p, Standpoint),
+                phrase(o, Reference),
+            ],
         );
     }
     if t.contains("first-time appearance order") {
@@ -189,16 +201,24 @@ fn parse_template(t: &str) -> Option<ParsedQuestion> {
             .into_iter()
             .map(|text| ObjectPhrase { text, role: Choice })
             .collect();
-        return if phrases.is_empty() { None } else { q(AppearanceOrder, phrases) };
+        return if phrases.is_empty() {
+            None
+        } else {
+            q(AppearanceOrder, phrases)
+        };
     }
     if t.starts_with("You are a robot beginning at the ") {
         let start = between(t, "beginning at the ", " facing the ")?;
         let facing = between(t, " facing the ", ". ")?;
-        let dest = between(t, "navigate to the ", ". ")
-            .or_else(|| between(t, "navigate to the ", "."))?;
+        let dest =
+            between(t, "navigate to the ", ". ").or_else(|| between(t, "navigate to the ", "."))?;
         return q(
             RoutePlanning,
-            vec![phrase(start, Standpoint), phrase(facing, Reference), phrase(dest, Destination)],
+            vec![
+                phrase(start, Standpoint),
+                phrase(facing, Reference),
+                phrase(dest, Destination),
+            ],
         );
     }
     None
@@ -207,24 +227,201 @@ fn parse_template(t: &str) -> Option<ParsedQuestion> {
 /// Words that never name an object: function words, spatial relations, request verbs and
 /// measurement vocabulary.
 const STOP_WORDS: &[&str] = &[
-    "a", "an", "the", "this", "that", "these", "those", "my", "your", "our", "his", "her", "its",
-    "their", "me", "you", "i", "we", "it", "he", "she", "they", "them", "us", "some", "any",
-    "all", "each", "every", "other", "another", "of", "to", "in", "into", "on", "onto", "at",
-    "by", "for", "from", "with", "without", "and", "or", "but", "so", "as", "if", "then", "than",
-    "is", "are", "was", "were", "be", "been", "am", "do", "does", "did", "can", "could", "will",
-    "would", "should", "may", "might", "must", "shall", "have", "has", "had", "please", "what",
-    "which", "where", "who", "whom", "how", "many", "much", "when", "why", "there", "here",
-    "beside", "besides", "near", "nearest", "next", "behind", "front", "between", "above",
-    "below", "under", "underneath", "over", "top", "bottom", "left", "right", "back", "around",
-    "across", "along", "inside", "outside", "close", "closest", "closer", "far", "farthest",
-    "further", "furthest", "nearby", "opposite", "against", "toward", "towards", "up", "down",
-    "grab", "get", "pick", "take", "bring", "give", "put", "place", "find", "show", "go", "move",
-    "walk", "turn", "look", "see", "fetch", "hand", "open", "close", "locate", "point", "tell",
-    "measure", "measuring", "count", "navigate", "reach", "stand", "standing", "facing", "face",
-    "distance", "size", "length", "width", "height", "meters", "metres", "meter", "metre",
-    "centimeters", "cm", "m", "room", "object", "objects", "thing", "things", "one", "two",
-    "three", "four", "five", "first", "second", "last", "big", "small", "large", "little",
-    "also", "just", "only", "very", "not", "no", "yes", "side", "corner", "end", "way",
+    "a",
+    "an",
+    "the",
+    "this",
+    "that",
+    "these",
+    "those",
+    "my",
+    "your",
+    "our",
+    "his",
+    "her",
+    "its",
+    "their",
+    "me",
+    "you",
+    "i",
+    "we",
+    "it",
+    "he",
+    "she",
+    "they",
+    "them",
+    "us",
+    "some",
+    "any",
+    "all",
+    "each",
+    "every",
+    "other",
+    "another",
+    "of",
+    "to",
+    "in",
+    "into",
+    "on",
+    "onto",
+    "at",
+    "by",
+    "for",
+    "from",
+    "with",
+    "without",
+    "and",
+    "or",
+    "but",
+    "so",
+    "as",
+    "if",
+    "then",
+    "than",
+    "is",
+    "are",
+    "was",
+    "were",
+    "be",
+    "been",
+    "am",
+    "do",
+    "does",
+    "did",
+    "can",
+    "could",
+    "will",
+    "would",
+    "should",
+    "may",
+    "might",
+    "must",
+    "shall",
+    "have",
+    "has",
+    "had",
+    "please",
+    "what",
+    "which",
+    "where",
+    "who",
+    "whom",
+    "how",
+    "many",
+    "much",
+    "when",
+    "why",
+    "there",
+    "here",
+    "beside",
+    "besides",
+    "near",
+    "nearest",
+    "next",
+    "behind",
+    "front",
+    "between",
+    "above",
+    "below",
+    "under",
+    "underneath",
+    "over",
+    "top",
+    "bottom",
+    "left",
+    "right",
+    "back",
+    "around",
+    "across",
+    "along",
+    "inside",
+    "outside",
+    "close",
+    "closest",
+    "closer",
+    "far",
+    "farthest",
+    "further",
+    "furthest",
+    "nearby",
+    "opposite",
+    "against",
+    "toward",
+    "towards",
+    "up",
+    "down",
+    "grab",
+    "get",
+    "pick",
+    "take",
+    "bring",
+    "give",
+    "put",
+    "place",
+    "find",
+    "show",
+    "go",
+    "move",
+    "walk",
+    "turn",
+    "look",
+    "see",
+    "fetch",
+    "hand",
+    "open",
+    "close",
+    "locate",
+    "point",
+    "tell",
+    "measure",
+    "measuring",
+    "count",
+    "navigate",
+    "reach",
+    "stand",
+    "standing",
+    "facing",
+    "face",
+    "distance",
+    "size",
+    "length",
+    "width",
+    "height",
+    "meters",
+    "metres",
+    "meter",
+    "metre",
+    "centimeters",
+    "cm",
+    "m",
+    "room",
+    "object",
+    "objects",
+    "thing",
+    "things",
+    "one",
+    "two",
+    "three",
+    "four",
+    "five",
+    "first",
+    "second",
+    "last",
+    "big",
+    "small",
+    "large",
+    "little",
+    "also",
+    "just",
+    "only",
+    "very",
+    "not",
+    "no",
+    "yes",
+    "side",
+    "corner",
+    "end",
+    "way",
 ];
 
 /// Candidate object phrases of free-form text: maximal runs of non-stop-words, at most the

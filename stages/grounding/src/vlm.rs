@@ -96,8 +96,13 @@ fn objects(list: &Value, field: &str, reply: &str) -> Result<Vec<ReplyObject>, G
                     .find_map(|k| map.get(*k).and_then(Value::as_str))
                     .map(str::trim)
                     .filter(|s| !s.is_empty())
-                    .ok_or_else(|| malformed(format!("{field}[{i}] has no \"object\" name"), reply))?;
-                let weight = match ["weight", "relevance", "score"].iter().find_map(|k| map.get(*k)) {
+                    .ok_or_else(|| {
+                        malformed(format!("{field}[{i}] has no \"object\" name"), reply)
+                    })?;
+                let weight = match ["weight", "relevance", "score"]
+                    .iter()
+                    .find_map(|k| map.get(*k))
+                {
                     None | Some(Value::Null) => None,
                     Some(v) => {
                         let w = v.as_f64().ok_or_else(|| {
@@ -117,7 +122,10 @@ fn objects(list: &Value, field: &str, reply: &str) -> Result<Vec<ReplyObject>, G
                     weight,
                 })
             }
-            other => Err(malformed(format!("{field}[{i}] is {other}, expected a name or an object"), reply)),
+            other => Err(malformed(
+                format!("{field}[{i}] is {other}, expected a name or an object"),
+                reply,
+            )),
         })
         .collect()
 }
@@ -126,8 +134,8 @@ fn objects(list: &Value, field: &str, reply: &str) -> Result<Vec<ReplyObject>, G
 /// `{"object": name, "weight": w}`; `cues` may be missing, `targets` may not.
 pub fn parse_vlm_reply(reply: &str) -> Result<VlmReply, GroundingError> {
     let body = json_object(reply).ok_or_else(|| malformed("no JSON object in the reply", reply))?;
-    let value: Value = serde_json::from_str(body)
-        .map_err(|e| malformed(format!("invalid JSON: {e}"), reply))?;
+    let value: Value =
+        serde_json::from_str(body).map_err(|e| malformed(format!("invalid JSON: {e}"), reply))?;
     let targets = value
         .get("targets")
         .ok_or_else(|| malformed("missing \"targets\"", reply))?;

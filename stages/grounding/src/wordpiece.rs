@@ -287,10 +287,15 @@ mod tests {
     fn matches_reference_ids() {
         let t = tokenizer();
         let cases: [(&str, &[i64]); 5] = [
-            ("grab the cup beside the laptop", &[101, 6723, 1996, 2452, 3875, 1996, 12191, 102]),
+            (
+                "grab the cup beside the laptop",
+                &[101, 6723, 1996, 2452, 3875, 1996, 12191, 102],
+            ),
             (
                 "How many sofa(s) are in this room?",
-                &[101, 2129, 2116, 10682, 1006, 1055, 1007, 2024, 1999, 2023, 2282, 1029, 102],
+                &[
+                    101, 2129, 2116, 10682, 1006, 1055, 1007, 2024, 1999, 2023, 2282, 1029, 102,
+                ],
             ),
             ("TV", &[101, 2694, 102]),
             ("dining table", &[101, 7759, 2795, 102]),
@@ -309,7 +314,10 @@ mod tests {
             assert!(e.type_ids.iter().all(|&x| x == 0));
         }
         let washer = t.encode("the washer (in meters)?");
-        assert_eq!(washer.ids, vec![101, 1996, 9378, 2121, 1006, 1999, 5563, 1007, 1029, 102]);
+        assert_eq!(
+            washer.ids,
+            vec![101, 1996, 9378, 2121, 1006, 1999, 5563, 1007, 1029, 102]
+        );
     }
 
     #[test]

@@ -81,20 +81,43 @@ fn targets_ranked_before_cues() {
         frame(40, &["dining table", "chair", "cup"]),
         frame(77, &["tv", "remote"]),
     ];
-    let r = g.ground("grab the cup beside the laptop", &sampled).unwrap();
-    let targets: Vec<&str> = r.grounding.targets.iter().map(|t| t.label.as_str()).collect();
+    let r = g
+        .ground("grab the cup beside the laptop", &sampled)
+        .unwrap();
+    let targets: Vec<&str> = r
+        .grounding
+        .targets
+        .iter()
+        .map(|t| t.label.as_str())
+        .collect();
     assert_eq!(targets, vec!["cup", "laptop"]);
     assert!(!r.grounding.cues.is_empty());
-    let min_target = r.grounding.targets.iter().map(|t| t.weight).fold(f64::MAX, f64::min);
+    let min_target = r
+        .grounding
+        .targets
+        .iter()
+        .map(|t| t.weight)
+        .fold(f64::MAX, f64::min);
     for c in &r.grounding.cues {
-        assert!(!targets.contains(&c.label.as_str()), "cue {} is a target", c.label);
+        assert!(
+            !targets.contains(&c.label.as_str()),
+            "cue {} is a target",
+            c.label
+        );
         assert!(c.weight < min_target, "cue {} outranks a target", c.label);
     }
-    let ranked: Vec<&str> = ranked_labels(&r.grounding).iter().map(|l| l.label.as_str()).collect();
+    let ranked: Vec<&str> = ranked_labels(&r.grounding)
+        .iter()
+        .map(|l| l.label.as_str())
+        .collect();
     assert_eq!(&ranked[..2], &["cup", "laptop"]);
     // Cues are ordered by relevance: desk objects beside the laptop before the tv remote.
     let pos = |l: &str| r.grounding.cues.iter().position(|c| c.label == l);
-    assert!(pos("keyboard").unwrap() < pos("remote").unwrap_or(usize::MAX), "{:?}", r.grounding.cues);
+    assert!(
+        pos("keyboard").unwrap() < pos("remote").unwrap_or(usize::MAX),
+        "{:?}",
+        r.grounding.cues
+    );
 }
 
 #[test]
@@ -107,19 +130,35 @@ fn templates_ground_to_vocabulary() {
         )
         .unwrap();
     assert_eq!(r.kind, QuestionKind::RelDirectionEasy);
-    let targets: Vec<&str> = r.grounding.targets.iter().map(|t| t.label.as_str()).collect();
+    let targets: Vec<&str> = r
+        .grounding
+        .targets
+        .iter()
+        .map(|t| t.label.as_str())
+        .collect();
     // The couch was seen in the sampled frame, so it ranks first; then question order.
     assert_eq!(targets, vec!["couch", "dining table", "tv"]);
     assert_eq!(r.grounding.targets[0].phrase, "sofa");
     let counting = g.ground("How many sofa(s) are in this room?", &[]).unwrap();
     assert_eq!(counting.grounding.targets[0].label, "couch");
     // COCO-80 has no bathtub: better no target than a wrong one (toilet).
-    let bath = g.ground("How many bathtub(s) are in this room?", &[]).unwrap();
-    assert!(bath.grounding.targets.is_empty(), "{:?}", bath.grounding.targets);
+    let bath = g
+        .ground("How many bathtub(s) are in this room?", &[])
+        .unwrap();
+    assert!(
+        bath.grounding.targets.is_empty(),
+        "{:?}",
+        bath.grounding.targets
+    );
     assert_eq!(bath.unmapped, vec!["bathtub".to_string()]);
     // Free form: the verb is not an object.
     let free = g.ground("please grab my coffee mug", &[]).unwrap();
-    let labels: Vec<&str> = free.grounding.targets.iter().map(|t| t.label.as_str()).collect();
+    let labels: Vec<&str> = free
+        .grounding
+        .targets
+        .iter()
+        .map(|t| t.label.as_str())
+        .collect();
     assert_eq!(labels, vec!["cup"]);
     let room = g
         .ground("What is the size of this room (in square meters)? If multiple rooms are shown, estimate the size of the combined space.", &[frame(0, &["bed", "chair"])])
@@ -144,8 +183,14 @@ fn vlm_reply_is_mapped_and_validated() {
         ("{\"cues\": [\"lamp\"]}", "missing \"targets\""),
         ("{\"targets\": \"sofa\"}", "not a list"),
         ("{\"targets\": [{\"weight\": 0.5}]}", "no \"object\""),
-        ("{\"targets\": [{\"object\": \"sofa\", \"weight\": 3}]}", "outside [0, 1]"),
-        ("{\"targets\": [{\"object\": \"sofa\", \"weight\": \"high\"}]}", "not a number"),
+        (
+            "{\"targets\": [{\"object\": \"sofa\", \"weight\": 3}]}",
+            "outside [0, 1]",
+        ),
+        (
+            "{\"targets\": [{\"object\": \"sofa\", \"weight\": \"high\"}]}",
+            "not a number",
+        ),
         ("{\"targets\": [42]}", "expected a name"),
     ] {
         let err = vlm_grounding(bad, &mut m, 0.3).unwrap_err().to_string();

@@ -31,10 +31,38 @@ pub fn singular(label: &str) -> String {
     l
 }
 
-/// Whether two names denote the same category (case, plural and spacing tolerant).
+/// Detector names (COCO and common variants) of VSI-Bench's categories, so that a pipeline
+/// memory labelled by a COCO detector answers questions worded in VSI-Bench's vocabulary.
+/// A COCO "oven" is the kitchen range that VSI-Bench calls a stove.
+const SYNONYMS: &[(&str, &str)] = &[
+    ("couch", "sofa"),
+    ("dining table", "table"),
+    ("television", "tv"),
+    ("tv monitor", "tv"),
+    ("tvmonitor", "tv"),
+    ("fridge", "refrigerator"),
+    ("oven", "stove"),
+    ("washing machine", "washer"),
+    ("bath", "bathtub"),
+    ("bath tub", "bathtub"),
+    ("tub", "bathtub"),
+];
+
+/// The canonical name of a category: normalised, singular, detector synonyms mapped to
+/// VSI-Bench's name.
+pub fn canonical(label: &str) -> String {
+    let s = singular(label);
+    SYNONYMS
+        .iter()
+        .find(|(from, _)| *from == s)
+        .map_or(s, |(_, to)| (*to).to_string())
+}
+
+/// Whether two names denote the same category (case, plural, spacing and detector-synonym
+/// tolerant).
 pub fn same_category(a: &str, b: &str) -> bool {
     let (na, nb) = (normalise(a), normalise(b));
-    na == nb || singular(&na) == singular(&nb)
+    na == nb || canonical(&na) == canonical(&nb)
 }
 
 #[cfg(test)]
@@ -52,5 +80,10 @@ mod tests {
         assert!(same_category("glass", "glasses"));
         assert!(!same_category("table", "stool"));
         assert!(!same_category("tv", "tvs stand"));
+        assert!(same_category("couch", "sofa"));
+        assert!(same_category("sofas", "couches"));
+        assert!(same_category("dining table", "table"));
+        assert!(same_category("oven", "stove"));
+        assert!(!same_category("couch", "chair"));
     }
 }

@@ -2,7 +2,7 @@
 
 mod common;
 
-use sm_perceive::matching::{bench_match, read_npz_f32, XFeat, XFeatConfig};
+use sm_perceive::matching::{bench_match, pixel_matches, read_npz_f32, XFeat, XFeatConfig};
 
 #[test]
 fn motorcycle_pair_matches_with_small_disparity_error() {
@@ -60,6 +60,9 @@ fn matching_restricted_to_boxes_keeps_keypoints_inside() {
         );
         assert!(m.cosine > 0.82);
     }
+    let pixels = pixel_matches(&a, &b, &inside);
+    assert_eq!(pixels.len(), inside.len());
+    assert_eq!(pixels[0].0, a.keypoints[inside[0].a]);
     let norms: Vec<f32> = a
         .descriptors
         .chunks(a.dim)

@@ -112,3 +112,4 @@ pub fn encode_png(img: &image::RgbImage) -> Result<Vec<u8>, RasterError> {
     img.write_to(&mut out, image::ImageFormat::Png)?;
     Ok(out.into_inner())
 }
+pub mod stage;

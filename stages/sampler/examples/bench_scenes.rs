@@ -1,6 +1,6 @@
 //! `bench sampler` on rendered scenes with the oracle detector:
 //! `cargo run --release -p sm-sampler --example bench_scenes -- [--min-pixels N]
-//! [--fraction F] [--seeds N] SCENE_DIR...` prints the JSON report.
+//! [--fraction F] [--seeds N] [--w-target W] [--w-cue W] [--targets-only] SCENE_DIR...` prints the JSON report.
 //!
 //! Per question: the lexical grounder (MiniLM over the scene's own label vocabulary, which is
 //! what the oracle detects) grounds the question with the oracle detections of 4 random
@@ -21,6 +21,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--min-pixels" => cfg.min_pixels = args.next().ok_or("--min-pixels N")?.parse()?,
             "--fraction" => cfg.scored_fraction = Some(args.next().ok_or("--fraction F")?.parse()?),
             "--seeds" => cfg.seeds = (0..args.next().ok_or("--seeds N")?.parse::<u64>()?).collect(),
+            "--w-target" => cfg.params.w_target = args.next().ok_or("--w-target W")?.parse()?,
+            "--w-cue" => cfg.params.w_cue = args.next().ok_or("--w-cue W")?.parse()?,
             "--targets-only" => std::env::set_var("SM_BENCH_TARGETS_ONLY", "1"),
             _ => dirs.push(PathBuf::from(a)),
         }
@@ -62,6 +64,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     json["questions"] = serde_json::json!(scenes.len());
     json["min_pixels"] = serde_json::json!(cfg.min_pixels);
     json["cues"] = serde_json::json!(!targets_only);
+    json["w_target"] = serde_json::json!(cfg.params.w_target);
+    json["w_cue"] = serde_json::json!(cfg.params.w_cue);
+    json["scored_fraction_asked"] = serde_json::json!(cfg.scored_fraction);
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(())
 }

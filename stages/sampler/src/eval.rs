@@ -96,6 +96,8 @@ pub struct BenchConfig {
     pub scored_fraction: Option<f64>,
     /// Seeds to average the randomised sampler over.
     pub seeds: Vec<u64>,
+    /// Also report Algorithm 1 with [`IterativeParams::mask_selected`] flipped.
+    pub with_variant: bool,
 }
 
 impl Default for BenchConfig {
@@ -105,6 +107,7 @@ impl Default for BenchConfig {
             min_pixels: 200,
             scored_fraction: Some(0.25),
             seeds: (0..5).collect(),
+            with_variant: true,
         }
     }
 }

@@ -27,14 +27,21 @@ pub struct IterativeParams {
     pub window: usize,
     /// Band multiplier `k` (2): σ ∈ [1/k, r/k].
     pub band_k: f64,
-    /// Target weight `w_T` (> `w_cue`).
+    /// Target weight `w_T` (> `w_cue`). 3 lets a target detected at confidence ≥ 0.5 reach
+    /// γ = 1.5 by itself, and its neighbours too when the window is similar (σ ≈ 1.3 on the
+    /// rendered scenes gives 3·e^{−1/2σ²} = 2.2 at distance 1).
     pub w_target: f64,
-    /// Cue weight `w_C` (> 0).
+    /// Cue weight `w_C` (> 0): a cue alone reaches γ only at full weight and confidence.
     pub w_cue: f64,
     /// Detections below this confidence do not count.
     pub min_confidence: f64,
     /// Seed of SAMPLE's generator: the same seed gives the same selection.
     pub seed: u64,
+    /// Off (the paper): P = NORMALIZE(S ⊙ N). On: frames already at `S ≥ γ` are masked out
+    /// of P as well — scoring them cannot change their own selection, so the batch goes to
+    /// the frames around them instead. A variant measured against the paper's rule in the
+    /// benchmark (`iterative.mask_selected`).
+    pub mask_selected: bool,
 }
 
 impl Default for IterativeParams {
@@ -45,10 +52,11 @@ impl Default for IterativeParams {
             gamma: 1.5,
             window: 3,
             band_k: 2.0,
-            w_target: 2.0,
-            w_cue: 1.0,
+            w_target: 3.0,
+            w_cue: 1.5,
             min_confidence: 0.0,
             seed: 0,
+            mask_selected: false,
         }
     }
 }

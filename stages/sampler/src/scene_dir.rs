@@ -63,7 +63,8 @@ pub struct SceneData {
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, SamplerError> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| SamplerError::Frames(format!("{}: {e}", path.display())))?;
-    serde_json::from_str(&text).map_err(|e| SamplerError::Frames(format!("{}: {e}", path.display())))
+    serde_json::from_str(&text)
+        .map_err(|e| SamplerError::Frames(format!("{}: {e}", path.display())))
 }
 
 /// PNG frames of `frames/`, decoded on demand.
@@ -102,7 +103,11 @@ pub fn load_scene(dir: &Path, window: usize, bins: usize) -> Result<SceneData, S
     let vis: VisibilityFile = read_json(&dir.join("gt/visibility.json"))?;
     let objects: ObjectsFile = read_json(&dir.join("gt/objects.json"))?;
     let info: SceneInfo = read_json(&dir.join("gt/scene.json"))?;
-    let label_of: BTreeMap<u32, &str> = objects.objects.iter().map(|o| (o.id, o.label.as_str())).collect();
+    let label_of: BTreeMap<u32, &str> = objects
+        .objects
+        .iter()
+        .map(|o| (o.id, o.label.as_str()))
+        .collect();
     let mut labels: Vec<String> = objects.objects.iter().map(|o| o.label.clone()).collect();
     labels.sort();
     labels.dedup();
@@ -116,7 +121,10 @@ pub fn load_scene(dir: &Path, window: usize, bins: usize) -> Result<SceneData, S
     let n = paths.len();
     let mut visibility = vec![BTreeMap::new(); n];
     for f in &vis.frames {
-        let Some(slot) = usize::try_from(f.index).ok().and_then(|i| visibility.get_mut(i)) else {
+        let Some(slot) = usize::try_from(f.index)
+            .ok()
+            .and_then(|i| visibility.get_mut(i))
+        else {
             continue;
         };
         for v in &f.visible {
@@ -125,14 +133,23 @@ pub fn load_scene(dir: &Path, window: usize, bins: usize) -> Result<SceneData, S
             }
         }
     }
-    let mut sim = HistogramSimilarity::new(PngFrames { paths, current: None }, bins);
+    let mut sim = HistogramSimilarity::new(
+        PngFrames {
+            paths,
+            current: None,
+        },
+        bins,
+    );
     let similarity = sim.all(window)?;
 
     let questions = match std::fs::read_to_string(dir.join("questions.jsonl")) {
         Ok(text) => text
             .lines()
             .filter(|l| !l.trim().is_empty())
-            .map(|l| serde_json::from_str(l).map_err(|e| SamplerError::Frames(format!("questions.jsonl: {e}"))))
+            .map(|l| {
+                serde_json::from_str(l)
+                    .map_err(|e| SamplerError::Frames(format!("questions.jsonl: {e}")))
+            })
             .collect::<Result<Vec<SceneQuestion>, _>>()?,
         Err(_) => Vec::new(),
     };

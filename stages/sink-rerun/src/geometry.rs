@@ -28,13 +28,12 @@ pub fn transform_point(a_from_b: &Mat4, p: [f64; 3]) -> [f64; 3] {
 /// valid for rotation + translation; the sink uses it for synthetic scenes and checks.
 pub fn rigid_inverse(a_from_b: &Mat4) -> Mat4 {
     let mut out = IDENTITY;
-    for r in 0..3 {
-        for c in 0..3 {
-            out[r][c] = a_from_b[c][r];
+    for (r, row) in out.iter_mut().take(3).enumerate() {
+        for (c, cell) in row.iter_mut().take(3).enumerate() {
+            *cell = a_from_b[c][r];
         }
-    }
-    for r in 0..3 {
-        out[r][3] = -(0..3).map(|k| out[r][k] * a_from_b[k][3]).sum::<f64>();
+        // -R^T t, row r of R^T is column r of R.
+        row[3] = -(0..3).map(|k| a_from_b[k][r] * a_from_b[k][3]).sum::<f64>();
     }
     out
 }

@@ -25,6 +25,14 @@ fn saved_recording_verifies_and_contains_the_run() {
     );
 
     verify_with_cli(&cli, &path).expect("rerun rrd verify");
+    // The check is real: the same file cut before its footer is rejected.
+    let bytes = std::fs::read(&path).expect("read rrd");
+    let cut = dir.path().join("cut.rrd");
+    std::fs::write(&cut, &bytes[..bytes.len() - 64]).expect("write cut");
+    assert!(
+        verify_with_cli(&cli, &cut).is_err(),
+        "a recording without footer must fail verify"
+    );
     let summary = read_summary(&path).expect("read back");
     assert!(
         summary.has_blueprint,

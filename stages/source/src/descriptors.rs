@@ -121,4 +121,13 @@ pub const QUERY: StageDescriptor = StageDescriptor {
     ],
 };
 
-pub const DESCRIPTORS: &[StageDescriptor] = &[SCENE, VIDEO, QUERY];
+pub const MEMORY: StageDescriptor = StageDescriptor {
+    kind: "source.memory",
+    binary: BINARY,
+    doc: "Publishes a saved memory.json (a scene directory means its gt/memory.json: the ground-truth memory)",
+    inputs: &[],
+    outputs: &[PortDecl::output("memory", "Memory", "the memory, one message")],
+    params: &[ParamDecl::new("path", ParamType::Path, None, "memory.json, or a scene directory with gt/memory.json")],
+};
+
+pub const DESCRIPTORS: &[StageDescriptor] = &[SCENE, VIDEO, QUERY, MEMORY];

@@ -255,3 +255,36 @@ impl Stage for QuerySource {
         Ok(())
     }
 }
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MemoryParams {
+    pub path: PathBuf,
+}
+
+/// `source.memory`.
+pub struct MemorySource {
+    memory: sm_memory::Memory,
+}
+
+impl Stage for MemorySource {
+    type Params = MemoryParams;
+
+    fn new(p: MemoryParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        let path = if p.path.is_dir() {
+            p.path.join("gt").join("memory.json")
+        } else {
+            p.path
+        };
+        Ok(MemorySource {
+            memory: sm_memory::Memory::load(&path)?,
+        })
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        let mut out = ctx.output("memory")?;
+        out.send(&self.memory)?;
+        out.close()?;
+        Ok(())
+    }
+}

@@ -10,7 +10,7 @@ mod oracle;
 pub use centernet::CenterNet;
 pub use nanodet::NanoDet;
 pub use nms::{iou, nms_per_class};
-pub use oracle::{oracle_detections, ORACLE_KIND};
+pub use oracle::{oracle_detections, oracle_instances, oracle_mask, ORACLE_KIND};
 
 use sm_messages::Detection;
 use sm_onnx::ImageRef;

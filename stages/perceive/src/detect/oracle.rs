@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use sm_messages::Detection;
 
 use crate::error::{input, Result};
+use crate::objects::BoxMask;
 
 pub const ORACLE_KIND: &str = "detect.oracle";
 
@@ -20,6 +21,20 @@ pub fn oracle_detections<T: Copy + Into<u32>>(
     labels: &BTreeMap<u32, String>,
     min_pixels: usize,
 ) -> Result<Vec<Detection>> {
+    Ok(oracle_instances(ids, width, height, labels, min_pixels)?
+        .into_iter()
+        .map(|(_, d)| d)
+        .collect())
+}
+
+/// As [`oracle_detections`], with each detection's instance id (for [`oracle_mask`]).
+pub fn oracle_instances<T: Copy + Into<u32>>(
+    ids: &[T],
+    width: u32,
+    height: u32,
+    labels: &BTreeMap<u32, String>,
+    min_pixels: usize,
+) -> Result<Vec<(u32, Detection)>> {
     if ids.len() != width as usize * height as usize {
         return Err(input(format!(
             "instance image has {} pixels, {width}x{height} needs {}",
@@ -42,13 +57,14 @@ pub fn oracle_detections<T: Copy + Into<u32>>(
         e.3 = e.3.max(y);
         e.4 += 1;
     }
-    let mut found: Vec<(usize, Detection)> = extents
+    let mut found: Vec<(usize, u32, Detection)> = extents
         .into_iter()
         .filter(|(_, e)| e.4 >= min_pixels.max(1))
         .filter_map(|(id, e)| {
             labels.get(&id).map(|label| {
                 (
                     e.4,
+                    id,
                     Detection {
                         bbox: [e.0 as f32, e.1 as f32, (e.2 + 1) as f32, (e.3 + 1) as f32],
                         label: label.clone(),
@@ -59,7 +75,42 @@ pub fn oracle_detections<T: Copy + Into<u32>>(
         })
         .collect();
     found.sort_by_key(|f| std::cmp::Reverse(f.0));
-    Ok(found.into_iter().map(|(_, d)| d).collect())
+    Ok(found.into_iter().map(|(_, id, d)| (id, d)).collect())
+}
+
+/// The ground-truth mask of instance `id` inside `bbox` (oracle).
+pub fn oracle_mask<T: Copy + Into<u32>>(
+    ids: &[T],
+    width: u32,
+    height: u32,
+    id: u32,
+    bbox: [f32; 4],
+) -> Result<BoxMask> {
+    if ids.len() != width as usize * height as usize {
+        return Err(input(format!(
+            "instance image has {} pixels, {width}x{height} needs {}",
+            ids.len(),
+            width as usize * height as usize
+        )));
+    }
+    let x0 = bbox[0].floor().clamp(0.0, width as f32) as u32;
+    let y0 = bbox[1].floor().clamp(0.0, height as f32) as u32;
+    let x1 = bbox[2].ceil().clamp(0.0, width as f32) as u32;
+    let y1 = bbox[3].ceil().clamp(0.0, height as f32) as u32;
+    let (w, h) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
+    let mut bits = Vec::with_capacity(w as usize * h as usize);
+    for y in y0..y0 + h {
+        for x in x0..x0 + w {
+            bits.push(ids[y as usize * width as usize + x as usize].into() == id);
+        }
+    }
+    Ok(BoxMask {
+        x0,
+        y0,
+        width: w,
+        height: h,
+        bits,
+    })
 }
 
 #[cfg(test)]
@@ -82,5 +133,8 @@ mod tests {
             ("table", [0.0, 2.0, 1.0, 3.0])
         );
         assert!(oracle_detections(&ids, 5, 3, &labels, 1).is_err());
+        let instances = oracle_instances(&ids, 4, 3, &labels, 1).expect("ok");
+        let mask = oracle_mask(&ids, 4, 3, instances[0].0, instances[0].1.bbox).expect("mask");
+        assert_eq!((mask.width, mask.height, mask.count()), (2, 2, 2));
     }
 }

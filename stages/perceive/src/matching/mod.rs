@@ -10,4 +10,4 @@ mod xfeat;
 pub use bench::{bench_match, BenchMatch};
 pub use mutual::MutualMatcher;
 pub use npz::{read_npz_f32, NpyArray};
-pub use xfeat::{BoxPair, Features, Match, XFeat, XFeatConfig, KIND};
+pub use xfeat::{pixel_matches, BoxPair, Features, Match, XFeat, XFeatConfig, KIND};

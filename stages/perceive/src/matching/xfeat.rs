@@ -278,6 +278,19 @@ impl XFeat {
     }
 }
 
+/// Matches as `(pixel in a, pixel in b, cosine)`, the form `sm-align` consumes
+/// (`sm_align::pairwise::PixelMatch`).
+pub fn pixel_matches(
+    a: &Features,
+    b: &Features,
+    matches: &[Match],
+) -> Vec<([f32; 2], [f32; 2], f32)> {
+    matches
+        .iter()
+        .filter_map(|m| Some((*a.keypoints.get(m.a)?, *b.keypoints.get(m.b)?, m.cosine)))
+        .collect()
+}
+
 /// Softmax over the 65 channels of every cell, dustbin dropped, the 64 cell probabilities
 /// spread over the cell's 8x8 pixels (`pixel_shuffle`: channel `dy * 8 + dx`).
 fn full_resolution_heatmap(logits: &[f32], w8: usize, h8: usize) -> Vec<f32> {

@@ -116,6 +116,14 @@ pub fn points_in_camera_for_frame(
     Ok((ObjectPoints { index, objects }, points))
 }
 
+/// The `ObjectPoints` binary part: little-endian `f32` xyz triples.
+pub fn points_to_bytes(points: &[[f32; 3]]) -> Vec<u8> {
+    points
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|v| v.to_le_bytes()))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

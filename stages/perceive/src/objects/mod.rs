@@ -6,6 +6,6 @@ mod backproject;
 mod mask;
 mod outliers;
 
-pub use backproject::{backproject, points_in_camera_for_frame, ObjectParams};
+pub use backproject::{backproject, points_in_camera_for_frame, points_to_bytes, ObjectParams};
 pub use mask::{dominant_depth_mask, BoxMask, MaskParams};
 pub use outliers::remove_outliers;

@@ -19,10 +19,13 @@ pub const H: u32 = 24;
 pub const KEY_FRAMES: [u64; 3] = [0, 1, 2];
 pub const POINTS_PER_CLOUD: usize = 30;
 
-/// The viewer/CLI binary fetched by tools/fetch-rerun.sh; fails loudly when missing.
+/// The viewer/CLI binary fetched by tools/fetch-rerun.sh (or `$SM_RERUN_BIN`); fails
+/// loudly when missing.
 pub fn rerun_bin() -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let bin = root.join(".cache/rerun/rerun");
+    let bin = std::env::var_os("SM_RERUN_BIN")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join(sm_sink_rerun::rrd::CACHED_CLI));
     assert!(
         bin.exists(),
         "the Rerun CLI is missing at {}: run tools/fetch-rerun.sh (CI runs it) to download \

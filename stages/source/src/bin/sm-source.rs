@@ -3,12 +3,13 @@
 use std::process::ExitCode;
 
 use sm_runtime::{entry, stage_main};
-use sm_source::stages::{QuerySource, SceneSource, VideoSource};
+use sm_source::stages::{MemorySource, QuerySource, SceneSource, VideoSource};
 
 fn main() -> ExitCode {
     stage_main(&[
         entry::<SceneSource>("source.scene"),
         entry::<VideoSource>("source.video"),
         entry::<QuerySource>("source.query"),
+        entry::<MemorySource>("source.memory"),
     ])
 }

@@ -1,0 +1,146 @@
+//! The answerers as stages: query + memory in, answer out (and `OUT/answer.json`).
+
+use std::time::Duration;
+
+use anyhow::Context;
+use serde::Deserialize;
+use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
+use sm_memory::Memory;
+use sm_messages::Query;
+use sm_runtime::{Stage, StageContext};
+
+use crate::openai::{OpenAiAnswerer, OpenAiConfig};
+use crate::{Answerer, Ask, GeometricAnswerer};
+
+const INPUTS: &[PortDecl] = &[
+    PortDecl::input("query", "Query", "the question"),
+    PortDecl::input("memory", "Memory", "the spatial memory"),
+    PortDecl::optional(
+        "image",
+        "MemoryImage",
+        "the rasterised prompt (waited for, so the answer follows it)",
+    ),
+];
+const OUTPUTS: &[PortDecl] = &[PortDecl::output(
+    "answer",
+    "Answer",
+    "raw text, parsed answer and latency",
+)];
+
+pub const GEOMETRIC: StageDescriptor = StageDescriptor {
+    kind: "answer.geometric",
+    binary: "sm-answer",
+    doc: "Deterministic reasoner that answers every VSI-Bench question type from the memory",
+    inputs: INPUTS,
+    outputs: OUTPUTS,
+    params: &[],
+};
+
+pub const OPENAI: StageDescriptor = StageDescriptor {
+    kind: "vlm.openai",
+    binary: "sm-answer",
+    doc: "Any OpenAI-compatible chat endpoint (llama.cpp server, Ollama, vLLM) fed the BEV image and text",
+    inputs: INPUTS,
+    outputs: OUTPUTS,
+    params: &[
+        ParamDecl::new("base_url", ParamType::String, Some("\"http://127.0.0.1:8080\""), "endpoint (http only)"),
+        ParamDecl::new("model", ParamType::String, Some("\"default\""), "model name sent in the request"),
+        ParamDecl::new("api_key_env", ParamType::String, Some("\"OPENAI_API_KEY\""), "environment variable holding the API key (unset = none)"),
+        ParamDecl::new("timeout_s", ParamType::Float, Some("120.0"), "whole-request timeout"),
+        ParamDecl::new("retries", ParamType::Int, Some("2"), "extra attempts after the first"),
+        ParamDecl::new("format", ParamType::Enum(&["bev+text", "text", "points"]), Some("\"bev+text\""), "prompt format"),
+    ],
+};
+
+pub const DESCRIPTORS: &[StageDescriptor] = &[GEOMETRIC, OPENAI];
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoParams {}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpenAiParams {
+    pub base_url: String,
+    pub model: String,
+    pub api_key_env: String,
+    pub timeout_s: f64,
+    pub retries: u32,
+    pub format: String,
+}
+
+/// Reads the query and the last memory, answers, publishes and writes `answer.json`.
+fn answer_graph(ctx: &mut StageContext, answerer: &dyn Answerer) -> anyhow::Result<()> {
+    let mut query_in = ctx.input("query")?;
+    let mut memory_in = ctx.input("memory")?;
+    let mut image_in = ctx.optional_input("image")?;
+    let mut out = ctx.output("answer")?;
+    let mut query: Option<Query> = None;
+    while let Some(m) = query_in.recv()? {
+        query = Some(m.meta()?);
+    }
+    let query = query.context("no question arrived on input `query`")?;
+    let mut memory: Option<Memory> = None;
+    while let Some(m) = memory_in.recv()? {
+        memory = Some(m.meta()?);
+    }
+    let memory = memory.context("no memory arrived on input `memory`")?;
+    if let Some(img) = image_in.as_mut() {
+        while img.recv()?.is_some() {}
+    }
+    let ask = Ask {
+        question: query.text.clone(),
+        options: query.options.clone(),
+    };
+    let result = answerer.answer(&memory, &ask);
+    let msg = result.to_message(query.id.clone(), &query.text);
+    let mut json = result.to_json();
+    json["question"] = serde_json::Value::String(query.text.clone());
+    json["options"] = serde_json::json!(query.options);
+    json["parsed"] = json["answer"].clone();
+    json["question_id"] = serde_json::json!(query.id);
+    let path = ctx.out_dir().join("answer.json");
+    std::fs::write(&path, serde_json::to_vec_pretty(&json)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    tracing::info!("answer: {} ({:.1} ms)", result.raw, result.ms);
+    out.send(&msg)?;
+    Ok(())
+}
+
+pub struct Geometric;
+
+impl Stage for Geometric {
+    type Params = NoParams;
+    fn new(_: NoParams, _: &NodeConfig) -> anyhow::Result<Self> {
+        Ok(Geometric)
+    }
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        answer_graph(ctx, &GeometricAnswerer)
+    }
+}
+
+pub struct OpenAi {
+    answerer: OpenAiAnswerer,
+}
+
+impl Stage for OpenAi {
+    type Params = OpenAiParams;
+    fn new(p: OpenAiParams, _: &NodeConfig) -> anyhow::Result<Self> {
+        anyhow::ensure!(p.timeout_s > 0.0, "parameter timeout_s must be > 0");
+        let config = OpenAiConfig {
+            base_url: p.base_url,
+            model: p.model,
+            api_key: std::env::var(&p.api_key_env).ok().filter(|k| !k.is_empty()),
+            timeout: Duration::from_secs_f64(p.timeout_s),
+            retries: p.retries,
+            format: p.format.parse()?,
+            ..OpenAiConfig::default()
+        };
+        Ok(OpenAi {
+            answerer: OpenAiAnswerer::new(config),
+        })
+    }
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        answer_graph(ctx, &self.answerer)
+    }
+}
