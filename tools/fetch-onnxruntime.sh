@@ -16,6 +16,9 @@ CACHE="$REPO/.cache"
 WHEELS="$CACHE/wheels"
 DEST="$CACHE/onnxruntime"
 LIB="libonnxruntime.so.$VERSION"
+# sha256 of the library in the manylinux_2_28 x86_64 wheel (the same for every cpXY tag we
+# checked); other platforms print their hash without a check.
+SHA256_X86_64="6c1585d1bbf45b0712ea4a21b705c5fcb4ba04ff2e30f1fbf81a49faf658638f"
 
 if [[ -f "$DEST/$LIB" ]]; then
     echo "already present: $DEST/$LIB"
@@ -38,12 +41,18 @@ python3 -m pip download --no-deps --only-binary=:all: \
 
 WHEEL="$(ls "$WHEELS"/onnxruntime-"$VERSION"-*.whl | head -n 1)"
 echo "wheel: $WHEEL"
-python3 - "$WHEEL" "$DEST" "$LIB" <<'PY'
-import sys, zipfile, os
-wheel, dest, lib = sys.argv[1:4]
+EXPECTED=""
+[[ "$(uname -m)" == "x86_64" ]] && EXPECTED="$SHA256_X86_64"
+python3 - "$WHEEL" "$DEST" "$LIB" "$EXPECTED" <<'PY'
+import hashlib, os, sys, zipfile
+wheel, dest, lib, expected = sys.argv[1:5]
 member = f"onnxruntime/capi/{lib}"
 with zipfile.ZipFile(wheel) as z:
     data = z.read(member)
+digest = hashlib.sha256(data).hexdigest()
+print(f"sha256 {digest}")
+if expected and digest != expected:
+    sys.exit(f"unexpected sha256 for {member}: {digest}, expected {expected}")
 tmp = os.path.join(dest, lib + ".part")
 with open(tmp, "wb") as f:
     f.write(data)

@@ -146,7 +146,7 @@ fn run_zero_copy(exe: &Path, tmp: &Path, bytes: usize, iters: usize) -> Result<C
     let result = tmp.join(format!("zc-{bytes}.json"));
     let transport = Transport::new(&prefix, "bench/producer")?;
     let meter = Meter::new();
-    let options = OutputOptions { initial_max_len: bytes + 256, buffer: 2, max_borrowed: 2, growable: false };
+    let options = OutputOptions { initial_max_len: crate::wire::Layout::loan_len(64, bytes), buffer: 2, max_borrowed: 2, growable: false };
     let report = {
         let mut data = OutputPort::create(&transport, &meter, "data", &data_service(bytes), 1, options)?;
         let child = spawn_consumer(

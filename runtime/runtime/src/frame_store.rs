@@ -26,7 +26,7 @@ pub struct FrameStoreWriter {
 impl FrameStoreWriter {
     /// Service sizing of a store of `capacity` frames of at most `max_message_bytes`.
     pub fn options(capacity: usize, max_message_bytes: usize) -> OutputOptions {
-        OutputOptions { initial_max_len: max_message_bytes.max(1), buffer: 4, max_borrowed: capacity.max(1) + 2, growable: false }
+        OutputOptions { initial_max_len: max_message_bytes.max(1) + crate::wire::BLOB_ALIGN, buffer: 4, max_borrowed: capacity.max(1) + 2, growable: false }
     }
 
     pub(crate) fn new(port: OutputPort, prefix: String) -> Self {
@@ -43,7 +43,7 @@ impl FrameStoreWriter {
         mut fill: F,
     ) -> Result<(), TransportError> {
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
-        let total = crate::wire::Layout::new(meta.len(), blob_len).total() as u64;
+        let total = crate::wire::Layout::loan_len(meta.len(), blob_len) as u64;
         self.port.send_keyed(index, &meta, blob_len, &mut fill)?;
         self.published += 1;
         self.chunk_bytes = self.chunk_bytes.max(total);

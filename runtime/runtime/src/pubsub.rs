@@ -24,7 +24,7 @@ use crate::error::TransportError;
 use crate::iox::{connect_timeout, service_name, Transport};
 use crate::signal::stop_requested;
 use crate::stats::{Meter, PortStats};
-use crate::wire::{monotonic_ns, Layout, MsgHeader, BLOB_ALIGN, FLAG_END_OF_STREAM};
+use crate::wire::{monotonic_ns, Layout, MsgHeader, FLAG_END_OF_STREAM};
 
 type Ipc = ipc::Service;
 
@@ -103,13 +103,13 @@ impl OutputPort {
     ) -> Result<Self, TransportError> {
         let name = service_name(service)?;
         let slots = consumers.max(1);
-        let alignment = Alignment::new(BLOB_ALIGN).ok_or_else(|| TransportError::iox("alignment", service, BLOB_ALIGN))?;
+        // No payload_alignment: for a `[u8]` slice iceoryx2 pads every element to the
+        // alignment (16x the memory); blobs are aligned by address instead (`Layout::at`).
         let factory = transport
             .node()
             .service_builder(&name)
             .publish_subscribe::<[u8]>()
             .user_header::<MsgHeader>()
-            .payload_alignment(alignment)
             .max_publishers(1)
             .max_subscribers(slots)
             .max_nodes(slots + 1)
@@ -260,13 +260,16 @@ impl OutputPort {
         }
         self.wait_for_consumers()?;
         self.seq += 1;
-        let layout = Layout::new(meta.len(), blob_len);
+        let loan_len = Layout::loan_len(meta.len(), blob_len);
         let start = Instant::now();
+        let mut sent_len = 0;
         loop {
             let mut sample = self
                 .publisher
-                .loan_slice_uninit(layout.total())
+                .loan_slice_uninit(loan_len)
                 .map_err(|e| TransportError::iox("loan", &self.service, e))?;
+            let layout = Layout::at(sample.payload_mut().as_ptr() as usize, meta.len(), blob_len);
+            sent_len = layout.total();
             {
                 let header = sample.user_header_mut();
                 *header = MsgHeader { seq: self.seq, key: key.unwrap_or(self.seq), flags, ..MsgHeader::default() };
@@ -276,6 +279,7 @@ impl OutputPort {
             payload[..layout.meta_len].copy_from_slice(meta);
             payload[layout.meta_len..layout.blob_offset].fill(0);
             fill(&mut payload[layout.blob_offset..layout.total()]);
+            payload[layout.total()..].fill(0);
             sample.user_header_mut().sent_at_ns = monotonic_ns();
             // SAFETY: every byte of the payload was written above (meta, padding, blob via
             // `fill`, which receives the bytes as initialised shared memory).
@@ -306,7 +310,7 @@ impl OutputPort {
         if flags & FLAG_END_OF_STREAM == 0 {
             let mut stats = self.stats.borrow_mut();
             stats.messages += 1;
-            stats.bytes += layout.total() as u64;
+            stats.bytes += sent_len as u64;
         }
         Ok(())
     }

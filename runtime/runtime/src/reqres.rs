@@ -25,7 +25,7 @@ use crate::iox::{connect_timeout, service_name, Transport};
 use crate::pubsub::{uninit_as_bytes, OutputOptions, WAIT_SLICE};
 use crate::signal::stop_requested;
 use crate::stats::{Meter, PortStats};
-use crate::wire::{monotonic_ns, Layout, MsgHeader, BLOB_ALIGN};
+use crate::wire::{monotonic_ns, Layout, MsgHeader};
 
 type Ipc = ipc::Service;
 type Factory = RrFactory<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
@@ -73,15 +73,12 @@ impl ServerPort {
         options: OutputOptions,
     ) -> Result<Self, TransportError> {
         let slots = clients.max(1);
-        let alignment = Alignment::new(BLOB_ALIGN).ok_or_else(|| TransportError::iox("alignment", service, BLOB_ALIGN))?;
         let factory = transport
             .node()
             .service_builder(&service_name(service)?)
             .request_response::<[u8], [u8]>()
             .request_user_header::<MsgHeader>()
             .response_user_header::<MsgHeader>()
-            .request_payload_alignment(alignment)
-            .response_payload_alignment(alignment)
             .max_servers(1)
             .max_clients(slots)
             .max_nodes(slots + 1)
@@ -207,11 +204,11 @@ impl Request {
         fill: F,
     ) -> Result<(), TransportError> {
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
-        let layout = Layout::new(meta.len(), blob_len);
         let mut response = self
             .active
-            .loan_slice_uninit(layout.total())
+            .loan_slice_uninit(Layout::loan_len(meta.len(), blob_len))
             .map_err(|e| TransportError::iox("loan response", &self.service, e))?;
+        let layout = Layout::at(response.payload_mut().as_ptr() as usize, meta.len(), blob_len);
         {
             let header = response.user_header_mut();
             *header = MsgHeader { seq: self.active.user_header().seq, key: self.active.user_header().key, ..MsgHeader::default() };
@@ -221,6 +218,7 @@ impl Request {
         payload[..layout.meta_len].copy_from_slice(&meta);
         payload[layout.meta_len..layout.blob_offset].fill(0);
         fill(&mut payload[layout.blob_offset..layout.total()]);
+        payload[layout.total()..].fill(0);
         response.user_header_mut().sent_at_ns = monotonic_ns();
         // SAFETY: meta, padding and blob were all written above.
         let response = unsafe { response.assume_init() };
@@ -346,7 +344,8 @@ impl ClientPort {
         mut fill: F,
     ) -> Result<Response, TransportError> {
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
-        let layout = Layout::new(meta.len(), blob_len);
+        let loan_len = Layout::loan_len(meta.len(), blob_len);
+        let mut sent_len = 0;
         let Some(client) = self.client.as_ref() else {
             return Err(TransportError::ServerGone(self.service.clone()));
         };
@@ -354,7 +353,9 @@ impl ClientPort {
         let start = Instant::now();
         let pending = loop {
             let mut request =
-                client.loan_slice_uninit(layout.total()).map_err(|e| TransportError::iox("loan request", &self.service, e))?;
+                client.loan_slice_uninit(loan_len).map_err(|e| TransportError::iox("loan request", &self.service, e))?;
+            let layout = Layout::at(request.payload_mut().as_ptr() as usize, meta.len(), blob_len);
+            sent_len = layout.total();
             {
                 let header = request.user_header_mut();
                 *header = MsgHeader { seq: self.seq, key: self.seq, ..MsgHeader::default() };
@@ -364,6 +365,7 @@ impl ClientPort {
             payload[..layout.meta_len].copy_from_slice(&meta);
             payload[layout.meta_len..layout.blob_offset].fill(0);
             fill(&mut payload[layout.blob_offset..layout.total()]);
+            payload[layout.total()..].fill(0);
             request.user_header_mut().sent_at_ns = monotonic_ns();
             // SAFETY: meta, padding and blob were all written above.
             let request = unsafe { request.assume_init() };
@@ -385,7 +387,7 @@ impl ClientPort {
         {
             let mut stats = self.stats.borrow_mut();
             stats.messages += 1;
-            stats.bytes += layout.total() as u64;
+            stats.bytes += sent_len as u64;
         }
         loop {
             self.listener.try_wait(|_| {}).map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;

@@ -9,7 +9,7 @@ use iceoryx2::prelude::*;
 
 use crate::error::TransportError;
 
-/// Alignment of the blob inside the payload (and of the payload itself).
+/// Alignment of the blob's address in memory.
 pub const BLOB_ALIGN: usize = 16;
 
 /// Header flag: this message ends the stream (it carries no data).
@@ -26,7 +26,7 @@ pub struct MsgHeader {
     pub key: u64,
     /// `CLOCK_MONOTONIC` nanoseconds just before the send (latency measurement).
     pub sent_at_ns: u64,
-    /// Byte offset of the blob in the payload (a multiple of [`BLOB_ALIGN`]).
+    /// Byte offset of the blob in the payload (its address is a multiple of [`BLOB_ALIGN`]).
     pub blob_offset: u64,
     /// Blob length in bytes.
     pub blob_len: u64,
@@ -51,10 +51,27 @@ pub struct Layout {
 }
 
 impl Layout {
-    /// Layout for a meta part of `meta_len` bytes and a blob of `blob_len` bytes.
+    /// Layout for a payload starting at address 0 mod 16 (tests, sizes).
     pub fn new(meta_len: usize, blob_len: usize) -> Self {
-        let blob_offset = if blob_len == 0 { meta_len } else { align_up(meta_len, BLOB_ALIGN) };
+        Self::at(0, meta_len, blob_len)
+    }
+
+    /// Layout for a payload whose first byte lies at address `base`: the blob starts at the
+    /// next 16-byte-aligned address after the meta. Every process maps a segment at a
+    /// page-aligned address, so an offset aligned in the producer is aligned in every
+    /// consumer too.
+    pub fn at(base: usize, meta_len: usize, blob_len: usize) -> Self {
+        let blob_offset = if blob_len == 0 { meta_len } else { align_up(base + meta_len, BLOB_ALIGN) - base };
         Layout { meta_len, blob_offset, blob_len }
+    }
+
+    /// Bytes to loan so that any base address fits meta, padding and blob.
+    pub fn loan_len(meta_len: usize, blob_len: usize) -> usize {
+        if blob_len == 0 {
+            meta_len
+        } else {
+            meta_len + BLOB_ALIGN - 1 + blob_len
+        }
     }
 
     /// Total payload bytes.
@@ -72,7 +89,7 @@ impl Layout {
         if meta_len > payload_len || end > payload_len {
             return Err(bad(header, payload_len));
         }
-        if blob_len > 0 && (blob_offset < meta_len || blob_offset % BLOB_ALIGN != 0) {
+        if blob_len > 0 && (blob_offset < meta_len || blob_offset - meta_len >= BLOB_ALIGN) {
             return Err(bad(header, payload_len));
         }
         Ok(Layout { meta_len, blob_offset, blob_len })
@@ -209,8 +226,12 @@ mod tests {
         l.write_to(&mut h);
         assert_eq!(Layout::from_header(&h, l.total()).ok(), Some(l));
         assert!(Layout::from_header(&h, l.total() - 1).is_err());
-        h.blob_offset = 24;
-        assert!(Layout::from_header(&h, 200).is_err(), "misaligned blob accepted");
+        h.blob_offset = 40;
+        assert!(Layout::from_header(&h, 200).is_err(), "padding longer than the alignment accepted");
+        let shifted = Layout::at(8, 20, 64);
+        assert_eq!(shifted.blob_offset, 24);
+        assert_eq!((8 + shifted.blob_offset) % BLOB_ALIGN, 0);
+        assert!(shifted.total() <= Layout::loan_len(20, 64));
         h.blob_offset = u64::MAX;
         assert!(Layout::from_header(&h, 200).is_err());
     }

@@ -253,8 +253,8 @@ pub fn align_pair(
         if let Some(t) = refine_reprojection(
             &corr,
             &inliers,
-            &a.intrinsics,
             &b.intrinsics,
+            &params.depth_noise,
             out.b_from_a,
             rp,
         ) {

@@ -32,7 +32,18 @@ fn debug_edges() {
     let depths: Vec<DepthView> = scene
         .frames
         .iter()
-        .map(|f| DepthView::new(160, 120, &f.depth).unwrap())
+        .map(|f| {
+            DepthView::new(
+                160,
+                120,
+                if std::env::var("GTD").is_ok() {
+                    f.gt_depth.as_deref().unwrap()
+                } else {
+                    &f.depth
+                },
+            )
+            .unwrap()
+        })
         .collect();
     let boxes: Vec<Vec<[f32; 4]>> = scene
         .frames

@@ -120,7 +120,12 @@ pub fn fast_corners(img: &Gray, t: u8, border: usize, max: usize) -> Vec<Keypoin
 
 /// 256 BRIEF test pairs, Gaussian around the centre (σ = patch/5), from a fixed seed so every
 /// process computes the same descriptors.
-fn brief_pairs() -> Vec<[(i32, i32); 2]> {
+fn brief_pairs() -> &'static [[(i32, i32); 2]] {
+    static PAIRS: std::sync::OnceLock<Vec<[(i32, i32); 2]>> = std::sync::OnceLock::new();
+    PAIRS.get_or_init(make_brief_pairs)
+}
+
+fn make_brief_pairs() -> Vec<[(i32, i32); 2]> {
     let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
     let mut next = || {
         state ^= state << 13;
@@ -144,21 +149,44 @@ fn brief_pairs() -> Vec<[(i32, i32); 2]> {
 /// BRIEF-256 descriptor.
 pub type Descriptor = [u64; 4];
 
-/// Descriptors of keypoints on the 5 × 5-box-smoothed image; keypoints must lie at least
-/// [`PATCH_RADIUS`] from the border (as [`fast_corners`] with that border guarantees).
+/// Descriptors of keypoints on the 5 × 5-box-smoothed image. Keypoints at least
+/// [`PATCH_RADIUS`] from the border (as [`fast_corners`] with that border gives) take the fast
+/// path; others are sampled with clamped coordinates.
 pub fn brief(smoothed: &Gray, keypoints: &[Keypoint]) -> Vec<Descriptor> {
-    let pairs = brief_pairs();
+    let (w, h) = (smoothed.width as isize, smoothed.height as isize);
+    // Pixel offsets of every test pair, computed once per image width.
+    let offsets: Vec<(isize, isize)> = brief_pairs()
+        .iter()
+        .map(|[a, b]| {
+            (
+                a.1 as isize * w + a.0 as isize,
+                b.1 as isize * w + b.0 as isize,
+            )
+        })
+        .collect();
+    let r = PATCH_RADIUS as isize;
     keypoints
         .iter()
         .map(|k| {
             let mut d = [0u64; 4];
-            let at = |(dx, dy): (i32, i32)| {
-                let x = (k.x as i32 + dx).clamp(0, smoothed.width as i32 - 1) as usize;
-                let y = (k.y as i32 + dy).clamp(0, smoothed.height as i32 - 1) as usize;
-                smoothed.at(x, y)
-            };
-            for (i, [a, b]) in pairs.iter().enumerate() {
-                if at(*a) < at(*b) {
+            let (x, y) = (k.x as isize, k.y as isize);
+            if x < r || y < r || x + r >= w || y + r >= h {
+                // Too close to the border for the patch: clamp each sample (slow path).
+                let at = |dx: i32, dy: i32| {
+                    let xx = (x + dx as isize).clamp(0, w - 1) as usize;
+                    let yy = (y + dy as isize).clamp(0, h - 1) as usize;
+                    smoothed.at(xx, yy)
+                };
+                for (i, [a, b]) in brief_pairs().iter().enumerate() {
+                    if at(a.0, a.1) < at(b.0, b.1) {
+                        d[i / 64] |= 1 << (i % 64);
+                    }
+                }
+                return d;
+            }
+            let c = y * w + x;
+            for (i, (oa, ob)) in offsets.iter().enumerate() {
+                if smoothed.data[(c + oa) as usize] < smoothed.data[(c + ob) as usize] {
                     d[i / 64] |= 1 << (i % 64);
                 }
             }

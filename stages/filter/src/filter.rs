@@ -52,7 +52,7 @@ impl Default for FilterParams {
             min_tracked_fraction: 0.35,
             motion_px: 4.0,
             min_keypoints: 12,
-            ssim_side: 80,
+            ssim_side: 160,
             ssim_keep_below: 0.7,
         }
     }

@@ -42,19 +42,20 @@ impl Gray {
         };
         let (ow, oh) = ((w / f).max(1), (h / f).max(1));
         let mut data = vec![0u8; ow * oh];
+        // Row-wise accumulation: one pass over the input, BT.601 luma in 8.8 fixed point.
+        let mut acc = vec![0u32; ow];
         for oy in 0..oh {
-            for ox in 0..ow {
-                let mut sum = 0u32;
-                let mut n = 0u32;
-                for y in oy * f..((oy + 1) * f).min(h) {
-                    for x in ox * f..((ox + 1) * f).min(w) {
-                        let p = (y * w + x) * 3;
-                        sum +=
-                            299 * rgb[p] as u32 + 587 * rgb[p + 1] as u32 + 114 * rgb[p + 2] as u32;
-                        n += 1000;
-                    }
+            acc.iter_mut().for_each(|a| *a = 0);
+            let rows = oy * f..((oy + 1) * f).min(h);
+            let n = (rows.len() * f.min(w)) as u32;
+            for y in rows {
+                let row = &rgb[y * w * 3..(y * w + (ow * f).min(w)) * 3];
+                for (x, p) in row.chunks_exact(3).enumerate() {
+                    acc[x / f] += 77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32;
                 }
-                data[oy * ow + ox] = ((sum + n / 2) / n.max(1)) as u8;
+            }
+            for (d, a) in data[oy * ow..(oy + 1) * ow].iter_mut().zip(&acc) {
+                *d = ((a / 256 + n / 2) / n.max(1)).min(255) as u8;
             }
         }
         Ok(Self {

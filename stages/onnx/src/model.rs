@@ -15,7 +15,8 @@ use crate::error::{OnnxError, Result};
 use crate::manifest::{DType, Manifest, ModelEntry, TensorSpec};
 use crate::runtime::environment;
 
-/// Session options that matter on a small shared CPU.
+/// Session options that matter on a small shared CPU. Worker threads never spin-wait
+/// (ONNX Runtime's default would keep idle stage processes busy).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LoadOptions {
     /// Intra-op threads; 0 lets ONNX Runtime choose (one per physical core).
@@ -179,7 +180,14 @@ impl Model {
             path: path.clone(),
             message,
         };
-        let mut builder = Session::builder(env).map_err(|e| session_error(e.to_string()))?;
+        // No busy-waiting worker threads: a pipeline runs many model stages as separate
+        // processes on few cores, and spinning pools would steal each other's CPU.
+        let mut builder = Session::builder(env)
+            .map_err(|e| session_error(e.to_string()))?
+            .with_intra_op_spinning(false)
+            .map_err(|e| session_error(e.to_string()))?
+            .with_inter_op_spinning(false)
+            .map_err(|e| session_error(e.to_string()))?;
         if options.intra_threads > 0 {
             builder = builder
                 .with_intra_threads(options.intra_threads)

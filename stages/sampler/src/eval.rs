@@ -166,7 +166,7 @@ pub fn bench_sampler(
     scenes: &[BenchScene],
     cfg: &BenchConfig,
 ) -> Result<BenchReport, SamplerError> {
-    let mut acc: BTreeMap<&'static str, Acc> = BTreeMap::new();
+    let mut acc: BTreeMap<String, Acc> = BTreeMap::new();
     let mut warm = TransitionFigures {
         worst_overlap_ratio: 1.0,
         ..Default::default()
@@ -221,24 +221,40 @@ pub fn bench_sampler(
                 },
                 &mut oracle,
             )?;
-            acc.entry("iterative").or_default().add(fig);
+            acc.entry("iterative".into()).or_default().add(fig);
+            if cfg.with_variant {
+                let mut variant = params.clone();
+                variant.mask_selected = !variant.mask_selected;
+                let suffix = if params.mask_selected {
+                    "paper"
+                } else {
+                    "mask_selected"
+                };
+                let (vsel, fig) = run(&mut IterativeSampler { params: variant }, &mut oracle)?;
+                acc.entry(format!("iterative.{suffix}"))
+                    .or_default()
+                    .add(fig);
+                let budget = vsel.selected.len().max(1);
+                let (_, fig) = run(&mut UniformSampler { budget }, &mut oracle)?;
+                acc.entry(format!("uniform.{suffix}")).or_default().add(fig);
+            }
             let budget = sel.selected.len().max(1);
             let (_, fig) = run(&mut UniformSampler { budget }, &mut oracle)?;
-            acc.entry("uniform").or_default().add(fig);
+            acc.entry("uniform".into()).or_default().add(fig);
             check_transitions(&sel.selected, &sel.utilities, &mut warm);
         }
         let (_, fig) = run(&mut AllSampler { fps: scene.fps }, &mut oracle)?;
-        acc.entry("all").or_default().add(fig);
+        acc.entry("all".into()).or_default().add(fig);
         let (_, fig) = run(
             &mut ExhaustiveSampler {
                 params: params.clone(),
             },
             &mut oracle,
         )?;
-        acc.entry("exhaustive").or_default().add(fig);
+        acc.entry("exhaustive".into()).or_default().add(fig);
     }
     Ok(BenchReport {
-        samplers: acc.iter().map(|(k, a)| (k.to_string(), a.mean())).collect(),
+        samplers: acc.iter().map(|(k, a)| (k.clone(), a.mean())).collect(),
         detector: OracleDetector::SOURCE.to_string(),
         scenes: scenes.len(),
         warm_transitions: warm,

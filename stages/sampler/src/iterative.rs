@@ -218,11 +218,14 @@ impl IterativeSearch {
     }
 
     fn renormalise(&mut self) {
+        let gamma = self.params.gamma;
+        let mask = self.params.mask_selected;
+        let open = |s: f64, u: bool| u && !(mask && s >= gamma);
         let total: f64 = self
             .scores
             .iter()
             .zip(&self.unvisited)
-            .filter(|(_, &u)| u)
+            .filter(|(s, &u)| open(**s, u))
             .map(|(s, _)| s.max(0.0))
             .sum();
         if total > 0.0 && total.is_finite() {
@@ -231,7 +234,7 @@ impl IterativeSearch {
                 .iter_mut()
                 .zip(self.scores.iter().zip(&self.unvisited))
             {
-                *p = if u { s.max(0.0) / total } else { 0.0 };
+                *p = if open(*s, u) { s.max(0.0) / total } else { 0.0 };
             }
         } else {
             // S ⊙ N is all zero: nothing to exploit, explore uniformly.

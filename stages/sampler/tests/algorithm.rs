@@ -41,10 +41,13 @@ fn scripted(labels: Vec<Vec<&'static str>>) -> impl FnMut(&[usize]) -> Vec<Detec
     }
 }
 
+/// One iteration scoring every frame, with w_T = 2, w_C = 1 so the sums below are easy.
 fn one_pass(len: usize) -> IterativeParams {
     IterativeParams {
         iterations: 1,
         batch: len,
+        w_target: 2.0,
+        w_cue: 1.0,
         ..IterativeParams::default()
     }
 }
@@ -224,4 +227,65 @@ fn bench_reports_every_sampler_with_the_oracle() {
     assert!(it.f1 > uni.f1, "iterative {it:?} uniform {uni:?}");
     let w = report.warm_transitions;
     assert_eq!(w.kept_min_minus_one, w.transitions);
+}
+
+#[test]
+fn mask_selected_sends_the_batch_past_selected_frames() {
+    use std::cell::RefCell;
+    use std::rc::Rc;
+    // Objects in 20..40 of 60 frames; similar windows (σ = 1.5).
+    let len = 60;
+    let labels: Vec<Vec<&'static str>> = (0..len)
+        .map(|p| {
+            if (20..40).contains(&p) {
+                vec!["chair"]
+            } else {
+                vec![]
+            }
+        })
+        .collect();
+    for mask in [false, true] {
+        let mut violations = 0;
+        for seed in 0..10 {
+            let asked = Rc::new(RefCell::new(Vec::new()));
+            let log = Rc::clone(&asked);
+            let mut inner = scripted(labels.clone());
+            let mut det = move |p: &[usize]| {
+                log.borrow_mut().extend_from_slice(p);
+                inner(p)
+            };
+            let params = IterativeParams {
+                iterations: 30,
+                batch: 1,
+                seed,
+                mask_selected: mask,
+                ..IterativeParams::default()
+            };
+            let mut s = IterativeSearch::new(len, &grounding(), params).unwrap();
+            let mut sim = PrecomputedSimilarity(vec![1.0; len]);
+            loop {
+                let before: Vec<f64> = s.scores().to_vec();
+                let scored: BTreeSet<usize> = s.scored().iter().copied().collect();
+                let open_below =
+                    (0..len).any(|i| !scored.contains(&i) && before[i] > 0.0 && before[i] < 1.5);
+                asked.borrow_mut().clear();
+                if !s.step(&mut det, &mut sim).unwrap() {
+                    break;
+                }
+                let p = asked.borrow()[0];
+                if open_below && before[p] >= 1.5 {
+                    violations += 1;
+                }
+            }
+        }
+        if mask {
+            assert_eq!(
+                violations, 0,
+                "masked search sampled an already selected frame"
+            );
+        } else {
+            // The paper's rule samples already-selected neighbours most of the time.
+            assert!(violations > 20, "only {violations}");
+        }
+    }
 }

@@ -9,6 +9,7 @@
 //! - [`SceneSink`]: one `on_*` call per received message; it joins poses, intrinsics,
 //!   per-frame points and the memory into frustums, trees and per-object clouds;
 //! - [`paths`]: the entity paths (table in that module and in the README);
+//! - [`stage`]: the `sink.rerun` stage (ports, parameters, `OUT/sink.rerun.json`);
 //! - [`rrd`]: reading a saved recording back through the `rerun` CLI (tests, checks).
 
 pub mod assign;
@@ -21,6 +22,7 @@ pub mod mode;
 pub mod paths;
 pub mod rrd;
 pub mod scene;
+pub mod stage;
 
 pub use error::SinkError;
 pub use items::{CAMERA_TO_Z_UP, ROOT_CAMERA_COLOUR};

@@ -48,7 +48,7 @@ impl Default for LoggerOptions {
 }
 
 /// What was logged and what could not be.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct LogStats {
     /// Successful log calls.
     pub logged: u64,

@@ -10,6 +10,7 @@
 //! | `world/root` | `Transform3D` `world_from_root_camera` (static, from the memory) | |
 //! | `world/root/cameras/<frame>` | `Transform3D` `root_from_camera` + `Pinhole` | `frame` = that key frame |
 //! | `world/root/objects/<id>_<label>/points/<frame>` | `Points3D` in the memory colour | `frame` = the observing key frame |
+//! | `world/root/objects/<id>_<label>/fused` | `Points3D` of the fused object (root frame), memory colour | latest frame |
 //! | `world/root/unassigned/<frame>_<det>` | `Points3D` grey (no memory object matched) | `frame` |
 //! | `world/root/tree` | `LineStrips3D`, one strip per MST edge, label = weight | latest frame |
 //! | `world/root/chain` | `LineStrips3D`, chronological key frame chain (hidden in the main view) | latest frame |
@@ -73,6 +74,12 @@ pub fn object(id: u32, label: &str) -> String {
 /// cloud grows as the `frame` timeline is scrubbed without re-sending earlier points.
 pub fn object_points(id: u32, label: &str, frame: u64) -> String {
     format!("{}/points/{frame}", object(id, label))
+}
+
+/// `world/root/objects/<id>_<label>/fused`: the fused object's own points (from the
+/// refinement), beside the per-frame clouds it was fused from.
+pub fn object_fused(id: u32, label: &str) -> String {
+    format!("{}/fused", object(id, label))
 }
 
 /// `world/root/unassigned/<frame>_<detection>`.

@@ -47,6 +47,8 @@ pub struct SceneSink {
     logged_clouds: BTreeSet<String>,
     /// Cloud entities that a revision cleared at some time.
     cleared: BTreeSet<String>,
+    /// Fused objects' points (root frame) by object id: label and points.
+    fused: BTreeMap<u32, (String, Vec<[f32; 3]>)>,
 }
 
 impl SceneSink {
@@ -68,6 +70,7 @@ impl SceneSink {
             logged_cameras: BTreeSet::new(),
             logged_clouds: BTreeSet::new(),
             cleared: BTreeSet::new(),
+            fused: BTreeMap::new(),
         }
     }
 
@@ -158,6 +161,54 @@ impl SceneSink {
         Ok(())
     }
 
+    /// Fused objects' `ObjectPoints` (the refinement's `objects` output): points already in
+    /// the root frame, one entry per memory object with `detection` = the object id. Logged
+    /// at `world/root/objects/<id>_<label>/fused` in the memory colour once a memory is
+    /// known (grey at [`Self::finish`] otherwise). A new message replaces the previous one.
+    pub fn on_fused_objects(&mut self, points: &ObjectPoints, xyz: &[u8]) -> Result<(), SinkError> {
+        let Some(all) = xyz_from_le_bytes(xyz) else {
+            return Err(self.logger.fail(SinkError::BadPayload {
+                entity: "fused object points".into(),
+                reason: format!(
+                    "{} bytes is not a whole number of xyz f32 triples",
+                    xyz.len()
+                ),
+            }));
+        };
+        let mut fused = BTreeMap::new();
+        let mut first_error = None;
+        for entry in &points.objects {
+            let start = usize::try_from(entry.offset).unwrap_or(usize::MAX);
+            let end = start.saturating_add(usize::try_from(entry.count).unwrap_or(usize::MAX));
+            match all.get(start..end) {
+                Some(slice) => {
+                    fused.insert(entry.detection, (entry.label.clone(), slice.to_vec()));
+                }
+                None => {
+                    let err = self.logger.fail(SinkError::BadPayload {
+                        entity: paths::object_fused(entry.detection, &entry.label),
+                        reason: format!("points {start}..{end} outside the {} sent", all.len()),
+                    });
+                    first_error.get_or_insert(err);
+                }
+            }
+        }
+        let stale: Vec<String> = self
+            .fused
+            .iter()
+            .filter(|(id, _)| !fused.contains_key(id))
+            .map(|(id, (label, _))| paths::object_fused(*id, label))
+            .collect();
+        for entity in stale {
+            let _ = self.logger.clear(&entity, self.latest_frame);
+        }
+        self.fused = fused;
+        if self.memory.is_some() {
+            self.log_fused()?;
+        }
+        first_error.map_or(Ok(()), Err)
+    }
+
     /// `Poses` message: cameras (and chain, and the tree if it came first).
     pub fn on_poses(&mut self, poses: &Poses) -> Result<(), SinkError> {
         self.poses = Some(poses.clone());
@@ -187,6 +238,9 @@ impl SceneSink {
     pub fn on_memory(&mut self, memory: &Memory) -> Result<(), SinkError> {
         self.memory = Some(memory.clone());
         self.logger.log_memory_boxes(memory, self.latest_frame)?;
+        if !self.fused.is_empty() {
+            self.log_fused()?;
+        }
         if self.poses.is_some() {
             self.log_clouds()?;
         }
@@ -225,6 +279,9 @@ impl SceneSink {
                 "{n} detection clouds of frame {frame}: frame has no pose"
             ));
         }
+        if self.memory.is_none() && !self.fused.is_empty() {
+            let _ = self.log_fused();
+        }
         if self.memory.is_none() && self.poses.is_some() {
             for cloud in self.root_clouds() {
                 let entity = paths::unassigned(cloud.frame, cloud.detection);
@@ -238,6 +295,31 @@ impl SceneSink {
             }
         }
         self.logger.finish()
+    }
+
+    /// (Re-)logs the fused objects' points, each in its memory object's colour (grey when
+    /// the memory has no object with that id, or no memory came).
+    fn log_fused(&mut self) -> Result<(), SinkError> {
+        let colours: BTreeMap<u32, [u8; 3]> = self
+            .memory
+            .iter()
+            .flat_map(|m| m.objects.iter())
+            .map(|o| (o.id, o.colour))
+            .collect();
+        let fused = std::mem::take(&mut self.fused);
+        let mut first_error = None;
+        for (id, (label, points)) in &fused {
+            let rgb = colours.get(id).copied().unwrap_or(UNASSIGNED_COLOUR);
+            let entity = paths::object_fused(*id, label);
+            if let Err(e) = self
+                .logger
+                .log_cloud(&entity, points, rgb, self.latest_frame)
+            {
+                first_error.get_or_insert(e);
+            }
+        }
+        self.fused = fused;
+        first_error.map_or(Ok(()), Err)
     }
 
     fn pose_of(&self, frame: u64) -> Option<Mat4> {

@@ -362,3 +362,64 @@ fn span(rng: &mut ChaCha8Rng, half: f64) -> f64 {
         0.0
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sm_memory::geometry::box_distance;
+
+    #[test]
+    fn random_layouts_are_deterministic_and_valid() {
+        for seed in 0..20 {
+            let a = random_layout(seed);
+            assert_eq!(a, random_layout(seed));
+            assert!(
+                a.objects.len() >= 3,
+                "seed {seed}: {} objects",
+                a.objects.len()
+            );
+            let room = a.room.as_ref().unwrap();
+            for (i, o) in a.objects.iter().enumerate() {
+                let (lo, hi) = o.bbox.aabb();
+                assert!(lo[0] >= room.min[0] - 1e-9 && hi[0] <= room.max[0] + 1e-9);
+                assert!(lo[1] >= room.min[1] - 1e-9 && hi[1] <= room.max[1] + 1e-9);
+                for p in &a.objects[i + 1..] {
+                    assert!(box_distance(&o.bbox, &p.bbox) > 0.1);
+                }
+            }
+        }
+        assert_ne!(random_layout(1), random_layout(2));
+    }
+
+    #[test]
+    fn scene_model_is_a_rigid_motion_that_contains_the_objects() {
+        let layout = random_layout(4);
+        let model = SceneModel::from_layout(&layout).unwrap();
+        assert_eq!(model.objects.len(), layout.objects.len());
+        let boxes: Vec<OrientedBox> = model
+            .objects
+            .iter()
+            .map(crate::render::oriented_box)
+            .collect();
+        for (i, o) in layout.objects.iter().enumerate() {
+            for (j, p) in layout.objects.iter().enumerate().skip(i + 1) {
+                let before = box_distance(&o.bbox, &p.bbox);
+                let after = box_distance(&boxes[i], &boxes[j]);
+                assert!((before - after).abs() < 1e-9, "{before} vs {after}");
+            }
+            let (lo, hi) = boxes[i].aabb();
+            for k in 0..3 {
+                assert!(lo[k] >= model.room_min[k] - 1e-9 && hi[k] <= model.room_max[k] + 1e-9);
+            }
+            assert_eq!(model.objects[i].id, i as u32 + 1);
+            assert_eq!(model.objects[i].source_id, Some(o.id));
+        }
+        // Floor at z = 0: the lowest box bottom.
+        let lowest = boxes
+            .iter()
+            .map(|b| b.z_range().0)
+            .fold(f64::INFINITY, f64::min);
+        assert!(lowest.abs() < 1e-9);
+        assert!(model.floor_area_m2() >= layout.room.unwrap().floor_area_m2.unwrap() * 0.99);
+    }
+}

@@ -27,7 +27,9 @@ pub use error::{Result, SceneError};
 pub use format::{Camera, FramePose, GtObject, Question, SceneInfo, VisibilityFile, VisibleObject};
 pub use gt_memory::memory_from_scene_gt;
 pub use layout::{random_layout, SceneModel};
-pub use questions::{generate_questions, generate_questions_with, QuestionOptions};
+pub use questions::{
+    generate_questions, generate_questions_with, questions_for_scene, QuestionOptions,
+};
 pub use reader::SceneDir;
 pub use render::{render_scene, RenderOptions, RenderSummary, Renderer};
 pub use score::{

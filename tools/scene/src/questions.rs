@@ -535,3 +535,14 @@ fn route_planning(g: &mut Gen, uniques: &[(&str, &MemoryObject)]) {
         }
     }
 }
+
+/// Questions for a rendered scene directory from its ground truth (`gt/memory.json`, or
+/// the memory rebuilt from `gt/` when that file is missing), named after the scene.
+pub fn questions_for_scene(dir: &std::path::Path, seed: u64) -> crate::Result<Vec<Question>> {
+    let scene = crate::SceneDir::open(dir)?;
+    let memory = match scene.gt_memory()? {
+        Some(m) => m,
+        None => crate::memory_from_scene_gt(dir)?,
+    };
+    Ok(generate_questions(&memory, &scene.name(), seed))
+}

@@ -306,6 +306,12 @@ impl Renderer {
 /// objects, visibility, the ground-truth memory and (optionally) questions.
 pub fn render_scene(layout: &Memory, opts: &RenderOptions, out: &Path) -> Result<RenderSummary> {
     let started = Instant::now();
+    if opts.frames == 0 || opts.width < 8 || opts.height < 8 {
+        return Err(crate::SceneError::Layout(format!(
+            "render options: need frames > 0 and at least 8x8 pixels, got {} frames of {}x{}",
+            opts.frames, opts.width, opts.height
+        )));
+    }
     let model = SceneModel::from_layout(layout)?;
     let photos = Photos::load(&opts.images_dir)?;
     let camera = Camera::default_for(opts.width, opts.height);

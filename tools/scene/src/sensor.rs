@@ -59,12 +59,16 @@ impl SplitMix {
         ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
     }
 
-    /// Two independent standard normals (Box–Muller).
+    /// An approximately standard normal deviate: the Irwin–Hall sum of four 16-bit
+    /// uniforms, centred and scaled to unit variance (tails end at ±3.46σ). One generator
+    /// call and no transcendental functions per pixel keep the sensor model cheap.
     #[inline]
-    pub fn normal_pair(&mut self) -> (f64, f64) {
-        let r = (-2.0 * self.unit().ln()).sqrt();
-        let t = std::f64::consts::TAU * self.unit();
-        (r * t.cos(), r * t.sin())
+    pub fn normal(&mut self) -> f64 {
+        let r = self.next_u64();
+        let sum = (r & 0xffff) + ((r >> 16) & 0xffff) + ((r >> 32) & 0xffff) + (r >> 48);
+        // Each term is uniform on 0..=65535: mean 32767.5, variance (65536² − 1) / 12.
+        let centred = sum as f64 - 4.0 * 32767.5;
+        centred / (4.0 * (65536.0f64 * 65536.0 - 1.0) / 12.0).sqrt()
     }
 }
 
@@ -111,21 +115,28 @@ pub fn simulate(exact: &[f32], width: usize, fx: f64, model: &SensorModel, seed:
     let fb = fx * model.baseline_m;
     let mut rng = SplitMix(seed ^ 0xdeb7_5e75_0000_0001);
     let mut out = vec![0.0f32; n];
-    let mut spare: Option<f64> = None;
+    // Dropouts are drawn as a run-length: the gap to the next dropout is geometric.
+    let log_keep = (1.0 - model.dropout.clamp(0.0, 0.999_999)).ln();
+    let next_gap = |rng: &mut SplitMix| -> usize {
+        if log_keep == 0.0 {
+            usize::MAX
+        } else {
+            (rng.unit().ln() / log_keep) as usize
+        }
+    };
+    let mut until_drop = next_gap(&mut rng);
     for i in 0..n {
         let z = exact[i] as f64;
-        let drop = rng.unit() < model.dropout;
-        let g = match spare.take() {
-            Some(g) => g,
-            None => {
-                let (a, b) = rng.normal_pair();
-                spare = Some(b);
-                a
-            }
-        };
+        let drop = until_drop == 0;
+        if drop {
+            until_drop = next_gap(&mut rng);
+        } else {
+            until_drop -= 1;
+        }
         if hole[i] || drop || !(z >= model.min_range && z <= model.max_range) {
             continue;
         }
+        let g = rng.normal();
         let noisy = z + g * model.noise_at_1m * z * z;
         if noisy <= 0.0 {
             continue;
@@ -149,4 +160,63 @@ fn jump(a: f32, b: f32, rel: f64) -> bool {
     }
     let (a, b) = (a as f64, b as f64);
     (a - b).abs() > rel * a.min(b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_grows_with_z_squared_and_range_is_limited() {
+        let model = SensorModel::default();
+        let (w, h) = (200, 100);
+        for z in [1.0f32, 2.0, 3.0] {
+            let exact = vec![z; w * h];
+            let out = simulate(&exact, w, 525.0, &model, 9);
+            let valid: Vec<f64> = out
+                .iter()
+                .filter(|v| **v > 0.0)
+                .map(|v| (*v - z) as f64)
+                .collect();
+            assert!(valid.len() as f64 > 0.99 * (w * h) as f64 * (1.0 - model.dropout) - 50.0);
+            let mean = valid.iter().sum::<f64>() / valid.len() as f64;
+            let sd =
+                (valid.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / valid.len() as f64).sqrt();
+            let want = model.noise_at_1m * (z as f64).powi(2);
+            // Quantisation adds a little variance (step²/12).
+            let step = (z as f64).powi(2) / (525.0 * model.baseline_m) * model.disparity_step_px;
+            let expected = (want * want + step * step / 12.0).sqrt();
+            assert!(
+                (sd - expected).abs() < 0.1 * expected,
+                "z {z}: sd {sd} expected {expected}"
+            );
+            assert!(mean.abs() < 0.1 * want, "z {z}: bias {mean}");
+        }
+        // Beyond the range and too close: no returns.
+        let out = simulate(&vec![5.5f32; 100], 10, 525.0, &model, 1);
+        assert!(out.iter().all(|v| *v == 0.0));
+        let out = simulate(&vec![0.2f32; 100], 10, 525.0, &model, 1);
+        assert!(out.iter().all(|v| *v == 0.0));
+    }
+
+    #[test]
+    fn depth_edges_become_holes_on_the_far_side() {
+        let model = SensorModel {
+            dropout: 0.0,
+            ..SensorModel::default()
+        };
+        // Left half 1 m, right half 3 m.
+        let (w, h) = (20, 4);
+        let exact: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < 10 { 1.0 } else { 3.0 })
+            .collect();
+        let out = simulate(&exact, w, 525.0, &model, 2);
+        for y in 0..h {
+            let row = &out[y * w..(y + 1) * w];
+            assert!(row[9] > 0.0, "near side kept");
+            assert_eq!(row[10], 0.0);
+            assert_eq!(row[11], 0.0);
+            assert!(row[13] > 0.0);
+        }
+    }
 }

@@ -91,7 +91,11 @@ impl SceneWriter {
         self.write_json("gt/scene.json", info)
     }
 
+    /// Writes `gt/memory.json` after sm-memory's validation.
     pub fn write_memory(&self, memory: &Memory) -> Result<()> {
+        if let Err((field, reason)) = memory.validate() {
+            return Err(invalid(self.root.join("gt/memory.json"), &field, reason));
+        }
         self.write_json("gt/memory.json", memory)
     }
 

@@ -312,7 +312,7 @@ fn route_turns_follow_the_heading() {
         let start = between(&q.question, "beginning at the ", " facing");
         let mut names = vec![start.to_string()];
         for part in q.question.split("Go forward until the ").skip(1) {
-            let end = part.find(|c| c == ' ' || c == '.').unwrap_or(part.len());
+            let end = part.find([' ', '.']).unwrap_or(part.len());
             names.push(part[..end].to_string());
         }
         assert_eq!(between(&q.question, " facing the ", ". You want"), names[1]);

@@ -330,4 +330,8 @@ fn walk_is_handheld_like_sees_objects_and_revisits() {
     // The ground-truth memory rebuilt from gt/ equals the one written at render time.
     let mem = sm_scene::memory_from_scene_gt(tmp.path()).unwrap();
     assert_eq!(Some(mem), scene.gt_memory().unwrap());
+    // questions.jsonl is what the generator makes from that memory.
+    let qs = sm_scene::questions_for_scene(tmp.path(), 7).unwrap();
+    assert_eq!(qs, scene.questions().unwrap());
+    assert!(!qs.is_empty());
 }

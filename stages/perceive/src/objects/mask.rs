@@ -1,6 +1,6 @@
 //! The depth-cluster mask: inside a detection box the object is the depth layer that is
 //! both large and central; the background (a wall or floor behind, other objects at the box
-//! edges) forms other layers. Layers are found by splitting the sorted depths at gaps.
+//! edges) forms other layers, found in the histogram of depths inside the box.
 
 use crate::depth::DepthMap;
 
@@ -45,6 +45,8 @@ pub struct MaskParams {
     pub relative_gap: f32,
     /// Pixel weight at the box border relative to the centre (centre = 1).
     pub border_weight: f32,
+    /// The layer ends where the depth histogram falls below this fraction of its peak.
+    pub floor_fraction: f32,
 }
 
 impl Default for MaskParams {
@@ -53,6 +55,7 @@ impl Default for MaskParams {
             min_gap_m: 0.08,
             relative_gap: 0.04,
             border_weight: 0.15,
+            floor_fraction: 0.1,
         }
     }
 }
@@ -92,28 +95,7 @@ pub fn dominant_depth_mask(depth: &DepthMap, bbox: [f32; 4], params: &MaskParams
     if samples.is_empty() {
         return mask;
     }
-    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
-    // Layers as index ranges of the sorted samples; pick the heaviest.
-    let (mut best, mut best_weight) = ((0usize, 0usize), f32::NEG_INFINITY);
-    let mut start = 0usize;
-    let mut weight = 0.0f32;
-    for i in 0..samples.len() {
-        weight += samples[i].1;
-        let last = i + 1 == samples.len();
-        let gap = !last && {
-            let z = samples[i].0;
-            samples[i + 1].0 - z > params.min_gap_m.max(params.relative_gap * z)
-        };
-        if last || gap {
-            if weight > best_weight {
-                best = (start, i);
-                best_weight = weight;
-            }
-            start = i + 1;
-            weight = 0.0;
-        }
-    }
-    let (near, far) = (samples[best.0].0, samples[best.1].0);
+    let (near, far) = dominant_layer(&samples, params);
     for y in 0..h {
         for x in 0..w {
             let z = depth.values[(y0 + y) as usize * depth.width as usize + (x0 + x) as usize];
@@ -121,6 +103,76 @@ pub fn dominant_depth_mask(depth: &DepthMap, bbox: [f32; 4], params: &MaskParams
         }
     }
     mask
+}
+
+/// Depth range of the dominant layer: the peak of the centrality-weighted histogram of
+/// log depth (1% bins, lightly smoothed), grown to both sides while the density stays above
+/// `floor_fraction` of the peak and no empty stretch wider than the gap threshold
+/// interrupts it. A surface facing the camera makes a peak; floor and walls running away
+/// from it make a long low tail, which is cut.
+fn dominant_layer(samples: &[(f32, f32)], params: &MaskParams) -> (f32, f32) {
+    const BIN: f32 = 0.01;
+    let log_step = (1.0 + BIN).ln();
+    let bin_of = |z: f32| (z.ln() / log_step).floor() as i64;
+    let (lo, hi) = samples.iter().fold((i64::MAX, i64::MIN), |(lo, hi), s| {
+        (lo.min(bin_of(s.0)), hi.max(bin_of(s.0)))
+    });
+    let n = (hi - lo + 1) as usize;
+    let mut hist = vec![0.0f32; n];
+    for &(z, weight) in samples {
+        hist[(bin_of(z) - lo) as usize] += weight;
+    }
+    let kernel = [1.0f32, 2.0, 3.0, 2.0, 1.0];
+    let smooth: Vec<f32> = (0..n)
+        .map(|i| {
+            kernel
+                .iter()
+                .enumerate()
+                .filter_map(|(k, w)| {
+                    (i + k)
+                        .checked_sub(2)
+                        .filter(|&j| j < n)
+                        .map(|j| hist[j] * w)
+                })
+                .sum::<f32>()
+                / 9.0
+        })
+        .collect();
+    let peak = smooth
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or(0, |(i, _)| i);
+    let floor = smooth[peak] * params.floor_fraction;
+    let depth_of = |bin: usize| ((bin as i64 + lo) as f32 * log_step).exp();
+    // Empty bins allowed in a row: the gap threshold in bins at the peak's depth.
+    let z_peak = depth_of(peak);
+    let max_empty =
+        ((params.min_gap_m.max(params.relative_gap * z_peak) / z_peak) / BIN).ceil() as usize;
+    let grow = |direction: i64| -> usize {
+        let (mut at, mut last_filled, mut empty) = (peak as i64, peak, 0usize);
+        loop {
+            at += direction;
+            if at < 0 || at >= n as i64 {
+                return last_filled;
+            }
+            let i = at as usize;
+            if smooth[i] < floor {
+                return last_filled;
+            }
+            if hist[i] > 0.0 {
+                last_filled = i;
+                empty = 0;
+            } else {
+                empty += 1;
+                if empty > max_empty {
+                    return last_filled;
+                }
+            }
+        }
+    };
+    let (first, last) = (grow(-1), grow(1));
+    (depth_of(first), depth_of(last + 1))
 }
 
 #[cfg(test)]

@@ -1,0 +1,536 @@
+//! `sink.rerun` as a stage: every wired input is logged through a [`SceneSink`] as its
+//! messages arrive, and `OUT/sink.rerun.json` records what was (not) logged.
+//!
+//! All inputs are optional, so one sink fits any graph. They are read together with
+//! [`sm_runtime::recv_any`], which waits on all of them at once: the sink never polls, and
+//! a slow producer on one port never holds back the others. The frame stores (`frames`,
+//! `depth`) are taken as plain stream inputs: each received frame is a borrowed sample of
+//! the store, released as soon as it is logged (the `Received` is dropped), so the sink
+//! never pins the source's buffer. (A `FrameStoreReader` cannot join `recv_any`: it does
+//! not expose its port.)
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
+use sm_messages::{
+    Answer, CameraIntrinsics, Depth, Detections, Frame, MemoryImage, ObjectPoints, Poses, Query,
+    Tree,
+};
+use sm_runtime::{InputPort, Received, Stage, StageContext};
+
+use crate::{LogStats, LoggerOptions, SceneSink, SinkError, SinkMode};
+
+/// File name of the stage's report in `OUT/`.
+pub const REPORT_FILE: &str = "sink.rerun.json";
+
+/// The inputs, in the order they are taken (and reported).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Input {
+    Frames,
+    Depth,
+    Camera,
+    Detections,
+    Points,
+    Objects,
+    Poses,
+    Tree,
+    Memory,
+    Image,
+    Query,
+    Answer,
+}
+
+impl Input {
+    pub const ALL: [Input; 12] = [
+        Input::Frames,
+        Input::Depth,
+        Input::Camera,
+        Input::Detections,
+        Input::Points,
+        Input::Objects,
+        Input::Poses,
+        Input::Tree,
+        Input::Memory,
+        Input::Image,
+        Input::Query,
+        Input::Answer,
+    ];
+
+    /// The port name in the graph.
+    pub fn port(self) -> &'static str {
+        match self {
+            Input::Frames => "frames",
+            Input::Depth => "depth",
+            Input::Camera => "camera",
+            Input::Detections => "detections",
+            Input::Points => "points",
+            Input::Objects => "objects",
+            Input::Poses => "poses",
+            Input::Tree => "tree",
+            Input::Memory => "memory",
+            Input::Image => "image",
+            Input::Query => "query",
+            Input::Answer => "answer",
+        }
+    }
+}
+
+const INPUTS: &[PortDecl] = &[
+    PortDecl::optional(
+        "frames",
+        "Frame",
+        "input frames (frame store); every n-th is logged",
+    ),
+    PortDecl::optional(
+        "depth",
+        "Depth",
+        "depth maps in metres (frame store); same thinning as frames",
+    ),
+    PortDecl::optional(
+        "camera",
+        "Camera",
+        "intrinsics, for the key frame frustums",
+    ),
+    PortDecl::optional(
+        "detections",
+        "Detections",
+        "2D boxes per key frame, over its image",
+    ),
+    PortDecl::optional(
+        "points",
+        "ObjectPoints",
+        "per-frame object points (camera frame), coloured by their fused object",
+    ),
+    PortDecl::optional(
+        "objects",
+        "ObjectPoints",
+        "fused objects' points in the root frame (detection = object id)",
+    ),
+    PortDecl::optional(
+        "poses",
+        "Poses",
+        "key frame root_from_camera poses (frustums)",
+    ),
+    PortDecl::optional(
+        "tree",
+        "Tree",
+        "maximum spanning tree between the key frames",
+    ),
+    PortDecl::optional(
+        "memory",
+        "Memory",
+        "fused 3D boxes and the levelling",
+    ),
+    PortDecl::optional("image", "MemoryImage", "the BEV memory image and its text"),
+    PortDecl::optional("query", "Query", "the question"),
+    PortDecl::optional("answer", "Answer", "the answer"),
+];
+
+/// Default of the `url` parameter as a TOML literal; a unit test keeps it equal to
+/// [`crate::DEFAULT_CONNECT_URL`].
+const DEFAULT_URL_TOML: &str = "\"rerun+http://127.0.0.1:9876/proxy\"";
+
+pub const DESCRIPTOR: StageDescriptor = StageDescriptor {
+    kind: "sink.rerun",
+    binary: "sm-sink-rerun",
+    doc: "Logs every wired intermediate to Rerun: saves an .rrd, or streams to a viewer",
+    inputs: INPUTS,
+    outputs: &[],
+    params: &[
+        ParamDecl::new(
+            "mode",
+            ParamType::Enum(&["save", "connect", "spawn"]),
+            Some("\"save\""),
+            "save an .rrd (with footer), connect to a running viewer, or spawn one",
+        ),
+        ParamDecl::new(
+            "path",
+            ParamType::String,
+            Some("\"run.rrd\""),
+            "save: the recording file, relative to OUT",
+        ),
+        ParamDecl::new(
+            "url",
+            ParamType::String,
+            Some(DEFAULT_URL_TOML),
+            "connect: the viewer's address",
+        ),
+        ParamDecl::new(
+            "viewer",
+            ParamType::String,
+            Some("\"\""),
+            "spawn: the viewer binary (empty = $SM_RERUN_BIN, then `rerun` on PATH)",
+        ),
+        ParamDecl::new(
+            "every_nth_frame",
+            ParamType::Int,
+            Some("1"),
+            "log frames and depth maps whose index is a multiple of this (keeps files small)",
+        ),
+        ParamDecl::new(
+            "recording_name",
+            ParamType::String,
+            Some("\"\""),
+            "name shown in the viewer (empty = graph name and run id)",
+        ),
+        ParamDecl::new(
+            "blueprint",
+            ParamType::Bool,
+            Some("true"),
+            "send the default layout with the recording",
+        ),
+        ParamDecl::new(
+            "flush_timeout_s",
+            ParamType::Float,
+            Some("10.0"),
+            "connect/spawn: longest wait for the viewer when closing",
+        ),
+    ],
+};
+
+pub const DESCRIPTORS: &[StageDescriptor] = &[DESCRIPTOR];
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Params {
+    pub mode: String,
+    pub path: String,
+    pub url: String,
+    pub viewer: String,
+    pub every_nth_frame: i64,
+    pub recording_name: String,
+    pub blueprint: bool,
+    pub flush_timeout_s: f64,
+}
+
+/// Builds the sink mode from the parameters; a relative `path` lives in `out_dir`.
+pub fn sink_mode(p: &Params, out_dir: &Path) -> Result<SinkMode, SinkError> {
+    match p.mode.as_str() {
+        "save" => {
+            let path = PathBuf::from(&p.path);
+            let path = if path.is_absolute() {
+                path
+            } else {
+                out_dir.join(path)
+            };
+            Ok(SinkMode::Save { path })
+        }
+        "connect" => SinkMode::from_params("connect", Some(&p.url)),
+        "spawn" => SinkMode::from_params("spawn", Some(&p.viewer)),
+        other => SinkMode::from_params(other, None),
+    }
+}
+
+/// What arrived on one input, and what of it was logged.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct InputCounts {
+    pub received: u64,
+    /// Messages whose `on_*` call returned an error (also counted in `LogStats`).
+    pub errors: u64,
+    /// Frames and depth maps left out on purpose by `every_nth_frame`.
+    pub thinned: u64,
+}
+
+/// The content of `OUT/sink.rerun.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub mode: String,
+    /// The file (save), address (connect) or viewer (spawn).
+    pub target: String,
+    pub every_nth_frame: u64,
+    pub inputs: BTreeMap<Input, InputCounts>,
+    pub stats: LogStats,
+    /// Failures plus skips (`stats.failed + stats.skipped`).
+    pub not_logged: u64,
+    /// Why closing the recording failed, if it did.
+    pub finish_error: Option<String>,
+}
+
+/// `sink.rerun`.
+pub struct RerunSink {
+    params: Params,
+    every_nth: u64,
+    options: LoggerOptions,
+}
+
+impl Stage for RerunSink {
+    type Params = Params;
+
+    fn new(p: Params, config: &NodeConfig) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            p.every_nth_frame >= 1,
+            "parameter every_nth_frame must be >= 1, got {}",
+            p.every_nth_frame
+        );
+        anyhow::ensure!(
+            p.flush_timeout_s.is_finite() && p.flush_timeout_s > 0.0,
+            "parameter flush_timeout_s must be > 0, got {}",
+            p.flush_timeout_s
+        );
+        // Check the mode and its target before any port is created.
+        sink_mode(&p, &config.out_dir).context("parameter mode")?;
+        let recording_name = if p.recording_name.is_empty() {
+            format!("{} {}", config.graph, config.run_id)
+        } else {
+            p.recording_name.clone()
+        };
+        let options = LoggerOptions {
+            recording_name: Some(recording_name),
+            blueprint: p.blueprint,
+            flush_timeout: Duration::from_secs_f64(p.flush_timeout_s),
+            ..LoggerOptions::default()
+        };
+        Ok(RerunSink {
+            every_nth: p.every_nth_frame as u64,
+            params: p,
+            options,
+        })
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        let mode = sink_mode(&self.params, ctx.out_dir())?;
+        let target = match &mode {
+            SinkMode::Save { path } => path.display().to_string(),
+            SinkMode::Connect { url } => url.clone(),
+            SinkMode::Spawn { executable, .. } => executable
+                .as_ref()
+                .map_or_else(|| "rerun".to_owned(), |e| e.display().to_string()),
+        };
+        let mut kinds = Vec::new();
+        let mut ports: Vec<InputPort> = Vec::new();
+        for input in Input::ALL {
+            if let Some(port) = ctx.optional_input(input.port())? {
+                kinds.push(input);
+                ports.push(port);
+            }
+        }
+        if ports.is_empty() {
+            tracing::warn!("sink.rerun has no wired input: the recording will be empty");
+        }
+        let mut sink = SceneSink::open(mode, self.options.clone())
+            .with_context(|| format!("opening the Rerun recording ({target})"))?;
+        let mut counts: BTreeMap<Input, InputCounts> =
+            kinds.iter().map(|k| (*k, InputCounts::default())).collect();
+
+        // Receive until every input ended; a transport error (SIGTERM included) still
+        // closes the recording below, so a stopped run leaves a valid file.
+        let received = {
+            let mut refs: Vec<&mut InputPort> = ports.iter_mut().collect();
+            let mut cursor = 0;
+            loop {
+                match sm_runtime::recv_any(&mut refs, &mut cursor) {
+                    Ok(Some((i, msg))) => {
+                        let kind = kinds[i];
+                        let c = counts.entry(kind).or_default();
+                        c.received += 1;
+                        match dispatch(&mut sink, kind, &msg, self.every_nth) {
+                            Ok(Logged::Yes) => {}
+                            Ok(Logged::Thinned) => c.thinned += 1,
+                            // Counted and warned about by the sink; keep going.
+                            Err(_) => c.errors += 1,
+                        }
+                        // `msg` drops here: a frame store sample goes back to the source.
+                    }
+                    Ok(None) => break Ok(()),
+                    Err(e) => break Err(e),
+                }
+            }
+        };
+        drop(ports);
+
+        let before_finish = sink.stats().clone();
+        let (stats, finish_error) = match sink.finish() {
+            Ok(stats) => (stats, None),
+            Err(e) => (before_finish, Some(e.to_string())),
+        };
+        let not_logged = stats.not_logged();
+        let report = Report {
+            mode: self.params.mode.clone(),
+            target: target.clone(),
+            every_nth_frame: self.every_nth,
+            inputs: counts,
+            not_logged,
+            finish_error: finish_error.clone(),
+            stats,
+        };
+        let path = ctx.out_dir().join(REPORT_FILE);
+        std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        received?;
+        if let Some(e) = finish_error {
+            anyhow::bail!("closing the Rerun recording ({target}): {e}");
+        }
+        if not_logged > 0 {
+            tracing::warn!(
+                "rerun sink: {not_logged} items not logged ({} failed, {} skipped); first: {}",
+                report.stats.failed,
+                report.stats.skipped,
+                report.stats.messages.first().map_or("", String::as_str)
+            );
+        }
+        tracing::info!(
+            "rerun sink: {} log calls to {target} ({} unassigned clouds)",
+            report.stats.logged,
+            report.stats.unassigned_clouds
+        );
+        Ok(())
+    }
+}
+
+/// Outcome of one message.
+enum Logged {
+    Yes,
+    /// A frame or depth map left out by `every_nth_frame`.
+    Thinned,
+}
+
+/// Decodes one message and hands it to the sink. Undecodable meta is counted as a failure.
+fn dispatch(
+    sink: &mut SceneSink,
+    kind: Input,
+    msg: &Received,
+    every_nth: u64,
+) -> Result<Logged, SinkError> {
+    match kind {
+        Input::Frames => {
+            let frame: Frame = decode(sink, kind, msg)?;
+            if frame.index % every_nth != 0 {
+                return Ok(Logged::Thinned);
+            }
+            sink.on_frame(&frame, msg.blob())?;
+        }
+        Input::Depth => {
+            let depth: Depth = decode(sink, kind, msg)?;
+            if depth.index % every_nth != 0 {
+                return Ok(Logged::Thinned);
+            }
+            sink.on_depth(&depth, msg.blob())?;
+        }
+        Input::Camera => sink.on_camera(&decode::<CameraIntrinsics>(sink, kind, msg)?)?,
+        Input::Detections => sink.on_detections(&decode::<Detections>(sink, kind, msg)?)?,
+        Input::Points => {
+            sink.on_object_points(&decode::<ObjectPoints>(sink, kind, msg)?, msg.blob())?
+        }
+        Input::Objects => {
+            sink.on_fused_objects(&decode::<ObjectPoints>(sink, kind, msg)?, msg.blob())?
+        }
+        Input::Poses => sink.on_poses(&decode::<Poses>(sink, kind, msg)?)?,
+        Input::Tree => sink.on_tree(&decode::<Tree>(sink, kind, msg)?)?,
+        Input::Memory => sink.on_memory(&decode::<sm_memory::Memory>(sink, kind, msg)?)?,
+        Input::Image => sink.on_memory_image(&decode::<MemoryImage>(sink, kind, msg)?, msg.blob())?,
+        Input::Query => sink.on_query(&decode::<Query>(sink, kind, msg)?)?,
+        Input::Answer => sink.on_answer(&decode::<Answer>(sink, kind, msg)?)?,
+    }
+    Ok(Logged::Yes)
+}
+
+fn decode<T: serde::de::DeserializeOwned>(
+    sink: &mut SceneSink,
+    kind: Input,
+    msg: &Received,
+) -> Result<T, SinkError> {
+    msg.meta::<T>().map_err(|e| {
+        sink.logger().fail(SinkError::BadPayload {
+            entity: format!("input `{}`", kind.port()),
+            reason: format!("undecodable message: {e}"),
+        })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn descriptor_declares_every_input_optional_and_the_default_url() {
+        assert_eq!(DESCRIPTOR.inputs.len(), Input::ALL.len());
+        for (decl, input) in DESCRIPTOR.inputs.iter().zip(Input::ALL) {
+            assert_eq!(decl.name, input.port());
+            assert!(!decl.required, "{}", decl.name);
+        }
+        assert_eq!(
+            DEFAULT_URL_TOML,
+            format!("\"{}\"", crate::DEFAULT_CONNECT_URL)
+        );
+    }
+
+    #[test]
+    fn every_port_type_is_a_message_type() {
+        let names: Vec<&str> = [
+            sm_messages::PortType::Frame,
+            sm_messages::PortType::Depth,
+            sm_messages::PortType::Camera,
+            sm_messages::PortType::Detections,
+            sm_messages::PortType::ObjectPoints,
+            sm_messages::PortType::Poses,
+            sm_messages::PortType::Tree,
+            sm_messages::PortType::Memory,
+            sm_messages::PortType::MemoryImage,
+            sm_messages::PortType::Query,
+            sm_messages::PortType::Answer,
+        ]
+        .iter()
+        .map(|t| t.name())
+        .collect();
+        for decl in DESCRIPTOR.inputs {
+            assert!(names.contains(&decl.ty), "{}: {}", decl.name, decl.ty);
+        }
+    }
+
+    fn params(mode: &str) -> Params {
+        Params {
+            mode: mode.into(),
+            path: "run.rrd".into(),
+            url: crate::DEFAULT_CONNECT_URL.into(),
+            viewer: String::new(),
+            every_nth_frame: 1,
+            recording_name: String::new(),
+            blueprint: true,
+            flush_timeout_s: 10.0,
+        }
+    }
+
+    #[test]
+    fn save_paths_are_relative_to_out() {
+        let out = Path::new("/tmp/out");
+        assert_eq!(
+            sink_mode(&params("save"), out).unwrap(),
+            SinkMode::Save {
+                path: out.join("run.rrd")
+            }
+        );
+        let mut p = params("save");
+        p.path = "/abs/x.rrd".into();
+        assert_eq!(
+            sink_mode(&p, out).unwrap(),
+            SinkMode::Save {
+                path: PathBuf::from("/abs/x.rrd")
+            }
+        );
+    }
+
+    #[test]
+    fn connect_checks_the_address_and_spawn_takes_an_optional_viewer() {
+        let out = Path::new("/tmp/out");
+        let mut p = params("connect");
+        assert!(matches!(
+            sink_mode(&p, out).unwrap(),
+            SinkMode::Connect { url } if url == crate::DEFAULT_CONNECT_URL
+        ));
+        p.url = "http://nowhere".into();
+        assert!(sink_mode(&p, out).is_err());
+        assert!(matches!(
+            sink_mode(&params("spawn"), out).unwrap(),
+            SinkMode::Spawn {
+                executable: None,
+                ..
+            }
+        ));
+        assert!(sink_mode(&params("record"), out).is_err());
+    }
+}
