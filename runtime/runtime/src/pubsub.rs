@@ -262,14 +262,12 @@ impl OutputPort {
         self.seq += 1;
         let loan_len = Layout::loan_len(meta.len(), blob_len);
         let start = Instant::now();
-        let mut sent_len = 0;
-        loop {
+        let sent_len = loop {
             let mut sample = self
                 .publisher
                 .loan_slice_uninit(loan_len)
                 .map_err(|e| TransportError::iox("loan", &self.service, e))?;
             let layout = Layout::at(sample.payload_mut().as_ptr() as usize, meta.len(), blob_len);
-            sent_len = layout.total();
             {
                 let header = sample.user_header_mut();
                 *header = MsgHeader { seq: self.seq, key: key.unwrap_or(self.seq), flags, ..MsgHeader::default() };
@@ -287,7 +285,7 @@ impl OutputPort {
             let delivered = sample.send().map_err(|e| TransportError::iox("send", &self.service, e))?;
             let expected = self.factory.dynamic_config().number_of_subscribers().min(self.consumers);
             if delivered >= expected {
-                break;
+                break layout.total();
             }
             // Known iceoryx2 behaviour: a send can reach fewer subscribers than connected
             // (e.g. before a subscriber attached its side of the connection). Resend with the
@@ -305,7 +303,7 @@ impl OutputPort {
                 });
             }
             std::thread::sleep(Duration::from_micros(200));
-        }
+        };
         self.notifier.notify().map_err(|e| TransportError::iox("notify", &self.service, e))?;
         if flags & FLAG_END_OF_STREAM == 0 {
             let mut stats = self.stats.borrow_mut();

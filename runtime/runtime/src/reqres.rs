@@ -29,6 +29,8 @@ use crate::wire::{monotonic_ns, Layout, MsgHeader};
 
 type Ipc = ipc::Service;
 type Factory = RrFactory<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
+type IoxClient = Client<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
+type IoxServer = Server<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
 
 const MAX_ACTIVE_REQUESTS: usize = 4;
 
@@ -45,7 +47,7 @@ pub struct ServerPort {
     port: String,
     service: String,
     factory: Factory,
-    server: Server<Ipc, [u8], MsgHeader, [u8], MsgHeader>,
+    server: IoxServer,
     listener: Listener<Ipc>,
     notifier: Rc<Notifier<Ipc>>,
     _events: (EventFactory<Ipc>, EventFactory<Ipc>),
@@ -246,7 +248,7 @@ crate::wire::impl_message_view!(Response, response);
 pub struct ClientPort {
     port: String,
     service: String,
-    client: Option<Client<Ipc, [u8], MsgHeader, [u8], MsgHeader>>,
+    client: Option<IoxClient>,
     notifier: Notifier<Ipc>,
     listener: Listener<Ipc>,
     _factory: Factory,
@@ -345,17 +347,15 @@ impl ClientPort {
     ) -> Result<Response, TransportError> {
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
         let loan_len = Layout::loan_len(meta.len(), blob_len);
-        let mut sent_len = 0;
         let Some(client) = self.client.as_ref() else {
             return Err(TransportError::ServerGone(self.service.clone()));
         };
         self.seq += 1;
         let start = Instant::now();
-        let pending = loop {
+        let (pending, sent_len) = loop {
             let mut request =
                 client.loan_slice_uninit(loan_len).map_err(|e| TransportError::iox("loan request", &self.service, e))?;
             let layout = Layout::at(request.payload_mut().as_ptr() as usize, meta.len(), blob_len);
-            sent_len = layout.total();
             {
                 let header = request.user_header_mut();
                 *header = MsgHeader { seq: self.seq, key: self.seq, ..MsgHeader::default() };
@@ -371,7 +371,7 @@ impl ClientPort {
             let request = unsafe { request.assume_init() };
             let pending = request.send().map_err(|e| TransportError::iox("send request", &self.service, e))?;
             if pending.number_of_server_connections() > 0 {
-                break pending;
+                break (pending, layout.total());
             }
             // Delivered to no server (the connection was not attached yet): send again.
             self.stats.borrow_mut().retries += 1;

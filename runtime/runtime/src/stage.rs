@@ -68,14 +68,15 @@ impl PortOptions {
     }
 }
 
+// Boxed: the ports are large and taken once, so the indirection costs nothing.
 enum OutSlot {
-    Stream(OutputPort),
-    Server(ServerPort),
+    Stream(Box<OutputPort>),
+    Server(Box<ServerPort>),
 }
 
 enum InSlot {
-    Stream(InputPort),
-    Client(ClientPort),
+    Stream(Box<InputPort>),
+    Client(Box<ClientPort>),
 }
 
 /// What a running stage can reach: its configuration and its ports.
@@ -104,18 +105,18 @@ impl StageContext {
         for (port, wire) in &config.outputs {
             let consumers = wire.consumers as usize;
             let slot = if wire.service_port {
-                OutSlot::Server(ServerPort::create(&transport, &meter, port, &wire.service, consumers, options.get(port))?)
+                OutSlot::Server(Box::new(ServerPort::create(&transport, &meter, port, &wire.service, consumers, options.get(port))?))
             } else {
-                OutSlot::Stream(OutputPort::create(&transport, &meter, port, &wire.service, consumers, options.get(port))?)
+                OutSlot::Stream(Box::new(OutputPort::create(&transport, &meter, port, &wire.service, consumers, options.get(port))?))
             };
             outputs.insert(port.clone(), slot);
         }
         let mut inputs = BTreeMap::new();
         for (port, wire) in &config.inputs {
             let slot = if wire.service_port {
-                InSlot::Client(ClientPort::open(&transport, &meter, port, &wire.service)?)
+                InSlot::Client(Box::new(ClientPort::open(&transport, &meter, port, &wire.service)?))
             } else {
-                InSlot::Stream(InputPort::open(&transport, &meter, port, &wire.service)?)
+                InSlot::Stream(Box::new(InputPort::open(&transport, &meter, port, &wire.service)?))
             };
             inputs.insert(port.clone(), slot);
         }
@@ -149,7 +150,7 @@ impl StageContext {
     /// Takes stream output `port`.
     pub fn output(&mut self, port: &str) -> Result<OutputPort, TransportError> {
         match self.outputs.remove(port) {
-            Some(OutSlot::Stream(p)) => Ok(p),
+            Some(OutSlot::Stream(p)) => Ok(*p),
             Some(OutSlot::Server(s)) => {
                 self.outputs.insert(port.to_string(), OutSlot::Server(s));
                 Err(TransportError::WrongPortKind { port: port.to_string(), expected: "stream output", actual: "server" })
@@ -161,7 +162,7 @@ impl StageContext {
     /// Takes stream input `port`.
     pub fn input(&mut self, port: &str) -> Result<InputPort, TransportError> {
         match self.inputs.remove(port) {
-            Some(InSlot::Stream(p)) => Ok(p),
+            Some(InSlot::Stream(p)) => Ok(*p),
             Some(InSlot::Client(c)) => {
                 self.inputs.insert(port.to_string(), InSlot::Client(c));
                 Err(TransportError::WrongPortKind { port: port.to_string(), expected: "stream input", actual: "client" })
@@ -182,7 +183,7 @@ impl StageContext {
     /// Takes service output `port` (this stage answers requests).
     pub fn server(&mut self, port: &str) -> Result<ServerPort, TransportError> {
         match self.outputs.remove(port) {
-            Some(OutSlot::Server(s)) => Ok(s),
+            Some(OutSlot::Server(s)) => Ok(*s),
             Some(OutSlot::Stream(p)) => {
                 self.outputs.insert(port.to_string(), OutSlot::Stream(p));
                 Err(TransportError::WrongPortKind { port: port.to_string(), expected: "server", actual: "stream output" })
@@ -194,7 +195,7 @@ impl StageContext {
     /// Takes service input `port` (this stage sends requests).
     pub fn client(&mut self, port: &str) -> Result<ClientPort, TransportError> {
         match self.inputs.remove(port) {
-            Some(InSlot::Client(c)) => Ok(c),
+            Some(InSlot::Client(c)) => Ok(*c),
             Some(InSlot::Stream(p)) => {
                 self.inputs.insert(port.to_string(), InSlot::Stream(p));
                 Err(TransportError::WrongPortKind { port: port.to_string(), expected: "client", actual: "stream input" })
@@ -357,7 +358,7 @@ fn run_stage<S: Stage>(config: NodeConfig) -> ExitCode {
     let options = stage.port_options();
     let mut ctx = match StageContext::new(config.clone(), &options) {
         Ok(c) => c,
-        Err(e) if matches!(e, TransportError::Stopped) => {
+        Err(TransportError::Stopped) => {
             write_stats_logged(&config, &Meter::new(), started, "stopped".into());
             return ExitCode::SUCCESS;
         }

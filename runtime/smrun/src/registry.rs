@@ -9,5 +9,6 @@ pub fn registry() -> Registry {
     r.extend(sm_source::DESCRIPTORS);
     r.extend(sm_rasterise::stage::DESCRIPTORS);
     r.extend(sm_answer::stage::DESCRIPTORS);
+    r.extend(sm_sink_rerun::stage::DESCRIPTORS);
     r
 }

@@ -309,7 +309,6 @@ mod tests {
             &corr,
             &inliers,
             &k,
-            &k,
             &noise,
             start,
             &ReprojectionParams::default(),

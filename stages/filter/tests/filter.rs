@@ -116,10 +116,10 @@ fn timings_compare_both_strategies() {
     let coffee = load("coffee.png");
     let cat = load("chelsea.png");
     let mut frames: Vec<Vec<u8>> = Vec::new();
-    for k in [0, 1, 1, 2, 2, 3] {
+    for k in [0, 1, 1, 2, 2, 2] {
         frames.push(crop(&coffee, 100 + k, 60));
     }
-    for k in [0, 1, 1, 2, 2, 3] {
+    for k in [0, 1, 1, 2, 2, 2] {
         frames.push(crop(&cat, 60 + k, 30));
     }
     let refs: Vec<(u32, u32, &[u8])> = frames.iter().map(|f| (320, 240, f.as_slice())).collect();

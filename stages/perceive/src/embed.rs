@@ -4,7 +4,7 @@
 use sm_messages::Similarity;
 use sm_onnx::{ImageRef, Input, Manifest, Model, Preprocessing};
 
-use crate::detect::{chunks, fixed_batch};
+use crate::detect::{chunks, fixed_batch, io_names};
 use crate::error::{input, PerceiveError, Result};
 
 pub const KIND: &str = "embed.mobilenetv2";
@@ -43,8 +43,7 @@ impl Embedder {
 
     /// One unit-length embedding per frame.
     pub fn embed(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<Vec<f32>>> {
-        let input_name = self.model.entry().inputs[0].name.clone();
-        let output_name = self.model.entry().outputs[0].name.clone();
+        let (input_name, output_name) = io_names(&self.model)?;
         let mut all = Vec::with_capacity(frames.len());
         for range in chunks(frames.len(), self.batch_size, fixed_batch(&self.model)) {
             let batch = &frames[range];

@@ -30,7 +30,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let targets_only = std::env::var("SM_BENCH_TARGETS_ONLY").is_ok();
     let mut scenes = Vec::new();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut used = 0usize;
     for dir in &dirs {
+        if !dir.join("gt/visibility.json").exists() {
+            eprintln!("skipping {} (no gt/visibility.json)", dir.display());
+            continue;
+        }
+        used += 1;
         let scene = load_scene(dir, cfg.params.window, 8)?;
         let mapper = LabelMapper::new(MiniLm::load()?, scene.labels.clone(), &[])?;
         let mut grounder = LexicalGrounder::new(mapper, LexicalParams::default());
@@ -60,7 +66,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let report = bench_sampler(&scenes, &cfg)?;
     let mut json = serde_json::to_value(&report)?;
-    json["scene_dirs"] = serde_json::json!(dirs.len());
+    json["scene_dirs"] = serde_json::json!(used);
     json["questions"] = serde_json::json!(scenes.len());
     json["min_pixels"] = serde_json::json!(cfg.min_pixels);
     json["cues"] = serde_json::json!(!targets_only);

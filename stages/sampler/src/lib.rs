@@ -4,7 +4,12 @@
 //! - [`UniformSampler`], [`AllSampler`], [`ExhaustiveSampler`]: the baselines, same
 //!   [`Sampler`] interface.
 //! - [`KeyFrameSelector`]: the run-time budget `B_t` with warm transitions (Eq. 2).
-//! - [`bench_sampler`]: precision/recall/F1 against rendered ground truth.
+//! - [`SamplerSession`]: what a sampler stage keeps between a query and later budget changes.
+//! - [`bench_sampler`]: precision/recall/F1 against rendered ground truth ([`load_scene`]
+//!   reads the scene tool's folders).
+//!
+//! [`IterativeParams::mask_selected`] (off by default, i.e. the paper's rule) also masks
+//! frames already at `S ≥ γ` out of the sampling distribution; the benchmark reports both.
 //!
 //! Everything works on positions `0..len` of the video the sampler is given (after the
 //! redundancy filter); [`KeyFrameSelector::key_frames`] maps them back to frame indices.
@@ -16,6 +21,7 @@ pub mod iterative;
 pub mod kernel;
 pub mod samplers;
 pub mod scene_dir;
+pub mod session;
 pub mod similarity;
 
 pub use budget::KeyFrameSelector;
@@ -30,6 +36,7 @@ pub use samplers::{
     sampler_by_name, uniform_positions, AllSampler, ExhaustiveSampler, IterativeSampler, Sampler,
     Selection, UniformSampler,
 };
+pub use session::SamplerSession;
 pub use scene_dir::{load_scene, SceneData, SceneQuestion};
 pub use similarity::{
     ColourHistogram, FrameSource, HistogramSimilarity, MemoryFrames, PrecomputedSimilarity,

@@ -411,20 +411,46 @@ fn dispatch(
             }
             sink.on_depth(&depth, msg.blob())?;
         }
-        Input::Camera => sink.on_camera(&decode::<CameraIntrinsics>(sink, kind, msg)?)?,
-        Input::Detections => sink.on_detections(&decode::<Detections>(sink, kind, msg)?)?,
+        Input::Camera => {
+            let camera: CameraIntrinsics = decode(sink, kind, msg)?;
+            sink.on_camera(&camera)?;
+        }
+        Input::Detections => {
+            let detections: Detections = decode(sink, kind, msg)?;
+            sink.on_detections(&detections)?;
+        }
         Input::Points => {
-            sink.on_object_points(&decode::<ObjectPoints>(sink, kind, msg)?, msg.blob())?
+            let points: ObjectPoints = decode(sink, kind, msg)?;
+            sink.on_object_points(&points, msg.blob())?;
         }
         Input::Objects => {
-            sink.on_fused_objects(&decode::<ObjectPoints>(sink, kind, msg)?, msg.blob())?
+            let points: ObjectPoints = decode(sink, kind, msg)?;
+            sink.on_fused_objects(&points, msg.blob())?;
         }
-        Input::Poses => sink.on_poses(&decode::<Poses>(sink, kind, msg)?)?,
-        Input::Tree => sink.on_tree(&decode::<Tree>(sink, kind, msg)?)?,
-        Input::Memory => sink.on_memory(&decode::<sm_memory::Memory>(sink, kind, msg)?)?,
-        Input::Image => sink.on_memory_image(&decode::<MemoryImage>(sink, kind, msg)?, msg.blob())?,
-        Input::Query => sink.on_query(&decode::<Query>(sink, kind, msg)?)?,
-        Input::Answer => sink.on_answer(&decode::<Answer>(sink, kind, msg)?)?,
+        Input::Poses => {
+            let poses: Poses = decode(sink, kind, msg)?;
+            sink.on_poses(&poses)?;
+        }
+        Input::Tree => {
+            let tree: Tree = decode(sink, kind, msg)?;
+            sink.on_tree(&tree)?;
+        }
+        Input::Memory => {
+            let memory: sm_memory::Memory = decode(sink, kind, msg)?;
+            sink.on_memory(&memory)?;
+        }
+        Input::Image => {
+            let image: MemoryImage = decode(sink, kind, msg)?;
+            sink.on_memory_image(&image, msg.blob())?;
+        }
+        Input::Query => {
+            let query: Query = decode(sink, kind, msg)?;
+            sink.on_query(&query)?;
+        }
+        Input::Answer => {
+            let answer: Answer = decode(sink, kind, msg)?;
+            sink.on_answer(&answer)?;
+        }
     }
     Ok(Logged::Yes)
 }

@@ -442,27 +442,38 @@ pub fn plan_walk(
     stops.rotate_left(rot);
     let mut tour: Vec<Stop> = Vec::new();
     let mut glances = 0usize;
+    // The barest direction from a spot (a glance at a wall), when one shows no object.
+    let mut barest = |pos: [f64; 2], from_yaw: f64| -> Option<Stop> {
+        let mut best = (usize::MAX, 0.0);
+        for k in 0..12 {
+            let yaw = from_yaw + k as f64 * PI / 6.0;
+            let n = object_pixels(camera, faces, pos, eye_base, yaw, -0.1, None, &mut probe);
+            if n < best.0 {
+                best = (n, yaw);
+            }
+        }
+        (best.0 == 0).then_some(Stop {
+            pos,
+            yaw: best.1,
+            pitch: -0.05,
+            wall: true,
+        })
+    };
     for (i, (_, s)) in stops.iter().enumerate() {
+        // The video opens on a wall and turns into the room, so that objects come into
+        // view one after another (as hand-held videos usually start), then glances at a
+        // wall after every third viewpoint.
+        if i == 0 {
+            if let Some(g) = barest(s.pos, s.yaw) {
+                glances += 1;
+                tour.push(g);
+            }
+        }
         tour.push(*s);
         if i % 3 == 1 {
-            // Glance at the barest direction from here.
-            let eye = eye_base;
-            let mut best = (usize::MAX, 0.0);
-            for k in 0..12 {
-                let yaw = s.yaw + k as f64 * PI / 6.0;
-                let n = object_pixels(camera, faces, s.pos, eye, yaw, -0.1, None, &mut probe);
-                if n < best.0 {
-                    best = (n, yaw);
-                }
-            }
-            if best.0 == 0 {
+            if let Some(g) = barest(s.pos, s.yaw) {
                 glances += 1;
-                tour.push(Stop {
-                    pos: s.pos,
-                    yaw: best.1,
-                    pitch: -0.05,
-                    wall: true,
-                });
+                tour.push(g);
             }
         }
     }

@@ -6,7 +6,7 @@
 use sm_onnx::{resize_plane, ImageRef, Input, Manifest, Model, Preprocessing};
 
 use super::DepthMap;
-use crate::detect::{chunks, fixed_batch};
+use crate::detect::{chunks, fixed_batch, io_names};
 use crate::error::{PerceiveError, Result};
 
 /// What a depth model's output means.
@@ -91,8 +91,7 @@ impl DepthModel {
 
     /// Depth of each frame, resized back to that frame's size.
     pub fn predict(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<DepthMap>> {
-        let input_name = self.model.entry().inputs[0].name.clone();
-        let output_name = self.model.entry().outputs[0].name.clone();
+        let (input_name, output_name) = io_names(&self.model)?;
         let mut maps = Vec::with_capacity(frames.len());
         for range in chunks(frames.len(), self.batch_size, fixed_batch(&self.model)) {
             let batch = &frames[range];

@@ -4,7 +4,7 @@
 use sm_messages::Detection;
 use sm_onnx::{ImageRef, Input, Manifest, Model, Preprocessing};
 
-use super::{chunks, clamp_box, finish, fixed_batch, label_of, DetectConfig, Detector};
+use super::{chunks, clamp_box, finish, fixed_batch, io_names, label_of, DetectConfig, Detector};
 use crate::error::{PerceiveError, Result};
 
 pub const KIND: &str = "detect.centernet";
@@ -54,8 +54,7 @@ impl Detector for CenterNet {
     }
 
     fn detect(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<Vec<Detection>>> {
-        let input_name = self.model.entry().inputs[0].name.clone();
-        let output_name = self.model.entry().outputs[0].name.clone();
+        let (input_name, output_name) = io_names(&self.model)?;
         let mut all = Vec::with_capacity(frames.len());
         for range in chunks(
             frames.len(),

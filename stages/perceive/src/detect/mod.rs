@@ -94,6 +94,18 @@ pub(crate) fn chunks(
         .collect()
 }
 
+/// Names of a model's first input and first output, as its manifest entry declares them.
+pub(crate) fn io_names(model: &sm_onnx::Model) -> Result<(String, String)> {
+    let entry = model.entry();
+    match (entry.inputs.first(), entry.outputs.first()) {
+        (Some(i), Some(o)) => Ok((i.name.clone(), o.name.clone())),
+        _ => Err(PerceiveError::Model {
+            model: entry.name.clone(),
+            message: String::from("manifest entry declares no input or no output"),
+        }),
+    }
+}
+
 /// Clamps a box to the frame.
 pub(crate) fn clamp_box(b: [f32; 4], width: u32, height: u32) -> [f32; 4] {
     let (w, h) = (width as f32, height as f32);

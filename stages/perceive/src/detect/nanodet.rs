@@ -6,7 +6,7 @@
 use sm_messages::Detection;
 use sm_onnx::{ImageRef, Input, Manifest, Model, Preprocessing};
 
-use super::{chunks, clamp_box, finish, fixed_batch, label_of, DetectConfig, Detector};
+use super::{chunks, clamp_box, finish, fixed_batch, io_names, label_of, DetectConfig, Detector};
 use crate::error::{PerceiveError, Result};
 
 pub const KIND: &str = "detect.nanodet";
@@ -76,7 +76,12 @@ impl NanoDet {
             let (box_shape, dists) = outputs.f32(box_name, 3)?;
             let (cells, classes) = (score_shape[1], score_shape[2]);
             let side = (cells as f64).sqrt().round() as usize;
-            if side * side != cells || box_shape[1] != cells || box_shape[2] != 4 * BINS {
+            let batch_ok = score_shape[0] > slot && box_shape[0] > slot;
+            if !batch_ok
+                || side * side != cells
+                || box_shape[1] != cells
+                || box_shape[2] != 4 * BINS
+            {
                 return Err(PerceiveError::Model {
                     model: KIND.to_string(),
                     message: format!("head shapes {score_shape:?} / {box_shape:?} are not a square grid with 4x{BINS} bins"),
@@ -138,7 +143,7 @@ impl Detector for NanoDet {
     }
 
     fn detect(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<Vec<Detection>>> {
-        let input_name = self.model.entry().inputs[0].name.clone();
+        let (input_name, _) = io_names(&self.model)?;
         let mut all = Vec::with_capacity(frames.len());
         for range in chunks(
             frames.len(),

@@ -151,7 +151,9 @@ impl XFeat {
             let (rel_shape, reliability) = outputs.f32("heatmap", 4)?;
             let (h8, w8) = (h as usize / CELL, w as usize / CELL);
             let dim = feat_shape[1];
-            if logit_shape[1..] != [CELL * CELL + 1, h8, w8]
+            let batch_ok = [feat_shape[0], logit_shape[0], rel_shape[0]] == [batch.len(); 3];
+            if !batch_ok
+                || logit_shape[1..] != [CELL * CELL + 1, h8, w8]
                 || feat_shape[2..] != [h8, w8]
                 || rel_shape[1..] != [1, h8, w8]
             {

@@ -8,7 +8,7 @@
 
 use sm_onnx::{resize_plane, ImageRef, Input, Layout, Manifest, Model, Preprocessing};
 
-use crate::detect::{chunks, fixed_batch};
+use crate::detect::{chunks, fixed_batch, io_names};
 use crate::error::{input, PerceiveError, Result};
 use crate::objects::BoxMask;
 
@@ -128,10 +128,14 @@ impl Sam {
 
     /// Image embeddings of each frame.
     pub fn encode(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<ImageEmbedding>> {
-        let input_name = self.encoder.entry().inputs[0].name.clone();
-        let output_name = self.encoder.entry().outputs[0].name.clone();
+        let (input_name, output_name) = io_names(&self.encoder)?;
         let side = self.side() as usize;
-        let rank = self.encoder.entry().inputs[0].shape.len();
+        let rank = self
+            .encoder
+            .entry()
+            .inputs
+            .first()
+            .map_or(4, |i| i.shape.len());
         let mut all = Vec::with_capacity(frames.len());
         for range in chunks(
             frames.len(),
