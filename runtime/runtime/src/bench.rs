@@ -29,7 +29,10 @@ pub enum BenchError {
     #[error(transparent)]
     Transport(#[from] crate::TransportError),
     #[error("benchmark I/O ({what}): {source}")]
-    Io { what: String, source: std::io::Error },
+    Io {
+        what: String,
+        source: std::io::Error,
+    },
     #[error("benchmark consumer failed: {0}")]
     Consumer(String),
 }
@@ -82,7 +85,11 @@ struct ConsumerReport {
 }
 
 /// Runs the benchmark; `exe` is the `sm-bench-transport` binary (spawned as consumer).
-pub fn run_transport_bench(exe: &Path, sizes: &[usize], scale: f64) -> Result<BenchReport, BenchError> {
+pub fn run_transport_bench(
+    exe: &Path,
+    sizes: &[usize],
+    scale: f64,
+) -> Result<BenchReport, BenchError> {
     let tmp = std::env::temp_dir().join(format!("sm-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).map_err(io("creating temp dir"))?;
     let mut out = Vec::new();
@@ -122,7 +129,10 @@ fn percentiles(ns: &[u64]) -> (f64, f64) {
 }
 
 fn spawn_consumer(exe: &Path, args: &[String]) -> Result<Child, BenchError> {
-    Command::new(exe).args(args).spawn().map_err(io(format!("spawning {}", exe.display())))
+    Command::new(exe)
+        .args(args)
+        .spawn()
+        .map_err(io(format!("spawning {}", exe.display())))
 }
 
 fn finish_consumer(mut child: Child, result: &Path) -> Result<ConsumerReport, BenchError> {
@@ -130,7 +140,8 @@ fn finish_consumer(mut child: Child, result: &Path) -> Result<ConsumerReport, Be
     if !status.success() {
         return Err(BenchError::Consumer(format!("exited with {status}")));
     }
-    let text = std::fs::read_to_string(result).map_err(io(format!("reading {}", result.display())))?;
+    let text =
+        std::fs::read_to_string(result).map_err(io(format!("reading {}", result.display())))?;
     serde_json::from_str(&text).map_err(|e| BenchError::Consumer(format!("bad report: {e}")))
 }
 
@@ -141,14 +152,26 @@ fn ack_service(bytes: usize) -> String {
     format!("bench/{bytes}/ack")
 }
 
-fn run_zero_copy(exe: &Path, tmp: &Path, bytes: usize, iters: usize) -> Result<ConsumerReport, BenchError> {
+fn run_zero_copy(
+    exe: &Path,
+    tmp: &Path,
+    bytes: usize,
+    iters: usize,
+) -> Result<ConsumerReport, BenchError> {
+    let touch_all = std::env::var("SM_BENCH_TOUCH").map(|v| v != "header").unwrap_or(true);
     let prefix = format!("iox2_smbench_{}_{bytes}_", std::process::id());
     let result = tmp.join(format!("zc-{bytes}.json"));
     let transport = Transport::new(&prefix, "bench/producer")?;
     let meter = Meter::new();
-    let options = OutputOptions { initial_max_len: crate::wire::Layout::loan_len(64, bytes), buffer: 2, max_borrowed: 2, growable: false };
+    let options = OutputOptions {
+        initial_max_len: crate::wire::Layout::loan_len(64, bytes),
+        buffer: 2,
+        max_borrowed: 2,
+        growable: false,
+    };
     let report = {
-        let mut data = OutputPort::create(&transport, &meter, "data", &data_service(bytes), 1, options)?;
+        let mut data =
+            OutputPort::create(&transport, &meter, "data", &data_service(bytes), 1, options)?;
         let child = spawn_consumer(
             exe,
             &[
@@ -167,7 +190,7 @@ fn run_zero_copy(exe: &Path, tmp: &Path, bytes: usize, iters: usize) -> Result<C
         let mut ack = InputPort::open(&transport, &meter, "ack", &ack_service(bytes))?;
         // Paced one-way latency: write the payload, stamp, send, wait for the ack.
         for i in 0..iters + 1 {
-            data.send_with_blob(&i, bytes, |buf| buf.fill(i as u8))?;
+            data.send_with_blob(&i, bytes, |buf| if touch_all { buf.fill(i as u8) } else { buf[..bytes.min(8)].fill(i as u8) })?;
             ack.recv()?;
         }
         // Burst: back to back, the payload written only in its first bytes.
@@ -184,7 +207,12 @@ fn run_zero_copy(exe: &Path, tmp: &Path, bytes: usize, iters: usize) -> Result<C
     Ok(report)
 }
 
-fn run_socket(exe: &Path, tmp: &Path, bytes: usize, iters: usize) -> Result<ConsumerReport, BenchError> {
+fn run_socket(
+    exe: &Path,
+    tmp: &Path,
+    bytes: usize,
+    iters: usize,
+) -> Result<ConsumerReport, BenchError> {
     let sock = tmp.join(format!("uds-{bytes}.sock"));
     let result = tmp.join(format!("uds-{bytes}.json"));
     let _ = std::fs::remove_file(&sock);
@@ -216,7 +244,9 @@ fn run_socket(exe: &Path, tmp: &Path, bytes: usize, iters: usize) -> Result<Cons
     }
     for i in 0..iters {
         payload[..bytes.min(8)].fill(i as u8);
-        stream.write_all(&frame_header(bytes, monotonic_ns())).map_err(io("socket write"))?;
+        stream
+            .write_all(&frame_header(bytes, monotonic_ns()))
+            .map_err(io("socket write"))?;
         stream.write_all(&payload).map_err(io("socket write"))?;
     }
     stream.read_exact(&mut ackb).map_err(io("socket ack"))?;
@@ -249,7 +279,11 @@ pub fn run_consumer(args: &ConsumerArgs) -> Result<(), BenchError> {
     let report = match args.mode.as_str() {
         "zero-copy" => consume_zero_copy(args)?,
         "socket" => consume_socket(args)?,
-        other => return Err(BenchError::Consumer(format!("unknown consumer mode '{other}'"))),
+        other => {
+            return Err(BenchError::Consumer(format!(
+                "unknown consumer mode '{other}'"
+            )))
+        }
     };
     let text = serde_json::to_vec(&report).map_err(|e| BenchError::Consumer(e.to_string()))?;
     std::fs::write(&args.result, text).map_err(io(format!("writing {}", args.result.display())))
@@ -258,14 +292,27 @@ pub fn run_consumer(args: &ConsumerArgs) -> Result<(), BenchError> {
 fn consume_zero_copy(args: &ConsumerArgs) -> Result<ConsumerReport, BenchError> {
     let transport = Transport::new(&args.prefix, "bench/consumer")?;
     let meter = Meter::new();
-    let mut ack = OutputPort::create(&transport, &meter, "ack", &ack_service(args.size), 1, OutputOptions::default())?;
+    let mut ack = OutputPort::create(
+        &transport,
+        &meter,
+        "ack",
+        &ack_service(args.size),
+        1,
+        OutputOptions::default(),
+    )?;
     let mut data = InputPort::open(&transport, &meter, "data", &data_service(args.size))?;
     let mut report = ConsumerReport::default();
     for i in 0..args.iters + 1 {
-        let Some(m) = data.recv()? else { return Err(BenchError::Consumer("stream ended early".into())) };
+        let Some(m) = data.recv()? else {
+            return Err(BenchError::Consumer("stream ended early".into()));
+        };
         let now = monotonic_ns();
         if m.blob().len() != args.size {
-            return Err(BenchError::Consumer(format!("got {} bytes, expected {}", m.blob().len(), args.size)));
+            return Err(BenchError::Consumer(format!(
+                "got {} bytes, expected {}",
+                m.blob().len(),
+                args.size
+            )));
         }
         // The first message maps the segment: warm-up, not measured.
         if i > 0 {
@@ -276,7 +323,9 @@ fn consume_zero_copy(args: &ConsumerArgs) -> Result<ConsumerReport, BenchError> 
     }
     let mut start = None;
     for _ in 0..args.iters {
-        let Some(m) = data.recv()? else { return Err(BenchError::Consumer("burst ended early".into())) };
+        let Some(m) = data.recv()? else {
+            return Err(BenchError::Consumer("burst ended early".into()));
+        };
         start.get_or_insert(m.sent_at_ns());
     }
     report.burst_ns = monotonic_ns().saturating_sub(start.unwrap_or(0));
@@ -299,7 +348,9 @@ fn consume_socket(args: &ConsumerArgs) -> Result<ConsumerReport, BenchError> {
         let mut stamp = [0u8; 8];
         stamp.copy_from_slice(&header[8..]);
         if u64::from_le_bytes(len) as usize != payload.len() {
-            return Err(BenchError::Consumer("socket message of unexpected length".into()));
+            return Err(BenchError::Consumer(
+                "socket message of unexpected length".into(),
+            ));
         }
         stream.read_exact(&mut payload).map_err(io("socket read"))?;
         Ok(u64::from_le_bytes(stamp))

@@ -26,12 +26,22 @@ pub struct FrameStoreWriter {
 impl FrameStoreWriter {
     /// Service sizing of a store of `capacity` frames of at most `max_message_bytes`.
     pub fn options(capacity: usize, max_message_bytes: usize) -> OutputOptions {
-        OutputOptions { initial_max_len: max_message_bytes.max(1) + crate::wire::BLOB_ALIGN, buffer: 4, max_borrowed: capacity.max(1) + 2, growable: false }
+        OutputOptions {
+            initial_max_len: max_message_bytes.max(1) + crate::wire::BLOB_ALIGN,
+            buffer: 4,
+            max_borrowed: capacity.max(1) + 2,
+            growable: false,
+        }
     }
 
     pub(crate) fn new(port: OutputPort, prefix: String) -> Self {
         port.stats().borrow_mut().direction = "store_out".into();
-        FrameStoreWriter { port, prefix, published: 0, chunk_bytes: 0 }
+        FrameStoreWriter {
+            port,
+            prefix,
+            published: 0,
+            chunk_bytes: 0,
+        }
     }
 
     /// Publishes frame `index` (meta + pixels written in place by `fill`).
@@ -88,14 +98,23 @@ pub struct FrameStoreReader {
 impl FrameStoreReader {
     pub(crate) fn new(input: InputPort) -> Self {
         input.stats().borrow_mut().direction = "store_in".into();
-        FrameStoreReader { input, frames: BTreeMap::new(), peak: 0 }
+        FrameStoreReader {
+            input,
+            frames: BTreeMap::new(),
+            peak: 0,
+        }
     }
 
     /// Frame `index`, waiting until it arrives; `None` when the stream ended without it (or
     /// it was released).
     pub fn get(&mut self, index: u64) -> Result<Option<&Received>, TransportError> {
         while !self.frames.contains_key(&index) {
-            if self.input.is_ended() || self.frames.last_key_value().is_some_and(|(k, _)| *k > index) {
+            if self.input.is_ended()
+                || self
+                    .frames
+                    .last_key_value()
+                    .is_some_and(|(k, _)| *k > index)
+            {
                 return Ok(None);
             }
             if self.receive_blocking()?.is_none() {

@@ -35,8 +35,11 @@ pub fn init_iceoryx_logging() {
 /// The iceoryx2 configuration of a run with resource prefix `prefix`.
 pub fn config_for_prefix(prefix: &str) -> Result<Config, TransportError> {
     let mut config = Config::default();
-    config.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| TransportError::InvalidName { name: prefix.to_string(), detail: format!("{e:?}") })?;
+    config.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|e| TransportError::InvalidName {
+            name: prefix.to_string(),
+            detail: format!("{e:?}"),
+        })?;
     Ok(config)
 }
 
@@ -48,7 +51,9 @@ pub struct Transport {
 
 impl std::fmt::Debug for Transport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Transport").field("prefix", &self.prefix).finish()
+        f.debug_struct("Transport")
+            .field("prefix", &self.prefix)
+            .finish()
     }
 }
 
@@ -58,15 +63,20 @@ impl Transport {
     pub fn new(prefix: &str, name: &str) -> Result<Self, TransportError> {
         init_iceoryx_logging();
         let config = config_for_prefix(prefix)?;
-        let node_name = NodeName::new(name)
-            .map_err(|e| TransportError::InvalidName { name: name.to_string(), detail: format!("{e:?}") })?;
+        let node_name = NodeName::new(name).map_err(|e| TransportError::InvalidName {
+            name: name.to_string(),
+            detail: format!("{e:?}"),
+        })?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| TransportError::iox("node creation", name, e))?;
-        Ok(Transport { node, prefix: prefix.to_string() })
+        Ok(Transport {
+            node,
+            prefix: prefix.to_string(),
+        })
     }
 
     pub fn node(&self) -> &Node<ipc::Service> {
@@ -80,8 +90,10 @@ impl Transport {
 
 /// Converts a string into an iceoryx2 service name.
 pub(crate) fn service_name(name: &str) -> Result<ServiceName, TransportError> {
-    ServiceName::new(name)
-        .map_err(|e| TransportError::InvalidName { name: name.to_string(), detail: format!("{e:?}") })
+    ServiceName::new(name).map_err(|e| TransportError::InvalidName {
+        name: name.to_string(),
+        detail: format!("{e:?}"),
+    })
 }
 
 /// What [`remove_stale_nodes`] found.
@@ -129,7 +141,9 @@ pub fn list_prefix_files(prefix: &str) -> Vec<PathBuf> {
 }
 
 fn collect_prefixed(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>, depth: usize) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for entry in entries.flatten() {
         let path = entry.path();
         let name = entry.file_name();
@@ -148,11 +162,20 @@ fn collect_prefixed(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>, depth: u
 pub fn remove_prefix_files(prefix: &str) -> Result<Vec<PathBuf>, TransportError> {
     let files = list_prefix_files(prefix);
     for path in &files {
-        let result = if path.is_dir() { std::fs::remove_dir_all(path) } else { std::fs::remove_file(path) };
+        let result = if path.is_dir() {
+            std::fs::remove_dir_all(path)
+        } else {
+            std::fs::remove_file(path)
+        };
         match result {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(TransportError::Io { path: path.display().to_string(), source: e }),
+            Err(e) => {
+                return Err(TransportError::Io {
+                    path: path.display().to_string(),
+                    source: e,
+                })
+            }
         }
     }
     Ok(files)
@@ -165,7 +188,9 @@ pub fn shm_usage(prefix: &str) -> (u64, u64) {
     use std::os::unix::fs::MetadataExt;
     let mut apparent = 0;
     let mut resident = 0;
-    let Ok(entries) = std::fs::read_dir(SHM_DIR) else { return (0, 0) };
+    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
+        return (0, 0);
+    };
     for entry in entries.flatten() {
         if !entry.file_name().to_string_lossy().starts_with(prefix) {
             continue;

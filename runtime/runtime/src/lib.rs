@@ -10,7 +10,9 @@ pub mod stats;
 pub mod wire;
 
 pub use error::{is_stop, TransportError};
-pub use iox::{list_prefix_files, remove_prefix_files, remove_stale_nodes, shm_usage, StaleCleanup, Transport};
+pub use iox::{
+    list_prefix_files, remove_prefix_files, remove_stale_nodes, shm_usage, StaleCleanup, Transport,
+};
 pub use pubsub::{recv_any, InputPort, OutputOptions, OutputPort, Received, Recv};
 pub use stats::{Meter, NodeStats, PortStats};
 pub mod frame_store;
@@ -21,7 +23,9 @@ pub mod stage;
 pub use frame_store::{FrameStoreReader, FrameStoreWriter};
 pub use params::{decode_params, ParamsError};
 pub use reqres::{ClientPort, Request, Response, ServerPort};
-pub use stage::{entry, init_tracing, read_node_config, stage_main, PortOptions, Stage, StageContext, StageEntry};
+pub use stage::{
+    entry, init_tracing, read_node_config, stage_main, PortOptions, Stage, StageContext, StageEntry,
+};
 pub mod test_stages;
 
 pub use test_stages::TEST_DESCRIPTORS;

@@ -19,16 +19,26 @@ pub struct ParamsError {
 /// Decoding goes through the compact JSON text so that serde_json's error position can be
 /// mapped back to the key it falls in: type errors then name their field even though
 /// serde's messages do not.
-pub fn decode_params<P: DeserializeOwned>(node: &str, kind: &str, params: &serde_json::Value) -> Result<P, ParamsError> {
+pub fn decode_params<P: DeserializeOwned>(
+    node: &str,
+    kind: &str,
+    params: &serde_json::Value,
+) -> Result<P, ParamsError> {
     let text = params.to_string();
     serde_json::from_str::<P>(&text).map_err(|e| {
         let detail = strip_position(&e.to_string());
         let named = detail.contains("field `");
-        let field = if named { None } else { key_before(&text, e.column()) };
+        let field = if named {
+            None
+        } else {
+            key_before(&text, e.column())
+        };
         ParamsError {
             node: node.to_string(),
             kind: kind.to_string(),
-            field: field.map(|f| format!(" at field `{f}`")).unwrap_or_default(),
+            field: field
+                .map(|f| format!(" at field `{f}`"))
+                .unwrap_or_default(),
             detail,
         }
     })
@@ -94,10 +104,16 @@ mod tests {
     fn unknown_and_missing_fields_are_named() {
         let v = serde_json::json!({"frames": 3, "name": "a", "bogus": 1});
         let e = decode_params::<P>("n1", "k.x", &v).unwrap_err().to_string();
-        assert!(e.starts_with("node 'n1' (kind k.x): bad parameters: unknown field `bogus`"), "{e}");
+        assert!(
+            e.starts_with("node 'n1' (kind k.x): bad parameters: unknown field `bogus`"),
+            "{e}"
+        );
         let v = serde_json::json!({"name": "a"});
         let e = decode_params::<P>("n1", "k.x", &v).unwrap_err().to_string();
-        assert_eq!(e, "node 'n1' (kind k.x): bad parameters: missing field `frames`");
+        assert_eq!(
+            e,
+            "node 'n1' (kind k.x): bad parameters: missing field `frames`"
+        );
     }
 
     #[test]

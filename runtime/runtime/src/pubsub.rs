@@ -53,7 +53,12 @@ pub struct OutputOptions {
 
 impl Default for OutputOptions {
     fn default() -> Self {
-        OutputOptions { initial_max_len: 64 * 1024, buffer: 4, max_borrowed: 2, growable: true }
+        OutputOptions {
+            initial_max_len: 64 * 1024,
+            buffer: 4,
+            max_borrowed: 2,
+            growable: true,
+        }
     }
 }
 
@@ -75,7 +80,10 @@ pub struct OutputPort {
 
 impl std::fmt::Debug for OutputPort {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("OutputPort").field("port", &self.port).field("service", &self.service).finish()
+        f.debug_struct("OutputPort")
+            .field("port", &self.port)
+            .field("service", &self.service)
+            .finish()
     }
 }
 
@@ -122,7 +130,11 @@ impl OutputPort {
         let publisher = factory
             .publisher_builder()
             .initial_max_slice_len(options.initial_max_len.max(1))
-            .allocation_strategy(if options.growable { AllocationStrategy::PowerOfTwo } else { AllocationStrategy::Static })
+            .allocation_strategy(if options.growable {
+                AllocationStrategy::PowerOfTwo
+            } else {
+                AllocationStrategy::Static
+            })
             .max_loaned_samples(2)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .create()
@@ -136,7 +148,10 @@ impl OutputPort {
             .max_nodes(slots + 1)
             .create()
             .map_err(|e| TransportError::iox("event create", service, e))?;
-        let notifier = event.notifier_builder().create().map_err(|e| TransportError::iox("notifier create", service, e))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| TransportError::iox("notifier create", service, e))?;
         Ok(OutputPort {
             port: port.to_string(),
             service: service.to_string(),
@@ -256,7 +271,10 @@ impl OutputPort {
         flags: u32,
     ) -> Result<(), TransportError> {
         if self.closed {
-            return Err(TransportError::CorruptMessage(format!("send on closed port '{}'", self.port)));
+            return Err(TransportError::CorruptMessage(format!(
+                "send on closed port '{}'",
+                self.port
+            )));
         }
         self.wait_for_consumers()?;
         self.seq += 1;
@@ -270,7 +288,12 @@ impl OutputPort {
             let layout = Layout::at(sample.payload_mut().as_ptr() as usize, meta.len(), blob_len);
             {
                 let header = sample.user_header_mut();
-                *header = MsgHeader { seq: self.seq, key: key.unwrap_or(self.seq), flags, ..MsgHeader::default() };
+                *header = MsgHeader {
+                    seq: self.seq,
+                    key: key.unwrap_or(self.seq),
+                    flags,
+                    ..MsgHeader::default()
+                };
                 layout.write_to(header);
             }
             let payload = uninit_as_bytes(sample.payload_mut());
@@ -282,8 +305,14 @@ impl OutputPort {
             // SAFETY: every byte of the payload was written above (meta, padding, blob via
             // `fill`, which receives the bytes as initialised shared memory).
             let sample = unsafe { sample.assume_init() };
-            let delivered = sample.send().map_err(|e| TransportError::iox("send", &self.service, e))?;
-            let expected = self.factory.dynamic_config().number_of_subscribers().min(self.consumers);
+            let delivered = sample
+                .send()
+                .map_err(|e| TransportError::iox("send", &self.service, e))?;
+            let expected = self
+                .factory
+                .dynamic_config()
+                .number_of_subscribers()
+                .min(self.consumers);
             if delivered >= expected {
                 break layout.total();
             }
@@ -304,7 +333,9 @@ impl OutputPort {
             }
             std::thread::sleep(Duration::from_micros(200));
         };
-        self.notifier.notify().map_err(|e| TransportError::iox("notify", &self.service, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| TransportError::iox("notify", &self.service, e))?;
         if flags & FLAG_END_OF_STREAM == 0 {
             let mut stats = self.stats.borrow_mut();
             stats.messages += 1;
@@ -376,7 +407,9 @@ pub struct Received {
 
 impl std::fmt::Debug for Received {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Received").field("header", self.sample.user_header()).finish()
+        f.debug_struct("Received")
+            .field("header", self.sample.user_header())
+            .finish()
     }
 }
 
@@ -401,14 +434,22 @@ pub struct InputPort {
 
 impl std::fmt::Debug for InputPort {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("InputPort").field("port", &self.port).field("service", &self.service).finish()
+        f.debug_struct("InputPort")
+            .field("port", &self.port)
+            .field("service", &self.service)
+            .finish()
     }
 }
 
 impl InputPort {
     /// Opens input `port` reading the output service `service`, waiting (bounded) until
     /// its producer has created it.
-    pub fn open(transport: &Transport, meter: &Meter, port: &str, service: &str) -> Result<Self, TransportError> {
+    pub fn open(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+    ) -> Result<Self, TransportError> {
         Self::open_with_direction(transport, meter, port, service, "in")
     }
 
@@ -437,7 +478,13 @@ impl InputPort {
             Ok(())
         };
         let factory = loop {
-            match transport.node().service_builder(&name).publish_subscribe::<[u8]>().user_header::<MsgHeader>().open() {
+            match transport
+                .node()
+                .service_builder(&name)
+                .publish_subscribe::<[u8]>()
+                .user_header::<MsgHeader>()
+                .open()
+            {
                 Ok(f) if f.dynamic_config().number_of_publishers() > 0 => break f,
                 Ok(_) => wait("its publisher")?,
                 Err(_) => wait("the producer to create the service")?,
@@ -450,9 +497,14 @@ impl InputPort {
             }
         };
         meter.add_blocked(start.elapsed());
-        let listener = event.listener_builder().create().map_err(|e| TransportError::iox("listener create", service, e))?;
-        let subscriber =
-            factory.subscriber_builder().create().map_err(|e| TransportError::iox("subscriber create", service, e))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| TransportError::iox("listener create", service, e))?;
+        let subscriber = factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| TransportError::iox("subscriber create", service, e))?;
         Ok(InputPort {
             port: port.to_string(),
             service: service.to_string(),
@@ -549,7 +601,10 @@ impl InputPort {
 
     fn receive_one(&mut self) -> Result<Option<Received>, TransportError> {
         loop {
-            let Some(sample) = self.subscriber.receive().map_err(|e| TransportError::iox("receive", &self.service, e))?
+            let Some(sample) = self
+                .subscriber
+                .receive()
+                .map_err(|e| TransportError::iox("receive", &self.service, e))?
             else {
                 return Ok(None);
             };
@@ -579,7 +634,9 @@ impl InputPort {
         if self.last_message.elapsed() > REAP_AFTER && self.last_reap.elapsed() > REAP_AFTER {
             self.last_reap = Instant::now();
             match crate::iox::remove_stale_nodes(&self.prefix) {
-                Ok(r) if r.dead_removed > 0 => tracing::warn!(port = %self.port, "removed {} dead node(s)", r.dead_removed),
+                Ok(r) if r.dead_removed > 0 => {
+                    tracing::warn!(port = %self.port, "removed {} dead node(s)", r.dead_removed)
+                }
                 Ok(_) => {}
                 Err(e) => tracing::debug!(port = %self.port, "dead node check failed: {e}"),
             }
@@ -588,7 +645,9 @@ impl InputPort {
 
     /// Consumes pending wake-up events so that a level-triggered wait does not spin.
     pub(crate) fn drain_events(&self) -> Result<(), TransportError> {
-        self.listener.try_wait(|_| {}).map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+        self.listener
+            .try_wait(|_| {})
+            .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
         Ok(())
     }
 
@@ -612,7 +671,10 @@ pub enum Recv {
 /// Waits on several inputs at once: the next message from any of them as `(index, message)`,
 /// or `None` once every input ended. Inputs are served round-robin from `*cursor` so that a
 /// busy input cannot starve the others.
-pub fn recv_any(inputs: &mut [&mut InputPort], cursor: &mut usize) -> Result<Option<(usize, Received)>, TransportError> {
+pub fn recv_any(
+    inputs: &mut [&mut InputPort],
+    cursor: &mut usize,
+) -> Result<Option<(usize, Received)>, TransportError> {
     let n = inputs.len();
     if n == 0 {
         return Ok(None);
@@ -650,7 +712,8 @@ pub fn recv_any(inputs: &mut [&mut InputPort], cursor: &mut usize) -> Result<Opt
             );
         }
         let waited = Instant::now();
-        let result = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, WAIT_SLICE);
+        let result = waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, WAIT_SLICE);
         if let Some(first) = inputs.first() {
             first.meter.add_blocked(waited.elapsed());
         }

@@ -59,7 +59,10 @@ pub struct ServerPort {
 
 impl std::fmt::Debug for ServerPort {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ServerPort").field("port", &self.port).field("service", &self.service).finish()
+        f.debug_struct("ServerPort")
+            .field("port", &self.port)
+            .field("service", &self.service)
+            .finish()
     }
 }
 
@@ -100,8 +103,14 @@ impl ServerPort {
             .map_err(|e| TransportError::iox("server create", service, e))?;
         let req = event_service(transport, &req_event(service), slots, 1)?;
         let resp = event_service(transport, &resp_event(service), 1, slots)?;
-        let listener = req.listener_builder().create().map_err(|e| TransportError::iox("listener create", service, e))?;
-        let notifier = resp.notifier_builder().create().map_err(|e| TransportError::iox("notifier create", service, e))?;
+        let listener = req
+            .listener_builder()
+            .create()
+            .map_err(|e| TransportError::iox("listener create", service, e))?;
+        let notifier = resp
+            .notifier_builder()
+            .create()
+            .map_err(|e| TransportError::iox("notifier create", service, e))?;
         Ok(ServerPort {
             port: port.to_string(),
             service: service.to_string(),
@@ -128,15 +137,24 @@ impl ServerPort {
             return Ok(None);
         }
         loop {
-            self.listener.try_wait(|_| {}).map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
-            if let Some(active) =
-                self.server.receive().map_err(|e| TransportError::iox("receive request", &self.service, e))?
+            self.listener
+                .try_wait(|_| {})
+                .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+            if let Some(active) = self
+                .server
+                .receive()
+                .map_err(|e| TransportError::iox("receive request", &self.service, e))?
             {
                 let layout = Layout::from_header(active.user_header(), active.payload().len())?;
                 let mut stats = self.stats.borrow_mut();
                 stats.messages += 1;
                 stats.bytes += layout.total() as u64;
-                return Ok(Some(Request { active, layout, notifier: self.notifier.clone(), service: self.service.clone() }));
+                return Ok(Some(Request {
+                    active,
+                    layout,
+                    notifier: self.notifier.clone(),
+                    service: self.service.clone(),
+                }));
             }
             let connected = self.factory.dynamic_config().number_of_clients();
             if connected > 0 {
@@ -186,7 +204,10 @@ pub struct Request {
 
 impl std::fmt::Debug for Request {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Request").field("service", &self.service).field("header", self.active.user_header()).finish()
+        f.debug_struct("Request")
+            .field("service", &self.service)
+            .field("header", self.active.user_header())
+            .finish()
     }
 }
 
@@ -210,10 +231,18 @@ impl Request {
             .active
             .loan_slice_uninit(Layout::loan_len(meta.len(), blob_len))
             .map_err(|e| TransportError::iox("loan response", &self.service, e))?;
-        let layout = Layout::at(response.payload_mut().as_ptr() as usize, meta.len(), blob_len);
+        let layout = Layout::at(
+            response.payload_mut().as_ptr() as usize,
+            meta.len(),
+            blob_len,
+        );
         {
             let header = response.user_header_mut();
-            *header = MsgHeader { seq: self.active.user_header().seq, key: self.active.user_header().key, ..MsgHeader::default() };
+            *header = MsgHeader {
+                seq: self.active.user_header().seq,
+                key: self.active.user_header().key,
+                ..MsgHeader::default()
+            };
             layout.write_to(header);
         }
         let payload = uninit_as_bytes(response.payload_mut());
@@ -224,8 +253,12 @@ impl Request {
         response.user_header_mut().sent_at_ns = monotonic_ns();
         // SAFETY: meta, padding and blob were all written above.
         let response = unsafe { response.assume_init() };
-        response.send().map_err(|e| TransportError::iox("send response", &self.service, e))?;
-        self.notifier.notify().map_err(|e| TransportError::iox("notify", &self.service, e))?;
+        response
+            .send()
+            .map_err(|e| TransportError::iox("send response", &self.service, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| TransportError::iox("notify", &self.service, e))?;
         Ok(())
     }
 }
@@ -238,7 +271,9 @@ pub struct Response {
 
 impl std::fmt::Debug for Response {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Response").field("header", self.response.user_header()).finish()
+        f.debug_struct("Response")
+            .field("header", self.response.user_header())
+            .finish()
     }
 }
 
@@ -260,13 +295,21 @@ pub struct ClientPort {
 
 impl std::fmt::Debug for ClientPort {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ClientPort").field("port", &self.port).field("service", &self.service).finish()
+        f.debug_struct("ClientPort")
+            .field("port", &self.port)
+            .field("service", &self.service)
+            .finish()
     }
 }
 
 impl ClientPort {
     /// Opens service `service`, waiting (bounded) until its server exists.
-    pub fn open(transport: &Transport, meter: &Meter, port: &str, service: &str) -> Result<Self, TransportError> {
+    pub fn open(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+    ) -> Result<Self, TransportError> {
         let name = service_name(service)?;
         let start = Instant::now();
         let timeout = connect_timeout();
@@ -275,7 +318,11 @@ impl ClientPort {
                 return Err(TransportError::Stopped);
             }
             if start.elapsed() > timeout {
-                return Err(TransportError::Timeout { service: service.to_string(), what: what.to_string(), waited: start.elapsed() });
+                return Err(TransportError::Timeout {
+                    service: service.to_string(),
+                    what: what.to_string(),
+                    waited: start.elapsed(),
+                });
             }
             std::thread::sleep(Duration::from_millis(5));
             Ok(())
@@ -313,8 +360,14 @@ impl ClientPort {
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .create()
             .map_err(|e| TransportError::iox("client create", service, e))?;
-        let notifier = req.notifier_builder().create().map_err(|e| TransportError::iox("notifier create", service, e))?;
-        let listener = resp.listener_builder().create().map_err(|e| TransportError::iox("listener create", service, e))?;
+        let notifier = req
+            .notifier_builder()
+            .create()
+            .map_err(|e| TransportError::iox("notifier create", service, e))?;
+        let listener = resp
+            .listener_builder()
+            .create()
+            .map_err(|e| TransportError::iox("listener create", service, e))?;
         Ok(ClientPort {
             port: port.to_string(),
             service: service.to_string(),
@@ -353,12 +406,21 @@ impl ClientPort {
         self.seq += 1;
         let start = Instant::now();
         let (pending, sent_len) = loop {
-            let mut request =
-                client.loan_slice_uninit(loan_len).map_err(|e| TransportError::iox("loan request", &self.service, e))?;
-            let layout = Layout::at(request.payload_mut().as_ptr() as usize, meta.len(), blob_len);
+            let mut request = client
+                .loan_slice_uninit(loan_len)
+                .map_err(|e| TransportError::iox("loan request", &self.service, e))?;
+            let layout = Layout::at(
+                request.payload_mut().as_ptr() as usize,
+                meta.len(),
+                blob_len,
+            );
             {
                 let header = request.user_header_mut();
-                *header = MsgHeader { seq: self.seq, key: self.seq, ..MsgHeader::default() };
+                *header = MsgHeader {
+                    seq: self.seq,
+                    key: self.seq,
+                    ..MsgHeader::default()
+                };
                 layout.write_to(header);
             }
             let payload = uninit_as_bytes(request.payload_mut());
@@ -369,7 +431,9 @@ impl ClientPort {
             request.user_header_mut().sent_at_ns = monotonic_ns();
             // SAFETY: meta, padding and blob were all written above.
             let request = unsafe { request.assume_init() };
-            let pending = request.send().map_err(|e| TransportError::iox("send request", &self.service, e))?;
+            let pending = request
+                .send()
+                .map_err(|e| TransportError::iox("send request", &self.service, e))?;
             if pending.number_of_server_connections() > 0 {
                 break (pending, layout.total());
             }
@@ -383,16 +447,21 @@ impl ClientPort {
             }
             std::thread::sleep(Duration::from_micros(200));
         };
-        self.notifier.notify().map_err(|e| TransportError::iox("notify", &self.service, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| TransportError::iox("notify", &self.service, e))?;
         {
             let mut stats = self.stats.borrow_mut();
             stats.messages += 1;
             stats.bytes += sent_len as u64;
         }
         loop {
-            self.listener.try_wait(|_| {}).map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
-            if let Some(response) =
-                pending.receive().map_err(|e| TransportError::iox("receive response", &self.service, e))?
+            self.listener
+                .try_wait(|_| {})
+                .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+            if let Some(response) = pending
+                .receive()
+                .map_err(|e| TransportError::iox("receive response", &self.service, e))?
             {
                 let layout = Layout::from_header(response.user_header(), response.payload().len())?;
                 return Ok(Response { response, layout });

@@ -91,7 +91,9 @@ pub struct StageContext {
 
 impl std::fmt::Debug for StageContext {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("StageContext").field("id", &self.config.id).finish()
+        f.debug_struct("StageContext")
+            .field("id", &self.config.id)
+            .finish()
     }
 }
 
@@ -105,22 +107,52 @@ impl StageContext {
         for (port, wire) in &config.outputs {
             let consumers = wire.consumers as usize;
             let slot = if wire.service_port {
-                OutSlot::Server(Box::new(ServerPort::create(&transport, &meter, port, &wire.service, consumers, options.get(port))?))
+                OutSlot::Server(Box::new(ServerPort::create(
+                    &transport,
+                    &meter,
+                    port,
+                    &wire.service,
+                    consumers,
+                    options.get(port),
+                )?))
             } else {
-                OutSlot::Stream(Box::new(OutputPort::create(&transport, &meter, port, &wire.service, consumers, options.get(port))?))
+                OutSlot::Stream(Box::new(OutputPort::create(
+                    &transport,
+                    &meter,
+                    port,
+                    &wire.service,
+                    consumers,
+                    options.get(port),
+                )?))
             };
             outputs.insert(port.clone(), slot);
         }
         let mut inputs = BTreeMap::new();
         for (port, wire) in &config.inputs {
             let slot = if wire.service_port {
-                InSlot::Client(Box::new(ClientPort::open(&transport, &meter, port, &wire.service)?))
+                InSlot::Client(Box::new(ClientPort::open(
+                    &transport,
+                    &meter,
+                    port,
+                    &wire.service,
+                )?))
             } else {
-                InSlot::Stream(Box::new(InputPort::open(&transport, &meter, port, &wire.service)?))
+                InSlot::Stream(Box::new(InputPort::open(
+                    &transport,
+                    &meter,
+                    port,
+                    &wire.service,
+                )?))
             };
             inputs.insert(port.clone(), slot);
         }
-        Ok(StageContext { config, outputs, inputs, meter, transport })
+        Ok(StageContext {
+            config,
+            outputs,
+            inputs,
+            meter,
+            transport,
+        })
     }
 
     pub fn config(&self) -> &NodeConfig {
@@ -153,7 +185,11 @@ impl StageContext {
             Some(OutSlot::Stream(p)) => Ok(*p),
             Some(OutSlot::Server(s)) => {
                 self.outputs.insert(port.to_string(), OutSlot::Server(s));
-                Err(TransportError::WrongPortKind { port: port.to_string(), expected: "stream output", actual: "server" })
+                Err(TransportError::WrongPortKind {
+                    port: port.to_string(),
+                    expected: "stream output",
+                    actual: "server",
+                })
             }
             None => Err(self.missing(port, self.config.outputs.contains_key(port))),
         }
@@ -165,7 +201,11 @@ impl StageContext {
             Some(InSlot::Stream(p)) => Ok(*p),
             Some(InSlot::Client(c)) => {
                 self.inputs.insert(port.to_string(), InSlot::Client(c));
-                Err(TransportError::WrongPortKind { port: port.to_string(), expected: "stream input", actual: "client" })
+                Err(TransportError::WrongPortKind {
+                    port: port.to_string(),
+                    expected: "stream input",
+                    actual: "client",
+                })
             }
             None => Err(self.missing(port, self.config.inputs.contains_key(port))),
         }
@@ -186,7 +226,11 @@ impl StageContext {
             Some(OutSlot::Server(s)) => Ok(*s),
             Some(OutSlot::Stream(p)) => {
                 self.outputs.insert(port.to_string(), OutSlot::Stream(p));
-                Err(TransportError::WrongPortKind { port: port.to_string(), expected: "server", actual: "stream output" })
+                Err(TransportError::WrongPortKind {
+                    port: port.to_string(),
+                    expected: "server",
+                    actual: "stream output",
+                })
             }
             None => Err(self.missing(port, self.config.outputs.contains_key(port))),
         }
@@ -198,7 +242,11 @@ impl StageContext {
             Some(InSlot::Client(c)) => Ok(*c),
             Some(InSlot::Stream(p)) => {
                 self.inputs.insert(port.to_string(), InSlot::Stream(p));
-                Err(TransportError::WrongPortKind { port: port.to_string(), expected: "client", actual: "stream input" })
+                Err(TransportError::WrongPortKind {
+                    port: port.to_string(),
+                    expected: "client",
+                    actual: "stream input",
+                })
             }
             None => Err(self.missing(port, self.config.inputs.contains_key(port))),
         }
@@ -207,7 +255,8 @@ impl StageContext {
     /// Takes stream output `port` as a frame store writer (size it with
     /// [`PortOptions::frame_store`]).
     pub fn frame_store_writer(&mut self, port: &str) -> Result<FrameStoreWriter, TransportError> {
-        self.output(port).map(|p| FrameStoreWriter::new(p, self.config.iceoryx_prefix.clone()))
+        self.output(port)
+            .map(|p| FrameStoreWriter::new(p, self.config.iceoryx_prefix.clone()))
     }
 
     /// Takes stream input `port` as a frame store reader (random access by frame index).
@@ -256,13 +305,18 @@ pub struct StageEntry {
 
 impl std::fmt::Debug for StageEntry {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("StageEntry").field("kind", &self.kind).finish()
+        f.debug_struct("StageEntry")
+            .field("kind", &self.kind)
+            .finish()
     }
 }
 
 /// Hosts stage `S` under `kind`.
 pub fn entry<S: Stage>(kind: &'static str) -> StageEntry {
-    StageEntry { kind, run: run_stage::<S> }
+    StageEntry {
+        kind,
+        run: run_stage::<S>,
+    }
 }
 
 /// Entry point of a stage binary: parses `--node PATH`, reads the node configuration,
@@ -275,7 +329,11 @@ pub fn stage_main(entries: &[StageEntry]) -> ExitCode {
         Ok(p) => p,
         Err(msg) => {
             let kinds: Vec<&str> = entries.iter().map(|e| e.kind).collect();
-            eprintln!("error: {msg}\nusage: {} --node NODE.json   (hosts kinds: {})", binary_name(), kinds.join(", "));
+            eprintln!(
+                "error: {msg}\nusage: {} --node NODE.json   (hosts kinds: {})",
+                binary_name(),
+                kinds.join(", ")
+            );
             return ExitCode::from(EXIT_USAGE);
         }
     };
@@ -302,7 +360,10 @@ pub fn stage_main(entries: &[StageEntry]) -> ExitCode {
 }
 
 fn binary_name() -> String {
-    std::env::args().next().map(|a| a.rsplit('/').next().unwrap_or("stage").to_string()).unwrap_or_default()
+    std::env::args()
+        .next()
+        .map(|a| a.rsplit('/').next().unwrap_or("stage").to_string())
+        .unwrap_or_default()
 }
 
 fn parse_node_arg(args: &[String]) -> Result<PathBuf, String> {
@@ -317,12 +378,14 @@ fn parse_node_arg(args: &[String]) -> Result<PathBuf, String> {
             return Err(format!("unexpected argument '{a}'"));
         }
     }
-    path.map(PathBuf::from).ok_or_else(|| "missing --node PATH".to_string())
+    path.map(PathBuf::from)
+        .ok_or_else(|| "missing --node PATH".to_string())
 }
 
 /// Reads a node configuration file.
 pub fn read_node_config(path: &Path) -> anyhow::Result<NodeConfig> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading node config {}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading node config {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing node config {}", path.display()))
 }
 
@@ -408,6 +471,9 @@ mod tests {
         assert_eq!(a(&["--node=y.json"]), Ok(PathBuf::from("y.json")));
         assert_eq!(a(&[]), Err("missing --node PATH".to_string()));
         assert_eq!(a(&["--node"]), Err("--node needs a path".to_string()));
-        assert_eq!(a(&["--bogus"]), Err("unexpected argument '--bogus'".to_string()));
+        assert_eq!(
+            a(&["--bogus"]),
+            Err("unexpected argument '--bogus'".to_string())
+        );
     }
 }

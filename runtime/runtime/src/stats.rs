@@ -65,7 +65,12 @@ impl Meter {
         Self::default()
     }
 
-    pub(crate) fn register(&self, port: &str, direction: &str, service: &str) -> Rc<RefCell<PortStats>> {
+    pub(crate) fn register(
+        &self,
+        port: &str,
+        direction: &str,
+        service: &str,
+    ) -> Rc<RefCell<PortStats>> {
         let stats = Rc::new(RefCell::new(PortStats {
             port: port.to_string(),
             direction: direction.to_string(),
@@ -87,7 +92,12 @@ impl Meter {
 
     /// A snapshot of every port's counters.
     pub fn ports(&self) -> Vec<PortStats> {
-        self.inner.ports.borrow().iter().map(|p| p.borrow().clone()).collect()
+        self.inner
+            .ports
+            .borrow()
+            .iter()
+            .map(|p| p.borrow().clone())
+            .collect()
     }
 
     /// Totals for a node that ran for `wall`.

@@ -103,7 +103,8 @@ pub fn test_entries() -> Vec<StageEntry> {
 /// The 8 bytes at word position `w` of frame `index`: cheap, different for every frame
 /// and position.
 pub fn pattern_word(index: u64, w: usize) -> u64 {
-    let x = (w as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_mul(0x85EB_CA6B_C2B2_AE35);
+    let x =
+        (w as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_mul(0x85EB_CA6B_C2B2_AE35);
     x ^ (x >> 29)
 }
 
@@ -191,7 +192,13 @@ impl Stage for TestSource {
         if self.p.store {
             PortOptions::default().frame_store("frames", self.p.frames as usize, bytes)
         } else {
-            PortOptions::default().output("frames", crate::OutputOptions { initial_max_len: bytes, ..Default::default() })
+            PortOptions::default().output(
+                "frames",
+                crate::OutputOptions {
+                    initial_max_len: bytes,
+                    ..Default::default()
+                },
+            )
         }
     }
 
@@ -218,7 +225,11 @@ impl Stage for TestSource {
                 let meta = make(index, &mut pixels);
                 store.publish(index, &meta, n, |buf| buf.copy_from_slice(&pixels))?;
             }
-            tracing::info!(frames = store.published(), shm_bytes = store.shm_bytes(), "frame store published");
+            tracing::info!(
+                frames = store.published(),
+                shm_bytes = store.shm_bytes(),
+                "frame store published"
+            );
             store.finish()?;
         } else {
             let mut out = ctx.output("frames")?;
@@ -247,7 +258,13 @@ impl Stage for Passthrough {
     }
 
     fn port_options(&self) -> PortOptions {
-        PortOptions::default().output("out", crate::OutputOptions { initial_max_len: 1 << 20, ..Default::default() })
+        PortOptions::default().output(
+            "out",
+            crate::OutputOptions {
+                initial_max_len: 1 << 20,
+                ..Default::default()
+            },
+        )
     }
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
@@ -281,17 +298,29 @@ fn write_result(ctx: &StageContext, result: &SinkResult) -> anyhow::Result<PathB
 }
 
 /// Checks one received test frame; `expected_pixels` is scratch space.
-fn check_frame(meta: &TestFrame, blob: &[u8], expected_index: Option<u64>, scratch: &mut Vec<u8>) -> Vec<String> {
+fn check_frame(
+    meta: &TestFrame,
+    blob: &[u8],
+    expected_index: Option<u64>,
+    scratch: &mut Vec<u8>,
+) -> Vec<String> {
     let mut errors = Vec::new();
     let f = &meta.frame;
     if let Some(e) = expected_index {
         if f.index != e {
-            errors.push(format!("frame {} arrived where frame {e} was expected", f.index));
+            errors.push(format!(
+                "frame {} arrived where frame {e} was expected",
+                f.index
+            ));
         }
     }
     let n = f.width as usize * f.height as usize * 3;
     if blob.len() != n {
-        errors.push(format!("frame {}: {} pixel bytes, expected {n}", f.index, blob.len()));
+        errors.push(format!(
+            "frame {}: {} pixel bytes, expected {n}",
+            f.index,
+            blob.len()
+        ));
         return errors;
     }
     if checksum(blob) != meta.checksum {
@@ -327,7 +356,10 @@ impl Stage for ChecksumSink {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut input = ctx.input("in")?;
-        let mut result = SinkResult { expected: self.p.expect, ..Default::default() };
+        let mut result = SinkResult {
+            expected: self.p.expect,
+            ..Default::default()
+        };
         let mut scratch = Vec::new();
         while let Some(m) = input.recv()? {
             let meta: TestFrame = m.meta()?;
@@ -336,11 +368,20 @@ impl Stage for ChecksumSink {
             result.received += 1;
         }
         if result.received != self.p.expect {
-            result.errors.push(format!("received {} frames, expected {}", result.received, self.p.expect));
+            result.errors.push(format!(
+                "received {} frames, expected {}",
+                result.received, self.p.expect
+            ));
         }
         result.ok = result.errors.is_empty();
         let path = write_result(ctx, &result)?;
-        anyhow::ensure!(result.ok, "{} error(s), first: {} (see {})", result.errors.len(), result.errors[0], path.display());
+        anyhow::ensure!(
+            result.ok,
+            "{} error(s), first: {} (see {})",
+            result.errors.len(),
+            result.errors[0],
+            path.display()
+        );
         Ok(())
     }
 }
@@ -408,7 +449,9 @@ impl Stage for Crash {
             self.crash();
         }
         let mut out = ctx.output("out")?;
-        let Some(mut input) = ctx.optional_input("in")? else { self.crash() };
+        let Some(mut input) = ctx.optional_input("in")? else {
+            self.crash()
+        };
         let mut count = 0;
         while let Some(m) = input.recv()? {
             let meta: serde_json::Value = m.meta()?;
@@ -418,7 +461,10 @@ impl Stage for Crash {
                 self.crash();
             }
         }
-        anyhow::bail!("input ended after {count} messages, before the crash at {}", self.p.after)
+        anyhow::bail!(
+            "input ended after {count} messages, before the crash at {}",
+            self.p.after
+        )
     }
 }
 
@@ -437,7 +483,10 @@ impl Stage for StoreReader {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut store = ctx.frame_store_reader("frames")?;
-        let mut result = SinkResult { expected: self.p.expect, ..Default::default() };
+        let mut result = SinkResult {
+            expected: self.p.expect,
+            ..Default::default()
+        };
         let held = store.fill()?;
         result.received = held as u64;
         let (apparent, resident) = crate::iox::shm_usage(&ctx.config().iceoryx_prefix);
@@ -452,19 +501,34 @@ impl Stage for StoreReader {
                 Some(m) => {
                     let meta: TestFrame = m.meta()?;
                     if meta.frame.index != index {
-                        result.errors.push(format!("store returned frame {} for index {index}", meta.frame.index));
+                        result.errors.push(format!(
+                            "store returned frame {} for index {index}",
+                            meta.frame.index
+                        ));
                     }
-                    result.errors.extend(check_frame(&meta, m.blob(), None, &mut scratch));
+                    result
+                        .errors
+                        .extend(check_frame(&meta, m.blob(), None, &mut scratch));
                 }
-                None => result.errors.push(format!("frame {index} missing from the store")),
+                None => result
+                    .errors
+                    .push(format!("frame {index} missing from the store")),
             }
         }
         if result.received != n {
-            result.errors.push(format!("held {} frames, expected {n}", result.received));
+            result
+                .errors
+                .push(format!("held {} frames, expected {n}", result.received));
         }
         result.ok = result.errors.is_empty();
         let path = write_result(ctx, &result)?;
-        anyhow::ensure!(result.ok, "{} error(s), first: {} (see {})", result.errors.len(), result.errors[0], path.display());
+        anyhow::ensure!(
+            result.ok,
+            "{} error(s), first: {} (see {})",
+            result.errors.len(),
+            result.errors[0],
+            path.display()
+        );
         Ok(())
     }
 }
@@ -518,7 +582,10 @@ impl Stage for ScoreServer {
         while let Some(request) = server.recv()? {
             let ScoreRequest { index } = request.meta()?;
             fill_pattern(index, &mut pixels);
-            let response = ScoreResponse { index, checksum: checksum(&pixels) };
+            let response = ScoreResponse {
+                index,
+                checksum: checksum(&pixels),
+            };
             request.respond_with_blob(&response, n, |buf| buf.copy_from_slice(&pixels))?;
         }
         Ok(())
@@ -551,24 +618,37 @@ impl Stage for ScoreClient {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut client = ctx.client("score")?;
-        let mut result = SinkResult { expected: self.p.calls, ..Default::default() };
+        let mut result = SinkResult {
+            expected: self.p.calls,
+            ..Default::default()
+        };
         for k in 0..self.p.calls {
             let index = (k * 37) % 1000;
             let response = client.call(&ScoreRequest { index })?;
             let meta: ScoreResponse = response.meta()?;
             if meta.index != index || checksum(response.blob()) != meta.checksum {
-                result.errors.push(format!("bad answer for index {index}: {meta:?}"));
+                result
+                    .errors
+                    .push(format!("bad answer for index {index}: {meta:?}"));
             }
             let mut expected = vec![0u8; response.blob().len()];
             fill_pattern(index, &mut expected);
             if expected.as_slice() != response.blob() {
-                result.errors.push(format!("pixels of index {index} differ"));
+                result
+                    .errors
+                    .push(format!("pixels of index {index} differ"));
             }
             result.received += 1;
         }
         result.ok = result.errors.is_empty();
         let path = write_result(ctx, &result)?;
-        anyhow::ensure!(result.ok, "{} error(s), first: {} (see {})", result.errors.len(), result.errors[0], path.display());
+        anyhow::ensure!(
+            result.ok,
+            "{} error(s), first: {} (see {})",
+            result.errors.len(),
+            result.errors[0],
+            path.display()
+        );
         Ok(())
     }
 }
@@ -605,17 +685,25 @@ mod tests {
             let mut obj = serde_json::Map::new();
             for p in d.params {
                 let lit = p.default.unwrap_or("0");
-                let v: toml::Value = toml::from_str(&format!("v = {lit}")).map(|t: toml::Table| t["v"].clone()).unwrap();
+                let v: toml::Value = toml::from_str(&format!("v = {lit}"))
+                    .map(|t: toml::Table| t["v"].clone())
+                    .unwrap();
                 obj.insert(p.name.to_string(), serde_json::to_value(v).unwrap());
             }
             let v = serde_json::Value::Object(obj);
             let ok = match d.kind {
                 "test.source" => crate::decode_params::<SourceParams>("n", d.kind, &v).is_ok(),
                 "test.passthrough" => crate::decode_params::<NoParams>("n", d.kind, &v).is_ok(),
-                "test.checksum_sink" | "test.store_reader" => crate::decode_params::<SinkParams>("n", d.kind, &v).is_ok(),
+                "test.checksum_sink" | "test.store_reader" => {
+                    crate::decode_params::<SinkParams>("n", d.kind, &v).is_ok()
+                }
                 "test.crash" => crate::decode_params::<CrashParams>("n", d.kind, &v).is_ok(),
-                "test.score_server" => crate::decode_params::<ScoreServerParams>("n", d.kind, &v).is_ok(),
-                "test.score_client" => crate::decode_params::<ScoreClientParams>("n", d.kind, &v).is_ok(),
+                "test.score_server" => {
+                    crate::decode_params::<ScoreServerParams>("n", d.kind, &v).is_ok()
+                }
+                "test.score_client" => {
+                    crate::decode_params::<ScoreClientParams>("n", d.kind, &v).is_ok()
+                }
                 other => panic!("undescribed kind {other}"),
             };
             assert!(ok, "defaults of {} do not decode", d.kind);

@@ -61,8 +61,16 @@ impl Layout {
     /// page-aligned address, so an offset aligned in the producer is aligned in every
     /// consumer too.
     pub fn at(base: usize, meta_len: usize, blob_len: usize) -> Self {
-        let blob_offset = if blob_len == 0 { meta_len } else { align_up(base + meta_len, BLOB_ALIGN) - base };
-        Layout { meta_len, blob_offset, blob_len }
+        let blob_offset = if blob_len == 0 {
+            meta_len
+        } else {
+            align_up(base + meta_len, BLOB_ALIGN) - base
+        };
+        Layout {
+            meta_len,
+            blob_offset,
+            blob_len,
+        }
     }
 
     /// Bytes to loan so that any base address fits meta, padding and blob.
@@ -83,16 +91,23 @@ impl Layout {
     /// that a corrupt header can never index out of bounds.
     pub fn from_header(header: &MsgHeader, payload_len: usize) -> Result<Self, TransportError> {
         let meta_len = header.meta_len as usize;
-        let blob_offset = usize::try_from(header.blob_offset).map_err(|_| bad(header, payload_len))?;
+        let blob_offset =
+            usize::try_from(header.blob_offset).map_err(|_| bad(header, payload_len))?;
         let blob_len = usize::try_from(header.blob_len).map_err(|_| bad(header, payload_len))?;
-        let end = blob_offset.checked_add(blob_len).ok_or_else(|| bad(header, payload_len))?;
+        let end = blob_offset
+            .checked_add(blob_len)
+            .ok_or_else(|| bad(header, payload_len))?;
         if meta_len > payload_len || end > payload_len {
             return Err(bad(header, payload_len));
         }
         if blob_len > 0 && (blob_offset < meta_len || blob_offset - meta_len >= BLOB_ALIGN) {
             return Err(bad(header, payload_len));
         }
-        Ok(Layout { meta_len, blob_offset, blob_len })
+        Ok(Layout {
+            meta_len,
+            blob_offset,
+            blob_len,
+        })
     }
 
     /// Writes this layout into a header.
@@ -121,7 +136,10 @@ pub fn bytes_as_f32(bytes: &[u8]) -> Result<&[f32], TransportError> {
     // SAFETY: every bit pattern is a valid f32; align_to only yields the aligned middle part.
     let (head, mid, tail) = unsafe { bytes.align_to::<f32>() };
     if !head.is_empty() || !tail.is_empty() {
-        return Err(TransportError::Misaligned { len: bytes.len(), align: 4 });
+        return Err(TransportError::Misaligned {
+            len: bytes.len(),
+            align: 4,
+        });
     }
     Ok(mid)
 }
@@ -140,7 +158,10 @@ pub fn bytes_as_f32_mut(bytes: &mut [u8]) -> Result<&mut [f32], TransportError> 
 /// `CLOCK_MONOTONIC` in nanoseconds: the same clock in every process of the machine, so a
 /// timestamp written by a producer can be compared by a consumer.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes into the timespec we own.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
@@ -176,14 +197,21 @@ macro_rules! impl_message_view {
             }
 
             /// Decodes the structured part.
-            pub fn meta<M: serde::de::DeserializeOwned>(&self) -> Result<M, $crate::TransportError> {
-                serde_json::from_slice(self.meta_bytes())
-                    .map_err(|source| $crate::TransportError::Decode { ty: std::any::type_name::<M>(), source })
+            pub fn meta<M: serde::de::DeserializeOwned>(
+                &self,
+            ) -> Result<M, $crate::TransportError> {
+                serde_json::from_slice(self.meta_bytes()).map_err(|source| {
+                    $crate::TransportError::Decode {
+                        ty: std::any::type_name::<M>(),
+                        source,
+                    }
+                })
             }
 
             /// The binary part, in place in shared memory.
             pub fn blob(&self) -> &[u8] {
-                &self.$field.payload()[self.layout.blob_offset..self.layout.blob_offset + self.layout.blob_len]
+                &self.$field.payload()
+                    [self.layout.blob_offset..self.layout.blob_offset + self.layout.blob_len]
             }
 
             /// The binary part viewed as `f32` values, in place.
@@ -227,7 +255,10 @@ mod tests {
         assert_eq!(Layout::from_header(&h, l.total()).ok(), Some(l));
         assert!(Layout::from_header(&h, l.total() - 1).is_err());
         h.blob_offset = 40;
-        assert!(Layout::from_header(&h, 200).is_err(), "padding longer than the alignment accepted");
+        assert!(
+            Layout::from_header(&h, 200).is_err(),
+            "padding longer than the alignment accepted"
+        );
         let shifted = Layout::at(8, 20, 64);
         assert_eq!(shifted.blob_offset, 24);
         assert_eq!((8 + shifted.blob_offset) % BLOB_ALIGN, 0);
@@ -242,7 +273,8 @@ mod tests {
         let bytes: Vec<u8> = v.iter().flat_map(|f| f.to_le_bytes()).collect();
         let mut buf = vec![0u32; 4];
         // SAFETY (test): u32 storage gives a 4-aligned byte view.
-        let aligned: &mut [u8] = unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr() as *mut u8, 16) };
+        let aligned: &mut [u8] =
+            unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr() as *mut u8, 16) };
         aligned[..12].copy_from_slice(&bytes);
         assert_eq!(bytes_as_f32(&aligned[..12]).ok(), Some(&v[..]));
         assert!(bytes_as_f32(&aligned[1..13]).is_err());

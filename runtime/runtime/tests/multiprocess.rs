@@ -117,7 +117,8 @@ impl Run {
     }
 
     fn stats(&self, id: &str) -> NodeStats {
-        let text = std::fs::read_to_string(self.out().join("nodes").join(format!("{id}.json"))).unwrap();
+        let text =
+            std::fs::read_to_string(self.out().join("nodes").join(format!("{id}.json"))).unwrap();
         serde_json::from_str(&text).unwrap()
     }
 }
@@ -167,7 +168,10 @@ fn assert_no_leftovers(prefix: &str) {
         .into_iter()
         .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
         .collect();
-    assert!(files.is_empty(), "iceoryx2 files left after a clean run: {files:?}");
+    assert!(
+        files.is_empty(),
+        "iceoryx2 files left after a clean run: {files:?}"
+    );
     sm_runtime::remove_prefix_files(prefix).unwrap();
     assert!(sm_runtime::list_prefix_files(prefix).is_empty());
 }
@@ -175,9 +179,27 @@ fn assert_no_leftovers(prefix: &str) {
 #[test]
 fn two_hundred_frames_arrive_intact_and_in_order() {
     let mut run = Run::new("pipe");
-    run.node("src", "test.source", serde_json::json!({"frames": 200, "width": 640, "height": 480}), &[], &[("frames", 1, false)]);
-    run.node("mid", "test.passthrough", serde_json::json!({}), &[("in", "src", "frames", false)], &[("out", 1, false)]);
-    run.node("sink", "test.checksum_sink", serde_json::json!({"expect": 200}), &[("in", "mid", "out", false)], &[]);
+    run.node(
+        "src",
+        "test.source",
+        serde_json::json!({"frames": 200, "width": 640, "height": 480}),
+        &[],
+        &[("frames", 1, false)],
+    );
+    run.node(
+        "mid",
+        "test.passthrough",
+        serde_json::json!({}),
+        &[("in", "src", "frames", false)],
+        &[("out", 1, false)],
+    );
+    run.node(
+        "sink",
+        "test.checksum_sink",
+        serde_json::json!({"expect": 200}),
+        &[("in", "mid", "out", false)],
+        &[],
+    );
     let statuses = run.run(Duration::from_secs(60));
     all_ok(&statuses);
     let result = run.result("sink");
@@ -196,9 +218,21 @@ fn two_hundred_frames_arrive_intact_and_in_order() {
 #[test]
 fn fan_out_reaches_every_consumer() {
     let mut run = Run::new("fan");
-    run.node("src", "test.source", serde_json::json!({"frames": 40, "width": 64, "height": 48}), &[], &[("frames", 2, false)]);
+    run.node(
+        "src",
+        "test.source",
+        serde_json::json!({"frames": 40, "width": 64, "height": 48}),
+        &[],
+        &[("frames", 2, false)],
+    );
     for id in ["a", "b"] {
-        run.node(id, "test.checksum_sink", serde_json::json!({"expect": 40}), &[("in", "src", "frames", false)], &[]);
+        run.node(
+            id,
+            "test.checksum_sink",
+            serde_json::json!({"expect": 40}),
+            &[("in", "src", "frames", false)],
+            &[],
+        );
     }
     all_ok(&run.run(Duration::from_secs(60)));
     for id in ["a", "b"] {
@@ -212,9 +246,21 @@ fn fan_out_reaches_every_consumer() {
 fn frame_store_holds_the_buffer_once_for_three_readers() {
     let (frames, w, h) = (300u64, 640u32, 480u32);
     let mut run = Run::new("store");
-    run.node("src", "test.source", serde_json::json!({"frames": frames, "width": w, "height": h, "store": true}), &[], &[("frames", 3, false)]);
+    run.node(
+        "src",
+        "test.source",
+        serde_json::json!({"frames": frames, "width": w, "height": h, "store": true}),
+        &[],
+        &[("frames", 3, false)],
+    );
     for id in ["r1", "r2", "r3"] {
-        run.node(id, "test.store_reader", serde_json::json!({"expect": frames}), &[("frames", "src", "frames", false)], &[]);
+        run.node(
+            id,
+            "test.store_reader",
+            serde_json::json!({"expect": frames}),
+            &[("frames", "src", "frames", false)],
+            &[],
+        );
     }
     all_ok(&run.run(Duration::from_secs(120)));
     let frame_bytes = (w * h * 3) as u64;
@@ -231,10 +277,16 @@ fn frame_store_holds_the_buffer_once_for_three_readers() {
         );
         // Once, not once per reader: far below two copies of the buffer.
         assert!(resident >= buffer, "resident {resident} < buffer {buffer}");
-        assert!(resident < buffer * 3 / 2, "resident {resident} vs buffer {buffer}");
+        assert!(
+            resident < buffer * 3 / 2,
+            "resident {resident} vs buffer {buffer}"
+        );
         let stats = run.stats(id);
         assert_eq!(stats.messages_in, frames);
-        assert!(stats.ports[0].shm_bytes.is_none(), "readers must not count the store's memory");
+        assert!(
+            stats.ports[0].shm_bytes.is_none(),
+            "readers must not count the store's memory"
+        );
     }
     let src = run.stats("src");
     let shm = src.ports[0].shm_bytes.unwrap();
@@ -245,8 +297,20 @@ fn frame_store_holds_the_buffer_once_for_three_readers() {
 #[test]
 fn request_response_across_processes() {
     let mut run = Run::new("rr");
-    run.node("server", "test.score_server", serde_json::json!({"width": 64, "height": 48}), &[], &[("score", 1, true)]);
-    run.node("client", "test.score_client", serde_json::json!({"calls": 50}), &[("score", "server", "score", true)], &[]);
+    run.node(
+        "server",
+        "test.score_server",
+        serde_json::json!({"width": 64, "height": 48}),
+        &[],
+        &[("score", 1, true)],
+    );
+    run.node(
+        "client",
+        "test.score_client",
+        serde_json::json!({"calls": 50}),
+        &[("score", "server", "score", true)],
+        &[],
+    );
     all_ok(&run.run(Duration::from_secs(60)));
     let r = run.result("client");
     assert!(r.ok && r.received == 50, "{r:?}");
@@ -257,10 +321,20 @@ fn request_response_across_processes() {
 #[test]
 fn bad_params_exit_2_naming_node_and_field() {
     let mut run = Run::new("params");
-    run.node("src", "test.source", serde_json::json!({"frames": "many"}), &[], &[("frames", 0, false)]);
+    run.node(
+        "src",
+        "test.source",
+        serde_json::json!({"frames": "many"}),
+        &[],
+        &[("frames", 0, false)],
+    );
     let path = run.out().join("src.node.json");
     std::fs::write(&path, serde_json::to_vec(&run.nodes[0]).unwrap()).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_sm-test-stages")).arg("--node").arg(&path).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_sm-test-stages"))
+        .arg("--node")
+        .arg(&path)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -272,11 +346,33 @@ fn bad_params_exit_2_naming_node_and_field() {
 #[test]
 fn crash_stage_dies_as_told_and_consumer_sees_the_stream_end() {
     use std::os::unix::process::ExitStatusExt;
-    for (mode, check) in [("exit", None), ("segv", Some(libc::SIGSEGV)), ("abort", Some(libc::SIGABRT))] {
+    for (mode, check) in [
+        ("exit", None),
+        ("segv", Some(libc::SIGSEGV)),
+        ("abort", Some(libc::SIGABRT)),
+    ] {
         let mut run = Run::new(mode);
-        run.node("src", "test.source", serde_json::json!({"frames": 50, "width": 32, "height": 8}), &[], &[("frames", 1, false)]);
-        run.node("boom", "test.crash", serde_json::json!({"after": 5, "mode": mode, "code": 7}), &[("in", "src", "frames", false)], &[("out", 1, false)]);
-        run.node("sink", "test.checksum_sink", serde_json::json!({"expect": 50}), &[("in", "boom", "out", false)], &[]);
+        run.node(
+            "src",
+            "test.source",
+            serde_json::json!({"frames": 50, "width": 32, "height": 8}),
+            &[],
+            &[("frames", 1, false)],
+        );
+        run.node(
+            "boom",
+            "test.crash",
+            serde_json::json!({"after": 5, "mode": mode, "code": 7}),
+            &[("in", "src", "frames", false)],
+            &[("out", 1, false)],
+        );
+        run.node(
+            "sink",
+            "test.checksum_sink",
+            serde_json::json!({"expect": 50}),
+            &[("in", "boom", "out", false)],
+            &[],
+        );
         let statuses = run.run(Duration::from_secs(40));
         let boom = statuses["boom"];
         match check {
@@ -284,7 +380,12 @@ fn crash_stage_dies_as_told_and_consumer_sees_the_stream_end() {
             Some(sig) => assert_eq!(boom.signal(), Some(sig), "{mode}"),
         }
         // The sink notices that its producer died (no end-of-stream) and fails cleanly.
-        assert_eq!(statuses["sink"].code(), Some(1), "{mode}: sink {}", statuses["sink"]);
+        assert_eq!(
+            statuses["sink"].code(),
+            Some(1),
+            "{mode}: sink {}",
+            statuses["sink"]
+        );
         let r = run.result("sink");
         assert!(!r.ok && r.received >= 4 && r.received <= 5, "{mode}: {r:?}");
     }
@@ -295,8 +396,20 @@ fn sigterm_stops_a_blocked_stage_promptly() {
     let mut run = Run::new("term");
     // The sink waits for a producer that never sends (source with 0 consumers wired
     // elsewhere is not started): it blocks in recv until SIGTERM.
-    run.node("src", "test.source", serde_json::json!({"frames": 0}), &[], &[("frames", 1, false)]);
-    run.node("sink", "test.checksum_sink", serde_json::json!({"expect": 0}), &[("in", "src", "frames", false)], &[]);
+    run.node(
+        "src",
+        "test.source",
+        serde_json::json!({"frames": 0}),
+        &[],
+        &[("frames", 1, false)],
+    );
+    run.node(
+        "sink",
+        "test.checksum_sink",
+        serde_json::json!({"expect": 0}),
+        &[("in", "src", "frames", false)],
+        &[],
+    );
     // Start only the sink's producer-less half: spawn the source too but stop both.
     let children = run.spawn_all();
     std::thread::sleep(Duration::from_millis(1500));
@@ -306,7 +419,11 @@ fn sigterm_stops_a_blocked_stage_promptly() {
         unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
     }
     let statuses = wait_all(children, Duration::from_secs(5));
-    assert!(start.elapsed() < Duration::from_secs(2), "took {:?}", start.elapsed());
+    assert!(
+        start.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        start.elapsed()
+    );
     for (id, s) in &statuses {
         assert!(s.code().is_some(), "{id} did not exit by itself: {s}");
     }
@@ -318,13 +435,22 @@ fn transport_bench_reports_both_transports() {
         .args(["--json", "--sizes", "8,65536", "--scale", "0.01"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let sizes = v["sizes"].as_array().unwrap();
     assert_eq!(sizes.len(), 2);
     assert_eq!(sizes[1]["bytes"], 65536);
     for s in sizes {
-        for key in ["zero_copy_p50_us", "zero_copy_p99_us", "copy_p50_us", "copy_p99_us"] {
+        for key in [
+            "zero_copy_p50_us",
+            "zero_copy_p99_us",
+            "copy_p50_us",
+            "copy_p99_us",
+        ] {
             let x = s[key].as_f64().unwrap();
             assert!(x > 0.0 && x.is_finite(), "{key} = {x}");
         }

@@ -77,6 +77,25 @@ pub struct CheckArgs {
 pub enum BenchCommand {
     /// One-way latency of the iceoryx2 zero-copy path against a Unix-socket copy.
     Transport(TransportArgs),
+    /// XFeat matching on a stereo pair, against ground-truth disparity when given.
+    Match(MatchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct MatchArgs {
+    #[arg(long)]
+    pub left: PathBuf,
+    #[arg(long)]
+    pub right: PathBuf,
+    /// Ground-truth disparity (.npz with float32 `arr_0`, left image pixels).
+    #[arg(long)]
+    pub disparity: Option<PathBuf>,
+    /// Timed repetitions (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Print JSON (the only format).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -107,5 +126,18 @@ pub fn normalise_args(args: impl Iterator<Item = OsString>) -> Vec<OsString> {
 pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
     match cmd {
         BenchCommand::Transport(a) => crate::run::bench_transport(&a),
+        BenchCommand::Match(a) => {
+            let _ = a.json;
+            let r = sm_perceive::matching::bench_match(
+                &a.left,
+                &a.right,
+                a.disparity.as_deref(),
+                sm_perceive::matching::XFeatConfig::default(),
+                a.repeats.max(1),
+            )
+            .map_err(|e| Exit::usage(e.to_string()))?;
+            println!("{}", serde_json::to_string(&r).map_err(|e| Exit::failure(e.to_string()))?);
+            Ok(())
+        }
     }
 }

@@ -154,6 +154,8 @@ pub struct SceneReport {
     pub count_accuracy: f64,
     pub count_exact: usize,
     pub count_categories: usize,
+    /// label -> [fused count, ground-truth count].
+    pub counts: BTreeMap<String, (usize, usize)>,
     pub up_source: String,
     /// Object-centre errors of matched objects, for the median over all scenes.
     #[serde(skip)]
@@ -380,6 +382,7 @@ pub fn run_scene(
         count_accuracy: counts.accuracy,
         count_exact: counts.exact,
         count_categories: counts.categories,
+        counts: counts.per_label.clone(),
         up_source: fusion.levelling.source.to_string(),
         object_errors: errors,
     })

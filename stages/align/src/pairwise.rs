@@ -120,7 +120,7 @@ impl Default for PairParams {
             refine_rounds: 3,
             min_spread_m: 0.02,
             box_margin_px: 4.0,
-            require_both_in_boxes: true,
+            require_both_in_boxes: false,
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
         }

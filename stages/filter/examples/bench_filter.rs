@@ -68,7 +68,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 fn pan() -> Result<Vec<image::RgbImage>, Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/images");
     let mut out = Vec::new();
-    for name in ["motorcycle_left.png", "coffee.png", "astronaut.png", "chelsea.png"] {
+    for name in [
+        "motorcycle_left.png",
+        "coffee.png",
+        "astronaut.png",
+        "chelsea.png",
+    ] {
         let img = image::open(root.join(name))?.to_rgb8();
         let span = img.width().saturating_sub(320);
         let mut x = 0u32;

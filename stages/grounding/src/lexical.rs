@@ -173,3 +173,45 @@ impl<E: TextEmbedder> LexicalGrounder<E> {
 pub fn ranked_labels(g: &Grounding) -> Vec<&WeightedLabel> {
     g.targets.iter().chain(&g.cues).collect()
 }
+
+/// The "few randomly sampled frames" whose detections give the cues: `n` distinct positions
+/// of `0..len`, ascending, from a seeded splitmix64 (the same seed gives the same frames).
+pub fn sample_positions(len: usize, n: usize, seed: u64) -> Vec<usize> {
+    let n = n.min(len);
+    let mut state = seed;
+    let mut next = || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let mut picked = std::collections::BTreeSet::new();
+    while picked.len() < n {
+        picked.insert((next() % len as u64) as usize);
+    }
+    picked.into_iter().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sampled_positions_are_distinct_and_seeded() {
+        let a = sample_positions(200, 4, 7);
+        assert_eq!(a.len(), 4);
+        assert!(a.windows(2).all(|w| w[0] < w[1]) && a.iter().all(|&p| p < 200));
+        assert_eq!(a, sample_positions(200, 4, 7));
+        assert_ne!(a, sample_positions(200, 4, 8));
+        assert_eq!(sample_positions(3, 10, 1), vec![0, 1, 2]);
+        assert!(sample_positions(0, 4, 1).is_empty());
+    }
+
+    #[test]
+    fn target_weights_decay_to_a_floor() {
+        assert_eq!(target_weight(0), 1.0);
+        assert!((target_weight(2) - 0.9).abs() < 1e-12);
+        assert_eq!(target_weight(100), 0.75);
+    }
+}

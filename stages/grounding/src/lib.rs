@@ -19,7 +19,9 @@ use std::path::{Path, PathBuf};
 pub use embed::{
     cosine, l2_normalise, LabelMapper, LabelMatch, MatchVia, TextEmbedder, SYNONYM_PRIOR,
 };
-pub use lexical::{ranked_labels, target_weight, GroundingResult, LexicalGrounder, LexicalParams};
+pub use lexical::{
+    ranked_labels, sample_positions, target_weight, GroundingResult, LexicalGrounder, LexicalParams,
+};
 pub use minilm::{minilm_entry, MiniLm, MINILM_DIM, MINILM_NAME, MINILM_SHA256};
 pub use parse::{
     free_form_phrases, parse_question, ObjectPhrase, ParsedQuestion, PhraseRole, QuestionKind,

@@ -36,8 +36,8 @@ pub use samplers::{
     sampler_by_name, uniform_positions, AllSampler, ExhaustiveSampler, IterativeSampler, Sampler,
     Selection, UniformSampler,
 };
-pub use session::SamplerSession;
 pub use scene_dir::{load_scene, SceneData, SceneQuestion};
+pub use session::SamplerSession;
 pub use similarity::{
     ColourHistogram, FrameSource, HistogramSimilarity, MemoryFrames, PrecomputedSimilarity,
     WindowSimilarity,

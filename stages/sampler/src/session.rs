@@ -69,7 +69,11 @@ impl SamplerSession {
 
     /// The current key frames message.
     pub fn key_frames(&self) -> KeyFrames {
-        let scored: &[usize] = self.last.as_ref().map(|s| s.scored.as_slice()).unwrap_or(&[]);
+        let scored: &[usize] = self
+            .last
+            .as_ref()
+            .map(|s| s.scored.as_slice())
+            .unwrap_or(&[]);
         self.selector.key_frames(self.index_of.as_deref(), scored)
     }
 
@@ -125,7 +129,13 @@ mod tests {
         let mut s = SamplerSession::new(Box::new(sampler), 3, 0.1);
         let index_of: Vec<u64> = (0..len as u64).map(|p| 100 + 2 * p).collect();
         let kf = s
-            .select(len, &g, &mut det, &mut PrecomputedSimilarity(vec![0.0; len]), Some(index_of))
+            .select(
+                len,
+                &g,
+                &mut det,
+                &mut PrecomputedSimilarity(vec![0.0; len]),
+                Some(index_of),
+            )
             .unwrap();
         assert_eq!(kf.indices.len(), 3);
         assert_eq!(kf.scored.len(), len);

@@ -55,7 +55,7 @@ pub const REL_DISTANCE_GAP_FRACTION: f64 = 0.1;
 /// Absolute distances below this are near-contacts whose relative error is ill-defined.
 pub const ABS_DISTANCE_MIN_M: f64 = 0.2;
 /// First appearances of an appearance-order question must be this many frames apart.
-pub const APPEARANCE_MIN_GAP: u64 = 3;
+pub const APPEARANCE_MIN_GAP: u64 = 2;
 
 /// Generator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -25,22 +25,40 @@ fn real_main() -> anyhow::Result<()> {
     let mut consumer: Option<ConsumerArgs> = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        let mut value = |name: &str| it.next().cloned().with_context(|| format!("{name} needs a value"));
+        let mut value = |name: &str| {
+            it.next()
+                .cloned()
+                .with_context(|| format!("{name} needs a value"))
+        };
         match a.as_str() {
             "--json" => json = true,
             "--sizes" => {
                 sizes = value("--sizes")?
                     .split(',')
-                    .map(|s| s.trim().parse::<usize>().with_context(|| format!("bad size '{s}'")))
+                    .map(|s| {
+                        s.trim()
+                            .parse::<usize>()
+                            .with_context(|| format!("bad size '{s}'"))
+                    })
                     .collect::<anyhow::Result<_>>()?
             }
             "--scale" => scale = value("--scale")?.parse().context("bad --scale")?,
-            "--consumer" => consumer.get_or_insert_with(Default::default).mode = value("--consumer")?,
-            "--size" => consumer.get_or_insert_with(Default::default).size = value("--size")?.parse()?,
-            "--iters" => consumer.get_or_insert_with(Default::default).iters = value("--iters")?.parse()?,
+            "--consumer" => {
+                consumer.get_or_insert_with(Default::default).mode = value("--consumer")?
+            }
+            "--size" => {
+                consumer.get_or_insert_with(Default::default).size = value("--size")?.parse()?
+            }
+            "--iters" => {
+                consumer.get_or_insert_with(Default::default).iters = value("--iters")?.parse()?
+            }
             "--prefix" => consumer.get_or_insert_with(Default::default).prefix = value("--prefix")?,
-            "--socket" => consumer.get_or_insert_with(Default::default).socket = value("--socket")?.into(),
-            "--result" => consumer.get_or_insert_with(Default::default).result = value("--result")?.into(),
+            "--socket" => {
+                consumer.get_or_insert_with(Default::default).socket = value("--socket")?.into()
+            }
+            "--result" => {
+                consumer.get_or_insert_with(Default::default).result = value("--result")?.into()
+            }
             "-h" | "--help" => {
                 println!("usage: sm-bench-transport [--json] [--sizes 8,4096,...] [--scale F]");
                 return Ok(());
@@ -56,11 +74,20 @@ fn real_main() -> anyhow::Result<()> {
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        println!("{:>10} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}", "bytes", "zc_p50_us", "zc_p99_us", "copy_p50_us", "copy_p99_us", "zc_MB/s", "copy_MB/s");
+        println!(
+            "{:>10} {:>12} {:>12} {:>12} {:>12} {:>12} {:>12}",
+            "bytes", "zc_p50_us", "zc_p99_us", "copy_p50_us", "copy_p99_us", "zc_MB/s", "copy_MB/s"
+        );
         for s in &report.sizes {
             println!(
                 "{:>10} {:>12.1} {:>12.1} {:>12.1} {:>12.1} {:>12.0} {:>12.0}",
-                s.bytes, s.zero_copy_p50_us, s.zero_copy_p99_us, s.copy_p50_us, s.copy_p99_us, s.zero_copy_mb_per_s, s.copy_mb_per_s
+                s.bytes,
+                s.zero_copy_p50_us,
+                s.zero_copy_p99_us,
+                s.copy_p50_us,
+                s.copy_p99_us,
+                s.zero_copy_mb_per_s,
+                s.copy_mb_per_s
             );
         }
     }
