@@ -5,13 +5,15 @@
 //! Latency is measured from just after the producer finished writing the payload to the
 //! moment the consumer can read all of it: for zero-copy that is the hand-over of a
 //! shared-memory chunk (plus the event wake-up), for the socket it includes copying every
-//! byte through the kernel. Messages are paced (the consumer acknowledges each one) so that
-//! queueing does not inflate the figures. Throughput is a back-to-back burst.
+//! byte through the kernel. Messages are paced (the consumer acknowledges each one, the
+//! producer then waits [`PACE`]) so that queueing does not inflate the figures and every
+//! size sees the same consumer idle time. Throughput is a back-to-back burst.
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
+use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
@@ -68,7 +70,7 @@ pub struct BenchReport {
 /// Iterations for a payload size (fewer for large payloads so a run stays short).
 pub fn iterations_for(bytes: usize, scale: f64) -> usize {
     let base = match bytes {
-        0..=65_536 => 2000,
+        0..=65_536 => 1000,
         65_537..=1_048_576 => 500,
         1_048_577..=8_388_608 => 100,
         _ => 40,
@@ -158,7 +160,6 @@ fn run_zero_copy(
     bytes: usize,
     iters: usize,
 ) -> Result<ConsumerReport, BenchError> {
-    let touch_all = std::env::var("SM_BENCH_TOUCH").map(|v| v != "header").unwrap_or(true);
     let prefix = format!("iox2_smbench_{}_{bytes}_", std::process::id());
     let result = tmp.join(format!("zc-{bytes}.json"));
     let transport = Transport::new(&prefix, "bench/producer")?;
@@ -190,7 +191,11 @@ fn run_zero_copy(
         let mut ack = InputPort::open(&transport, &meter, "ack", &ack_service(bytes))?;
         // Paced one-way latency: write the payload, stamp, send, wait for the ack.
         for i in 0..iters + 1 {
-            data.send_with_blob(&i, bytes, |buf| if touch_all { buf.fill(i as u8) } else { buf[..bytes.min(8)].fill(i as u8) })?;
+            let acked = Instant::now();
+            data.send_with_blob(&i, bytes, |buf| {
+                buf.fill(i as u8);
+                pace_after(acked);
+            })?;
             ack.recv()?;
         }
         // Burst: back to back, the payload written only in its first bytes.
@@ -236,7 +241,9 @@ fn run_socket(
     let mut payload = vec![0u8; bytes];
     let mut ackb = [0u8; 1];
     for i in 0..iters + 1 {
+        let acked = Instant::now();
         payload.fill(i as u8);
+        pace_after(acked);
         let header = frame_header(bytes, monotonic_ns());
         stream.write_all(&header).map_err(io("socket write"))?;
         stream.write_all(&payload).map_err(io("socket write"))?;
@@ -254,6 +261,18 @@ fn run_socket(
     let report = finish_consumer(child, &result)?;
     let _ = std::fs::remove_file(&sock);
     Ok(report)
+}
+
+/// Gap between a consumer's acknowledgement and the next send, the same for every size and
+/// transport: the consumer then always wakes from the same idle state (as it would between
+/// camera frames), so the figures compare transports rather than CPU idle behaviour.
+pub const PACE: Duration = Duration::from_millis(1);
+
+fn pace_after(acked: Instant) {
+    let gap = acked.elapsed();
+    if gap < PACE {
+        std::thread::sleep(PACE - gap);
+    }
 }
 
 fn frame_header(len: usize, stamp: u64) -> [u8; 16] {

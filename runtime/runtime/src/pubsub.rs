@@ -76,6 +76,8 @@ pub struct OutputPort {
     seq: u64,
     stats: Rc<RefCell<PortStats>>,
     meter: Meter,
+    /// The run's iceoryx2 prefix, to reap dead consumers while lingering on close.
+    prefix: String,
 }
 
 impl std::fmt::Debug for OutputPort {
@@ -165,6 +167,7 @@ impl OutputPort {
             seq: 0,
             stats: meter.register(port, direction, service),
             meter: meter.clone(),
+            prefix: transport.prefix().to_string(),
         })
     }
 
@@ -184,11 +187,15 @@ impl OutputPort {
     /// Blocks (bounded) until every wired consumer is connected, so that nothing is lost at
     /// start-up. Called by the first send; call it earlier to fail fast.
     pub fn wait_for_consumers(&mut self) -> Result<(), TransportError> {
+        self.wait_for_consumers_timeout(connect_timeout())
+    }
+
+    /// [`OutputPort::wait_for_consumers`] with an explicit bound.
+    pub fn wait_for_consumers_timeout(&mut self, timeout: Duration) -> Result<(), TransportError> {
         if self.connected {
             return Ok(());
         }
         let start = Instant::now();
-        let timeout = connect_timeout();
         while self.factory.dynamic_config().number_of_subscribers() < self.consumers {
             if stop_requested() {
                 return Err(TransportError::Stopped);
@@ -356,7 +363,15 @@ impl OutputPort {
             self.send_raw(None, b"null", 0, &mut |_| {}, FLAG_END_OF_STREAM)
         };
         self.closed = true;
-        result
+        result?;
+        // iceoryx2 drops a subscriber's queued samples once their publisher is gone, so a
+        // producer that exits right after its last send would lose it: stay until every
+        // consumer has let go of the stream (dead consumers are reaped on the way).
+        if self.connected && !stop_requested() {
+            let prefix = self.prefix.clone();
+            self.wait_until_consumers_left(&prefix)?;
+        }
+        Ok(())
     }
 
     /// Blocks until every consumer has disconnected (dropped its input), e.g. so that a
@@ -546,8 +561,12 @@ impl InputPort {
     /// Blocks until the next message, the end of the stream or `timeout` (None = forever).
     pub fn recv_timeout(&mut self, timeout: Option<Duration>) -> Result<Recv, TransportError> {
         let start = Instant::now();
+        let mut just_waited = false;
         loop {
-            self.drain_events()?;
+            // A wait already consumed the events that woke it.
+            if !just_waited {
+                self.drain_events()?;
+            }
             if let Some(m) = self.try_recv()? {
                 return Ok(Recv::Message(m));
             }
@@ -568,6 +587,7 @@ impl InputPort {
             self.reap_dead_producers();
             let waited = Instant::now();
             let result = self.listener.timed_wait(|_| {}, slice);
+            just_waited = true;
             self.meter.add_blocked(waited.elapsed());
             if let Err(e) = result {
                 if !stop_requested() {

@@ -13,7 +13,7 @@ use sm_messages::CameraIntrinsics;
 use crate::camera::DepthView;
 use crate::error::{AlignError, PairFailure};
 use crate::fusion::{fuse_objects, FusionParams};
-use crate::metrics::{camera_centre_ate, count_accuracy, match_objects, median};
+use crate::metrics::{align_poses, camera_centre_ate, count_accuracy, match_objects, median};
 use crate::objects::{FrameObjects, ObservedObject};
 use crate::oracle::{oracle_matches, OracleFrame};
 use crate::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
@@ -337,9 +337,10 @@ pub fn run_scene(
     };
     let fusion = fuse_objects(&frames, &params.fusion)?;
     let memory = fusion.to_memory(indices[mst.root], "bench.align");
-    let (errors, matched) = match mst_ate {
-        Some(ate) => {
-            let gt_from_memory = ate.gt_from_est * fusion.levelling.world_from_root.inverse();
+    let map_alignment = mst_ate.and_then(|_| align_poses(&mst.aligned(), &gt).ok());
+    let (errors, matched) = match map_alignment {
+        Some(gt_from_root) => {
+            let gt_from_memory = gt_from_root * fusion.levelling.world_from_root.inverse();
             let m = match_objects(&memory.objects, &scene.gt_objects, &gt_from_memory);
             (m.iter().map(|x| x.error_m).collect::<Vec<_>>(), m.len())
         }

@@ -20,6 +20,9 @@ pub struct FusionParams {
     /// Extents are padded to at least this size per axis, so that a thin surface seen
     /// face-on still has a volume to overlap with.
     pub min_extent_m: f64,
+    /// Extents are grown by this much per side before the overlap test: partial views of
+    /// one object and depth noise leave its views' extents apart by a few centimetres.
+    pub merge_margin_m: f64,
     /// Fraction trimmed per side and axis when measuring an extent.
     pub trim: f64,
     /// Detections with fewer points are ignored.
@@ -35,6 +38,7 @@ impl Default for FusionParams {
         Self {
             min_overlap: 0.2,
             min_extent_m: 0.05,
+            merge_margin_m: 0.1,
             trim: 0.05,
             min_points: 10,
             max_points: 5000,
@@ -95,14 +99,21 @@ fn padded_bounds(
     Some((lo, hi))
 }
 
-fn overlap(a: (&[f64; 3], &[f64; 3]), b: (&[f64; 3], &[f64; 3])) -> f64 {
+/// Intersection over the smaller volume of two boxes, each grown by `margin` per side.
+fn overlap(a: (&[f64; 3], &[f64; 3]), b: (&[f64; 3], &[f64; 3]), margin: f64) -> f64 {
     let mut inter = 1.0;
     let mut va = 1.0;
     let mut vb = 1.0;
     for i in 0..3 {
-        inter *= (a.1[i].min(b.1[i]) - a.0[i].max(b.0[i])).max(0.0);
-        va *= a.1[i] - a.0[i];
-        vb *= b.1[i] - b.0[i];
+        let (a0, a1, b0, b1) = (
+            a.0[i] - margin,
+            a.1[i] + margin,
+            b.0[i] - margin,
+            b.1[i] + margin,
+        );
+        inter *= (a1.min(b1) - a0.max(b0)).max(0.0);
+        va *= a1 - a0;
+        vb *= b1 - b0;
     }
     let m = f64::min(va, vb);
     if m <= 0.0 {
@@ -178,7 +189,7 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
                 if c.label != o.label || c.frames.contains(&f.index) {
                     continue;
                 }
-                let ov = overlap((&lo, &hi), (&c.lo, &c.hi));
+                let ov = overlap((&lo, &hi), (&c.lo, &c.hi), params.merge_margin_m);
                 if ov >= params.min_overlap && best.is_none_or(|(_, b)| ov > b) {
                     best = Some((ci, ov));
                 }
@@ -211,7 +222,8 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
                 let (a, b) = (&clusters[i], &clusters[j]);
                 if a.label == b.label
                     && a.frames.is_disjoint(&b.frames)
-                    && overlap((&a.lo, &a.hi), (&b.lo, &b.hi)) >= params.min_overlap
+                    && overlap((&a.lo, &a.hi), (&b.lo, &b.hi), params.merge_margin_m)
+                        >= params.min_overlap
                 {
                     pair = Some((i, j));
                     break 'outer;

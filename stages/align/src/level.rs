@@ -34,6 +34,12 @@ pub struct FloorParams {
     pub iterations: usize,
     /// A floor needs at least this fraction of the sampled points.
     pub min_fraction: f64,
+    /// Only depth up to this range is sampled: far depth is too noisy to fit a plane to.
+    pub max_depth_m: f64,
+    /// A plane with more than `max_below_fraction` of the points further than
+    /// `below_margin_m` beneath it is not the floor.
+    pub below_margin_m: f64,
+    pub max_below_fraction: f64,
     pub seed: u64,
 }
 
@@ -41,10 +47,13 @@ impl Default for FloorParams {
     fn default() -> Self {
         Self {
             stride_px: 8,
-            inlier_m: 0.03,
+            inlier_m: 0.04,
             max_tilt_deg: 25.0,
             iterations: 300,
             min_fraction: 0.05,
+            max_depth_m: 3.0,
+            below_margin_m: 0.15,
+            max_below_fraction: 0.1,
             seed: 0x00F1_000A,
         }
     }
@@ -76,7 +85,11 @@ where
 }
 
 /// Depth points of all posed frames in root coordinates, on a sparse pixel grid.
-pub fn sample_scene_points(frames: &[FrameObjects], stride_px: usize) -> Vec<Point3<f64>> {
+pub fn sample_scene_points(
+    frames: &[FrameObjects],
+    stride_px: usize,
+    max_depth_m: f64,
+) -> Vec<Point3<f64>> {
     let s = stride_px.max(1);
     let mut out = Vec::new();
     for f in frames {
@@ -85,7 +98,7 @@ pub fn sample_scene_points(frames: &[FrameObjects], stride_px: usize) -> Vec<Poi
         };
         for y in (s / 2..f.depth.height()).step_by(s) {
             for x in (s / 2..f.depth.width()).step_by(s) {
-                if let Some(d) = f.depth.at(x, y) {
+                if let Some(d) = f.depth.at(x, y).filter(|d| *d <= max_depth_m) {
                     out.push(root_from_cam * unproject(&f.intrinsics, x as f64, y as f64, d));
                 }
             }
@@ -187,9 +200,9 @@ pub fn fit_floor(
     let offset = normal.dot(&c);
     let below = points
         .iter()
-        .filter(|p| normal.dot(&p.coords) < offset - 0.1)
+        .filter(|p| normal.dot(&p.coords) < offset - params.below_margin_m)
         .count();
-    if below as f64 > 0.1 * n as f64 {
+    if below as f64 > params.max_below_fraction * n as f64 {
         return None;
     }
     let inliers = (0..n)
@@ -248,7 +261,7 @@ pub fn estimate_levelling(
         UpSource::Auto => (mean_up, "camera_mean"),
     };
     if up == UpSource::Auto {
-        let pts = sample_scene_points(frames, params.stride_px);
+        let pts = sample_scene_points(frames, params.stride_px, params.max_depth_m);
         if let Some(plane) = fit_floor(&pts, &mean_up, params) {
             let world_from_root = levelling_transform(&plane.normal, Some(plane.offset))?;
             let cells: HashSet<(i64, i64)> = plane

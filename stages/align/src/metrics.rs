@@ -58,6 +58,35 @@ pub fn camera_centre_ate(
     }
 }
 
+/// Rigid `gt_from_est` from whole poses: each camera contributes its centre and the points
+/// 1 m along its forward and up axes, so that the rotation is fixed even when the camera
+/// centres are (nearly) collinear, as on a straight walk. Used to compare maps; the ATE
+/// itself aligns centres only, as is standard.
+pub fn align_poses(
+    est: &[(u64, Isometry3<f64>)],
+    gt: &[(u64, Isometry3<f64>)],
+) -> Result<Isometry3<f64>, AlignError> {
+    let gt_by: HashMap<u64, &Isometry3<f64>> = gt.iter().map(|(i, t)| (*i, t)).collect();
+    let probes = [
+        Point3::origin(),
+        Point3::new(0.0, 0.0, 1.0),
+        Point3::new(0.0, -1.0, 0.0),
+    ];
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for (i, t) in est {
+        if let Some(g) = gt_by.get(i) {
+            for p in &probes {
+                a.push(t * p);
+                b.push(*g * p);
+            }
+        }
+    }
+    if a.is_empty() {
+        return Err(AlignError::Empty("no frame in both trajectories".into()));
+    }
+    Ok(fit_rigid(&a, &b)?.b_from_a)
+}
+
 /// One estimated object paired with a ground-truth object.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ObjectMatch {

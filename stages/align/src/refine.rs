@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point3};
 
 use crate::camera::{in_image, project, unproject};
 use crate::objects::{box_overlap_min, trimmed_bounds, FrameObjects, ObservedObject};
-use crate::pairwise::PixelMatch;
+use crate::pairwise::{DepthNoise, PixelMatch};
 
 /// Tuning of [`refine_geometry`].
 #[derive(Debug, Clone, PartialEq)]
@@ -30,6 +30,9 @@ pub struct RefineParams {
     pub match_reprojection_px: f64,
     /// Pixels whose 3D point lies farther than this outside the object's extent are rejected.
     pub extent_margin_m: f64,
+    /// Depth error of the target frame's depth; the extent margin and the cluster gap grow
+    /// by 2σ and σ at each pixel's depth.
+    pub depth_noise: DepthNoise,
     /// Sorted depths further apart than this start a new depth cluster.
     pub cluster_gap_m: f64,
     pub min_mask_pixels: usize,
@@ -51,7 +54,8 @@ impl Default for RefineParams {
             detected_overlap: 0.3,
             min_matches: 4,
             match_reprojection_px: 8.0,
-            extent_margin_m: 0.04,
+            extent_margin_m: 0.02,
+            depth_noise: DepthNoise::STRUCTURED_LIGHT,
             cluster_gap_m: 0.05,
             min_mask_pixels: 15,
             max_projected_points: 400,
@@ -215,7 +219,6 @@ fn recover_mask(
     let x1 = (region[2].ceil().max(0.0) as usize).min(w - 1);
     let y1 = (region[3].ceil().max(0.0) as usize).min(h - 1);
     let (lo, hi) = bounds_in_root;
-    let m = params.extent_margin_m;
     let mut cand: Vec<(f64, u32, Point3<f64>)> = Vec::new();
     for y in y0..=y1 {
         for x in x0..=x1 {
@@ -224,6 +227,7 @@ fn recover_mask(
             };
             let p = unproject(&target.intrinsics, x as f64, y as f64, d);
             let r = root_from_t * p;
+            let m = params.extent_margin_m + 2.0 * params.depth_noise.sigma(d);
             let inside = (0..3).all(|a| r[a] >= lo[a] - m && r[a] <= hi[a] + m);
             if inside {
                 cand.push((d, (y * w + x) as u32, p));
@@ -237,7 +241,10 @@ fn recover_mask(
     let mut best = (0usize, 0usize);
     let mut start = 0;
     for i in 1..=cand.len() {
-        if i == cand.len() || cand[i].0 - cand[i - 1].0 > params.cluster_gap_m {
+        if i == cand.len()
+            || cand[i].0 - cand[i - 1].0
+                > params.cluster_gap_m + params.depth_noise.sigma(cand[i].0)
+        {
             if i - start > best.1 - best.0 {
                 best = (start, i);
             }

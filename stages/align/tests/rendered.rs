@@ -44,8 +44,14 @@ fn bench_on_rendered_room() {
         .to_vec(),
         pair: sm_align::PairParams {
             require_both_in_boxes: std::env::var("BOTH").is_err(),
-            box_margin_px: std::env::var("MARGIN").ok().and_then(|v| v.parse().ok()).unwrap_or(4.0),
-            min_matches: std::env::var("MINM").ok().and_then(|v| v.parse().ok()).unwrap_or(12),
+            box_margin_px: std::env::var("MARGIN")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(4.0),
+            min_matches: std::env::var("MINM")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(12),
             ..sm_align::PairParams::default()
         },
         ..BenchParams::default()

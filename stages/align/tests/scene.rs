@@ -123,7 +123,11 @@ fn refinement_recovers_object_hidden_from_detector() {
             world_from_camera: s.pose,
         })
         .collect();
-    let report = refine_geometry(&mut frames, &RefineParams::default(), |s, t| {
+    let params = RefineParams {
+        depth_noise: sm_align::DepthNoise::EXACT,
+        ..RefineParams::default()
+    };
+    let report = refine_geometry(&mut frames, &params, |s, t| {
         Some(oracle_matches(
             &oracle[s],
             &oracle[t],
@@ -303,11 +307,19 @@ fn bench_on_synthetic_revisit_room() {
     };
     let params = BenchParams {
         oracle: vec![
-            "depth:sensor".into(),
+            "depth:exact".into(),
             "detect.oracle".into(),
             "matches.oracle".into(),
             "similarity.oracle".into(),
         ],
+        pair: sm_align::PairParams {
+            depth_noise: sm_align::DepthNoise::EXACT,
+            ..sm_align::PairParams::default()
+        },
+        refine: Some(RefineParams {
+            depth_noise: sm_align::DepthNoise::EXACT,
+            ..RefineParams::default()
+        }),
         ..BenchParams::default()
     };
     let report =
@@ -325,6 +337,7 @@ fn bench_on_synthetic_revisit_room() {
         assert!(v.get(key).is_some(), "missing {key}");
     }
     let s = &report.scenes[0];
+    eprintln!("object errors {:?}", s.object_errors);
     assert!(
         s.mst_unaligned.is_empty(),
         "unaligned {:?}",

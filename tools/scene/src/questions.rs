@@ -122,13 +122,7 @@ impl Gen<'_> {
         answer: &str,
     ) -> Option<(Vec<String>, String)> {
         choices.shuffle(&mut self.rng);
-        let pos = choices.iter().position(|c| c == answer)?;
-        let options = choices
-            .iter()
-            .zip(LETTERS)
-            .map(|(c, l)| format!("{l}. {c}"))
-            .collect();
-        Some((options, LETTERS[pos].to_string()))
+        lettered(choices, answer)
     }
 
     fn sample<T>(&mut self, mut items: Vec<T>, n: usize) -> Vec<T> {
@@ -136,6 +130,17 @@ impl Gen<'_> {
         items.truncate(n);
         items
     }
+}
+
+/// Letters `choices` in their order: (options, letter of `answer`).
+fn lettered(choices: Vec<String>, answer: &str) -> Option<(Vec<String>, String)> {
+    let pos = choices.iter().position(|c| c == answer)?;
+    let options = choices
+        .iter()
+        .zip(LETTERS)
+        .map(|(c, l)| format!("{l}. {c}"))
+        .collect();
+    Some((options, LETTERS.get(pos)?.to_string()))
 }
 
 /// All questions for one scene. `seed` makes option order and sampling deterministic.
@@ -283,7 +288,8 @@ fn rel_distance(g: &mut Gen, cats: &[&Category], uniques: &[(&str, &MemoryObject
             "Measuring from the closest point of each object, which of these objects ({}, {}, {}, {}) is the closest to the {tname}?",
             names[0], names[1], names[2], names[3]
         );
-        if let Some((options, gt)) = g.multiple_choice(names, &answer) {
+        // Options in the order the question lists them, as VSI-Bench does.
+        if let Some((options, gt)) = lettered(names, &answer) {
             g.push("object_rel_distance", q, Some(options), gt);
         }
     }

@@ -201,9 +201,14 @@ fn rel_distance_answers_the_closest_category() {
             .min_by(|a, b| dist(a).total_cmp(&dist(b)))
             .unwrap();
         assert_eq!(answer_text(q), *best, "{}", q.question);
+        // Options follow the order in which the question lists the choices.
         let opts = q.options.as_ref().unwrap();
-        assert_eq!(opts.len(), 4);
-        assert!(opts[0].starts_with("A. ") && opts[3].starts_with("D. "));
+        let lettered: Vec<String> = choices
+            .iter()
+            .zip(["A", "B", "C", "D"])
+            .map(|(c, l)| format!("{l}. {c}"))
+            .collect();
+        assert_eq!(opts, &lettered);
     }
     // Chair (0.35 m from the sofa) wins whenever it is offered for the sofa.
     let sofa_chair: Vec<_> = rel
