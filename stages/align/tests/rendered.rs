@@ -26,7 +26,7 @@ fn bench_on_rendered_room() {
     let layout = random_layout(3);
     render_scene(&layout, &opts, tmp.path()).expect("render");
     let dir = SceneDir::open(tmp.path()).expect("open");
-    let key: Vec<usize> = (0..dir.len()).step_by(4).collect();
+    let key: Vec<usize> = (0..dir.len()).step_by(std::env::var("STEP").ok().and_then(|v| v.parse().ok()).unwrap_or(4)).collect();
     let scene = load_bench_scene(&dir, &key, None, &SceneInputOptions::default()).expect("load");
     let mut matcher = OracleMatcher {
         stride_px: 4,
@@ -42,18 +42,6 @@ fn bench_on_rendered_room() {
         ]
         .map(String::from)
         .to_vec(),
-        pair: sm_align::PairParams {
-            require_both_in_boxes: std::env::var("BOTH").is_err(),
-            box_margin_px: std::env::var("MARGIN")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(4.0),
-            min_matches: std::env::var("MINM")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(12),
-            ..sm_align::PairParams::default()
-        },
         ..BenchParams::default()
     };
     let report =

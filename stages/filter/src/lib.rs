@@ -9,6 +9,7 @@ pub mod features;
 pub mod filter;
 pub mod gray;
 pub mod ssim;
+pub mod stage;
 
 pub use features::{brief, fast_corners, hamming, match_mutual, Descriptor, Keypoint};
 pub use filter::{

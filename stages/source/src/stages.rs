@@ -130,7 +130,7 @@ impl Stage for SceneSource {
                     })?;
                 }
             }
-            if n % 10 == 0 || n + 1 == self.indices.len() {
+            if n.is_multiple_of(10) || n + 1 == self.indices.len() {
                 progress::report("frames", n as u64 + 1, Some(total));
             }
         }
@@ -204,7 +204,7 @@ impl Stage for VideoSource {
             };
             frames.publish(i, &meta, pixels.len(), |buf| buf.copy_from_slice(&pixels))?;
             i += 1;
-            if i % 10 == 0 {
+            if i.is_multiple_of(10) {
                 progress::report("frames", i, None);
             }
         }
