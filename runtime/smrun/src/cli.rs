@@ -79,6 +79,30 @@ pub enum BenchCommand {
     Transport(TransportArgs),
     /// XFeat matching on a stereo pair, against ground-truth disparity when given.
     Match(MatchArgs),
+    /// Viewpoint alignment (MST vs sequential), refinement and fusion on rendered scenes.
+    Align(AlignArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct AlignArgs {
+    /// Rendered scene directories (with gt/).
+    #[arg(long, num_args = 1.., required = true)]
+    pub scenes: Vec<PathBuf>,
+    /// Key frames per scene, spread evenly over the video (both ends included).
+    #[arg(long, default_value_t = 16)]
+    pub key_frames: usize,
+    /// Pixel matcher: xfeat, or oracle (ground-truth correspondences).
+    #[arg(long, default_value = "xfeat", value_parser = ["xfeat", "oracle"])]
+    pub matcher: String,
+    /// Key frame similarity: embed (MobileNetV2 cosine), or oracle (co-visibility).
+    #[arg(long, default_value = "embed", value_parser = ["embed", "oracle"])]
+    pub similarity: String,
+    /// Depth: sensor (simulated sensor depth), or exact (ground-truth depth, an oracle).
+    #[arg(long, default_value = "sensor", value_parser = ["sensor", "exact"])]
+    pub depth: String,
+    /// Print JSON (the only format).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -137,6 +161,29 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
             )
             .map_err(|e| Exit::usage(e.to_string()))?;
             println!("{}", serde_json::to_string(&r).map_err(|e| Exit::failure(e.to_string()))?);
+            Ok(())
+        }
+        BenchCommand::Align(a) => {
+            let _ = a.json;
+            use sm_align::bench_dirs::{BenchMatcher, BenchSimilarity, DirBenchOptions};
+            let opts = DirBenchOptions {
+                key_frames: a.key_frames.max(2),
+                matcher: if a.matcher == "oracle" { BenchMatcher::Oracle } else { BenchMatcher::XFeat },
+                similarity: if a.similarity == "oracle" {
+                    BenchSimilarity::Oracle
+                } else {
+                    BenchSimilarity::Embedding
+                },
+                depth: if a.depth == "exact" {
+                    sm_align::scene_input::DepthChoice::Exact
+                } else {
+                    sm_align::scene_input::DepthChoice::Sensor
+                },
+                ..DirBenchOptions::default()
+            };
+            let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)
+                .map_err(|e| Exit::failure(e.to_string()))?;
+            println!("{}", r.to_json());
             Ok(())
         }
     }

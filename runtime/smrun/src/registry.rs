@@ -10,5 +10,10 @@ pub fn registry() -> Registry {
     r.extend(sm_rasterise::stage::DESCRIPTORS);
     r.extend(sm_answer::stage::DESCRIPTORS);
     r.extend(sm_sink_rerun::stage::DESCRIPTORS);
+    r.extend(sm_perceive::stage::DESCRIPTORS);
+    r.extend(sm_grounding::stage::DESCRIPTORS);
+    r.extend(sm_filter::stage::DESCRIPTORS);
+    r.extend(sm_sampler::stage::DESCRIPTORS);
+    r.extend(sm_align::stage::DESCRIPTORS);
     r
 }

@@ -173,6 +173,10 @@ pub struct AlignBenchReport {
     /// Exact categories / categories, over all scenes.
     pub count_accuracy: Option<f64>,
     pub ms_per_pair: Option<f64>,
+    /// Fraction of key frames each method aligned (each ATE is over its aligned frames
+    /// only, so read the two together).
+    pub mst_aligned_fraction: Option<f64>,
+    pub sequential_aligned_fraction: Option<f64>,
     pub matcher: String,
     pub oracle: Vec<String>,
     pub scenes: Vec<SceneReport>,
@@ -389,6 +393,15 @@ pub fn run_scene(
     })
 }
 
+fn aligned_fraction<F: Fn(&SceneReport) -> usize>(
+    reports: &[SceneReport],
+    unaligned: F,
+) -> Option<f64> {
+    let total: usize = reports.iter().map(|r| r.key_frames).sum();
+    let missing: usize = reports.iter().map(unaligned).sum();
+    (total > 0).then(|| (total - missing.min(total)) as f64 / total as f64)
+}
+
 /// Runs every scene and aggregates.
 pub fn run_align_bench(
     scenes: &[BenchScene],
@@ -399,6 +412,12 @@ pub fn run_align_bench(
     for s in scenes {
         reports.push(run_scene(s, matcher, params)?);
     }
+    Ok(aggregate(reports, matcher.name(), params.oracle.clone()))
+}
+
+/// The report over per-scene figures (means of ATE, median of all object errors, exact
+/// categories over all categories).
+pub fn aggregate(reports: Vec<SceneReport>, matcher: String, oracle: Vec<String>) -> AlignBenchReport {
     let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let all_errors: Vec<f64> = reports
         .iter()
@@ -406,14 +425,16 @@ pub fn run_align_bench(
         .collect();
     let exact: usize = reports.iter().map(|r| r.count_exact).sum();
     let cats: usize = reports.iter().map(|r| r.count_categories).sum();
-    Ok(AlignBenchReport {
+    AlignBenchReport {
         mst_ate_m: mean(reports.iter().filter_map(|r| r.mst_ate_m).collect()),
         sequential_ate_m: mean(reports.iter().filter_map(|r| r.sequential_ate_m).collect()),
         object_centre_error_m: median(&all_errors),
         count_accuracy: (cats > 0).then(|| exact as f64 / cats as f64),
         ms_per_pair: mean(reports.iter().map(|r| r.ms_per_pair).collect()),
-        matcher: matcher.name(),
-        oracle: params.oracle.clone(),
+        mst_aligned_fraction: aligned_fraction(&reports, |r| r.mst_unaligned.len()),
+        sequential_aligned_fraction: aligned_fraction(&reports, |r| r.sequential_unaligned.len()),
+        matcher,
+        oracle,
         scenes: reports,
-    })
+    }
 }

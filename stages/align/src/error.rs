@@ -50,4 +50,7 @@ pub enum AlignError {
     Degenerate(String),
     #[error("nothing to compare: {0}")]
     Empty(String),
+    /// A model (XFeat, the image embedder) failed to load or run.
+    #[error("model: {0}")]
+    Model(String),
 }

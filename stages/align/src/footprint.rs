@@ -96,10 +96,11 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i]
 }
 
-/// Oriented box of points in a levelled (+z up) frame. Points far from the footprint's
+/// Oriented box of points in a levelled (+z up) frame; `trim` is the fraction of points
+/// ignored at each end of every axis. Points far from the footprint's
 /// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
 /// bleeding at the object's silhouette, and a hull would keep every one of them.
-pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64) -> Option<OrientedBox> {
+pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64, trim: f64) -> Option<OrientedBox> {
     let pts: Vec<&Point3<f64>> = points
         .iter()
         .filter(|p| p.coords.iter().all(|x| x.is_finite()))
@@ -125,12 +126,30 @@ pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64) -> Option<Oriente
         .map(|(p, _)| *p)
         .collect();
     let xy: Vec<[f64; 2]> = keep.iter().map(|p| [p.x, p.y]).collect();
-    let (centre, size, yaw) = min_area_rectangle(&xy)?;
+    // The hull gives the orientation; the extents come from percentiles along its axes, so
+    // that depth noise at the silhouette does not inflate the box.
+    let (_, _, yaw) = min_area_rectangle(&xy)?;
+    let (s, c) = yaw.sin_cos();
+    let mut u: Vec<f64> = xy.iter().map(|q| c * q[0] + s * q[1]).collect();
+    let mut v: Vec<f64> = xy.iter().map(|q| -s * q[0] + c * q[1]).collect();
     let mut z: Vec<f64> = keep.iter().map(|p| p.z).collect();
-    z.sort_by(f64::total_cmp);
-    let (z0, z1) = (percentile(&z, 0.02), percentile(&z, 0.98));
+    for w in [&mut u, &mut v, &mut z] {
+        w.sort_by(f64::total_cmp);
+    }
+    let range = |w: &[f64]| (percentile(w, trim), percentile(w, 1.0 - trim));
+    let ((u0, u1), (v0, v1), (z0, z1)) = (range(&u), range(&v), range(&z));
+    let (mu, mv) = (0.5 * (u0 + u1), 0.5 * (v0 + v1));
+    let (mut size, mut yaw) = ([u1 - u0, v1 - v0], yaw);
+    if size[1] > size[0] {
+        size = [size[1], size[0]];
+        yaw = if yaw > 0.0 {
+            yaw - std::f64::consts::FRAC_PI_2
+        } else {
+            yaw + std::f64::consts::FRAC_PI_2
+        };
+    }
     Some(OrientedBox {
-        centre: [centre[0], centre[1], 0.5 * (z0 + z1)],
+        centre: [c * mu - s * mv, s * mu + c * mv, 0.5 * (z0 + z1)],
         size: [
             size[0].max(min_extent_m),
             size[1].max(min_extent_m),
@@ -159,7 +178,7 @@ mod tests {
                 ));
             }
         }
-        let b = oriented_box(&pts, 0.01).expect("box");
+        let b = oriented_box(&pts, 0.01, 0.0).expect("box");
         assert!((b.yaw - yaw).abs() < 1e-6, "yaw {}", b.yaw);
         assert!(
             (b.size[0] - 1.2).abs() < 1e-6 && (b.size[1] - 0.5).abs() < 1e-6,

@@ -25,6 +25,10 @@ pub struct FusionParams {
     pub merge_margin_m: f64,
     /// Fraction trimmed per side and axis when measuring an extent.
     pub trim: f64,
+    /// A box whose bottom is less than this above a fitted floor is extended down to it.
+    pub snap_to_floor_m: f64,
+    /// Fraction of points ignored at each end of each box axis.
+    pub box_trim: f64,
     /// Detections with fewer points are ignored.
     pub min_points: usize,
     /// Points kept per fused object (evenly strided).
@@ -39,6 +43,8 @@ impl Default for FusionParams {
             min_overlap: 0.2,
             min_extent_m: 0.05,
             merge_margin_m: 0.1,
+            box_trim: 0.03,
+            snap_to_floor_m: 0.15,
             trim: 0.05,
             min_points: 10,
             max_points: 5000,
@@ -236,9 +242,16 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
     }
     let mut objects = Vec::new();
     for c in clusters {
-        let Some(bbox) = oriented_box(&c.world, 0.01) else {
+        let Some(mut bbox) = oriented_box(&c.world, 0.01, params.box_trim) else {
             continue;
         };
+        let bottom = bbox.centre[2] - 0.5 * bbox.size[2];
+        if levelling.source == "floor_plane" && bottom > 0.0 && bottom < params.snap_to_floor_m {
+            // Objects rest on the floor; their lowest part is the most often hidden.
+            let top = bbox.centre[2] + 0.5 * bbox.size[2];
+            bbox.centre[2] = 0.5 * top;
+            bbox.size[2] = top;
+        }
         let frames_seen: Vec<u64> = c.frames.iter().copied().collect();
         let first_seen_frame = frames_seen.first().copied().unwrap_or(0);
         let mut members = c.members;

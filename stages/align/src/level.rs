@@ -51,7 +51,7 @@ impl Default for FloorParams {
             max_tilt_deg: 25.0,
             iterations: 300,
             min_fraction: 0.05,
-            max_depth_m: 3.0,
+            max_depth_m: 6.0,
             below_margin_m: 0.15,
             max_below_fraction: 0.1,
             seed: 0x00F1_000A,

@@ -8,12 +8,15 @@
 //! in the key frame list, and messages carry input-video frame indices.
 
 pub mod bench;
+#[cfg(feature = "scene")]
+pub mod bench_dirs;
 pub mod camera;
 pub mod error;
 pub mod footprint;
 pub mod fusion;
 pub mod kabsch;
 pub mod level;
+pub mod matching;
 pub mod metrics;
 pub mod objects;
 pub mod oracle;
@@ -22,6 +25,8 @@ pub mod refine;
 pub mod reprojection;
 #[cfg(feature = "scene")]
 pub mod scene_input;
+#[cfg(feature = "scene")]
+pub mod stage;
 pub mod tree;
 
 pub use bench::{

@@ -63,6 +63,16 @@ impl DepthNoise {
         quad_per_m: 0.0,
     };
 
+    /// The model for a `Depth` message's `source` (`"sensor"`, `"model:<name>"`,
+    /// `"oracle"`); unknown sources get the monocular model, the most cautious one.
+    pub fn for_source(source: &str) -> DepthNoise {
+        match source {
+            "sensor" => DepthNoise::STRUCTURED_LIGHT,
+            "oracle" | "exact" => DepthNoise::EXACT,
+            _ => DepthNoise::MONOCULAR,
+        }
+    }
+
     pub fn sigma(&self, z: f64) -> f64 {
         let z = z.abs();
         self.abs_m + self.rel * z + self.quad_per_m * z * z

@@ -436,3 +436,61 @@ fn mst_beats_sequential_on_revisits() {
     assert!(m <= 0.5 * s, "mst ATE {m:.4} m vs sequential {s:.4} m");
     assert!(m < 0.1, "mst ATE {m:.4} m");
 }
+
+#[test]
+fn root_moves_to_largest_component_when_eq3_root_cannot_be_aligned() {
+    // Frame 0 is the most similar to everyone (Eq. 3 root), but none of its pairs aligns.
+    let truth: Vec<_> = (0..4)
+        .map(|i| iso([i as f64, 0.0, 0.0], [0.0, 0.1 * i as f64, 0.0]))
+        .collect();
+    let mut sim = vec![0.5; 16];
+    for j in 1..4 {
+        sim[j] = 0.9;
+        sim[j * 4] = 0.9;
+    }
+    assert_eq!(select_root(&sim, 4).expect("root"), 0);
+    let out = align_mst(&[0, 1, 2, 3], &sim, &MstParams::default(), |a, b| {
+        if a == 0 || b == 0 {
+            Err(PairFailure::Degenerate("test".into()))
+        } else {
+            Ok(exact(&truth, a, b))
+        }
+    })
+    .expect("align");
+    assert_ne!(out.root, 0);
+    assert_eq!(out.unaligned, vec![0]);
+    assert_eq!(out.edges.len(), 2);
+    let failures = out.attempts.iter().filter(|a| a.failure.is_some()).count();
+    assert_eq!(failures, 3);
+}
+
+#[test]
+fn task_boxes_keep_target_and_cue_labels() {
+    use sm_messages::{Detection, Detections, Grounding, WeightedLabel};
+    let det = |label: &str, x: f32| Detection {
+        bbox: [x, 0.0, x + 10.0, 10.0],
+        label: label.into(),
+        score: 0.9,
+    };
+    let detections = Detections {
+        index: 3,
+        detections: vec![det("chair", 0.0), det("tv", 20.0), det("table", 40.0)],
+        source: "detect.oracle".into(),
+    };
+    let wl = |l: &str| WeightedLabel {
+        label: l.into(),
+        phrase: l.into(),
+        weight: 1.0,
+    };
+    let grounding = Grounding {
+        targets: vec![wl("chair")],
+        cues: vec![wl("table")],
+    };
+    let boxes = sm_align::pairwise::task_boxes(&detections, &grounding);
+    assert_eq!(boxes, vec![[0.0, 0.0, 10.0, 10.0], [40.0, 0.0, 50.0, 10.0]]);
+    let none = Grounding {
+        targets: vec![],
+        cues: vec![],
+    };
+    assert_eq!(sm_align::pairwise::task_boxes(&detections, &none).len(), 3);
+}

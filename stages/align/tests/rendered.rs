@@ -26,7 +26,8 @@ fn bench_on_rendered_room() {
     let layout = random_layout(3);
     render_scene(&layout, &opts, tmp.path()).expect("render");
     let dir = SceneDir::open(tmp.path()).expect("open");
-    let key: Vec<usize> = (0..dir.len()).step_by(std::env::var("STEP").ok().and_then(|v| v.parse().ok()).unwrap_or(4)).collect();
+    // Every third frame: 16 key frames of the 48-frame walk.
+    let key: Vec<usize> = (0..dir.len()).step_by(3).collect();
     let scene = load_bench_scene(&dir, &key, None, &SceneInputOptions::default()).expect("load");
     let mut matcher = OracleMatcher {
         stride_px: 4,
@@ -48,6 +49,7 @@ fn bench_on_rendered_room() {
         run_align_bench(std::slice::from_ref(&scene), &mut matcher, &params).expect("bench");
     eprintln!("{}", report.to_json());
     let s = &report.scenes[0];
+    assert_eq!(s.up_source, "floor_plane");
     let mst = report.mst_ate_m.expect("mst ate");
     assert!(mst <= 0.05, "mst ATE {mst:.4} m");
     let obj = report.object_centre_error_m.expect("object error");
@@ -57,6 +59,8 @@ fn bench_on_rendered_room() {
         "unaligned {:?}",
         s.mst_unaligned
     );
+    // The chain loses every frame after a failed pair; the tree routes around it.
+    assert!(s.mst_unaligned.len() <= s.sequential_unaligned.len());
     let counts = report.count_accuracy.expect("counts");
     assert!(counts >= 0.8, "count accuracy {counts:.2}");
 }

@@ -65,7 +65,8 @@ impl Params {
     /// The library's thresholds, range-checked.
     pub fn filter_params(&self) -> anyhow::Result<FilterParams> {
         anyhow::ensure!(
-            self.min_tracked_fraction.is_finite() && (0.0..=1.0).contains(&self.min_tracked_fraction),
+            self.min_tracked_fraction.is_finite()
+                && (0.0..=1.0).contains(&self.min_tracked_fraction),
             "parameter min_tracked_fraction must be in [0, 1], got {}",
             self.min_tracked_fraction
         );
@@ -166,6 +167,8 @@ impl Stage for Redundant {
             }
             frames.release(index);
         }
+        // The source's store waits for every reader to let go before it ends.
+        drop(frames);
         let set = filter.frame_set();
         let report = FilterReport::new(
             filter.stats(),

@@ -129,6 +129,12 @@ impl<E: TextEmbedder> LabelMapper<E> {
         &mut self.embedder
     }
 
+    /// Gives the embedder back, so that one loaded model serves several vocabularies (a
+    /// benchmark over scenes with different label sets).
+    pub fn into_embedder(self) -> E {
+        self.embedder
+    }
+
     /// Embedding of a label of the vocabulary.
     pub fn label_vector(&self, label: &str) -> Option<&[f32]> {
         self.labels

@@ -11,6 +11,7 @@ pub mod embed;
 pub mod lexical;
 pub mod minilm;
 pub mod parse;
+pub mod stage;
 pub mod vlm;
 pub mod wordpiece;
 

@@ -14,6 +14,7 @@ mod image_io;
 pub mod matching;
 pub mod objects;
 pub mod segment;
+pub mod stage;
 
 pub use error::{PerceiveError, Result};
 pub use image_io::{load_depth_u16, load_rgb, RgbImage};

@@ -14,6 +14,7 @@
 //! Everything works on positions `0..len` of the video the sampler is given (after the
 //! redundancy filter); [`KeyFrameSelector::key_frames`] maps them back to frame indices.
 
+pub mod bench_dirs;
 pub mod budget;
 pub mod detect;
 pub mod eval;
@@ -23,7 +24,9 @@ pub mod samplers;
 pub mod scene_dir;
 pub mod session;
 pub mod similarity;
+pub mod stage;
 
+pub use bench_dirs::{bench_scene_dirs, SceneBenchOptions, SceneBenchReport};
 pub use budget::KeyFrameSelector;
 pub use detect::{Detector, OracleDetector, TimedDetector, Utility};
 pub use eval::{
@@ -39,8 +42,8 @@ pub use samplers::{
 pub use scene_dir::{load_scene, SceneData, SceneQuestion};
 pub use session::SamplerSession;
 pub use similarity::{
-    ColourHistogram, FrameSource, HistogramSimilarity, MemoryFrames, PrecomputedSimilarity,
-    WindowSimilarity,
+    ColourHistogram, FrameSource, HistogramSimilarity, HistogramWindows, MemoryFrames,
+    PrecomputedSimilarity, WindowSimilarity,
 };
 
 /// Errors of the sampler library.
@@ -60,6 +63,8 @@ pub enum SamplerError {
     Detector(String),
     #[error("frame source failed: {0}")]
     Frames(String),
+    #[error("grounding failed: {0}")]
+    Grounding(String),
     #[error("unknown sampler kind {0:?} (sampler.iterative, sampler.uniform, sampler.all, sampler.exhaustive)")]
     UnknownSampler(String),
 }

@@ -151,6 +151,34 @@ impl<F: FrameSource> WindowSimilarity for HistogramSimilarity<F> {
     }
 }
 
+/// Windowed similarity over histograms computed up front, one per position. The sampler stage
+/// takes each frame's histogram as the frame streams past and releases the pixels, so the
+/// frame store never has to hold the whole video for SIMILARITY.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct HistogramWindows(pub Vec<ColourHistogram>);
+
+impl WindowSimilarity for HistogramWindows {
+    fn window_similarity(&mut self, position: usize, window: usize) -> Result<f64, SamplerError> {
+        let len = self.0.len();
+        let centre = self
+            .0
+            .get(position)
+            .ok_or(SamplerError::FrameOutOfRange { position, len })?;
+        let first = position.saturating_sub(window);
+        let last = (position + window).min(len - 1);
+        let neighbours: Vec<f64> = (first..=last)
+            .filter(|&j| j != position)
+            .map(|j| centre.intersection(&self.0[j]))
+            .collect();
+        // Same convention as [`HistogramSimilarity`]: no neighbours = dissimilar.
+        Ok(if neighbours.is_empty() {
+            0.0
+        } else {
+            neighbours.iter().sum::<f64>() / neighbours.len() as f64
+        })
+    }
+}
+
 /// Frames held in memory (tests, benchmarks on decoded images).
 #[derive(Debug, Clone, Default)]
 pub struct MemoryFrames {
@@ -201,6 +229,36 @@ mod tests {
         // Frame 0, r = 3: neighbours 1, 2, 3 -> 2/3.
         assert!((sim.window_similarity(0, 3).unwrap() - 2.0 / 3.0).abs() < 1e-12);
         assert!(sim.window_similarity(5, 3).is_err());
+    }
+
+    #[test]
+    fn precomputed_histograms_match_lazy_ones() {
+        let frames = vec![
+            solid([200, 10, 10]),
+            solid([200, 10, 10]),
+            solid([10, 200, 10]),
+            solid([200, 10, 10]),
+        ];
+        let hists: Vec<ColourHistogram> = frames
+            .iter()
+            .map(|(w, h, d)| ColourHistogram::from_rgb(*w, *h, d, 8).unwrap())
+            .collect();
+        let mut lazy = HistogramSimilarity::new(MemoryFrames { frames }, 8);
+        let mut pre = HistogramWindows(hists);
+        for i in 0..4 {
+            for r in [1, 3] {
+                let a = lazy.window_similarity(i, r).unwrap();
+                let b = pre.window_similarity(i, r).unwrap();
+                assert!((a - b).abs() < 1e-12, "{i} {r}: {a} vs {b}");
+            }
+        }
+        assert!(pre.window_similarity(4, 3).is_err());
+        assert_eq!(
+            HistogramWindows(vec![pre.0[0].clone()])
+                .window_similarity(0, 3)
+                .unwrap(),
+            0.0
+        );
     }
 
     #[test]

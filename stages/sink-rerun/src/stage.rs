@@ -301,47 +301,74 @@ impl Stage for RerunSink {
                 .as_ref()
                 .map_or_else(|| "rerun".to_owned(), |e| e.display().to_string()),
         };
-        let mut kinds = Vec::new();
-        let mut ports: Vec<InputPort> = Vec::new();
+        let mut wired: Vec<(Input, Option<InputPort>)> = Vec::new();
         for input in Input::ALL {
             if let Some(port) = ctx.optional_input(input.port())? {
-                kinds.push(input);
-                ports.push(port);
+                wired.push((input, Some(port)));
             }
         }
-        if ports.is_empty() {
+        if wired.is_empty() {
             tracing::warn!("sink.rerun has no wired input: the recording will be empty");
         }
         let mut sink = SceneSink::open(mode, self.options.clone())
             .with_context(|| format!("opening the Rerun recording ({target})"))?;
-        let mut counts: BTreeMap<Input, InputCounts> =
-            kinds.iter().map(|k| (*k, InputCounts::default())).collect();
+        let mut counts: BTreeMap<Input, InputCounts> = wired
+            .iter()
+            .map(|(k, _)| (*k, InputCounts::default()))
+            .collect();
+        let mut stores = StoreProgress::default();
 
         // Receive until every input ended; a transport error (SIGTERM included) still
         // closes the recording below, so a stopped run leaves a valid file.
-        let received = {
-            let mut refs: Vec<&mut InputPort> = ports.iter_mut().collect();
-            let mut cursor = 0;
-            loop {
-                match sm_runtime::recv_any(&mut refs, &mut cursor) {
-                    Ok(Some((i, msg))) => {
-                        let kind = kinds[i];
-                        let c = counts.entry(kind).or_default();
-                        c.received += 1;
-                        match dispatch(&mut sink, kind, &msg, self.every_nth) {
-                            Ok(Logged::Yes) => {}
-                            Ok(Logged::Thinned) => c.thinned += 1,
-                            // Counted and warned about by the sink; keep going.
-                            Err(_) => c.errors += 1,
+        let mut cursor = 0;
+        let mut intake = Intake {
+            sink: &mut sink,
+            counts: &mut counts,
+            stores: &mut stores,
+            every_nth: self.every_nth,
+        };
+        let outcome = loop {
+            let (slots, mut refs): (Vec<usize>, Vec<&mut InputPort>) = wired
+                .iter_mut()
+                .enumerate()
+                .filter_map(|(slot, (_, port))| port.as_mut().map(|p| (slot, p)))
+                .unzip();
+            if refs.is_empty() {
+                break Ok(());
+            }
+            match sm_runtime::recv_any(&mut refs, &mut cursor) {
+                // `msg` drops after logging: a frame store sample goes back to the source.
+                Ok(Some((i, msg))) => intake.take(wired[slots[i]].0, &msg),
+                Ok(None) => break Ok(()),
+                Err(e) => break Err(e),
+            }
+            // Take what is already queued, so that an end-of-stream right behind the last
+            // message is seen now, then let go of every finished input at once: producers
+            // wait for their consumers to let go (of a closed stream, of a frame store)
+            // before they go on, and recv_any only returns with a message.
+            let mut drained = Ok(());
+            for (kind, port) in &mut wired {
+                let Some(p) = port.as_mut() else { continue };
+                loop {
+                    match p.try_recv() {
+                        Ok(Some(msg)) => intake.take(*kind, &msg),
+                        Ok(None) => break,
+                        Err(e) => {
+                            drained = Err(e);
+                            break;
                         }
-                        // `msg` drops here: a frame store sample goes back to the source.
                     }
-                    Ok(None) => break Ok(()),
-                    Err(e) => break Err(e),
+                }
+                if p.is_ended() || intake.stores.complete(*kind) {
+                    tracing::debug!("input `{}` done", kind.port());
+                    *port = None;
                 }
             }
+            if let Err(e) = drained {
+                break Err(e);
+            }
         };
-        drop(ports);
+        drop(wired);
 
         let before_finish = sink.stats().clone();
         let (stats, finish_error) = match sink.finish() {
@@ -361,7 +388,7 @@ impl Stage for RerunSink {
         let path = ctx.out_dir().join(REPORT_FILE);
         std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;
-        received?;
+        outcome?;
         if let Some(e) = finish_error {
             anyhow::bail!("closing the Rerun recording ({target}): {e}");
         }
@@ -382,6 +409,68 @@ impl Stage for RerunSink {
     }
 }
 
+/// Which frame indices the store inputs delivered, against the frame count the frames
+/// announce (`Frame::total`). A store whose every announced frame arrived is let go before
+/// its end-of-stream: the scene source ends its depth store and waits for the readers to
+/// leave before it ends the frame store, so a reader that held `depth` until `frames`
+/// ended would wait forever.
+#[derive(Debug, Default)]
+struct StoreProgress {
+    total: Option<u64>,
+    frames: std::collections::BTreeSet<u64>,
+    depth: std::collections::BTreeSet<u64>,
+}
+
+impl StoreProgress {
+    fn saw(&mut self, kind: Input, index: u64, total: Option<u64>) {
+        if total.is_some() {
+            self.total = total;
+        }
+        match kind {
+            Input::Frames => {
+                self.frames.insert(index);
+            }
+            Input::Depth => {
+                self.depth.insert(index);
+            }
+            _ => {}
+        }
+    }
+
+    fn complete(&self, kind: Input) -> bool {
+        let Some(total) = self.total else {
+            return false;
+        };
+        let seen = match kind {
+            Input::Frames => &self.frames,
+            Input::Depth => &self.depth,
+            _ => return false,
+        };
+        seen.len() as u64 >= total
+    }
+}
+
+/// Where received messages go: the sink, plus the per-input counts.
+struct Intake<'a> {
+    sink: &'a mut SceneSink,
+    counts: &'a mut BTreeMap<Input, InputCounts>,
+    stores: &'a mut StoreProgress,
+    every_nth: u64,
+}
+
+impl Intake<'_> {
+    fn take(&mut self, kind: Input, msg: &Received) {
+        let c = self.counts.entry(kind).or_default();
+        c.received += 1;
+        match dispatch(self.sink, kind, msg, self.every_nth, self.stores) {
+            Ok(Logged::Yes) => {}
+            Ok(Logged::Thinned) => c.thinned += 1,
+            // Counted and warned about by the sink; keep going.
+            Err(_) => c.errors += 1,
+        }
+    }
+}
+
 /// Outcome of one message.
 enum Logged {
     Yes,
@@ -395,10 +484,12 @@ fn dispatch(
     kind: Input,
     msg: &Received,
     every_nth: u64,
+    stores: &mut StoreProgress,
 ) -> Result<Logged, SinkError> {
     match kind {
         Input::Frames => {
             let frame: Frame = decode(sink, kind, msg)?;
+            stores.saw(kind, frame.index, frame.total);
             if frame.index % every_nth != 0 {
                 return Ok(Logged::Thinned);
             }
@@ -406,6 +497,7 @@ fn dispatch(
         }
         Input::Depth => {
             let depth: Depth = decode(sink, kind, msg)?;
+            stores.saw(kind, depth.index, None);
             if depth.index % every_nth != 0 {
                 return Ok(Logged::Thinned);
             }

@@ -67,10 +67,6 @@ impl Held {
     pub fn indices(&self) -> Vec<u64> {
         self.frames.keys().copied().collect()
     }
-
-    pub fn len(&self) -> usize {
-        self.frames.len()
-    }
 }
 
 /// The RGB pixels of a `Frame` message, checked against its header.

@@ -1,0 +1,82 @@
+//! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
+//! [--similarity embed|oracle] [--depth sensor|exact]`: the same report as
+//! `smrun bench align --json`, in a small binary that builds in release without the rest of
+//! smrun.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context};
+use sm_align::bench_dirs::{bench_scene_dirs, BenchMatcher, BenchSimilarity, DirBenchOptions};
+use sm_align::scene_input::DepthChoice;
+
+fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
+    let mut opts = DirBenchOptions::default();
+    let mut scenes = Vec::new();
+    let mut i = 0;
+    while i < args.len() {
+        let value = |i: usize| args.get(i + 1).with_context(|| format!("{} needs a value", args[i]));
+        match args[i].as_str() {
+            "--scenes" => {
+                while i + 1 < args.len() && !args[i + 1].starts_with("--") {
+                    scenes.push(PathBuf::from(&args[i + 1]));
+                    i += 1;
+                }
+            }
+            "--key-frames" => {
+                opts.key_frames = value(i)?.parse().context("--key-frames")?;
+                i += 1;
+            }
+            "--matcher" => {
+                opts.matcher = match value(i)?.as_str() {
+                    "xfeat" => BenchMatcher::XFeat,
+                    "oracle" => BenchMatcher::Oracle,
+                    v => bail!("--matcher must be xfeat or oracle, got {v}"),
+                };
+                i += 1;
+            }
+            "--similarity" => {
+                opts.similarity = match value(i)?.as_str() {
+                    "embed" => BenchSimilarity::Embedding,
+                    "oracle" => BenchSimilarity::Oracle,
+                    v => bail!("--similarity must be embed or oracle, got {v}"),
+                };
+                i += 1;
+            }
+            "--depth" => {
+                opts.depth = match value(i)?.as_str() {
+                    "sensor" => DepthChoice::Sensor,
+                    "exact" => DepthChoice::Exact,
+                    v => bail!("--depth must be sensor or exact, got {v}"),
+                };
+                i += 1;
+            }
+            "--json" => {}
+            other => bail!("unknown argument {other}"),
+        }
+        i += 1;
+    }
+    if scenes.is_empty() {
+        bail!("usage: align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle] [--similarity embed|oracle] [--depth sensor|exact]");
+    }
+    opts.key_frames = opts.key_frames.max(2);
+    Ok((scenes, opts))
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let run = || -> anyhow::Result<String> {
+        let (scenes, opts) = parse(&args)?;
+        Ok(bench_scene_dirs(&scenes, &opts)?.to_json())
+    };
+    match run() {
+        Ok(json) => {
+            println!("{json}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

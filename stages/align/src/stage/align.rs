@@ -1,0 +1,414 @@
+//! `align.mst` and `align.sequential`: every input is gathered to end-of-stream, the key
+//! frames of the last revision are aligned (pairs matched lazily, each frame's features
+//! once), and `Poses` and `Tree` are published and written to `poses.json`, `tree.json`.
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use serde::Deserialize;
+use serde_json::json;
+use sm_graph::NodeConfig;
+use sm_messages::{CameraIntrinsics, Detections, Grounding, KeyFrames, Similarity};
+use sm_runtime::{recv_any, InputPort, Stage, StageContext};
+
+use super::held::{depth_header, depth_view, rgb_image, Held};
+use super::matcher::{MatcherParams, StageMatcher};
+use crate::error::{AlignError, PairFailure};
+use crate::kabsch::to_mat4;
+use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairParams};
+use crate::reprojection::ReprojectionParams;
+use crate::tree::{align_mst, align_sequential, Alignment, MstParams};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlignParams {
+    pub matcher: String,
+    pub scene: PathBuf,
+    pub top_k: i64,
+    pub min_cosine: f64,
+    pub detection_threshold: f64,
+    pub min_matches: i64,
+    pub min_inliers: i64,
+    pub min_inlier_ratio: f64,
+    pub inlier_sigmas: f64,
+    pub max_iterations: i64,
+    pub require_both_in_boxes: bool,
+    pub fallback_to_all_matches: bool,
+    pub box_margin_px: f64,
+    pub reprojection: bool,
+    /// `align.mst` only.
+    pub min_similarity: Option<f64>,
+}
+
+/// Which multi-frame method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Method {
+    Mst,
+    Sequential,
+}
+
+struct Aligner {
+    method: Method,
+    matcher: StageMatcher,
+    pair: PairParams,
+    mst: MstParams,
+}
+
+pub struct AlignMst(Aligner);
+pub struct AlignSequential(Aligner);
+
+fn count(name: &str, v: i64) -> anyhow::Result<usize> {
+    anyhow::ensure!(v >= 1, "parameter {name} must be >= 1, got {v}");
+    usize::try_from(v).with_context(|| format!("parameter {name} is too large"))
+}
+
+impl Aligner {
+    fn new(p: AlignParams, method: Method) -> anyhow::Result<Self> {
+        for (name, v) in [
+            ("min_inlier_ratio", p.min_inlier_ratio),
+            ("inlier_sigmas", p.inlier_sigmas),
+            ("box_margin_px", p.box_margin_px),
+        ] {
+            anyhow::ensure!(v.is_finite() && v >= 0.0, "parameter {name} must be >= 0, got {v}");
+        }
+        let pair = PairParams {
+            min_matches: count("min_matches", p.min_matches)?,
+            min_inliers: count("min_inliers", p.min_inliers)?,
+            min_inlier_ratio: p.min_inlier_ratio,
+            inlier_sigmas: p.inlier_sigmas,
+            max_iterations: count("max_iterations", p.max_iterations)?,
+            require_both_in_boxes: p.require_both_in_boxes,
+            fallback_to_all_matches: p.fallback_to_all_matches,
+            box_margin_px: p.box_margin_px as f32,
+            reprojection: p.reprojection.then(ReprojectionParams::default),
+            ..PairParams::default()
+        };
+        let mst = MstParams {
+            min_similarity: p.min_similarity.unwrap_or(f64::NEG_INFINITY),
+        };
+        let matcher = StageMatcher::load(&MatcherParams {
+            matcher: p.matcher,
+            scene: p.scene,
+            top_k: p.top_k,
+            min_cosine: p.min_cosine,
+            detection_threshold: p.detection_threshold,
+        })?;
+        Ok(Self {
+            method,
+            matcher,
+            pair,
+            mst,
+        })
+    }
+
+    fn kind(&self) -> &'static str {
+        match self.method {
+            Method::Mst => "align.mst",
+            Method::Sequential => "align.sequential",
+        }
+    }
+}
+
+impl Stage for AlignMst {
+    type Params = AlignParams;
+    fn new(p: AlignParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        Ok(AlignMst(Aligner::new(p, Method::Mst)?))
+    }
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        run_align(ctx, &mut self.0)
+    }
+}
+
+impl Stage for AlignSequential {
+    type Params = AlignParams;
+    fn new(p: AlignParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        Ok(AlignSequential(Aligner::new(p, Method::Sequential)?))
+    }
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        run_align(ctx, &mut self.0)
+    }
+}
+
+/// Everything the inputs delivered.
+#[derive(Default)]
+struct Gathered {
+    frames: Held,
+    depth: Held,
+    camera: Option<CameraIntrinsics>,
+    keyframes: Option<KeyFrames>,
+    detections: BTreeMap<u64, Detections>,
+    similarity: Option<Similarity>,
+    grounding: Option<Grounding>,
+}
+
+fn gather(ctx: &mut StageContext) -> anyhow::Result<Gathered> {
+    let mut frames_in = ctx.input("frames")?;
+    let mut depth_in = ctx.input("depth")?;
+    let mut camera_in = ctx.input("camera")?;
+    let mut keyframes_in = ctx.input("keyframes")?;
+    let mut detections_in = ctx.input("detections")?;
+    let mut similarity_in = ctx.input("similarity")?;
+    let mut grounding_in = ctx.optional_input("grounding")?;
+    let mut g = Gathered::default();
+    let mut cursor = 0;
+    loop {
+        let received = {
+            let mut inputs: Vec<&mut InputPort> = vec![
+                &mut frames_in,
+                &mut depth_in,
+                &mut camera_in,
+                &mut keyframes_in,
+                &mut detections_in,
+                &mut similarity_in,
+            ];
+            if let Some(gr) = grounding_in.as_mut() {
+                inputs.push(gr);
+            }
+            recv_any(&mut inputs, &mut cursor)?
+        };
+        let Some((which, m)) = received else { break };
+        match which {
+            0 => g.frames.insert(m),
+            1 => g.depth.insert(m),
+            2 => g.camera = Some(m.meta().context("decoding the camera")?),
+            3 => g.keyframes = Some(m.meta().context("decoding KeyFrames")?),
+            4 => {
+                let d: Detections = m.meta().context("decoding Detections")?;
+                g.detections.insert(d.index, d);
+            }
+            5 => g.similarity = Some(m.meta().context("decoding Similarity")?),
+            _ => g.grounding = Some(m.meta().context("decoding Grounding")?),
+        }
+    }
+    Ok(g)
+}
+
+/// The similarity of `frames` (in that order) taken out of a `Similarity` message.
+fn similarity_of(s: &Similarity, frames: &[u64]) -> anyhow::Result<Vec<f64>> {
+    let n = s.indices.len();
+    anyhow::ensure!(
+        s.matrix.len() == n * n,
+        "similarity matrix has {} values for {n} frames",
+        s.matrix.len()
+    );
+    let pos: BTreeMap<u64, usize> = s.indices.iter().enumerate().map(|(p, &i)| (i, p)).collect();
+    let at: Vec<usize> = frames
+        .iter()
+        .map(|i| {
+            pos.get(i)
+                .copied()
+                .with_context(|| format!("the similarity has no row for key frame {i}"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let mut out = Vec::with_capacity(frames.len() * frames.len());
+    for &r in &at {
+        for &c in &at {
+            out.push(s.matrix[r * n + c]);
+        }
+    }
+    Ok(out)
+}
+
+fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
+    let mut poses_out = ctx.output("poses")?;
+    let mut tree_out = ctx.output("tree")?;
+    let mut g = gather(ctx)?;
+    let camera = g.camera.context("no camera arrived on input `camera`")?;
+    let keyframes = g
+        .keyframes
+        .as_ref()
+        .context("no key frames arrived on input `keyframes`")?;
+    let targets: BTreeSet<u64> = keyframes.indices.iter().copied().collect();
+    g.frames.release_all_but(&targets);
+    g.depth.release_all_but(&targets);
+    // Key frames without depth cannot be lifted to 3D: reported, never guessed.
+    let (frames, missing): (Vec<u64>, Vec<u64>) = targets
+        .iter()
+        .partition(|i| g.depth.get(**i).is_some() && g.frames.get(**i).is_some());
+    if !missing.is_empty() {
+        tracing::warn!("key frames without depth or pixels, left out: {missing:?}");
+    }
+    anyhow::ensure!(!frames.is_empty(), "no key frame has both pixels and depth");
+    let similarity = similarity_of(
+        g.similarity
+            .as_ref()
+            .context("no similarity arrived on input `similarity`")?,
+        &frames,
+    )?;
+    let grounding = g.grounding.clone().unwrap_or(Grounding {
+        targets: Vec::new(),
+        cues: Vec::new(),
+    });
+    let boxes: Vec<Vec<[f32; 4]>> = frames
+        .iter()
+        .map(|i| {
+            g.detections
+                .get(i)
+                .map(|d| task_boxes(d, &grounding))
+                .unwrap_or_default()
+        })
+        .collect();
+    let mut depth_sources = BTreeSet::new();
+    let mut views = Vec::with_capacity(frames.len());
+    for (k, &i) in frames.iter().enumerate() {
+        let m = g.depth.get(i).context("depth vanished")?;
+        depth_sources.insert(depth_header(m)?.source);
+        views.push(FrameView {
+            intrinsics: camera,
+            depth: depth_view(m, &camera)?,
+            boxes: &boxes[k],
+        });
+    }
+    let mut pair = a.pair.clone();
+    // The most cautious error model among the depth sources present.
+    pair.depth_noise = depth_sources
+        .iter()
+        .map(|s| DepthNoise::for_source(s))
+        .max_by(|x, y| x.sigma(3.0).total_cmp(&y.sigma(3.0)))
+        .unwrap_or(DepthNoise::MONOCULAR);
+    let fatal: RefCell<Option<AlignError>> = RefCell::new(None);
+    let mut align_s = 0.0;
+    let mut match_s = 0.0;
+    let mut pairs = 0usize;
+    let frames_held = &g.frames;
+    let image_of = |i: u64| -> Result<sm_perceive::RgbImage, AlignError> {
+        let m = frames_held
+            .get(i)
+            .ok_or_else(|| AlignError::InvalidInput(format!("frame {i} is not held")))?;
+        rgb_image(m).map_err(|e| AlignError::InvalidInput(format!("{e:#}")))
+    };
+    let matcher = &mut a.matcher;
+    let mut align_one = |x: usize, y: usize| -> Result<_, PairFailure> {
+        let t = Instant::now();
+        let m = match matcher.matches(frames[x], frames[y], &camera, image_of) {
+            Ok(m) => m,
+            Err(e) => {
+                let msg = e.to_string();
+                fatal.borrow_mut().get_or_insert(e);
+                return Err(PairFailure::InvalidInput(format!("matcher: {msg}")));
+            }
+        };
+        match_s += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let r = align_pair(&views[x], &views[y], &m, &pair);
+        align_s += t.elapsed().as_secs_f64();
+        pairs += 1;
+        r
+    };
+    let alignment = match a.method {
+        Method::Mst => align_mst(&frames, &similarity, &a.mst, &mut align_one),
+        Method::Sequential => align_sequential(&frames, &similarity, &mut align_one),
+    }
+    .context("alignment")?;
+    if let Some(e) = fatal.into_inner() {
+        return Err(anyhow::Error::new(e).context("matching key frames"));
+    }
+    let mut poses = alignment.poses();
+    poses.unaligned.extend(&missing);
+    poses.unaligned.sort_unstable();
+    let tree = alignment.tree();
+    poses_out.send(&poses)?;
+    poses_out.close()?;
+    tree_out.send(&tree)?;
+    tree_out.close()?;
+    drop(g);
+    let matcher_kind = a.matcher.kind();
+    let oracle: Vec<&str> = a.matcher.is_oracle().then_some(matcher_kind).into_iter().collect();
+    let timing = json!({
+        "pairs": pairs,
+        "ms_matching_per_pair": if pairs == 0 { 0.0 } else { 1e3 * match_s / pairs as f64 },
+        "ms_align_per_pair": if pairs == 0 { 0.0 } else { 1e3 * align_s / pairs as f64 },
+    });
+    write_artefacts(
+        ctx,
+        a.kind(),
+        matcher_kind,
+        &oracle,
+        &alignment,
+        &poses,
+        &depth_sources,
+        timing,
+    )?;
+    tracing::info!(
+        "{}: {} of {} key frames aligned to root {} ({} pairs, matcher {})",
+        a.kind(),
+        poses.poses.len(),
+        targets.len(),
+        poses.root,
+        pairs,
+        matcher_kind
+    );
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_artefacts(
+    ctx: &StageContext,
+    method: &str,
+    matcher: &str,
+    oracle: &[&str],
+    alignment: &Alignment,
+    poses: &sm_messages::Poses,
+    depth_sources: &BTreeSet<String>,
+    timing: serde_json::Value,
+) -> anyhow::Result<()> {
+    let poses_json = json!({
+        "method": method,
+        "matcher": matcher,
+        "oracle": oracle,
+        "depth": depth_sources,
+        "root": poses.root,
+        "poses": alignment
+            .aligned()
+            .iter()
+            .map(|(i, t)| json!({ "frame": i, "root_from_camera": to_mat4(t) }))
+            .collect::<Vec<_>>(),
+        "unaligned": poses.unaligned,
+    });
+    let f = |p: usize| alignment.frames[p];
+    let tree_json = json!({
+        "method": method,
+        "matcher": matcher,
+        "oracle": oracle,
+        "root": f(alignment.root),
+        "edges": alignment.edges.iter().map(|e| json!({
+            "a": f(e.a), "b": f(e.b), "weight": e.weight,
+            "inliers": e.inliers, "rmse_m": e.rmse_m,
+            "b_from_a": to_mat4(&e.b_from_a),
+        })).collect::<Vec<_>>(),
+        "attempts": alignment.attempts.iter().map(|t| json!({
+            "a": f(t.a), "b": f(t.b), "weight": t.weight,
+            "ok": t.failure.is_none(),
+            "failure": t.failure.as_ref().map(|x| x.kind()),
+            "reason": t.failure.as_ref().map(|x| x.to_string()),
+        })).collect::<Vec<_>>(),
+        "timing": timing,
+    });
+    for (name, v) in [("poses.json", poses_json), ("tree.json", tree_json)] {
+        let path = ctx.out_dir().join(name);
+        std::fs::write(&path, serde_json::to_vec_pretty(&v)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn similarity_is_reordered_to_the_key_frames() {
+        let s = Similarity {
+            indices: vec![10, 20, 30],
+            matrix: vec![1.0, 0.2, 0.3, 0.2, 1.0, 0.6, 0.3, 0.6, 1.0],
+        };
+        assert_eq!(
+            similarity_of(&s, &[30, 10]).unwrap(),
+            vec![1.0, 0.3, 0.3, 1.0]
+        );
+        assert!(similarity_of(&s, &[40]).is_err());
+    }
+}

@@ -1,0 +1,148 @@
+//! Ports and parameters of the `sm-align` kinds (docs/PIPELINE.md).
+
+use sm_graph::{ParamDecl, ParamType, PortDecl, StageDescriptor};
+
+const BINARY: &str = "sm-align";
+
+const ALIGN_INPUTS: &[PortDecl] = &[
+    PortDecl::input("frames", "Frame", "the frame store (pixels for matching)"),
+    PortDecl::input("depth", "Depth", "metric depth per frame (frame store)"),
+    PortDecl::input("camera", "Camera", "pinhole intrinsics"),
+    PortDecl::input("keyframes", "KeyFrames", "key frames (the last revision is used)"),
+    PortDecl::input("detections", "Detections", "detections, one per key frame"),
+    PortDecl::input("similarity", "Similarity", "image-embedding cosine of the key frames"),
+    PortDecl::optional(
+        "grounding",
+        "Grounding",
+        "task targets and cues: matches are kept in their boxes (all boxes without it)",
+    ),
+];
+
+const ALIGN_OUTPUTS: &[PortDecl] = &[
+    PortDecl::output("poses", "Poses", "root_from_camera per aligned key frame"),
+    PortDecl::output("tree", "Tree", "edges used, with similarity and pair confidence"),
+];
+
+/// Matcher parameters shared by alignment and refinement.
+const MATCHER_PARAMS: [ParamDecl; 5] = [
+            ParamDecl::new(
+                "matcher",
+                ParamType::Enum(&["xfeat", "oracle"]),
+                Some("\"xfeat\""),
+                "pixel matches: XFeat, or ORACLE correspondences from a rendered scene's ground truth (needs `scene`)",
+            ),
+            ParamDecl::new(
+                "scene",
+                ParamType::Path,
+                Some("\"\""),
+                "rendered scene directory, for matcher = oracle only",
+            ),
+            ParamDecl::new("top_k", ParamType::Int, Some("4096"), "XFeat keypoints per frame"),
+            ParamDecl::new(
+                "min_cosine",
+                ParamType::Float,
+                Some("0.82"),
+                "XFeat mutual nearest neighbours below this cosine are dropped",
+            ),
+            ParamDecl::new(
+                "detection_threshold",
+                ParamType::Float,
+                Some("0.05"),
+                "XFeat keypoint heatmap threshold",
+            ),
+];
+
+const PAIR_PARAMS: [ParamDecl; 9] = [
+    ParamDecl::new("min_matches", ParamType::Int, Some("12"), "fewer usable 3D correspondences fail the pair"),
+    ParamDecl::new("min_inliers", ParamType::Int, Some("10"), "fewer RANSAC inliers fail the pair"),
+    ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.25"), "inliers / correspondences below this fail the pair"),
+    ParamDecl::new("inlier_sigmas", ParamType::Float, Some("2.5"), "inlier threshold in standard deviations of the depth error"),
+    ParamDecl::new("max_iterations", ParamType::Int, Some("500"), "RANSAC iterations at most"),
+    ParamDecl::new("require_both_in_boxes", ParamType::Bool, Some("false"), "both ends of a match must lie in a task box (else either)"),
+    ParamDecl::new("fallback_to_all_matches", ParamType::Bool, Some("true"), "use all matches when too few lie in boxes"),
+    ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches"),
+    ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
+];
+
+const fn concat<const A: usize, const B: usize, const N: usize>(
+    a: [ParamDecl; A],
+    b: [ParamDecl; B],
+) -> [ParamDecl; N] {
+    let mut out = [a[0]; N];
+    let mut i = 0;
+    while i < A {
+        out[i] = a[i];
+        i += 1;
+    }
+    while i < N {
+        out[i] = b[i - A];
+        i += 1;
+    }
+    out
+}
+
+const SEQUENTIAL_PARAMS: [ParamDecl; 14] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 15] = concat(
+    SEQUENTIAL_PARAMS,
+    [ParamDecl::new(
+        "min_similarity",
+        ParamType::Float,
+        Some("-1.0"),
+        "pairs less similar than this are not attempted",
+    )],
+);
+
+pub const ALIGN_MST: StageDescriptor = StageDescriptor {
+    kind: "align.mst",
+    binary: BINARY,
+    doc: "Pairwise RANSAC/Kabsch on XFeat matches in task boxes; maximum spanning tree over embedding similarity; poses composed to the root",
+    inputs: ALIGN_INPUTS,
+    outputs: ALIGN_OUTPUTS,
+    params: &MST_PARAMS,
+};
+
+pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
+    kind: "align.sequential",
+    binary: BINARY,
+    doc: "Baseline: chains each key frame to the previous aligned one in time",
+    inputs: ALIGN_INPUTS,
+    outputs: ALIGN_OUTPUTS,
+    params: &SEQUENTIAL_PARAMS,
+};
+
+const REFINE_ONLY: [ParamDecl; 7] = [
+    ParamDecl::new("refine", ParamType::Bool, Some("true"), "recover objects a frame's detector missed (false: fusion only)"),
+    ParamDecl::new("min_inside_fraction", ParamType::Float, Some("0.6"), "share of an object's projection inside the image to expect it there"),
+    ParamDecl::new("min_visible_fraction", ParamType::Float, Some("0.25"), "share of the projection not occluded by the depth map"),
+    ParamDecl::new("min_refine_matches", ParamType::Int, Some("4"), "consistent matches needed to place the candidate box by matches"),
+    ParamDecl::new("min_overlap", ParamType::Float, Some("0.2"), "same-label extents overlapping this much (of the smaller) fuse"),
+    ParamDecl::new("merge_margin_m", ParamType::Float, Some("0.1"), "extents are grown by this per side before the overlap test"),
+    ParamDecl::new("up", ParamType::Enum(&["auto", "camera_mean"]), Some("\"auto\""), "up axis: floor plane when found (auto), or the cameras' mean up"),
+];
+
+const REFINE_PARAMS: [ParamDecl; 12] = concat(MATCHER_PARAMS, REFINE_ONLY);
+
+pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
+    kind: "refine.geometry",
+    binary: BINARY,
+    doc: "Recovers missed objects with matches from a view that segmented them, fuses objects across views into the levelled memory",
+    inputs: &[
+        PortDecl::input("frames", "Frame", "the frame store (pixels for matching)"),
+        PortDecl::input("depth", "Depth", "metric depth per frame (frame store)"),
+        PortDecl::input("camera", "Camera", "pinhole intrinsics"),
+        PortDecl::input("poses", "Poses", "root_from_camera per key frame"),
+        PortDecl::input("detections", "Detections", "detections per key frame (their sources go into the provenance)"),
+        PortDecl::input("points", "ObjectPoints", "per key frame, each object's points_in_camera"),
+    ],
+    outputs: &[
+        PortDecl::output("memory", "Memory", "the fused, levelled spatial memory"),
+        PortDecl::output(
+            "objects",
+            "ObjectPoints",
+            "fused objects' points in the memory frame (entry.detection = memory object id)",
+        ),
+    ],
+    params: &REFINE_PARAMS,
+};
+
+pub const DESCRIPTORS: &[StageDescriptor] = &[ALIGN_MST, ALIGN_SEQUENTIAL, REFINE_GEOMETRY];

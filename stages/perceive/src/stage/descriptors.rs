@@ -1,0 +1,258 @@
+//! Ports and parameters of the perception stage kinds (docs/PIPELINE.md), all in binary
+//! `sm-perceive`. A `keyframes` input left unwired means "every frame of the store".
+
+use sm_graph::{ParamDecl, ParamType, PortDecl, StageDescriptor};
+
+const BINARY: &str = "sm-perceive";
+
+const FRAMES: PortDecl = PortDecl::input("frames", "Frame", "the video buffer (frame store)");
+const KEYFRAMES: PortDecl = PortDecl::optional(
+    "keyframes",
+    "KeyFrames",
+    "key frame revisions; the last one before end-of-stream is used (unwired = every frame)",
+);
+
+const DETECT_INPUTS: &[PortDecl] = &[FRAMES, KEYFRAMES];
+const DETECT_OUTPUTS: &[PortDecl] = &[
+    PortDecl::server(
+        "score",
+        "DetectService",
+        "{\"indices\":[..]} -> {\"detections\":[..],\"vocabulary\":[..]} (no indices = vocabulary)",
+    ),
+    PortDecl::output(
+        "detections",
+        "Detections",
+        "one message per final key frame, ascending",
+    ),
+];
+
+const MODEL_DETECT_PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("batch", ParamType::Int, Some("4"), "frames per model call"),
+    ParamDecl::new(
+        "score_threshold",
+        ParamType::Float,
+        Some("0.3"),
+        "detections below this score are dropped",
+    ),
+    ParamDecl::new(
+        "iou_threshold",
+        ParamType::Float,
+        Some("0.6"),
+        "same-class boxes overlapping more are suppressed",
+    ),
+    ParamDecl::new(
+        "max_detections",
+        ParamType::Int,
+        Some("100"),
+        "at most this many detections per frame",
+    ),
+];
+
+pub const CENTERNET: StageDescriptor = StageDescriptor {
+    kind: "detect.centernet",
+    binary: BINARY,
+    doc: "CenterNet MobileNetV3 (COCO-80) on ONNX Runtime: detector service + detections of the key frames",
+    inputs: DETECT_INPUTS,
+    outputs: DETECT_OUTPUTS,
+    params: MODEL_DETECT_PARAMS,
+};
+
+pub const NANODET: StageDescriptor = StageDescriptor {
+    kind: "detect.nanodet",
+    binary: BINARY,
+    doc: "NanoDet-m 416 (COCO-80, GFL decode + NMS) on ONNX Runtime: detector service + detections",
+    inputs: DETECT_INPUTS,
+    outputs: DETECT_OUTPUTS,
+    params: MODEL_DETECT_PARAMS,
+};
+
+pub const ORACLE: StageDescriptor = StageDescriptor {
+    kind: "detect.oracle",
+    binary: BINARY,
+    doc: "ORACLE: boxes from a rendered scene's ground-truth instance masks (source detect.oracle)",
+    inputs: DETECT_INPUTS,
+    outputs: DETECT_OUTPUTS,
+    params: &[
+        ParamDecl::new(
+            "scene",
+            ParamType::Path,
+            None,
+            "rendered scene directory (gt/instances/, gt/objects.json)",
+        ),
+        ParamDecl::new(
+            "min_pixels",
+            ParamType::Int,
+            Some("100"),
+            "an object needs this many visible pixels to be detected",
+        ),
+    ],
+};
+
+const SEGMENT_OUTPUTS: &[PortDecl] = &[PortDecl::output(
+    "points",
+    "ObjectPoints",
+    "per-object points_in_camera, one message per incoming Detections",
+)];
+
+const POINT_PARAMS: [ParamDecl; 3] = [
+    ParamDecl::new(
+        "outlier_k",
+        ParamType::Float,
+        Some("3.0"),
+        "outlier cut in median absolute deviations",
+    ),
+    ParamDecl::new(
+        "stride",
+        ParamType::Int,
+        Some("2"),
+        "back-project every n-th mask pixel each way",
+    ),
+    ParamDecl::new(
+        "min_points",
+        ParamType::Int,
+        Some("20"),
+        "objects with fewer points are dropped",
+    ),
+];
+
+pub const SEGMENT_DEPTH: StageDescriptor = StageDescriptor {
+    kind: "segment.depth",
+    binary: BINARY,
+    doc: "Mask per detection = dominant depth cluster in its box; back-projected object points",
+    inputs: &[
+        PortDecl::input("detections", "Detections", "detections per key frame"),
+        PortDecl::input("depth", "Depth", "metric depth (frame store)"),
+        PortDecl::input("camera", "Camera", "pinhole intrinsics"),
+        PortDecl::optional("frames", "Frame", "unused by this backend (frame store)"),
+    ],
+    outputs: SEGMENT_OUTPUTS,
+    params: &[
+        ParamDecl::new(
+            "min_gap_m",
+            ParamType::Float,
+            Some("0.08"),
+            "depth gap that ends the cluster, metres",
+        ),
+        ParamDecl::new(
+            "relative_gap",
+            ParamType::Float,
+            Some("0.04"),
+            "depth gap that ends the cluster, fraction of its depth",
+        ),
+        ParamDecl::new(
+            "border_weight",
+            ParamType::Float,
+            Some("0.15"),
+            "histogram weight of box-border pixels (centre = 1)",
+        ),
+        ParamDecl::new(
+            "floor_fraction",
+            ParamType::Float,
+            Some("0.1"),
+            "the cluster grows while density >= this fraction of the peak",
+        ),
+        POINT_PARAMS[0],
+        POINT_PARAMS[1],
+        POINT_PARAMS[2],
+    ],
+};
+
+pub const SEGMENT_SAM: StageDescriptor = StageDescriptor {
+    kind: "segment.sam",
+    binary: BINARY,
+    doc: "SAM/MobileSAM encoder+decoder ONNX with box prompts (user-supplied manifest entries)",
+    inputs: &[
+        PortDecl::input("detections", "Detections", "detections per key frame"),
+        PortDecl::input("depth", "Depth", "metric depth (frame store)"),
+        PortDecl::input("camera", "Camera", "pinhole intrinsics"),
+        PortDecl::input("frames", "Frame", "the video buffer (frame store)"),
+    ],
+    outputs: SEGMENT_OUTPUTS,
+    params: &[
+        ParamDecl::new(
+            "encoder",
+            ParamType::String,
+            Some("\"segment.sam.encoder\""),
+            "manifest entry of the image encoder",
+        ),
+        ParamDecl::new(
+            "decoder",
+            ParamType::String,
+            Some("\"segment.sam.decoder\""),
+            "manifest entry of the prompt decoder",
+        ),
+        ParamDecl::new(
+            "mask_threshold",
+            ParamType::Float,
+            Some("0.0"),
+            "mask logit threshold",
+        ),
+        ParamDecl::new("batch", ParamType::Int, Some("1"), "frames per encoder call"),
+        POINT_PARAMS[0],
+        POINT_PARAMS[1],
+        POINT_PARAMS[2],
+    ],
+};
+
+pub const EMBED: StageDescriptor = StageDescriptor {
+    kind: "embed.mobilenetv2",
+    binary: BINARY,
+    doc: "MobileNetV2 1280-d image embeddings; cosine similarity matrix of the final key frames",
+    inputs: &[FRAMES, KEYFRAMES],
+    outputs: &[PortDecl::output(
+        "similarity",
+        "Similarity",
+        "similarity of the final key frames, one message",
+    )],
+    params: &[ParamDecl::new(
+        "batch",
+        ParamType::Int,
+        Some("8"),
+        "frames per model call",
+    )],
+};
+
+pub const DEPTH_MODEL: StageDescriptor = StageDescriptor {
+    kind: "depth.model",
+    binary: BINARY,
+    doc: "Monocular depth ONNX (Depth-Anything-V2 signature, user-supplied manifest entry), scale-aligned to a metric cue",
+    inputs: &[
+        FRAMES,
+        KEYFRAMES,
+        PortDecl::optional(
+            "depth",
+            "Depth",
+            "metric cue for relative models (frame store)",
+        ),
+    ],
+    outputs: &[PortDecl::output(
+        "depth",
+        "Depth",
+        "depth per final key frame (frame store)",
+    )],
+    params: &[
+        ParamDecl::new(
+            "model",
+            ParamType::String,
+            Some("\"depth.anything_v2\""),
+            "manifest entry of the depth model",
+        ),
+        ParamDecl::new("batch", ParamType::Int, Some("1"), "frames per model call"),
+        ParamDecl::new(
+            "max_frames",
+            ParamType::Int,
+            Some("256"),
+            "capacity of the output frame store",
+        ),
+    ],
+};
+
+pub const DESCRIPTORS: &[StageDescriptor] = &[
+    CENTERNET,
+    NANODET,
+    ORACLE,
+    SEGMENT_DEPTH,
+    SEGMENT_SAM,
+    EMBED,
+    DEPTH_MODEL,
+];

@@ -1,0 +1,367 @@
+//! `segment.depth` and `segment.sam` as stages: per-object `points_in_camera` for every
+//! incoming `Detections`, in arrival order.
+//!
+//! All inputs are received together (`recv_any`), so neither store's queue fills up while
+//! the other is waited on; a `Detections` is processed as soon as its frame's depth (and,
+//! for SAM, pixels) and the camera are there, and those frames are released right after.
+
+use std::collections::VecDeque;
+
+use anyhow::Context;
+use serde::Deserialize;
+use sm_graph::NodeConfig;
+use sm_messages::{CameraIntrinsics, Detections, ObjectPoints};
+use sm_onnx::Manifest;
+use sm_runtime::{recv_any, InputPort, OutputOptions, OutputPort, PortOptions, Stage, StageContext};
+
+use super::artefacts::{summarise_points, write_jsonl};
+use super::held::{depth_map, rgb_view, Held};
+use super::service::positive;
+use crate::depth::OutputKind;
+use crate::objects::{points_in_camera_for_frame, BoxMask, MaskParams, ObjectParams};
+use crate::segment::{Sam, SamConfig};
+
+/// Initial size of an `ObjectPoints` message (grows on demand).
+const POINTS_BYTES: usize = 1 << 20;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepthClusterParams {
+    pub min_gap_m: f64,
+    pub relative_gap: f64,
+    pub border_weight: f64,
+    pub floor_fraction: f64,
+    pub outlier_k: f64,
+    pub stride: i64,
+    pub min_points: i64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SamParams {
+    pub encoder: String,
+    pub decoder: String,
+    pub mask_threshold: f64,
+    pub batch: i64,
+    pub outlier_k: f64,
+    pub stride: i64,
+    pub min_points: i64,
+}
+
+/// `segment.depth`: the dominant depth cluster in each box.
+pub struct SegmentDepth {
+    params: ObjectParams,
+}
+
+/// `segment.sam`: SAM masks from box prompts.
+pub struct SegmentSam {
+    params: ObjectParams,
+    sam: Sam,
+    batch: usize,
+}
+
+fn object_params(outlier_k: f64, stride: i64, min_points: i64, mask: MaskParams) -> anyhow::Result<ObjectParams> {
+    anyhow::ensure!(outlier_k > 0.0, "parameter outlier_k must be > 0, got {outlier_k}");
+    Ok(ObjectParams {
+        mask,
+        outlier_k: outlier_k as f32,
+        stride: u32::try_from(positive("stride", stride)?).context("parameter stride is too large")?,
+        min_points: positive("min_points", min_points)?,
+    })
+}
+
+impl Stage for SegmentDepth {
+    type Params = DepthClusterParams;
+
+    fn new(p: DepthClusterParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        for (name, v) in [
+            ("min_gap_m", p.min_gap_m),
+            ("relative_gap", p.relative_gap),
+            ("border_weight", p.border_weight),
+            ("floor_fraction", p.floor_fraction),
+        ] {
+            anyhow::ensure!(v.is_finite() && v >= 0.0, "parameter {name} must be >= 0, got {v}");
+        }
+        let mask = MaskParams {
+            min_gap_m: p.min_gap_m as f32,
+            relative_gap: p.relative_gap as f32,
+            border_weight: p.border_weight as f32,
+            floor_fraction: p.floor_fraction as f32,
+        };
+        Ok(SegmentDepth {
+            params: object_params(p.outlier_k, p.stride, p.min_points, mask)?,
+        })
+    }
+
+    fn port_options(&self) -> PortOptions {
+        points_options()
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        run_segment(ctx, &mut Masker::DepthCluster, &self.params)
+    }
+}
+
+impl Stage for SegmentSam {
+    type Params = SamParams;
+
+    fn new(p: SamParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        let batch = positive("batch", p.batch)?;
+        let manifest = Manifest::discover()?;
+        let config = SamConfig {
+            encoder: p.encoder.clone(),
+            decoder: p.decoder.clone(),
+            mask_threshold: p.mask_threshold as f32,
+            batch_size: batch,
+        };
+        let sam = Sam::load(&manifest, config).with_context(|| {
+            format!(
+                "segment.sam needs a user-supplied SAM/MobileSAM export: add manifest entries `{}` \
+                 (image encoder) and `{}` (box-prompt decoder) to {}",
+                p.encoder,
+                p.decoder,
+                manifest.dir.join("manifest.toml").display()
+            )
+        })?;
+        Ok(SegmentSam {
+            params: object_params(p.outlier_k, p.stride, p.min_points, MaskParams::default())?,
+            sam,
+            batch,
+        })
+    }
+
+    fn port_options(&self) -> PortOptions {
+        points_options()
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        let mut masker = Masker::Sam {
+            sam: &mut self.sam,
+            batch: self.batch,
+        };
+        run_segment(ctx, &mut masker, &self.params)
+    }
+}
+
+fn points_options() -> PortOptions {
+    PortOptions::default().output(
+        "points",
+        OutputOptions {
+            initial_max_len: POINTS_BYTES,
+            ..Default::default()
+        },
+    )
+}
+
+/// Where the masks come from.
+enum Masker<'a> {
+    DepthCluster,
+    Sam { sam: &'a mut Sam, batch: usize },
+}
+
+impl Masker<'_> {
+    fn needs_pixels(&self) -> bool {
+        matches!(self, Masker::Sam { .. })
+    }
+
+    fn batch(&self) -> usize {
+        match self {
+            Masker::DepthCluster => 1,
+            Masker::Sam { batch, .. } => *batch,
+        }
+    }
+}
+
+/// What the stage has received and not processed yet.
+struct State {
+    camera: Option<CameraIntrinsics>,
+    pending: VecDeque<Detections>,
+    depth: Held,
+    frames: Held,
+    summaries: Vec<serde_json::Value>,
+}
+
+/// Which inputs have ended (camera, depth, frames).
+#[derive(Clone, Copy)]
+struct Ended {
+    camera: bool,
+    depth: bool,
+    frames: bool,
+}
+
+fn run_segment(ctx: &mut StageContext, masker: &mut Masker<'_>, params: &ObjectParams) -> anyhow::Result<()> {
+    let mut detections_in = ctx.input("detections")?;
+    let mut depth_in = ctx.input("depth")?;
+    let mut camera_in = ctx.input("camera")?;
+    let mut frames_in = if masker.needs_pixels() {
+        Some(ctx.input("frames")?)
+    } else {
+        // Wired but unused: released as it arrives so the source never waits on it.
+        ctx.optional_input("frames")?
+    };
+    let mut out = ctx.output("points")?;
+    let mut state = State {
+        camera: None,
+        pending: VecDeque::new(),
+        depth: Held::default(),
+        frames: Held::default(),
+        summaries: Vec::new(),
+    };
+    let mut cursor = 0;
+    loop {
+        let received = {
+            let mut inputs: Vec<&mut InputPort> = vec![&mut detections_in, &mut depth_in, &mut camera_in];
+            if let Some(f) = frames_in.as_mut() {
+                inputs.push(f);
+            }
+            recv_any(&mut inputs, &mut cursor)?
+        };
+        let Some((which, m)) = received else {
+            break;
+        };
+        match which {
+            0 => state.pending.push_back(m.meta().context("decoding Detections")?),
+            1 => {
+                state.depth.insert(m);
+            }
+            2 => state.camera = Some(m.meta().context("decoding the camera")?),
+            _ if masker.needs_pixels() => {
+                state.frames.insert(m);
+            }
+            _ => {}
+        }
+        let ended = Ended {
+            camera: camera_in.is_ended(),
+            depth: depth_in.is_ended(),
+            frames: frames_in.as_ref().is_none_or(InputPort::is_ended),
+        };
+        process_ready(&mut state, ended, false, masker, params, &mut out)?;
+    }
+    let ended = Ended {
+        camera: true,
+        depth: true,
+        frames: true,
+    };
+    process_ready(&mut state, ended, true, masker, params, &mut out)?;
+    drop(state.depth);
+    drop(state.frames);
+    out.close()?;
+    let n = state.summaries.len();
+    let path = write_jsonl(ctx.out_dir(), &format!("{}.points.jsonl", ctx.id()), &state.summaries)?;
+    tracing::info!("object points of {n} frames -> {}", path.display());
+    Ok(())
+}
+
+/// True when everything `d` needs has arrived (or can no longer arrive).
+fn is_ready(state: &State, d: &Detections, ended: Ended, pixels: bool) -> bool {
+    (state.camera.is_some() || ended.camera)
+        && (state.depth.contains(d.index) || ended.depth || state.depth.was_released(d.index))
+        && (!pixels || state.frames.contains(d.index) || ended.frames || state.frames.was_released(d.index))
+}
+
+/// Processes pending detections from the front while they are ready, `batch` at a time
+/// (fewer only at the end).
+fn process_ready(
+    state: &mut State,
+    ended: Ended,
+    last: bool,
+    masker: &mut Masker<'_>,
+    params: &ObjectParams,
+    out: &mut OutputPort,
+) -> anyhow::Result<()> {
+    loop {
+        let ready = state
+            .pending
+            .iter()
+            .take_while(|d| is_ready(state, d, ended, masker.needs_pixels()))
+            .count();
+        let batch = masker.batch();
+        if ready == 0 || (ready < batch && !last) {
+            return Ok(());
+        }
+        let take: Vec<Detections> = state.pending.drain(..ready.min(batch)).collect();
+        let camera = state
+            .camera
+            .context("the camera input ended without intrinsics")?;
+        let masks = masks_for(state, &take, masker)?;
+        for (i, d) in take.iter().enumerate() {
+            let (meta, points) = points_of(state, d, masks.as_ref().map(|m| m[i].as_slice()), &camera, params)?;
+            out.send_with_f32(&meta, points.len() * 3, |buf| {
+                for (dst, p) in buf.chunks_exact_mut(3).zip(&points) {
+                    dst.copy_from_slice(p);
+                }
+            })?;
+            let summary = summarise_points(&meta, &points, &d.source, d.detections.len());
+            state.summaries.push(serde_json::to_value(summary)?);
+            state.depth.release(d.index);
+            state.frames.release(d.index);
+        }
+    }
+}
+
+/// SAM masks of a batch (`None` for the depth cluster, which works per box later).
+fn masks_for(state: &State, batch: &[Detections], masker: &mut Masker<'_>) -> anyhow::Result<Option<Vec<Vec<BoxMask>>>> {
+    let Masker::Sam { sam, .. } = masker else {
+        return Ok(None);
+    };
+    let views = batch
+        .iter()
+        .map(|d| {
+            state
+                .frames
+                .get(d.index)
+                .with_context(|| frame_missing("pixels", d.index, state.frames.was_released(d.index)))
+                .and_then(rgb_view)
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let boxes: Vec<Vec<[f32; 4]>> = batch
+        .iter()
+        .map(|d| d.detections.iter().map(|x| x.bbox).collect())
+        .collect();
+    Ok(Some(sam.segment(&views, &boxes)?))
+}
+
+fn frame_missing(what: &str, index: u64, released: bool) -> String {
+    if released {
+        format!("{what} of frame {index} were already used: Detections for one frame arrived twice")
+    } else {
+        format!("no {what} for frame {index} arrived")
+    }
+}
+
+fn points_of(
+    state: &State,
+    d: &Detections,
+    masks: Option<&[BoxMask]>,
+    camera: &CameraIntrinsics,
+    params: &ObjectParams,
+) -> anyhow::Result<(ObjectPoints, Vec<[f32; 3]>)> {
+    let Some(m) = state.depth.get(d.index) else {
+        anyhow::ensure!(
+            !state.depth.was_released(d.index),
+            frame_missing("depth", d.index, true)
+        );
+        tracing::warn!("no depth for frame {}: publishing it without object points", d.index);
+        return Ok((
+            ObjectPoints {
+                index: d.index,
+                objects: Vec::new(),
+            },
+            Vec::new(),
+        ));
+    };
+    let map = depth_map(m)?;
+    anyhow::ensure!(
+        map.kind == OutputKind::Metric,
+        "depth of frame {} is not metric: wire a metric depth (the sensor, or depth.model with a metric cue)",
+        d.index
+    );
+    Ok(points_in_camera_for_frame(
+        d.index,
+        &d.detections,
+        masks,
+        &map,
+        camera,
+        params,
+    )?)
+}
