@@ -157,9 +157,44 @@ pub struct SceneReport {
     /// label -> [fused count, ground-truth count].
     pub counts: BTreeMap<String, (usize, usize)>,
     pub up_source: String,
+    /// Each MST edge's measured transform against ground truth.
+    pub mst_edges: Vec<EdgeReport>,
     /// Object-centre errors of matched objects, for the median over all scenes.
     #[serde(skip)]
     pub object_errors: Vec<f64>,
+}
+
+/// One tree edge against the ground-truth relative pose.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EdgeReport {
+    pub a: u64,
+    pub b: u64,
+    pub weight: f64,
+    pub inliers: u32,
+    pub rmse_m: f64,
+    pub rotation_error_deg: f64,
+    pub translation_error_m: f64,
+}
+
+fn edge_reports(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Vec<EdgeReport> {
+    let pose = |p: usize| gt.get(p).map(|(_, t)| *t);
+    alignment
+        .edges
+        .iter()
+        .filter_map(|e| {
+            let gt_b_from_a = pose(e.b)?.inverse() * pose(e.a)?;
+            let d = gt_b_from_a.inverse() * e.b_from_a;
+            Some(EdgeReport {
+                a: alignment.frames[e.a],
+                b: alignment.frames[e.b],
+                weight: e.weight,
+                inliers: e.inliers,
+                rmse_m: e.rmse_m,
+                rotation_error_deg: d.rotation.angle().to_degrees(),
+                translation_error_m: d.translation.vector.norm(),
+            })
+        })
+        .collect()
 }
 
 /// The `smrun bench align --json` report.
@@ -389,6 +424,7 @@ pub fn run_scene(
         count_categories: counts.categories,
         counts: counts.per_label.clone(),
         up_source: fusion.levelling.source.to_string(),
+        mst_edges: edge_reports(&mst, &gt),
         object_errors: errors,
     })
 }
