@@ -19,8 +19,7 @@ const FRAMES: u64 = 12;
 const EVERY_NTH: u64 = 2;
 
 fn read_json(path: &Path) -> serde_json::Value {
-    let text =
-        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
@@ -76,7 +75,11 @@ fn a_graph_of_real_stages_saves_a_verified_recording_with_every_fed_entity() {
     for store in ["frames", "depth"] {
         let c = &report["inputs"][store];
         assert_eq!(c["received"], FRAMES, "{store}: {report}");
-        assert_eq!(c["thinned"], FRAMES - FRAMES / EVERY_NTH, "{store}: {report}");
+        assert_eq!(
+            c["thinned"],
+            FRAMES - FRAMES / EVERY_NTH,
+            "{store}: {report}"
+        );
         assert_eq!(c["errors"], 0, "{store}: {report}");
     }
     for single in ["camera", "memory", "image", "query", "answer"] {
@@ -118,7 +121,11 @@ fn a_graph_of_real_stages_saves_a_verified_recording_with_every_fed_entity() {
     let objects = memory["objects"].as_array().expect("memory objects").len();
     assert!(objects > 0, "the rendered scene has no objects");
     let boxes = entity(paths::BOXES);
-    assert_eq!(boxes.latest("Boxes3D:half_sizes"), Some(objects), "{boxes:?}");
+    assert_eq!(
+        boxes.latest("Boxes3D:half_sizes"),
+        Some(objects),
+        "{boxes:?}"
+    );
     assert_eq!(boxes.latest("Boxes3D:centers"), Some(objects), "{boxes:?}");
     assert_eq!(boxes.latest("Boxes3D:labels"), Some(objects), "{boxes:?}");
     assert!(entity(paths::ROOT).has("Transform3D:mat3x3"));

@@ -91,7 +91,8 @@ fn recv_timeout_returns_without_message() {
     assert!(start.elapsed() >= Duration::from_millis(150));
     // Time blocked in the wait counts as blocked, not busy.
     assert!(meter.blocked() >= Duration::from_millis(140));
-    drop((input, _out, t));
+    drop(_out);
+    drop((input, t));
     cleanup(&prefix);
 }
 
@@ -107,7 +108,8 @@ fn publisher_waits_for_consumers_then_times_out_clearly() {
     assert!(text.ends_with("waiting for 2 consumer(s) to connect (1 connected) on service 't/wait/o'"), "{text}");
     let _two = InputPort::open(&t, &meter, "i2", "t/wait/o").unwrap();
     out.wait_for_consumers_timeout(Duration::from_millis(100)).unwrap();
-    drop((out, _one, _two, t));
+    drop(out);
+    drop((_one, _two, t));
     cleanup(&prefix);
 }
 

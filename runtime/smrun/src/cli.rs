@@ -79,6 +79,8 @@ pub enum BenchCommand {
     Transport(TransportArgs),
     /// XFeat matching on a stereo pair, against ground-truth disparity when given.
     Match(MatchArgs),
+    /// Key frame selection against rendered ground truth (oracle detector).
+    Sampler(SamplerArgs),
     /// Viewpoint alignment (MST vs sequential), refinement and fusion on rendered scenes.
     Align(AlignArgs),
 }
@@ -100,6 +102,25 @@ pub struct AlignArgs {
     /// Depth: sensor (simulated sensor depth), or exact (ground-truth depth, an oracle).
     #[arg(long, default_value = "sensor", value_parser = ["sensor", "exact"])]
     pub depth: String,
+    /// Print JSON (the only format).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SamplerArgs {
+    /// Rendered scene directories (with gt/visibility.json and questions.jsonl).
+    #[arg(long, num_args = 1.., required = true)]
+    pub scenes: Vec<PathBuf>,
+    /// Fraction of frames the iterative search may score.
+    #[arg(long, default_value_t = 0.25)]
+    pub scored_fraction: f64,
+    /// Pixel threshold for relevance and for the oracle detector.
+    #[arg(long, default_value_t = 1000)]
+    pub min_pixels: u64,
+    /// Count only target frames as relevant (drop cues).
+    #[arg(long)]
+    pub targets_only: bool,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -150,6 +171,26 @@ pub fn normalise_args(args: impl Iterator<Item = OsString>) -> Vec<OsString> {
 pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
     match cmd {
         BenchCommand::Transport(a) => crate::run::bench_transport(&a),
+        BenchCommand::Sampler(a) => {
+            let _ = a.json;
+            let scenes = crate::eval::collect_scenes(&a.scenes)?;
+            let cfg = sm_sampler::BenchConfig {
+                min_pixels: a.min_pixels,
+                scored_fraction: Some(a.scored_fraction),
+                ..Default::default()
+            };
+            let opts = sm_sampler::SceneBenchOptions {
+                targets_only: a.targets_only,
+                ..Default::default()
+            };
+            let r = sm_sampler::bench_scene_dirs(&scenes, &cfg, &opts)
+                .map_err(|e| Exit::usage(e.to_string()))?;
+            println!(
+                "{}",
+                serde_json::to_string(&r).map_err(|e| Exit::failure(e.to_string()))?
+            );
+            Ok(())
+        }
         BenchCommand::Match(a) => {
             let _ = a.json;
             let r = sm_perceive::matching::bench_match(
@@ -160,7 +201,10 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 a.repeats.max(1),
             )
             .map_err(|e| Exit::usage(e.to_string()))?;
-            println!("{}", serde_json::to_string(&r).map_err(|e| Exit::failure(e.to_string()))?);
+            println!(
+                "{}",
+                serde_json::to_string(&r).map_err(|e| Exit::failure(e.to_string()))?
+            );
             Ok(())
         }
         BenchCommand::Align(a) => {
@@ -168,7 +212,11 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
             use sm_align::bench_dirs::{BenchMatcher, BenchSimilarity, DirBenchOptions};
             let opts = DirBenchOptions {
                 key_frames: a.key_frames.max(2),
-                matcher: if a.matcher == "oracle" { BenchMatcher::Oracle } else { BenchMatcher::XFeat },
+                matcher: if a.matcher == "oracle" {
+                    BenchMatcher::Oracle
+                } else {
+                    BenchMatcher::XFeat
+                },
                 similarity: if a.similarity == "oracle" {
                     BenchSimilarity::Oracle
                 } else {

@@ -53,7 +53,7 @@ pub struct EvalArgs {
 }
 
 /// Scene directories under the given paths (a path with `frames/` is a scene itself).
-fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Exit> {
+pub fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Exit> {
     let mut out = Vec::new();
     for p in paths {
         if p.join("frames").is_dir() {

@@ -159,6 +159,8 @@ pub struct SceneReport {
     pub up_source: String,
     /// Each MST edge's measured transform against ground truth.
     pub mst_edges: Vec<EdgeReport>,
+    /// MST pairs that failed: `(frame a, frame b, reason)`.
+    pub mst_failed: Vec<(u64, u64, String)>,
     /// Object-centre errors of matched objects, for the median over all scenes.
     #[serde(skip)]
     pub object_errors: Vec<f64>,
@@ -174,9 +176,16 @@ pub struct EdgeReport {
     pub rmse_m: f64,
     pub rotation_error_deg: f64,
     pub translation_error_m: f64,
+    /// [`crate::consistency::depth_consistency`] of the measured transform.
+    pub depth_consistency: f64,
 }
 
-fn edge_reports(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Vec<EdgeReport> {
+fn edge_reports(
+    alignment: &Alignment,
+    gt: &[(u64, Isometry3<f64>)],
+    views: &[FrameView],
+    params: &PairParams,
+) -> Vec<EdgeReport> {
     let pose = |p: usize| gt.get(p).map(|(_, t)| *t);
     alignment
         .edges
@@ -192,6 +201,14 @@ fn edge_reports(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Vec<Edge
                 rmse_m: e.rmse_m,
                 rotation_error_deg: d.rotation.angle().to_degrees(),
                 translation_error_m: d.translation.vector.norm(),
+                depth_consistency: crate::consistency::depth_consistency(
+                    views.get(e.a)?,
+                    views.get(e.b)?,
+                    &e.b_from_a,
+                    &params.depth_noise,
+                    8,
+                )
+                .ratio(),
             })
         })
         .collect()
@@ -424,7 +441,15 @@ pub fn run_scene(
         count_categories: counts.categories,
         counts: counts.per_label.clone(),
         up_source: fusion.levelling.source.to_string(),
-        mst_edges: edge_reports(&mst, &gt),
+        mst_edges: edge_reports(&mst, &gt, &views, &params.pair),
+        mst_failed: mst
+            .attempts
+            .iter()
+            .filter_map(|t| {
+                let f = t.failure.as_ref()?;
+                Some((indices[t.a], indices[t.b], f.to_string()))
+            })
+            .collect(),
         object_errors: errors,
     })
 }

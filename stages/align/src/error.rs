@@ -21,6 +21,14 @@ pub enum PairFailure {
         needed: usize,
         min_ratio: f64,
     },
+    /// The transform puts too much of one frame's depth in front of the other's surface: the
+    /// matches that support it are on repeated texture, not the same geometry.
+    #[error("depth inconsistent: {ratio:.3} of {checked} depth points agree (need {needed})")]
+    DepthInconsistent {
+        ratio: f64,
+        checked: usize,
+        needed: f64,
+    },
     /// The inliers do not pin down a rotation (collinear or clustered points).
     #[error("degenerate geometry: {0}")]
     Degenerate(String),
@@ -35,6 +43,7 @@ impl PairFailure {
         match self {
             PairFailure::TooFewMatches { .. } => "too_few_matches",
             PairFailure::TooFewInliers { .. } => "too_few_inliers",
+            PairFailure::DepthInconsistent { .. } => "depth_inconsistent",
             PairFailure::Degenerate(_) => "degenerate",
             PairFailure::InvalidInput(_) => "invalid_input",
         }

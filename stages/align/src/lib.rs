@@ -11,6 +11,7 @@ pub mod bench;
 #[cfg(feature = "scene")]
 pub mod bench_dirs;
 pub mod camera;
+pub mod consistency;
 pub mod error;
 pub mod footprint;
 pub mod fusion;

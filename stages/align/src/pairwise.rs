@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use sm_messages::{CameraIntrinsics, Detections, Grounding};
 
 use crate::camera::{check_intrinsics, unproject, DepthView};
+use crate::consistency::depth_consistency;
 use crate::error::PairFailure;
 use crate::kabsch::fit_rigid_weighted;
 use crate::reprojection::{refine_reprojection, ReprojectionParams};
@@ -114,14 +115,20 @@ pub struct PairParams {
     pub fallback_to_all_matches: bool,
     /// Refine the RANSAC transform on the pixels' reprojection error (`None`: Kabsch only).
     pub reprojection: Option<ReprojectionParams>,
+    /// The transform must put at least this share of each frame's comparable depth points on
+    /// the other frame's surface rather than in front of it
+    /// ([`crate::consistency::depth_consistency`]); 0 disables the check.
+    pub min_depth_consistency: f64,
+    /// Pixel grid of the consistency check.
+    pub consistency_stride_px: usize,
 }
 
 impl Default for PairParams {
     fn default() -> Self {
         Self {
             min_matches: 12,
-            min_inliers: 10,
-            min_inlier_ratio: 0.25,
+            min_inliers: 15,
+            min_inlier_ratio: 0.1,
             depth_noise: DepthNoise::STRUCTURED_LIGHT,
             inlier_sigmas: 2.5,
             max_iterations: 500,
@@ -133,6 +140,8 @@ impl Default for PairParams {
             require_both_in_boxes: false,
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
+            min_depth_consistency: 0.97,
+            consistency_stride_px: 8,
         }
     }
 }
@@ -277,6 +286,22 @@ pub fn align_pair(
         }
     }
     out.box_filtered = box_filtered;
+    if params.min_depth_consistency > 0.0 {
+        let c = depth_consistency(
+            a,
+            b,
+            &out.b_from_a,
+            &params.depth_noise,
+            params.consistency_stride_px,
+        );
+        if c.ratio() < params.min_depth_consistency {
+            return Err(PairFailure::DepthInconsistent {
+                ratio: c.ratio(),
+                checked: c.checked,
+                needed: params.min_depth_consistency,
+            });
+        }
+    }
     Ok(out)
 }
 

@@ -91,11 +91,7 @@ const INPUTS: &[PortDecl] = &[
         "Depth",
         "depth maps in metres (frame store); same thinning as frames",
     ),
-    PortDecl::optional(
-        "camera",
-        "Camera",
-        "intrinsics, for the key frame frustums",
-    ),
+    PortDecl::optional("camera", "Camera", "intrinsics, for the key frame frustums"),
     PortDecl::optional(
         "detections",
         "Detections",
@@ -121,11 +117,7 @@ const INPUTS: &[PortDecl] = &[
         "Tree",
         "maximum spanning tree between the key frames",
     ),
-    PortDecl::optional(
-        "memory",
-        "Memory",
-        "fused 3D boxes and the levelling",
-    ),
+    PortDecl::optional("memory", "Memory", "fused 3D boxes and the levelling"),
     PortDecl::optional("image", "MemoryImage", "the BEV memory image and its text"),
     PortDecl::optional("query", "Query", "the question"),
     PortDecl::optional("answer", "Answer", "the answer"),
@@ -490,7 +482,7 @@ fn dispatch(
         Input::Frames => {
             let frame: Frame = decode(sink, kind, msg)?;
             stores.saw(kind, frame.index, frame.total);
-            if frame.index % every_nth != 0 {
+            if !frame.index.is_multiple_of(every_nth) {
                 return Ok(Logged::Thinned);
             }
             sink.on_frame(&frame, msg.blob())?;
@@ -498,7 +490,7 @@ fn dispatch(
         Input::Depth => {
             let depth: Depth = decode(sink, kind, msg)?;
             stores.saw(kind, depth.index, None);
-            if depth.index % every_nth != 0 {
+            if !depth.index.is_multiple_of(every_nth) {
                 return Ok(Logged::Thinned);
             }
             sink.on_depth(&depth, msg.blob())?;
@@ -598,6 +590,24 @@ mod tests {
         for decl in DESCRIPTOR.inputs {
             assert!(names.contains(&decl.ty), "{}: {}", decl.name, decl.ty);
         }
+    }
+
+    #[test]
+    fn a_store_is_complete_once_every_announced_frame_arrived() {
+        let mut stores = StoreProgress::default();
+        stores.saw(Input::Depth, 0, None);
+        assert!(!stores.complete(Input::Depth), "no total announced yet");
+        for i in 0..3 {
+            stores.saw(Input::Frames, i, Some(3));
+        }
+        stores.saw(Input::Depth, 1, None);
+        // A repeated index does not count twice.
+        stores.saw(Input::Depth, 1, None);
+        assert!(stores.complete(Input::Frames));
+        assert!(!stores.complete(Input::Depth));
+        stores.saw(Input::Depth, 2, None);
+        assert!(stores.complete(Input::Depth));
+        assert!(!stores.complete(Input::Camera));
     }
 
     fn params(mode: &str) -> Params {

@@ -42,7 +42,18 @@ impl Stage for SceneSource {
             "parameter stride must be >= 1, got {}",
             p.stride
         );
-        anyhow::ensure!(p.fps > 0.0, "parameter fps must be > 0, got {}", p.fps);
+        anyhow::ensure!(p.fps >= 0.0, "parameter fps must be >= 0, got {}", p.fps);
+        let fps = if p.fps > 0.0 {
+            p.fps
+        } else {
+            scene
+                .info()
+                .ok()
+                .flatten()
+                .map(|i| i.fps)
+                .filter(|f| *f > 0.0)
+                .unwrap_or(30.0)
+        };
         let mut indices: Vec<usize> = (0..scene.len()).step_by(p.stride as usize).collect();
         if p.max_frames > 0 {
             indices.truncate(p.max_frames as usize);
@@ -55,7 +66,7 @@ impl Stage for SceneSource {
         Ok(SceneSource {
             scene,
             indices,
-            fps: p.fps,
+            fps,
         })
     }
 

@@ -39,6 +39,7 @@ pub struct AlignParams {
     pub fallback_to_all_matches: bool,
     pub box_margin_px: f64,
     pub reprojection: bool,
+    pub min_depth_consistency: f64,
     /// `align.mst` only.
     pub min_similarity: Option<f64>,
 }
@@ -71,6 +72,7 @@ impl Aligner {
             ("min_inlier_ratio", p.min_inlier_ratio),
             ("inlier_sigmas", p.inlier_sigmas),
             ("box_margin_px", p.box_margin_px),
+            ("min_depth_consistency", p.min_depth_consistency),
         ] {
             anyhow::ensure!(v.is_finite() && v >= 0.0, "parameter {name} must be >= 0, got {v}");
         }
@@ -84,6 +86,7 @@ impl Aligner {
             fallback_to_all_matches: p.fallback_to_all_matches,
             box_margin_px: p.box_margin_px as f32,
             reprojection: p.reprojection.then(ReprojectionParams::default),
+            min_depth_consistency: p.min_depth_consistency,
             ..PairParams::default()
         };
         let mst = MstParams {

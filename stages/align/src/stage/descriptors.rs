@@ -52,7 +52,8 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 9] = [
+const PAIR_PARAMS: [ParamDecl; 10] = [
+    ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.9"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
     ParamDecl::new("min_matches", ParamType::Int, Some("12"), "fewer usable 3D correspondences fail the pair"),
     ParamDecl::new("min_inliers", ParamType::Int, Some("10"), "fewer RANSAC inliers fail the pair"),
     ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.25"), "inliers / correspondences below this fail the pair"),
@@ -81,8 +82,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 14] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 15] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 15] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 16] = concat(
     SEQUENTIAL_PARAMS,
     [ParamDecl::new(
         "min_similarity",

@@ -24,7 +24,11 @@ pub(crate) fn write_jsonl(
     Ok(path)
 }
 
-pub(crate) fn write_json(dir: &Path, name: &str, value: &impl Serialize) -> anyhow::Result<PathBuf> {
+pub(crate) fn write_json(
+    dir: &Path,
+    name: &str,
+    value: &impl Serialize,
+) -> anyhow::Result<PathBuf> {
     let path = dir.join(name);
     std::fs::write(&path, serde_json::to_vec_pretty(value)?)
         .with_context(|| format!("writing {}", path.display()))?;

@@ -130,7 +130,11 @@ impl Stage for DepthStage {
         }
         drop(g);
         let path = write_jsonl(ctx.out_dir(), &format!("{}.depth.jsonl", ctx.id()), &log)?;
-        tracing::info!("depth of {} key frames ({source}) -> {}", log.len(), path.display());
+        tracing::info!(
+            "depth of {} key frames ({source}) -> {}",
+            log.len(),
+            path.display()
+        );
         store.finish()?;
         Ok(())
     }

@@ -187,7 +187,12 @@ pub const SEGMENT_SAM: StageDescriptor = StageDescriptor {
             Some("0.0"),
             "mask logit threshold",
         ),
-        ParamDecl::new("batch", ParamType::Int, Some("1"), "frames per encoder call"),
+        ParamDecl::new(
+            "batch",
+            ParamType::Int,
+            Some("1"),
+            "frames per encoder call",
+        ),
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],

@@ -2,8 +2,9 @@
 //! (`score`) for grounding and the sampler, then one `Detections` per final key frame.
 //!
 //! The run has four phases, none of which spins:
-//! 1. hold the whole frame store (blocking receive; every 50 ms the key frame input is
-//!    drained so its producer never blocks on a full queue while this stage waits);
+//! 1. hold the whole frame store (blocking receive until its end or `Frame::total` frames;
+//!    every 50 ms the key frame input is drained so its producer never blocks on a full
+//!    queue while this stage waits);
 //! 2. serve requests until every client has gone (`ServerPort::recv` blocks in the
 //!    kernel), draining queued key frame revisions after each answer;
 //! 3. read the key frames to end-of-stream (blocking);
@@ -28,6 +29,7 @@ use sm_scene::SceneDir;
 
 use super::artefacts::write_jsonl;
 use super::held::{rgb_view, Held};
+use super::inputs::hold_frame;
 use super::service::{
     batches, final_targets, positive, DetectRequest, DetectResponse, DetectionCache,
 };
@@ -276,38 +278,46 @@ impl Oracle {
     }
 }
 
-/// Keeps the newest queued key frame revision; never blocks.
+/// Keeps the newest queued key frame revision and drops the input once it ended; never
+/// blocks.
 fn drain_keyframes(
-    input: Option<&mut InputPort>,
+    input: &mut Option<InputPort>,
     last: &mut Option<KeyFrames>,
 ) -> anyhow::Result<()> {
-    if let Some(input) = input {
-        while let Some(m) = input.try_recv()? {
+    if let Some(port) = input.as_mut() {
+        while let Some(m) = port.try_recv()? {
             *last = Some(m.meta().context("decoding KeyFrames")?);
+        }
+        if port.is_ended() {
+            *input = None;
         }
     }
     Ok(())
 }
 
 fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<()> {
-    let mut frames_in = ctx.input("frames")?;
+    let mut frames_in = Some(ctx.input("frames")?);
     let mut keyframes_in = ctx.optional_input("keyframes")?;
+    let keyframes_wired = keyframes_in.is_some();
     let mut server = ctx.server("score")?;
     let mut out = ctx.output("detections")?;
     let mut frames = Held::default();
     let mut last: Option<KeyFrames> = None;
 
-    // 1. The whole store (the source publishes it once and then ends the stream).
-    let wait = keyframes_in.as_ref().map(|_| KEYFRAMES_DRAIN);
-    loop {
-        match frames_in.recv_timeout(wait)? {
+    // 1. The whole store: until its end-of-stream, or as soon as it holds `Frame::total`
+    //    frames (a source may end its stores only after other readers let go).
+    while let Some(input) = frames_in.as_mut() {
+        let wait = keyframes_in.as_ref().map(|_| KEYFRAMES_DRAIN);
+        match input.recv_timeout(wait)? {
             Recv::Message(m) => {
-                frames.insert(m);
+                if hold_frame(&mut frames, m) {
+                    frames_in = None;
+                }
             }
-            Recv::Ended => break,
+            Recv::Ended => frames_in = None,
             Recv::Timeout => {}
         }
-        drain_keyframes(keyframes_in.as_mut(), &mut last)?;
+        drain_keyframes(&mut keyframes_in, &mut last)?;
     }
     let available: BTreeSet<u64> = frames.indices().into_iter().collect();
     if !scorer.needs_pixels() {
@@ -340,7 +350,7 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
                 return Err(e.context("serving a DetectService request"));
             }
         }
-        drain_keyframes(keyframes_in.as_mut(), &mut last)?;
+        drain_keyframes(&mut keyframes_in, &mut last)?;
     }
 
     // 3. The final key frame revision.
@@ -349,9 +359,10 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
             last = Some(m.meta().context("decoding KeyFrames")?);
         }
     }
+    drop(keyframes_in);
     let all: Vec<u64> = available.iter().copied().collect();
-    let targets = final_targets(keyframes_in.is_some(), last.as_ref(), &all);
-    if keyframes_in.is_some() && last.is_none() {
+    let targets = final_targets(keyframes_wired, last.as_ref(), &all);
+    if keyframes_wired && last.is_none() {
         tracing::warn!("no key frames arrived: publishing no detections");
     }
     frames.release_all_but(&targets.iter().copied().collect());
@@ -370,9 +381,12 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
         }
     }
     drop(frames);
-    drop(frames_in);
     out.close()?;
-    let path = write_jsonl(ctx.out_dir(), &format!("{}.detections.jsonl", ctx.id()), &published)?;
+    let path = write_jsonl(
+        ctx.out_dir(),
+        &format!("{}.detections.jsonl", ctx.id()),
+        &published,
+    )?;
     tracing::info!(
         "{} requests served, {} frames scored, {} key frames published ({}) -> {}",
         served,

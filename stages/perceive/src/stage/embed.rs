@@ -55,8 +55,16 @@ impl Stage for Embed {
         let similarity = similarity_matrix(&g.targets, &embeddings)?;
         out.send(&similarity)?;
         out.close()?;
-        let path = write_json(ctx.out_dir(), &format!("{}.similarity.json", ctx.id()), &similarity)?;
-        tracing::info!("similarity of {} key frames -> {}", g.targets.len(), path.display());
+        let path = write_json(
+            ctx.out_dir(),
+            &format!("{}.similarity.json", ctx.id()),
+            &similarity,
+        )?;
+        tracing::info!(
+            "similarity of {} key frames -> {}",
+            g.targets.len(),
+            path.display()
+        );
         Ok(())
     }
 }

@@ -63,6 +63,11 @@ impl Held {
         }
     }
 
+    /// Frames held now.
+    pub fn count(&self) -> usize {
+        self.frames.len()
+    }
+
     /// Indices held, ascending.
     pub fn indices(&self) -> Vec<u64> {
         self.frames.keys().copied().collect()

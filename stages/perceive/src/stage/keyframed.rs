@@ -6,9 +6,10 @@ use std::collections::BTreeSet;
 
 use anyhow::Context;
 use sm_messages::KeyFrames;
-use sm_runtime::{recv_any, InputPort, StageContext};
+use sm_runtime::StageContext;
 
 use super::held::Held;
+use super::inputs::{hold_frame, Inputs};
 use super::service::final_targets;
 
 /// Everything received, with the non-target frames already released.
@@ -23,40 +24,33 @@ pub(crate) struct Gathered {
 /// Receives `frames`, `keyframes` (optional) and the optional store `extra_port` together
 /// until all of them ended.
 pub(crate) fn gather(ctx: &mut StageContext, extra_port: Option<&str>) -> anyhow::Result<Gathered> {
-    let mut frames_in = ctx.input("frames")?;
-    let mut keyframes_in = ctx.optional_input("keyframes")?;
-    let mut extra_in = match extra_port {
+    const FRAMES: usize = 0;
+    const KEYFRAMES: usize = 1;
+    let keyframes_in = ctx.optional_input("keyframes")?;
+    let wired = keyframes_in.is_some();
+    let extra_in = match extra_port {
         Some(p) => ctx.optional_input(p)?,
         None => None,
     };
-    let mut frames = Held::default();
     let mut extra = extra_in.as_ref().map(|_| Held::default());
+    let mut inputs = Inputs::new(vec![Some(ctx.input("frames")?), keyframes_in, extra_in]);
+    let mut frames = Held::default();
     let mut last: Option<KeyFrames> = None;
-    let mut cursor = 0;
-    loop {
-        let received = {
-            let mut inputs: Vec<&mut InputPort> = vec![&mut frames_in];
-            let keyframes_at = keyframes_in.as_mut().map(|k| {
-                inputs.push(k);
-                inputs.len() - 1
-            });
-            if let Some(e) = extra_in.as_mut() {
-                inputs.push(e);
+    while let Some((slot, m)) = inputs.next()? {
+        match slot {
+            FRAMES => {
+                if hold_frame(&mut frames, m) {
+                    inputs.close(FRAMES);
+                }
             }
-            recv_any(&mut inputs, &mut cursor)?.map(|(i, m)| (i, keyframes_at, m))
-        };
-        let Some((which, keyframes_at, m)) = received else {
-            break;
-        };
-        if which == 0 {
-            frames.insert(m);
-        } else if Some(which) == keyframes_at {
-            last = Some(m.meta().context("decoding KeyFrames")?);
-        } else if let Some(e) = extra.as_mut() {
-            e.insert(m);
+            KEYFRAMES => last = Some(m.meta().context("decoding KeyFrames")?),
+            _ => {
+                if let Some(e) = extra.as_mut() {
+                    e.insert(m);
+                }
+            }
         }
     }
-    let wired = keyframes_in.is_some();
     if wired && last.is_none() {
         tracing::warn!("no key frames arrived: nothing to process");
     }

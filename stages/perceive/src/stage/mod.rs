@@ -12,6 +12,7 @@ mod descriptors;
 mod detect;
 mod embed;
 mod held;
+mod inputs;
 mod keyframed;
 mod segment;
 pub mod service;
@@ -116,7 +117,10 @@ mod tests {
         let e: EmbedParams = serde_json::from_value(defaults(&EMBED, &[])).expect("embed");
         assert_eq!(e.batch, 8);
         let d: DepthParams = serde_json::from_value(defaults(&DEPTH_MODEL, &[])).expect("depth");
-        assert_eq!((d.model.as_str(), d.batch, d.max_frames), ("depth.anything_v2", 1, 256));
+        assert_eq!(
+            (d.model.as_str(), d.batch, d.max_frames),
+            ("depth.anything_v2", 1, 256)
+        );
         let unknown = defaults(&EMBED, &[("batch_size", 4.into())]);
         assert!(serde_json::from_value::<EmbedParams>(unknown).is_err());
     }

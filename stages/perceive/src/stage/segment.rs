@@ -1,7 +1,7 @@
 //! `segment.depth` and `segment.sam` as stages: per-object `points_in_camera` for every
 //! incoming `Detections`, in arrival order.
 //!
-//! All inputs are received together (`recv_any`), so neither store's queue fills up while
+//! All inputs are received together (one wait set), so neither store's queue fills up while
 //! the other is waited on; a `Detections` is processed as soon as its frame's depth (and,
 //! for SAM, pixels) and the camera are there, and those frames are released right after.
 
@@ -12,10 +12,11 @@ use serde::Deserialize;
 use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, ObjectPoints};
 use sm_onnx::Manifest;
-use sm_runtime::{recv_any, InputPort, OutputOptions, OutputPort, PortOptions, Stage, StageContext};
+use sm_runtime::{OutputOptions, OutputPort, PortOptions, Stage, StageContext};
 
 use super::artefacts::{summarise_points, write_jsonl};
 use super::held::{depth_map, rgb_view, Held};
+use super::inputs::{hold_frame, Inputs};
 use super::service::positive;
 use crate::depth::OutputKind;
 use crate::objects::{points_in_camera_for_frame, BoxMask, MaskParams, ObjectParams};
@@ -60,12 +61,21 @@ pub struct SegmentSam {
     batch: usize,
 }
 
-fn object_params(outlier_k: f64, stride: i64, min_points: i64, mask: MaskParams) -> anyhow::Result<ObjectParams> {
-    anyhow::ensure!(outlier_k > 0.0, "parameter outlier_k must be > 0, got {outlier_k}");
+fn object_params(
+    outlier_k: f64,
+    stride: i64,
+    min_points: i64,
+    mask: MaskParams,
+) -> anyhow::Result<ObjectParams> {
+    anyhow::ensure!(
+        outlier_k > 0.0,
+        "parameter outlier_k must be > 0, got {outlier_k}"
+    );
     Ok(ObjectParams {
         mask,
         outlier_k: outlier_k as f32,
-        stride: u32::try_from(positive("stride", stride)?).context("parameter stride is too large")?,
+        stride: u32::try_from(positive("stride", stride)?)
+            .context("parameter stride is too large")?,
         min_points: positive("min_points", min_points)?,
     })
 }
@@ -80,7 +90,10 @@ impl Stage for SegmentDepth {
             ("border_weight", p.border_weight),
             ("floor_fraction", p.floor_fraction),
         ] {
-            anyhow::ensure!(v.is_finite() && v >= 0.0, "parameter {name} must be >= 0, got {v}");
+            anyhow::ensure!(
+                v.is_finite() && v >= 0.0,
+                "parameter {name} must be >= 0, got {v}"
+            );
         }
         let mask = MaskParams {
             min_gap_m: p.min_gap_m as f32,
@@ -189,51 +202,62 @@ struct Ended {
     frames: bool,
 }
 
-fn run_segment(ctx: &mut StageContext, masker: &mut Masker<'_>, params: &ObjectParams) -> anyhow::Result<()> {
-    let mut detections_in = ctx.input("detections")?;
-    let mut depth_in = ctx.input("depth")?;
-    let mut camera_in = ctx.input("camera")?;
-    let mut frames_in = if masker.needs_pixels() {
+const DETECTIONS: usize = 0;
+const DEPTH: usize = 1;
+const FRAMES: usize = 3;
+
+fn run_segment(
+    ctx: &mut StageContext,
+    masker: &mut Masker<'_>,
+    params: &ObjectParams,
+) -> anyhow::Result<()> {
+    let frames_in = if masker.needs_pixels() {
         Some(ctx.input("frames")?)
     } else {
-        // Wired but unused: released as it arrives so the source never waits on it.
+        // Wired but unused: dropped as it arrives so the source never waits on it.
         ctx.optional_input("frames")?
     };
+    // The camera first, to its end: it is one message that its producer sends (and may
+    // wait to see consumed) before anything else.
+    let mut camera_in = ctx.input("camera")?;
+    let mut camera = None;
+    while let Some(m) = camera_in.recv()? {
+        camera = Some(m.meta().context("decoding the camera")?);
+    }
+    drop(camera_in);
+    let mut inputs = Inputs::new(vec![
+        Some(ctx.input("detections")?),
+        Some(ctx.input("depth")?),
+        None,
+        frames_in,
+    ]);
     let mut out = ctx.output("points")?;
     let mut state = State {
-        camera: None,
+        camera,
         pending: VecDeque::new(),
         depth: Held::default(),
         frames: Held::default(),
         summaries: Vec::new(),
     };
-    let mut cursor = 0;
-    loop {
-        let received = {
-            let mut inputs: Vec<&mut InputPort> = vec![&mut detections_in, &mut depth_in, &mut camera_in];
-            if let Some(f) = frames_in.as_mut() {
-                inputs.push(f);
-            }
-            recv_any(&mut inputs, &mut cursor)?
-        };
-        let Some((which, m)) = received else {
-            break;
-        };
-        match which {
-            0 => state.pending.push_back(m.meta().context("decoding Detections")?),
-            1 => {
+    while let Some((slot, m)) = inputs.next()? {
+        match slot {
+            DETECTIONS => state
+                .pending
+                .push_back(m.meta().context("decoding Detections")?),
+            DEPTH => {
                 state.depth.insert(m);
             }
-            2 => state.camera = Some(m.meta().context("decoding the camera")?),
             _ if masker.needs_pixels() => {
-                state.frames.insert(m);
+                if hold_frame(&mut state.frames, m) {
+                    inputs.close(FRAMES);
+                }
             }
             _ => {}
         }
         let ended = Ended {
-            camera: camera_in.is_ended(),
-            depth: depth_in.is_ended(),
-            frames: frames_in.as_ref().is_none_or(InputPort::is_ended),
+            camera: true,
+            depth: !inputs.is_open(DEPTH),
+            frames: !inputs.is_open(FRAMES),
         };
         process_ready(&mut state, ended, false, masker, params, &mut out)?;
     }
@@ -247,7 +271,11 @@ fn run_segment(ctx: &mut StageContext, masker: &mut Masker<'_>, params: &ObjectP
     drop(state.frames);
     out.close()?;
     let n = state.summaries.len();
-    let path = write_jsonl(ctx.out_dir(), &format!("{}.points.jsonl", ctx.id()), &state.summaries)?;
+    let path = write_jsonl(
+        ctx.out_dir(),
+        &format!("{}.points.jsonl", ctx.id()),
+        &state.summaries,
+    )?;
     tracing::info!("object points of {n} frames -> {}", path.display());
     Ok(())
 }
@@ -256,7 +284,10 @@ fn run_segment(ctx: &mut StageContext, masker: &mut Masker<'_>, params: &ObjectP
 fn is_ready(state: &State, d: &Detections, ended: Ended, pixels: bool) -> bool {
     (state.camera.is_some() || ended.camera)
         && (state.depth.contains(d.index) || ended.depth || state.depth.was_released(d.index))
-        && (!pixels || state.frames.contains(d.index) || ended.frames || state.frames.was_released(d.index))
+        && (!pixels
+            || state.frames.contains(d.index)
+            || ended.frames
+            || state.frames.was_released(d.index))
 }
 
 /// Processes pending detections from the front while they are ready, `batch` at a time
@@ -285,7 +316,13 @@ fn process_ready(
             .context("the camera input ended without intrinsics")?;
         let masks = masks_for(state, &take, masker)?;
         for (i, d) in take.iter().enumerate() {
-            let (meta, points) = points_of(state, d, masks.as_ref().map(|m| m[i].as_slice()), &camera, params)?;
+            let (meta, points) = points_of(
+                state,
+                d,
+                masks.as_ref().map(|m| m[i].as_slice()),
+                &camera,
+                params,
+            )?;
             out.send_with_f32(&meta, points.len() * 3, |buf| {
                 for (dst, p) in buf.chunks_exact_mut(3).zip(&points) {
                     dst.copy_from_slice(p);
@@ -300,7 +337,11 @@ fn process_ready(
 }
 
 /// SAM masks of a batch (`None` for the depth cluster, which works per box later).
-fn masks_for(state: &State, batch: &[Detections], masker: &mut Masker<'_>) -> anyhow::Result<Option<Vec<Vec<BoxMask>>>> {
+fn masks_for(
+    state: &State,
+    batch: &[Detections],
+    masker: &mut Masker<'_>,
+) -> anyhow::Result<Option<Vec<Vec<BoxMask>>>> {
     let Masker::Sam { sam, .. } = masker else {
         return Ok(None);
     };
@@ -310,7 +351,9 @@ fn masks_for(state: &State, batch: &[Detections], masker: &mut Masker<'_>) -> an
             state
                 .frames
                 .get(d.index)
-                .with_context(|| frame_missing("pixels", d.index, state.frames.was_released(d.index)))
+                .with_context(|| {
+                    frame_missing("pixels", d.index, state.frames.was_released(d.index))
+                })
                 .and_then(rgb_view)
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -341,7 +384,10 @@ fn points_of(
             !state.depth.was_released(d.index),
             frame_missing("depth", d.index, true)
         );
-        tracing::warn!("no depth for frame {}: publishing it without object points", d.index);
+        tracing::warn!(
+            "no depth for frame {}: publishing it without object points",
+            d.index
+        );
         return Ok((
             ObjectPoints {
                 index: d.index,

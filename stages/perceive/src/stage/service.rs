@@ -144,7 +144,9 @@ mod tests {
         assert_eq!(cache.missing(&[5, 3, 5, 7]), vec![7]);
         assert!(cache.collect(&[5, 7], "x").is_none());
         cache.insert(7, vec![det("b"), det("c")]);
-        let got = cache.collect(&[7, 3, 5, 3], "detect.centernet").expect("all cached");
+        let got = cache
+            .collect(&[7, 3, 5, 3], "detect.centernet")
+            .expect("all cached");
         let order: Vec<u64> = got.iter().map(|d| d.index).collect();
         assert_eq!(order, vec![7, 3, 5, 3]);
         assert_eq!(got[0].detections.len(), 2);

@@ -1,0 +1,153 @@
+//! Depth consistency of a pairwise transform: with the right `b_from_a`, frame a's depth
+//! points land in frame b on b's observed surface or behind it (occluded); with a wrong one,
+//! many land in the free space in front of what b saw. Matches on repeated texture can
+//! support a wrong transform with a few dozen inliers; the whole depth maps cannot.
+
+use nalgebra::Isometry3;
+
+use crate::camera::{in_image, project, unproject};
+use crate::pairwise::{DepthNoise, FrameView};
+
+/// Counts of one consistency check (both directions added up).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Consistency {
+    /// Points that landed inside the other image with a valid depth there.
+    pub checked: usize,
+    /// Points on the other frame's surface (within the depth tolerance).
+    pub agree: usize,
+    /// Points in front of the other frame's surface (free-space violations).
+    pub violate: usize,
+}
+
+impl Consistency {
+    /// `agree / (agree + violate)`; 0 when nothing was comparable.
+    pub fn ratio(&self) -> f64 {
+        let n = self.agree + self.violate;
+        if n == 0 {
+            0.0
+        } else {
+            self.agree as f64 / n as f64
+        }
+    }
+}
+
+fn one_way(
+    from: &FrameView,
+    to: &FrameView,
+    to_from_from: &Isometry3<f64>,
+    noise: &DepthNoise,
+    stride_px: usize,
+) -> Consistency {
+    let s = stride_px.max(1);
+    let mut c = Consistency::default();
+    for y in (s / 2..from.depth.height()).step_by(s) {
+        for x in (s / 2..from.depth.width()).step_by(s) {
+            let Some(z) = from.depth.at(x, y) else {
+                continue;
+            };
+            let q = to_from_from * unproject(&from.intrinsics, x as f64, y as f64, z);
+            if q.z <= 0.0 {
+                continue;
+            }
+            let Some(uv) = project(&to.intrinsics, &q) else {
+                continue;
+            };
+            if !in_image(&to.intrinsics, uv) {
+                continue;
+            }
+            let (px, py) = (uv[0].round() as usize, uv[1].round() as usize);
+            let Some(zt) = to.depth.at(px, py) else {
+                continue;
+            };
+            c.checked += 1;
+            let tol = 3.0 * (noise.sigma(q.z).powi(2) + noise.sigma(zt).powi(2)).sqrt() + 0.02;
+            if (q.z - zt).abs() <= tol {
+                c.agree += 1;
+            } else if q.z < zt - tol {
+                c.violate += 1;
+            }
+        }
+    }
+    c
+}
+
+/// Both directions of the check on a `stride_px` pixel grid.
+pub fn depth_consistency(
+    a: &FrameView,
+    b: &FrameView,
+    b_from_a: &Isometry3<f64>,
+    noise: &DepthNoise,
+    stride_px: usize,
+) -> Consistency {
+    let ab = one_way(a, b, b_from_a, noise, stride_px);
+    let ba = one_way(b, a, &b_from_a.inverse(), noise, stride_px);
+    Consistency {
+        checked: ab.checked + ba.checked,
+        agree: ab.agree + ba.agree,
+        violate: ab.violate + ba.violate,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::DepthView;
+    use nalgebra::{Translation3, UnitQuaternion};
+    use sm_messages::CameraIntrinsics;
+
+    const K: CameraIntrinsics = CameraIntrinsics {
+        fx: 60.0,
+        fy: 60.0,
+        cx: 39.5,
+        cy: 29.5,
+        width: 80,
+        height: 60,
+    };
+
+    /// Depth of a camera at `x` metres looking down +z at a wall 3 m away with a box
+    /// (1 m nearer) in its middle, so that a wrong pose puts points in free space.
+    fn scene_depth(cam_x: f64) -> Vec<f32> {
+        let mut d = vec![0.0f32; 80 * 60];
+        for y in 0..60 {
+            for x in 0..80 {
+                let ray_x = (x as f64 - K.cx) / K.fx;
+                let wall = 3.0;
+                let world_x = cam_x + ray_x * 2.0;
+                let z = if world_x.abs() < 0.4 && (y as f64 - K.cy).abs() < 12.0 {
+                    2.0
+                } else {
+                    wall
+                };
+                d[y * 80 + x] = z as f32;
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn right_transform_agrees_and_wrong_one_violates_free_space() {
+        let (da, db) = (scene_depth(0.0), scene_depth(0.3));
+        let a = FrameView {
+            intrinsics: K,
+            depth: DepthView::new(80, 60, &da).unwrap(),
+            boxes: &[],
+        };
+        let b = FrameView {
+            intrinsics: K,
+            depth: DepthView::new(80, 60, &db).unwrap(),
+            boxes: &[],
+        };
+        // Camera b sits 0.3 m to the right of a: b_from_a moves points 0.3 m left.
+        let right = Isometry3::from_parts(Translation3::new(-0.3, 0.0, 0.0), UnitQuaternion::identity());
+        let wrong = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, -1.2),
+            UnitQuaternion::from_euler_angles(0.0, 0.5, 0.0),
+        );
+        let noise = DepthNoise::EXACT;
+        let good = depth_consistency(&a, &b, &right, &noise, 2);
+        let bad = depth_consistency(&a, &b, &wrong, &noise, 2);
+        assert!(good.checked > 500, "{good:?}");
+        assert!(good.ratio() > 0.9, "{good:?}");
+        assert!(bad.ratio() < 0.5, "{bad:?}");
+    }
+}
