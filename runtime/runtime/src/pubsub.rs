@@ -62,8 +62,8 @@ impl Default for OutputOptions {
     }
 }
 
-/// The sending end of a stream.
-pub struct OutputPort {
+/// The sending end of a stream (see [`OutputPort`], which owns one).
+pub struct OutputStream {
     port: String,
     service: String,
     factory: PubSubFactory<Ipc, [u8], MsgHeader>,
@@ -80,16 +80,16 @@ pub struct OutputPort {
     prefix: String,
 }
 
-impl std::fmt::Debug for OutputPort {
+impl std::fmt::Debug for OutputStream {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("OutputPort")
+        f.debug_struct("OutputStream")
             .field("port", &self.port)
             .field("service", &self.service)
             .finish()
     }
 }
 
-impl OutputPort {
+impl OutputStream {
     /// Creates the services of output `port` named `service` for `consumers` consumers.
     pub fn create(
         transport: &Transport,
@@ -154,7 +154,7 @@ impl OutputPort {
             .notifier_builder()
             .create()
             .map_err(|e| TransportError::iox("notifier create", service, e))?;
-        Ok(OutputPort {
+        Ok(OutputStream {
             port: port.to_string(),
             service: service.to_string(),
             factory,
@@ -363,15 +363,7 @@ impl OutputPort {
             self.send_raw(None, b"null", 0, &mut |_| {}, FLAG_END_OF_STREAM)
         };
         self.closed = true;
-        result?;
-        // iceoryx2 drops a subscriber's queued samples once their publisher is gone, so a
-        // producer that exits right after its last send would lose it: stay until every
-        // consumer has let go of the stream (dead consumers are reaped on the way).
-        if self.connected && !stop_requested() {
-            let prefix = self.prefix.clone();
-            self.wait_until_consumers_left(&prefix)?;
-        }
-        Ok(())
+        result
     }
 
     /// Blocks until every consumer has disconnected (dropped its input), e.g. so that a
@@ -398,12 +390,93 @@ impl OutputPort {
     }
 }
 
+/// The sending end of a stream, as a stage holds it.
+///
+/// iceoryx2 drops a subscriber's queued samples once their publisher is gone, so a producer
+/// that exited right after its last send would lose it. Dropping an `OutputPort` therefore
+/// ends the stream (end-of-stream marker) but keeps the publisher alive in this process
+/// until [`linger`] — called by the stage harness after `Stage::run` returned and every
+/// port was dropped — has seen every consumer let go. Waiting at exit rather than in
+/// `close` means no stage can block on a consumer that still waits for its other outputs.
+pub struct OutputPort {
+    stream: Option<Box<OutputStream>>,
+}
+
+impl OutputPort {
+    /// Creates the services of output `port` named `service` for `consumers` consumers.
+    pub fn create(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+        consumers: usize,
+        options: OutputOptions,
+    ) -> Result<Self, TransportError> {
+        Self::create_with_direction(transport, meter, port, service, consumers, options, "out")
+    }
+
+    pub(crate) fn create_with_direction(
+        transport: &Transport,
+        meter: &Meter,
+        port: &str,
+        service: &str,
+        consumers: usize,
+        options: OutputOptions,
+        direction: &str,
+    ) -> Result<Self, TransportError> {
+        let stream =
+            OutputStream::create_with_direction(transport, meter, port, service, consumers, options, direction)?;
+        Ok(OutputPort { stream: Some(Box::new(stream)) })
+    }
+}
+
+impl std::fmt::Debug for OutputPort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.stream.fmt(f)
+    }
+}
+
+impl std::ops::Deref for OutputPort {
+    type Target = OutputStream;
+    fn deref(&self) -> &OutputStream {
+        // `stream` is only taken in `drop`.
+        self.stream.as_deref().expect("output port used after drop")
+    }
+}
+
+impl std::ops::DerefMut for OutputPort {
+    fn deref_mut(&mut self) -> &mut OutputStream {
+        self.stream.as_deref_mut().expect("output port used after drop")
+    }
+}
+
+thread_local! {
+    /// Closed streams whose consumers may still be reading (see [`OutputPort`]).
+    static LINGERING: RefCell<Vec<Box<OutputStream>>> = const { RefCell::new(Vec::new()) };
+}
+
 impl Drop for OutputPort {
     fn drop(&mut self) {
-        if let Err(e) = self.close() {
-            tracing::debug!(port = %self.port, "closing output on drop: {e}");
+        let Some(mut stream) = self.stream.take() else { return };
+        if let Err(e) = stream.close() {
+            tracing::debug!(port = %stream.port, "closing output on drop: {e}");
+        }
+        if stream.connected && stream.consumers > 0 && !stop_requested() {
+            LINGERING.with(|l| l.borrow_mut().push(stream));
         }
     }
+}
+
+/// Keeps this process's closed outputs alive until every consumer has let go of them (dead
+/// consumers are reaped on the way); returns at once on SIGTERM/SIGINT. The stage harness
+/// calls it after the stage returned.
+pub fn linger() -> Result<(), TransportError> {
+    let streams = LINGERING.with(|l| std::mem::take(&mut *l.borrow_mut()));
+    for mut s in streams {
+        let prefix = s.prefix.clone();
+        s.wait_until_consumers_left(&prefix)?;
+    }
+    Ok(())
 }
 
 /// Views loaned shared memory as bytes.

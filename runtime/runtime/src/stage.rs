@@ -433,6 +433,13 @@ fn run_stage<S: Stage>(config: NodeConfig) -> ExitCode {
     let result = stage.run(&mut ctx);
     drop(stage);
     ctx.close_untaken();
+    // Every port is dropped now: keep the closed outputs alive until their consumers have
+    // read them (see `OutputPort`).
+    if let Err(e) = crate::pubsub::linger() {
+        if !matches!(e, TransportError::Stopped) {
+            tracing::warn!("waiting for consumers to finish reading: {e}");
+        }
+    }
     let (code, outcome) = match &result {
         Ok(()) => (ExitCode::SUCCESS, "ok".to_string()),
         Err(e) if is_stop(e) => {

@@ -150,6 +150,10 @@ impl Stage for SceneSource {
             frames.published(),
             frames.shm_bytes() >> 20
         );
+        // End both stores before waiting on either: a reader of one may still be waiting for
+        // the other's end of stream.
+        frames.close()?;
+        depth.close()?;
         depth.finish()?;
         frames.finish()?;
         Ok(())

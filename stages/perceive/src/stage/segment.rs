@@ -194,10 +194,9 @@ struct State {
     summaries: Vec<serde_json::Value>,
 }
 
-/// Which inputs have ended (camera, depth, frames).
+/// Which stores have ended.
 #[derive(Clone, Copy)]
 struct Ended {
-    camera: bool,
     depth: bool,
     frames: bool,
 }
@@ -247,22 +246,19 @@ fn run_segment(
             DEPTH => {
                 state.depth.insert(m);
             }
-            _ if masker.needs_pixels() => {
-                if hold_frame(&mut state.frames, m) {
+            _ => {
+                if masker.needs_pixels() && hold_frame(&mut state.frames, m) {
                     inputs.close(FRAMES);
                 }
             }
-            _ => {}
         }
         let ended = Ended {
-            camera: true,
             depth: !inputs.is_open(DEPTH),
             frames: !inputs.is_open(FRAMES),
         };
         process_ready(&mut state, ended, false, masker, params, &mut out)?;
     }
     let ended = Ended {
-        camera: true,
         depth: true,
         frames: true,
     };
@@ -282,8 +278,7 @@ fn run_segment(
 
 /// True when everything `d` needs has arrived (or can no longer arrive).
 fn is_ready(state: &State, d: &Detections, ended: Ended, pixels: bool) -> bool {
-    (state.camera.is_some() || ended.camera)
-        && (state.depth.contains(d.index) || ended.depth || state.depth.was_released(d.index))
+    (state.depth.contains(d.index) || ended.depth || state.depth.was_released(d.index))
         && (!pixels
             || state.frames.contains(d.index)
             || ended.frames
