@@ -28,7 +28,10 @@ impl FrameStoreWriter {
     pub fn options(capacity: usize, max_message_bytes: usize) -> OutputOptions {
         OutputOptions {
             initial_max_len: max_message_bytes.max(1) + crate::wire::BLOB_ALIGN,
-            buffer: 4,
+            // The whole buffer may queue at a reader: a reader busy elsewhere (waiting on a
+            // service, say) must never stall the source and with it every other reader. The
+            // segment is reserved for that but only chunks actually published are touched.
+            buffer: capacity.max(1) + 2,
             max_borrowed: capacity.max(1) + 2,
             growable: false,
         }
