@@ -13,7 +13,9 @@ pub use error::{is_stop, TransportError};
 pub use iox::{
     list_prefix_files, remove_prefix_files, remove_stale_nodes, shm_usage, StaleCleanup, Transport,
 };
-pub use pubsub::{linger, recv_any, InputPort, OutputOptions, OutputPort, OutputStream, Received, Recv};
+pub use pubsub::{
+    linger, recv_any, InputPort, OutputOptions, OutputPort, OutputStream, Received, Recv,
+};
 pub use stats::{Meter, NodeStats, PortStats};
 pub mod frame_store;
 pub mod params;

@@ -424,9 +424,12 @@ impl OutputPort {
         options: OutputOptions,
         direction: &str,
     ) -> Result<Self, TransportError> {
-        let stream =
-            OutputStream::create_with_direction(transport, meter, port, service, consumers, options, direction)?;
-        Ok(OutputPort { stream: Some(Box::new(stream)) })
+        let stream = OutputStream::create_with_direction(
+            transport, meter, port, service, consumers, options, direction,
+        )?;
+        Ok(OutputPort {
+            stream: Some(Box::new(stream)),
+        })
     }
 }
 
@@ -446,7 +449,9 @@ impl std::ops::Deref for OutputPort {
 
 impl std::ops::DerefMut for OutputPort {
     fn deref_mut(&mut self) -> &mut OutputStream {
-        self.stream.as_deref_mut().expect("output port used after drop")
+        self.stream
+            .as_deref_mut()
+            .expect("output port used after drop")
     }
 }
 
@@ -457,7 +462,9 @@ thread_local! {
 
 impl Drop for OutputPort {
     fn drop(&mut self) {
-        let Some(mut stream) = self.stream.take() else { return };
+        let Some(mut stream) = self.stream.take() else {
+            return;
+        };
         if let Err(e) = stream.close() {
             tracing::debug!(port = %stream.port, "closing output on drop: {e}");
         }

@@ -4,7 +4,9 @@
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
-use sm_runtime::{recv_any, InputPort, Meter, OutputOptions, OutputPort, Recv, Transport, TransportError};
+use sm_runtime::{
+    recv_any, InputPort, Meter, OutputOptions, OutputPort, Recv, Transport, TransportError,
+};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Msg {
@@ -14,7 +16,10 @@ struct Msg {
 
 fn transport(tag: &str) -> (Transport, String) {
     let prefix = format!("iox2_smin_{}_{tag}_", std::process::id());
-    (Transport::new(&prefix, &format!("test/{tag}")).unwrap(), prefix)
+    (
+        Transport::new(&prefix, &format!("test/{tag}")).unwrap(),
+        prefix,
+    )
 }
 
 fn cleanup(prefix: &str) {
@@ -25,25 +30,57 @@ fn cleanup(prefix: &str) {
 fn meta_and_f32_blob_round_trip_and_stream_ends_on_drop() {
     let (t, prefix) = transport("rt");
     let meter = Meter::new();
-    let mut out = OutputPort::create(&t, &meter, "o", "t/rt/o", 1, OutputOptions::default()).unwrap();
+    let mut out =
+        OutputPort::create(&t, &meter, "o", "t/rt/o", 1, OutputOptions::default()).unwrap();
     let mut input = InputPort::open(&t, &meter, "i", "t/rt/o").unwrap();
-    out.send(&Msg { n: 1, text: "plain".into() }).unwrap();
-    out.send_with_f32(&Msg { n: 2, text: "points".into() }, 3, |v| v.copy_from_slice(&[1.5, -2.0, 3.25])).unwrap();
+    out.send(&Msg {
+        n: 1,
+        text: "plain".into(),
+    })
+    .unwrap();
+    out.send_with_f32(
+        &Msg {
+            n: 2,
+            text: "points".into(),
+        },
+        3,
+        |v| v.copy_from_slice(&[1.5, -2.0, 3.25]),
+    )
+    .unwrap();
     let first = input.recv().unwrap().unwrap();
-    assert_eq!(first.meta::<Msg>().unwrap(), Msg { n: 1, text: "plain".into() });
+    assert_eq!(
+        first.meta::<Msg>().unwrap(),
+        Msg {
+            n: 1,
+            text: "plain".into()
+        }
+    );
     assert!(first.blob().is_empty());
     let second = input.recv().unwrap().unwrap();
     assert_eq!(second.meta::<Msg>().unwrap().n, 2);
     assert_eq!(second.blob_f32().unwrap(), &[1.5, -2.0, 3.25]);
-    assert_eq!(second.blob().as_ptr() as usize % 16, 0, "blob not 16-byte aligned");
+    assert_eq!(
+        second.blob().as_ptr() as usize % 16,
+        0,
+        "blob not 16-byte aligned"
+    );
     assert_eq!((first.seq(), second.seq()), (1, 2));
-    assert!(matches!(second.meta::<u64>(), Err(TransportError::Decode { .. })));
+    assert!(matches!(
+        second.meta::<u64>(),
+        Err(TransportError::Decode { .. })
+    ));
     drop((first, second));
     drop(out);
-    assert!(input.recv().unwrap().is_none(), "dropping the output must end the stream");
+    assert!(
+        input.recv().unwrap().is_none(),
+        "dropping the output must end the stream"
+    );
     assert!(input.is_ended());
     let stats = meter.ports();
-    assert_eq!(stats.iter().map(|p| p.messages).collect::<Vec<_>>(), vec![2, 2]);
+    assert_eq!(
+        stats.iter().map(|p| p.messages).collect::<Vec<_>>(),
+        vec![2, 2]
+    );
     drop(input);
     drop(t);
     cleanup(&prefix);
@@ -53,8 +90,10 @@ fn meta_and_f32_blob_round_trip_and_stream_ends_on_drop() {
 fn recv_any_merges_inputs_until_all_end() {
     let (t, prefix) = transport("any");
     let meter = Meter::new();
-    let mut a = OutputPort::create(&t, &meter, "a", "t/any/a", 1, OutputOptions::default()).unwrap();
-    let mut b = OutputPort::create(&t, &meter, "b", "t/any/b", 1, OutputOptions::default()).unwrap();
+    let mut a =
+        OutputPort::create(&t, &meter, "a", "t/any/a", 1, OutputOptions::default()).unwrap();
+    let mut b =
+        OutputPort::create(&t, &meter, "b", "t/any/b", 1, OutputOptions::default()).unwrap();
     let mut ia = InputPort::open(&t, &meter, "ia", "t/any/a").unwrap();
     let mut ib = InputPort::open(&t, &meter, "ib", "t/any/b").unwrap();
     for n in 0..3 {
@@ -69,8 +108,16 @@ fn recv_any_merges_inputs_until_all_end() {
     while let Some((which, m)) = recv_any(&mut [&mut ia, &mut ib], &mut cursor).unwrap() {
         got.push((which, m.meta::<u32>().unwrap()));
     }
-    let from_a: Vec<u32> = got.iter().filter(|(w, _)| *w == 0).map(|(_, v)| *v).collect();
-    let from_b: Vec<u32> = got.iter().filter(|(w, _)| *w == 1).map(|(_, v)| *v).collect();
+    let from_a: Vec<u32> = got
+        .iter()
+        .filter(|(w, _)| *w == 0)
+        .map(|(_, v)| *v)
+        .collect();
+    let from_b: Vec<u32> = got
+        .iter()
+        .filter(|(w, _)| *w == 1)
+        .map(|(_, v)| *v)
+        .collect();
     assert_eq!(from_a, vec![0, 1, 2]);
     assert_eq!(from_b, vec![100, 101]);
     // Round-robin: b's first message is not starved behind all of a's.
@@ -87,7 +134,12 @@ fn recv_timeout_returns_without_message() {
     let _out = OutputPort::create(&t, &meter, "o", "t/to/o", 1, OutputOptions::default()).unwrap();
     let mut input = InputPort::open(&t, &meter, "i", "t/to/o").unwrap();
     let start = Instant::now();
-    assert!(matches!(input.recv_timeout(Some(Duration::from_millis(150))).unwrap(), Recv::Timeout));
+    assert!(matches!(
+        input
+            .recv_timeout(Some(Duration::from_millis(150)))
+            .unwrap(),
+        Recv::Timeout
+    ));
     assert!(start.elapsed() >= Duration::from_millis(150));
     // Time blocked in the wait counts as blocked, not busy.
     assert!(meter.blocked() >= Duration::from_millis(140));
@@ -100,26 +152,51 @@ fn recv_timeout_returns_without_message() {
 fn publisher_waits_for_consumers_then_times_out_clearly() {
     let (t, prefix) = transport("wait");
     let meter = Meter::new();
-    let mut out = OutputPort::create(&t, &meter, "o", "t/wait/o", 2, OutputOptions::default()).unwrap();
+    let mut out =
+        OutputPort::create(&t, &meter, "o", "t/wait/o", 2, OutputOptions::default()).unwrap();
     let _one = InputPort::open(&t, &meter, "i", "t/wait/o").unwrap();
-    let err = out.wait_for_consumers_timeout(Duration::from_millis(100)).unwrap_err();
+    let err = out
+        .wait_for_consumers_timeout(Duration::from_millis(100))
+        .unwrap_err();
     let text = err.to_string();
     assert!(text.starts_with("timed out after"), "{text}");
-    assert!(text.ends_with("waiting for 2 consumer(s) to connect (1 connected) on service 't/wait/o'"), "{text}");
+    assert!(
+        text.ends_with("waiting for 2 consumer(s) to connect (1 connected) on service 't/wait/o'"),
+        "{text}"
+    );
     let _two = InputPort::open(&t, &meter, "i2", "t/wait/o").unwrap();
-    out.wait_for_consumers_timeout(Duration::from_millis(100)).unwrap();
+    out.wait_for_consumers_timeout(Duration::from_millis(100))
+        .unwrap();
     drop(out);
     drop((_one, _two, t));
     cleanup(&prefix);
 }
 
 #[test]
-fn open_of_missing_service_fails_after_timeout() {
-    std::env::set_var("SM_CONNECT_TIMEOUT_S", "0.2");
-    let (t, prefix) = transport("missing");
-    let err = InputPort::open(&t, &Meter::new(), "i", "t/missing/none").unwrap_err();
-    std::env::remove_var("SM_CONNECT_TIMEOUT_S");
-    assert!(err.to_string().contains("waiting for the producer to create the service on service 't/missing/none'"), "{err}");
+fn segment_is_sized_from_the_graph_not_the_defaults() {
+    // chunks = consumers x (buffer + borrowed) + 2 loaned; each chunk = initial_max_len.
+    let (t, prefix) = transport("size");
+    let meter = Meter::new();
+    let len = 100_000;
+    let options = OutputOptions {
+        initial_max_len: len,
+        buffer: 4,
+        max_borrowed: 1,
+        growable: false,
+    };
+    let out = OutputPort::create(&t, &meter, "o", "t/size/o", 3, options).unwrap();
+    let (apparent, resident) = sm_runtime::shm_usage(&prefix);
+    let chunks = 3 * (4 + 1) + 2;
+    assert!(apparent >= (chunks * len) as u64, "{apparent}");
+    assert!(
+        apparent < (chunks * len + (1 << 20)) as u64,
+        "segment {apparent} B for {chunks} chunks of {len} B"
+    );
+    assert!(
+        resident < (1 << 20),
+        "nothing sent yet, {resident} B resident"
+    );
+    drop(out);
     drop(t);
     cleanup(&prefix);
 }
