@@ -5,7 +5,7 @@
 //! ```toml
 //! [graph]
 //! name = "demo"
-//! input = "source.path"      # optional: what `smrun --input` sets
+//! input = "source.path"      # optional: what `smrun --input` sets (a string or a list)
 //! query = "query.text"       # optional: what `smrun --query` sets
 //!
 //! [[node]]
@@ -47,8 +47,25 @@ struct FileRepr {
 struct GraphHeader {
     name: Option<String>,
     description: Option<String>,
-    input: Option<Spanned<String>>,
+    input: Option<Spanned<OneOrMany>>,
     query: Option<Spanned<String>>,
+}
+
+/// `input = "a.b"` or `input = ["a.b", "c.d"]`.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum OneOrMany {
+    One(String),
+    Many(Vec<String>),
+}
+
+impl OneOrMany {
+    fn items(&self) -> Vec<String> {
+        match self {
+            OneOrMany::One(s) => vec![s.clone()],
+            OneOrMany::Many(v) => v.clone(),
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -80,8 +97,8 @@ pub struct Graph {
     pub description: Option<String>,
     /// The file it came from.
     pub path: PathBuf,
-    /// `node.param` that `--input` sets, if declared.
-    pub input_param: Option<String>,
+    /// `node.param`s that `--input` sets (empty when the graph declares none).
+    pub input_params: Vec<String>,
     /// `node.param` that `--query` sets, if declared.
     pub query_param: Option<String>,
     pub nodes: Vec<Node>,
@@ -327,7 +344,15 @@ pub fn parse_graph(
         }
         Some(t.get_ref().clone())
     };
-    let input_param = header.and_then(|h| check_target(&mut ctx, &h.input, "input"));
+    let mut input_params = Vec::new();
+    if let Some(inp) = header.and_then(|h| h.input.as_ref()) {
+        for item in inp.get_ref().items() {
+            let spanned = Some(Spanned::new(inp.span(), item));
+            if let Some(t) = check_target(&mut ctx, &spanned, "input") {
+                input_params.push(t);
+            }
+        }
+    }
     let query_param = header.and_then(|h| check_target(&mut ctx, &h.query, "query"));
 
     if !ctx.diags.is_empty() {
@@ -337,7 +362,7 @@ pub fn parse_graph(
         name,
         description: header.and_then(|h| h.description.clone()),
         path: path.to_path_buf(),
-        input_param,
+        input_params,
         query_param,
         nodes,
     })

@@ -111,7 +111,7 @@ fn valid_graph_fills_defaults_and_resolves_paths() {
         sam.inputs["detector"],
         ("det".to_string(), "score".to_string())
     );
-    assert_eq!(g.input_param.as_deref(), Some("src.path"));
+    assert_eq!(g.input_params, vec!["src.path".to_string()]);
 }
 
 #[test]

@@ -457,7 +457,7 @@ impl std::ops::DerefMut for OutputPort {
 
 thread_local! {
     /// Closed streams whose consumers may still be reading (see [`OutputPort`]).
-    static LINGERING: RefCell<Vec<Box<OutputStream>>> = const { RefCell::new(Vec::new()) };
+    static LINGERING: RefCell<Vec<OutputStream>> = const { RefCell::new(Vec::new()) };
 }
 
 impl Drop for OutputPort {
@@ -469,7 +469,7 @@ impl Drop for OutputPort {
             tracing::debug!(port = %stream.port, "closing output on drop: {e}");
         }
         if stream.connected && stream.consumers > 0 && !stop_requested() {
-            LINGERING.with(|l| l.borrow_mut().push(stream));
+            LINGERING.with(|l| l.borrow_mut().push(*stream));
         }
     }
 }

@@ -126,18 +126,20 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
     // `--input` and `--query` set the parameters the graph names; read the header first.
     let header = load(&req.graph, &registry, &overrides)?;
     if let Some(input) = &req.input {
-        let target = header.input_param.as_deref().ok_or_else(|| {
-            Exit::usage(format!(
+        if header.input_params.is_empty() {
+            return Err(Exit::usage(format!(
                 "--input: graph {} declares no input parameter ([graph] input = \"NODE.PARAM\")",
                 req.graph.display()
-            ))
-        })?;
+            )));
+        }
         let abs = std::path::absolute(input).unwrap_or_else(|_| input.clone());
-        let value = toml::Value::String(abs.to_string_lossy().into_owned());
-        overrides.push(
-            Override::from_target(target, value, &format!("--input {}", input.display()))
-                .map_err(|e| Exit::usage(e.to_string()))?,
-        );
+        for target in &header.input_params {
+            let value = toml::Value::String(abs.to_string_lossy().into_owned());
+            overrides.push(
+                Override::from_target(target, value, &format!("--input {}", input.display()))
+                    .map_err(|e| Exit::usage(e.to_string()))?,
+            );
+        }
     }
     if let Some(q) = &req.query {
         let target = header.query_param.as_deref().ok_or_else(|| {
