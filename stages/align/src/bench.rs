@@ -27,6 +27,8 @@ pub struct BenchFrame {
     pub intrinsics: CameraIntrinsics,
     /// Row-major metres, `intrinsics.width * intrinsics.height` values.
     pub depth: Vec<f32>,
+    /// RGB8 pixels, when loaded (the colour consistency check).
+    pub rgb: Option<Vec<u8>>,
     /// Exact depth when the scene has it: only oracles read it (true correspondences do
     /// not depend on the sensor's noise).
     pub gt_depth: Option<Vec<f32>>,
@@ -178,6 +180,7 @@ pub struct EdgeReport {
     pub translation_error_m: f64,
     /// [`crate::consistency::depth_consistency`] of the measured transform.
     pub depth_consistency: f64,
+    pub colour_consistency: f64,
 }
 
 fn edge_reports(
@@ -193,6 +196,13 @@ fn edge_reports(
         .filter_map(|e| {
             let gt_b_from_a = pose(e.b)?.inverse() * pose(e.a)?;
             let d = gt_b_from_a.inverse() * e.b_from_a;
+            let c = crate::consistency::depth_consistency(
+                views.get(e.a)?,
+                views.get(e.b)?,
+                &e.b_from_a,
+                &params.depth_noise,
+                params.consistency_stride_px,
+            );
             Some(EdgeReport {
                 a: alignment.frames[e.a],
                 b: alignment.frames[e.b],
@@ -201,14 +211,8 @@ fn edge_reports(
                 rmse_m: e.rmse_m,
                 rotation_error_deg: d.rotation.angle().to_degrees(),
                 translation_error_m: d.translation.vector.norm(),
-                depth_consistency: crate::consistency::depth_consistency(
-                    views.get(e.a)?,
-                    views.get(e.b)?,
-                    &e.b_from_a,
-                    &params.depth_noise,
-                    8,
-                )
-                .ratio(),
+                depth_consistency: c.ratio(),
+                colour_consistency: c.colour_ratio(),
             })
         })
         .collect()
@@ -352,6 +356,7 @@ pub fn run_scene(
             intrinsics: scene.frames[i].intrinsics,
             depth: depths[i],
             boxes: &boxes[i],
+            rgb: scene.frames[i].rgb.as_deref(),
         })
         .collect();
     let indices: Vec<u64> = scene.frames.iter().map(|f| f.index).collect();

@@ -17,6 +17,10 @@ pub struct Consistency {
     pub agree: usize,
     /// Points in front of the other frame's surface (free-space violations).
     pub violate: usize,
+    /// Of the agreeing points, those whose colour both frames have, and those whose
+    /// colours match.
+    pub colour_checked: usize,
+    pub colour_agree: usize,
 }
 
 impl Consistency {
@@ -29,6 +33,24 @@ impl Consistency {
             self.agree as f64 / n as f64
         }
     }
+
+    /// `colour_agree / colour_checked`; 1 when no colour was compared (no pixels given).
+    pub fn colour_ratio(&self) -> f64 {
+        if self.colour_checked == 0 {
+            1.0
+        } else {
+            self.colour_agree as f64 / self.colour_checked as f64
+        }
+    }
+}
+
+/// Summed absolute RGB difference below which two pixels show the same surface.
+const COLOUR_TOLERANCE: u32 = 60;
+
+fn rgb_at(rgb: Option<&[u8]>, width: usize, x: usize, y: usize) -> Option<[u8; 3]> {
+    let i = (y * width + x) * 3;
+    let px = rgb?.get(i..i + 3)?;
+    Some([px[0], px[1], px[2]])
 }
 
 fn one_way(
@@ -63,6 +85,18 @@ fn one_way(
             let tol = 3.0 * (noise.sigma(q.z).powi(2) + noise.sigma(zt).powi(2)).sqrt() + 0.02;
             if (q.z - zt).abs() <= tol {
                 c.agree += 1;
+                let w_from = from.depth.width();
+                let w_to = to.depth.width();
+                if let (Some(p), Some(t)) = (
+                    rgb_at(from.rgb, w_from, x, y),
+                    rgb_at(to.rgb, w_to, px, py),
+                ) {
+                    c.colour_checked += 1;
+                    let d: u32 = (0..3).map(|k| u32::from(p[k].abs_diff(t[k]))).sum();
+                    if d <= COLOUR_TOLERANCE {
+                        c.colour_agree += 1;
+                    }
+                }
             } else if q.z < zt - tol {
                 c.violate += 1;
             }
@@ -85,6 +119,8 @@ pub fn depth_consistency(
         checked: ab.checked + ba.checked,
         agree: ab.agree + ba.agree,
         violate: ab.violate + ba.violate,
+        colour_checked: ab.colour_checked + ba.colour_checked,
+        colour_agree: ab.colour_agree + ba.colour_agree,
     }
 }
 
@@ -131,11 +167,13 @@ mod tests {
             intrinsics: K,
             depth: DepthView::new(80, 60, &da).unwrap(),
             boxes: &[],
+            rgb: None,
         };
         let b = FrameView {
             intrinsics: K,
             depth: DepthView::new(80, 60, &db).unwrap(),
             boxes: &[],
+            rgb: None,
         };
         // Camera b sits 0.3 m to the right of a: b_from_a moves points 0.3 m left.
         let right = Isometry3::from_parts(Translation3::new(-0.3, 0.0, 0.0), UnitQuaternion::identity());

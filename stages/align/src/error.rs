@@ -23,11 +23,13 @@ pub enum PairFailure {
     },
     /// The transform puts too much of one frame's depth in front of the other's surface: the
     /// matches that support it are on repeated texture, not the same geometry.
-    #[error("depth inconsistent: {ratio:.3} of {checked} depth points agree (need {needed})")]
+    #[error(
+        "inconsistent views: {ratio:.3} of {checked} depth points agree, {colour_ratio:.3} of those in colour"
+    )]
     DepthInconsistent {
         ratio: f64,
+        colour_ratio: f64,
         checked: usize,
-        needed: f64,
     },
     /// The inliers do not pin down a rotation (collinear or clustered points).
     #[error("degenerate geometry: {0}")]

@@ -22,6 +22,9 @@ pub struct FrameView<'a> {
     pub depth: DepthView<'a>,
     /// `[x1, y1, x2, y2]` boxes of the target and cue objects in this frame.
     pub boxes: &'a [[f32; 4]],
+    /// Row-major RGB8 pixels, when available: the consistency check then also compares
+    /// colours (identical objects in a symmetric room fool geometry alone).
+    pub rgb: Option<&'a [u8]>,
 }
 
 /// A 3D correspondence with a confidence weight.
@@ -119,6 +122,9 @@ pub struct PairParams {
     /// the other frame's surface rather than in front of it
     /// ([`crate::consistency::depth_consistency`]); 0 disables the check.
     pub min_depth_consistency: f64,
+    /// Of the depth points on the other frame's surface, at least this share must also
+    /// match in colour (when both frames have pixels); 0 disables it.
+    pub min_colour_consistency: f64,
     /// Pixel grid of the consistency check.
     pub consistency_stride_px: usize,
 }
@@ -141,6 +147,7 @@ impl Default for PairParams {
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
             min_depth_consistency: 0.97,
+            min_colour_consistency: 0.0,
             consistency_stride_px: 8,
         }
     }
@@ -286,7 +293,7 @@ pub fn align_pair(
         }
     }
     out.box_filtered = box_filtered;
-    if params.min_depth_consistency > 0.0 {
+    if params.min_depth_consistency > 0.0 || params.min_colour_consistency > 0.0 {
         let c = depth_consistency(
             a,
             b,
@@ -294,11 +301,13 @@ pub fn align_pair(
             &params.depth_noise,
             params.consistency_stride_px,
         );
-        if c.ratio() < params.min_depth_consistency {
+        if c.ratio() < params.min_depth_consistency
+            || c.colour_ratio() < params.min_colour_consistency
+        {
             return Err(PairFailure::DepthInconsistent {
                 ratio: c.ratio(),
+                colour_ratio: c.colour_ratio(),
                 checked: c.checked,
-                needed: params.min_depth_consistency,
             });
         }
     }

@@ -115,8 +115,10 @@ pub fn load_bench_scene(
                 .filter(|(id, n)| *id != 0 && *n >= opts.min_object_pixels)
                 .map(|(id, _)| id),
         );
+        let rgb = dir.frame(i).map_err(scene_err)?.into_raw();
         frames.push(BenchFrame {
             index: i as u64,
+            rgb: Some(rgb),
             intrinsics: k,
             depth,
             gt_depth: Some(exact.clone()),

@@ -276,6 +276,7 @@ fn bench_on_synthetic_revisit_room() {
         .map(|(i, s)| {
             let v = DepthView::new(W, H, &s.depth).expect("depth");
             BenchFrame {
+                rgb: None,
                 index: 15 * i as u64,
                 intrinsics: k,
                 depth: s.depth.clone(),
