@@ -61,3 +61,18 @@ fn graph_prints_mermaid_and_stages_lists_kinds() {
     assert!(s.contains("test.source"), "{s}");
     assert!(s.contains("param frames"), "{s}");
 }
+
+#[test]
+fn every_shipped_graph_validates() {
+    let dir = repo_root().join("graphs");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let o = run(&["check", p.to_str().unwrap()]);
+            assert!(o.status.success(), "{}: {}", p.display(), text(&o));
+            n += 1;
+        }
+    }
+    assert!(n >= 9, "expected the demo, paper and ablation graphs, found {n}");
+}

@@ -196,7 +196,12 @@ fn segment_is_sized_from_the_graph_not_the_defaults() {
         resident < (1 << 20),
         "nothing sent yet, {resident} B resident"
     );
+    // Connect the three consumers so that closing the output does not wait for them.
+    let inputs: Vec<InputPort> = (0..3)
+        .map(|i| InputPort::open(&t, &meter, &format!("i{i}"), "t/size/o").unwrap())
+        .collect();
     drop(out);
+    drop(inputs);
     drop(t);
     cleanup(&prefix);
 }

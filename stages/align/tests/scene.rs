@@ -372,11 +372,13 @@ fn pairwise_alignment_on_rendered_depth() {
         intrinsics: k,
         depth: da,
         boxes: &ba,
+        rgb: None,
     };
     let vb = sm_align::FrameView {
         intrinsics: k,
         depth: db,
         boxes: &bb,
+        rgb: None,
     };
     let fa = OracleFrame {
         intrinsics: k,

@@ -263,6 +263,7 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
             intrinsics: camera,
             depth: depth_view(m, &camera)?,
             boxes: &boxes[k],
+            rgb: g.frames.get(i).map(|m| m.blob()),
         });
     }
     let mut pair = a.pair.clone();
