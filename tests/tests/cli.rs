@@ -74,5 +74,8 @@ fn every_shipped_graph_validates() {
             n += 1;
         }
     }
-    assert!(n >= 9, "expected the demo, paper and ablation graphs, found {n}");
+    assert!(
+        n >= 9,
+        "expected the demo, paper and ablation graphs, found {n}"
+    );
 }

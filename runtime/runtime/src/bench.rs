@@ -5,15 +5,15 @@
 //! Latency is measured from just after the producer finished writing the payload to the
 //! moment the consumer can read all of it: for zero-copy that is the hand-over of a
 //! shared-memory chunk (plus the event wake-up), for the socket it includes copying every
-//! byte through the kernel. Messages are paced (the consumer acknowledges each one, the
-//! producer then waits [`PACE`]) so that queueing does not inflate the figures and every
-//! size sees the same consumer idle time. Throughput is a back-to-back burst.
+//! byte through the kernel. The producer writes message i+1 while the consumer handles
+//! message i, then waits for the consumer's acknowledgement of i before it stamps and sends
+//! i+1: no queueing inflates the figures, and the consumer's idle time (which decides its
+//! wake-up cost on a VM) is the same for every size. Throughput is a back-to-back burst.
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
-use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
@@ -189,15 +189,22 @@ fn run_zero_copy(
             ],
         )?;
         let mut ack = InputPort::open(&transport, &meter, "ack", &ack_service(bytes))?;
-        // Paced one-way latency: write the payload, stamp, send, wait for the ack.
+        // One-way latency without queueing: write the payload, wait until the consumer
+        // acknowledged the previous message, stamp, send. The consumer is idle only for the
+        // hand-over itself, whatever the payload size.
         for i in 0..iters + 1 {
-            let acked = Instant::now();
+            let mut ack_result = Ok(None);
+            let mut waited = false;
             data.send_with_blob(&i, bytes, |buf| {
                 buf.fill(i as u8);
-                pace_after(acked);
+                if i > 0 && !waited {
+                    waited = true;
+                    ack_result = ack.recv();
+                }
             })?;
-            ack.recv()?;
+            ack_result?;
         }
+        ack.recv()?;
         // Burst: back to back, the payload written only in its first bytes.
         for i in 0..iters {
             data.send_with_blob(&i, bytes, |buf| buf[..bytes.min(8)].fill(i as u8))?;
@@ -241,14 +248,15 @@ fn run_socket(
     let mut payload = vec![0u8; bytes];
     let mut ackb = [0u8; 1];
     for i in 0..iters + 1 {
-        let acked = Instant::now();
         payload.fill(i as u8);
-        pace_after(acked);
+        if i > 0 {
+            stream.read_exact(&mut ackb).map_err(io("socket ack"))?;
+        }
         let header = frame_header(bytes, monotonic_ns());
         stream.write_all(&header).map_err(io("socket write"))?;
         stream.write_all(&payload).map_err(io("socket write"))?;
-        stream.read_exact(&mut ackb).map_err(io("socket ack"))?;
     }
+    stream.read_exact(&mut ackb).map_err(io("socket ack"))?;
     for i in 0..iters {
         payload[..bytes.min(8)].fill(i as u8);
         stream
@@ -261,18 +269,6 @@ fn run_socket(
     let report = finish_consumer(child, &result)?;
     let _ = std::fs::remove_file(&sock);
     Ok(report)
-}
-
-/// Gap between a consumer's acknowledgement and the next send, the same for every size and
-/// transport: the consumer then always wakes from the same idle state (as it would between
-/// camera frames), so the figures compare transports rather than CPU idle behaviour.
-pub const PACE: Duration = Duration::from_millis(1);
-
-fn pace_after(acked: Instant) {
-    let gap = acked.elapsed();
-    if gap < PACE {
-        std::thread::sleep(PACE - gap);
-    }
 }
 
 fn frame_header(len: usize, stamp: u64) -> [u8; 16] {

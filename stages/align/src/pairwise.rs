@@ -147,7 +147,7 @@ impl Default for PairParams {
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
             min_depth_consistency: 0.97,
-            min_colour_consistency: 0.0,
+            min_colour_consistency: 0.82,
             consistency_stride_px: 8,
         }
     }

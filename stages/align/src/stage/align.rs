@@ -40,6 +40,7 @@ pub struct AlignParams {
     pub box_margin_px: f64,
     pub reprojection: bool,
     pub min_depth_consistency: f64,
+    pub min_colour_consistency: f64,
     /// `align.mst` only.
     pub min_similarity: Option<f64>,
 }
@@ -73,6 +74,7 @@ impl Aligner {
             ("inlier_sigmas", p.inlier_sigmas),
             ("box_margin_px", p.box_margin_px),
             ("min_depth_consistency", p.min_depth_consistency),
+            ("min_colour_consistency", p.min_colour_consistency),
         ] {
             anyhow::ensure!(v.is_finite() && v >= 0.0, "parameter {name} must be >= 0, got {v}");
         }
@@ -87,6 +89,7 @@ impl Aligner {
             box_margin_px: p.box_margin_px as f32,
             reprojection: p.reprojection.then(ReprojectionParams::default),
             min_depth_consistency: p.min_depth_consistency,
+            min_colour_consistency: p.min_colour_consistency,
             ..PairParams::default()
         };
         let mst = MstParams {

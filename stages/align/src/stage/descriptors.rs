@@ -52,11 +52,12 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 10] = [
-    ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.9"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
+const PAIR_PARAMS: [ParamDecl; 11] = [
+    ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
+    ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.82"), "share of those surface points whose colours must match too (0 = off)"),
     ParamDecl::new("min_matches", ParamType::Int, Some("12"), "fewer usable 3D correspondences fail the pair"),
-    ParamDecl::new("min_inliers", ParamType::Int, Some("10"), "fewer RANSAC inliers fail the pair"),
-    ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.25"), "inliers / correspondences below this fail the pair"),
+    ParamDecl::new("min_inliers", ParamType::Int, Some("15"), "fewer RANSAC inliers fail the pair"),
+    ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.1"), "inliers / correspondences below this fail the pair"),
     ParamDecl::new("inlier_sigmas", ParamType::Float, Some("2.5"), "inlier threshold in standard deviations of the depth error"),
     ParamDecl::new("max_iterations", ParamType::Int, Some("500"), "RANSAC iterations at most"),
     ParamDecl::new("require_both_in_boxes", ParamType::Bool, Some("false"), "both ends of a match must lie in a task box (else either)"),
@@ -82,8 +83,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 15] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 16] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 16] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 17] = concat(
     SEQUENTIAL_PARAMS,
     [ParamDecl::new(
         "min_similarity",
