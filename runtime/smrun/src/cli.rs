@@ -148,9 +148,12 @@ pub struct TransportArgs {
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
-    /// Messages per payload size.
-    #[arg(long, default_value_t = 200)]
-    pub iterations: usize,
+    /// Payload sizes in bytes, comma-separated (default 8,4096,409600,6220800,33554432).
+    #[arg(long)]
+    pub sizes: Option<String>,
+    /// Scales the number of messages per size (1.0 = the default counts).
+    #[arg(long)]
+    pub scale: Option<f64>,
 }
 
 const VERBS: &[&str] = &[

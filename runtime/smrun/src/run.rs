@@ -330,7 +330,12 @@ pub fn bench_transport(args: &TransportArgs) -> Result<(), Exit> {
         Exit::usage(format!("`{name}` not found next to smrun or in SM_STAGE_PATH; build it with `cargo build --release --workspace --bins`"))
     })?;
     let mut cmd = std::process::Command::new(&program);
-    cmd.arg("--iterations").arg(args.iterations.to_string());
+    if let Some(sizes) = &args.sizes {
+        cmd.arg("--sizes").arg(sizes);
+    }
+    if let Some(scale) = args.scale {
+        cmd.arg("--scale").arg(scale.to_string());
+    }
     if args.json {
         cmd.arg("--json");
     }
