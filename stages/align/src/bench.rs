@@ -483,7 +483,11 @@ pub fn run_align_bench(
 
 /// The report over per-scene figures (means of ATE, median of all object errors, exact
 /// categories over all categories).
-pub fn aggregate(reports: Vec<SceneReport>, matcher: String, oracle: Vec<String>) -> AlignBenchReport {
+pub fn aggregate(
+    reports: Vec<SceneReport>,
+    matcher: String,
+    oracle: Vec<String>,
+) -> AlignBenchReport {
     let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let all_errors: Vec<f64> = reports
         .iter()

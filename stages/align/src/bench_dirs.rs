@@ -11,7 +11,9 @@ use sm_perceive::matching::XFeatConfig;
 use sm_perceive::RgbImage;
 use sm_scene::SceneDir;
 
-use crate::bench::{aggregate, run_scene, AlignBenchReport, BenchParams, BenchScene, OracleMatcher, PairMatcher};
+use crate::bench::{
+    aggregate, run_scene, AlignBenchReport, BenchParams, BenchScene, OracleMatcher, PairMatcher,
+};
 use crate::error::AlignError;
 use crate::matching::{FeatureCache, XFEAT_KIND};
 use crate::pairwise::{DepthNoise, PixelMatch};
@@ -94,8 +96,19 @@ impl PairMatcher for XFeatScene<'_> {
         XFEAT_KIND.into()
     }
 
-    fn matches(&mut self, scene: &BenchScene, a: usize, b: usize) -> Result<Vec<PixelMatch>, String> {
-        let index = |p: usize| scene.frames.get(p).map(|f| f.index).ok_or(format!("no frame {p}"));
+    fn matches(
+        &mut self,
+        scene: &BenchScene,
+        a: usize,
+        b: usize,
+    ) -> Result<Vec<PixelMatch>, String> {
+        let index = |p: usize| {
+            scene
+                .frames
+                .get(p)
+                .map(|f| f.index)
+                .ok_or(format!("no frame {p}"))
+        };
         let (ia, ib) = (index(a)?, index(b)?);
         let dir = self.dir;
         self.cache
@@ -180,7 +193,10 @@ pub fn bench_scene_dirs(
         let report = match cache.as_mut() {
             Some(c) => {
                 c.clear();
-                let mut m = XFeatScene { cache: c, dir: &dir };
+                let mut m = XFeatScene {
+                    cache: c,
+                    dir: &dir,
+                };
                 matcher_name = m.name();
                 run_scene(&scene, &mut m, &params)?
             }

@@ -78,26 +78,44 @@ fn one_way(
                 continue;
             }
             let (px, py) = (uv[0].round() as usize, uv[1].round() as usize);
-            let Some(zt) = to.depth.at(px, py) else {
+            // The 3x3 neighbourhood absorbs rounding at depth edges, where one pixel off
+            // lands on the background behind a correctly placed foreground point.
+            let (w_to, h_to) = (to.depth.width(), to.depth.height());
+            let neighbours: Vec<(usize, usize, f64)> = (py.saturating_sub(1)
+                ..=(py + 1).min(h_to - 1))
+                .flat_map(|ny| {
+                    (px.saturating_sub(1)..=(px + 1).min(w_to - 1)).map(move |nx| (nx, ny))
+                })
+                .filter_map(|(nx, ny)| to.depth.at(nx, ny).map(|z| (nx, ny, z)))
+                .collect();
+            if to.depth.at(px, py).is_none() || neighbours.is_empty() {
                 continue;
-            };
+            }
             c.checked += 1;
-            let tol = 3.0 * (noise.sigma(q.z).powi(2) + noise.sigma(zt).powi(2)).sqrt() + 0.02;
-            if (q.z - zt).abs() <= tol {
+            let tol =
+                |zt: f64| 3.0 * (noise.sigma(q.z).powi(2) + noise.sigma(zt).powi(2)).sqrt() + 0.02;
+            let on_surface: Vec<(usize, usize)> = neighbours
+                .iter()
+                .filter(|(_, _, zt)| (q.z - zt).abs() <= tol(*zt))
+                .map(|(nx, ny, _)| (*nx, *ny))
+                .collect();
+            if !on_surface.is_empty() {
                 c.agree += 1;
-                let w_from = from.depth.width();
-                let w_to = to.depth.width();
-                if let (Some(p), Some(t)) = (
-                    rgb_at(from.rgb, w_from, x, y),
-                    rgb_at(to.rgb, w_to, px, py),
-                ) {
+                let Some(p) = rgb_at(from.rgb, from.depth.width(), x, y) else {
+                    continue;
+                };
+                let best = on_surface
+                    .iter()
+                    .filter_map(|(nx, ny)| rgb_at(to.rgb, w_to, *nx, *ny))
+                    .map(|t| (0..3).map(|k| u32::from(p[k].abs_diff(t[k]))).sum::<u32>())
+                    .min();
+                if let Some(d) = best {
                     c.colour_checked += 1;
-                    let d: u32 = (0..3).map(|k| u32::from(p[k].abs_diff(t[k]))).sum();
                     if d <= COLOUR_TOLERANCE {
                         c.colour_agree += 1;
                     }
                 }
-            } else if q.z < zt - tol {
+            } else if neighbours.iter().all(|(_, _, zt)| q.z < zt - tol(*zt)) {
                 c.violate += 1;
             }
         }
@@ -176,7 +194,10 @@ mod tests {
             rgb: None,
         };
         // Camera b sits 0.3 m to the right of a: b_from_a moves points 0.3 m left.
-        let right = Isometry3::from_parts(Translation3::new(-0.3, 0.0, 0.0), UnitQuaternion::identity());
+        let right = Isometry3::from_parts(
+            Translation3::new(-0.3, 0.0, 0.0),
+            UnitQuaternion::identity(),
+        );
         let wrong = Isometry3::from_parts(
             Translation3::new(0.0, 0.0, -1.2),
             UnitQuaternion::from_euler_angles(0.0, 0.5, 0.0),

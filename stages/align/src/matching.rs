@@ -65,14 +65,21 @@ impl FeatureCache {
 
     /// Mutual-nearest-neighbour matches `(pixel in a, pixel in b, cosine)` between frames
     /// `a` and `b`, computing their features on demand with `image_of`.
-    pub fn match_pair<I>(&mut self, a: u64, b: u64, image_of: I) -> Result<Vec<PixelMatch>, AlignError>
+    pub fn match_pair<I>(
+        &mut self,
+        a: u64,
+        b: u64,
+        image_of: I,
+    ) -> Result<Vec<PixelMatch>, AlignError>
     where
         I: Fn(u64) -> Result<RgbImage, AlignError>,
     {
         self.ensure(a, || image_of(a))?;
         self.ensure(b, || image_of(b))?;
         let (Some(fa), Some(fb)) = (self.features.get(&a), self.features.get(&b)) else {
-            return Err(AlignError::Model("features missing after extraction".into()));
+            return Err(AlignError::Model(
+                "features missing after extraction".into(),
+            ));
         };
         let m = self.xfeat.match_features(fa, fb).map_err(model_err)?;
         Ok(pixel_matches(fa, fb, &m))
@@ -101,11 +108,7 @@ impl MatchCache {
             std::collections::hash_map::Entry::Occupied(e) => e.get().clone(),
             std::collections::hash_map::Entry::Vacant(e) => e.insert(compute(lo, hi)?).clone(),
         };
-        Ok(if a == lo {
-            m
-        } else {
-            swap_matches(m)
-        })
+        Ok(if a == lo { m } else { swap_matches(m) })
     }
 
     pub fn len(&self) -> usize {

@@ -15,7 +15,10 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
     let mut scenes = Vec::new();
     let mut i = 0;
     while i < args.len() {
-        let value = |i: usize| args.get(i + 1).with_context(|| format!("{} needs a value", args[i]));
+        let value = |i: usize| {
+            args.get(i + 1)
+                .with_context(|| format!("{} needs a value", args[i]))
+        };
         match args[i].as_str() {
             "--scenes" => {
                 while i + 1 < args.len() && !args[i + 1].starts_with("--") {

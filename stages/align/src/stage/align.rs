@@ -67,31 +67,39 @@ fn count(name: &str, v: i64) -> anyhow::Result<usize> {
     usize::try_from(v).with_context(|| format!("parameter {name} is too large"))
 }
 
+/// The library's pair parameters from the stage's (range-checked).
+fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
+    for (name, v) in [
+        ("min_inlier_ratio", p.min_inlier_ratio),
+        ("inlier_sigmas", p.inlier_sigmas),
+        ("box_margin_px", p.box_margin_px),
+        ("min_depth_consistency", p.min_depth_consistency),
+        ("min_colour_consistency", p.min_colour_consistency),
+    ] {
+        anyhow::ensure!(
+            v.is_finite() && v >= 0.0,
+            "parameter {name} must be >= 0, got {v}"
+        );
+    }
+    Ok(PairParams {
+        min_matches: count("min_matches", p.min_matches)?,
+        min_inliers: count("min_inliers", p.min_inliers)?,
+        min_inlier_ratio: p.min_inlier_ratio,
+        inlier_sigmas: p.inlier_sigmas,
+        max_iterations: count("max_iterations", p.max_iterations)?,
+        require_both_in_boxes: p.require_both_in_boxes,
+        fallback_to_all_matches: p.fallback_to_all_matches,
+        box_margin_px: p.box_margin_px as f32,
+        reprojection: p.reprojection.then(ReprojectionParams::default),
+        min_depth_consistency: p.min_depth_consistency,
+        min_colour_consistency: p.min_colour_consistency,
+        ..PairParams::default()
+    })
+}
+
 impl Aligner {
     fn new(p: AlignParams, method: Method) -> anyhow::Result<Self> {
-        for (name, v) in [
-            ("min_inlier_ratio", p.min_inlier_ratio),
-            ("inlier_sigmas", p.inlier_sigmas),
-            ("box_margin_px", p.box_margin_px),
-            ("min_depth_consistency", p.min_depth_consistency),
-            ("min_colour_consistency", p.min_colour_consistency),
-        ] {
-            anyhow::ensure!(v.is_finite() && v >= 0.0, "parameter {name} must be >= 0, got {v}");
-        }
-        let pair = PairParams {
-            min_matches: count("min_matches", p.min_matches)?,
-            min_inliers: count("min_inliers", p.min_inliers)?,
-            min_inlier_ratio: p.min_inlier_ratio,
-            inlier_sigmas: p.inlier_sigmas,
-            max_iterations: count("max_iterations", p.max_iterations)?,
-            require_both_in_boxes: p.require_both_in_boxes,
-            fallback_to_all_matches: p.fallback_to_all_matches,
-            box_margin_px: p.box_margin_px as f32,
-            reprojection: p.reprojection.then(ReprojectionParams::default),
-            min_depth_consistency: p.min_depth_consistency,
-            min_colour_consistency: p.min_colour_consistency,
-            ..PairParams::default()
-        };
+        let pair = pair_params(&p)?;
         let mst = MstParams {
             min_similarity: p.min_similarity.unwrap_or(f64::NEG_INFINITY),
         };
@@ -323,7 +331,12 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     tree_out.close()?;
     drop(g);
     let matcher_kind = a.matcher.kind();
-    let oracle: Vec<&str> = a.matcher.is_oracle().then_some(matcher_kind).into_iter().collect();
+    let oracle: Vec<&str> = a
+        .matcher
+        .is_oracle()
+        .then_some(matcher_kind)
+        .into_iter()
+        .collect();
     let timing = json!({
         "pairs": pairs,
         "ms_matching_per_pair": if pairs == 0 { 0.0 } else { 1e3 * match_s / pairs as f64 },
@@ -405,6 +418,36 @@ fn write_artefacts(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stage::descriptors::{defaults, ALIGN_MST, ALIGN_SEQUENTIAL};
+
+    #[test]
+    fn descriptor_defaults_are_the_library_defaults() {
+        for d in [ALIGN_MST, ALIGN_SEQUENTIAL] {
+            let p: AlignParams = serde_json::from_value(defaults(&d)).unwrap();
+            assert_eq!(
+                pair_params(&p).unwrap(),
+                PairParams::default(),
+                "{}",
+                d.kind
+            );
+            assert_eq!(p.matcher, "xfeat");
+        }
+        let p: AlignParams = serde_json::from_value(defaults(&ALIGN_MST)).unwrap();
+        assert_eq!(p.min_similarity, Some(-1.0));
+        let p: AlignParams = serde_json::from_value(defaults(&ALIGN_SEQUENTIAL)).unwrap();
+        assert_eq!(p.min_similarity, None);
+    }
+
+    #[test]
+    fn bad_pair_params_are_rejected() {
+        let mut v = defaults(&ALIGN_MST);
+        v["min_inliers"] = serde_json::json!(0);
+        let p: AlignParams = serde_json::from_value(v).unwrap();
+        assert!(pair_params(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("min_inliers"));
+    }
 
     #[test]
     fn similarity_is_reordered_to_the_key_frames() {

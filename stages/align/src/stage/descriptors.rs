@@ -8,9 +8,17 @@ const ALIGN_INPUTS: &[PortDecl] = &[
     PortDecl::input("frames", "Frame", "the frame store (pixels for matching)"),
     PortDecl::input("depth", "Depth", "metric depth per frame (frame store)"),
     PortDecl::input("camera", "Camera", "pinhole intrinsics"),
-    PortDecl::input("keyframes", "KeyFrames", "key frames (the last revision is used)"),
+    PortDecl::input(
+        "keyframes",
+        "KeyFrames",
+        "key frames (the last revision is used)",
+    ),
     PortDecl::input("detections", "Detections", "detections, one per key frame"),
-    PortDecl::input("similarity", "Similarity", "image-embedding cosine of the key frames"),
+    PortDecl::input(
+        "similarity",
+        "Similarity",
+        "image-embedding cosine of the key frames",
+    ),
     PortDecl::optional(
         "grounding",
         "Grounding",
@@ -20,7 +28,11 @@ const ALIGN_INPUTS: &[PortDecl] = &[
 
 const ALIGN_OUTPUTS: &[PortDecl] = &[
     PortDecl::output("poses", "Poses", "root_from_camera per aligned key frame"),
-    PortDecl::output("tree", "Tree", "edges used, with similarity and pair confidence"),
+    PortDecl::output(
+        "tree",
+        "Tree",
+        "edges used, with similarity and pair confidence",
+    ),
 ];
 
 /// Matcher parameters shared by alignment and refinement.
@@ -113,13 +125,48 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
 };
 
 const REFINE_ONLY: [ParamDecl; 7] = [
-    ParamDecl::new("refine", ParamType::Bool, Some("true"), "recover objects a frame's detector missed (false: fusion only)"),
-    ParamDecl::new("min_inside_fraction", ParamType::Float, Some("0.6"), "share of an object's projection inside the image to expect it there"),
-    ParamDecl::new("min_visible_fraction", ParamType::Float, Some("0.25"), "share of the projection not occluded by the depth map"),
-    ParamDecl::new("min_refine_matches", ParamType::Int, Some("4"), "consistent matches needed to place the candidate box by matches"),
-    ParamDecl::new("min_overlap", ParamType::Float, Some("0.2"), "same-label extents overlapping this much (of the smaller) fuse"),
-    ParamDecl::new("merge_margin_m", ParamType::Float, Some("0.1"), "extents are grown by this per side before the overlap test"),
-    ParamDecl::new("up", ParamType::Enum(&["auto", "camera_mean"]), Some("\"auto\""), "up axis: floor plane when found (auto), or the cameras' mean up"),
+    ParamDecl::new(
+        "refine",
+        ParamType::Bool,
+        Some("true"),
+        "recover objects a frame's detector missed (false: fusion only)",
+    ),
+    ParamDecl::new(
+        "min_inside_fraction",
+        ParamType::Float,
+        Some("0.6"),
+        "share of an object's projection inside the image to expect it there",
+    ),
+    ParamDecl::new(
+        "min_visible_fraction",
+        ParamType::Float,
+        Some("0.25"),
+        "share of the projection not occluded by the depth map",
+    ),
+    ParamDecl::new(
+        "min_refine_matches",
+        ParamType::Int,
+        Some("4"),
+        "consistent matches needed to place the candidate box by matches",
+    ),
+    ParamDecl::new(
+        "min_overlap",
+        ParamType::Float,
+        Some("0.2"),
+        "same-label extents overlapping this much (of the smaller) fuse",
+    ),
+    ParamDecl::new(
+        "merge_margin_m",
+        ParamType::Float,
+        Some("0.1"),
+        "extents are grown by this per side before the overlap test",
+    ),
+    ParamDecl::new(
+        "up",
+        ParamType::Enum(&["auto", "camera_mean"]),
+        Some("\"auto\""),
+        "up axis: floor plane when found (auto), or the cameras' mean up",
+    ),
 ];
 
 const REFINE_PARAMS: [ParamDecl; 12] = concat(MATCHER_PARAMS, REFINE_ONLY);
@@ -148,3 +195,16 @@ pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
 };
 
 pub const DESCRIPTORS: &[StageDescriptor] = &[ALIGN_MST, ALIGN_SEQUENTIAL, REFINE_GEOMETRY];
+
+/// The declared defaults as the JSON object smrun hands a node (defaults are TOML literals
+/// that are also JSON).
+#[cfg(test)]
+pub(crate) fn defaults(d: &StageDescriptor) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for p in d.params {
+        let lit = p.default.unwrap_or("null");
+        let v: serde_json::Value = serde_json::from_str(lit).unwrap_or(serde_json::Value::Null);
+        m.insert(p.name.into(), v);
+    }
+    serde_json::Value::Object(m)
+}

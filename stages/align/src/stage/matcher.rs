@@ -58,7 +58,11 @@ impl StageMatcher {
     pub fn load(p: &MatcherParams) -> anyhow::Result<Self> {
         let backend = match p.matcher.as_str() {
             "xfeat" => {
-                anyhow::ensure!(p.top_k >= 1, "parameter top_k must be >= 1, got {}", p.top_k);
+                anyhow::ensure!(
+                    p.top_k >= 1,
+                    "parameter top_k must be >= 1, got {}",
+                    p.top_k
+                );
                 anyhow::ensure!(
                     (-1.0..=1.0).contains(&p.min_cosine),
                     "parameter min_cosine must be in [-1, 1], got {}",
@@ -141,13 +145,15 @@ impl OracleScene {
         if self.gt_depth.contains_key(&i) {
             return Ok(());
         }
-        let idx = usize::try_from(i)
-            .map_err(|_| AlignError::InvalidInput(format!("frame index {i}")))?;
+        let idx =
+            usize::try_from(i).map_err(|_| AlignError::InvalidInput(format!("frame index {i}")))?;
         let d = self
             .dir
             .gt_depth(idx)
             .map_err(|e| AlignError::InvalidInput(format!("scene: {e}")))?
-            .ok_or_else(|| AlignError::InvalidInput(format!("scene has no gt/depth for frame {i}")))?;
+            .ok_or_else(|| {
+                AlignError::InvalidInput(format!("scene has no gt/depth for frame {i}"))
+            })?;
         self.gt_depth.insert(i, d);
         Ok(())
     }
@@ -159,7 +165,9 @@ impl OracleScene {
             let pose = usize::try_from(i)
                 .ok()
                 .and_then(|i| self.world_from_camera.get(i))
-                .ok_or_else(|| AlignError::InvalidInput(format!("scene has no pose for frame {i}")))?;
+                .ok_or_else(|| {
+                    AlignError::InvalidInput(format!("scene has no pose for frame {i}"))
+                })?;
             let depth = self
                 .gt_depth
                 .get(&i)
@@ -210,7 +218,12 @@ mod tests {
             "pipeline"
         );
         assert_eq!(
-            oracle_provenance(["detect.oracle", "match.xfeat", "detect.oracle", "depth:oracle"]),
+            oracle_provenance([
+                "detect.oracle",
+                "match.xfeat",
+                "detect.oracle",
+                "depth:oracle"
+            ]),
             "pipeline+depth:oracle+detect.oracle"
         );
     }

@@ -3,7 +3,7 @@
 //! ports and write the artefacts (`poses.json`, `tree.json`, `objects.json`).
 
 mod align;
-mod descriptors;
+pub(crate) mod descriptors;
 mod held;
 mod matcher;
 mod refine;

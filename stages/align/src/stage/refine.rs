@@ -52,6 +52,28 @@ pub struct RefineGeometry {
     fusion: FusionParams,
 }
 
+/// The library's refinement and fusion parameters from the stage's.
+fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParams>, FusionParams)> {
+    let up = match p.up.as_str() {
+        "auto" => UpSource::Auto,
+        "camera_mean" => UpSource::CameraMean,
+        other => anyhow::bail!("parameter up must be auto or camera_mean, got {other:?}"),
+    };
+    let refine = p.refine.then(|| RefineParams {
+        min_inside_fraction: p.min_inside_fraction,
+        min_visible_fraction: p.min_visible_fraction,
+        min_matches: p.min_refine_matches as usize,
+        ..RefineParams::default()
+    });
+    let fusion = FusionParams {
+        min_overlap: p.min_overlap,
+        merge_margin_m: p.merge_margin_m,
+        up,
+        ..FusionParams::default()
+    };
+    Ok((refine, fusion))
+}
+
 impl Stage for RefineGeometry {
     type Params = RefineStageParams;
 
@@ -62,30 +84,17 @@ impl Stage for RefineGeometry {
             ("min_overlap", p.min_overlap),
             ("merge_margin_m", p.merge_margin_m),
         ] {
-            anyhow::ensure!(v.is_finite() && v >= 0.0, "parameter {name} must be >= 0, got {v}");
+            anyhow::ensure!(
+                v.is_finite() && v >= 0.0,
+                "parameter {name} must be >= 0, got {v}"
+            );
         }
         anyhow::ensure!(
             p.min_refine_matches >= 1,
             "parameter min_refine_matches must be >= 1, got {}",
             p.min_refine_matches
         );
-        let up = match p.up.as_str() {
-            "auto" => UpSource::Auto,
-            "camera_mean" => UpSource::CameraMean,
-            other => anyhow::bail!("parameter up must be auto or camera_mean, got {other:?}"),
-        };
-        let refine = p.refine.then(|| RefineParams {
-            min_inside_fraction: p.min_inside_fraction,
-            min_visible_fraction: p.min_visible_fraction,
-            min_matches: p.min_refine_matches as usize,
-            ..RefineParams::default()
-        });
-        let fusion = FusionParams {
-            min_overlap: p.min_overlap,
-            merge_margin_m: p.merge_margin_m,
-            up,
-            ..FusionParams::default()
-        };
+        let (refine, fusion) = algorithm_params(&p)?;
         // Matching is only needed to refine; fusion alone never loads the model.
         let matcher = if p.refine {
             Some(StageMatcher::load(&MatcherParams {
@@ -193,7 +202,10 @@ fn run_refine(ctx: &mut StageContext, s: &mut RefineGeometry) -> anyhow::Result<
         .context("no poses arrived on input `poses`")?;
     let mut root_from_camera = BTreeMap::new();
     for (i, m) in &poses.poses {
-        root_from_camera.insert(*i, from_mat4(m).with_context(|| format!("pose of frame {i}"))?);
+        root_from_camera.insert(
+            *i,
+            from_mat4(m).with_context(|| format!("pose of frame {i}"))?,
+        );
     }
     // The key frames: every frame with object points, posed or not (unposed ones are
     // skipped by refinement and fusion but stay visible in the artefact).
@@ -214,7 +226,11 @@ fn run_refine(ctx: &mut StageContext, s: &mut RefineGeometry) -> anyhow::Result<
             intrinsics: camera,
             depth: depth_view(dm, &camera)?,
             root_from_camera: root_from_camera.get(&i).copied(),
-            objects: g.points.get(&i).map(|p| p.objects.clone()).unwrap_or_default(),
+            objects: g
+                .points
+                .get(&i)
+                .map(|p| p.objects.clone())
+                .unwrap_or_default(),
         });
     }
     if !no_depth.is_empty() {
@@ -303,7 +319,12 @@ fn fused_points(fusion: &Fusion, frames: &[FrameObjects], root: u64) -> (ObjectP
             let q: Point3<f64> = fusion.levelling.world_from_root * p;
             xyz.extend([q.x as f32, q.y as f32, q.z as f32]);
         }
-        let scores: Vec<f32> = o.members.iter().filter_map(member).map(|m| m.score).collect();
+        let scores: Vec<f32> = o
+            .members
+            .iter()
+            .filter_map(member)
+            .map(|m| m.score)
+            .collect();
         let score = if scores.is_empty() {
             0.0
         } else {
@@ -388,4 +409,18 @@ fn write_objects_json(
     let path = ctx.out_dir().join("objects.json");
     std::fs::write(&path, serde_json::to_vec_pretty(&v)?)
         .with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stage::descriptors::{defaults, REFINE_GEOMETRY};
+
+    #[test]
+    fn descriptor_defaults_are_the_library_defaults() {
+        let p: RefineStageParams = serde_json::from_value(defaults(&REFINE_GEOMETRY)).unwrap();
+        let (refine, fusion) = algorithm_params(&p).unwrap();
+        assert_eq!(refine, Some(RefineParams::default()));
+        assert_eq!(fusion, FusionParams::default());
+    }
 }
