@@ -113,7 +113,7 @@ fn iterative_sampler_selects_frames_that_show_the_target() {
     let kept = indices(&filter["kept_indices"]);
     assert!(!kept.is_empty() && kept.len() as u64 <= FRAMES, "{filter}");
     assert!(
-        filter["ssim_calls"].as_u64().unwrap() <= FRAMES - 1,
+        filter["ssim_calls"].as_u64().unwrap() < FRAMES,
         "{filter}"
     );
 
