@@ -112,10 +112,7 @@ fn iterative_sampler_selects_frames_that_show_the_target() {
     assert_eq!(filter["frames"], FRAMES, "{filter}");
     let kept = indices(&filter["kept_indices"]);
     assert!(!kept.is_empty() && kept.len() as u64 <= FRAMES, "{filter}");
-    assert!(
-        filter["ssim_calls"].as_u64().unwrap() < FRAMES,
-        "{filter}"
-    );
+    assert!(filter["ssim_calls"].as_u64().unwrap() < FRAMES, "{filter}");
 
     // Key frames: non-empty, within budget, ascending, kept frames only.
     let kf = read_json(&out.path().join("keyframes.json"));

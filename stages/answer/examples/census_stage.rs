@@ -13,7 +13,12 @@ pub const DESCRIPTOR: StageDescriptor = StageDescriptor {
     doc: "Counts the objects of one label in the memory",
     inputs: &[PortDecl::input("memory", "Memory", "the spatial memory")],
     outputs: &[PortDecl::output("answer", "Answer", "the count")],
-    params: &[ParamDecl::new("label", ParamType::String, Some("\"chair\""), "label to count")],
+    params: &[ParamDecl::new(
+        "label",
+        ParamType::String,
+        Some("\"chair\""),
+        "label to count",
+    )],
 };
 
 #[derive(Deserialize)]
@@ -34,7 +39,8 @@ impl Stage for Census {
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut memory = ctx.input("memory")?;
         let mut out = ctx.output("answer")?;
-        while let Some(msg) = memory.recv()? {          // None once the producer ended
+        while let Some(msg) = memory.recv()? {
+            // None once the producer ended
             let m: Memory = msg.meta()?;
             let n = m.objects.iter().filter(|o| o.label == self.0.label).count();
             out.send(&Answer {
@@ -46,10 +52,11 @@ impl Stage for Census {
                 backend: "answer.census".into(),
             })?;
         }
-        Ok(())                                          // dropping `out` ends its stream
+        Ok(()) // dropping `out` ends its stream
     }
 }
 
-fn main() -> std::process::ExitCode {                   // src/bin/sm-census.rs
+fn main() -> std::process::ExitCode {
+    // src/bin/sm-census.rs
     sm_runtime::stage_main(&[sm_runtime::entry::<Census>("answer.census")])
 }
