@@ -73,7 +73,12 @@ fn the_demo_graph_answers_and_records_a_consistent_room() {
     assert_eq!(nodes.len(), 13);
     for (id, n) in nodes {
         assert_eq!(n["exit"]["code"], 0, "{id}: {n}");
+        assert!(n["busy_s"].is_number(), "{id}: {n}");
     }
+    // The video buffer lives in shared memory once, counted at its owner: 48 RGB frames
+    // and 48 depth maps of 640x480.
+    let shm = nodes["source"]["shm_bytes"].as_u64().unwrap_or(0);
+    assert!(shm >= 48 * 640 * 480 * (3 + 4), "source shm_bytes {shm}");
 
     // An answer, parsed, from a memory that says it used the oracle detector.
     let answer = read_json(&out.join("answer.json"));

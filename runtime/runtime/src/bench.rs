@@ -72,8 +72,8 @@ pub fn iterations_for(bytes: usize, scale: f64) -> usize {
     let base = match bytes {
         0..=65_536 => 1000,
         65_537..=1_048_576 => 500,
-        1_048_577..=8_388_608 => 100,
-        _ => 40,
+        1_048_577..=8_388_608 => 300,
+        _ => 100,
     };
     ((base as f64 * scale) as usize).max(5)
 }

@@ -153,8 +153,14 @@ pub(crate) fn apply_counters(stats: &mut NodeStats, counters: Option<serde_json:
         stats.messages_out = int("messages_out");
         stats.bytes_in = int("bytes_in");
         stats.bytes_out = int("bytes_out");
-        stats.shm_bytes = int("shm_bytes");
-        stats.busy_s = obj.get("busy_s").and_then(serde_json::Value::as_f64);
+        // sm-runtime reports shared memory per port (the frame store's owner carries it)
+        // and busy time in milliseconds; a flat `shm_bytes` / `busy_s` wins when present.
+        let port_shm: Option<u64> = obj.get("ports").and_then(|p| p.as_array()).map(|ports| {
+            ports.iter().filter_map(|p| p.get("shm_bytes").and_then(serde_json::Value::as_u64)).sum()
+        });
+        stats.shm_bytes = int("shm_bytes").or(port_shm.filter(|b| *b > 0));
+        let f = |key: &str| obj.get(key).and_then(serde_json::Value::as_f64);
+        stats.busy_s = f("busy_s").or_else(|| f("busy_ms").map(|ms| ms / 1e3));
     }
     stats.counters = counters;
 }
