@@ -156,7 +156,10 @@ pub(crate) fn apply_counters(stats: &mut NodeStats, counters: Option<serde_json:
         // sm-runtime reports shared memory per port (the frame store's owner carries it)
         // and busy time in milliseconds; a flat `shm_bytes` / `busy_s` wins when present.
         let port_shm: Option<u64> = obj.get("ports").and_then(|p| p.as_array()).map(|ports| {
-            ports.iter().filter_map(|p| p.get("shm_bytes").and_then(serde_json::Value::as_u64)).sum()
+            ports
+                .iter()
+                .filter_map(|p| p.get("shm_bytes").and_then(serde_json::Value::as_u64))
+                .sum()
         });
         stats.shm_bytes = int("shm_bytes").or(port_shm.filter(|b| *b > 0));
         let f = |key: &str| obj.get(key).and_then(serde_json::Value::as_f64);

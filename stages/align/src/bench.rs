@@ -351,12 +351,23 @@ pub fn run_scene(
         .iter()
         .map(|f| f.objects.iter().map(|o| o.bbox).collect())
         .collect();
+    let labelled: Vec<Vec<([f32; 4], String)>> = scene
+        .frames
+        .iter()
+        .map(|f| {
+            f.objects
+                .iter()
+                .map(|o| (o.bbox, o.label.clone()))
+                .collect()
+        })
+        .collect();
     let views: Vec<FrameView> = (0..n)
         .map(|i| FrameView {
             intrinsics: scene.frames[i].intrinsics,
             depth: depths[i],
             boxes: &boxes[i],
             rgb: scene.frames[i].rgb.as_deref(),
+            labelled: &labelled[i],
         })
         .collect();
     let indices: Vec<u64> = scene.frames.iter().map(|f| f.index).collect();

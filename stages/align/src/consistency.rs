@@ -94,23 +94,19 @@ fn one_way(
             c.checked += 1;
             let tol =
                 |zt: f64| 3.0 * (noise.sigma(q.z).powi(2) + noise.sigma(zt).powi(2)).sqrt() + 0.02;
-            let on_surface: Vec<(usize, usize)> = neighbours
+            let on_surface = neighbours
                 .iter()
-                .filter(|(_, _, zt)| (q.z - zt).abs() <= tol(*zt))
-                .map(|(nx, ny, _)| (*nx, *ny))
-                .collect();
-            if !on_surface.is_empty() {
+                .any(|(_, _, zt)| (q.z - zt).abs() <= tol(*zt));
+            if on_surface {
                 c.agree += 1;
-                let Some(p) = rgb_at(from.rgb, from.depth.width(), x, y) else {
-                    continue;
-                };
-                let best = on_surface
-                    .iter()
-                    .filter_map(|(nx, ny)| rgb_at(to.rgb, w_to, *nx, *ny))
-                    .map(|t| (0..3).map(|k| u32::from(p[k].abs_diff(t[k]))).sum::<u32>())
-                    .min();
-                if let Some(d) = best {
+                // Colour at the projected pixel itself: the neighbourhood would forgive a
+                // wrong transform as readily as rounding.
+                if let (Some(p), Some(t)) = (
+                    rgb_at(from.rgb, from.depth.width(), x, y),
+                    rgb_at(to.rgb, w_to, px, py),
+                ) {
                     c.colour_checked += 1;
+                    let d: u32 = (0..3).map(|k| u32::from(p[k].abs_diff(t[k]))).sum();
                     if d <= COLOUR_TOLERANCE {
                         c.colour_agree += 1;
                     }
@@ -121,6 +117,95 @@ fn one_way(
         }
     }
     c
+}
+
+/// Objects whose centre the transform puts in view of the other frame (visible, not
+/// occluded), and those that land in a same-label box there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LabelConsistency {
+    pub checked: usize,
+    pub agree: usize,
+}
+
+impl LabelConsistency {
+    /// Whether the objects contradict the transform: identical objects in a symmetric room
+    /// can carry a wrong transform past the geometric checks, the other objects cannot.
+    pub fn contradicts(&self, min_ratio: f64) -> bool {
+        self.checked > 0 && (self.agree as f64) < min_ratio * self.checked as f64
+    }
+}
+
+/// Median valid depth of the central half of a box.
+fn box_depth(view: &FrameView, b: &[f32; 4]) -> Option<(f64, f64, f64)> {
+    let (cx, cy) = (0.5 * f64::from(b[0] + b[2]), 0.5 * f64::from(b[1] + b[3]));
+    let (hw, hh) = (0.25 * f64::from(b[2] - b[0]), 0.25 * f64::from(b[3] - b[1]));
+    let mut z: Vec<f64> = Vec::new();
+    for i in 0..5 {
+        for j in 0..5 {
+            let u = cx + hw * (f64::from(i) / 2.0 - 1.0);
+            let v = cy + hh * (f64::from(j) / 2.0 - 1.0);
+            if u >= 0.0 && v >= 0.0 {
+                if let Some(d) = view.depth.at(u.round() as usize, v.round() as usize) {
+                    z.push(d);
+                }
+            }
+        }
+    }
+    z.sort_by(f64::total_cmp);
+    z.get(z.len() / 2).map(|&d| (cx, cy, d))
+}
+
+fn labels_one_way(
+    from: &FrameView,
+    to: &FrameView,
+    to_from_from: &Isometry3<f64>,
+) -> LabelConsistency {
+    let mut c = LabelConsistency::default();
+    for (b, label) in from.labelled {
+        let Some((u, v, z)) = box_depth(from, b) else {
+            continue;
+        };
+        let q = to_from_from * unproject(&from.intrinsics, u, v, z);
+        let Some(uv) = project(&to.intrinsics, &q) else {
+            continue;
+        };
+        if q.z <= 0.0 || !in_image(&to.intrinsics, uv) {
+            continue;
+        }
+        let Some(zt) = to.depth.at(uv[0].round() as usize, uv[1].round() as usize) else {
+            continue;
+        };
+        if (zt - q.z).abs() > (0.15 * q.z).max(0.3) {
+            continue;
+        }
+        c.checked += 1;
+        let hit = to.labelled.iter().any(|(tb, tl)| {
+            let (mx, my) = (0.1 * (tb[2] - tb[0]), 0.1 * (tb[3] - tb[1]));
+            tl == label
+                && uv[0] >= f64::from(tb[0] - mx)
+                && uv[0] <= f64::from(tb[2] + mx)
+                && uv[1] >= f64::from(tb[1] - my)
+                && uv[1] <= f64::from(tb[3] + my)
+        });
+        if hit {
+            c.agree += 1;
+        }
+    }
+    c
+}
+
+/// Both directions of the label check (empty when the frames carry no labelled boxes).
+pub fn label_consistency(
+    a: &FrameView,
+    b: &FrameView,
+    b_from_a: &Isometry3<f64>,
+) -> LabelConsistency {
+    let ab = labels_one_way(a, b, b_from_a);
+    let ba = labels_one_way(b, a, &b_from_a.inverse());
+    LabelConsistency {
+        checked: ab.checked + ba.checked,
+        agree: ab.agree + ba.agree,
+    }
 }
 
 /// Both directions of the check on a `stride_px` pixel grid.
@@ -186,12 +271,14 @@ mod tests {
             depth: DepthView::new(80, 60, &da).unwrap(),
             boxes: &[],
             rgb: None,
+            labelled: &[],
         };
         let b = FrameView {
             intrinsics: K,
             depth: DepthView::new(80, 60, &db).unwrap(),
             boxes: &[],
             rgb: None,
+            labelled: &[],
         };
         // Camera b sits 0.3 m to the right of a: b_from_a moves points 0.3 m left.
         let right = Isometry3::from_parts(
@@ -208,5 +295,45 @@ mod tests {
         assert!(good.checked > 500, "{good:?}");
         assert!(good.ratio() > 0.9, "{good:?}");
         assert!(bad.ratio() < 0.5, "{bad:?}");
+    }
+
+    #[test]
+    fn objects_must_land_on_their_label() {
+        let (da, db) = (scene_depth(0.0), scene_depth(0.3));
+        // The box (x in [-0.4, 0.4] m at 2 m) in each view's pixels.
+        let in_a = vec![([27.5, 17.5, 51.5, 41.5], "table".to_string())];
+        let in_b_same = vec![([18.5, 17.5, 42.5, 41.5], "table".to_string())];
+        let in_b_other = vec![([18.5, 17.5, 42.5, 41.5], "chair".to_string())];
+        let view = |d: &'static [f32], labelled: &'static [([f32; 4], String)]| FrameView {
+            intrinsics: K,
+            depth: DepthView::new(80, 60, d).unwrap(),
+            boxes: &[],
+            rgb: None,
+            labelled,
+        };
+        let leak = |v: Vec<f32>| -> &'static [f32] { Box::leak(v.into_boxed_slice()) };
+        let leak_l = |v: Vec<([f32; 4], String)>| -> &'static [([f32; 4], String)] {
+            Box::leak(v.into_boxed_slice())
+        };
+        let (da, db) = (leak(da), leak(db));
+        let a = view(da, leak_l(in_a));
+        let right = Isometry3::from_parts(
+            Translation3::new(-0.3, 0.0, 0.0),
+            UnitQuaternion::identity(),
+        );
+        let same = label_consistency(&a, &view(db, leak_l(in_b_same)), &right);
+        assert_eq!(
+            same,
+            LabelConsistency {
+                checked: 2,
+                agree: 2
+            }
+        );
+        assert!(!same.contradicts(0.6));
+        let other = label_consistency(&a, &view(db, leak_l(in_b_other)), &right);
+        assert_eq!(other.agree, 0);
+        assert!(other.contradicts(0.6));
+        // Nothing in view: no evidence either way.
+        assert!(!LabelConsistency::default().contradicts(0.6));
     }
 }

@@ -24,12 +24,14 @@ pub enum PairFailure {
     /// The transform puts too much of one frame's depth in front of the other's surface: the
     /// matches that support it are on repeated texture, not the same geometry.
     #[error(
-        "inconsistent views: {ratio:.3} of {checked} depth points agree, {colour_ratio:.3} of those in colour"
+        "inconsistent views: {ratio:.3} of {checked} depth points agree, {colour_ratio:.3} of those in colour, {labels_agree} of {labels_checked} objects land on their label"
     )]
     DepthInconsistent {
         ratio: f64,
         colour_ratio: f64,
         checked: usize,
+        labels_agree: usize,
+        labels_checked: usize,
     },
     /// The inliers do not pin down a rotation (collinear or clustered points).
     #[error("degenerate geometry: {0}")]

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use sm_messages::{CameraIntrinsics, Detections, Grounding};
 
 use crate::camera::{check_intrinsics, unproject, DepthView};
-use crate::consistency::depth_consistency;
+use crate::consistency::{depth_consistency, label_consistency};
 use crate::error::PairFailure;
 use crate::kabsch::fit_rigid_weighted;
 use crate::reprojection::{refine_reprojection, ReprojectionParams};
@@ -25,6 +25,9 @@ pub struct FrameView<'a> {
     /// Row-major RGB8 pixels, when available: the consistency check then also compares
     /// colours (identical objects in a symmetric room fool geometry alone).
     pub rgb: Option<&'a [u8]>,
+    /// Every detection of the frame as `(box, label)`, for the label consistency check
+    /// (empty: no check).
+    pub labelled: &'a [([f32; 4], String)],
 }
 
 /// A 3D correspondence with a confidence weight.
@@ -127,6 +130,9 @@ pub struct PairParams {
     pub min_colour_consistency: f64,
     /// Pixel grid of the consistency check.
     pub consistency_stride_px: usize,
+    /// Of the objects the transform puts in view of the other frame, at least this share
+    /// must land in a same-label box there ([`crate::consistency::label_consistency`]).
+    pub min_label_consistency: f64,
 }
 
 impl Default for PairParams {
@@ -147,8 +153,9 @@ impl Default for PairParams {
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
             min_depth_consistency: 0.97,
-            min_colour_consistency: 0.82,
+            min_colour_consistency: 0.6,
             consistency_stride_px: 8,
+            min_label_consistency: 0.6,
         }
     }
 }
@@ -301,13 +308,17 @@ pub fn align_pair(
             &params.depth_noise,
             params.consistency_stride_px,
         );
+        let labels = label_consistency(a, b, &out.b_from_a);
         if c.ratio() < params.min_depth_consistency
             || c.colour_ratio() < params.min_colour_consistency
+            || labels.contradicts(params.min_label_consistency)
         {
             return Err(PairFailure::DepthInconsistent {
                 ratio: c.ratio(),
                 colour_ratio: c.colour_ratio(),
                 checked: c.checked,
+                labels_agree: labels.agree,
+                labels_checked: labels.checked,
             });
         }
     }

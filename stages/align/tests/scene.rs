@@ -373,12 +373,14 @@ fn pairwise_alignment_on_rendered_depth() {
         depth: da,
         boxes: &ba,
         rgb: None,
+        labelled: &[],
     };
     let vb = sm_align::FrameView {
         intrinsics: k,
         depth: db,
         boxes: &bb,
         rgb: None,
+        labelled: &[],
     };
     let fa = OracleFrame {
         intrinsics: k,

@@ -41,6 +41,7 @@ pub struct AlignParams {
     pub reprojection: bool,
     pub min_depth_consistency: f64,
     pub min_colour_consistency: f64,
+    pub min_label_consistency: f64,
     /// `align.mst` only.
     pub min_similarity: Option<f64>,
 }
@@ -75,6 +76,7 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
         ("box_margin_px", p.box_margin_px),
         ("min_depth_consistency", p.min_depth_consistency),
         ("min_colour_consistency", p.min_colour_consistency),
+        ("min_label_consistency", p.min_label_consistency),
     ] {
         anyhow::ensure!(
             v.is_finite() && v >= 0.0,
@@ -265,6 +267,20 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
                 .unwrap_or_default()
         })
         .collect();
+    let labelled: Vec<Vec<([f32; 4], String)>> = frames
+        .iter()
+        .map(|i| {
+            g.detections
+                .get(i)
+                .map(|d| {
+                    d.detections
+                        .iter()
+                        .map(|x| (x.bbox, x.label.clone()))
+                        .collect()
+                })
+                .unwrap_or_default()
+        })
+        .collect();
     let mut depth_sources = BTreeSet::new();
     let mut views = Vec::with_capacity(frames.len());
     for (k, &i) in frames.iter().enumerate() {
@@ -275,6 +291,7 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
             depth: depth_view(m, &camera)?,
             boxes: &boxes[k],
             rgb: g.frames.get(i).map(|m| m.blob()),
+            labelled: &labelled[k],
         });
     }
     let mut pair = a.pair.clone();

@@ -64,9 +64,10 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 11] = [
+const PAIR_PARAMS: [ParamDecl; 12] = [
+    ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection"),
     ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
-    ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.82"), "share of those surface points whose colours must match too (0 = off)"),
+    ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.6"), "share of those surface points whose colours must match too (0 = off)"),
     ParamDecl::new("min_matches", ParamType::Int, Some("12"), "fewer usable 3D correspondences fail the pair"),
     ParamDecl::new("min_inliers", ParamType::Int, Some("15"), "fewer RANSAC inliers fail the pair"),
     ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.1"), "inliers / correspondences below this fail the pair"),
@@ -95,8 +96,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 16] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 17] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 17] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 18] = concat(
     SEQUENTIAL_PARAMS,
     [ParamDecl::new(
         "min_similarity",
