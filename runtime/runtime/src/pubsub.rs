@@ -90,18 +90,6 @@ impl std::fmt::Debug for OutputStream {
 }
 
 impl OutputStream {
-    /// Creates the services of output `port` named `service` for `consumers` consumers.
-    pub fn create(
-        transport: &Transport,
-        meter: &Meter,
-        port: &str,
-        service: &str,
-        consumers: usize,
-        options: OutputOptions,
-    ) -> Result<Self, TransportError> {
-        Self::create_with_direction(transport, meter, port, service, consumers, options, "out")
-    }
-
     pub(crate) fn create_with_direction(
         transport: &Transport,
         meter: &Meter,
