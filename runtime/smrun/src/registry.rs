@@ -9,7 +9,7 @@ pub fn registry() -> Registry {
     r.extend(sm_source::DESCRIPTORS);
     r.extend(sm_rasterise::stage::DESCRIPTORS);
     r.extend(sm_answer::stage::DESCRIPTORS);
-    r.extend(sm_sink_rerun::stage::DESCRIPTORS);
+    r.extend(sm_sink_rerun_descriptor::DESCRIPTORS);
     r.extend(sm_perceive::stage::DESCRIPTORS);
     r.extend(sm_grounding::stage::DESCRIPTORS);
     r.extend(sm_filter::stage::DESCRIPTORS);
