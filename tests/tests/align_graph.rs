@@ -9,16 +9,10 @@
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
 
 use common::*;
 
 type Mat4 = [[f64; 4]; 4];
-
-fn read_json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
 
 fn mat4(v: &serde_json::Value) -> Mat4 {
     let mut m = [[0.0; 4]; 4];
@@ -64,16 +58,7 @@ fn mst_alignment_and_fusion_match_ground_truth() {
     const FRAMES: u64 = 30;
     let scene = tempfile::tempdir().unwrap();
     let scene_dir = scene.path().join("scene");
-    let o = run(&[
-        "scene",
-        "render",
-        "--random",
-        "--frames",
-        &FRAMES.to_string(),
-        "--out",
-        scene_dir.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    render_random_scene(&scene_dir, FRAMES);
 
     let out = tempfile::tempdir().unwrap();
     let o = run(&[

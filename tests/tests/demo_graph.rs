@@ -4,16 +4,9 @@
 
 mod common;
 
-use std::path::Path;
-
 use common::*;
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 use sm_sink_rerun::{paths, rrd};
-
-fn read_json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
 
 fn iso(m: &serde_json::Value) -> Isometry3<f64> {
     let v: Vec<f64> = m

@@ -69,16 +69,7 @@ fn instance_truth(scene: &SceneDir, index: usize) -> BTreeMap<u32, ([u32; 4], f3
 fn oracle_detections_object_points_and_similarity_match_the_ground_truth() {
     let tmp = tempfile::tempdir().unwrap();
     let scene_dir = tmp.path().join("scene");
-    let o = run(&[
-        "scene",
-        "render",
-        "--random",
-        "--frames",
-        &FRAMES.to_string(),
-        "--out",
-        scene_dir.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    render_random_scene(&scene_dir, FRAMES);
     let out = tmp.path().join("out");
     let scene_arg = format!("\"{}\"", scene_dir.display());
     let o = run(&[
@@ -280,16 +271,7 @@ std = [0.229, 0.224, 0.225]
 fn depth_model_output_is_a_frame_store_that_segment_reads_like_sensor_depth() {
     let tmp = tempfile::tempdir().unwrap();
     let scene_dir = tmp.path().join("scene");
-    let o = run(&[
-        "scene",
-        "render",
-        "--random",
-        "--frames",
-        &FRAMES.to_string(),
-        "--out",
-        scene_dir.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    render_random_scene(&scene_dir, FRAMES);
     let models = tmp.path().join("models");
     std::fs::create_dir_all(&models).unwrap();
     tiny_depth_model(&models);

@@ -9,7 +9,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use common::*;
 use sm_sink_rerun::{paths, rrd};
@@ -17,11 +17,6 @@ use sm_sink_rerun::{paths, rrd};
 const FRAMES: u64 = 12;
 /// `every_nth_frame` of the graph: frames 0, 2, ..., 10 are logged.
 const EVERY_NTH: u64 = 2;
-
-fn read_json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
 
 fn rerun_cli() -> PathBuf {
     rrd::cached_cli(&repo_root()).unwrap_or_else(|| {

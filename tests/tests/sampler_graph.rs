@@ -12,11 +12,6 @@ use std::path::Path;
 
 use common::*;
 
-fn read_json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
 fn indices(v: &serde_json::Value) -> Vec<u64> {
     v.as_array()
         .unwrap_or_else(|| panic!("not a list: {v}"))
@@ -63,16 +58,7 @@ fn iterative_sampler_selects_frames_that_show_the_target() {
     const BUDGET: usize = 8;
     let scene = tempfile::tempdir().unwrap();
     let scene_dir = scene.path().join("scene");
-    let o = run(&[
-        "scene",
-        "render",
-        "--random",
-        "--frames",
-        &FRAMES.to_string(),
-        "--out",
-        scene_dir.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    render_random_scene(&scene_dir, FRAMES);
 
     let out = tempfile::tempdir().unwrap();
     let o = run(&[

@@ -105,3 +105,23 @@ pub fn processes_mentioning(needle: &str) -> Vec<u32> {
     }
     pids
 }
+
+/// Renders a seeded random room of `frames` frames into `dir` with `smrun scene render`.
+pub fn render_random_scene(dir: &Path, frames: u64) {
+    let o = run(&[
+        "scene",
+        "render",
+        "--random",
+        "--frames",
+        &frames.to_string(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "scene render: {}", text(&o));
+}
+
+/// Parses a JSON file, panicking with its path on failure.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
