@@ -163,6 +163,8 @@ pub struct SceneReport {
     pub mst_edges: Vec<EdgeReport>,
     /// MST pairs that failed: `(frame a, frame b, reason)`.
     pub mst_failed: Vec<(u64, u64, String)>,
+    /// Each fused object paired with its ground truth.
+    pub objects: Vec<crate::metrics::ObjectMatch>,
     /// Object-centre errors of matched objects, for the median over all scenes.
     #[serde(skip)]
     pub object_errors: Vec<f64>,
@@ -414,9 +416,9 @@ pub fn run_scene(
         Some(gt_from_root) => {
             let gt_from_memory = gt_from_root * fusion.levelling.world_from_root.inverse();
             let m = match_objects(&memory.objects, &scene.gt_objects, &gt_from_memory);
-            (m.iter().map(|x| x.error_m).collect::<Vec<_>>(), m.len())
+            (m.iter().map(|x| x.error_m).collect::<Vec<_>>(), m)
         }
-        None => (Vec::new(), 0),
+        None => (Vec::new(), Vec::new()),
     };
     let counts = count_accuracy(&memory.objects, &scene.gt_objects);
     let failed = cache.results.values().filter(|r| r.is_err()).count();
@@ -451,7 +453,7 @@ pub fn run_scene(
         fused_objects: memory.objects.len(),
         gt_objects: scene.gt_objects.len(),
         object_centre_error_m: median(&errors),
-        objects_matched: matched,
+        objects_matched: matched.len(),
         count_accuracy: counts.accuracy,
         count_exact: counts.exact,
         count_categories: counts.categories,
@@ -467,6 +469,7 @@ pub fn run_scene(
             })
             .collect(),
         object_errors: errors,
+        objects: matched,
     })
 }
 

@@ -97,10 +97,16 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Oriented box of points in a levelled (+z up) frame; `trim` is the fraction of points
-/// ignored at each end of every axis. Points far from the footprint's
+/// ignored at each end of every axis but the bottom, where `bottom_trim` is (objects seen
+/// from above are mostly top surface: their few side points are what reaches down). Points far from the footprint's
 /// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
 /// bleeding at the object's silhouette, and a hull would keep every one of them.
-pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64, trim: f64) -> Option<OrientedBox> {
+pub fn oriented_box(
+    points: &[Point3<f64>],
+    min_extent_m: f64,
+    trim: f64,
+    bottom_trim: f64,
+) -> Option<OrientedBox> {
     let pts: Vec<&Point3<f64>> = points
         .iter()
         .filter(|p| p.coords.iter().all(|x| x.is_finite()))
@@ -137,7 +143,8 @@ pub fn oriented_box(points: &[Point3<f64>], min_extent_m: f64, trim: f64) -> Opt
         w.sort_by(f64::total_cmp);
     }
     let range = |w: &[f64]| (percentile(w, trim), percentile(w, 1.0 - trim));
-    let ((u0, u1), (v0, v1), (z0, z1)) = (range(&u), range(&v), range(&z));
+    let ((u0, u1), (v0, v1)) = (range(&u), range(&v));
+    let (z0, z1) = (percentile(&z, bottom_trim), percentile(&z, 1.0 - trim));
     let (mu, mv) = (0.5 * (u0 + u1), 0.5 * (v0 + v1));
     let (mut size, mut yaw) = ([u1 - u0, v1 - v0], yaw);
     if size[1] > size[0] {
@@ -178,7 +185,7 @@ mod tests {
                 ));
             }
         }
-        let b = oriented_box(&pts, 0.01, 0.0).expect("box");
+        let b = oriented_box(&pts, 0.01, 0.0, 0.0).expect("box");
         assert!((b.yaw - yaw).abs() < 1e-6, "yaw {}", b.yaw);
         assert!(
             (b.size[0] - 1.2).abs() < 1e-6 && (b.size[1] - 0.5).abs() < 1e-6,

@@ -29,10 +29,16 @@ pub struct FusionParams {
     pub snap_to_floor_m: f64,
     /// Fraction of points ignored at each end of each box axis.
     pub box_trim: f64,
+    /// Fraction of points ignored at the bottom of the box.
+    pub box_bottom_trim: f64,
     /// Detections with fewer points are ignored.
     pub min_points: usize,
     /// Points kept per fused object (evenly strided).
     pub max_points: usize,
+    /// Points kept per detection before fusing (evenly strided). Each view is capped on
+    /// entry rather than the object being re-thinned after every merge, which would
+    /// decimate the earliest views geometrically and bias the box towards the last ones.
+    pub max_points_per_view: usize,
     pub up: UpSource,
     pub floor: FloorParams,
 }
@@ -44,10 +50,12 @@ impl Default for FusionParams {
             min_extent_m: 0.05,
             merge_margin_m: 0.1,
             box_trim: 0.03,
-            snap_to_floor_m: 0.15,
+            box_bottom_trim: 0.005,
+            snap_to_floor_m: 0.35,
             trim: 0.05,
             min_points: 10,
             max_points: 5000,
+            max_points_per_view: 3000,
             up: UpSource::Auto,
             floor: FloorParams::default(),
         }
@@ -139,8 +147,6 @@ fn thin(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
 
 impl Cluster {
     fn refresh(&mut self, p: &FusionParams) {
-        self.world = thin(std::mem::take(&mut self.world), p.max_points);
-        self.root = thin(std::mem::take(&mut self.root), p.max_points);
         if let Some((lo, hi)) = padded_bounds(&self.world, p.trim, p.min_extent_m) {
             self.lo = lo;
             self.hi = hi;
@@ -181,9 +187,14 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
             if o.points_in_camera.len() < params.min_points {
                 continue;
             }
+            let step = o
+                .points_in_camera
+                .len()
+                .div_ceil(params.max_points_per_view.max(1));
             let root: Vec<Point3<f64>> = o
                 .points_in_camera
                 .iter()
+                .step_by(step.max(1))
                 .map(|p| root_from_cam * p)
                 .collect();
             let world: Vec<Point3<f64>> = root.iter().map(|p| world_from_root * p).collect();
@@ -242,12 +253,14 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
     }
     let mut objects = Vec::new();
     for c in clusters {
-        let Some(mut bbox) = oriented_box(&c.world, 0.01, params.box_trim) else {
+        let Some(mut bbox) = oriented_box(&c.world, 0.01, params.box_trim, params.box_bottom_trim)
+        else {
             continue;
         };
         let bottom = bbox.centre[2] - 0.5 * bbox.size[2];
-        if levelling.source == "floor_plane" && bottom > 0.0 && bottom < params.snap_to_floor_m {
-            // Objects rest on the floor; their lowest part is the most often hidden.
+        if levelling.source == "floor_plane" && bottom < params.snap_to_floor_m {
+            // Objects rest on the floor (and nothing is below it); their lowest part is the
+            // most often hidden.
             let top = bbox.centre[2] + 0.5 * bbox.size[2];
             bbox.centre[2] = 0.5 * top;
             bbox.size[2] = top;
@@ -258,7 +271,7 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
         members.sort_unstable();
         objects.push(FusedObject {
             label: c.label,
-            points_in_root: c.root,
+            points_in_root: thin(c.root, params.max_points),
             bbox,
             frames_seen,
             first_seen_frame,

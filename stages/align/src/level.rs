@@ -5,8 +5,6 @@
 use std::collections::HashSet;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 use crate::camera::unproject;
 use crate::error::AlignError;
@@ -31,7 +29,6 @@ pub struct FloorParams {
     pub inlier_m: f64,
     /// Planes tilted more than this from the cameras' mean up are not floors.
     pub max_tilt_deg: f64,
-    pub iterations: usize,
     /// A floor needs at least this fraction of the sampled points.
     pub min_fraction: f64,
     /// Only depth up to this range is sampled: far depth is too noisy to fit a plane to.
@@ -40,7 +37,12 @@ pub struct FloorParams {
     /// `below_margin_m` beneath it is not the floor.
     pub below_margin_m: f64,
     pub max_below_fraction: f64,
-    pub seed: u64,
+    /// Height histogram bin of the floor search.
+    pub bin_m: f64,
+    /// The floor is the lowest height peak with at least this share of the largest peak.
+    pub floor_peak_fraction: f64,
+    /// Plane re-fits after the first peak.
+    pub refine_rounds: usize,
 }
 
 impl Default for FloorParams {
@@ -49,12 +51,13 @@ impl Default for FloorParams {
             stride_px: 8,
             inlier_m: 0.04,
             max_tilt_deg: 25.0,
-            iterations: 300,
-            min_fraction: 0.05,
-            max_depth_m: 6.0,
+            min_fraction: 0.015,
+            max_depth_m: 4.0,
             below_margin_m: 0.15,
-            max_below_fraction: 0.1,
-            seed: 0x00F1_000A,
+            max_below_fraction: 0.01,
+            bin_m: 0.03,
+            floor_peak_fraction: 0.1,
+            refine_rounds: 3,
         }
     }
 }
@@ -72,16 +75,42 @@ pub struct Levelling {
     pub floor_area_m2: Option<f64>,
 }
 
-/// Mean of the cameras' up vectors (`-y` of each camera) in root coordinates.
+/// The cameras' up direction in root coordinates.
+///
+/// A handheld or robot camera keeps its horizon nearly level while it pitches freely, so
+/// each camera's right axis (`+x`) is close to horizontal: the up axis is the direction
+/// most perpendicular to all of them (the smallest eigenvector of `Σ x xᵀ`), signed to
+/// agree with the cameras' mean `-y`. The plain mean of `-y` is biased by the mean pitch
+/// (a walk that looks down at tables tilts it by tens of degrees), so it is only the
+/// fallback when the right axes do not span the horizontal plane (a camera that never
+/// turns).
 pub fn camera_mean_up<'a, I>(root_from_cameras: I) -> Option<Vector3<f64>>
 where
     I: IntoIterator<Item = &'a Isometry3<f64>>,
 {
-    let sum: Vector3<f64> = root_from_cameras
-        .into_iter()
-        .map(|t| t.rotation * Vector3::new(0.0, -1.0, 0.0))
-        .sum();
-    sum.try_normalize(1e-9)
+    let mut sum_up = Vector3::zeros();
+    let mut scatter = Matrix3::zeros();
+    for t in root_from_cameras {
+        sum_up += t.rotation * Vector3::new(0.0, -1.0, 0.0);
+        let x = t.rotation * Vector3::x();
+        scatter += x * x.transpose();
+    }
+    let mean_up = sum_up.try_normalize(1e-9)?;
+    let eig = scatter.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (smallest, middle) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
+    // The right axes must turn by more than ~15 degrees for the plane they span to be
+    // well defined (middle eigenvalue ≈ n·sin²(spread)).
+    let total: f64 = eig.eigenvalues.iter().sum();
+    if total <= 0.0 || middle < 0.07 * total || smallest > 0.5 * middle {
+        return Some(mean_up);
+    }
+    let mut up: Vector3<f64> = eig.eigenvectors.column(order[0]).into_owned();
+    if up.dot(&mean_up) < 0.0 {
+        up = -up;
+    }
+    up.try_normalize(1e-9)
 }
 
 /// Depth points of all posed frames in root coordinates, on a sparse pixel grid.
@@ -115,9 +144,16 @@ pub struct Plane {
     pub inliers: Vec<usize>,
 }
 
-/// Fits the floor: among planes within `max_tilt_deg` of `up_guess` with enough support, the
-/// lowest one that has at least half the best support (tables and ceilings are also level;
-/// the floor is the low one with most points under nothing).
+/// Fits the floor: the lowest dense level of the points along the up axis, refined to a
+/// least-squares plane.
+///
+/// Heights along `up_guess` are binned; walls spread over every bin while level surfaces
+/// (floor, table tops, beds) make peaks, and the floor is the lowest peak with at least
+/// `floor_peak_fraction` of the highest one's mass (nothing stands under it). The peak's
+/// points are then fitted by a plane whose normal becomes the new up guess, for
+/// `refine_rounds` rounds, so that a guess a few degrees off still finds the floor. Planes
+/// tilted more than `max_tilt_deg` from the guess, with too little support, or with many
+/// points beneath them are rejected (`None`).
 pub fn fit_floor(
     points: &[Point3<f64>],
     up_guess: &Vector3<f64>,
@@ -127,92 +163,102 @@ pub fn fit_floor(
     if n < 30 {
         return None;
     }
+    let guess = up_guess.try_normalize(1e-9)?;
     let cos_tilt = params.max_tilt_deg.to_radians().cos();
-    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-    let mut hyps: Vec<(usize, f64, Vector3<f64>)> = Vec::new();
-    for _ in 0..params.iterations {
-        let (i, j, k) = (
-            rng.random_range(0..n),
-            rng.random_range(0..n),
-            rng.random_range(0..n),
-        );
-        let Some(mut normal) = (points[j] - points[i])
-            .cross(&(points[k] - points[i]))
-            .try_normalize(1e-9)
-        else {
-            continue;
+    let mut up = guess;
+    let mut offset = floor_peak(points, &up, params)?;
+    for round in 0..params.refine_rounds.max(1) {
+        // The first band is wider: a guess a few degrees off smears the floor's heights.
+        let band = if round == 0 { 2.0 } else { 1.0 } * params.inlier_m;
+        let near: Vec<usize> = (0..n)
+            .filter(|&i| (up.dot(&points[i].coords) - offset).abs() < band)
+            .collect();
+        if near.len() < 3 {
+            return None;
+        }
+        let (normal, c) = plane_fit(points, &near)?;
+        let normal = if normal.dot(&guess) < 0.0 {
+            -normal
+        } else {
+            normal
         };
-        if normal.dot(up_guess) < 0.0 {
-            normal = -normal;
+        if normal.dot(&guess) < cos_tilt {
+            return None;
         }
-        if normal.dot(up_guess) < cos_tilt {
-            continue;
-        }
-        let offset = normal.dot(&points[i].coords);
-        let count = points
-            .iter()
-            .filter(|p| (normal.dot(&p.coords) - offset).abs() < params.inlier_m)
-            .count();
-        hyps.push((count, offset, normal));
+        up = normal;
+        offset = up.dot(&c);
+        // Re-find the peak along the refined axis: the first guess may have smeared it.
+        offset = floor_peak(points, &up, params).unwrap_or(offset);
     }
-    let best = hyps.iter().map(|h| h.0).max()?;
-    let min_count = ((params.min_fraction * n as f64).ceil() as usize)
-        .max(best / 2)
-        .max(3);
-    let (_, _, normal0) = hyps
-        .iter()
-        .filter(|h| h.0 >= min_count)
-        .min_by(|a, b| a.1.total_cmp(&b.1))?;
-    let offset0 = hyps
-        .iter()
-        .filter(|h| h.0 >= min_count)
-        .map(|h| h.1)
-        .fold(f64::INFINITY, f64::min);
     let inliers: Vec<usize> = (0..n)
-        .filter(|&i| (normal0.dot(&points[i].coords) - offset0).abs() < params.inlier_m)
+        .filter(|&i| (up.dot(&points[i].coords) - offset).abs() < params.inlier_m)
         .collect();
-    // Least-squares refinement of the normal on the inliers.
-    let c: Vector3<f64> = inliers
-        .iter()
-        .map(|&i| points[i].coords)
-        .sum::<Vector3<f64>>()
-        / inliers.len() as f64;
-    let mut cov = Matrix3::zeros();
-    for &i in &inliers {
-        let d = points[i].coords - c;
-        cov += d * d.transpose();
+    if (inliers.len() as f64) < params.min_fraction * n as f64 {
+        return None;
     }
-    let eig = cov.symmetric_eigen();
-    let (mut min_i, mut min_v) = (0, f64::INFINITY);
-    for (i, v) in eig.eigenvalues.iter().enumerate() {
-        if *v < min_v {
-            min_i = i;
-            min_v = *v;
-        }
-    }
-    let mut normal: Vector3<f64> = eig.eigenvectors.column(min_i).into_owned();
-    if normal.dot(up_guess) < 0.0 {
-        normal = -normal;
-    }
-    if normal.dot(up_guess) < cos_tilt {
-        normal = *normal0;
-    }
-    let offset = normal.dot(&c);
     let below = points
         .iter()
-        .filter(|p| normal.dot(&p.coords) < offset - params.below_margin_m)
+        .filter(|p| up.dot(&p.coords) < offset - params.below_margin_m)
         .count();
     if below as f64 > params.max_below_fraction * n as f64 {
         return None;
     }
-    let inliers = (0..n)
-        .filter(|&i| (normal.dot(&points[i].coords) - offset).abs() < params.inlier_m)
-        .collect();
     Some(Plane {
-        normal,
+        normal: up,
         offset,
         inliers,
     })
+}
+
+/// Height (along `up`) of the lowest histogram peak holding at least `floor_peak_fraction`
+/// of the largest peak's mass; the peak's height is the mean of its points.
+fn floor_peak(points: &[Point3<f64>], up: &Vector3<f64>, params: &FloorParams) -> Option<f64> {
+    let heights: Vec<f64> = points.iter().map(|p| up.dot(&p.coords)).collect();
+    let lo = heights.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    let bin = params.bin_m.max(1e-3);
+    let bins = (((hi - lo) / bin).floor() as usize + 1).min(100_000);
+    let mut count = vec![0usize; bins];
+    for h in &heights {
+        count[(((h - lo) / bin) as usize).min(bins - 1)] += 1;
+    }
+    // Three-bin window sums, so that a plane straddling a bin edge is one peak.
+    let window: Vec<usize> = (0..bins)
+        .map(|i| count[i.saturating_sub(1)..(i + 2).min(bins)].iter().sum())
+        .collect();
+    let best = *window.iter().max()?;
+    let need = (params.floor_peak_fraction * best as f64)
+        .max(params.min_fraction * points.len() as f64)
+        .ceil() as usize;
+    let peak = (0..bins).find(|&i| {
+        window[i] >= need
+            && window[i] >= window[i.saturating_sub(1)]
+            && window[i] >= window[(i + 1).min(bins - 1)]
+    })?;
+    let (a, b) = (
+        lo + (peak as f64 - 1.5) * bin,
+        lo + (peak as f64 + 1.5) * bin,
+    );
+    let sel: Vec<f64> = heights.into_iter().filter(|h| *h >= a && *h < b).collect();
+    (!sel.is_empty()).then(|| sel.iter().sum::<f64>() / sel.len() as f64)
+}
+
+/// Least-squares plane of the selected points: `(unit normal, centroid)`.
+fn plane_fit(points: &[Point3<f64>], sel: &[usize]) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let c: Vector3<f64> =
+        sel.iter().map(|&i| points[i].coords).sum::<Vector3<f64>>() / sel.len() as f64;
+    let mut cov = Matrix3::zeros();
+    for &i in sel {
+        let d = points[i].coords - c;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let min_i = (0..3).min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))?;
+    let normal: Vector3<f64> = eig.eigenvectors.column(min_i).into_owned();
+    Some((normal.try_normalize(1e-9)?, c))
 }
 
 /// `world_from_root` with `up` -> +z, the root camera's forward (levelled) -> +y, its right
@@ -308,5 +354,101 @@ mod tests {
         assert!((right - Vector3::x()).norm() < 1e-9);
         // Camera 1.5 m above the floor (offset -1.5 along up) sits at z = 1.5.
         assert!(((t * Point3::origin()).z - 1.5).abs() < 1e-9);
+    }
+}
+
+#[cfg(test)]
+mod floor_tests {
+    use super::*;
+
+    fn camera(yaw: f64, pitch: f64) -> Isometry3<f64> {
+        // World z up; camera forward (z) horizontal at yaw, then pitched down by `pitch`.
+        let level = Rotation3::from_matrix_unchecked(Matrix3::new(
+            1.0, 0.0, 0.0, //
+            0.0, 0.0, 1.0, //
+            0.0, -1.0, 0.0,
+        ));
+        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw)
+            * level
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), -pitch);
+        Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 1.5),
+            UnitQuaternion::from_rotation_matrix(&r),
+        )
+    }
+
+    #[test]
+    fn up_from_level_horizons_ignores_the_mean_pitch() {
+        // Every camera looks 35 degrees down: the mean of their -y axes is tilted by 35
+        // degrees, the horizon constraint is not.
+        let cams: Vec<_> = (0..12)
+            .map(|i| camera(i as f64 * 0.5, 35f64.to_radians() + 0.05 * (i % 3) as f64))
+            .collect();
+        let up = camera_mean_up(&cams).expect("up");
+        assert!(up.angle(&Vector3::z()).to_degrees() < 0.5, "up {up:?}");
+        // A camera that never turns: the fallback is the mean -y (tilted by the pitch).
+        let still: Vec<_> = (0..5).map(|_| camera(0.2, 0.3)).collect();
+        let up = camera_mean_up(&still).expect("up");
+        assert!((up.angle(&Vector3::z()) - 0.3).abs() < 1e-6);
+    }
+
+    /// Floor at z = 0 with a sixth of the points, a large bed top at 0.55 m, walls, noise.
+    fn room_points() -> Vec<Point3<f64>> {
+        let mut pts = Vec::new();
+        let mut k = 0u64;
+        let mut noise = || {
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((k >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.02
+        };
+        for i in 0..40 {
+            for j in 0..30 {
+                pts.push(Point3::new(i as f64 * 0.1, j as f64 * 0.1, noise()));
+            }
+        }
+        for i in 0..60 {
+            for j in 0..40 {
+                pts.push(Point3::new(
+                    0.5 + i as f64 * 0.03,
+                    1.5 + j as f64 * 0.04,
+                    0.55 + noise(),
+                ));
+            }
+        }
+        for i in 0..80 {
+            for h in 0..50 {
+                pts.push(Point3::new(
+                    i as f64 * 0.05,
+                    4.0 + noise(),
+                    0.05 + h as f64 * 0.05,
+                ));
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn floor_is_the_lowest_level_not_the_largest() {
+        let pts = room_points();
+        let guess = (Vector3::z() + Vector3::x() * 0.05).normalize();
+        let plane = fit_floor(&pts, &guess, &FloorParams::default()).expect("floor");
+        assert!(
+            plane.normal.angle(&Vector3::z()).to_degrees() < 1.0,
+            "{:?}",
+            plane.normal
+        );
+        assert!(plane.offset.abs() < 0.02, "offset {}", plane.offset);
+    }
+
+    #[test]
+    fn a_level_with_points_below_is_not_a_floor() {
+        // Without the floor the lowest level is the bed top, and the wall goes below it.
+        let pts: Vec<_> = room_points()
+            .into_iter()
+            .filter(|p| p.z > 0.3 || p.y > 3.9)
+            .collect();
+        let found = fit_floor(&pts, &Vector3::z(), &FloorParams::default());
+        assert!(found.as_ref().is_none_or(|p| p.offset < 0.1), "{found:?}");
     }
 }

@@ -94,6 +94,12 @@ pub struct ObjectMatch {
     pub est_id: u32,
     pub gt_id: u32,
     pub error_m: f64,
+    /// The estimate's centre in ground-truth coordinates, and the ground truth's.
+    pub est_centre: [f64; 3],
+    pub gt_centre: [f64; 3],
+    /// Box sizes (m) of the estimate and of the ground truth.
+    pub est_size: [f64; 3],
+    pub gt_size: [f64; 3],
 }
 
 /// Pairs estimated and ground-truth objects of the same label, nearest centres first,
@@ -104,8 +110,12 @@ pub fn match_objects(
     gt_from_est: &Isometry3<f64>,
 ) -> Vec<ObjectMatch> {
     let mut pairs = Vec::new();
+    let centres: Vec<Point3<f64>> = est
+        .iter()
+        .map(|e| gt_from_est * Point3::from(e.bbox.centre))
+        .collect();
     for (i, e) in est.iter().enumerate() {
-        let c = gt_from_est * Point3::from(e.bbox.centre);
+        let c = centres[i];
         for (j, g) in gt.iter().enumerate() {
             if g.label == e.label {
                 pairs.push(((c - Point3::from(g.bbox.centre)).norm(), i, j));
@@ -125,6 +135,10 @@ pub fn match_objects(
                 est_id: est[i].id,
                 gt_id: gt[j].id,
                 error_m: d,
+                est_centre: centres[i].coords.into(),
+                gt_centre: gt[j].bbox.centre,
+                est_size: est[i].bbox.size,
+                gt_size: gt[j].bbox.size,
             });
         }
     }
