@@ -70,7 +70,7 @@ fn stage_dirs() -> Vec<PathBuf> {
     dirs
 }
 
-fn find_binary(name: &str) -> Option<PathBuf> {
+pub(crate) fn find_binary(name: &str) -> Option<PathBuf> {
     stage_dirs()
         .into_iter()
         .map(|d| d.join(name))

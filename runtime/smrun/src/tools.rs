@@ -187,9 +187,16 @@ pub struct AskArgs {
     /// A multiple-choice option, e.g. "A. chair" (repeat for each).
     #[arg(long = "option")]
     pub options: Vec<String>,
-    /// Answering backend.
-    #[arg(long, default_value = "geometric", value_parser = ["geometric"])]
+    /// Answering backend: `geometric`, or `llama` (an embedded llama.cpp model: runs the
+    /// `sm-vlm-llama` binary found next to smrun or on `SM_STAGE_PATH`).
+    #[arg(long, default_value = "geometric", value_parser = ["geometric", "llama"])]
     pub backend: String,
+    /// `--backend llama`: the GGUF model file.
+    #[arg(long, required_if_eq("backend", "llama"))]
+    pub model: Option<PathBuf>,
+    /// `--backend llama`: a multimodal projector GGUF, for the BEV image.
+    #[arg(long)]
+    pub mmproj: Option<PathBuf>,
     /// Print `{"answer": PARSED, "raw": TEXT, "ms": t}`.
     #[arg(long)]
     pub json: bool,
@@ -197,6 +204,12 @@ pub struct AskArgs {
 
 pub fn ask(a: &AskArgs) -> Result<(), Exit> {
     use sm_answer::Answerer;
+    if a.backend == "llama" {
+        return ask_llama(a);
+    }
+    if a.model.is_some() || a.mmproj.is_some() {
+        return Err(usage("--model and --mmproj need --backend llama"));
+    }
     let memory = sm_memory::Memory::load(&a.memory).map_err(usage)?;
     let ask = sm_answer::Ask {
         question: a.question.clone(),
@@ -209,4 +222,43 @@ pub fn ask(a: &AskArgs) -> Result<(), Exit> {
         println!("{}", out.raw);
     }
     Ok(())
+}
+
+/// `smrun ask --backend llama`: replaces this process with `sm-vlm-llama ask`, which links
+/// llama.cpp (smrun does not), so its output and exit status are the answer's.
+fn ask_llama(a: &AskArgs) -> Result<(), Exit> {
+    use std::os::unix::process::CommandExt;
+    let binary = sm_answer::stage::LLAMA.binary;
+    let program = crate::run::find_binary(binary).ok_or_else(|| {
+        Exit::failure(format!(
+            "{binary} not found next to smrun or on SM_STAGE_PATH: build it with \
+             `cargo build -p sm-vlm-llama`"
+        ))
+    })?;
+    let model = a
+        .model
+        .as_ref()
+        .ok_or_else(|| usage("--backend llama needs --model PATH (a GGUF file)"))?;
+    let mut cmd = std::process::Command::new(&program);
+    cmd.arg("ask")
+        .arg("--model")
+        .arg(model)
+        .arg("--memory")
+        .arg(&a.memory)
+        .arg("--question")
+        .arg(&a.question);
+    if let Some(mmproj) = &a.mmproj {
+        cmd.arg("--mmproj").arg(mmproj);
+    }
+    for o in &a.options {
+        cmd.arg(format!("--option={o}"));
+    }
+    if a.json {
+        cmd.arg("--json");
+    }
+    let err = cmd.exec();
+    Err(Exit::failure(format!(
+        "running {}: {err}",
+        program.display()
+    )))
 }

@@ -1,7 +1,7 @@
 //! Pairwise alignment (paper §5.1): matches inside task-object boxes, lifted to 3D with each
 //! frame's depth, then a rigid `b_from_a` by weighted Kabsch inside RANSAC.
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sm_messages::{CameraIntrinsics, Detections, Grounding};
@@ -103,8 +103,17 @@ pub struct PairParams {
     /// Depth error model of the frames' depth source.
     pub depth_noise: DepthNoise,
     /// A residual within this many standard deviations (of both ends' depth error) is an
-    /// inlier.
+    /// inlier (isotropic model, used when `pixel_sigma_px` is `None`).
     pub inlier_sigmas: f64,
+    /// Matcher keypoint noise in pixels. When set, a residual is judged by its Mahalanobis
+    /// distance under an anisotropic model: each lifted point is uncertain by the depth
+    /// error along its viewing ray but only by `pixel_sigma_px · z / f` across it. The
+    /// isotropic model lets far matches err sideways by tens of centimetres, which admits
+    /// wrong matches as inliers and tilts the fit by degrees.
+    pub pixel_sigma_px: Option<f64>,
+    /// Squared Mahalanobis distance below which a residual is an inlier (anisotropic model;
+    /// 11.34 is the 99 % quantile of χ² with 3 degrees of freedom).
+    pub inlier_chi2: f64,
     pub max_iterations: usize,
     /// RANSAC stops early once this confidence of having drawn an all-inlier sample.
     pub confidence: f64,
@@ -117,7 +126,8 @@ pub struct PairParams {
     pub box_margin_px: f32,
     /// Both ends of a match must fall in a box of their frame (else either end suffices).
     pub require_both_in_boxes: bool,
-    /// When too few matches fall in boxes, use all matches rather than fail.
+    /// When the matches in boxes do not align the pair (too few, too few inliers, or a
+    /// transform the consistency checks refuse), try again with all matches.
     pub fallback_to_all_matches: bool,
     /// Refine the RANSAC transform on the pixels' reprojection error (`None`: Kabsch only).
     pub reprojection: Option<ReprojectionParams>,
@@ -140,9 +150,11 @@ impl Default for PairParams {
         Self {
             min_matches: 12,
             min_inliers: 15,
-            min_inlier_ratio: 0.1,
+            min_inlier_ratio: 0.2,
             depth_noise: DepthNoise::STRUCTURED_LIGHT,
             inlier_sigmas: 2.5,
+            pixel_sigma_px: Some(2.0),
+            inlier_chi2: 11.34,
             max_iterations: 500,
             confidence: 0.999,
             seed: 0x5EED_A11C,
@@ -153,7 +165,7 @@ impl Default for PairParams {
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
             min_depth_consistency: 0.97,
-            min_colour_consistency: 0.6,
+            min_colour_consistency: 0.8,
             consistency_stride_px: 8,
             min_label_consistency: 0.6,
         }
@@ -274,17 +286,43 @@ pub fn align_pair(
         params.box_margin_px,
         params.require_both_in_boxes,
     );
-    let mut corr = lift_matches(a, b, &boxed);
-    let mut box_filtered = true;
-    if corr.len() < params.min_matches && params.fallback_to_all_matches {
-        corr = lift_matches(a, b, matches);
-        box_filtered = false;
+    let first = align_correspondences(a, b, &lift_matches(a, b, &boxed), params);
+    match first {
+        Ok(mut out) => {
+            out.box_filtered = true;
+            Ok(out)
+        }
+        // Task boxes can hold too few correct matches (a bed's repeated texture, a small
+        // box far away) while the rest of the view aligns the pair well; every check below
+        // still applies to the retry, so a wrong transform is refused either way.
+        Err(e) if params.fallback_to_all_matches && boxed.len() < matches.len() => {
+            align_correspondences(a, b, &lift_matches(a, b, matches), params).map_err(|e2| {
+                // Report the attempt that got further.
+                if matches!(e2, PairFailure::TooFewMatches { .. }) {
+                    e
+                } else {
+                    e2
+                }
+            })
+        }
+        Err(e) => Err(e),
     }
-    let mut out = ransac_rigid(&corr, params)?;
+}
+
+/// RANSAC, reprojection refinement and the consistency checks on lifted correspondences.
+fn align_correspondences(
+    a: &FrameView,
+    b: &FrameView,
+    corr: &[Correspondence],
+    params: &PairParams,
+) -> Result<PairAlignment, PairFailure> {
+    let focal = Some(0.5 * (b.intrinsics.fx + b.intrinsics.fy));
+    let judge = Judge::new(params, focal);
+    let mut out = ransac_rigid_with_focal(corr, params, focal)?;
     if let Some(rp) = &params.reprojection {
-        let (inliers, _) = classify(&corr, &out.b_from_a, params);
+        let (inliers, _) = classify(corr, &out.b_from_a, &judge);
         if let Some(t) = refine_reprojection(
-            &corr,
+            corr,
             &inliers,
             &b.intrinsics,
             &params.depth_noise,
@@ -292,14 +330,14 @@ pub fn align_pair(
             rp,
         ) {
             // Keep the refinement only if the 3D evidence still supports it.
-            if let Ok(refined) = finish(&corr, t, params) {
+            if let Ok(refined) = finish(corr, t, &judge) {
                 if refined.inliers as f64 >= 0.9 * out.inliers as f64 {
                     out = refined;
                 }
             }
         }
     }
-    out.box_filtered = box_filtered;
+    out.box_filtered = false;
     if params.min_depth_consistency > 0.0 || params.min_colour_consistency > 0.0 {
         let c = depth_consistency(
             a,
@@ -329,18 +367,75 @@ fn threshold(c: &Correspondence, params: &PairParams) -> f64 {
     params.inlier_sigmas * params.depth_noise.pair_variance(c).sqrt()
 }
 
-fn classify(corr: &[Correspondence], t: &Isometry3<f64>, params: &PairParams) -> (Vec<usize>, f64) {
+/// Covariance of a lifted point: `sigma_z` along its viewing ray, `angular · |p|` across it.
+fn point_covariance(p: &Vector3<f64>, sigma_z: f64, angular: f64) -> Matrix3<f64> {
+    let range = p.norm();
+    let across = (angular * range).max(1e-6);
+    let Some(d) = p.try_normalize(1e-12) else {
+        return Matrix3::identity() * (sigma_z * sigma_z);
+    };
+    Matrix3::identity() * (across * across)
+        + d * d.transpose() * (sigma_z * sigma_z - across * across)
+}
+
+/// How a transform's residual on one correspondence is judged.
+struct Judge<'a> {
+    params: &'a PairParams,
+    /// Keypoint noise as an angle (radians), when the anisotropic model is used.
+    angular: Option<f64>,
+}
+
+impl<'a> Judge<'a> {
+    fn new(params: &'a PairParams, focal_px: Option<f64>) -> Self {
+        let angular = match (params.pixel_sigma_px, focal_px) {
+            (Some(s), Some(f)) if s > 0.0 && f > 0.0 => Some(s / f),
+            _ => None,
+        };
+        Self { params, angular }
+    }
+
+    /// `(is inlier, MSAC cost)` of one correspondence.
+    fn judge(&self, c: &Correspondence, t: &Isometry3<f64>) -> (bool, f64) {
+        let r = t * c.a - c.b;
+        match self.angular {
+            Some(ang) => {
+                let noise = &self.params.depth_noise;
+                let rot = t.rotation.to_rotation_matrix();
+                let cov_a = point_covariance(&c.a.coords, noise.sigma(c.a.z), ang);
+                let cov = rot.matrix() * cov_a * rot.matrix().transpose()
+                    + point_covariance(&c.b.coords, noise.sigma(c.b.z), ang);
+                let d2 = cov
+                    .try_inverse()
+                    .map(|inv| (r.transpose() * inv * r)[(0, 0)])
+                    .unwrap_or(f64::INFINITY);
+                let chi2 = self.params.inlier_chi2;
+                if d2 < chi2 {
+                    (true, d2)
+                } else {
+                    (false, chi2)
+                }
+            }
+            None => {
+                let (r, th) = (r.norm(), threshold(c, self.params));
+                if r < th {
+                    (true, r * r)
+                } else {
+                    (false, th * th)
+                }
+            }
+        }
+    }
+}
+
+fn classify(corr: &[Correspondence], t: &Isometry3<f64>, judge: &Judge) -> (Vec<usize>, f64) {
     let mut inliers = Vec::new();
     let mut cost = 0.0;
     for (i, c) in corr.iter().enumerate() {
-        let r = (t * c.a - c.b).norm();
-        let th = threshold(c, params);
-        if r < th {
+        let (inlier, e) = judge.judge(c, t);
+        if inlier {
             inliers.push(i);
-            cost += r * r;
-        } else {
-            cost += th * th;
         }
+        cost += e;
     }
     (inliers, cost)
 }
@@ -374,6 +469,18 @@ pub fn ransac_rigid(
     corr: &[Correspondence],
     params: &PairParams,
 ) -> Result<PairAlignment, PairFailure> {
+    ransac_rigid_with_focal(corr, params, None)
+}
+
+/// [`ransac_rigid`] with the cameras' focal length in pixels, which turns on the
+/// anisotropic residual model when `params.pixel_sigma_px` is set.
+pub fn ransac_rigid_with_focal(
+    corr: &[Correspondence],
+    params: &PairParams,
+    focal_px: Option<f64>,
+) -> Result<PairAlignment, PairFailure> {
+    let judge = Judge::new(params, focal_px);
+    let judge = &judge;
     let needed = params.min_matches.max(3);
     if corr.len() < needed {
         return Err(PairFailure::TooFewMatches {
@@ -408,7 +515,7 @@ pub fn ransac_rigid(
         let Ok(fit) = fit_rigid_weighted(&pa, &pb, &[1.0; 3]) else {
             continue;
         };
-        let (inl, cost) = classify(corr, &fit.b_from_a, params);
+        let (inl, cost) = classify(corr, &fit.b_from_a, judge);
         let better = match &best {
             None => true,
             Some((bi, bc)) => inl.len() > bi.len() || (inl.len() == bi.len() && cost < *bc),
@@ -452,7 +559,7 @@ pub fn ransac_rigid(
                 fit.spread_m[1]
             )));
         }
-        let (next, _) = classify(corr, &fit.b_from_a, params);
+        let (next, _) = classify(corr, &fit.b_from_a, judge);
         transform = Some(fit.b_from_a);
         if next == inliers {
             break;
@@ -471,17 +578,18 @@ pub fn ransac_rigid(
     let Some(b_from_a) = transform else {
         return Err(PairFailure::Degenerate("no refit possible".into()));
     };
-    finish(corr, b_from_a, params)
+    finish(corr, b_from_a, judge)
 }
 
 /// Final inliers, support checks and RMSE of a transform.
 fn finish(
     corr: &[Correspondence],
     b_from_a: Isometry3<f64>,
-    params: &PairParams,
+    judge: &Judge,
 ) -> Result<PairAlignment, PairFailure> {
+    let params = judge.params;
     let min_by_ratio = (params.min_inlier_ratio * corr.len() as f64).ceil() as usize;
-    let (inliers, _) = classify(corr, &b_from_a, params);
+    let (inliers, _) = classify(corr, &b_from_a, judge);
     if inliers.len() < params.min_inliers.max(3) || inliers.len() < min_by_ratio {
         return Err(PairFailure::TooFewInliers {
             inliers: inliers.len(),

@@ -6,7 +6,7 @@ mod common;
 use common::{look_at, Noise};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use sm_align::error::PairFailure;
-use sm_align::pairwise::{ransac_rigid, Correspondence};
+use sm_align::pairwise::{ransac_rigid, ransac_rigid_with_focal, Correspondence};
 use sm_align::tree::{
     compose_from_root, maximum_spanning_forest, select_root, AlignedEdge, WeightedEdge,
 };
@@ -493,4 +493,53 @@ fn task_boxes_keep_target_and_cue_labels() {
         cues: vec![],
     };
     assert_eq!(sm_align::pairwise::task_boxes(&detections, &none).len(), 3);
+}
+
+/// Far matches that are wrong by a sideways shift: the isotropic depth-noise threshold at
+/// 3-4 m (tens of centimetres) takes them as inliers; the anisotropic model, which allows
+/// depth error only along the viewing ray, refuses them.
+#[test]
+fn anisotropic_inliers_refuse_sideways_errors_that_depth_noise_would_excuse() {
+    let truth = iso([0.3, 0.05, 0.4], [0.02, 0.35, 0.01]);
+    let mut rng = Noise(11);
+    let mut corr = Vec::new();
+    let mut wrong = Vec::new();
+    for i in 0..300 {
+        let a = Point3::new(
+            rng.unit() * 3.0 - 1.5,
+            rng.unit() * 1.6 - 0.8,
+            3.0 + rng.unit(),
+        );
+        let mut b = truth * a;
+        // Depth noise along b's ray, as a structured-light sensor makes it.
+        b *= 1.0 + 0.02 * (rng.unit() - 0.5);
+        if i % 4 == 0 {
+            // A wrong match on a look-alike surface 15 cm to the side.
+            b += Vector3::new(0.15, 0.0, 0.0);
+            wrong.push(corr.len());
+        }
+        corr.push(Correspondence { a, b, weight: 1.0 });
+    }
+    let params = PairParams {
+        reprojection: None,
+        ..PairParams::default()
+    };
+    let iso_fit = ransac_rigid(&corr, &params).expect("isotropic");
+    let aniso_fit = ransac_rigid_with_focal(&corr, &params, Some(525.0)).expect("anisotropic");
+    assert!(
+        iso_fit.inliers as usize > 280,
+        "isotropic takes the wrong matches: {} inliers",
+        iso_fit.inliers
+    );
+    assert!(
+        (aniso_fit.inliers as usize) < 300 - wrong.len() + 10,
+        "anisotropic refuses them: {} inliers",
+        aniso_fit.inliers
+    );
+    assert!(
+        trans_err(&aniso_fit.b_from_a, &truth) < 0.5 * trans_err(&iso_fit.b_from_a, &truth),
+        "anisotropic {} m vs isotropic {} m",
+        trans_err(&aniso_fit.b_from_a, &truth),
+        trans_err(&iso_fit.b_from_a, &truth)
+    );
 }

@@ -52,7 +52,29 @@ pub const OPENAI: StageDescriptor = StageDescriptor {
     ],
 };
 
-pub const DESCRIPTORS: &[StageDescriptor] = &[GEOMETRIC, OPENAI];
+/// `vlm.llama` lives in its own crate (sm-vlm-llama, which builds llama.cpp); its
+/// descriptor is here so that `smrun` validates graphs using it without linking llama.cpp.
+pub const LLAMA: StageDescriptor = StageDescriptor {
+    kind: "vlm.llama",
+    binary: "sm-vlm-llama",
+    doc: "Embedded llama.cpp model (GGUF) fed the memory text (and the BEV image with an mmproj), answer constrained by a grammar",
+    inputs: INPUTS,
+    outputs: OUTPUTS,
+    params: &[
+        ParamDecl::new("model", ParamType::Path, None, "GGUF model file"),
+        ParamDecl::new("mmproj", ParamType::Path, Some("\"\""), "multimodal projector GGUF for the BEV image (needs the `mtmd` build; empty = text only)"),
+        ParamDecl::new("n_ctx", ParamType::Int, Some("4096"), "context length in tokens (prompt + answer)"),
+        ParamDecl::new("max_tokens", ParamType::Int, Some("16"), "most tokens generated"),
+        ParamDecl::new("threads", ParamType::Int, Some("0"), "CPU threads (0 = all cores, at most 8)"),
+        ParamDecl::new("seed", ParamType::Int, Some("0"), "sampling seed (used when temperature > 0)"),
+        ParamDecl::new("temperature", ParamType::Float, Some("0.0"), "0 = greedy decoding"),
+        ParamDecl::new("grammar", ParamType::Bool, Some("true"), "constrain the reply to an option letter / a number"),
+        ParamDecl::new("format", ParamType::Enum(&["bev+text", "text", "points"]), Some("\"bev+text\""), "prompt format (without an mmproj only the text block is used)"),
+        ParamDecl::new("chat_template", ParamType::String, Some("\"\""), "llama.cpp template name instead of the model's own (empty = the model's)"),
+    ],
+};
+
+pub const DESCRIPTORS: &[StageDescriptor] = &[GEOMETRIC, OPENAI, LLAMA];
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -70,7 +92,8 @@ pub struct OpenAiParams {
 }
 
 /// Reads the query and the last memory, answers, publishes and writes `answer.json`.
-fn answer_graph(ctx: &mut StageContext, answerer: &dyn Answerer) -> anyhow::Result<()> {
+/// Public so that answerers in other crates (`vlm.llama`) run the same loop.
+pub fn answer_graph(ctx: &mut StageContext, answerer: &dyn Answerer) -> anyhow::Result<()> {
     let mut query_in = ctx.input("query")?;
     let mut memory_in = ctx.input("memory")?;
     let mut image_in = ctx.optional_input("image")?;

@@ -34,6 +34,7 @@ pub struct AlignParams {
     pub min_inliers: i64,
     pub min_inlier_ratio: f64,
     pub inlier_sigmas: f64,
+    pub pixel_sigma_px: f64,
     pub max_iterations: i64,
     pub require_both_in_boxes: bool,
     pub fallback_to_all_matches: bool,
@@ -73,6 +74,7 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
     for (name, v) in [
         ("min_inlier_ratio", p.min_inlier_ratio),
         ("inlier_sigmas", p.inlier_sigmas),
+        ("pixel_sigma_px", p.pixel_sigma_px),
         ("box_margin_px", p.box_margin_px),
         ("min_depth_consistency", p.min_depth_consistency),
         ("min_colour_consistency", p.min_colour_consistency),
@@ -88,6 +90,7 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
         min_inliers: count("min_inliers", p.min_inliers)?,
         min_inlier_ratio: p.min_inlier_ratio,
         inlier_sigmas: p.inlier_sigmas,
+        pixel_sigma_px: (p.pixel_sigma_px > 0.0).then_some(p.pixel_sigma_px),
         max_iterations: count("max_iterations", p.max_iterations)?,
         require_both_in_boxes: p.require_both_in_boxes,
         fallback_to_all_matches: p.fallback_to_all_matches,
@@ -95,6 +98,7 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
         reprojection: p.reprojection.then(ReprojectionParams::default),
         min_depth_consistency: p.min_depth_consistency,
         min_colour_consistency: p.min_colour_consistency,
+        min_label_consistency: p.min_label_consistency,
         ..PairParams::default()
     })
 }

@@ -64,17 +64,18 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 12] = [
+const PAIR_PARAMS: [ParamDecl; 13] = [
     ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection"),
     ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
-    ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.6"), "share of those surface points whose colours must match too (0 = off)"),
+    ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.8"), "share of those surface points whose colours must match too (0 = off)"),
     ParamDecl::new("min_matches", ParamType::Int, Some("12"), "fewer usable 3D correspondences fail the pair"),
     ParamDecl::new("min_inliers", ParamType::Int, Some("15"), "fewer RANSAC inliers fail the pair"),
-    ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.1"), "inliers / correspondences below this fail the pair"),
-    ParamDecl::new("inlier_sigmas", ParamType::Float, Some("2.5"), "inlier threshold in standard deviations of the depth error"),
+    ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.2"), "inliers / correspondences below this fail the pair"),
+    ParamDecl::new("inlier_sigmas", ParamType::Float, Some("2.5"), "inlier threshold in standard deviations of the depth error (isotropic model, pixel_sigma_px = 0)"),
+    ParamDecl::new("pixel_sigma_px", ParamType::Float, Some("2.0"), "keypoint noise in pixels of the anisotropic inlier model (depth error along the ray, pixel error across it); 0 = isotropic depth-error model"),
     ParamDecl::new("max_iterations", ParamType::Int, Some("500"), "RANSAC iterations at most"),
     ParamDecl::new("require_both_in_boxes", ParamType::Bool, Some("false"), "both ends of a match must lie in a task box (else either)"),
-    ParamDecl::new("fallback_to_all_matches", ParamType::Bool, Some("true"), "use all matches when too few lie in boxes"),
+    ParamDecl::new("fallback_to_all_matches", ParamType::Bool, Some("true"), "retry with all matches when those in boxes do not align the pair"),
     ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches"),
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
 ];
@@ -83,6 +84,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     a: [ParamDecl; A],
     b: [ParamDecl; B],
 ) -> [ParamDecl; N] {
+    // Evaluated at compile time: a wrong N would silently drop or repeat declarations.
+    assert!(A + B == N, "concat: N must be A + B");
     let mut out = [a[0]; N];
     let mut i = 0;
     while i < A {
@@ -96,8 +99,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 17] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 18] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 18] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 19] = concat(
     SEQUENTIAL_PARAMS,
     [ParamDecl::new(
         "min_similarity",
