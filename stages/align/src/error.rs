@@ -36,6 +36,15 @@ pub enum PairFailure {
     /// The inliers do not pin down a rotation (collinear or clustered points).
     #[error("degenerate geometry: {0}")]
     Degenerate(String),
+    /// The pair aligned, but every triangle it was checked in through a third key frame
+    /// disagrees with it: look-alike surfaces (a symmetric room) support a wrong transform
+    /// that the other frames' transforms do not compose to.
+    #[error("cycle inconsistent: {inconsistent} triangle(s) disagree by up to {rotation_deg:.1} deg / {translation_m:.2} m")]
+    CycleInconsistent {
+        inconsistent: usize,
+        rotation_deg: f64,
+        translation_m: f64,
+    },
     /// The inputs are malformed (sizes disagree, NaN, ...).
     #[error("invalid pair input: {0}")]
     InvalidInput(String),
@@ -49,6 +58,7 @@ impl PairFailure {
             PairFailure::TooFewInliers { .. } => "too_few_inliers",
             PairFailure::DepthInconsistent { .. } => "depth_inconsistent",
             PairFailure::Degenerate(_) => "degenerate",
+            PairFailure::CycleInconsistent { .. } => "cycle_inconsistent",
             PairFailure::InvalidInput(_) => "invalid_input",
         }
     }

@@ -253,13 +253,107 @@ pub struct MstParams {
     /// Pairs less similar than this are not attempted (their overlap is too small for
     /// matching to be reliable, paper Fig. 10).
     pub min_similarity: f64,
+    /// Before a pair joins the tree it is checked in up to this many triangles through the
+    /// third key frames most similar to both ends; a pair that every available triangle
+    /// contradicts is refused ([`PairFailure::CycleInconsistent`]). 0 disables the check
+    /// (the paper's tree).
+    pub verify_triangles: usize,
+    /// A triangle agrees when going round it rotates by at most this much...
+    pub max_cycle_rotation_deg: f64,
+    /// ...and moves by at most this much.
+    pub max_cycle_translation_m: f64,
 }
 
 impl Default for MstParams {
     fn default() -> Self {
         Self {
             min_similarity: f64::NEG_INFINITY,
+            verify_triangles: 2,
+            max_cycle_rotation_deg: 5.0,
+            max_cycle_translation_m: 0.15,
         }
+    }
+}
+
+/// Pairwise results by unordered pair, so that verification does not align a pair twice.
+struct PairResults<F> {
+    align: F,
+    done: std::collections::HashMap<(usize, usize), Result<PairAlignment, PairFailure>>,
+}
+
+impl<F> PairResults<F>
+where
+    F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
+{
+    /// `j_from_i` of the pair, aligned once in whichever direction came first.
+    fn get(&mut self, i: usize, j: usize) -> Result<PairAlignment, PairFailure> {
+        if let Some(r) = self.done.get(&(i, j)) {
+            return r.clone();
+        }
+        if let Some(r) = self.done.get(&(j, i)) {
+            return r.clone().map(|p| PairAlignment {
+                b_from_a: p.b_from_a.inverse(),
+                ..p
+            });
+        }
+        let r = (self.align)(i, j);
+        self.done.insert((i, j), r.clone());
+        r
+    }
+}
+
+/// Checks `b_from_a` in triangles `a -> k -> b` through the most similar third frames:
+/// `Err` when no triangle agrees and at least one disagrees while both of its other pairs
+/// have more inliers than this one (the third pairs are less similar, so a disagreement is
+/// only blamed on this pair when it is the least supported of the three).
+fn verify_in_triangles<F>(
+    pairs: &mut PairResults<F>,
+    similarity: &[f64],
+    n: usize,
+    (a, b): (usize, usize),
+    candidate: &PairAlignment,
+    params: &MstParams,
+) -> Result<(), PairFailure>
+where
+    F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
+{
+    let mut thirds: Vec<(f64, usize)> = (0..n)
+        .filter(|&k| k != a && k != b)
+        .map(|k| {
+            (
+                weight(similarity, n, a, k).min(weight(similarity, n, b, k)),
+                k,
+            )
+        })
+        .filter(|(w, _)| *w >= params.min_similarity)
+        .collect();
+    thirds.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+    let (mut inconsistent, mut worst_rot, mut worst_t) = (0usize, 0.0f64, 0.0f64);
+    for &(_, k) in thirds.iter().take(params.verify_triangles) {
+        let (Ok(k_from_a), Ok(b_from_k)) = (pairs.get(a, k), pairs.get(k, b)) else {
+            continue;
+        };
+        let round = candidate.b_from_a.inverse() * (b_from_k.b_from_a * k_from_a.b_from_a);
+        let rot = round.rotation.angle().to_degrees();
+        let t = round.translation.vector.norm();
+        if rot <= params.max_cycle_rotation_deg && t <= params.max_cycle_translation_m {
+            return Ok(());
+        }
+        if candidate.inliers >= k_from_a.inliers.min(b_from_k.inliers) {
+            continue;
+        }
+        inconsistent += 1;
+        worst_rot = worst_rot.max(rot);
+        worst_t = worst_t.max(t);
+    }
+    if inconsistent == 0 {
+        Ok(())
+    } else {
+        Err(PairFailure::CycleInconsistent {
+            inconsistent,
+            rotation_deg: worst_rot,
+            translation_m: worst_t,
+        })
     }
 }
 
@@ -275,13 +369,17 @@ pub fn align_mst<F>(
     frames: &[u64],
     similarity: &[f64],
     params: &MstParams,
-    mut align: F,
+    align: F,
 ) -> Result<Alignment, AlignError>
 where
     F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
 {
     let n = frames.len();
     check_similarity(similarity, n)?;
+    let mut pairs = PairResults {
+        align,
+        done: std::collections::HashMap::new(),
+    };
     let mut candidates = Vec::with_capacity(n * (n - 1) / 2);
     for i in 0..n {
         for j in i + 1..n {
@@ -306,7 +404,13 @@ where
         if sets.find(e.a) == sets.find(e.b) {
             continue;
         }
-        match align(e.a, e.b) {
+        let result = pairs.get(e.a, e.b).and_then(|p| {
+            if params.verify_triangles == 0 {
+                return Ok(p);
+            }
+            verify_in_triangles(&mut pairs, similarity, n, (e.a, e.b), &p, params).map(|()| p)
+        });
+        match result {
             Ok(p) => {
                 sets.union(e.a, e.b);
                 edges.push(AlignedEdge {

@@ -320,7 +320,12 @@ fn outlier_frame_is_a_leaf_and_does_not_move_the_others() {
         Ok(p)
     };
     let frames: Vec<u64> = (0..n as u64).collect();
-    let mst = align_mst(&frames, &sim, &MstParams::default(), align).expect("mst");
+    // The paper's tree (no triangle check) keeps the outlier, as a leaf.
+    let paper = MstParams {
+        verify_triangles: 0,
+        ..MstParams::default()
+    };
+    let mst = align_mst(&frames, &sim, &paper, align).expect("mst");
     assert_ne!(mst.root, outlier);
     let degree = mst
         .edges
@@ -542,4 +547,72 @@ fn anisotropic_inliers_refuse_sideways_errors_that_depth_noise_would_excuse() {
         trans_err(&aniso_fit.b_from_a, &truth),
         trans_err(&iso_fit.b_from_a, &truth)
     );
+}
+
+/// The most similar pair is confidently wrong (a symmetric room's look-alike wall turned by
+/// 90 degrees). Without the triangle check it joins the tree first and moves its frame; with
+/// it, the triangles through the other frames contradict it, it is refused, and the frame
+/// joins through a correct pair instead.
+#[test]
+fn triangle_check_refuses_a_wrong_pair_the_tree_would_take_first() {
+    let truth: Vec<_> = (0..5)
+        .map(|i| {
+            iso(
+                [0.5 * i as f64, 0.1 * i as f64, 0.0],
+                [0.0, 0.15 * i as f64, 0.0],
+            )
+        })
+        .collect();
+    let n = truth.len();
+    let mut sim = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            sim[i * n + j] = if i == j {
+                1.0
+            } else {
+                0.8 - 0.1 * (i as f64 - j as f64).abs()
+            };
+        }
+    }
+    let (x, y) = (1, 2);
+    sim[x * n + y] = 0.99;
+    sim[y * n + x] = 0.99;
+    let quarter_turn = iso([0.3, 0.0, 0.4], [0.0, std::f64::consts::FRAC_PI_2, 0.0]);
+    let align = |a: usize, b: usize| -> Result<PairAlignment, PairFailure> {
+        let mut p = exact(&truth, a, b);
+        if (a, b) == (x, y) || (a, b) == (y, x) {
+            // Look-alike surfaces: confidently wrong, with less support than true overlap.
+            p.b_from_a = quarter_turn * p.b_from_a;
+            p.inliers /= 4;
+        }
+        Ok(p)
+    };
+    let frames: Vec<u64> = (0..n as u64).collect();
+    let worst = |mst: &sm_align::tree::Alignment| {
+        let root_from_world = truth[mst.root].inverse();
+        (0..n)
+            .map(|i| {
+                trans_err(
+                    &mst.root_from_camera[i].expect("aligned"),
+                    &(root_from_world * truth[i]),
+                )
+            })
+            .fold(0.0, f64::max)
+    };
+    let paper = MstParams {
+        verify_triangles: 0,
+        ..MstParams::default()
+    };
+    let unchecked = align_mst(&frames, &sim, &paper, align).expect("mst");
+    assert!(worst(&unchecked) > 0.3, "the wrong pair moves a frame");
+    let checked = align_mst(&frames, &sim, &MstParams::default(), align).expect("mst");
+    assert!(worst(&checked) < 1e-9, "worst error {}", worst(&checked));
+    assert!(checked
+        .attempts
+        .iter()
+        .any(|t| matches!(t.failure, Some(PairFailure::CycleInconsistent { .. }))));
+    assert!(!checked
+        .edges
+        .iter()
+        .any(|e| (e.a, e.b) == (x, y) || (e.a, e.b) == (y, x)));
 }

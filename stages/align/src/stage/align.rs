@@ -45,6 +45,8 @@ pub struct AlignParams {
     pub min_label_consistency: f64,
     /// `align.mst` only.
     pub min_similarity: Option<f64>,
+    /// `align.mst` only.
+    pub verify_triangles: Option<i64>,
 }
 
 /// Which multi-frame method.
@@ -106,8 +108,15 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
 impl Aligner {
     fn new(p: AlignParams, method: Method) -> anyhow::Result<Self> {
         let pair = pair_params(&p)?;
+        let verify_triangles = match p.verify_triangles {
+            Some(v) => usize::try_from(v)
+                .map_err(|_| anyhow::anyhow!("parameter verify_triangles must be >= 0, got {v}"))?,
+            None => 0,
+        };
         let mst = MstParams {
             min_similarity: p.min_similarity.unwrap_or(f64::NEG_INFINITY),
+            verify_triangles,
+            ..MstParams::default()
         };
         let matcher = StageMatcher::load(&MatcherParams {
             matcher: p.matcher,

@@ -100,14 +100,22 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 18] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 19] = concat(
+const MST_PARAMS: [ParamDecl; 20] = concat(
     SEQUENTIAL_PARAMS,
-    [ParamDecl::new(
-        "min_similarity",
-        ParamType::Float,
-        Some("-1.0"),
-        "pairs less similar than this are not attempted",
-    )],
+    [
+        ParamDecl::new(
+            "min_similarity",
+            ParamType::Float,
+            Some("-1.0"),
+            "pairs less similar than this are not attempted",
+        ),
+        ParamDecl::new(
+            "verify_triangles",
+            ParamType::Int,
+            Some("2"),
+            "check each tree pair in this many triangles through a third key frame and refuse it when all disagree (0 = off, the paper's tree)",
+        ),
+    ],
 );
 
 pub const ALIGN_MST: StageDescriptor = StageDescriptor {
