@@ -121,6 +121,12 @@ pub struct SamplerArgs {
     /// Count only target frames as relevant (drop cues).
     #[arg(long)]
     pub targets_only: bool,
+    /// Also report the paper's rule with each departure added one at a time.
+    #[arg(long)]
+    pub ablation: bool,
+    /// Key frame budget B_t of the budgeted figures (iterative.budget, uniform.budget); 0 = none.
+    #[arg(long, default_value_t = 24)]
+    pub budget: usize,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -177,11 +183,15 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
         BenchCommand::Sampler(a) => {
             let _ = a.json;
             let scenes = crate::eval::collect_scenes(&a.scenes)?;
-            let cfg = sm_sampler::BenchConfig {
+            let mut cfg = sm_sampler::BenchConfig {
                 min_pixels: a.min_pixels,
                 scored_fraction: Some(a.scored_fraction),
+                budget: a.budget,
                 ..Default::default()
             };
+            if a.ablation {
+                cfg.variants = sm_sampler::eval::ablation_variants();
+            }
             let opts = sm_sampler::SceneBenchOptions {
                 targets_only: a.targets_only,
                 ..Default::default()

@@ -1,7 +1,9 @@
 //! `bench sampler` on rendered scenes with the oracle detector (what `smrun bench sampler`
 //! runs, see [`sm_sampler::bench_scene_dirs`]):
 //! `cargo run --release -p sm-sampler --example bench_scenes -- [--min-pixels N]
-//! [--fraction F] [--seeds N] [--w-target W] [--w-cue W] [--targets-only] SCENE_DIR...` prints the JSON report.
+//! [--fraction F] [--seeds N] [--w-target W] [--w-cue W] [--targets-only] [--explore E]
+//! [--gap G] [--mask true|false] [--drop true|false] [--promote true|false] [--gamma G] [--nms R] [--budget B] [--ablation]
+//! SCENE_DIR...` prints the JSON report.
 
 use std::path::PathBuf;
 
@@ -20,6 +22,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--w-target" => cfg.params.w_target = args.next().ok_or("--w-target W")?.parse()?,
             "--w-cue" => cfg.params.w_cue = args.next().ok_or("--w-cue W")?.parse()?,
             "--targets-only" => options.targets_only = true,
+            "--explore" => cfg.params.explore = args.next().ok_or("--explore E")?.parse()?,
+            "--gap" => cfg.params.min_gap = args.next().ok_or("--gap G")?.parse()?,
+            "--mask" => cfg.params.mask_selected = args.next().ok_or("--mask B")?.parse()?,
+            "--drop" => cfg.params.drop_scored_misses = args.next().ok_or("--drop B")?.parse()?,
+            "--promote" => cfg.params.promote_cues = args.next().ok_or("--promote B")?.parse()?,
+            "--gamma" => cfg.params.gamma = args.next().ok_or("--gamma G")?.parse()?,
+            "--nms" => cfg.nms_radius = args.next().ok_or("--nms R")?.parse()?,
+            "--budget" => cfg.budget = args.next().ok_or("--budget B")?.parse()?,
+            "--ablation" => cfg.variants = sm_sampler::eval::ablation_variants(),
             _ => dirs.push(PathBuf::from(a)),
         }
     }

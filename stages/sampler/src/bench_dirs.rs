@@ -65,13 +65,25 @@ fn grounding_error(e: sm_grounding::GroundingError) -> SamplerError {
     SamplerError::Grounding(e.to_string())
 }
 
-/// Runs the sampler benchmark on rendered scene folders (the scene tool's output). Loads
-/// MiniLM once from the project's models folder.
-pub fn bench_scene_dirs(
+/// Rendered scene folders read and grounded, one [`BenchScene`] per grounded question.
+#[derive(Debug, Clone)]
+pub struct GroundedScenes {
+    pub scenes: Vec<BenchScene>,
+    /// Scene folders used.
+    pub scene_dirs: usize,
+    /// Folders without `gt/visibility.json`.
+    pub skipped: Vec<String>,
+    /// Questions dropped because grounding found nothing to look for.
+    pub ungrounded: usize,
+}
+
+/// Reads rendered scene folders and grounds every question the way `grounding.lexical`
+/// does in the pipeline. Loads MiniLM once from the project's models folder.
+pub fn ground_scene_dirs(
     dirs: &[PathBuf],
     cfg: &BenchConfig,
     options: &SceneBenchOptions,
-) -> Result<SceneBenchReport, SamplerError> {
+) -> Result<GroundedScenes, SamplerError> {
     let mut embedder = Some(MiniLm::load().map_err(grounding_error)?);
     let mut scenes = Vec::new();
     let mut skipped = Vec::new();
@@ -108,13 +120,28 @@ pub fn bench_scene_dirs(
         ungrounded += scene.questions.len() - grounded.len();
         scenes.extend(grounded);
     }
-    let report = bench_sampler(&scenes, cfg)?;
-    Ok(SceneBenchReport {
-        report,
+    Ok(GroundedScenes {
+        scenes,
         scene_dirs: used,
         skipped,
-        questions: scenes.len(),
         ungrounded,
+    })
+}
+
+/// Runs the sampler benchmark on rendered scene folders (the scene tool's output).
+pub fn bench_scene_dirs(
+    dirs: &[PathBuf],
+    cfg: &BenchConfig,
+    options: &SceneBenchOptions,
+) -> Result<SceneBenchReport, SamplerError> {
+    let grounded = ground_scene_dirs(dirs, cfg, options)?;
+    let report = bench_sampler(&grounded.scenes, cfg)?;
+    Ok(SceneBenchReport {
+        report,
+        scene_dirs: grounded.scene_dirs,
+        skipped: grounded.skipped,
+        questions: grounded.scenes.len(),
+        ungrounded: grounded.ungrounded,
         min_pixels: cfg.min_pixels,
         cues: !options.targets_only,
         w_target: cfg.params.w_target,
@@ -153,6 +180,7 @@ fn ground_questions(
             grounding: g,
             similarity: scene.similarity.clone(),
             fps: scene.fps,
+            instances: scene.instances.clone(),
         });
     }
     Ok(out)

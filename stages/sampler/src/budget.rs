@@ -14,6 +14,8 @@ use sm_messages::KeyFrames;
 pub struct KeyFrameSelector {
     budget: usize,
     margin: f64,
+    /// Temporal non-maximum suppression radius (0 = rank by utility only).
+    nms_radius: usize,
     /// Candidate buffer: position -> accumulated utility.
     candidates: BTreeMap<usize, f64>,
     keys: BTreeSet<usize>,
@@ -30,14 +32,32 @@ impl KeyFrameSelector {
             } else {
                 0.0
             },
+            nms_radius: 0,
             candidates: BTreeMap::new(),
             keys: BTreeSet::new(),
             revision: 0,
         }
     }
 
+    /// Temporal non-maximum suppression of the budgeted set: a key frame *covers* the
+    /// candidates within `radius` positions of it, and the selection maximises the utility
+    /// of the candidates covered (greedy max-coverage), then the key frames' own utility. A
+    /// second key frame next to the first covers nothing new, so the budget spreads over
+    /// separate occurrences. 0 (the default) covers each frame's own utility only: ranking
+    /// by utility, Section 4.2's rule, which piles the budget onto the best-scored
+    /// occurrence of a target (utilities peak where kernels overlap) and can leave a second
+    /// occurrence elsewhere in the video without a key frame.
+    pub fn with_nms_radius(mut self, radius: usize) -> Self {
+        self.nms_radius = radius;
+        self
+    }
+
     pub fn budget(&self) -> usize {
         self.budget
+    }
+
+    pub fn nms_radius(&self) -> usize {
+        self.nms_radius
     }
 
     /// Current key frames, ascending.
@@ -54,14 +74,15 @@ impl KeyFrameSelector {
             .filter(|(_, u)| u.is_finite())
             .collect();
         self.keys.retain(|k| self.candidates.contains_key(k));
-        self.rebalance();
+        self.rebalance(true);
         self.keys()
     }
 
     /// Warm transition to a new budget (Eq. 2): `|τ_t ∩ τ_{t−1}| = min(|τ_{t−1}|, B_t)`.
+    /// Continuity is prioritised: a budget change only prunes or adds, it never swaps.
     pub fn set_budget(&mut self, budget: usize) -> Vec<usize> {
         self.budget = budget;
-        self.rebalance();
+        self.rebalance(false);
         self.keys()
     }
 
@@ -92,68 +113,137 @@ impl KeyFrameSelector {
             .unwrap_or(f64::NEG_INFINITY)
     }
 
-    /// Ranked by utility, ties broken by position so the order is deterministic.
-    fn ranked(&self, set: impl Iterator<Item = usize>, best_first: bool) -> Vec<usize> {
-        let mut v: Vec<usize> = set.collect();
-        v.sort_by(|a, b| {
-            let o = self.utility(*a).total_cmp(&self.utility(*b)).then(b.cmp(a));
-            if best_first {
-                o.reverse()
-            } else {
-                o
-            }
-        });
-        v
+    /// Candidates within the radius of `p` (itself included), with their utility ≥ 0.
+    fn around(&self, p: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let lo = p.saturating_sub(self.nms_radius);
+        let hi = p.saturating_add(self.nms_radius);
+        self.candidates
+            .range(lo..=hi)
+            .map(|(&x, &u)| (x, u.max(0.0)))
     }
 
-    fn rebalance(&mut self) {
-        let before = self.keys.clone();
-        // Decrease: prune the lowest-utility key frames.
-        if self.keys.len() > self.budget {
-            let worst_first = self.ranked(self.keys.iter().copied(), false);
-            let excess = self.keys.len() - self.budget;
-            for p in worst_first.into_iter().take(excess) {
-                self.keys.remove(&p);
+    /// For every candidate, how many key frames lie within the radius of it.
+    fn cover_counts(&self) -> BTreeMap<usize, usize> {
+        let mut counts: BTreeMap<usize, usize> = self.candidates.keys().map(|&x| (x, 0)).collect();
+        for &k in &self.keys {
+            for (x, _) in self.around(k) {
+                if let Some(c) = counts.get_mut(&x) {
+                    *c += 1;
+                }
             }
         }
-        // Increase: add the most informative candidates.
-        if self.keys.len() < self.budget {
-            let outside = self.ranked(
-                self.candidates
-                    .keys()
-                    .copied()
-                    .filter(|p| !self.keys.contains(p)),
-                true,
-            );
-            let room = self.budget - self.keys.len();
-            self.keys.extend(outside.into_iter().take(room));
+        counts
+    }
+
+    /// Utility the coverage loses when key frame `k` goes.
+    fn loss(&self, k: usize, counts: &BTreeMap<usize, usize>) -> f64 {
+        self.around(k)
+            .filter(|(x, _)| counts.get(x) == Some(&1))
+            .map(|(_, u)| u)
+            .sum()
+    }
+
+    /// Utility the coverage gains when `c` joins, after `removed` (if any) has gone.
+    fn gain(&self, c: usize, counts: &BTreeMap<usize, usize>, removed: Option<usize>) -> f64 {
+        let r = self.nms_radius;
+        self.around(c)
+            .filter(|(x, _)| {
+                let n = counts.get(x).copied().unwrap_or(0);
+                let freed = removed.is_some_and(|k| k.abs_diff(*x) <= r);
+                n == usize::from(freed)
+            })
+            .map(|(_, u)| u)
+            .sum()
+    }
+
+    /// The key frame to prune first: the least coverage lost, then the lowest utility, then
+    /// the later position.
+    fn weakest_key(&self) -> Option<usize> {
+        let counts = self.cover_counts();
+        self.keys
+            .iter()
+            .map(|&k| (self.loss(k, &counts), self.utility(k), k))
+            .min_by(|a, b| {
+                a.0.total_cmp(&b.0)
+                    .then(a.1.total_cmp(&b.1))
+                    .then(b.2.cmp(&a.2))
+            })
+            .map(|(_, _, k)| k)
+    }
+
+    /// The candidate to add first: the most coverage gained, then the best utility, then
+    /// the earlier position.
+    fn strongest_outside(&self) -> Option<usize> {
+        let counts = self.cover_counts();
+        self.candidates
+            .keys()
+            .filter(|p| !self.keys.contains(p))
+            .map(|&c| (self.gain(c, &counts, None), self.utility(c), c))
+            .max_by(|a, b| {
+                a.0.total_cmp(&b.0)
+                    .then(a.1.total_cmp(&b.1))
+                    .then(b.2.cmp(&a.2))
+            })
+            .map(|(_, _, c)| c)
+    }
+
+    fn rebalance(&mut self, swap: bool) {
+        let before = self.keys.clone();
+        // Decrease: prune the weakest key frames.
+        while self.keys.len() > self.budget {
+            match self.weakest_key() {
+                Some(k) => self.keys.remove(&k),
+                None => break,
+            };
         }
-        // Hysteresis: swap only when a candidate beats the weakest key frame by > margin.
+        // Increase: add the most informative candidates.
+        while self.keys.len() < self.budget {
+            match self.strongest_outside() {
+                Some(c) => self.keys.insert(c),
+                None => break,
+            };
+        }
+        if swap {
+            self.swap_with_hysteresis();
+        }
+        if self.keys != before {
+            self.revision += 1;
+        }
+    }
+
+    /// Hysteresis: the best single swap of a candidate for a key frame is made only when
+    /// it raises the covered utility by more than `margin`, or keeps it and the candidate's
+    /// own utility beats the key frame's by more than `margin`. Radius 0 covers a frame's
+    /// own utility only, so this is "a candidate must beat the weakest key frame by the
+    /// margin". The covered utility never falls and every swap raises it or the key frames'
+    /// utility by more than the margin (or strictly), so the loop ends.
+    fn swap_with_hysteresis(&mut self) {
+        const EPS: f64 = 1e-12;
         loop {
-            let best_out = self
-                .ranked(
-                    self.candidates
-                        .keys()
-                        .copied()
-                        .filter(|p| !self.keys.contains(p)),
-                    true,
-                )
-                .first()
-                .copied();
-            let worst_in = self
-                .ranked(self.keys.iter().copied(), false)
-                .first()
-                .copied();
-            match (best_out, worst_in) {
-                (Some(c), Some(k)) if self.utility(c) > self.utility(k) + self.margin => {
+            let counts = self.cover_counts();
+            let mut best: Option<(usize, usize, f64, f64)> = None;
+            for &c in self.candidates.keys().filter(|p| !self.keys.contains(p)) {
+                for &k in &self.keys {
+                    let delta = self.gain(c, &counts, Some(k)) - self.loss(k, &counts);
+                    let lift = self.utility(c) - self.utility(k);
+                    let better = match best {
+                        None => true,
+                        Some((_, _, d, l)) => delta > d + EPS || (delta > d - EPS && lift > l),
+                    };
+                    if better {
+                        best = Some((c, k, delta, lift));
+                    }
+                }
+            }
+            match best {
+                Some((c, k, delta, lift))
+                    if delta > self.margin + EPS || (delta > -EPS && lift > self.margin) =>
+                {
                     self.keys.remove(&k);
                     self.keys.insert(c);
                 }
                 _ => break,
             }
-        }
-        if self.keys != before {
-            self.revision += 1;
         }
     }
 }
@@ -254,5 +344,86 @@ mod tests {
         assert_eq!(kf.scores, vec![2.0, 3.0]);
         assert_eq!(kf.scored, vec![10, 20, 30]);
         assert_eq!(kf.budget, 2);
+    }
+
+    /// Two occurrences of a target: a long, well-scored one (10..=20, peak 3.0 at 15) and a
+    /// short, weaker one (60..=64, peak 2.0 at 62).
+    fn two_occurrences() -> Vec<(usize, f64)> {
+        let a = (10..=20).map(|p: usize| (p, 3.0 - 0.1 * p.abs_diff(15) as f64));
+        let b = (60..=64).map(|p: usize| (p, 2.0 - 0.1 * p.abs_diff(62) as f64));
+        a.chain(b).collect()
+    }
+
+    #[test]
+    fn nms_covers_a_second_occurrence() {
+        // By utility the whole budget goes to the peak of the first occurrence.
+        let mut top = KeyFrameSelector::new(3, 0.1);
+        assert_eq!(top.update(two_occurrences()), vec![14, 15, 16]);
+        // Radius 5: 15 covers all of 10..=20, so the second key frame is the one that
+        // covers the second occurrence (its peak, 62); with everything covered, the third
+        // slot takes the best remaining utility (14 before 16 on the tie).
+        let mut nms = KeyFrameSelector::new(3, 0.1).with_nms_radius(5);
+        assert_eq!(nms.update(two_occurrences()), vec![14, 15, 62]);
+        // Radius 4: 15 covers 11..=19, 62 the second occurrence, 14 then picks up 10; the
+        // swap 15 -> 16 covers 20 as well (gain 2.5 + 2.6 against a loss of 2.6 > margin).
+        let mut r4 = KeyFrameSelector::new(3, 0.1).with_nms_radius(4);
+        assert_eq!(r4.update(two_occurrences()), vec![14, 16, 62]);
+        // Everything is covered: a larger budget adds by utility.
+        assert_eq!(r4.set_budget(4), vec![14, 15, 16, 62]);
+    }
+
+    #[test]
+    fn nms_budget_changes_keep_eq_2_overlap() {
+        let mut s = KeyFrameSelector::new(3, 0.1).with_nms_radius(5);
+        let old = s.update(two_occurrences());
+        // Decrease: the redundant, weaker frame 14 goes first.
+        let down = s.set_budget(2);
+        assert_eq!(down, vec![15, 62]);
+        assert_eq!(overlap(&old, &down), 2);
+        // Increase: every old frame stays, the best remaining one joins.
+        let up = s.set_budget(3);
+        assert_eq!(up, vec![14, 15, 62]);
+        assert_eq!(overlap(&down, &up), 2);
+        let mut prev = up;
+        for b in [1usize, 6, 2, 9, 3, 3, 12] {
+            let old_b = prev.len();
+            let next = s.set_budget(b);
+            assert_eq!(next.len(), b.min(16));
+            assert!(
+                overlap(&prev, &next) >= old_b.min(b),
+                "{prev:?} -> {next:?}"
+            );
+            prev = next;
+        }
+    }
+
+    #[test]
+    fn nms_swaps_for_a_new_occurrence_and_not_for_noise() {
+        let first: Vec<(usize, f64)> = (10..=20)
+            .map(|p: usize| (p, 3.0 - 0.1 * p.abs_diff(15) as f64))
+            .collect();
+        let mut s = KeyFrameSelector::new(2, 0.1).with_nms_radius(5);
+        // Only one occurrence: both key frames in it.
+        assert_eq!(s.update(first.clone()), vec![14, 15]);
+        // A second occurrence appears in the buffer: the redundant key frame makes way for
+        // it although its utility is lower.
+        assert_eq!(s.update(two_occurrences()), vec![15, 62]);
+        let rev = s.key_frames(None, &[]).revision;
+        // Utilities of the kept frames wobble by less than the margin: nothing moves.
+        for round in 0..6 {
+            let d = if round % 2 == 0 { 0.05 } else { -0.05 };
+            let wobble: Vec<(usize, f64)> = two_occurrences()
+                .into_iter()
+                .map(|(p, u)| {
+                    if p == 61 || p == 63 {
+                        (p, u + 0.1 + d)
+                    } else {
+                        (p, u)
+                    }
+                })
+                .collect();
+            assert_eq!(s.update(wobble), vec![15, 62], "round {round}");
+        }
+        assert_eq!(s.key_frames(None, &[]).revision, rev);
     }
 }

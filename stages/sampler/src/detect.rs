@@ -141,6 +141,30 @@ impl Utility {
         }
     }
 
+    /// The utility of Algorithm 1 for `params`: [`Self::new`] with its weights, and with
+    /// [`crate::IterativeParams::promote_cues`] a grounding without targets has its cues
+    /// weighted as targets.
+    pub fn from_params(grounding: &Grounding, params: &crate::IterativeParams) -> Self {
+        if params.promote_cues && grounding.targets.is_empty() {
+            let promoted = Grounding {
+                targets: grounding.cues.clone(),
+                cues: Vec::new(),
+            };
+            return Self::new(
+                &promoted,
+                params.w_target,
+                params.w_cue,
+                params.min_confidence,
+            );
+        }
+        Self::new(
+            grounding,
+            params.w_target,
+            params.w_cue,
+            params.min_confidence,
+        )
+    }
+
     /// True when `label` is a target or a cue.
     pub fn is_relevant(&self, label: &str) -> bool {
         self.targets.contains_key(label) || self.cues.contains_key(label)
@@ -159,7 +183,9 @@ impl Utility {
     /// `α_i = Σ_{ℓ∈O∩T} w_T^ℓ d^ℓ + Σ_{ℓ∈O∩C} w_C^ℓ d^ℓ` with `d^ℓ` the best confidence of
     /// label ℓ in the frame; `None` when `O_i ∩ (T ∪ C) = ∅` (line 5 skips the frame).
     pub fn alpha(&self, detections: &[Detection]) -> Option<f64> {
-        let mut best: HashMap<&str, f64> = HashMap::new();
+        // Ordered, so the sum (and every tie between utilities downstream) is the same on
+        // every run.
+        let mut best: BTreeMap<&str, f64> = BTreeMap::new();
         for d in detections {
             let score = d.score as f64;
             if !score.is_finite() || score < self.min_confidence || !self.is_relevant(&d.label) {
@@ -242,5 +268,35 @@ mod tests {
         assert_eq!(d[0].detections.len(), 1);
         assert!(d[1].detections.is_empty());
         assert!(o.detect(&[2]).is_err());
+    }
+
+    #[test]
+    fn cues_are_promoted_only_without_targets() {
+        let paper = crate::IterativeParams::paper();
+        let promoting = crate::IterativeParams::default();
+        assert!(promoting.promote_cues && !paper.promote_cues);
+        let cue_only = Grounding {
+            targets: vec![],
+            cues: vec![wl("tv", 0.35), wl("bed", 0.2)],
+        };
+        let dets = [det("tv", 1.0), det("bed", 0.5)];
+        // w_C = 1.5: 1.5·0.35 + 1.5·0.2·0.5; promoted to w_T = 3: twice that.
+        let a = Utility::from_params(&cue_only, &paper)
+            .alpha(&dets)
+            .unwrap();
+        assert!((a - (0.525 + 0.15)).abs() < 1e-9, "{a}");
+        let b = Utility::from_params(&cue_only, &promoting)
+            .alpha(&dets)
+            .unwrap();
+        assert!((b - 2.0 * (0.525 + 0.15)).abs() < 1e-9, "{b}");
+        // With a target the cues keep w_C.
+        let with_target = Grounding {
+            targets: vec![wl("chair", 1.0)],
+            cues: cue_only.cues.clone(),
+        };
+        let c = Utility::from_params(&with_target, &promoting)
+            .alpha(&dets)
+            .unwrap();
+        assert!((c - (0.525 + 0.15)).abs() < 1e-9, "{c}");
     }
 }

@@ -159,7 +159,7 @@ impl Sampler for ExhaustiveSampler {
     ) -> Result<Selection, SamplerError> {
         let p = &self.params;
         p.validate()?;
-        let utility = Utility::new(grounding, p.w_target, p.w_cue, p.min_confidence);
+        let utility = Utility::from_params(grounding, p);
         let bounds = SigmaBounds::new(p.window, p.band_k);
         let mut timed = TimedDetector::new(detector);
         let mut scores = vec![0.0; len];

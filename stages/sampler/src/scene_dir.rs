@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::eval::VisibleInstance;
 use crate::similarity::{FrameSource, HistogramSimilarity};
 use crate::SamplerError;
 
@@ -52,6 +53,8 @@ pub struct SceneData {
     pub name: String,
     /// Per frame: label -> visible pixels (instances of one label summed).
     pub visibility: Vec<BTreeMap<String, u64>>,
+    /// Per frame: the object instances visible, with their pixels.
+    pub instances: Vec<Vec<VisibleInstance>>,
     /// Every object label of the scene (the oracle detector's vocabulary).
     pub labels: Vec<String>,
     pub fps: f64,
@@ -120,16 +123,19 @@ pub fn load_scene(dir: &Path, window: usize, bins: usize) -> Result<SceneData, S
     paths.sort();
     let n = paths.len();
     let mut visibility = vec![BTreeMap::new(); n];
+    let mut instances = vec![Vec::new(); n];
     for f in &vis.frames {
-        let Some(slot) = usize::try_from(f.index)
-            .ok()
-            .and_then(|i| visibility.get_mut(i))
-        else {
+        let Some(i) = usize::try_from(f.index).ok().filter(|&i| i < n) else {
             continue;
         };
         for v in &f.visible {
             if let Some(l) = label_of.get(&v.id) {
-                *slot.entry(l.to_string()).or_insert(0) += v.pixels;
+                *visibility[i].entry(l.to_string()).or_insert(0) += v.pixels;
+                instances[i].push(VisibleInstance {
+                    id: v.id,
+                    label: l.to_string(),
+                    pixels: v.pixels,
+                });
             }
         }
     }
@@ -159,6 +165,7 @@ pub fn load_scene(dir: &Path, window: usize, bins: usize) -> Result<SceneData, S
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default(),
         visibility,
+        instances,
         labels,
         fps: info.fps,
         similarity,

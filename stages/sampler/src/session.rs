@@ -29,6 +29,13 @@ impl SamplerSession {
         }
     }
 
+    /// Temporal non-maximum suppression of the budgeted key frames (see
+    /// [`KeyFrameSelector::with_nms_radius`]).
+    pub fn with_nms_radius(mut self, radius: usize) -> Self {
+        self.selector = self.selector.with_nms_radius(radius);
+        self
+    }
+
     /// Stage kind of the sampler.
     pub fn name(&self) -> &'static str {
         self.sampler.name()

@@ -110,6 +110,12 @@ macro_rules! sampler_params {
                 Some("0.1"),
                 "hysteresis: a candidate must beat a key frame by this much to replace it",
             ),
+            ParamDecl::new(
+                "nms_radius",
+                ParamType::Int,
+                Some("4"),
+                "temporal NMS of the budgeted key frames: one within this many positions of another is redundant (0 = rank by utility, the paper's rule)",
+            ),
             ParamDecl::new("seed", ParamType::Int, Some("0"), "seed of SAMPLE"),
             ParamDecl::new(
                 "fps",
@@ -120,8 +126,32 @@ macro_rules! sampler_params {
             ParamDecl::new(
                 "mask_selected",
                 ParamType::Bool,
-                Some("false"),
+                Some("true"),
                 "also mask frames already at S >= gamma out of P (false = the paper's rule)",
+            ),
+            ParamDecl::new(
+                "explore",
+                ParamType::Float,
+                Some("0.0"),
+                "exploration share of SAMPLE: (1 - e) NORMALIZE(S * N) + e uniform (0 = the paper's rule)",
+            ),
+            ParamDecl::new(
+                "min_gap",
+                ParamType::Int,
+                Some("3"),
+                "smallest distance between a sampled frame and every scored one (1 = the paper's rule)",
+            ),
+            ParamDecl::new(
+                "drop_scored_misses",
+                ParamType::Bool,
+                Some("false"),
+                "do not select frames DETECT scored and found empty (false = the paper's rule)",
+            ),
+            ParamDecl::new(
+                "promote_cues",
+                ParamType::Bool,
+                Some("true"),
+                "weight the cues as targets when the grounding has no target (false = the paper's rule)",
             ),
             ParamDecl::new(
                 "hist_bins",
@@ -185,9 +215,14 @@ pub struct Params {
     pub min_confidence: f64,
     pub budget: i64,
     pub margin: f64,
+    pub nms_radius: i64,
     pub seed: i64,
     pub fps: f64,
     pub mask_selected: bool,
+    pub explore: f64,
+    pub min_gap: i64,
+    pub drop_scored_misses: bool,
+    pub promote_cues: bool,
     pub hist_bins: i64,
 }
 
@@ -209,6 +244,10 @@ impl Params {
             min_confidence: self.min_confidence,
             seed: self.seed as u64,
             mask_selected: self.mask_selected,
+            explore: self.explore,
+            min_gap: non_negative("min_gap", self.min_gap)?,
+            drop_scored_misses: self.drop_scored_misses,
+            promote_cues: self.promote_cues,
         };
         p.validate()?;
         anyhow::ensure!(
@@ -384,6 +423,7 @@ pub struct SamplerStage {
     scored_fraction: f64,
     budget: usize,
     margin: f64,
+    nms_radius: usize,
     fps: f64,
     hist_bins: usize,
 }
@@ -406,6 +446,7 @@ impl Stage for SamplerStage {
             scored_fraction: p.scored_fraction,
             budget,
             margin: p.margin,
+            nms_radius: non_negative("nms_radius", p.nms_radius)?,
             fps: p.fps,
             hist_bins: p.hist_bins as usize,
         })
@@ -477,7 +518,8 @@ impl Stage for SamplerStage {
         }
         let sampler = sampler_by_name(&self.kind, &params, self.budget, fps_in_positions)?;
         let budget = if self.budget == 0 { len } else { self.budget };
-        let mut session = SamplerSession::new(sampler, budget, self.margin);
+        let mut session =
+            SamplerSession::new(sampler, budget, self.margin).with_nms_radius(self.nms_radius);
         let mut sim = HistogramWindows(
             index_of
                 .iter()
@@ -584,6 +626,8 @@ mod tests {
         }
         let it: Params = serde_json::from_value(defaults(&ITERATIVE)).unwrap();
         assert_eq!(it.budget, 16);
+        // The budgeted key frames use the NMS radius the benchmark chose.
+        assert_eq!(it.nms_radius as usize, crate::eval::DEFAULT_NMS_RADIUS);
         let all: Params = serde_json::from_value(defaults(&ALL)).unwrap();
         assert_eq!(all.budget, 0);
     }

@@ -88,6 +88,29 @@ fn hand_built_scores_select_the_known_set() {
 }
 
 #[test]
+fn scored_misses_can_be_kept_out_of_the_selection() {
+    // Targets at 3 and 5, frame 4 scored and empty; σ = 1.5: S[4] = 2 · 2·e^{−1/4.5} = 3.2.
+    let mut labels = vec![vec![]; 9];
+    labels[3] = vec!["chair"];
+    labels[5] = vec!["chair"];
+    let run = |drop: bool| {
+        let params = IterativeParams {
+            drop_scored_misses: drop,
+            ..one_pass(9)
+        };
+        let mut s = IterativeSearch::new(9, &grounding(), params).unwrap();
+        s.run(
+            &mut scripted(labels.clone()),
+            &mut PrecomputedSimilarity(vec![1.0; 9]),
+        )
+        .unwrap()
+    };
+    // The paper's line 13 keeps every frame at S ≥ γ, the empty frame 4 included.
+    assert_eq!(run(false).selected, vec![2, 3, 4, 5, 6]);
+    assert_eq!(run(true).selected, vec![3, 5]);
+}
+
+#[test]
 fn neighbouring_cues_accumulate_past_gamma() {
     let mut labels = vec![vec![]; 8];
     labels[4] = vec!["tv"];
@@ -116,11 +139,12 @@ fn search_zooms_in_on_hits_and_never_rescores() {
             }
         })
         .collect();
+    // The paper's SAMPLE (P ∝ S over unvisited frames); the spaced search is tested below.
     let params = IterativeParams {
         iterations: 20,
         batch: 3,
         seed: 7,
-        ..IterativeParams::default()
+        ..IterativeParams::paper()
     };
     let run = |seed: u64| {
         let mut p = params.clone();
@@ -202,6 +226,7 @@ fn bench_reports_every_sampler_with_the_oracle() {
         grounding: grounding(),
         similarity: vec![0.9; len],
         fps: 10.0,
+        instances: vec![],
     };
     let report = bench_sampler(&[scene], &BenchConfig::default()).unwrap();
     let json = serde_json::to_value(&report).unwrap();
@@ -259,7 +284,7 @@ fn mask_selected_sends_the_batch_past_selected_frames() {
                 batch: 1,
                 seed,
                 mask_selected: mask,
-                ..IterativeParams::default()
+                ..IterativeParams::paper()
             };
             let mut s = IterativeSearch::new(len, &grounding(), params).unwrap();
             let mut sim = PrecomputedSimilarity(vec![1.0; len]);
@@ -286,6 +311,125 @@ fn mask_selected_sends_the_batch_past_selected_frames() {
         } else {
             // The paper's rule samples already-selected neighbours most of the time.
             assert!(violations > 20, "only {violations}");
+        }
+    }
+}
+
+/// Segment `lo..hi` of `len` frames holds the target; everything else is empty.
+fn segment(len: usize, lo: usize, hi: usize) -> Vec<Vec<&'static str>> {
+    (0..len)
+        .map(|p| {
+            if (lo..hi).contains(&p) {
+                vec!["chair"]
+            } else {
+                vec![]
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn spaced_search_keeps_its_gap_and_extends_found_segments() {
+    // 300 frames, the target only in 140..170; 30 frames scored (10%).
+    let len = 300;
+    let labels = segment(len, 140, 170);
+    let run = |params: IterativeParams| {
+        let mut s = IterativeSearch::new(len, &grounding(), params).unwrap();
+        s.run(
+            &mut scripted(labels.clone()),
+            &mut PrecomputedSimilarity(vec![0.8; len]),
+        )
+        .unwrap()
+    };
+    let base = IterativeParams {
+        iterations: 15,
+        batch: 2,
+        ..IterativeParams::default()
+    };
+    assert_eq!(base.min_gap, 3);
+    let (mut found_spaced, mut found_blind) = (0usize, 0usize);
+    for seed in 0..20 {
+        let out = run(IterativeParams {
+            seed,
+            ..base.clone()
+        });
+        assert_eq!(out.scored.len(), 30);
+        let mut scored = out.scored.clone();
+        scored.sort_unstable();
+        // No two scored frames closer than the gap (there is room for all 30).
+        assert!(scored.windows(2).all(|w| w[1] - w[0] >= 3), "{scored:?}");
+        found_spaced += out
+            .selected
+            .iter()
+            .filter(|p| (140..170).contains(*p))
+            .count();
+        // The same gap with the evidence ignored (ε = 1: uniform among the free frames).
+        let blind = run(IterativeParams {
+            seed,
+            explore: 1.0,
+            ..base.clone()
+        });
+        found_blind += blind
+            .selected
+            .iter()
+            .filter(|p| (140..170).contains(*p))
+            .count();
+    }
+    // Following the evidence one gap outward covers far more of the segment than spreading
+    // the same detector calls blindly.
+    assert!(
+        found_spaced as f64 >= 1.5 * found_blind as f64,
+        "spaced {found_spaced} vs blind {found_blind}"
+    );
+}
+
+#[test]
+fn departures_beat_the_paper_on_sparse_videos_too() {
+    // The benchmark scenes are dense (most frames show a target or cue); here the targets
+    // fill 15 % and 7 % of the video. The defaults must not trade that regime away.
+    for (len, segs) in [
+        (240usize, vec![(40usize, 60usize), (150, 165)]),
+        (600, vec![(100, 112), (380, 390), (500, 520)]),
+    ] {
+        let visibility: Vec<BTreeMap<String, u64>> = (0..len)
+            .map(|p| {
+                let mut m = BTreeMap::new();
+                if segs.iter().any(|(a, b)| (*a..*b).contains(&p)) {
+                    m.insert("chair".to_string(), 5000);
+                }
+                m
+            })
+            .collect();
+        let scene = BenchScene {
+            name: "sparse".into(),
+            visibility,
+            grounding: grounding(),
+            similarity: vec![0.8; len],
+            fps: 10.0,
+            instances: vec![],
+        };
+        for fraction in [0.1, 0.25] {
+            let cfg = BenchConfig {
+                scored_fraction: Some(fraction),
+                seeds: (0..10).collect(),
+                budget: 0,
+                ..BenchConfig::default()
+            };
+            let r = bench_sampler(std::slice::from_ref(&scene), &cfg).unwrap();
+            let (ours, paper) = (r.samplers["iterative"].f1, r.samplers["iterative.paper"].f1);
+            let uniform = r.samplers["uniform"].f1;
+            assert!(
+                ours >= paper - 0.01,
+                "{len} frames, {fraction}: {ours} vs paper {paper}"
+            );
+            if fraction < 0.2 {
+                // Short of detector calls, spacing them is worth more.
+                assert!(
+                    ours > paper + 0.05,
+                    "{len} frames, {fraction}: {ours} vs {paper}"
+                );
+            }
+            assert!(ours > uniform + 0.5, "{ours} vs uniform {uniform}");
         }
     }
 }
