@@ -265,6 +265,7 @@ impl OutputStream {
         fill: &mut dyn FnMut(&mut [u8]),
         flags: u32,
     ) -> Result<(), TransportError> {
+        let _timer = self.meter.transport();
         if self.closed {
             return Err(TransportError::CorruptMessage(format!(
                 "send on closed port '{}'",
@@ -628,6 +629,7 @@ impl InputPort {
 
     /// Blocks until the next message, the end of the stream or `timeout` (None = forever).
     pub fn recv_timeout(&mut self, timeout: Option<Duration>) -> Result<Recv, TransportError> {
+        let _timer = self.meter.transport();
         let start = Instant::now();
         let mut just_waited = false;
         loop {
@@ -668,6 +670,7 @@ impl InputPort {
     /// The next message if one is queued; never blocks. `None` also when the stream ended
     /// (see [`InputPort::is_ended`]).
     pub fn try_recv(&mut self) -> Result<Option<Received>, TransportError> {
+        let _timer = self.meter.transport();
         if self.ended {
             return Ok(None);
         }
@@ -767,6 +770,7 @@ pub fn recv_any(
     if n == 0 {
         return Ok(None);
     }
+    let _timer = inputs[0].meter.transport();
     loop {
         for input in inputs.iter() {
             input.drain_events()?;

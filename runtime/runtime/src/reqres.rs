@@ -133,6 +133,7 @@ impl ServerPort {
     /// Blocks until the next request; `None` once every client has disconnected (or no
     /// client is wired).
     pub fn recv(&mut self) -> Result<Option<Request>, TransportError> {
+        let _timer = self.meter.transport();
         if self.clients == 0 {
             return Ok(None);
         }
@@ -398,6 +399,7 @@ impl ClientPort {
         blob_len: usize,
         mut fill: F,
     ) -> Result<Response, TransportError> {
+        let _timer = self.meter.transport();
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
         let loan_len = Layout::loan_len(meta.len(), blob_len);
         let Some(client) = self.client.as_ref() else {

@@ -39,6 +39,11 @@ pub struct NodeStats {
     /// Time in the stage's own work: wall time minus time blocked in runtime waits.
     pub busy_ms: f64,
     pub blocked_ms: f64,
+    /// Time inside the runtime's send/receive/request calls, minus the waits counted in
+    /// `blocked_ms`: serialising meta, loaning and publishing samples, draining events,
+    /// receiving and parsing (and the stage's in-place blob writes, so an upper bound).
+    #[serde(default)]
+    pub transport_ms: f64,
     pub messages_in: u64,
     pub messages_out: u64,
     pub bytes_in: u64,
@@ -46,6 +51,28 @@ pub struct NodeStats {
     /// `ok`, `stopped` or `error: ...`.
     pub outcome: String,
     pub ports: Vec<PortStats>,
+}
+
+/// Guard of one timed transport call (see [`Meter::transport`]).
+pub(crate) struct TransportTimer {
+    meter: Meter,
+    start: std::time::Instant,
+    blocked_at_start: Duration,
+    outermost: bool,
+}
+
+impl Drop for TransportTimer {
+    fn drop(&mut self) {
+        let inner = &self.meter.inner;
+        inner
+            .transport_depth
+            .set(inner.transport_depth.get().saturating_sub(1));
+        if self.outermost {
+            let waited = self.meter.blocked().saturating_sub(self.blocked_at_start);
+            let spent = self.start.elapsed().saturating_sub(waited);
+            inner.transport.set(inner.transport.get() + spent);
+        }
+    }
 }
 
 /// Shared counters of one process: every port registers here.
@@ -57,6 +84,9 @@ pub struct Meter {
 #[derive(Debug, Default)]
 struct MeterInner {
     blocked: Cell<Duration>,
+    transport: Cell<Duration>,
+    /// Nesting depth of transport calls, so that only the outermost one is timed.
+    transport_depth: Cell<u32>,
     ports: RefCell<Vec<Rc<RefCell<PortStats>>>>,
 }
 
@@ -85,6 +115,23 @@ impl Meter {
         self.inner.blocked.set(self.inner.blocked.get() + d);
     }
 
+    /// Times a runtime call from now until the guard drops, into `transport_ms`.
+    pub(crate) fn transport(&self) -> TransportTimer {
+        let depth = self.inner.transport_depth.get();
+        self.inner.transport_depth.set(depth + 1);
+        TransportTimer {
+            meter: self.clone(),
+            start: std::time::Instant::now(),
+            blocked_at_start: self.blocked(),
+            outermost: depth == 0,
+        }
+    }
+
+    /// Time spent inside transport calls so far, waits excluded.
+    pub fn transport_time(&self) -> Duration {
+        self.inner.transport.get()
+    }
+
     /// Time spent blocked in runtime waits so far.
     pub fn blocked(&self) -> Duration {
         self.inner.blocked.get()
@@ -110,6 +157,7 @@ impl Meter {
             wall_ms: wall.as_secs_f64() * 1e3,
             busy_ms: (wall - blocked).as_secs_f64() * 1e3,
             blocked_ms: blocked.as_secs_f64() * 1e3,
+            transport_ms: self.transport_time().as_secs_f64() * 1e3,
             outcome,
             ..NodeStats::default()
         };

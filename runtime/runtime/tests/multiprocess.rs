@@ -212,6 +212,15 @@ fn two_hundred_frames_arrive_intact_and_in_order() {
     assert_eq!((mid.messages_in, mid.messages_out), (200, 200));
     assert_eq!(run.stats("sink").messages_in, 200);
     assert!(mid.busy_ms <= mid.wall_ms);
+    // The passthrough only receives and sends: its transport time is measured (not zero)
+    // and is part of its busy time, never of its waits.
+    assert!(mid.transport_ms > 0.0, "transport {} ms", mid.transport_ms);
+    assert!(
+        mid.transport_ms <= mid.busy_ms + 1.0,
+        "transport {} ms > busy {} ms",
+        mid.transport_ms,
+        mid.busy_ms
+    );
     assert_no_leftovers(&run.prefix);
 }
 

@@ -435,6 +435,7 @@ impl<'a> Run<'a> {
                 bytes_in: None,
                 bytes_out: None,
                 busy_s: None,
+                transport_s: None,
                 shm_bytes: None,
                 counters: None,
             };
