@@ -79,3 +79,75 @@ fn every_shipped_graph_validates() {
         "expected the demo, paper and ablation graphs, found {n}"
     );
 }
+
+#[test]
+fn eval_answers_over_saved_memories_and_checks_the_answerer() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    render_random_scene(&scene, 12);
+    let name = sm_scene::SceneDir::open(&scene).unwrap().name();
+    let scene_arg = scene.to_str().unwrap();
+    // An earlier run's memories, laid out as `smrun eval --out` saves them.
+    let saved = dir.path().join("earlier");
+    std::fs::create_dir_all(saved.join("runs").join(&name)).unwrap();
+    std::fs::copy(
+        scene.join("gt/memory.json"),
+        saved.join("runs").join(&name).join("memory.json"),
+    )
+    .unwrap();
+    let gt = dir.path().join("gt");
+    let o = run(&[
+        "eval",
+        "--ground-truth-memory",
+        "--scenes",
+        scene_arg,
+        "--out",
+        gt.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let again = dir.path().join("again");
+    let o = run(&[
+        "eval",
+        "--memories-from",
+        saved.to_str().unwrap(),
+        "--scenes",
+        scene_arg,
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let overall = |p: &std::path::Path| read_json(&p.join("results.json"))["overall"].as_f64();
+    assert!(overall(&gt).is_some());
+    assert_eq!(overall(&again), overall(&gt), "same memory, same scores");
+    // A missing saved memory scores zero and is reported, never silently skipped.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = run(&[
+        "eval",
+        "--memories-from",
+        empty.to_str().unwrap(),
+        "--scenes",
+        scene_arg,
+        "--out",
+        dir.path().join("none").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("memory.json"), "{}", text(&o));
+    // The llama answerer needs its model: a usage error, exit code 2.
+    let o = run(&[
+        "eval",
+        "--ground-truth-memory",
+        "--answerer",
+        "llama",
+        "--scenes",
+        scene_arg,
+        "--out",
+        dir.path().join("llama").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("--answerer llama needs --model PATH (a GGUF file)"),
+        "{}",
+        text(&o)
+    );
+}

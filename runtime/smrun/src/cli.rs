@@ -102,6 +102,9 @@ pub struct AlignArgs {
     /// Depth: sensor (simulated sensor depth), or exact (ground-truth depth, an oracle).
     #[arg(long, default_value = "sensor", value_parser = ["sensor", "exact"])]
     pub depth: String,
+    /// Triangles each MST pair is checked in (0 = the paper's tree, no check).
+    #[arg(long, default_value_t = 2)]
+    pub verify_triangles: usize,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -240,6 +243,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 } else {
                     sm_align::scene_input::DepthChoice::Sensor
                 },
+                verify_triangles: a.verify_triangles,
                 ..DirBenchOptions::default()
             };
             let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)

@@ -38,6 +38,17 @@ pub struct EvalArgs {
     /// Answer over each scene's ground-truth memory instead of running a graph.
     #[arg(long, conflicts_with = "graph")]
     pub ground_truth_memory: bool,
+    /// Answer over the memories an earlier `smrun eval --out DIR` saved
+    /// (`DIR/runs/<scene>/memory.json`) instead of running a graph again.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["graph", "ground_truth_memory"])]
+    pub memories_from: Option<PathBuf>,
+    /// Who answers over the memories (default mode, --ground-truth-memory, --memories-from):
+    /// the geometric reasoner, or vlm.llama (`sm-vlm-llama ask`) with --model.
+    #[arg(long, default_value = "geometric", value_parser = ["geometric", "llama"])]
+    pub answerer: String,
+    /// GGUF model of --answerer llama.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// At most this many questions per scene (0 = all).
     #[arg(long, default_value_t = 0)]
     pub max_questions: usize,
@@ -92,21 +103,101 @@ fn prediction(answer: &serde_json::Value) -> String {
     }
 }
 
-fn answer_over(memory: &sm_memory::Memory, q: &Question) -> String {
-    let ask = sm_answer::Ask {
-        question: q.question.clone(),
-        options: q.options.clone().unwrap_or_default(),
-    };
-    let out = sm_answer::GeometricAnswerer.answer(memory, &ask);
-    prediction(&out.to_json())
+/// Who answers a question over a saved memory.
+enum Answering {
+    Geometric,
+    /// `sm-vlm-llama ask` per question (the model is loaded each time: slow, but it keeps
+    /// llama.cpp out of smrun).
+    Llama {
+        program: PathBuf,
+        model: PathBuf,
+    },
+}
+
+impl Answering {
+    fn from_args(a: &EvalArgs) -> Result<Self, Exit> {
+        match a.answerer.as_str() {
+            "llama" => {
+                let model = a.model.clone().ok_or_else(|| {
+                    Exit::usage("--answerer llama needs --model PATH (a GGUF file)")
+                })?;
+                if !model.is_file() {
+                    return Err(Exit::usage(format!(
+                        "--model {}: no such file",
+                        model.display()
+                    )));
+                }
+                let binary = sm_answer::stage::LLAMA.binary;
+                let program = crate::run::find_binary(binary).ok_or_else(|| {
+                    Exit::failure(format!(
+                        "{binary} not found next to smrun or on SM_STAGE_PATH: build it with \
+                         `cargo build -p sm-vlm-llama`"
+                    ))
+                })?;
+                Ok(Answering::Llama { program, model })
+            }
+            _ => Ok(Answering::Geometric),
+        }
+    }
+
+    /// The prediction for `q` over the memory saved at `path` (loaded as `memory`), or why
+    /// there is none.
+    fn answer(
+        &self,
+        path: &Path,
+        memory: &sm_memory::Memory,
+        q: &Question,
+    ) -> Result<String, String> {
+        let options = q.options.clone().unwrap_or_default();
+        match self {
+            Answering::Geometric => {
+                let ask = sm_answer::Ask {
+                    question: q.question.clone(),
+                    options,
+                };
+                Ok(prediction(
+                    &sm_answer::GeometricAnswerer.answer(memory, &ask).to_json(),
+                ))
+            }
+            Answering::Llama { program, model } => {
+                let mut cmd = std::process::Command::new(program);
+                cmd.arg("ask")
+                    .arg("--model")
+                    .arg(model)
+                    .arg("--memory")
+                    .arg(path)
+                    .arg("--question")
+                    .arg(&q.question)
+                    .arg("--json");
+                for o in &options {
+                    cmd.arg(format!("--option={o}"));
+                }
+                let out = cmd
+                    .output()
+                    .map_err(|e| format!("running {}: {e}", program.display()))?;
+                if !out.status.success() {
+                    return Err(format!(
+                        "{} {}: {}",
+                        program.display(),
+                        out.status,
+                        String::from_utf8_lossy(&out.stderr).trim()
+                    ));
+                }
+                let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+                    .map_err(|e| format!("{}: reply is not JSON: {e}", program.display()))?;
+                Ok(prediction(&v))
+            }
+        }
+    }
 }
 
 pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
-    if a.graph.is_none() && !a.ground_truth_memory {
+    if a.graph.is_none() && !a.ground_truth_memory && a.memories_from.is_none() {
         return Err(Exit::usage(
-            "give a GRAPH to evaluate, or --ground-truth-memory",
+            "give a GRAPH to evaluate, --ground-truth-memory or --memories-from DIR",
         ));
     }
+    let answering = Answering::from_args(a)?;
     let scenes = collect_scenes(&a.scenes)?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Exit::usage(format!("--out {}: {e}", a.out.display())))?;
@@ -124,12 +215,37 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
     let mut results: Vec<QuestionResult> = Vec::new();
     let mut failures = 0usize;
     for (scene_path, name, questions) in &work {
-        if a.ground_truth_memory {
-            let memory = sm_memory::Memory::load(scene_path.join("gt/memory.json"))
-                .map_err(|e| Exit::usage(e.to_string()))?;
-            for q in questions {
-                results.push(QuestionResult::new(q, answer_over(&memory, q)));
-                bar.inc(1);
+        let saved = if a.ground_truth_memory {
+            Some(scene_path.join("gt/memory.json"))
+        } else {
+            a.memories_from
+                .as_ref()
+                .map(|d| d.join("runs").join(name).join("memory.json"))
+        };
+        if let Some(path) = saved {
+            match sm_memory::Memory::load(&path) {
+                Ok(memory) => {
+                    for q in questions {
+                        let pred = answering.answer(&path, &memory, q).unwrap_or_else(|e| {
+                            failures += 1;
+                            bar.println(format!("{name}: {}: {e}", q.id));
+                            String::new()
+                        });
+                        results.push(QuestionResult::new(q, pred));
+                        bar.inc(1);
+                    }
+                }
+                // A ground-truth memory is part of the scene: missing is a usage error. A
+                // saved pipeline memory may be missing because that graph run failed.
+                Err(e) if a.ground_truth_memory => return Err(Exit::usage(e.to_string())),
+                Err(e) => {
+                    failures += 1;
+                    bar.println(format!("{name}: {e}"));
+                    for q in questions {
+                        results.push(QuestionResult::new(q, ""));
+                        bar.inc(1);
+                    }
+                }
             }
             continue;
         }
@@ -186,15 +302,23 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
             };
             let memory = match execute(&req) {
                 Ok(out) => {
-                    sm_memory::Memory::load(out.join("memory.json")).map_err(|e| e.to_string())
+                    let path = out.join("memory.json");
+                    sm_memory::Memory::load(&path)
+                        .map(|m| (path, m))
+                        .map_err(|e| e.to_string())
                 }
                 Err(e) => Err(e.message),
             };
             let secs = started.elapsed().as_secs_f64() / questions.len().max(1) as f64;
             match memory {
-                Ok(m) => {
+                Ok((path, m)) => {
                     for q in questions {
-                        let mut r = QuestionResult::new(q, answer_over(&m, q));
+                        let pred = answering.answer(&path, &m, q).unwrap_or_else(|e| {
+                            failures += 1;
+                            bar.println(format!("{name}: {}: {e}", q.id));
+                            String::new()
+                        });
+                        let mut r = QuestionResult::new(q, pred);
                         r.seconds = Some(secs);
                         results.push(r);
                         bar.inc(1);
@@ -219,11 +343,16 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
         .clone()
         .unwrap_or_else(|| match (&a.graph, a.ground_truth_memory) {
             (_, true) => "ground-truth memory".to_string(),
+            (None, false) => a
+                .memories_from
+                .as_ref()
+                .and_then(|d| d.file_name())
+                .map(|s| format!("memories of {}", s.to_string_lossy()))
+                .unwrap_or_default(),
             (Some(g), _) => g
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default(),
-            _ => String::new(),
         });
     let table = sm_scene::format_table(&[(row, scores)]);
     let _ = std::fs::write(a.out.join("table.txt"), &table);
@@ -232,7 +361,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
         println!();
     }
     eprintln!(
-        "{} scenes, {} questions, {} failed graph runs; results in {}",
+        "{} scenes, {} questions, {} failures; results in {}",
         work.len(),
         results.len(),
         failures,

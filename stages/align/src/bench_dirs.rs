@@ -43,6 +43,8 @@ pub struct DirBenchOptions {
     pub similarity: BenchSimilarity,
     pub depth: DepthChoice,
     pub xfeat: XFeatConfig,
+    /// `align.mst`'s triangle check ([`crate::tree::MstParams::verify_triangles`]).
+    pub verify_triangles: usize,
 }
 
 impl Default for DirBenchOptions {
@@ -53,6 +55,7 @@ impl Default for DirBenchOptions {
             similarity: BenchSimilarity::Embedding,
             depth: DepthChoice::Sensor,
             xfeat: XFeatConfig::default(),
+            verify_triangles: crate::tree::MstParams::default().verify_triangles,
         }
     }
 }
@@ -158,6 +161,7 @@ pub fn bench_scene_dirs(
         oracle: oracle.clone(),
         ..BenchParams::default()
     };
+    params.mst.verify_triangles = opts.verify_triangles;
     let noise = match opts.depth {
         DepthChoice::Sensor => DepthNoise::for_source("sensor"),
         DepthChoice::Exact => DepthNoise::EXACT,

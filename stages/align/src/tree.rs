@@ -303,9 +303,10 @@ where
 }
 
 /// Checks `b_from_a` in triangles `a -> k -> b` through the most similar third frames:
-/// `Err` when no triangle agrees and at least one disagrees while both of its other pairs
-/// have more inliers than this one (the third pairs are less similar, so a disagreement is
-/// only blamed on this pair when it is the least supported of the three).
+/// `Err` when no triangle agrees and either two or more disagree (two independent paths
+/// outvote the pair), or one disagrees while both of its other pairs have more inliers than
+/// this one (the third pairs are less similar, so a single disagreement is only blamed on
+/// this pair when it is the least supported of the three).
 fn verify_in_triangles<F>(
     pairs: &mut PairResults<F>,
     similarity: &[f64],
@@ -328,7 +329,7 @@ where
         .filter(|(w, _)| *w >= params.min_similarity)
         .collect();
     thirds.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
-    let (mut inconsistent, mut worst_rot, mut worst_t) = (0usize, 0.0f64, 0.0f64);
+    let (mut disagree, mut blamed, mut worst_rot, mut worst_t) = (0usize, 0usize, 0.0f64, 0.0f64);
     for &(_, k) in thirds.iter().take(params.verify_triangles) {
         let (Ok(k_from_a), Ok(b_from_k)) = (pairs.get(a, k), pairs.get(k, b)) else {
             continue;
@@ -339,13 +340,19 @@ where
         if rot <= params.max_cycle_rotation_deg && t <= params.max_cycle_translation_m {
             return Ok(());
         }
-        if candidate.inliers >= k_from_a.inliers.min(b_from_k.inliers) {
-            continue;
+        disagree += 1;
+        if candidate.inliers < k_from_a.inliers.min(b_from_k.inliers) {
+            blamed += 1;
         }
-        inconsistent += 1;
         worst_rot = worst_rot.max(rot);
         worst_t = worst_t.max(t);
     }
+    // Two independent paths that both disagree outvote the pair whatever its support.
+    let inconsistent = if blamed > 0 || disagree >= 2 {
+        disagree
+    } else {
+        0
+    };
     if inconsistent == 0 {
         Ok(())
     } else {

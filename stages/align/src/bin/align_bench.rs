@@ -1,5 +1,5 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
-//! [--similarity embed|oracle] [--depth sensor|exact]`: the same report as
+//! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]`: the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
 //! smrun.
 
@@ -52,6 +52,10 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                     "exact" => DepthChoice::Exact,
                     v => bail!("--depth must be sensor or exact, got {v}"),
                 };
+                i += 1;
+            }
+            "--verify-triangles" => {
+                opts.verify_triangles = value(i)?.parse().context("--verify-triangles")?;
                 i += 1;
             }
             "--json" => {}
