@@ -103,6 +103,16 @@ fn prediction(answer: &serde_json::Value) -> String {
     }
 }
 
+/// Prints a failure above the progress bar, or to stderr when there is no bar (not a
+/// terminal: indicatif would drop the line and the log would not say what failed).
+fn report(bar: &indicatif::ProgressBar, line: String) {
+    if bar.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
 /// Who answers a question over a saved memory.
 enum Answering {
     Geometric,
@@ -228,7 +238,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                     for q in questions {
                         let pred = answering.answer(&path, &memory, q).unwrap_or_else(|e| {
                             failures += 1;
-                            bar.println(format!("{name}: {}: {e}", q.id));
+                            report(&bar, format!("{name}: {}: {e}", q.id));
                             String::new()
                         });
                         results.push(QuestionResult::new(q, pred));
@@ -240,7 +250,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 Err(e) if a.ground_truth_memory => return Err(Exit::usage(e.to_string())),
                 Err(e) => {
                     failures += 1;
-                    bar.println(format!("{name}: {e}"));
+                    report(&bar, format!("{name}: {e}"));
                     for q in questions {
                         results.push(QuestionResult::new(q, ""));
                         bar.inc(1);
@@ -271,7 +281,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                     Ok(out) => read_answer(&out),
                     Err(e) => {
                         failures += 1;
-                        bar.println(format!("{}: {}: {}", name, q.id, e.message));
+                        report(&bar, format!("{}: {}: {}", name, q.id, e.message));
                         String::new()
                     }
                 };
@@ -315,7 +325,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                     for q in questions {
                         let pred = answering.answer(&path, &m, q).unwrap_or_else(|e| {
                             failures += 1;
-                            bar.println(format!("{name}: {}: {e}", q.id));
+                            report(&bar, format!("{name}: {}: {e}", q.id));
                             String::new()
                         });
                         let mut r = QuestionResult::new(q, pred);
@@ -326,7 +336,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 }
                 Err(e) => {
                     failures += 1;
-                    bar.println(format!("{name}: graph failed: {e}"));
+                    report(&bar, format!("{name}: graph failed: {e}"));
                     for q in questions {
                         results.push(QuestionResult::new(q, ""));
                         bar.inc(1);

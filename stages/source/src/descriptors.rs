@@ -35,8 +35,8 @@ pub const SCENE: StageDescriptor = StageDescriptor {
         ParamDecl::new(
             "fps",
             ParamType::Float,
-            Some("30.0"),
-            "frame rate of the recording, for timestamps",
+            Some("0.0"),
+            "frame rate of the recording, for timestamps (0 = the scene's gt/scene.json, else 30)",
         ),
     ],
 };
