@@ -295,7 +295,8 @@ impl OutputStream {
             let payload = uninit_as_bytes(sample.payload_mut());
             payload[..layout.meta_len].copy_from_slice(meta);
             payload[layout.meta_len..layout.blob_offset].fill(0);
-            fill(&mut payload[layout.blob_offset..layout.total()]);
+            self.meter
+                .stage_write(|| fill(&mut payload[layout.blob_offset..layout.total()]));
             payload[layout.total()..].fill(0);
             sample.user_header_mut().sent_at_ns = monotonic_ns();
             // SAFETY: every byte of the payload was written above (meta, padding, blob via

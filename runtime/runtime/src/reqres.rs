@@ -428,7 +428,8 @@ impl ClientPort {
             let payload = uninit_as_bytes(request.payload_mut());
             payload[..layout.meta_len].copy_from_slice(&meta);
             payload[layout.meta_len..layout.blob_offset].fill(0);
-            fill(&mut payload[layout.blob_offset..layout.total()]);
+            self.meter
+                .stage_write(|| fill(&mut payload[layout.blob_offset..layout.total()]));
             payload[layout.total()..].fill(0);
             request.user_header_mut().sent_at_ns = monotonic_ns();
             // SAFETY: meta, padding and blob were all written above.

@@ -40,8 +40,8 @@ pub struct NodeStats {
     pub busy_ms: f64,
     pub blocked_ms: f64,
     /// Time inside the runtime's send/receive/request calls, minus the waits counted in
-    /// `blocked_ms`: serialising meta, loaning and publishing samples, draining events,
-    /// receiving and parsing (and the stage's in-place blob writes, so an upper bound).
+    /// `blocked_ms` and the stage's own in-place blob writes: serialising meta, loaning and
+    /// publishing samples, draining events, receiving and parsing.
     #[serde(default)]
     pub transport_ms: f64,
     pub messages_in: u64,
@@ -58,6 +58,7 @@ pub(crate) struct TransportTimer {
     meter: Meter,
     start: std::time::Instant,
     blocked_at_start: Duration,
+    writes_at_start: Duration,
     outermost: bool,
 }
 
@@ -69,7 +70,11 @@ impl Drop for TransportTimer {
             .set(inner.transport_depth.get().saturating_sub(1));
         if self.outermost {
             let waited = self.meter.blocked().saturating_sub(self.blocked_at_start);
-            let spent = self.start.elapsed().saturating_sub(waited);
+            let written = inner
+                .stage_writes
+                .get()
+                .saturating_sub(self.writes_at_start);
+            let spent = self.start.elapsed().saturating_sub(waited + written);
             inner.transport.set(inner.transport.get() + spent);
         }
     }
@@ -85,6 +90,8 @@ pub struct Meter {
 struct MeterInner {
     blocked: Cell<Duration>,
     transport: Cell<Duration>,
+    /// Time the stage's own blob-writing closures ran inside transport calls.
+    stage_writes: Cell<Duration>,
     /// Nesting depth of transport calls, so that only the outermost one is timed.
     transport_depth: Cell<u32>,
     ports: RefCell<Vec<Rc<RefCell<PortStats>>>>,
@@ -123,8 +130,19 @@ impl Meter {
             meter: self.clone(),
             start: std::time::Instant::now(),
             blocked_at_start: self.blocked(),
+            writes_at_start: self.inner.stage_writes.get(),
             outermost: depth == 0,
         }
+    }
+
+    /// Runs a stage's blob-writing closure inside a transport call; its time is the stage's
+    /// work (producing the data), not transport.
+    pub(crate) fn stage_write<R>(&self, f: impl FnOnce() -> R) -> R {
+        let t = std::time::Instant::now();
+        let r = f();
+        let w = &self.inner.stage_writes;
+        w.set(w.get() + t.elapsed());
+        r
     }
 
     /// Time spent inside transport calls so far, waits excluded.
