@@ -296,3 +296,27 @@ pub enum Control {
     /// The producer has sent everything it will send.
     EndOfStream,
 }
+
+/// Request meta of the detector service (`DetectService`, docs/PIPELINE.md): the frames to
+/// score; empty asks for the vocabulary only. One definition for the detector stages and
+/// their clients (grounding, the sampler).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectRequest {
+    #[serde(default)]
+    pub indices: Vec<u64>,
+}
+
+/// Response meta of the detector service: one [`Detections`] per requested index, in
+/// request order, and the labels the detector can produce. `error` is set (and `detections`
+/// empty) when the request could not be served; the detector stage fails right after
+/// answering.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DetectResponse {
+    #[serde(default)]
+    pub detections: Vec<Detections>,
+    #[serde(default)]
+    pub vocabulary: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}

@@ -80,24 +80,7 @@ pub const VLM: StageDescriptor = StageDescriptor {
 
 pub const DESCRIPTORS: &[StageDescriptor] = &[LEXICAL, VLM];
 
-/// Request of the detector service: frame indices to detect (empty = vocabulary only).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DetectRequest {
-    pub indices: Vec<u64>,
-}
-
-/// Response of the detector service.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DetectResponse {
-    /// In request order.
-    #[serde(default)]
-    pub detections: Vec<Detections>,
-    #[serde(default)]
-    pub vocabulary: Vec<String>,
-    /// Set when the detector could not serve the request.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-}
+pub use sm_messages::{DetectRequest, DetectResponse};
 
 /// Calls the detector service and decodes its answer.
 pub fn detect(client: &mut ClientPort, indices: &[u64]) -> anyhow::Result<DetectResponse> {

@@ -13,8 +13,8 @@ use std::time::Instant;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
-use sm_grounding::stage::{DetectRequest, DetectResponse};
 use sm_messages::{Control, Detections, Frame, FrameSet, Grounding, KeyFrames};
+use sm_messages::{DetectRequest, DetectResponse};
 use sm_runtime::{ClientPort, Stage, StageContext};
 
 use crate::detect::Detector;

@@ -4,27 +4,9 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use serde::{Deserialize, Serialize};
 use sm_messages::{Detection, Detections, KeyFrames};
 
-/// Request meta: the frames to score; empty asks for the vocabulary only.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DetectRequest {
-    #[serde(default)]
-    pub indices: Vec<u64>,
-}
-
-/// Response meta: one [`Detections`] per requested index, in request order, and the labels
-/// the detector can produce. `error` is set (and `detections` empty) when the request could
-/// not be served; the detector stage fails right after answering.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct DetectResponse {
-    pub detections: Vec<Detections>,
-    pub vocabulary: Vec<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-}
+pub use sm_messages::{DetectRequest, DetectResponse};
 
 /// Detections of every frame scored so far, by frame index.
 #[derive(Debug, Default)]
