@@ -317,8 +317,8 @@ fn align_correspondences(
     params: &PairParams,
 ) -> Result<PairAlignment, PairFailure> {
     let focal = Some(0.5 * (b.intrinsics.fx + b.intrinsics.fy));
-    let judge = Judge::new(params, focal);
-    let mut out = ransac_rigid_with_focal(corr, params, focal)?;
+    let judge = Judge::new(params, focal, corr);
+    let mut out = ransac_judged(corr, &judge)?;
     if let Some(rp) = &params.reprojection {
         let (inliers, _) = classify(corr, &out.b_from_a, &judge);
         if let Some(t) = refine_reprojection(
@@ -381,29 +381,47 @@ fn point_covariance(p: &Vector3<f64>, sigma_z: f64, angular: f64) -> Matrix3<f64
 /// How a transform's residual on one correspondence is judged.
 struct Judge<'a> {
     params: &'a PairParams,
-    /// Keypoint noise as an angle (radians), when the anisotropic model is used.
-    angular: Option<f64>,
+    /// Per correspondence, the covariances of its two lifted points in their own cameras,
+    /// when the anisotropic model is used. They do not depend on the transform, so they are
+    /// computed once per pair rather than in every RANSAC hypothesis.
+    covariances: Option<Vec<(Matrix3<f64>, Matrix3<f64>)>>,
 }
 
 impl<'a> Judge<'a> {
-    fn new(params: &'a PairParams, focal_px: Option<f64>) -> Self {
+    fn new(params: &'a PairParams, focal_px: Option<f64>, corr: &[Correspondence]) -> Self {
         let angular = match (params.pixel_sigma_px, focal_px) {
             (Some(s), Some(f)) if s > 0.0 && f > 0.0 => Some(s / f),
             _ => None,
         };
-        Self { params, angular }
+        let noise = &params.depth_noise;
+        let covariances = angular.map(|ang| {
+            corr.iter()
+                .map(|c| {
+                    (
+                        point_covariance(&c.a.coords, noise.sigma(c.a.z), ang),
+                        point_covariance(&c.b.coords, noise.sigma(c.b.z), ang),
+                    )
+                })
+                .collect()
+        });
+        Self {
+            params,
+            covariances,
+        }
     }
 
-    /// `(is inlier, MSAC cost)` of one correspondence.
-    fn judge(&self, c: &Correspondence, t: &Isometry3<f64>) -> (bool, f64) {
+    /// `(is inlier, MSAC cost)` of correspondence `i` under `t`, whose rotation is `rot`.
+    fn judge(
+        &self,
+        i: usize,
+        c: &Correspondence,
+        t: &Isometry3<f64>,
+        rot: &Matrix3<f64>,
+    ) -> (bool, f64) {
         let r = t * c.a - c.b;
-        match self.angular {
-            Some(ang) => {
-                let noise = &self.params.depth_noise;
-                let rot = t.rotation.to_rotation_matrix();
-                let cov_a = point_covariance(&c.a.coords, noise.sigma(c.a.z), ang);
-                let cov = rot.matrix() * cov_a * rot.matrix().transpose()
-                    + point_covariance(&c.b.coords, noise.sigma(c.b.z), ang);
+        match self.covariances.as_ref().and_then(|v| v.get(i)) {
+            Some((cov_a, cov_b)) => {
+                let cov = rot * cov_a * rot.transpose() + cov_b;
                 let d2 = cov
                     .try_inverse()
                     .map(|inv| (r.transpose() * inv * r)[(0, 0)])
@@ -428,10 +446,11 @@ impl<'a> Judge<'a> {
 }
 
 fn classify(corr: &[Correspondence], t: &Isometry3<f64>, judge: &Judge) -> (Vec<usize>, f64) {
+    let rot = t.rotation.to_rotation_matrix().into_inner();
     let mut inliers = Vec::new();
     let mut cost = 0.0;
     for (i, c) in corr.iter().enumerate() {
-        let (inlier, e) = judge.judge(c, t);
+        let (inlier, e) = judge.judge(i, c, t, &rot);
         if inlier {
             inliers.push(i);
         }
@@ -479,8 +498,11 @@ pub fn ransac_rigid_with_focal(
     params: &PairParams,
     focal_px: Option<f64>,
 ) -> Result<PairAlignment, PairFailure> {
-    let judge = Judge::new(params, focal_px);
-    let judge = &judge;
+    ransac_judged(corr, &Judge::new(params, focal_px, corr))
+}
+
+fn ransac_judged(corr: &[Correspondence], judge: &Judge) -> Result<PairAlignment, PairFailure> {
+    let params = judge.params;
     let needed = params.min_matches.max(3);
     if corr.len() < needed {
         return Err(PairFailure::TooFewMatches {

@@ -56,21 +56,8 @@ impl Answerer for GeometricAnswerer {
 
     fn answer(&self, memory: &Memory, ask: &Ask) -> AnswerOutput {
         let t0 = Instant::now();
-        let (raw, parsed, error) = match solve(memory, ask) {
-            Ok(s) => (s.raw, s.parsed, None),
-            Err(e) => (
-                format!("unknown ({e})"),
-                Parsed::Unknown,
-                Some(e.to_string()),
-            ),
-        };
-        AnswerOutput {
-            raw,
-            parsed,
-            ms: t0.elapsed().as_secs_f64() * 1e3,
-            backend: BACKEND.to_string(),
-            error,
-        }
+        let attempt = solve(memory, ask).map(|s| (s.raw, s.parsed));
+        AnswerOutput::from_attempt(BACKEND, t0, attempt)
     }
 }
 

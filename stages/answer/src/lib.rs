@@ -77,6 +77,30 @@ pub struct AnswerOutput {
 }
 
 impl AnswerOutput {
+    /// The output of one answering attempt that started at `started`: a failure becomes an
+    /// "unknown" answer carrying its error, so every backend reports failures alike.
+    pub fn from_attempt<E: std::fmt::Display>(
+        backend: &str,
+        started: std::time::Instant,
+        attempt: Result<(String, Parsed), E>,
+    ) -> Self {
+        let (raw, parsed, error) = match attempt {
+            Ok((raw, parsed)) => (raw, parsed, None),
+            Err(e) => (
+                format!("unknown ({e})"),
+                Parsed::Unknown,
+                Some(e.to_string()),
+            ),
+        };
+        AnswerOutput {
+            raw,
+            parsed,
+            ms: started.elapsed().as_secs_f64() * 1e3,
+            backend: backend.to_string(),
+            error,
+        }
+    }
+
     /// `{"answer": PARSED, "raw": TEXT, "ms": t, "backend": ..., "error": ...}`.
     pub fn to_json(&self) -> Value {
         let mut v = json!({

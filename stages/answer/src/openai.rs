@@ -273,21 +273,7 @@ impl Answerer for OpenAiAnswerer {
 
     fn answer(&self, memory: &Memory, ask: &Ask) -> AnswerOutput {
         let t0 = Instant::now();
-        let (raw, parsed, error) = match self.try_answer(memory, ask) {
-            Ok((raw, parsed)) => (raw, parsed, None),
-            Err(e) => (
-                format!("unknown ({e})"),
-                Parsed::Unknown,
-                Some(e.to_string()),
-            ),
-        };
-        AnswerOutput {
-            raw,
-            parsed,
-            ms: t0.elapsed().as_secs_f64() * 1e3,
-            backend: BACKEND.to_string(),
-            error,
-        }
+        AnswerOutput::from_attempt(BACKEND, t0, self.try_answer(memory, ask))
     }
 }
 

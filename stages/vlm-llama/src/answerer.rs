@@ -259,24 +259,13 @@ impl Answerer for LlamaAnswerer {
 
     fn answer(&self, memory: &Memory, ask: &Ask) -> AnswerOutput {
         let t0 = Instant::now();
-        let (raw, parsed, error) = match self.try_answer(memory, ask) {
-            Ok((raw, parsed)) => {
-                let error = (parsed == Parsed::Unknown)
-                    .then(|| format!("no answer could be read from the reply {raw:?}"));
-                (raw, parsed, error)
-            }
-            Err(e) => (
-                format!("unknown ({e})"),
-                Parsed::Unknown,
-                Some(e.to_string()),
-            ),
-        };
-        AnswerOutput {
-            raw,
-            parsed,
-            ms: t0.elapsed().as_secs_f64() * 1e3,
-            backend: BACKEND.to_string(),
-            error,
+        let mut out = AnswerOutput::from_attempt(BACKEND, t0, self.try_answer(memory, ask));
+        if out.parsed == Parsed::Unknown && out.error.is_none() {
+            out.error = Some(format!(
+                "no answer could be read from the reply {:?}",
+                out.raw
+            ));
         }
+        out
     }
 }
