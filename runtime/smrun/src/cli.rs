@@ -105,6 +105,10 @@ pub struct AlignArgs {
     /// Triangles each MST pair is checked in (0 = the paper's tree, no check).
     #[arg(long, default_value_t = 2)]
     pub verify_triangles: usize,
+    /// Farthest (in frames) a bridge through ordinary frames reaches from a key frame the
+    /// tree left out to an aligned one (0 = no bridges, the paper's tree).
+    #[arg(long, default_value_t = 40)]
+    pub bridge_gap: u64,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -244,6 +248,10 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     sm_align::scene_input::DepthChoice::Sensor
                 },
                 verify_triangles: a.verify_triangles,
+                bridge: sm_align::BridgeParams {
+                    max_gap_frames: a.bridge_gap,
+                    ..sm_align::BridgeParams::default()
+                },
                 ..DirBenchOptions::default()
             };
             let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)

@@ -303,7 +303,8 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 set: a.set.clone(),
                 input: Some(scene_path.clone()),
                 query: Some(QuerySpec {
-                    text: text.join(" "),
+                    // One question per line: grounding takes every line's objects.
+                    text: text.join("\n"),
                     ..Default::default()
                 }),
                 out: Some(a.out.join("runs").join(name)),

@@ -10,6 +10,7 @@ use serde::Serialize;
 use sm_memory::MemoryObject;
 use sm_messages::CameraIntrinsics;
 
+use crate::bridge::{bridge_unaligned, Bridge, BridgeParams};
 use crate::camera::DepthView;
 use crate::error::{AlignError, PairFailure};
 use crate::fusion::{fuse_objects, FusionParams};
@@ -46,6 +47,19 @@ pub struct BenchScene {
     /// Row-major `n x n` image-embedding cosine similarity of the key frames.
     pub similarity: Vec<f64>,
     pub gt_objects: Vec<MemoryObject>,
+    /// Ordinary (non-key) frames that bridges may pass through, without objects; position
+    /// `frames.len() + k` is `bridge_frames[k]`.
+    pub bridge_frames: Vec<BenchFrame>,
+}
+
+impl BenchScene {
+    /// The frame at `position`: a key frame, then the bridge frames.
+    pub fn frame(&self, position: usize) -> Option<&BenchFrame> {
+        self.frames.get(position).or_else(|| {
+            self.bridge_frames
+                .get(position.checked_sub(self.frames.len())?)
+        })
+    }
 }
 
 /// Supplies pixel matches between two key frames of a scene (XFeat in the pipeline).
@@ -82,7 +96,7 @@ impl PairMatcher for OracleMatcher {
         b: usize,
     ) -> Result<Vec<PixelMatch>, String> {
         let frame = |i: usize| -> Result<OracleFrame<'_>, String> {
-            let f = scene.frames.get(i).ok_or_else(|| format!("no frame {i}"))?;
+            let f = scene.frame(i).ok_or_else(|| format!("no frame {i}"))?;
             Ok(OracleFrame {
                 intrinsics: f.intrinsics,
                 depth: DepthView::new(
@@ -112,6 +126,8 @@ pub struct BenchParams {
     pub mst: MstParams,
     pub refine: Option<RefineParams>,
     pub fusion: FusionParams,
+    /// Bridges for key frames the tree leaves out (needs `BenchScene::bridge_frames`).
+    pub bridge: BridgeParams,
     /// What stood in for models, reported in the JSON (e.g. `["depth:sensor",
     /// "detect.oracle"]`).
     pub oracle: Vec<String>,
@@ -124,6 +140,7 @@ impl Default for BenchParams {
             mst: MstParams::default(),
             refine: Some(RefineParams::default()),
             fusion: FusionParams::default(),
+            bridge: BridgeParams::default(),
             oracle: Vec::new(),
         }
     }
@@ -138,6 +155,13 @@ pub struct SceneReport {
     pub sequential_ate_m: Option<f64>,
     pub mst_unaligned: Vec<u64>,
     pub sequential_unaligned: Vec<u64>,
+    /// Bridges made and the key frames they aligned (MST only).
+    pub bridges: usize,
+    pub bridged_key_frames: usize,
+    /// Unaligned groups two bridges placed differently (left unaligned).
+    pub bridges_refused: usize,
+    /// Each bridge hop against the ground-truth relative pose.
+    pub bridge_hops: Vec<HopReport>,
     pub mst_root: u64,
     /// Distinct pairs aligned (MST and sequential together) and how many failed.
     pub pairs_aligned: usize,
@@ -168,6 +192,46 @@ pub struct SceneReport {
     /// Object-centre errors of matched objects, for the median over all scenes.
     #[serde(skip)]
     pub object_errors: Vec<f64>,
+}
+
+/// One bridge hop against the ground-truth relative pose.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HopReport {
+    /// Key frame the bridge starts at, and the hop's video frames.
+    pub bridge_from: u64,
+    pub from: u64,
+    pub to: u64,
+    pub inliers: u32,
+    pub rmse_m: f64,
+    pub rotation_error_deg: f64,
+    pub translation_error_m: f64,
+}
+
+fn hop_reports(bridges: &[Bridge], all: &[&BenchFrame], indices: &[u64]) -> Vec<HopReport> {
+    let gt = |i: u64| {
+        all.iter()
+            .find(|f| f.index == i)
+            .map(|f| f.gt_world_from_camera)
+    };
+    let mut out = Vec::new();
+    for b in bridges {
+        for h in &b.hops {
+            let (Some(to), Some(from)) = (gt(h.to), gt(h.from)) else {
+                continue;
+            };
+            let d = (to.inverse() * from).inverse() * h.to_from_from;
+            out.push(HopReport {
+                bridge_from: indices[b.from],
+                from: h.from,
+                to: h.to,
+                inliers: h.inliers,
+                rmse_m: h.rmse_m,
+                rotation_error_deg: d.rotation.angle().to_degrees(),
+                translation_error_m: d.translation.vector.norm(),
+            });
+        }
+    }
+    out
 }
 
 /// One tree edge against the ground-truth relative pose.
@@ -343,18 +407,16 @@ pub fn run_scene(
             scene.name
         )));
     }
-    let depths: Vec<DepthView> = scene
-        .frames
+    let all: Vec<&BenchFrame> = scene.frames.iter().chain(&scene.bridge_frames).collect();
+    let depths: Vec<DepthView> = all
         .iter()
         .map(|f| DepthView::new(f.intrinsics.width, f.intrinsics.height, &f.depth))
         .collect::<Result<_, _>>()?;
-    let boxes: Vec<Vec<[f32; 4]>> = scene
-        .frames
+    let boxes: Vec<Vec<[f32; 4]>> = all
         .iter()
         .map(|f| f.objects.iter().map(|o| o.bbox).collect())
         .collect();
-    let labelled: Vec<Vec<([f32; 4], String)>> = scene
-        .frames
+    let labelled: Vec<Vec<([f32; 4], String)>> = all
         .iter()
         .map(|f| {
             f.objects
@@ -363,12 +425,12 @@ pub fn run_scene(
                 .collect()
         })
         .collect();
-    let views: Vec<FrameView> = (0..n)
+    let views: Vec<FrameView> = (0..all.len())
         .map(|i| FrameView {
-            intrinsics: scene.frames[i].intrinsics,
+            intrinsics: all[i].intrinsics,
             depth: depths[i],
             boxes: &boxes[i],
-            rgb: scene.frames[i].rgb.as_deref(),
+            rgb: all[i].rgb.as_deref(),
             labelled: &labelled[i],
         })
         .collect();
@@ -385,9 +447,22 @@ pub fn run_scene(
         match_s: 0.0,
         computed: 0,
     };
-    let mst = align_mst(&indices, &scene.similarity, &params.mst, |a, b| {
+    let mut mst = align_mst(&indices, &scene.similarity, &params.mst, |a, b| {
         cache.align(scene, matcher, &views, &params.pair, a, b)
     })?;
+    let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
+    let available: Vec<u64> = position.keys().copied().collect();
+    let bridging = bridge_unaligned(
+        &mut mst,
+        &available,
+        &params.bridge,
+        |a, b| 0.5 * (scene.similarity[a * n + b] + scene.similarity[b * n + a]),
+        |x, y| match (position.get(&x), position.get(&y)) {
+            (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
+            _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
+        },
+    );
+    let bridges = bridging.bridges;
     let seq = align_sequential(&indices, &scene.similarity, |a, b| {
         cache.align(scene, matcher, &views, &params.pair, a, b)
     })?;
@@ -435,6 +510,10 @@ pub fn run_scene(
         sequential_ate_m: seq_ate.map(|a| a.rmse_m),
         mst_unaligned: mst.poses().unaligned,
         sequential_unaligned: seq.poses().unaligned,
+        bridges: bridges.len(),
+        bridged_key_frames: bridges.iter().map(|b| b.aligned.len()).sum(),
+        bridges_refused: bridging.refused,
+        bridge_hops: hop_reports(&bridges, &all, &indices),
         mst_root: indices[mst.root],
         pairs_aligned: cache.results.len(),
         pairs_failed: failed,

@@ -17,7 +17,7 @@ use crate::bench::{
 use crate::error::AlignError;
 use crate::matching::{FeatureCache, XFEAT_KIND};
 use crate::pairwise::{DepthNoise, PixelMatch};
-use crate::scene_input::{load_bench_scene, DepthChoice, SceneInputOptions};
+use crate::scene_input::{load_bench_scene, load_bridge_frames, DepthChoice, SceneInputOptions};
 
 /// Which matcher the benchmark uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,6 +45,7 @@ pub struct DirBenchOptions {
     pub xfeat: XFeatConfig,
     /// `align.mst`'s triangle check ([`crate::tree::MstParams::verify_triangles`]).
     pub verify_triangles: usize,
+    pub bridge: crate::bridge::BridgeParams,
 }
 
 impl Default for DirBenchOptions {
@@ -56,6 +57,7 @@ impl Default for DirBenchOptions {
             depth: DepthChoice::Sensor,
             xfeat: XFeatConfig::default(),
             verify_triangles: crate::tree::MstParams::default().verify_triangles,
+            bridge: crate::bridge::BridgeParams::default(),
         }
     }
 }
@@ -107,8 +109,7 @@ impl PairMatcher for XFeatScene<'_> {
     ) -> Result<Vec<PixelMatch>, String> {
         let index = |p: usize| {
             scene
-                .frames
-                .get(p)
+                .frame(p)
                 .map(|f| f.index)
                 .ok_or(format!("no frame {p}"))
         };
@@ -162,6 +163,7 @@ pub fn bench_scene_dirs(
         ..BenchParams::default()
     };
     params.mst.verify_triangles = opts.verify_triangles;
+    params.bridge = opts.bridge.clone();
     let noise = match opts.depth {
         DepthChoice::Sensor => DepthNoise::for_source("sensor"),
         DepthChoice::Exact => DepthNoise::EXACT,
@@ -193,7 +195,11 @@ pub fn bench_scene_dirs(
             Some(e) => Some(embedding_similarity(e, &dir, &key)?),
             None => None,
         };
-        let scene = load_bench_scene(&dir, &key, similarity, &input)?;
+        let mut scene = load_bench_scene(&dir, &key, similarity, &input)?;
+        if opts.bridge.max_gap_frames > 0 {
+            let others: Vec<usize> = (0..dir.len()).filter(|i| !key.contains(i)).collect();
+            scene.bridge_frames = load_bridge_frames(&dir, &others, &input)?;
+        }
         let report = match cache.as_mut() {
             Some(c) => {
                 c.clear();

@@ -10,6 +10,7 @@
 pub mod bench;
 #[cfg(feature = "scene")]
 pub mod bench_dirs;
+pub mod bridge;
 pub mod camera;
 pub mod consistency;
 pub mod error;
@@ -33,6 +34,7 @@ pub mod tree;
 pub use bench::{
     run_align_bench, AlignBenchReport, BenchFrame, BenchParams, BenchScene, PairMatcher,
 };
+pub use bridge::{bridge_unaligned, Bridge, BridgeHop, BridgeParams, Bridging};
 pub use camera::DepthView;
 pub use error::{AlignError, PairFailure};
 pub use fusion::{fuse_objects, FusedObject, Fusion, FusionParams};

@@ -166,5 +166,56 @@ pub fn load_bench_scene(
         frames,
         similarity,
         gt_objects,
+        bridge_frames: Vec::new(),
     })
+}
+
+/// Loads the ordinary frames `indices` that bridges may pass through: pixels, depth and the
+/// ground-truth pose (for the oracle matcher), no objects.
+pub fn load_bridge_frames(
+    dir: &SceneDir,
+    indices: &[usize],
+    opts: &SceneInputOptions,
+) -> Result<Vec<BenchFrame>, AlignError> {
+    let cam = dir.camera();
+    let k = CameraIntrinsics {
+        fx: cam.fx,
+        fy: cam.fy,
+        cx: cam.cx,
+        cy: cam.cy,
+        width: cam.width,
+        height: cam.height,
+    };
+    let poses = dir
+        .poses()
+        .map_err(scene_err)?
+        .ok_or_else(|| scene_err("no gt/poses.json"))?;
+    indices
+        .iter()
+        .map(|&i| {
+            let pose = poses
+                .get(i)
+                .ok_or_else(|| scene_err(format!("no pose for frame {i}")))?;
+            let exact = dir
+                .gt_depth(i)
+                .map_err(scene_err)?
+                .ok_or_else(|| scene_err(format!("no gt/depth for frame {i}")))?;
+            let depth = match opts.depth {
+                DepthChoice::Exact => exact.clone(),
+                DepthChoice::Sensor => dir
+                    .depth(i)
+                    .map_err(scene_err)?
+                    .ok_or_else(|| scene_err(format!("no sensor depth for frame {i}")))?,
+            };
+            Ok(BenchFrame {
+                index: i as u64,
+                rgb: Some(dir.frame(i).map_err(scene_err)?.into_raw()),
+                intrinsics: k,
+                depth,
+                gt_depth: Some(exact),
+                objects: Vec::new(),
+                gt_world_from_camera: from_mat4(&pose.world_from_camera)?,
+            })
+        })
+        .collect()
 }

@@ -54,6 +54,9 @@ pub struct Alignment {
     pub root_from_camera: Vec<Option<Isometry3<f64>>>,
     /// The edges used (the tree, or the chain).
     pub edges: Vec<AlignedEdge>,
+    /// Tree edges between frames outside the root's component (groups that aligned with
+    /// each other but not with the rest), kept for [`crate::bridge::bridge_unaligned`].
+    pub detached: Vec<AlignedEdge>,
     /// Every pairwise alignment attempted, in order.
     pub attempts: Vec<PairAttempt>,
     /// Positions left out because no usable edge connects them to the root.
@@ -465,16 +468,14 @@ where
     let root_from_camera = compose_from_root(n, root, &edges);
     let unaligned = (0..n).filter(|&i| root_from_camera[i].is_none()).collect();
     let root_set = sets.find(root);
-    let tree_edges = edges
-        .into_iter()
-        .filter(|e| sets.find(e.a) == root_set)
-        .collect();
+    let (tree_edges, detached) = edges.into_iter().partition(|e| sets.find(e.a) == root_set);
     Ok(Alignment {
         method: "align.mst".into(),
         frames: frames.to_vec(),
         root,
         root_from_camera,
         edges: tree_edges,
+        detached,
         attempts,
         unaligned,
     })
@@ -538,6 +539,7 @@ where
         root,
         root_from_camera,
         edges,
+        detached: Vec::new(),
         attempts,
         unaligned,
     })

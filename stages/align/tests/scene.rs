@@ -300,6 +300,7 @@ fn bench_on_synthetic_revisit_room() {
         frames,
         similarity,
         gt_objects: gt_objects(&boxes),
+        bridge_frames: Vec::new(),
     };
     let mut matcher = OracleMatcher {
         stride_px: 3,

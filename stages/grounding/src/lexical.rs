@@ -7,7 +7,7 @@ use serde::Serialize;
 use sm_messages::{Detections, Grounding, WeightedLabel};
 
 use crate::embed::{cosine, LabelMapper, LabelMatch, MatchVia, TextEmbedder};
-use crate::parse::{parse_question, QuestionKind};
+use crate::parse::{parse_question, split_questions, QuestionKind};
 use crate::GroundingError;
 
 /// Thresholds of lexical grounding.
@@ -80,12 +80,20 @@ impl<E: TextEmbedder> LexicalGrounder<E> {
         question: &str,
         sampled: &[Detections],
     ) -> Result<GroundingResult, GroundingError> {
-        let parsed = parse_question(question);
-        let min = if parsed.kind == QuestionKind::FreeForm {
-            self.params.min_free_form_score
+        // Each question of the query is parsed on its own; their phrases are pooled in
+        // order (the first question's subject stays the top target).
+        let questions = split_questions(question);
+        let parsed: Vec<_> = if questions.is_empty() {
+            vec![parse_question(question)]
         } else {
-            self.params.min_template_score
+            questions.iter().map(|q| parse_question(q)).collect()
         };
+        let kind = match parsed.as_slice() {
+            [one] => one.kind,
+            _ => QuestionKind::Multiple,
+        };
+        // A question that names no object (room size) makes every visible object a cue.
+        let any_without_target = parsed.iter().any(|p| p.phrases.is_empty());
         // Labels seen in the sampled frames, with the number of frames showing them.
         let mut seen: BTreeMap<String, usize> = BTreeMap::new();
         for frame in sampled {
@@ -103,7 +111,15 @@ impl<E: TextEmbedder> LexicalGrounder<E> {
         let mut matches = Vec::new();
         let mut unmapped = Vec::new();
         let mut targets: Vec<(String, String)> = Vec::new();
-        for phrase in &parsed.phrases {
+        for (q, phrase) in parsed
+            .iter()
+            .flat_map(|q| q.phrases.iter().map(move |p| (q, p)))
+        {
+            let min = if q.kind == QuestionKind::FreeForm {
+                self.params.min_free_form_score
+            } else {
+                self.params.min_template_score
+            };
             let m = self.mapper.best_label(&phrase.text)?;
             let keep = m.via == MatchVia::Exact || m.score >= min;
             if keep && !targets.iter().any(|(l, _)| *l == m.label) {
@@ -145,7 +161,7 @@ impl<E: TextEmbedder> LexicalGrounder<E> {
                 .map(|t| cosine(v, t))
                 .fold(f64::MIN, f64::max);
             let mut relevance = to_targets.max(cosine(v, &question_vec)).clamp(0.0, 1.0);
-            if targets.is_empty() {
+            if targets.is_empty() || any_without_target {
                 // No target (room size): every visible object bounds the space.
                 relevance = relevance.max(NO_TARGET_RELEVANCE);
             }
@@ -162,7 +178,7 @@ impl<E: TextEmbedder> LexicalGrounder<E> {
 
         Ok(GroundingResult {
             grounding: Grounding { targets, cues },
-            kind: parsed.kind,
+            kind,
             matches,
             unmapped,
         })

@@ -25,7 +25,8 @@ pub use lexical::{
 };
 pub use minilm::{minilm_entry, MiniLm, MINILM_DIM, MINILM_NAME, MINILM_SHA256};
 pub use parse::{
-    free_form_phrases, parse_question, ObjectPhrase, ParsedQuestion, PhraseRole, QuestionKind,
+    free_form_phrases, parse_question, split_questions, ObjectPhrase, ParsedQuestion, PhraseRole,
+    QuestionKind,
 };
 pub use vlm::{parse_vlm_reply, vlm_grounding, vlm_prompt, ReplyObject, VlmReply};
 pub use wordpiece::{Encoding, WordPiece};

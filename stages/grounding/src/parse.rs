@@ -21,6 +21,8 @@ pub enum QuestionKind {
     AppearanceOrder,
     RoutePlanning,
     FreeForm,
+    /// A query holding several questions (one memory built for all of them).
+    Multiple,
 }
 
 impl QuestionKind {
@@ -38,6 +40,7 @@ impl QuestionKind {
             QuestionKind::AppearanceOrder => "obj_appearance_order",
             QuestionKind::RoutePlanning => "route_planning",
             QuestionKind::FreeForm => "free_form",
+            QuestionKind::Multiple => "multiple",
         }
     }
 }
@@ -69,6 +72,18 @@ pub struct ObjectPhrase {
 pub struct ParsedQuestion {
     pub kind: QuestionKind,
     pub phrases: Vec<ObjectPhrase>,
+}
+
+/// The questions of a query, one per line: a query that asks several things (one memory
+/// built for a batch of questions, as `smrun eval` does per scene) is grounded question by
+/// question instead of by the first template that matches. Lines are the separator, not
+/// `?`, because templates go on after their question mark ("What is the size of this room
+/// (in square meters)? If multiple rooms are shown, ...").
+pub fn split_questions(text: &str) -> Vec<&str> {
+    text.lines()
+        .map(str::trim)
+        .filter(|q| q.chars().any(char::is_alphanumeric))
+        .collect()
 }
 
 /// Parses a question; never fails (unknown wording is free form).
@@ -515,6 +530,27 @@ mod tests {
             assert_eq!(p.kind, kind, "{text}");
             assert_eq!(texts(&p), phrases, "{text}");
         }
+    }
+
+    #[test]
+    fn a_query_splits_into_its_questions() {
+        let q = "What is the size of this room (in square meters)? If multiple rooms are shown, \
+                 estimate the size of the combined space.\n  How many chair(s) are in this room?\n\
+                 \n ? \nwhere is my cup? and the laptop?";
+        let parts = split_questions(q);
+        assert_eq!(
+            parts,
+            vec![
+                "What is the size of this room (in square meters)? If multiple rooms are shown, \
+                 estimate the size of the combined space.",
+                "How many chair(s) are in this room?",
+                "where is my cup? and the laptop?",
+            ]
+        );
+        assert_eq!(parse_question(parts[0]).kind, QuestionKind::RoomSize);
+        assert_eq!(parse_question(parts[1]).kind, QuestionKind::ObjectCounting);
+        assert!(split_questions(" ? \n").is_empty());
+        assert_eq!(split_questions("grab the cup"), vec!["grab the cup"]);
     }
 
     #[test]

@@ -168,6 +168,41 @@ fn templates_ground_to_vocabulary() {
 }
 
 #[test]
+fn every_question_of_a_batch_query_contributes_targets() {
+    // One memory built for a batch of questions (smrun eval's per-scene mode): the
+    // objects of every question are targets, not only the first template's.
+    let mut g = LexicalGrounder::new(mapper(SYNONYM_PRIOR), LexicalParams::default());
+    let q = "What is the length of the longest dimension (length, width, or height) of the bed, \
+             measured in centimeters?\nHow many chair(s) are in this room?\n\
+             What is the size of this room (in square meters)? If multiple rooms are shown, \
+             estimate the size of the combined space.";
+    let sampled = [frame(0, &["tv", "chair"]), frame(9, &["potted plant"])];
+    let r = g.ground(q, &sampled).unwrap();
+    assert_eq!(r.kind, QuestionKind::Multiple);
+    let targets: Vec<&str> = r
+        .grounding
+        .targets
+        .iter()
+        .map(|t| t.label.as_str())
+        .collect();
+    // The chair was seen in a sampled frame, so it ranks first; then question order.
+    assert_eq!(targets, vec!["chair", "bed"]);
+    // The room-size question makes every other visible object a cue.
+    let cues: Vec<&str> = r.grounding.cues.iter().map(|c| c.label.as_str()).collect();
+    assert_eq!(cues.len(), 2, "{cues:?}");
+    assert!(
+        cues.contains(&"tv") && cues.contains(&"potted plant"),
+        "{cues:?}"
+    );
+    // The same questions one by one give the same targets.
+    let one = g
+        .ground("How many chair(s) are in this room?", &sampled)
+        .unwrap();
+    assert_eq!(one.kind, QuestionKind::ObjectCounting);
+    assert_eq!(one.grounding.targets[0].label, "chair");
+}
+
+#[test]
 fn vlm_reply_is_mapped_and_validated() {
     let mut m = mapper(SYNONYM_PRIOR);
     let reply = "Sure! ```json\n{\"targets\": [{\"object\": \"sofa\", \"weight\": 0.9}, \"TV\"], \"cues\": [{\"object\": \"coffee table\", \"weight\": 0.6}, {\"name\": \"lamp\"}]}\n```";

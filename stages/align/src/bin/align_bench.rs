@@ -1,5 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
-//! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]`: the same report as
+//! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
+//! [--bridge-gap FRAMES]` (0 = no bridge frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
 //! smrun.
 
@@ -56,6 +57,10 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--verify-triangles" => {
                 opts.verify_triangles = value(i)?.parse().context("--verify-triangles")?;
+                i += 1;
+            }
+            "--bridge-gap" => {
+                opts.bridge.max_gap_frames = value(i)?.parse().context("--bridge-gap")?;
                 i += 1;
             }
             "--json" => {}

@@ -16,6 +16,7 @@ use sm_runtime::{recv_any, InputPort, Stage, StageContext};
 
 use super::held::{depth_header, depth_view, rgb_image, Held};
 use super::matcher::{MatcherParams, StageMatcher};
+use crate::bridge::{bridge_unaligned, BridgeParams, Bridging};
 use crate::error::{AlignError, PairFailure};
 use crate::kabsch::to_mat4;
 use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairParams};
@@ -47,6 +48,8 @@ pub struct AlignParams {
     pub min_similarity: Option<f64>,
     /// `align.mst` only.
     pub verify_triangles: Option<i64>,
+    /// `align.mst` only.
+    pub bridge_gap: Option<i64>,
 }
 
 /// Which multi-frame method.
@@ -61,6 +64,7 @@ struct Aligner {
     matcher: StageMatcher,
     pair: PairParams,
     mst: MstParams,
+    bridge: BridgeParams,
 }
 
 pub struct AlignMst(Aligner);
@@ -118,6 +122,14 @@ impl Aligner {
             verify_triangles,
             ..MstParams::default()
         };
+        let bridge = match p.bridge_gap {
+            Some(v) => BridgeParams {
+                max_gap_frames: u64::try_from(v)
+                    .map_err(|_| anyhow::anyhow!("parameter bridge_gap must be >= 0, got {v}"))?,
+                ..BridgeParams::default()
+            },
+            None => BridgeParams::off(),
+        };
         let matcher = StageMatcher::load(&MatcherParams {
             matcher: p.matcher,
             scene: p.scene,
@@ -130,6 +142,7 @@ impl Aligner {
             matcher,
             pair,
             mst,
+            bridge,
         })
     }
 
@@ -251,8 +264,11 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         .as_ref()
         .context("no key frames arrived on input `keyframes`")?;
     let targets: BTreeSet<u64> = keyframes.indices.iter().copied().collect();
-    g.frames.release_all_but(&targets);
-    g.depth.release_all_but(&targets);
+    // Ordinary frames stay held (in shared memory, not copied) until bridging is done.
+    if a.bridge.max_gap_frames == 0 {
+        g.frames.release_all_but(&targets);
+        g.depth.release_all_but(&targets);
+    }
     // Key frames without depth cannot be lifted to 3D: reported, never guessed.
     let (frames, missing): (Vec<u64>, Vec<u64>) = targets
         .iter()
@@ -307,6 +323,7 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
             labelled: &labelled[k],
         });
     }
+    let frames_held = &g.frames;
     let mut pair = a.pair.clone();
     // The most cautious error model among the depth sources present.
     pair.depth_noise = depth_sources
@@ -318,7 +335,6 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     let mut align_s = 0.0;
     let mut match_s = 0.0;
     let mut pairs = 0usize;
-    let frames_held = &g.frames;
     let image_of = |i: u64| -> Result<sm_perceive::RgbImage, AlignError> {
         let m = frames_held
             .get(i)
@@ -326,9 +342,31 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         rgb_image(m).map_err(|e| AlignError::InvalidInput(format!("{e:#}")))
     };
     let matcher = &mut a.matcher;
-    let mut align_one = |x: usize, y: usize| -> Result<_, PairFailure> {
+    let key_position: BTreeMap<u64, usize> =
+        frames.iter().enumerate().map(|(p, &i)| (i, p)).collect();
+    let (no_boxes, no_labels): (Vec<[f32; 4]>, Vec<([f32; 4], String)>) = (Vec::new(), Vec::new());
+    let depth_held = &g.depth;
+    // A key frame's view, or an ordinary frame's (no boxes: a bridge hop uses all matches).
+    let view_of = |i: u64| -> Result<FrameView, PairFailure> {
+        if let Some(&p) = key_position.get(&i) {
+            return Ok(views[p]);
+        }
+        let m = depth_held
+            .get(i)
+            .ok_or_else(|| PairFailure::InvalidInput(format!("frame {i} has no depth")))?;
+        Ok(FrameView {
+            intrinsics: camera,
+            depth: depth_view(m, &camera)
+                .map_err(|e| PairFailure::InvalidInput(format!("{e:#}")))?,
+            boxes: &no_boxes,
+            rgb: frames_held.get(i).map(|m| m.blob()),
+            labelled: &no_labels,
+        })
+    };
+    // `y_from_x` of video frames x and y.
+    let mut align_frames = |x: u64, y: u64| -> Result<_, PairFailure> {
         let t = Instant::now();
-        let m = match matcher.matches(frames[x], frames[y], &camera, image_of) {
+        let m = match matcher.matches(x, y, &camera, image_of) {
             Ok(m) => m,
             Err(e) => {
                 let msg = e.to_string();
@@ -338,16 +376,38 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         };
         match_s += t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let r = align_pair(&views[x], &views[y], &m, &pair);
+        let r = align_pair(&view_of(x)?, &view_of(y)?, &m, &pair);
         align_s += t.elapsed().as_secs_f64();
         pairs += 1;
         r
     };
-    let alignment = match a.method {
-        Method::Mst => align_mst(&frames, &similarity, &a.mst, &mut align_one),
-        Method::Sequential => align_sequential(&frames, &similarity, &mut align_one),
-    }
-    .context("alignment")?;
+    let mut alignment = {
+        let mut align_one = |x: usize, y: usize| align_frames(frames[x], frames[y]);
+        match a.method {
+            Method::Mst => align_mst(&frames, &similarity, &a.mst, &mut align_one),
+            Method::Sequential => align_sequential(&frames, &similarity, &mut align_one),
+        }
+        .context("alignment")?
+    };
+    let bridging = if a.method == Method::Mst {
+        // Ordinary frames with both pixels and depth can carry a bridge.
+        let available: Vec<u64> = g
+            .depth
+            .indices()
+            .filter(|&i| g.frames.get(i).is_some())
+            .collect();
+        let n = frames.len();
+        bridge_unaligned(
+            &mut alignment,
+            &available,
+            &a.bridge,
+            |x, y| 0.5 * (similarity[x * n + y] + similarity[y * n + x]),
+            &mut align_frames,
+        )
+    } else {
+        Bridging::default()
+    };
+    let bridges = bridging.bridges;
     if let Some(e) = fatal.into_inner() {
         return Err(anyhow::Error::new(e).context("matching key frames"));
     }
@@ -372,6 +432,17 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         "ms_matching_per_pair": if pairs == 0 { 0.0 } else { 1e3 * match_s / pairs as f64 },
         "ms_align_per_pair": if pairs == 0 { 0.0 } else { 1e3 * align_s / pairs as f64 },
     });
+    let f = |p: usize| alignment.frames[p];
+    let bridges_json: Vec<serde_json::Value> = bridges
+        .iter()
+        .map(|b| {
+            json!({
+                "from": f(b.from), "to": f(b.to), "chain": b.chain,
+                "min_inliers": b.min_inliers, "max_rmse_m": b.max_rmse_m,
+                "aligned": b.aligned.iter().map(|&p| f(p)).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
     write_artefacts(
         ctx,
         a.kind(),
@@ -381,14 +452,16 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         &poses,
         &depth_sources,
         timing,
+        (bridges_json, bridging.refused),
     )?;
     tracing::info!(
-        "{}: {} of {} key frames aligned to root {} ({} pairs, matcher {})",
+        "{}: {} of {} key frames aligned to root {} ({} pairs, {} bridges, matcher {})",
         a.kind(),
         poses.poses.len(),
         targets.len(),
         poses.root,
         pairs,
+        bridges.len(),
         matcher_kind
     );
     Ok(())
@@ -404,6 +477,7 @@ fn write_artefacts(
     poses: &sm_messages::Poses,
     depth_sources: &BTreeSet<String>,
     timing: serde_json::Value,
+    (bridges, bridges_refused): (Vec<serde_json::Value>, usize),
 ) -> anyhow::Result<()> {
     let poses_json = json!({
         "method": method,
@@ -435,6 +509,8 @@ fn write_artefacts(
             "failure": t.failure.as_ref().map(|x| x.kind()),
             "reason": t.failure.as_ref().map(|x| x.to_string()),
         })).collect::<Vec<_>>(),
+        "bridges": bridges,
+        "bridges_refused": bridges_refused,
         "timing": timing,
     });
     for (name, v) in [("poses.json", poses_json), ("tree.json", tree_json)] {
@@ -464,8 +540,13 @@ mod tests {
         }
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_MST)).unwrap();
         assert_eq!(p.min_similarity, Some(-1.0));
+        assert_eq!(
+            p.bridge_gap,
+            Some(BridgeParams::default().max_gap_frames as i64)
+        );
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_SEQUENTIAL)).unwrap();
         assert_eq!(p.min_similarity, None);
+        assert_eq!(p.bridge_gap, None);
     }
 
     #[test]

@@ -100,7 +100,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 18] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 20] = concat(
+const MST_PARAMS: [ParamDecl; 21] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -115,13 +115,19 @@ const MST_PARAMS: [ParamDecl; 20] = concat(
             Some("2"),
             "check each tree pair in this many triangles through a third key frame and refuse it when all disagree (0 = off, the paper's tree)",
         ),
+        ParamDecl::new(
+            "bridge_gap",
+            ParamType::Int,
+            Some("40"),
+            "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many frames away (0 = off, the paper's tree)",
+        ),
     ],
 );
 
 pub const ALIGN_MST: StageDescriptor = StageDescriptor {
     kind: "align.mst",
     binary: BINARY,
-    doc: "Pairwise RANSAC/Kabsch on XFeat matches in task boxes; maximum spanning tree over embedding similarity; poses composed to the root",
+    doc: "Pairwise RANSAC/Kabsch on XFeat matches in task boxes; maximum spanning tree over embedding similarity; poses composed to the root; left-out key frames bridged through ordinary frames",
     inputs: ALIGN_INPUTS,
     outputs: ALIGN_OUTPUTS,
     params: &MST_PARAMS,

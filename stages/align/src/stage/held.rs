@@ -28,6 +28,11 @@ impl Held {
         self.messages.get(&index)
     }
 
+    /// Indices held, ascending.
+    pub fn indices(&self) -> impl Iterator<Item = u64> + '_ {
+        self.messages.keys().copied()
+    }
+
     /// Gives every message not in `keep` back to the producer.
     pub fn release_all_but(&mut self, keep: &BTreeSet<u64>) {
         self.messages.retain(|i, _| keep.contains(i));

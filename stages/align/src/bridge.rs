@@ -1,0 +1,511 @@
+//! Bridge frames: key frames the tree could not reach are connected through the ordinary
+//! frames between them and an aligned key frame.
+//!
+//! Key frames are chosen for what they show, not for their overlap, so two of them may be
+//! seconds apart with no common view, and every pair from a group of them to the rest can
+//! fail (too few inliers). The video between them is still continuous: frames a few
+//! indices apart overlap almost entirely. A bridge aligns that short chain hop by hop with
+//! the same gated pairwise alignment as the tree, so every transform it adds is measured,
+//! never guessed; a chain that cannot be closed leaves the group unaligned, as before.
+//!
+//! Only `align.mst` bridges; `align.sequential` stays the paper's baseline.
+
+use std::collections::BTreeSet;
+
+use nalgebra::Isometry3;
+
+use crate::error::PairFailure;
+use crate::pairwise::PairAlignment;
+use crate::tree::{compose_from_root, AlignedEdge, Alignment, DisjointSets};
+
+/// Tuning of [`bridge_unaligned`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BridgeParams {
+    /// Farthest apart (in video frames) an unaligned key frame and the aligned key frame it
+    /// is bridged to may be; 0 disables bridging.
+    pub max_gap_frames: u64,
+    /// Pairwise alignments one bridge may spend (direct try, then halving failed hops).
+    pub max_pairs_per_bridge: usize,
+    /// Aligned key frames tried per unaligned group and pass, nearest in time first.
+    pub max_tries_per_group: usize,
+    /// Look for a second chain to another aligned key frame and place the group only when
+    /// the two agree (within the two bounds below); a lone chain is accepted.
+    pub cross_check: bool,
+    pub max_disagreement_deg: f64,
+    pub max_disagreement_m: f64,
+}
+
+impl Default for BridgeParams {
+    fn default() -> Self {
+        Self {
+            max_gap_frames: 40,
+            max_pairs_per_bridge: 12,
+            max_tries_per_group: 4,
+            cross_check: true,
+            max_disagreement_deg: 5.0,
+            max_disagreement_m: 0.15,
+        }
+    }
+}
+
+impl BridgeParams {
+    /// No bridging (the paper's tree).
+    pub fn off() -> Self {
+        Self {
+            max_gap_frames: 0,
+            ..Self::default()
+        }
+    }
+}
+
+/// One measured hop of a bridge.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BridgeHop {
+    /// Video frame indices.
+    pub from: u64,
+    pub to: u64,
+    pub to_from_from: Isometry3<f64>,
+    pub inliers: u32,
+    pub rmse_m: f64,
+}
+
+/// One bridge that joined a group of key frames to the aligned set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bridge {
+    /// Position of the unaligned key frame the chain starts at...
+    pub from: usize,
+    /// ...and of the aligned key frame it ends at.
+    pub to: usize,
+    /// Video frame indices of the chain, `from`'s first, `to`'s last.
+    pub chain: Vec<u64>,
+    /// `to_from_from`: the hops composed.
+    pub to_from_from: Isometry3<f64>,
+    /// Fewest inliers of any hop, and the largest hop RMSE.
+    pub min_inliers: u32,
+    pub max_rmse_m: f64,
+    /// Positions this bridge aligned (the whole group).
+    pub aligned: Vec<usize>,
+    pub hops: Vec<BridgeHop>,
+}
+
+/// Aligns the span `a -> b` of video frames, halving a failed hop at the nearest available
+/// frame to its middle. Returns the hops `(from, to, to_from_from)` in chain order.
+fn align_span<F>(
+    a: u64,
+    b: u64,
+    available: &[u64],
+    budget: &mut usize,
+    align: &mut F,
+) -> Option<Vec<(u64, u64, PairAlignment)>>
+where
+    F: FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
+{
+    if *budget == 0 {
+        return None;
+    }
+    *budget -= 1;
+    if let Ok(p) = align(a, b) {
+        return Some(vec![(a, b, p)]);
+    }
+    let (lo, hi) = (a.min(b), a.max(b));
+    let middle = lo + (hi - lo) / 2;
+    let inside: Vec<u64> = available
+        .iter()
+        .copied()
+        .filter(|&f| f > lo && f < hi)
+        .collect();
+    let m = inside.iter().copied().min_by_key(|&f| f.abs_diff(middle))?;
+    let mut first = align_span(a, m, available, budget, align)?;
+    let second = align_span(m, b, available, budget, align)?;
+    first.extend(second);
+    Some(first)
+}
+
+/// Joins unaligned groups of key frames to the aligned set through bridge chains (see the
+/// module doc). A group whose frames aligned with each other (`alignment.detached`) but not
+/// with the root's component is bridged once and moves whole; `available` are the video frame indices that can be aligned; `align(x, y)` aligns
+/// video frame `x` to `y` (`y_from_x`). Updates `alignment` (poses, tree edges, unaligned)
+/// and returns the bridges made. With `cross_check`, a group that a second chain (to another
+/// aligned key frame) also reaches is only placed when both chains agree.
+pub fn bridge_unaligned<F>(
+    alignment: &mut Alignment,
+    available: &[u64],
+    params: &BridgeParams,
+    similarity: impl Fn(usize, usize) -> f64,
+    mut align: F,
+) -> Bridging
+where
+    F: FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
+{
+    let n = alignment.frames.len();
+    let mut bridges = Vec::new();
+    if params.max_gap_frames == 0 || n < 2 {
+        return Bridging::default();
+    }
+    let mut available: Vec<u64> = available.to_vec();
+    available.sort_unstable();
+    available.dedup();
+    let detached = alignment.detached.clone();
+    let mut tried: BTreeSet<(usize, usize)> = BTreeSet::new();
+    let mut refused = 0usize;
+    loop {
+        let unaligned: Vec<usize> = (0..n)
+            .filter(|&i| alignment.root_from_camera[i].is_none())
+            .collect();
+        if unaligned.is_empty() {
+            break;
+        }
+        // Groups of unaligned key frames joined by their own tree edges.
+        let mut sets = DisjointSets::new(n);
+        for e in &detached {
+            if e.a < n && e.b < n {
+                sets.union(e.a, e.b);
+            }
+        }
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for &i in &unaligned {
+            match groups.iter_mut().find(|g| sets.find(g[0]) == sets.find(i)) {
+                Some(g) => g.push(i),
+                None => groups.push(vec![i]),
+            }
+        }
+        groups.sort_by(|x, y| y.len().cmp(&x.len()).then(x[0].cmp(&y[0])));
+        let mut progress = false;
+        for group in groups {
+            let mut candidates: Vec<(u64, usize, usize)> = Vec::new();
+            for &u in &group {
+                for v in 0..n {
+                    if alignment.root_from_camera[v].is_none() || tried.contains(&(u, v)) {
+                        continue;
+                    }
+                    let gap = alignment.frames[u].abs_diff(alignment.frames[v]);
+                    if gap <= params.max_gap_frames {
+                        candidates.push((gap, u, v));
+                    }
+                }
+            }
+            candidates.sort_unstable();
+            // The group's own edges place its members relative to whichever member a
+            // bridge reaches.
+            let inner: Vec<AlignedEdge> = detached
+                .iter()
+                .filter(|e| group.contains(&e.a) && group.contains(&e.b))
+                .copied()
+                .collect();
+            let anchor = group[0];
+            let mut found: Vec<(usize, usize, Hops, Isometry3<f64>)> = Vec::new();
+            let wanted = if params.cross_check { 2 } else { 1 };
+            let mut tries = 0;
+            for &(_, u, v) in &candidates {
+                if found.len() >= wanted || tries >= params.max_tries_per_group {
+                    break;
+                }
+                if found.iter().any(|f| f.1 == v) {
+                    continue;
+                }
+                tries += 1;
+                tried.insert((u, v));
+                let mut budget = params.max_pairs_per_bridge;
+                let (fu, fv) = (alignment.frames[u], alignment.frames[v]);
+                let Some(hops) = align_span(fu, fv, &available, &mut budget, &mut align) else {
+                    continue;
+                };
+                let (Some(root_from_v), Some(u_from_anchor)) = (
+                    alignment.root_from_camera[v],
+                    compose_from_root(n, u, &inner)[anchor],
+                ) else {
+                    continue;
+                };
+                let root_from_anchor = root_from_v * compose(&hops) * u_from_anchor;
+                found.push((u, v, hops, root_from_anchor));
+            }
+            if let [first, second] = found.as_slice() {
+                let d = first.3.inverse() * second.3;
+                if d.rotation.angle().to_degrees() > params.max_disagreement_deg
+                    || d.translation.vector.norm() > params.max_disagreement_m
+                {
+                    // Two measured chains that place the group differently: neither is
+                    // trusted, and the group stays unaligned.
+                    refused += 1;
+                    continue;
+                }
+            }
+            let Some((u, v, hops, _)) = found.into_iter().next() else {
+                continue;
+            };
+            let v_from_u = compose(&hops);
+            let Some(root_from_v) = alignment.root_from_camera[v] else {
+                continue;
+            };
+            let root_from_u = root_from_v * v_from_u;
+            let u_from = compose_from_root(n, u, &inner);
+            let mut moved = Vec::new();
+            for &w in &group {
+                if let Some(u_from_w) = u_from[w] {
+                    alignment.root_from_camera[w] = Some(root_from_u * u_from_w);
+                    moved.push(w);
+                }
+            }
+            let min_inliers = hops.iter().map(|h| h.2.inliers).min().unwrap_or(0);
+            let max_rmse_m = hops.iter().map(|h| h.2.rmse_m).fold(0.0, f64::max);
+            alignment
+                .detached
+                .retain(|e| !(group.contains(&e.a) && group.contains(&e.b)));
+            alignment.edges.extend(inner);
+            alignment.edges.push(AlignedEdge {
+                a: u,
+                b: v,
+                weight: similarity(u, v),
+                b_from_a: v_from_u,
+                inliers: min_inliers,
+                rmse_m: max_rmse_m,
+            });
+            let mut chain: Vec<u64> = hops.iter().map(|h| h.0).collect();
+            chain.push(alignment.frames[v]);
+            bridges.push(Bridge {
+                from: u,
+                to: v,
+                chain,
+                to_from_from: v_from_u,
+                min_inliers,
+                max_rmse_m,
+                aligned: moved,
+                hops: hops
+                    .iter()
+                    .map(|(from, to, p)| BridgeHop {
+                        from: *from,
+                        to: *to,
+                        to_from_from: p.b_from_a,
+                        inliers: p.inliers,
+                        rmse_m: p.rmse_m,
+                    })
+                    .collect(),
+            });
+            progress = true;
+        }
+        if !progress {
+            break;
+        }
+    }
+    alignment.unaligned = (0..n)
+        .filter(|&i| alignment.root_from_camera[i].is_none())
+        .collect();
+    Bridging { bridges, refused }
+}
+
+/// A chain's hops `(from, to, to_from_from)`, in order.
+type Hops = Vec<(u64, u64, PairAlignment)>;
+
+/// `last_from_first` of a chain.
+fn compose(hops: &Hops) -> Isometry3<f64> {
+    hops.iter()
+        .fold(Isometry3::identity(), |acc, (_, _, p)| p.b_from_a * acc)
+}
+
+/// What [`bridge_unaligned`] did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Bridging {
+    pub bridges: Vec<Bridge>,
+    /// Groups left unaligned because two bridges placed them differently.
+    pub refused: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    /// A camera walking along x, turning slowly: `world_from_camera` of video frame `f`.
+    fn walk(f: u64) -> Isometry3<f64> {
+        let t = f as f64;
+        Isometry3::from_parts(
+            Translation3::new(0.1 * t, 0.0, 0.02 * t),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.03 * t),
+        )
+    }
+
+    /// Exact pair alignment between frames at most `reach` apart, failure beyond.
+    fn aligner(
+        reach: u64,
+        calls: &mut Vec<(u64, u64)>,
+    ) -> impl FnMut(u64, u64) -> Result<PairAlignment, PairFailure> + '_ {
+        move |a, b| {
+            calls.push((a, b));
+            if a.abs_diff(b) > reach {
+                return Err(PairFailure::Degenerate("too far apart".into()));
+            }
+            Ok(PairAlignment {
+                b_from_a: walk(b).inverse() * walk(a),
+                inliers: 100 - a.abs_diff(b) as u32,
+                candidates: 200,
+                rmse_m: 0.01,
+                box_filtered: false,
+            })
+        }
+    }
+
+    /// Key frames 0, 10, 30, 34 (positions 0..4) with 0 and 10 aligned (root 0), and the
+    /// group {30, 34} aligned to each other only.
+    fn alignment() -> Alignment {
+        let frames = vec![0, 10, 30, 34];
+        let root_from = |f: u64| walk(0).inverse() * walk(f);
+        Alignment {
+            method: "align.mst".into(),
+            frames,
+            root: 0,
+            root_from_camera: vec![Some(root_from(0)), Some(root_from(10)), None, None],
+            edges: Vec::new(),
+            detached: vec![AlignedEdge {
+                a: 3,
+                b: 2,
+                weight: 0.9,
+                b_from_a: walk(30).inverse() * walk(34),
+                inliers: 80,
+                rmse_m: 0.01,
+            }],
+            attempts: Vec::new(),
+            unaligned: vec![2, 3],
+        }
+    }
+
+    #[test]
+    fn a_group_is_bridged_through_the_frames_between_and_moves_whole() {
+        let mut a = alignment();
+        let available: Vec<u64> = (0..40).collect();
+        let mut calls = Vec::new();
+        let single = BridgeParams {
+            cross_check: false,
+            ..BridgeParams::default()
+        };
+        let bridges = bridge_unaligned(
+            &mut a,
+            &available,
+            &single,
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        )
+        .bridges;
+        assert_eq!(bridges.len(), 1);
+        let b = &bridges[0];
+        // Nearest in time: 30 -> 10 (gap 20), halved until every hop is <= 6 frames.
+        assert_eq!((b.from, b.to), (2, 1));
+        assert_eq!(b.chain, vec![30, 25, 20, 15, 10]);
+        assert_eq!(b.aligned, vec![2, 3]);
+        assert!(a.unaligned.is_empty());
+        for (p, &f) in a.frames.iter().enumerate() {
+            let want = walk(0).inverse() * walk(f);
+            let got = a.root_from_camera[p].unwrap();
+            let d = want.inverse() * got;
+            assert!(d.translation.vector.norm() < 1e-9, "frame {f}");
+            assert!(d.rotation.angle() < 1e-9, "frame {f}");
+        }
+        // The tree message gains the group's own edge and the bridge edge.
+        assert_eq!(a.edges.len(), 2);
+        assert!(a.detached.is_empty());
+        assert_eq!((a.edges[1].a, a.edges[1].b), (2, 1));
+        // Direct 30->10 failed, then 30->20 failed, then 30->25, 25->20, 20->15, 15->10.
+        assert_eq!(calls.len(), 7, "{calls:?}");
+    }
+
+    #[test]
+    fn a_chain_that_cannot_close_leaves_the_group_unaligned() {
+        let mut a = alignment();
+        // Frames 12..=28 are missing (no pixels or depth): nothing to bridge through.
+        let available: Vec<u64> = (0..12).chain(29..40).collect();
+        let before = a.root_from_camera.clone();
+        let mut calls = Vec::new();
+        let bridges = bridge_unaligned(
+            &mut a,
+            &available,
+            &BridgeParams::default(),
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        )
+        .bridges;
+        assert!(bridges.is_empty());
+        assert_eq!(a.unaligned, vec![2, 3]);
+        assert_eq!(a.root_from_camera, before);
+        // Bounded work: at most max_pairs_per_bridge per try, max_tries_per_group tries.
+        let p = BridgeParams::default();
+        assert!(calls.len() <= p.max_pairs_per_bridge * p.max_tries_per_group);
+    }
+
+    #[test]
+    fn off_and_out_of_reach_do_nothing() {
+        let mut a = alignment();
+        let available: Vec<u64> = (0..40).collect();
+        let mut calls = Vec::new();
+        let made = bridge_unaligned(
+            &mut a,
+            &available,
+            &BridgeParams::off(),
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
+        assert!(made.bridges.is_empty() && calls.is_empty());
+        let short = BridgeParams {
+            max_gap_frames: 15,
+            ..BridgeParams::default()
+        };
+        let made = bridge_unaligned(
+            &mut a,
+            &available,
+            &short,
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
+        assert!(made.bridges.is_empty() && calls.is_empty(), "{calls:?}");
+    }
+
+    #[test]
+    fn two_chains_that_agree_place_the_group_and_two_that_disagree_do_not() {
+        let available: Vec<u64> = (0..40).collect();
+        // Room for the 30-frame chain to frame 0 (15 pairs with halving).
+        let roomy = BridgeParams {
+            max_pairs_per_bridge: 20,
+            ..BridgeParams::default()
+        };
+        // Both chains (30 -> 10 and 30 -> 0) are exact: placed, by the nearer one.
+        let mut a = alignment();
+        let mut calls = Vec::new();
+        let made = bridge_unaligned(
+            &mut a,
+            &available,
+            &roomy,
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
+        assert!(
+            calls.iter().any(|&(_, y)| y == 0),
+            "no second chain: {calls:?}"
+        );
+        assert_eq!(made.refused, 0);
+        assert_eq!(made.bridges.len(), 1);
+        assert_eq!(made.bridges[0].to, 1);
+        assert!(a.unaligned.is_empty());
+        // The hop into frame 0 is 10 cm off: the chains disagree and neither is trusted.
+        let mut a = alignment();
+        let mut exact = aligner(6, &mut calls);
+        let biased = |x: u64, y: u64| {
+            let mut p = exact(x, y)?;
+            if y == 0 {
+                p.b_from_a = Translation3::new(0.1, 0.0, 0.0) * p.b_from_a;
+            }
+            Ok(p)
+        };
+        let made = bridge_unaligned(
+            &mut a,
+            &available,
+            &BridgeParams {
+                max_disagreement_m: 0.05,
+                ..roomy
+            },
+            |_, _| 0.5,
+            biased,
+        );
+        assert_eq!(made.refused, 1);
+        assert!(made.bridges.is_empty());
+        assert_eq!(a.unaligned, vec![2, 3]);
+        assert!(a.root_from_camera[2].is_none() && a.root_from_camera[3].is_none());
+    }
+}
