@@ -160,6 +160,8 @@ pub struct SceneReport {
     pub bridged_key_frames: usize,
     /// Unaligned groups two bridges placed differently (left unaligned).
     pub bridges_refused: usize,
+    /// Bridge hops that failed: `(frame a, frame b, reason)`.
+    pub bridge_failed_hops: Vec<(u64, u64, String)>,
     /// Each bridge hop against the ground-truth relative pose.
     pub bridge_hops: Vec<HopReport>,
     pub mst_root: u64,
@@ -513,6 +515,11 @@ pub fn run_scene(
         bridges: bridges.len(),
         bridged_key_frames: bridges.iter().map(|b| b.aligned.len()).sum(),
         bridges_refused: bridging.refused,
+        bridge_failed_hops: bridging
+            .failed_hops
+            .iter()
+            .map(|(a, b, f)| (*a, *b, f.to_string()))
+            .collect(),
         bridge_hops: hop_reports(&bridges, &all, &indices),
         mst_root: indices[mst.root],
         pairs_aligned: cache.results.len(),

@@ -39,6 +39,8 @@ pub enum BenchSimilarity {
 #[derive(Debug, Clone, PartialEq)]
 pub struct DirBenchOptions {
     pub key_frames: usize,
+    /// Explicit key frames (e.g. a pipeline run's `keyframes.json`) instead of even spacing.
+    pub key_frame_list: Option<Vec<usize>>,
     pub matcher: BenchMatcher,
     pub similarity: BenchSimilarity,
     pub depth: DepthChoice,
@@ -52,6 +54,7 @@ impl Default for DirBenchOptions {
     fn default() -> Self {
         Self {
             key_frames: 16,
+            key_frame_list: None,
             matcher: BenchMatcher::XFeat,
             similarity: BenchSimilarity::Embedding,
             depth: DepthChoice::Sensor,
@@ -190,7 +193,10 @@ pub fn bench_scene_dirs(
     let mut matcher_name = String::from("matches.oracle");
     for d in dirs {
         let dir = SceneDir::open(d).map_err(scene_err)?;
-        let key = uniform_key_frames(dir.len(), opts.key_frames);
+        let key = match &opts.key_frame_list {
+            Some(list) => list.clone(),
+            None => uniform_key_frames(dir.len(), opts.key_frames),
+        };
         let similarity = match embedder.as_mut() {
             Some(e) => Some(embedding_similarity(e, &dir, &key)?),
             None => None,

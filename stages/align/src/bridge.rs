@@ -96,6 +96,7 @@ fn align_span<F>(
     available: &[u64],
     budget: &mut usize,
     align: &mut F,
+    failed: &mut Vec<(u64, u64, PairFailure)>,
 ) -> Option<Vec<(u64, u64, PairAlignment)>>
 where
     F: FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
@@ -104,8 +105,9 @@ where
         return None;
     }
     *budget -= 1;
-    if let Ok(p) = align(a, b) {
-        return Some(vec![(a, b, p)]);
+    match align(a, b) {
+        Ok(p) => return Some(vec![(a, b, p)]),
+        Err(f) => failed.push((a, b, f)),
     }
     let (lo, hi) = (a.min(b), a.max(b));
     let middle = lo + (hi - lo) / 2;
@@ -115,8 +117,8 @@ where
         .filter(|&f| f > lo && f < hi)
         .collect();
     let m = inside.iter().copied().min_by_key(|&f| f.abs_diff(middle))?;
-    let mut first = align_span(a, m, available, budget, align)?;
-    let second = align_span(m, b, available, budget, align)?;
+    let mut first = align_span(a, m, available, budget, align, failed)?;
+    let second = align_span(m, b, available, budget, align, failed)?;
     first.extend(second);
     Some(first)
 }
@@ -148,6 +150,7 @@ where
     let detached = alignment.detached.clone();
     let mut tried: BTreeSet<(usize, usize)> = BTreeSet::new();
     let mut refused = 0usize;
+    let mut failed_hops = Vec::new();
     loop {
         let unaligned: Vec<usize> = (0..n)
             .filter(|&i| alignment.root_from_camera[i].is_none())
@@ -207,7 +210,8 @@ where
                 tried.insert((u, v));
                 let mut budget = params.max_pairs_per_bridge;
                 let (fu, fv) = (alignment.frames[u], alignment.frames[v]);
-                let Some(hops) = align_span(fu, fv, &available, &mut budget, &mut align) else {
+                let Some(hops) = align_span(fu, fv, &available, &mut budget, &mut align, &mut failed_hops)
+                else {
                     continue;
                 };
                 let (Some(root_from_v), Some(u_from_anchor)) = (
@@ -290,7 +294,11 @@ where
     alignment.unaligned = (0..n)
         .filter(|&i| alignment.root_from_camera[i].is_none())
         .collect();
-    Bridging { bridges, refused }
+    Bridging {
+        bridges,
+        refused,
+        failed_hops,
+    }
 }
 
 /// A chain's hops `(from, to, to_from_from)`, in order.
@@ -308,6 +316,8 @@ pub struct Bridging {
     pub bridges: Vec<Bridge>,
     /// Groups left unaligned because two bridges placed them differently.
     pub refused: usize,
+    /// Every hop that failed `(from, to, why)`, video frame indices.
+    pub failed_hops: Vec<(u64, u64, PairFailure)>,
 }
 
 #[cfg(test)]

@@ -194,12 +194,18 @@ fn labels_one_way(
     c
 }
 
-/// Both directions of the label check (empty when the frames carry no labelled boxes).
+/// Both directions of the label check; empty unless both frames carry labelled boxes. A
+/// frame without detections (an ordinary frame a bridge passes through, or a key frame the
+/// detector found nothing in) says nothing about where labels should land: counting every
+/// projected object as a disagreement there would refuse correct transforms.
 pub fn label_consistency(
     a: &FrameView,
     b: &FrameView,
     b_from_a: &Isometry3<f64>,
 ) -> LabelConsistency {
+    if a.labelled.is_empty() || b.labelled.is_empty() {
+        return LabelConsistency::default();
+    }
     let ab = labels_one_way(a, b, b_from_a);
     let ba = labels_one_way(b, a, &b_from_a.inverse());
     LabelConsistency {
@@ -335,5 +341,8 @@ mod tests {
         assert!(other.contradicts(0.6));
         // Nothing in view: no evidence either way.
         assert!(!LabelConsistency::default().contradicts(0.6));
+        // A frame without detections (a bridge's ordinary frame) is not checked at all.
+        let unlabelled = label_consistency(&a, &view(db, &[]), &right);
+        assert_eq!(unlabelled, LabelConsistency::default());
     }
 }

@@ -1,6 +1,7 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES]` (0 = no bridge frames): the same report as
+//! [--bridge-gap FRAMES] [--key-frame-list I,J,...]` (0 = no bridge frames; the list replaces
+//! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
 //! smrun.
 
@@ -57,6 +58,15 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--verify-triangles" => {
                 opts.verify_triangles = value(i)?.parse().context("--verify-triangles")?;
+                i += 1;
+            }
+            "--key-frame-list" => {
+                let list = value(i)?
+                    .split(',')
+                    .map(|x| x.trim().parse::<usize>())
+                    .collect::<Result<Vec<_>, _>>()
+                    .context("--key-frame-list takes comma-separated frame indices")?;
+                opts.key_frame_list = Some(list);
                 i += 1;
             }
             "--bridge-gap" => {

@@ -452,7 +452,15 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         &poses,
         &depth_sources,
         timing,
-        (bridges_json, bridging.refused),
+        (
+            bridges_json,
+            bridging.refused,
+            bridging
+                .failed_hops
+                .iter()
+                .map(|(a, b, f)| json!({ "a": a, "b": b, "failure": f.kind(), "reason": f.to_string() }))
+                .collect(),
+        ),
     )?;
     tracing::info!(
         "{}: {} of {} key frames aligned to root {} ({} pairs, {} bridges, matcher {})",
@@ -477,7 +485,7 @@ fn write_artefacts(
     poses: &sm_messages::Poses,
     depth_sources: &BTreeSet<String>,
     timing: serde_json::Value,
-    (bridges, bridges_refused): (Vec<serde_json::Value>, usize),
+    (bridges, bridges_refused, failed_hops): (Vec<serde_json::Value>, usize, Vec<serde_json::Value>),
 ) -> anyhow::Result<()> {
     let poses_json = json!({
         "method": method,
@@ -511,6 +519,7 @@ fn write_artefacts(
         })).collect::<Vec<_>>(),
         "bridges": bridges,
         "bridges_refused": bridges_refused,
+        "bridge_failed_hops": failed_hops,
         "timing": timing,
     });
     for (name, v) in [("poses.json", poses_json), ("tree.json", tree_json)] {

@@ -199,6 +199,36 @@ pub const SEGMENT_SAM: StageDescriptor = StageDescriptor {
     ],
 };
 
+pub const SEGMENT_ORACLE: StageDescriptor = StageDescriptor {
+    kind: "segment.oracle",
+    binary: BINARY,
+    doc: "ORACLE: mask per detection = its ground-truth instance's visible pixels in a rendered scene; back-projected object points (segmenter segment.oracle)",
+    inputs: &[
+        PortDecl::input("detections", "Detections", "detections per key frame"),
+        PortDecl::input("depth", "Depth", "metric depth (frame store)"),
+        PortDecl::input("camera", "Camera", "pinhole intrinsics"),
+        PortDecl::optional("frames", "Frame", "unused by this backend (frame store)"),
+    ],
+    outputs: SEGMENT_OUTPUTS,
+    params: &[
+        ParamDecl::new(
+            "scene",
+            ParamType::Path,
+            None,
+            "rendered scene directory (gt/instances/, gt/objects.json)",
+        ),
+        ParamDecl::new(
+            "min_iou",
+            ParamType::Float,
+            Some("0.5"),
+            "a detection takes the same-label instance whose box overlaps it most, if by this IoU",
+        ),
+        POINT_PARAMS[0],
+        POINT_PARAMS[1],
+        POINT_PARAMS[2],
+    ],
+};
+
 pub const EMBED: StageDescriptor = StageDescriptor {
     kind: "embed.mobilenetv2",
     binary: BINARY,
@@ -258,6 +288,7 @@ pub const DESCRIPTORS: &[StageDescriptor] = &[
     ORACLE,
     SEGMENT_DEPTH,
     SEGMENT_SAM,
+    SEGMENT_ORACLE,
     EMBED,
     DEPTH_MODEL,
 ];

@@ -19,11 +19,14 @@ pub mod service;
 
 pub use depth::{DepthParams, DepthStage};
 pub use descriptors::{
-    CENTERNET, DEPTH_MODEL, DESCRIPTORS, EMBED, NANODET, ORACLE, SEGMENT_DEPTH, SEGMENT_SAM,
+    CENTERNET, DEPTH_MODEL, DESCRIPTORS, EMBED, NANODET, ORACLE, SEGMENT_DEPTH, SEGMENT_ORACLE,
+    SEGMENT_SAM,
 };
 pub use detect::{ModelDetect, ModelParams, OracleDetect, OracleParams};
 pub use embed::{Embed, EmbedParams};
-pub use segment::{DepthClusterParams, SamParams, SegmentDepth, SegmentSam};
+pub use segment::{
+    DepthClusterParams, OracleSegmentParams, SamParams, SegmentDepth, SegmentOracle, SegmentSam,
+};
 pub use service::{DetectRequest, DetectResponse};
 
 /// The `stage_main` entries of every kind, in [`DESCRIPTORS`] order.
@@ -34,6 +37,7 @@ pub fn entries() -> Vec<sm_runtime::StageEntry> {
         sm_runtime::entry::<OracleDetect>(ORACLE.kind),
         sm_runtime::entry::<SegmentDepth>(SEGMENT_DEPTH.kind),
         sm_runtime::entry::<SegmentSam>(SEGMENT_SAM.kind),
+        sm_runtime::entry::<SegmentOracle>(SEGMENT_ORACLE.kind),
         sm_runtime::entry::<Embed>(EMBED.kind),
         sm_runtime::entry::<DepthStage>(DEPTH_MODEL.kind),
     ]

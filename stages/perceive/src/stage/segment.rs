@@ -1,11 +1,13 @@
-//! `segment.depth` and `segment.sam` as stages: per-object `points_in_camera` for every
-//! incoming `Detections`, in arrival order.
+//! `segment.depth`, `segment.sam` and `segment.oracle` as stages: per-object
+//! `points_in_camera` for every incoming `Detections`, in arrival order. Each
+//! `<id>.points.jsonl` line names its `segmenter` (so `segment.oracle` is flagged as ORACLE).
 //!
 //! All inputs are received together (one wait set), so neither store's queue fills up while
 //! the other is waited on; a `Detections` is processed as soon as its frame's depth (and,
 //! for SAM, pixels) and the camera are there, and those frames are released right after.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Deserialize;
@@ -13,14 +15,16 @@ use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, ObjectPoints};
 use sm_onnx::Manifest;
 use sm_runtime::{OutputOptions, OutputPort, PortOptions, Stage, StageContext};
+use sm_scene::SceneDir;
 
 use super::artefacts::{summarise_points, write_jsonl};
+use super::descriptors::{SEGMENT_DEPTH, SEGMENT_ORACLE, SEGMENT_SAM};
 use super::held::{depth_map, rgb_view, Held};
 use super::inputs::{hold_frame, Inputs};
 use super::service::positive;
 use crate::depth::OutputKind;
 use crate::objects::{points_in_camera_for_frame, BoxMask, MaskParams, ObjectParams};
-use crate::segment::{Sam, SamConfig};
+use crate::segment::{oracle_masks, Sam, SamConfig, ORACLE_KIND};
 
 /// Initial size of an `ObjectPoints` message (grows on demand).
 const POINTS_BYTES: usize = 1 << 20;
@@ -49,6 +53,16 @@ pub struct SamParams {
     pub min_points: i64,
 }
 
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OracleSegmentParams {
+    pub scene: PathBuf,
+    pub min_iou: f64,
+    pub outlier_k: f64,
+    pub stride: i64,
+    pub min_points: i64,
+}
+
 /// `segment.depth`: the dominant depth cluster in each box.
 pub struct SegmentDepth {
     params: ObjectParams,
@@ -59,6 +73,21 @@ pub struct SegmentSam {
     params: ObjectParams,
     sam: Sam,
     batch: usize,
+}
+
+/// `segment.oracle` (ORACLE): the ground-truth instance mask of each box.
+pub struct SegmentOracle {
+    params: ObjectParams,
+    gt: GtInstances,
+}
+
+/// The scene's instance images and labels, and how many detections matched none.
+struct GtInstances {
+    scene: SceneDir,
+    labels: BTreeMap<u32, String>,
+    min_iou: f32,
+    detections: usize,
+    unmatched: usize,
 }
 
 fn object_params(
@@ -156,6 +185,106 @@ impl Stage for SegmentSam {
     }
 }
 
+impl Stage for SegmentOracle {
+    type Params = OracleSegmentParams;
+
+    fn new(p: OracleSegmentParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            p.min_iou > 0.0 && p.min_iou <= 1.0,
+            "parameter min_iou must lie in (0, 1], got {}",
+            p.min_iou
+        );
+        let scene = SceneDir::open(&p.scene)
+            .with_context(|| format!("opening scene {}", p.scene.display()))?;
+        let objects = scene.objects()?.with_context(|| {
+            format!(
+                "scene {} has no gt/objects.json: {ORACLE_KIND} needs a rendered scene",
+                p.scene.display()
+            )
+        })?;
+        let labels = objects.iter().map(|o| (o.id, o.label.clone())).collect();
+        tracing::warn!(
+            "ORACLE segmenter: masks come from the ground-truth instance masks of {} ({ORACLE_KIND})",
+            p.scene.display()
+        );
+        Ok(SegmentOracle {
+            params: object_params(p.outlier_k, p.stride, p.min_points, MaskParams::default())?,
+            gt: GtInstances {
+                scene,
+                labels,
+                min_iou: p.min_iou as f32,
+                detections: 0,
+                unmatched: 0,
+            },
+        })
+    }
+
+    fn port_options(&self) -> PortOptions {
+        points_options()
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        run_segment(ctx, &mut Masker::Oracle(&mut self.gt), &self.params)?;
+        tracing::info!(
+            "{} of {} detections matched no ground-truth instance (IoU < {}) and got no points",
+            self.gt.unmatched,
+            self.gt.detections,
+            self.gt.min_iou
+        );
+        Ok(())
+    }
+}
+
+impl GtInstances {
+    /// The ground-truth masks of one frame's detections, in detection order (empty for a
+    /// detection that matches no instance). `depth_size` is the frame's depth resolution,
+    /// which the instance image must share for its pixels to name the same rays.
+    fn masks(
+        &mut self,
+        d: &Detections,
+        depth_size: Option<(u32, u32)>,
+    ) -> anyhow::Result<Vec<BoxMask>> {
+        if d.detections.is_empty() {
+            return Ok(Vec::new());
+        }
+        let cam = self.scene.camera();
+        let (width, height) = (cam.width, cam.height);
+        if let Some((w, h)) = depth_size {
+            anyhow::ensure!(
+                (w, h) == (width, height),
+                "depth of frame {} is {w}x{h} but the scene's instance images are {width}x{height}: \
+                 is `scene` the scene the frames come from?",
+                d.index
+            );
+        }
+        let index = usize::try_from(d.index).context("frame index out of range")?;
+        let ids = self
+            .scene
+            .instances(index)?
+            .with_context(|| format!("the scene has no gt/instances/{index:06}.png"))?;
+        let found = oracle_masks(
+            &ids,
+            width,
+            height,
+            &self.labels,
+            &d.detections,
+            self.min_iou,
+        )
+        .with_context(|| format!("ground-truth masks of frame {}", d.index))?;
+        let unmatched = found.iter().filter(|m| m.instance.is_none()).count();
+        if unmatched > 0 {
+            tracing::debug!(
+                "frame {}: {unmatched} of {} detections match no ground-truth instance",
+                d.index,
+                d.detections.len()
+            );
+        }
+        self.detections += d.detections.len();
+        self.unmatched += unmatched;
+        Ok(found.into_iter().map(|m| m.mask).collect())
+    }
+}
+
 fn points_options() -> PortOptions {
     PortOptions::default().output(
         "points",
@@ -170,6 +299,7 @@ fn points_options() -> PortOptions {
 enum Masker<'a> {
     DepthCluster,
     Sam { sam: &'a mut Sam, batch: usize },
+    Oracle(&'a mut GtInstances),
 }
 
 impl Masker<'_> {
@@ -179,8 +309,17 @@ impl Masker<'_> {
 
     fn batch(&self) -> usize {
         match self {
-            Masker::DepthCluster => 1,
+            Masker::DepthCluster | Masker::Oracle(_) => 1,
             Masker::Sam { batch, .. } => *batch,
+        }
+    }
+
+    /// The stage kind, written into every points summary.
+    fn kind(&self) -> &'static str {
+        match self {
+            Masker::DepthCluster => SEGMENT_DEPTH.kind,
+            Masker::Sam { .. } => SEGMENT_SAM.kind,
+            Masker::Oracle(_) => SEGMENT_ORACLE.kind,
         }
     }
 }
@@ -324,21 +463,42 @@ fn process_ready(
                 }
             })?;
             let summary = summarise_points(&meta, &points, &d.source, d.detections.len());
-            state.summaries.push(serde_json::to_value(summary)?);
+            let mut line = serde_json::to_value(summary)?;
+            line["segmenter"] = masker.kind().into();
+            state.summaries.push(line);
             state.depth.release(d.index);
             state.frames.release(d.index);
         }
     }
 }
 
-/// SAM masks of a batch (`None` for the depth cluster, which works per box later).
+/// SAM or ground-truth masks of a batch (`None` for the depth cluster, which works per box
+/// later).
 fn masks_for(
     state: &State,
     batch: &[Detections],
     masker: &mut Masker<'_>,
 ) -> anyhow::Result<Option<Vec<Vec<BoxMask>>>> {
-    let Masker::Sam { sam, .. } = masker else {
-        return Ok(None);
+    let sam = match masker {
+        Masker::DepthCluster => return Ok(None),
+        Masker::Oracle(gt) => {
+            let masks = batch
+                .iter()
+                .map(|d| {
+                    let size = match state.depth.get(d.index) {
+                        Some(m) => {
+                            let h: sm_messages::Depth =
+                                m.meta().context("decoding a Depth header")?;
+                            Some((h.width, h.height))
+                        }
+                        None => None,
+                    };
+                    gt.masks(d, size)
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            return Ok(Some(masks));
+        }
+        Masker::Sam { sam, .. } => sam,
     };
     let views = batch
         .iter()
@@ -405,4 +565,68 @@ fn points_of(
         camera,
         params,
     )?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `SEGMENT_ORACLE`'s defaults as smrun hands them to the stage, plus `extra`.
+    fn oracle_params(extra: &[(&str, serde_json::Value)]) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        for p in SEGMENT_ORACLE.params {
+            if let Some(text) = p.default {
+                let v: serde_json::Value = serde_json::from_str(text).expect("JSON literal");
+                m.insert(p.name.into(), v);
+            }
+        }
+        for (k, v) in extra {
+            m.insert((*k).into(), v.clone());
+        }
+        serde_json::Value::Object(m)
+    }
+
+    fn node_config() -> NodeConfig {
+        serde_json::from_value(serde_json::json!({
+            "run_id": "t", "graph": "g", "id": "segment", "kind": SEGMENT_ORACLE.kind,
+            "params": {}, "inputs": {}, "outputs": {}, "out_dir": "/tmp",
+            "iceoryx_prefix": "iox2_t_",
+        }))
+        .expect("node config")
+    }
+
+    #[test]
+    fn the_oracle_segmenter_is_labelled_and_its_defaults_decode() {
+        assert!(SEGMENT_ORACLE.kind.ends_with(".oracle"));
+        assert_eq!(SEGMENT_ORACLE.kind, ORACLE_KIND);
+        assert!(SEGMENT_ORACLE.doc.starts_with("ORACLE"));
+        // `scene` has no default: the graph (or `--input`) must name the rendered scene.
+        assert!(serde_json::from_value::<OracleSegmentParams>(oracle_params(&[])).is_err());
+        let p: OracleSegmentParams =
+            serde_json::from_value(oracle_params(&[("scene", "/s".into())])).expect("decode");
+        let lib = ObjectParams::default();
+        assert_eq!(p.scene.to_str(), Some("/s"));
+        assert_eq!(p.min_iou, 0.5);
+        assert_eq!(p.outlier_k as f32, lib.outlier_k);
+        assert_eq!(p.stride as u32, lib.stride);
+        assert_eq!(p.min_points as usize, lib.min_points);
+    }
+
+    #[test]
+    fn a_bad_min_iou_or_a_scene_without_ground_truth_is_refused() {
+        let new = |extra: &[(&str, serde_json::Value)]| {
+            let p: OracleSegmentParams =
+                serde_json::from_value(oracle_params(extra)).expect("decode");
+            match <SegmentOracle as Stage>::new(p, &node_config()) {
+                Ok(_) => panic!("segment.oracle started"),
+                Err(e) => format!("{e:#}"),
+            }
+        };
+        let dir = tempfile::tempdir().expect("tempdir");
+        let scene = dir.path().to_string_lossy().into_owned();
+        let err = new(&[("scene", scene.clone().into()), ("min_iou", 0.0.into())]);
+        assert!(err.contains("min_iou"), "{err}");
+        let err = new(&[("scene", scene.into())]);
+        assert!(err.contains("scene"), "{err}");
+    }
 }
