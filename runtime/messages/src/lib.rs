@@ -219,6 +219,10 @@ pub struct ObjectPointsEntry {
 /// little-endian `f32` xyz triples.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObjectPoints {
+    /// Stage kind that produced the points (`segment.depth`, `segment.oracle`, ...; empty
+    /// when unknown), so that downstream provenance names an oracle segmenter.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source: String,
     pub index: u64,
     pub objects: Vec<ObjectPointsEntry>,
 }

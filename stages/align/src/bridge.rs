@@ -210,8 +210,14 @@ where
                 tried.insert((u, v));
                 let mut budget = params.max_pairs_per_bridge;
                 let (fu, fv) = (alignment.frames[u], alignment.frames[v]);
-                let Some(hops) = align_span(fu, fv, &available, &mut budget, &mut align, &mut failed_hops)
-                else {
+                let Some(hops) = align_span(
+                    fu,
+                    fv,
+                    &available,
+                    &mut budget,
+                    &mut align,
+                    &mut failed_hops,
+                ) else {
                     continue;
                 };
                 let (Some(root_from_v), Some(u_from_anchor)) = (

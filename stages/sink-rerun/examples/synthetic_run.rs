@@ -108,6 +108,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })?;
         sink.on_object_points(
             &ObjectPoints {
+                source: String::new(),
                 index,
                 objects: entries,
             },

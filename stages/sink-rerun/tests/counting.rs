@@ -68,6 +68,7 @@ fn bad_payloads_fail_and_are_counted() {
         Err(SinkError::BadPayload { .. })
     ));
     let points = ObjectPoints {
+        source: String::new(),
         index: 0,
         objects: vec![entry(0, "chair", 0, 1)],
     };
@@ -77,6 +78,7 @@ fn bad_payloads_fail_and_are_counted() {
     ));
     // Entry pointing past the sent points: counted, the valid entry is kept.
     let points = ObjectPoints {
+        source: String::new(),
         index: 0,
         objects: vec![entry(0, "chair", 0, 1), entry(1, "bed", 1, 5)],
     };
@@ -104,6 +106,7 @@ fn unplaceable_items_are_skipped_and_counted() {
     let cloud = xyz(&[[0.0, 0.0, 1.0], [0.1, 0.0, 1.0]]);
     sink.on_object_points(
         &ObjectPoints {
+            source: String::new(),
             index: 0,
             objects: vec![entry(0, "chair", 0, 2)],
         },
@@ -112,6 +115,7 @@ fn unplaceable_items_are_skipped_and_counted() {
     .expect("points 0");
     sink.on_object_points(
         &ObjectPoints {
+            source: String::new(),
             index: 5,
             objects: vec![entry(0, "chair", 0, 2)],
         },

@@ -28,7 +28,14 @@ fn fused(ids: &[(u32, &str, u64)]) -> (ObjectPoints, Vec<u8>) {
         }
         offset += count;
     }
-    (ObjectPoints { index: 0, objects }, xyz)
+    (
+        ObjectPoints {
+            source: String::new(),
+            index: 0,
+            objects,
+        },
+        xyz,
+    )
 }
 
 #[test]

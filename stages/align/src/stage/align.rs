@@ -344,7 +344,8 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     let matcher = &mut a.matcher;
     let key_position: BTreeMap<u64, usize> =
         frames.iter().enumerate().map(|(p, &i)| (i, p)).collect();
-    let (no_boxes, no_labels): (Vec<[f32; 4]>, Vec<([f32; 4], String)>) = (Vec::new(), Vec::new());
+    let no_boxes: Vec<[f32; 4]> = Vec::new();
+    let no_labels: Vec<([f32; 4], String)> = Vec::new();
     let depth_held = &g.depth;
     // A key frame's view, or an ordinary frame's (no boxes: a bridge hop uses all matches).
     let view_of = |i: u64| -> Result<FrameView, PairFailure> {
@@ -485,7 +486,11 @@ fn write_artefacts(
     poses: &sm_messages::Poses,
     depth_sources: &BTreeSet<String>,
     timing: serde_json::Value,
-    (bridges, bridges_refused, failed_hops): (Vec<serde_json::Value>, usize, Vec<serde_json::Value>),
+    (bridges, bridges_refused, failed_hops): (
+        Vec<serde_json::Value>,
+        usize,
+        Vec<serde_json::Value>,
+    ),
 ) -> anyhow::Result<()> {
     let poses_json = json!({
         "method": method,

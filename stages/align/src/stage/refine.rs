@@ -140,6 +140,7 @@ struct Gathered {
     depth: Held,
     camera: Option<CameraIntrinsics>,
     poses: Option<Poses>,
+    /// Detection sources and segmenter kinds (for the provenance).
     detection_sources: BTreeSet<String>,
     points: BTreeMap<u64, FramePoints>,
 }
@@ -177,6 +178,10 @@ fn gather(ctx: &mut StageContext) -> anyhow::Result<Gathered> {
             }
             _ => {
                 let meta: ObjectPoints = m.meta().context("decoding ObjectPoints")?;
+                if !meta.source.is_empty() {
+                    // The segmenter's kind joins the provenance (an oracle must show).
+                    g.detection_sources.insert(meta.source.clone());
+                }
                 let xyz = m.blob_f32().context("ObjectPoints points")?;
                 let objects = meta
                     .objects
@@ -348,6 +353,7 @@ fn fused_points(fusion: &Fusion, frames: &[FrameObjects], root: u64) -> (ObjectP
     }
     (
         ObjectPoints {
+            source: String::new(),
             index: root,
             objects: entries,
         },

@@ -113,7 +113,14 @@ pub fn points_in_camera_for_frame(
         });
         points.extend(kept);
     }
-    Ok((ObjectPoints { index, objects }, points))
+    Ok((
+        ObjectPoints {
+            source: String::new(),
+            index,
+            objects,
+        },
+        points,
+    ))
 }
 
 /// The `ObjectPoints` binary part: little-endian `f32` xyz triples.

@@ -115,6 +115,7 @@ mod tests {
             count,
         };
         let meta = ObjectPoints {
+            source: String::new(),
             index: 7,
             objects: vec![entry(0, 0, 3), entry(2, 3, 2)],
         };

@@ -450,13 +450,14 @@ fn process_ready(
             .context("the camera input ended without intrinsics")?;
         let masks = masks_for(state, &take, masker)?;
         for (i, d) in take.iter().enumerate() {
-            let (meta, points) = points_of(
+            let (mut meta, points) = points_of(
                 state,
                 d,
                 masks.as_ref().map(|m| m[i].as_slice()),
                 &camera,
                 params,
             )?;
+            meta.source = masker.kind().to_string();
             out.send_with_f32(&meta, points.len() * 3, |buf| {
                 for (dst, p) in buf.chunks_exact_mut(3).zip(&points) {
                     dst.copy_from_slice(p);
@@ -545,6 +546,7 @@ fn points_of(
         );
         return Ok((
             ObjectPoints {
+                source: String::new(),
                 index: d.index,
                 objects: Vec::new(),
             },

@@ -190,6 +190,7 @@ pub fn feed(sink: &mut SceneSink) {
         };
         sink.on_object_points(
             &ObjectPoints {
+                source: String::new(),
                 index,
                 objects: vec![
                     entry(0, "chair", 0),
