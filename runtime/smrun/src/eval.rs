@@ -224,7 +224,14 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
     let bar = crate::progress_bar(total as u64, "questions");
     let mut results: Vec<QuestionResult> = Vec::new();
     let mut failures = 0usize;
-    for (scene_path, name, questions) in &work {
+    // A Ctrl-C (or SIGTERM) that stops a graph stops the evaluation; what was answered
+    // before it is kept (results.json is rewritten after every scene as well).
+    let mut interrupted: Option<Exit> = None;
+    let partial = a.out.join("results.json");
+    'scenes: for (scene_path, name, questions) in &work {
+        if !results.is_empty() {
+            let _ = sm_scene::write_results(&partial, &results);
+        }
         let saved = if a.ground_truth_memory {
             Some(scene_path.join("gt/memory.json"))
         } else {
@@ -279,6 +286,10 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 };
                 let pred = match execute(&req) {
                     Ok(out) => read_answer(&out),
+                    Err(e) if is_interrupt(&e) => {
+                        interrupted = Some(e);
+                        break 'scenes;
+                    }
                     Err(e) => {
                         failures += 1;
                         report(&bar, format!("{}: {}: {}", name, q.id, e.message));
@@ -312,6 +323,10 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 quiet: true,
             };
             let memory = match execute(&req) {
+                Err(e) if is_interrupt(&e) => {
+                    interrupted = Some(e);
+                    break 'scenes;
+                }
                 Ok(out) => {
                     let path = out.join("memory.json");
                     sm_memory::Memory::load(&path)
@@ -378,7 +393,23 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
         failures,
         a.out.join("results.json").display()
     );
-    Ok(())
+    match interrupted {
+        Some(e) => Err(Exit {
+            code: e.code,
+            message: format!(
+                "{}; stopped after {} questions (kept in {})",
+                e.message,
+                results.len(),
+                partial.display()
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Exit codes of a graph stopped by SIGINT (130) or SIGTERM (143).
+fn is_interrupt(e: &Exit) -> bool {
+    e.code == 130 || e.code == 143
 }
 
 fn read_answer(out: &Path) -> String {

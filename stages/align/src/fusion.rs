@@ -9,8 +9,9 @@ use sm_memory::{Memory, MemoryObject, OrientedBox, RoomExtent, MEMORY_VERSION};
 use crate::error::AlignError;
 use crate::footprint::oriented_box;
 use crate::kabsch::to_mat4;
-use crate::level::{estimate_levelling, FloorParams, Levelling, UpSource};
+use crate::level::{estimate_levelling, sample_scene_points, FloorParams, Levelling, UpSource};
 use crate::objects::{trimmed_bounds, FrameObjects};
+use crate::room::{room_footprint, Footprint, RoomParams};
 
 /// Tuning of [`fuse_objects`].
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +42,9 @@ pub struct FusionParams {
     pub max_points_per_view: usize,
     pub up: UpSource,
     pub floor: FloorParams,
+    /// The room's footprint from the walls the depth saw (`stride_px = 0`: the floor
+    /// cells seen, which miss the floor under furniture and out of view).
+    pub room: RoomParams,
 }
 
 impl Default for FusionParams {
@@ -58,6 +62,7 @@ impl Default for FusionParams {
             max_points_per_view: 3000,
             up: UpSource::Auto,
             floor: FloorParams::default(),
+            room: RoomParams::default(),
         }
     }
 }
@@ -86,6 +91,8 @@ pub struct Fusion {
     pub objects: Vec<FusedObject>,
     /// Camera centres in the memory frame, for the room extent.
     pub camera_centres: Vec<[f64; 3]>,
+    /// The room's footprint in the memory frame, when the depth saw enough structure.
+    pub footprint: Option<Footprint>,
 }
 
 struct Cluster {
@@ -285,10 +292,21 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
             .then_with(|| a.label.cmp(&b.label))
             .then_with(|| a.members.cmp(&b.members))
     });
+    let footprint = if params.room.stride_px == 0 {
+        None
+    } else {
+        let points: Vec<Point3<f64>> =
+            sample_scene_points(frames, params.room.stride_px, params.room.max_depth_m)
+                .into_iter()
+                .map(|p| world_from_root * p)
+                .collect();
+        room_footprint(&points, &params.room)
+    };
     Ok(Fusion {
         levelling,
         objects,
         camera_centres,
+        footprint,
     })
 }
 
@@ -381,10 +399,25 @@ impl Fusion {
         for c in &self.camera_centres {
             grow(*c);
         }
+        if let Some(f) = &self.footprint {
+            let (s, c) = f.yaw.sin_cos();
+            for (du, dv) in [(-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.5, 0.5)] {
+                let (u, v) = (du * f.size[0], dv * f.size[1]);
+                // The floor (z = 0 in a floor-levelled memory) under the footprint.
+                grow([
+                    f.centre[0] + c * u - s * v,
+                    f.centre[1] + s * u + c * v,
+                    0.0,
+                ]);
+            }
+        }
         let room = lo[0].is_finite().then_some(RoomExtent {
             min: lo,
             max: hi,
-            floor_area_m2: self.levelling.floor_area_m2,
+            floor_area_m2: self
+                .footprint
+                .map(|f| f.area_m2)
+                .or(self.levelling.floor_area_m2),
         });
         Memory {
             version: MEMORY_VERSION,

@@ -25,6 +25,7 @@ pub mod oracle;
 pub mod pairwise;
 pub mod refine;
 pub mod reprojection;
+pub mod room;
 #[cfg(feature = "scene")]
 pub mod scene_input;
 #[cfg(feature = "scene")]

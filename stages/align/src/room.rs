@@ -1,0 +1,157 @@
+//! The room's footprint from the structure the key frames' depth saw.
+//!
+//! A room-size question asks for the floor area of the whole room, but a walk rarely covers
+//! it: the camera centres span a fraction of the room and the floor visible between the
+//! furniture less still. The walls, however, are in almost every depth map. Their points,
+//! levelled, bound the room from outside; for the usual rectangular room the floor area is
+//! the smallest rectangle (any orientation about the up axis) that holds them, after
+//! trimming the few points seen through an opening or misplaced by depth noise.
+
+use nalgebra::Point3;
+
+/// Tuning of [`room_footprint`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoomParams {
+    /// Depth pixel stride of the points sampled per key frame (0 = no footprint).
+    pub stride_px: usize,
+    /// Depth beyond this is not used (far readings are the noisiest).
+    pub max_depth_m: f64,
+    /// Fraction of points ignored at each end of both rectangle axes.
+    pub trim: f64,
+    /// Orientation search step about the up axis, degrees.
+    pub yaw_step_deg: f64,
+}
+
+impl Default for RoomParams {
+    fn default() -> Self {
+        Self {
+            stride_px: 16,
+            max_depth_m: 8.0,
+            trim: 0.01,
+            yaw_step_deg: 1.0,
+        }
+    }
+}
+
+/// The smallest trimmed rectangle holding the points, in the levelled frame (z up).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// Rotation of the rectangle's first axis from the frame's x axis, radians.
+    pub yaw: f64,
+    /// Extent along the rectangle's two axes, metres.
+    pub size: [f64; 2],
+    /// Centre in the frame's x, y.
+    pub centre: [f64; 2],
+    pub area_m2: f64,
+}
+
+/// Value at fraction `q` of `v` (reordered in place).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    let k = ((v.len() - 1) as f64 * q).round() as usize;
+    *v.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+/// Trimmed bounds of the points' coordinates along the axis at angle `yaw` and its normal.
+fn trimmed_rectangle(
+    xy: &[[f64; 2]],
+    yaw: f64,
+    trim: f64,
+    scratch: &mut (Vec<f64>, Vec<f64>),
+) -> ([f64; 2], [f64; 2]) {
+    let (s, c) = yaw.sin_cos();
+    scratch.0.clear();
+    scratch.1.clear();
+    for p in xy {
+        scratch.0.push(c * p[0] + s * p[1]);
+        scratch.1.push(-s * p[0] + c * p[1]);
+    }
+    let u = (
+        quantile(&mut scratch.0, trim),
+        quantile(&mut scratch.0, 1.0 - trim),
+    );
+    let v = (
+        quantile(&mut scratch.1, trim),
+        quantile(&mut scratch.1, 1.0 - trim),
+    );
+    ([u.0, v.0], [u.1, v.1])
+}
+
+/// The footprint of `points` (levelled frame, z up); `None` with fewer than 100 points.
+pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Footprint> {
+    if points.len() < 100 || params.yaw_step_deg <= 0.0 {
+        return None;
+    }
+    let xy: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
+    let mut scratch = (Vec::with_capacity(xy.len()), Vec::with_capacity(xy.len()));
+    let mut best: Option<(f64, f64, [f64; 2], [f64; 2])> = None;
+    let steps = (90.0 / params.yaw_step_deg).ceil() as usize;
+    for k in 0..steps {
+        let yaw = (k as f64 * params.yaw_step_deg).to_radians();
+        let (lo, hi) = trimmed_rectangle(&xy, yaw, params.trim, &mut scratch);
+        let area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
+        if best.is_none_or(|b| area < b.0) {
+            best = Some((area, yaw, lo, hi));
+        }
+    }
+    let (area, yaw, lo, hi) = best?;
+    let (s, c) = yaw.sin_cos();
+    let (mu, mv) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+    Some(Footprint {
+        yaw,
+        size: [hi[0] - lo[0], hi[1] - lo[1]],
+        centre: [c * mu - s * mv, s * mu + c * mv],
+        area_m2: area,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points on the walls of a `w x l` room rotated by `yaw`, centred at `(cx, cy)`, with a
+    /// few stray points far outside (seen through a door).
+    fn walls(w: f64, l: f64, yaw: f64, cx: f64, cy: f64) -> Vec<Point3<f64>> {
+        let mut local = Vec::new();
+        let n = 200;
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            for z in [0.3, 1.2, 2.1] {
+                local.push((-w / 2.0 + t * w, -l / 2.0, z));
+                local.push((-w / 2.0 + t * w, l / 2.0, z));
+                local.push((-w / 2.0, -l / 2.0 + t * l, z));
+                local.push((w / 2.0, -l / 2.0 + t * l, z));
+            }
+        }
+        for k in 0..5 {
+            local.push((w / 2.0 + 3.0 + k as f64, 0.0, 1.0));
+        }
+        let (s, c) = f64::sin_cos(yaw);
+        local
+            .into_iter()
+            .map(|(x, y, z)| Point3::new(cx + c * x - s * y, cy + s * x + c * y, z))
+            .collect()
+    }
+
+    #[test]
+    fn a_rotated_room_is_measured_by_its_walls() {
+        let pts = walls(6.2, 4.2, 0.5, 1.0, -2.0);
+        let f = room_footprint(&pts, &RoomParams::default()).unwrap();
+        // The axis-aligned box of these walls would be 2.2 times larger.
+        assert!((f.area_m2 - 6.2 * 4.2).abs() < 0.04 * 6.2 * 4.2, "{f:?}");
+        let (a, b) = (f.size[0].max(f.size[1]), f.size[0].min(f.size[1]));
+        assert!((a - 6.2).abs() < 0.1 && (b - 4.2).abs() < 0.1, "{f:?}");
+        assert!((f.centre[0] - 1.0).abs() < 0.05 && (f.centre[1] + 2.0).abs() < 0.05);
+        // The rectangle's axis is the room's, modulo a quarter turn.
+        let d = (f.yaw - 0.5).rem_euclid(std::f64::consts::FRAC_PI_2);
+        assert!(
+            d.min(std::f64::consts::FRAC_PI_2 - d) < 1.5f64.to_radians(),
+            "{f:?}"
+        );
+    }
+
+    #[test]
+    fn too_few_points_give_nothing() {
+        let pts = vec![Point3::new(0.0, 0.0, 0.0); 10];
+        assert!(room_footprint(&pts, &RoomParams::default()).is_none());
+    }
+}
