@@ -50,6 +50,8 @@ pub struct BenchScene {
     /// Ordinary (non-key) frames that bridges may pass through, without objects; position
     /// `frames.len() + k` is `bridge_frames[k]`.
     pub bridge_frames: Vec<BenchFrame>,
+    /// Ground-truth floor area (the room-size questions' answer), when the scene has it.
+    pub gt_floor_area_m2: Option<f64>,
 }
 
 impl BenchScene {
@@ -185,6 +187,9 @@ pub struct SceneReport {
     /// label -> [fused count, ground-truth count].
     pub counts: BTreeMap<String, (usize, usize)>,
     pub up_source: String,
+    /// The memory's floor area against the ground truth's.
+    pub floor_area_m2: Option<f64>,
+    pub gt_floor_area_m2: Option<f64>,
     /// Each MST edge's measured transform against ground truth.
     pub mst_edges: Vec<EdgeReport>,
     /// MST pairs that failed: `(frame a, frame b, reason)`.
@@ -300,6 +305,8 @@ pub struct AlignBenchReport {
     /// Fraction of key frames each method aligned (each ATE is over its aligned frames
     /// only, so read the two together).
     pub mst_aligned_fraction: Option<f64>,
+    /// Mean of |area - gt| / gt over scenes with both (the room-size questions' error).
+    pub floor_area_rel_error: Option<f64>,
     pub sequential_aligned_fraction: Option<f64>,
     pub matcher: String,
     pub oracle: Vec<String>,
@@ -545,6 +552,8 @@ pub fn run_scene(
         count_categories: counts.categories,
         counts: counts.per_label.clone(),
         up_source: fusion.levelling.source.to_string(),
+        floor_area_m2: memory.room.as_ref().and_then(|r| r.floor_area_m2),
+        gt_floor_area_m2: scene.gt_floor_area_m2,
         mst_edges: edge_reports(&mst, &gt, &views, &params.pair),
         mst_failed: mst
             .attempts
@@ -602,6 +611,14 @@ pub fn aggregate(
         count_accuracy: (cats > 0).then(|| exact as f64 / cats as f64),
         ms_per_pair: mean(reports.iter().map(|r| r.ms_per_pair).collect()),
         mst_aligned_fraction: aligned_fraction(&reports, |r| r.mst_unaligned.len()),
+        floor_area_rel_error: mean(
+            reports
+                .iter()
+                .filter_map(|r| {
+                    Some((r.floor_area_m2? - r.gt_floor_area_m2?).abs() / r.gt_floor_area_m2?)
+                })
+                .collect(),
+        ),
         sequential_aligned_fraction: aligned_fraction(&reports, |r| r.sequential_unaligned.len()),
         matcher,
         oracle,

@@ -167,6 +167,11 @@ pub fn load_bench_scene(
         similarity,
         gt_objects,
         bridge_frames: Vec::new(),
+        gt_floor_area_m2: dir
+            .gt_memory()
+            .map_err(scene_err)?
+            .and_then(|m| m.room)
+            .and_then(|r| r.floor_area_m2),
     })
 }
 

@@ -63,4 +63,13 @@ fn bench_on_rendered_room() {
     assert!(s.mst_unaligned.len() <= s.sequential_unaligned.len());
     let counts = report.count_accuracy.expect("counts");
     assert!(counts >= 0.8, "count accuracy {counts:.2}");
+    // The room's floor area from the walls the depth saw (the room-size answer).
+    let (area, gt) = (
+        s.floor_area_m2.expect("area"),
+        s.gt_floor_area_m2.expect("gt area"),
+    );
+    assert!(
+        (area - gt).abs() <= 0.15 * gt,
+        "floor area {area:.1} m2, truth {gt:.1}"
+    );
 }

@@ -301,6 +301,7 @@ fn bench_on_synthetic_revisit_room() {
         similarity,
         gt_objects: gt_objects(&boxes),
         bridge_frames: Vec::new(),
+        gt_floor_area_m2: None,
     };
     let mut matcher = OracleMatcher {
         stride_px: 3,
