@@ -19,7 +19,8 @@ use crate::objects::{FrameObjects, ObservedObject};
 use crate::oracle::{oracle_matches, OracleFrame};
 use crate::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
 use crate::refine::{refine_geometry, RefineParams};
-use crate::tree::{align_mst, align_sequential, Alignment, MstParams};
+use crate::tree::{align_sequential, Alignment, MstParams};
+use crate::view_check::{align_mst_view_checked, ViewCheckParams};
 
 /// One key frame of a benchmark scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -130,6 +131,9 @@ pub struct BenchParams {
     pub fusion: FusionParams,
     /// Bridges for key frames the tree leaves out (needs `BenchScene::bridge_frames`).
     pub bridge: BridgeParams,
+    /// Tree edges checked against the views they connect (`pairs_per_edge = 0`: off).
+    pub view_check: ViewCheckParams,
+    pub view_check_rounds: usize,
     /// What stood in for models, reported in the JSON (e.g. `["depth:sensor",
     /// "detect.oracle"]`).
     pub oracle: Vec<String>,
@@ -143,6 +147,8 @@ impl Default for BenchParams {
             refine: Some(RefineParams::default()),
             fusion: FusionParams::default(),
             bridge: BridgeParams::default(),
+            view_check: ViewCheckParams::default(),
+            view_check_rounds: 3,
             oracle: Vec::new(),
         }
     }
@@ -456,9 +462,16 @@ pub fn run_scene(
         match_s: 0.0,
         computed: 0,
     };
-    let mut mst = align_mst(&indices, &scene.similarity, &params.mst, |a, b| {
-        cache.align(scene, matcher, &views, &params.pair, a, b)
-    })?;
+    let mut mst = align_mst_view_checked(
+        &indices,
+        &scene.similarity,
+        &params.mst,
+        &views[..n],
+        &params.pair.depth_noise,
+        &params.view_check,
+        params.view_check_rounds,
+        |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
+    )?;
     let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
     let available: Vec<u64> = position.keys().copied().collect();
     let bridging = bridge_unaligned(

@@ -48,6 +48,8 @@ pub struct DirBenchOptions {
     /// `align.mst`'s triangle check ([`crate::tree::MstParams::verify_triangles`]).
     pub verify_triangles: usize,
     pub bridge: crate::bridge::BridgeParams,
+    /// Cross pairs per tree edge in the view check (0 = off).
+    pub view_check_pairs: usize,
 }
 
 impl Default for DirBenchOptions {
@@ -61,6 +63,7 @@ impl Default for DirBenchOptions {
             xfeat: XFeatConfig::default(),
             verify_triangles: crate::tree::MstParams::default().verify_triangles,
             bridge: crate::bridge::BridgeParams::default(),
+            view_check_pairs: crate::view_check::ViewCheckParams::default().pairs_per_edge,
         }
     }
 }
@@ -167,6 +170,7 @@ pub fn bench_scene_dirs(
     };
     params.mst.verify_triangles = opts.verify_triangles;
     params.bridge = opts.bridge.clone();
+    params.view_check.pairs_per_edge = opts.view_check_pairs;
     let noise = match opts.depth {
         DepthChoice::Sensor => DepthNoise::for_source("sensor"),
         DepthChoice::Exact => DepthNoise::EXACT,

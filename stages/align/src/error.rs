@@ -45,6 +45,13 @@ pub enum PairFailure {
         rotation_deg: f64,
         translation_m: f64,
     },
+    /// The pair joined the tree, but the views it put side by side contradict it (points
+    /// of one side in front of the other side's surfaces, or on other colours).
+    #[error("views inconsistent: {disagreed} pairs of views through it disagree, none agrees (worst depth agreement {worst_depth_ratio:.2})")]
+    ViewsInconsistent {
+        disagreed: usize,
+        worst_depth_ratio: f64,
+    },
     /// The inputs are malformed (sizes disagree, NaN, ...).
     #[error("invalid pair input: {0}")]
     InvalidInput(String),
@@ -59,6 +66,7 @@ impl PairFailure {
             PairFailure::DepthInconsistent { .. } => "depth_inconsistent",
             PairFailure::Degenerate(_) => "degenerate",
             PairFailure::CycleInconsistent { .. } => "cycle_inconsistent",
+            PairFailure::ViewsInconsistent { .. } => "views_inconsistent",
             PairFailure::InvalidInput(_) => "invalid_input",
         }
     }

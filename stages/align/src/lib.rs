@@ -31,6 +31,7 @@ pub mod scene_input;
 #[cfg(feature = "scene")]
 pub mod stage;
 pub mod tree;
+pub mod view_check;
 
 pub use bench::{
     run_align_bench, AlignBenchReport, BenchFrame, BenchParams, BenchScene, PairMatcher,
@@ -45,3 +46,4 @@ pub use objects::{FrameObjects, ObservedObject};
 pub use pairwise::{align_pair, DepthNoise, FrameView, PairAlignment, PairParams, PixelMatch};
 pub use refine::{refine_geometry, Recovery, RefineParams};
 pub use tree::{align_mst, align_sequential, Alignment, MstParams};
+pub use view_check::{align_mst_view_checked, inconsistent_edges, EdgeVerdict, ViewCheckParams};

@@ -21,7 +21,11 @@ use crate::error::{AlignError, PairFailure};
 use crate::kabsch::to_mat4;
 use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairParams};
 use crate::reprojection::ReprojectionParams;
-use crate::tree::{align_mst, align_sequential, Alignment, MstParams};
+use crate::tree::{align_sequential, Alignment, MstParams};
+use crate::view_check::{align_mst_view_checked, ViewCheckParams};
+
+/// Tree edges refused by the view check before the tree is kept as it is.
+const VIEW_CHECK_ROUNDS: usize = 3;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -50,6 +54,8 @@ pub struct AlignParams {
     pub verify_triangles: Option<i64>,
     /// `align.mst` only.
     pub bridge_gap: Option<i64>,
+    /// `align.mst` only.
+    pub view_check: Option<i64>,
 }
 
 /// Which multi-frame method.
@@ -65,6 +71,7 @@ struct Aligner {
     pair: PairParams,
     mst: MstParams,
     bridge: BridgeParams,
+    view_check: ViewCheckParams,
 }
 
 pub struct AlignMst(Aligner);
@@ -130,6 +137,14 @@ impl Aligner {
             },
             None => BridgeParams::off(),
         };
+        let view_check = ViewCheckParams {
+            pairs_per_edge: match p.view_check {
+                Some(v) => usize::try_from(v)
+                    .map_err(|_| anyhow::anyhow!("parameter view_check must be >= 0, got {v}"))?,
+                None => 0,
+            },
+            ..ViewCheckParams::default()
+        };
         let matcher = StageMatcher::load(&MatcherParams {
             matcher: p.matcher,
             scene: p.scene,
@@ -143,6 +158,7 @@ impl Aligner {
             pair,
             mst,
             bridge,
+            view_check,
         })
     }
 
@@ -385,7 +401,16 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     let mut alignment = {
         let mut align_one = |x: usize, y: usize| align_frames(frames[x], frames[y]);
         match a.method {
-            Method::Mst => align_mst(&frames, &similarity, &a.mst, &mut align_one),
+            Method::Mst => align_mst_view_checked(
+                &frames,
+                &similarity,
+                &a.mst,
+                &views,
+                &pair.depth_noise,
+                &a.view_check,
+                VIEW_CHECK_ROUNDS,
+                &mut align_one,
+            ),
             Method::Sequential => align_sequential(&frames, &similarity, &mut align_one),
         }
         .context("alignment")?
@@ -558,9 +583,14 @@ mod tests {
             p.bridge_gap,
             Some(BridgeParams::default().max_gap_frames as i64)
         );
+        assert_eq!(
+            p.view_check,
+            Some(ViewCheckParams::default().pairs_per_edge as i64)
+        );
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_SEQUENTIAL)).unwrap();
         assert_eq!(p.min_similarity, None);
         assert_eq!(p.bridge_gap, None);
+        assert_eq!(p.view_check, None);
     }
 
     #[test]

@@ -100,7 +100,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 18] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 21] = concat(
+const MST_PARAMS: [ParamDecl; 22] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -120,6 +120,12 @@ const MST_PARAMS: [ParamDecl; 21] = concat(
             ParamType::Int,
             Some("40"),
             "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many frames away (0 = off, the paper's tree)",
+        ),
+        ParamDecl::new(
+            "view_check",
+            ParamType::Int,
+            Some("4"),
+            "each tree edge is checked against this many pairs of views it puts side by side (depth and colour agreement); an edge most of them contradict is refused and the tree rebuilt, up to 3 times (0 = off, the paper's tree)",
         ),
     ],
 );

@@ -1,0 +1,436 @@
+//! Checking each tree edge against the other views it connects.
+//!
+//! A tree edge joins two subtrees, and so decides where every frame of one side sits
+//! relative to every frame of the other. A wrong edge (look-alike walls, a symmetric room)
+//! passes its own gates, but the frames around it then overlap wrongly: points of one side
+//! land in front of the other side's surfaces or on different colours. The check uses only
+//! depth and pixels already held, so it costs no matching; pairs of views that do not
+//! overlap say nothing and are skipped.
+
+use std::collections::{BTreeMap, HashMap};
+
+use crate::consistency::depth_consistency;
+use crate::error::{AlignError, PairFailure};
+use crate::pairwise::{DepthNoise, FrameView, PairAlignment};
+use crate::tree::{align_mst, Alignment, MstParams};
+
+/// Tuning of [`inconsistent_edges`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewCheckParams {
+    /// Pairs of views checked, per tree edge (most similar first); 0 = off.
+    pub pairs_per_edge: usize,
+    /// A pair counts once this many of its points were comparable.
+    pub min_comparable: usize,
+    /// A pair disagrees when fewer of its comparable points agree in depth...
+    pub min_depth_ratio: f64,
+    /// ...or fewer of the agreeing ones in colour.
+    pub min_colour_ratio: f64,
+    /// Pixel stride of the consistency check.
+    pub stride_px: usize,
+}
+
+impl Default for ViewCheckParams {
+    fn default() -> Self {
+        Self {
+            pairs_per_edge: 4,
+            min_comparable: 300,
+            min_depth_ratio: 0.9,
+            min_colour_ratio: 0.7,
+            stride_px: 8,
+        }
+    }
+}
+
+/// A tree edge its surrounding views contradict.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeVerdict {
+    /// Positions of the edge's frames.
+    pub a: usize,
+    pub b: usize,
+    /// Checked pairs of views whose tree path runs through the edge and disagree; there
+    /// are none that agree (those would clear it).
+    pub disagreed: usize,
+    /// Lowest depth ratio among them.
+    pub worst_depth_ratio: f64,
+}
+
+/// Each aligned position's parent edge (index into `alignment.edges`) and depth in the tree.
+fn tree_parents(alignment: &Alignment) -> (Vec<Option<(usize, usize)>>, Vec<usize>) {
+    let n = alignment.frames.len();
+    let mut adj: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+    for (k, e) in alignment.edges.iter().enumerate() {
+        if e.a < n && e.b < n {
+            adj[e.a].push((e.b, k));
+            adj[e.b].push((e.a, k));
+        }
+    }
+    let mut parent: Vec<Option<(usize, usize)>> = vec![None; n];
+    let mut depth = vec![usize::MAX; n];
+    if alignment.root < n {
+        depth[alignment.root] = 0;
+        let mut queue = std::collections::VecDeque::from([alignment.root]);
+        while let Some(p) = queue.pop_front() {
+            for &(q, k) in &adj[p] {
+                if depth[q] == usize::MAX {
+                    depth[q] = depth[p] + 1;
+                    parent[q] = Some((p, k));
+                    queue.push_back(q);
+                }
+            }
+        }
+    }
+    (parent, depth)
+}
+
+/// Edge indices on the tree path between `i` and `j` (`None` when not connected).
+fn path_edges(
+    parent: &[Option<(usize, usize)>],
+    depth: &[usize],
+    mut i: usize,
+    mut j: usize,
+) -> Option<Vec<usize>> {
+    if depth[i] == usize::MAX || depth[j] == usize::MAX {
+        return None;
+    }
+    let mut out = Vec::new();
+    while i != j {
+        let up = if depth[i] >= depth[j] { &mut i } else { &mut j };
+        let (p, k) = parent[*up]?;
+        out.push(k);
+        *up = p;
+    }
+    Some(out)
+}
+
+/// Tree edges that the views they put side by side contradict, most contradicted first.
+///
+/// Pairs of aligned key frames that are not tree edges are checked in order of similarity
+/// (up to `pairs_per_edge` per edge in all): their relative pose composed through the tree
+/// must make their depth maps agree. A pair that disagrees implicates every edge on its tree
+/// path, one that agrees clears them, so an edge is blamed when at least two pairs through
+/// it disagree and none agrees; on a chain with one wrong link that is the link every
+/// disagreeing pair runs through. `views` are the key frames' views by position.
+pub fn inconsistent_edges(
+    alignment: &Alignment,
+    views: &[FrameView],
+    similarity: &[f64],
+    noise: &DepthNoise,
+    params: &ViewCheckParams,
+) -> Vec<EdgeVerdict> {
+    let n = alignment.frames.len();
+    if params.pairs_per_edge == 0
+        || views.len() < n
+        || similarity.len() != n * n
+        || alignment.edges.is_empty()
+    {
+        return Vec::new();
+    }
+    let (parent, depth) = tree_parents(alignment);
+    let tree_pairs: std::collections::BTreeSet<(usize, usize)> = alignment
+        .edges
+        .iter()
+        .map(|e| (e.a.min(e.b), e.a.max(e.b)))
+        .collect();
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            let aligned =
+                alignment.root_from_camera[i].is_some() && alignment.root_from_camera[j].is_some();
+            if aligned && !tree_pairs.contains(&(i, j)) {
+                pairs.push((0.5 * (similarity[i * n + j] + similarity[j * n + i]), i, j));
+            }
+        }
+    }
+    pairs.sort_by(|x, y| y.0.total_cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+    let budget = params.pairs_per_edge * alignment.edges.len();
+    let m = alignment.edges.len();
+    let (mut bad, mut good, mut worst) = (vec![0usize; m], vec![0usize; m], vec![1.0f64; m]);
+    let mut compared = 0usize;
+    for &(_, i, j) in &pairs {
+        if compared >= budget {
+            break;
+        }
+        let (Some(root_from_i), Some(root_from_j)) =
+            (alignment.root_from_camera[i], alignment.root_from_camera[j])
+        else {
+            continue;
+        };
+        let j_from_i = root_from_j.inverse() * root_from_i;
+        let c = depth_consistency(&views[i], &views[j], &j_from_i, noise, params.stride_px);
+        if c.agree + c.violate < params.min_comparable {
+            continue;
+        }
+        let Some(path) = path_edges(&parent, &depth, i, j) else {
+            continue;
+        };
+        compared += 1;
+        let disagrees =
+            c.ratio() < params.min_depth_ratio || c.colour_ratio() < params.min_colour_ratio;
+        for k in path {
+            if disagrees {
+                bad[k] += 1;
+                worst[k] = worst[k].min(c.ratio());
+            } else {
+                good[k] += 1;
+            }
+        }
+    }
+    let mut out: Vec<EdgeVerdict> = (0..m)
+        .filter(|&k| bad[k] >= 2 && good[k] == 0)
+        .map(|k| EdgeVerdict {
+            a: alignment.edges[k].a,
+            b: alignment.edges[k].b,
+            disagreed: bad[k],
+            worst_depth_ratio: worst[k],
+        })
+        .collect();
+    out.sort_by(|x, y| {
+        y.disagreed
+            .cmp(&x.disagreed)
+            .then(x.worst_depth_ratio.total_cmp(&y.worst_depth_ratio))
+    });
+    out
+}
+
+/// `align.mst` with its tree edges checked against the views they connect: the edge the
+/// views contradict most is refused ([`PairFailure::ViewsInconsistent`]) and the tree is
+/// rebuilt without it (Kruskal then takes the next best pair), for up to `max_rounds`
+/// rounds. Pairs are aligned once across rounds.
+#[allow(clippy::too_many_arguments)]
+pub fn align_mst_view_checked<F>(
+    frames: &[u64],
+    similarity: &[f64],
+    params: &MstParams,
+    views: &[FrameView],
+    noise: &DepthNoise,
+    check: &ViewCheckParams,
+    max_rounds: usize,
+    mut align: F,
+) -> Result<Alignment, AlignError>
+where
+    F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
+{
+    let mut done: HashMap<(usize, usize), Result<PairAlignment, PairFailure>> = HashMap::new();
+    let mut refused: BTreeMap<(usize, usize), PairFailure> = BTreeMap::new();
+    let mut round = 0;
+    loop {
+        let alignment = align_mst(frames, similarity, params, |i, j| {
+            let key = (i.min(j), i.max(j));
+            if let Some(f) = refused.get(&key) {
+                return Err(f.clone());
+            }
+            let r = done
+                .entry(key)
+                .or_insert_with(|| align(key.0, key.1))
+                .clone();
+            if (i, j) == key {
+                r
+            } else {
+                r.map(|p| PairAlignment {
+                    b_from_a: p.b_from_a.inverse(),
+                    ..p
+                })
+            }
+        })?;
+        if round >= max_rounds {
+            return Ok(alignment);
+        }
+        let bad = inconsistent_edges(&alignment, views, similarity, noise, check);
+        let Some(worst) = bad.first() else {
+            return Ok(alignment);
+        };
+        refused.insert(
+            (worst.a.min(worst.b), worst.a.max(worst.b)),
+            PairFailure::ViewsInconsistent {
+                disagreed: worst.disagreed,
+                worst_depth_ratio: worst.worst_depth_ratio,
+            },
+        );
+        round += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::DepthView;
+    use crate::tree::{compose_from_root, AlignedEdge};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use sm_messages::CameraIntrinsics;
+
+    const K: CameraIntrinsics = CameraIntrinsics {
+        fx: 60.0,
+        fy: 60.0,
+        cx: 39.5,
+        cy: 29.5,
+        width: 80,
+        height: 60,
+    };
+
+    /// Depth seen from `world_from_camera` inside the room [-3, 3] x [-1.5, 1.5] x [-2, 4].
+    fn room_depth(world_from_camera: &Isometry3<f64>) -> Vec<f32> {
+        let (lo, hi) = ([-3.0, -1.5, -2.0], [3.0, 1.5, 4.0]);
+        let c = world_from_camera.translation.vector;
+        let mut out = Vec::with_capacity(80 * 60);
+        for v in 0..60 {
+            for u in 0..80 {
+                let d_cam = Vector3::new((u as f64 - K.cx) / K.fx, (v as f64 - K.cy) / K.fy, 1.0);
+                let d = world_from_camera.rotation * d_cam;
+                let t = (0..3)
+                    .filter(|&a| d[a].abs() > 1e-12)
+                    .map(|a| ((if d[a] > 0.0 { hi[a] } else { lo[a] }) - c[a]) / d[a])
+                    .fold(f64::INFINITY, f64::min);
+                out.push(t as f32);
+            }
+        }
+        out
+    }
+
+    fn camera(x: f64, yaw_deg: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, 0.0, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), yaw_deg.to_radians()),
+        )
+    }
+
+    /// Four views of the room, chained 0-1-2-3; edge 1-2 `wrong_by` off (rotation, degrees).
+    fn chain(wrong_by_deg: f64) -> (Alignment, Vec<Vec<f32>>) {
+        let world_from: Vec<Isometry3<f64>> = (0..4)
+            .map(|k| camera(0.3 * k as f64, -20.0 + 12.0 * k as f64))
+            .collect();
+        let depths: Vec<Vec<f32>> = world_from.iter().map(room_depth).collect();
+        let edge = |a: usize, b: usize, err_deg: f64| AlignedEdge {
+            a,
+            b,
+            weight: 0.9,
+            b_from_a: UnitQuaternion::from_axis_angle(&Vector3::y_axis(), err_deg.to_radians())
+                * (world_from[b].inverse() * world_from[a]),
+            inliers: 100,
+            rmse_m: 0.01,
+        };
+        let edges = vec![edge(0, 1, 0.0), edge(1, 2, wrong_by_deg), edge(2, 3, 0.0)];
+        let root_from_camera = compose_from_root(4, 0, &edges);
+        let a = Alignment {
+            method: "align.mst".into(),
+            frames: vec![0, 10, 20, 30],
+            root: 0,
+            root_from_camera,
+            edges,
+            detached: Vec::new(),
+            attempts: Vec::new(),
+            unaligned: Vec::new(),
+        };
+        (a, depths)
+    }
+
+    fn views(depths: &[Vec<f32>]) -> Vec<FrameView<'_>> {
+        depths
+            .iter()
+            .map(|d| FrameView {
+                intrinsics: K,
+                depth: DepthView::new(80, 60, d).unwrap(),
+                boxes: &[],
+                rgb: None,
+                labelled: &[],
+            })
+            .collect()
+    }
+
+    fn similarity() -> Vec<f64> {
+        (0..16)
+            .map(|k| {
+                let (i, j) = (k / 4, k % 4);
+                1.0 - 0.1 * (i as f64 - j as f64).abs()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_right_chain_passes_and_a_wrong_edge_is_found_by_the_views_around_it() {
+        let params = ViewCheckParams {
+            min_comparable: 100,
+            stride_px: 2,
+            ..ViewCheckParams::default()
+        };
+        let (right, depths) = chain(0.0);
+        let v = views(&depths);
+        let noise = DepthNoise::EXACT;
+        assert!(inconsistent_edges(&right, &v, &similarity(), &noise, &params).is_empty());
+        let (wrong, depths) = chain(15.0);
+        let v = views(&depths);
+        let bad = inconsistent_edges(&wrong, &v, &similarity(), &noise, &params);
+        // Every pair that is not an edge runs through the wrong link and disagrees; the
+        // right links each carry only some of them, so the wrong one ranks first.
+        assert_eq!((bad[0].a, bad[0].b), (1, 2), "{bad:?}");
+        assert_eq!(bad[0].disagreed, 3);
+        assert!(bad[1..].iter().all(|v| v.disagreed < 3), "{bad:?}");
+        // Off: nothing checked.
+        let off = ViewCheckParams {
+            pairs_per_edge: 0,
+            ..params
+        };
+        assert!(inconsistent_edges(&wrong, &v, &similarity(), &noise, &off).is_empty());
+    }
+
+    #[test]
+    fn the_driver_refuses_the_contradicted_pair_and_rebuilds_the_tree() {
+        let world_from: Vec<Isometry3<f64>> = (0..4)
+            .map(|k| camera(0.3 * k as f64, -20.0 + 12.0 * k as f64))
+            .collect();
+        let depths: Vec<Vec<f32>> = world_from.iter().map(room_depth).collect();
+        let v = views(&depths);
+        // The wrong pair (1, 2) is the most similar one, so Kruskal takes it first.
+        let mut sim = similarity();
+        sim[4 + 2] = 0.99;
+        sim[2 * 4 + 1] = 0.99;
+        let align = |a: usize, b: usize| -> Result<PairAlignment, PairFailure> {
+            let err = if (a.min(b), a.max(b)) == (1, 2) {
+                15.0f64
+            } else {
+                0.0
+            };
+            Ok(PairAlignment {
+                b_from_a: UnitQuaternion::from_axis_angle(&Vector3::y_axis(), err.to_radians())
+                    * (world_from[b].inverse() * world_from[a]),
+                inliers: 100,
+                candidates: 200,
+                rmse_m: 0.01,
+                box_filtered: false,
+            })
+        };
+        let check = ViewCheckParams {
+            min_comparable: 100,
+            stride_px: 2,
+            ..ViewCheckParams::default()
+        };
+        let frames = [0, 10, 20, 30];
+        let params = MstParams {
+            verify_triangles: 0,
+            ..MstParams::default()
+        };
+        let noise = DepthNoise::EXACT;
+        let plain =
+            align_mst_view_checked(&frames, &sim, &params, &v, &noise, &check, 0, align).unwrap();
+        assert!(plain
+            .edges
+            .iter()
+            .any(|e| (e.a.min(e.b), e.a.max(e.b)) == (1, 2)));
+        let checked =
+            align_mst_view_checked(&frames, &sim, &params, &v, &noise, &check, 3, align).unwrap();
+        assert!(checked
+            .edges
+            .iter()
+            .all(|e| (e.a.min(e.b), e.a.max(e.b)) != (1, 2)));
+        assert!(checked
+            .attempts
+            .iter()
+            .any(|t| matches!(t.failure, Some(PairFailure::ViewsInconsistent { .. }))));
+        let root = checked.root;
+        for p in 0..4 {
+            let want = world_from[root].inverse() * world_from[p];
+            let got = checked.root_from_camera[p].unwrap();
+            let d = want.inverse() * got;
+            assert!(d.rotation.angle() < 1e-9 && d.translation.vector.norm() < 1e-9);
+        }
+    }
+}
