@@ -20,6 +20,11 @@ pub struct RoomParams {
     pub trim: f64,
     /// Orientation search step about the up axis, degrees.
     pub yaw_step_deg: f64,
+    /// Each wall is placed at the densest `wall_bin_m` bin among this outer fraction of the
+    /// points on its side: the views agree on a wall, while a slightly misaligned view or
+    /// depth noise spreads a thin tail outward that a quantile would follow.
+    pub wall_band: f64,
+    pub wall_bin_m: f64,
 }
 
 impl Default for RoomParams {
@@ -29,6 +34,8 @@ impl Default for RoomParams {
             max_depth_m: 8.0,
             trim: 0.01,
             yaw_step_deg: 1.0,
+            wall_band: 0.25,
+            wall_bin_m: 0.05,
         }
     }
 }
@@ -93,8 +100,25 @@ pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Foo
             best = Some((area, yaw, lo, hi));
         }
     }
-    let (area, yaw, lo, hi) = best?;
+    let (_, yaw, mut lo, mut hi) = best?;
     let (s, c) = yaw.sin_cos();
+    if params.wall_band > 0.0 && params.wall_bin_m > 0.0 {
+        let mut u: Vec<f64> = xy.iter().map(|p| c * p[0] + s * p[1]).collect();
+        let mut v: Vec<f64> = xy.iter().map(|p| -s * p[0] + c * p[1]).collect();
+        for (axis, values) in [(0, &mut u), (1, &mut v)] {
+            values.sort_by(f64::total_cmp);
+            let band = ((values.len() as f64 * params.wall_band) as usize).max(1);
+            let outer_lo = &values[..band];
+            let outer_hi = &values[values.len() - band..];
+            if let Some(w) = densest(outer_lo, params.wall_bin_m) {
+                lo[axis] = w;
+            }
+            if let Some(w) = densest(outer_hi, params.wall_bin_m) {
+                hi[axis] = w;
+            }
+        }
+    }
+    let area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
     let (mu, mv) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
     Some(Footprint {
         yaw,
@@ -102,6 +126,22 @@ pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Foo
         centre: [c * mu - s * mv, s * mu + c * mv],
         area_m2: area,
     })
+}
+
+/// Centre of the densest `bin`-wide bin of sorted `values`.
+fn densest(values: &[f64], bin: f64) -> Option<f64> {
+    let (first, last) = (*values.first()?, *values.last()?);
+    let bins = (((last - first) / bin).floor() as usize + 1).min(100_000);
+    let mut counts = vec![0usize; bins];
+    for x in values {
+        let k = (((x - first) / bin).floor() as usize).min(bins - 1);
+        counts[k] += 1;
+    }
+    let (k, _) = counts
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0)))?;
+    Some(first + (k as f64 + 0.5) * bin)
 }
 
 #[cfg(test)]
@@ -147,6 +187,22 @@ mod tests {
             d.min(std::f64::consts::FRAC_PI_2 - d) < 1.5f64.to_radians(),
             "{f:?}"
         );
+    }
+
+    #[test]
+    fn a_view_off_by_a_few_centimetres_does_not_move_the_walls() {
+        let mut pts = walls(5.0, 4.0, 0.0, 0.0, 0.0);
+        // One view saw the +x wall 25 cm too far out (a pose error): 30 % of that wall.
+        let stray: Vec<Point3<f64>> = pts
+            .iter()
+            .filter(|p| (p.x - 2.5).abs() < 1e-9)
+            .step_by(3)
+            .map(|p| Point3::new(p.x + 0.25, p.y, p.z))
+            .collect();
+        pts.extend(stray);
+        let f = room_footprint(&pts, &RoomParams::default()).unwrap();
+        let (a, b) = (f.size[0].max(f.size[1]), f.size[0].min(f.size[1]));
+        assert!((a - 5.0).abs() < 0.06 && (b - 4.0).abs() < 0.06, "{f:?}");
     }
 
     #[test]
