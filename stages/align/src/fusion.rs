@@ -42,6 +42,12 @@ pub struct FusionParams {
     pub max_points_per_view: usize,
     pub up: UpSource,
     pub floor: FloorParams,
+    /// An object seen in fewer key frames than this is dropped when objects of its label
+    /// seen in at least this many exist: a one-view object beside multi-view ones of the
+    /// same label is most often a fragment (a mask that took part of a neighbour, a view
+    /// a few centimetres off), while the only object of its label is kept however rarely
+    /// seen. 1 = keep everything.
+    pub min_views: usize,
     /// The room's footprint from the walls the depth saw (`stride_px = 0`: the floor
     /// cells seen, which miss the floor under furniture and out of view).
     pub room: RoomParams,
@@ -63,6 +69,7 @@ impl Default for FusionParams {
             up: UpSource::Auto,
             floor: FloorParams::default(),
             room: RoomParams::default(),
+            min_views: 2,
         }
     }
 }
@@ -257,6 +264,14 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
         let Some((i, j)) = pair else { break };
         let other = clusters.swap_remove(j);
         clusters[i].absorb(other, params);
+    }
+    if params.min_views > 1 {
+        let confirmed: BTreeSet<String> = clusters
+            .iter()
+            .filter(|c| c.frames.len() >= params.min_views)
+            .map(|c| c.label.clone())
+            .collect();
+        clusters.retain(|c| c.frames.len() >= params.min_views || !confirmed.contains(&c.label));
     }
     let mut objects = Vec::new();
     for c in clusters {

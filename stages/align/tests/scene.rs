@@ -253,6 +253,43 @@ fn fusion_merges_two_views_into_one_levelled_object() {
     let colours: std::collections::HashSet<[u8; 3]> =
         memory.objects.iter().map(|o| o.colour).collect();
     assert_eq!(colours.len(), memory.objects.len());
+
+    // A one-view "chair" fragment 1.5 m from both chairs, and a one-view plant (the only
+    // one of its label): the fragment goes (chairs seen in two views exist), the plant stays.
+    let mut with_fragment = frames.clone();
+    let blob = |c: [f64; 3], label: &str| sm_align::ObservedObject {
+        label: label.into(),
+        score: 1.0,
+        bbox: [0.0, 0.0, 4.0, 4.0],
+        points_in_camera: (0..60)
+            .map(|k| {
+                let t = k as f64 * 0.37;
+                Point3::new(
+                    c[0] + 0.1 * t.sin(),
+                    c[1] + 0.1 * t.cos(),
+                    c[2] + 0.002 * k as f64,
+                )
+            })
+            .collect(),
+        recovered_from: None,
+    };
+    with_fragment[1]
+        .objects
+        .push(blob([-1.5, 0.2, 3.5], "chair"));
+    with_fragment[1]
+        .objects
+        .push(blob([1.5, 0.2, 3.5], "potted plant"));
+    let count =
+        |f: &sm_align::Fusion, label: &str| f.objects.iter().filter(|o| o.label == label).count();
+    let kept = fuse_objects(&with_fragment, &FusionParams::default()).expect("fusion");
+    assert_eq!(count(&kept, "chair"), chairs.len());
+    assert_eq!(count(&kept, "potted plant"), 1);
+    let all = FusionParams {
+        min_views: 1,
+        ..FusionParams::default()
+    };
+    let everything = fuse_objects(&with_fragment, &all).expect("fusion");
+    assert_eq!(count(&everything, "chair"), chairs.len() + 1);
 }
 
 #[test]
