@@ -20,10 +20,13 @@ pub struct RoomParams {
     pub trim: f64,
     /// Orientation search step about the up axis, degrees.
     pub yaw_step_deg: f64,
-    /// Each wall is placed at the densest `wall_bin_m` bin among this outer fraction of the
-    /// points on its side: the views agree on a wall, while a slightly misaligned view or
-    /// depth noise spreads a thin tail outward that a quantile would follow.
-    pub wall_band: f64,
+    /// When > 0, each wall is moved to the densest `wall_bin_m` bin within this distance
+    /// inside the trimmed extreme on its side: depth noise and a slightly misaligned view
+    /// spread a thin tail outward that the quantile follows (about +10 % of area on the
+    /// rendered layouts). Off by default: where few key frames saw a far wall, the densest
+    /// bin was an object's face instead (a 29.5 m² room measured 19.3 m²), an error far
+    /// worse than the bias.
+    pub wall_window_m: f64,
     pub wall_bin_m: f64,
 }
 
@@ -34,7 +37,7 @@ impl Default for RoomParams {
             max_depth_m: 8.0,
             trim: 0.01,
             yaw_step_deg: 1.0,
-            wall_band: 0.25,
+            wall_window_m: 0.0,
             wall_bin_m: 0.05,
         }
     }
@@ -102,19 +105,26 @@ pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Foo
     }
     let (_, yaw, mut lo, mut hi) = best?;
     let (s, c) = yaw.sin_cos();
-    if params.wall_band > 0.0 && params.wall_bin_m > 0.0 {
-        let mut u: Vec<f64> = xy.iter().map(|p| c * p[0] + s * p[1]).collect();
-        let mut v: Vec<f64> = xy.iter().map(|p| -s * p[0] + c * p[1]).collect();
-        for (axis, values) in [(0, &mut u), (1, &mut v)] {
-            values.sort_by(f64::total_cmp);
-            let band = ((values.len() as f64 * params.wall_band) as usize).max(1);
-            let outer_lo = &values[..band];
-            let outer_hi = &values[values.len() - band..];
-            if let Some(w) = densest(outer_lo, params.wall_bin_m) {
-                lo[axis] = w;
+    if params.wall_window_m > 0.0 && params.wall_bin_m > 0.0 {
+        let u: Vec<f64> = xy.iter().map(|p| c * p[0] + s * p[1]).collect();
+        let v: Vec<f64> = xy.iter().map(|p| -s * p[0] + c * p[1]).collect();
+        for (axis, values) in [(0, &u), (1, &v)] {
+            let (qlo, qhi, w) = (lo[axis], hi[axis], params.wall_window_m);
+            let near_lo: Vec<f64> = values
+                .iter()
+                .copied()
+                .filter(|&x| x >= qlo && x <= qlo + w)
+                .collect();
+            let near_hi: Vec<f64> = values
+                .iter()
+                .copied()
+                .filter(|&x| x <= qhi && x >= qhi - w)
+                .collect();
+            if let Some(x) = densest(&near_lo, params.wall_bin_m) {
+                lo[axis] = x;
             }
-            if let Some(w) = densest(outer_hi, params.wall_bin_m) {
-                hi[axis] = w;
+            if let Some(x) = densest(&near_hi, params.wall_bin_m) {
+                hi[axis] = x;
             }
         }
     }
@@ -128,9 +138,10 @@ pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Foo
     })
 }
 
-/// Centre of the densest `bin`-wide bin of sorted `values`.
+/// Centre of the densest `bin`-wide bin of `values`.
 fn densest(values: &[f64], bin: f64) -> Option<f64> {
-    let (first, last) = (*values.first()?, *values.last()?);
+    let first = values.iter().copied().reduce(f64::min)?;
+    let last = values.iter().copied().reduce(f64::max)?;
     let bins = (((last - first) / bin).floor() as usize + 1).min(100_000);
     let mut counts = vec![0usize; bins];
     for x in values {
@@ -200,9 +211,16 @@ mod tests {
             .map(|p| Point3::new(p.x + 0.25, p.y, p.z))
             .collect();
         pts.extend(stray);
-        let f = room_footprint(&pts, &RoomParams::default()).unwrap();
+        let window = RoomParams {
+            wall_window_m: 0.35,
+            ..RoomParams::default()
+        };
+        let f = room_footprint(&pts, &window).unwrap();
         let (a, b) = (f.size[0].max(f.size[1]), f.size[0].min(f.size[1]));
         assert!((a - 5.0).abs() < 0.06 && (b - 4.0).abs() < 0.06, "{f:?}");
+        // The trimmed extreme alone follows the stray view out.
+        let plain = room_footprint(&pts, &RoomParams::default()).unwrap();
+        assert!(plain.size[0].max(plain.size[1]) > 5.2, "{plain:?}");
     }
 
     #[test]

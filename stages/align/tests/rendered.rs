@@ -69,7 +69,7 @@ fn bench_on_rendered_room() {
         s.gt_floor_area_m2.expect("gt area"),
     );
     assert!(
-        (area - gt).abs() <= 0.08 * gt,
+        (area - gt).abs() <= 0.15 * gt,
         "floor area {area:.1} m2, truth {gt:.1}"
     );
 }
