@@ -148,7 +148,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 7] = [
+const REFINE_ONLY: [ParamDecl; 8] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -191,9 +191,15 @@ const REFINE_ONLY: [ParamDecl; 7] = [
         Some("\"auto\""),
         "up axis: floor plane when found (auto), or the cameras' mean up",
     ),
+    ParamDecl::new(
+        "min_views",
+        ParamType::Int,
+        Some("2"),
+        "an object seen in fewer key frames is dropped when objects of its label seen in this many exist (1 = keep all)",
+    ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 12] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 13] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

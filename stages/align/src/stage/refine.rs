@@ -43,6 +43,7 @@ pub struct RefineStageParams {
     pub min_overlap: f64,
     pub merge_margin_m: f64,
     pub up: String,
+    pub min_views: i64,
 }
 
 pub struct RefineGeometry {
@@ -65,10 +66,16 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         min_matches: p.min_refine_matches as usize,
         ..RefineParams::default()
     });
+    anyhow::ensure!(
+        p.min_views >= 1,
+        "parameter min_views must be >= 1, got {}",
+        p.min_views
+    );
     let fusion = FusionParams {
         min_overlap: p.min_overlap,
         merge_margin_m: p.merge_margin_m,
         up,
+        min_views: usize::try_from(p.min_views)?,
         ..FusionParams::default()
     };
     Ok((refine, fusion))
