@@ -1,7 +1,9 @@
 //! Viewpoint integration for SpatialMind (paper §3.3, §5.1–5.3): pairwise rigid alignment
 //! from pixel matches and depth, the maximum-spanning-tree multi-frame alignment with its
-//! sequential baseline, geometry-guided refinement of missed objects, fusion of per-frame
-//! objects into a levelled [`sm_memory::Memory`], and the alignment metrics.
+//! sequential baseline, the tree's check against the views it connects ([`view_check`]),
+//! bridge chains through ordinary frames for key frames the tree cannot reach ([`bridge`]),
+//! geometry-guided refinement of missed objects, fusion of per-frame objects into a levelled
+//! [`sm_memory::Memory`] with the room's footprint ([`room`]), and the alignment metrics.
 //!
 //! Conventions: camera frames are x right, y down, z forward (metres); transforms are named
 //! `a_from_b` (`root_from_camera * point_in_camera`); frames are addressed by their position
