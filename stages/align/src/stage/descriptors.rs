@@ -125,7 +125,7 @@ const MST_PARAMS: [ParamDecl; 22] = concat(
             "view_check",
             ParamType::Int,
             Some("4"),
-            "each tree edge is checked against this many pairs of views it puts side by side (depth and colour agreement); an edge most of them contradict is refused and the tree rebuilt, up to 3 times (0 = off, the paper's tree)",
+            "pairs of aligned key frames checked per tree edge, most similar first, by the depth and colour agreement of their pose through the tree; the edge that disagreeing pairs implicate and no agreeing pair clears is refused and the tree rebuilt, up to 3 times (0 = off, the paper's tree)",
         ),
     ],
 );
