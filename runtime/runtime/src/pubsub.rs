@@ -32,8 +32,11 @@ type Ipc = ipc::Service;
 pub(crate) const WAIT_SLICE: Duration = Duration::from_millis(200);
 /// How long a send is retried when iceoryx2 delivered to fewer consumers than connected.
 const RETRY_LIMIT: Duration = Duration::from_secs(10);
-/// Quiet time after which an input checks for crashed producers.
-const REAP_AFTER: Duration = Duration::from_secs(2);
+/// Quiet time after which an input checks for crashed producers. Under smrun the supervisor
+/// stops the graph as soon as a node dies; this check is for stages run without it, and it
+/// lists every node of the run (milliseconds each time), so it waits for 10 s of quiet:
+/// at 2 s it was a quarter of all transport time in the demo graph (0.33 of 1.25 s).
+const REAP_AFTER: Duration = Duration::from_secs(10);
 
 /// Sizing of an output's service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
