@@ -89,7 +89,7 @@ pub struct Bridge {
 }
 
 /// Aligns the span `a -> b` of video frames, halving a failed hop at the nearest available
-/// frame to its middle. Returns the hops `(from, to, to_from_from)` in chain order.
+/// frame (`available` sorted ascending) to its middle. Returns the hops `(from, to, to_from_from)` in chain order.
 fn align_span<F>(
     a: u64,
     b: u64,
@@ -109,13 +109,11 @@ where
         Ok(p) => return Some(vec![(a, b, p)]),
         Err(f) => failed.push((a, b, f)),
     }
+    // `available` is sorted: the frames strictly between the ends are one slice of it.
     let (lo, hi) = (a.min(b), a.max(b));
     let middle = lo + (hi - lo) / 2;
-    let inside: Vec<u64> = available
-        .iter()
-        .copied()
-        .filter(|&f| f > lo && f < hi)
-        .collect();
+    let inside =
+        &available[available.partition_point(|&f| f <= lo)..available.partition_point(|&f| f < hi)];
     let m = inside.iter().copied().min_by_key(|&f| f.abs_diff(middle))?;
     let mut first = align_span(a, m, available, budget, align, failed)?;
     let second = align_span(m, b, available, budget, align, failed)?;

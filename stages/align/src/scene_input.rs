@@ -6,7 +6,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use sm_memory::{MemoryObject, OrientedBox};
 use sm_messages::CameraIntrinsics;
-use sm_scene::SceneDir;
+use sm_scene::{FramePose, SceneDir};
 
 use crate::bench::{BenchFrame, BenchScene};
 use crate::camera::DepthView;
@@ -57,43 +57,17 @@ pub fn load_bench_scene(
     similarity: Option<Vec<f64>>,
     opts: &SceneInputOptions,
 ) -> Result<BenchScene, AlignError> {
-    let cam = dir.camera();
-    let k = CameraIntrinsics {
-        fx: cam.fx,
-        fy: cam.fy,
-        cx: cam.cx,
-        cy: cam.cy,
-        width: cam.width,
-        height: cam.height,
-    };
-    let poses = dir
-        .poses()
-        .map_err(scene_err)?
-        .ok_or_else(|| scene_err("no gt/poses.json"))?;
+    let k = intrinsics(dir);
+    let poses = gt_poses(dir)?;
     let gt = dir
         .objects()
         .map_err(scene_err)?
         .ok_or_else(|| scene_err("no gt/objects.json"))?;
     let labels: BTreeMap<u32, String> = gt.iter().map(|o| (o.id, o.label.clone())).collect();
     let mut frames = Vec::with_capacity(key_frames.len());
-    let mut exact_depths = Vec::with_capacity(key_frames.len());
     let mut seen: BTreeSet<u32> = BTreeSet::new();
     for &i in key_frames {
-        let pose = poses
-            .get(i)
-            .ok_or_else(|| scene_err(format!("no pose for frame {i}")))?;
-        let world_from_camera = from_mat4(&pose.world_from_camera)?;
-        let exact = dir
-            .gt_depth(i)
-            .map_err(scene_err)?
-            .ok_or_else(|| scene_err(format!("no gt/depth for frame {i}")))?;
-        let depth = match opts.depth {
-            DepthChoice::Exact => exact.clone(),
-            DepthChoice::Sensor => dir
-                .depth(i)
-                .map_err(scene_err)?
-                .ok_or_else(|| scene_err(format!("no sensor depth for frame {i}")))?,
-        };
+        let mut frame = load_frame(dir, i, &k, &poses, opts)?;
         let ids: Vec<u32> = dir
             .instances(i)
             .map_err(scene_err)?
@@ -101,8 +75,8 @@ pub fn load_bench_scene(
             .into_iter()
             .map(u32::from)
             .collect();
-        let view = DepthView::new(k.width, k.height, &depth)?;
-        let objects = objects_from_instance_mask(&ids, &view, &k, opts.min_object_pixels, |id| {
+        let view = DepthView::new(k.width, k.height, &frame.depth)?;
+        frame.objects = objects_from_instance_mask(&ids, &view, &k, opts.min_object_pixels, |id| {
             labels.get(&id).cloned()
         });
         let mut counts: BTreeMap<u32, usize> = BTreeMap::new();
@@ -115,28 +89,21 @@ pub fn load_bench_scene(
                 .filter(|(id, n)| *id != 0 && *n >= opts.min_object_pixels)
                 .map(|(id, _)| id),
         );
-        let rgb = dir.frame(i).map_err(scene_err)?.into_raw();
-        frames.push(BenchFrame {
-            index: i as u64,
-            rgb: Some(rgb),
-            intrinsics: k,
-            depth,
-            gt_depth: Some(exact.clone()),
-            objects,
-            gt_world_from_camera: world_from_camera,
-        });
-        exact_depths.push(exact);
+        frames.push(frame);
     }
     let similarity = match similarity {
         Some(s) => s,
         None => {
             let oracle: Vec<OracleFrame> = frames
                 .iter()
-                .zip(&exact_depths)
-                .map(|(f, d)| {
+                .map(|f| {
                     Ok(OracleFrame {
                         intrinsics: k,
-                        depth: DepthView::new(k.width, k.height, d)?,
+                        depth: DepthView::new(
+                            k.width,
+                            k.height,
+                            f.gt_depth.as_deref().unwrap_or(&f.depth),
+                        )?,
                         world_from_camera: f.gt_world_from_camera,
                     })
                 })
@@ -182,45 +149,62 @@ pub fn load_bridge_frames(
     indices: &[usize],
     opts: &SceneInputOptions,
 ) -> Result<Vec<BenchFrame>, AlignError> {
+    let k = intrinsics(dir);
+    let poses = gt_poses(dir)?;
+    indices
+        .iter()
+        .map(|&i| load_frame(dir, i, &k, &poses, opts))
+        .collect()
+}
+
+fn intrinsics(dir: &SceneDir) -> CameraIntrinsics {
     let cam = dir.camera();
-    let k = CameraIntrinsics {
+    CameraIntrinsics {
         fx: cam.fx,
         fy: cam.fy,
         cx: cam.cx,
         cy: cam.cy,
         width: cam.width,
         height: cam.height,
-    };
-    let poses = dir
-        .poses()
+    }
+}
+
+fn gt_poses(dir: &SceneDir) -> Result<Vec<FramePose>, AlignError> {
+    dir.poses()
         .map_err(scene_err)?
-        .ok_or_else(|| scene_err("no gt/poses.json"))?;
-    indices
-        .iter()
-        .map(|&i| {
-            let pose = poses
-                .get(i)
-                .ok_or_else(|| scene_err(format!("no pose for frame {i}")))?;
-            let exact = dir
-                .gt_depth(i)
-                .map_err(scene_err)?
-                .ok_or_else(|| scene_err(format!("no gt/depth for frame {i}")))?;
-            let depth = match opts.depth {
-                DepthChoice::Exact => exact.clone(),
-                DepthChoice::Sensor => dir
-                    .depth(i)
-                    .map_err(scene_err)?
-                    .ok_or_else(|| scene_err(format!("no sensor depth for frame {i}")))?,
-            };
-            Ok(BenchFrame {
-                index: i as u64,
-                rgb: Some(dir.frame(i).map_err(scene_err)?.into_raw()),
-                intrinsics: k,
-                depth,
-                gt_depth: Some(exact),
-                objects: Vec::new(),
-                gt_world_from_camera: from_mat4(&pose.world_from_camera)?,
-            })
-        })
-        .collect()
+        .ok_or_else(|| scene_err("no gt/poses.json"))
+}
+
+/// Frame `i`'s pixels, depth (sensor or exact, as asked), exact depth and ground-truth pose;
+/// no objects.
+fn load_frame(
+    dir: &SceneDir,
+    i: usize,
+    k: &CameraIntrinsics,
+    poses: &[FramePose],
+    opts: &SceneInputOptions,
+) -> Result<BenchFrame, AlignError> {
+    let pose = poses
+        .get(i)
+        .ok_or_else(|| scene_err(format!("no pose for frame {i}")))?;
+    let exact = dir
+        .gt_depth(i)
+        .map_err(scene_err)?
+        .ok_or_else(|| scene_err(format!("no gt/depth for frame {i}")))?;
+    let depth = match opts.depth {
+        DepthChoice::Exact => exact.clone(),
+        DepthChoice::Sensor => dir
+            .depth(i)
+            .map_err(scene_err)?
+            .ok_or_else(|| scene_err(format!("no sensor depth for frame {i}")))?,
+    };
+    Ok(BenchFrame {
+        index: i as u64,
+        rgb: Some(dir.frame(i).map_err(scene_err)?.into_raw()),
+        intrinsics: *k,
+        depth,
+        gt_depth: Some(exact),
+        objects: Vec::new(),
+        gt_world_from_camera: from_mat4(&pose.world_from_camera)?,
+    })
 }

@@ -115,16 +115,19 @@ const POINT_PARAMS: [ParamDecl; 3] = [
     ),
 ];
 
+/// Inputs of the segmenters that need no pixels (`segment.depth`, `segment.oracle`).
+const PIXEL_FREE_SEGMENT_INPUTS: &[PortDecl] = &[
+    PortDecl::input("detections", "Detections", "detections per key frame"),
+    PortDecl::input("depth", "Depth", "metric depth (frame store)"),
+    PortDecl::input("camera", "Camera", "pinhole intrinsics"),
+    PortDecl::optional("frames", "Frame", "unused by this backend (frame store)"),
+];
+
 pub const SEGMENT_DEPTH: StageDescriptor = StageDescriptor {
     kind: "segment.depth",
     binary: BINARY,
     doc: "Mask per detection = dominant depth cluster in its box; back-projected object points",
-    inputs: &[
-        PortDecl::input("detections", "Detections", "detections per key frame"),
-        PortDecl::input("depth", "Depth", "metric depth (frame store)"),
-        PortDecl::input("camera", "Camera", "pinhole intrinsics"),
-        PortDecl::optional("frames", "Frame", "unused by this backend (frame store)"),
-    ],
+    inputs: PIXEL_FREE_SEGMENT_INPUTS,
     outputs: SEGMENT_OUTPUTS,
     params: &[
         ParamDecl::new(
@@ -203,12 +206,7 @@ pub const SEGMENT_ORACLE: StageDescriptor = StageDescriptor {
     kind: "segment.oracle",
     binary: BINARY,
     doc: "ORACLE: mask per detection = its ground-truth instance's visible pixels in a rendered scene; back-projected object points (segmenter segment.oracle)",
-    inputs: &[
-        PortDecl::input("detections", "Detections", "detections per key frame"),
-        PortDecl::input("depth", "Depth", "metric depth (frame store)"),
-        PortDecl::input("camera", "Camera", "pinhole intrinsics"),
-        PortDecl::optional("frames", "Frame", "unused by this backend (frame store)"),
-    ],
+    inputs: PIXEL_FREE_SEGMENT_INPUTS,
     outputs: SEGMENT_OUTPUTS,
     params: &[
         ParamDecl::new(

@@ -43,28 +43,33 @@ pub fn entries() -> Vec<sm_runtime::StageEntry> {
     ]
 }
 
+/// A descriptor's defaults as the JSON object smrun hands the stage, plus `extra`.
+#[cfg(test)]
+pub(crate) fn test_defaults(
+    d: &sm_graph::StageDescriptor,
+    extra: &[(&str, serde_json::Value)],
+) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for p in d.params {
+        if let Some(text) = p.default {
+            let v: serde_json::Value = serde_json::from_str(text).expect("JSON literal");
+            m.insert(p.name.into(), v);
+        }
+    }
+    for (k, v) in extra {
+        m.insert((*k).into(), v.clone());
+    }
+    serde_json::Value::Object(m)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::detect::DetectConfig;
     use crate::objects::{MaskParams, ObjectParams};
     use crate::segment::SamConfig;
-    use sm_graph::StageDescriptor;
 
-    /// The descriptor's defaults as the JSON object smrun hands the stage, plus `extra`.
-    fn defaults(d: &StageDescriptor, extra: &[(&str, serde_json::Value)]) -> serde_json::Value {
-        let mut m = serde_json::Map::new();
-        for p in d.params {
-            if let Some(text) = p.default {
-                let v: serde_json::Value = serde_json::from_str(text).expect("JSON literal");
-                m.insert(p.name.into(), v);
-            }
-        }
-        for (k, v) in extra {
-            m.insert((*k).into(), v.clone());
-        }
-        serde_json::Value::Object(m)
-    }
+    use super::test_defaults as defaults;
 
     #[test]
     fn every_kind_has_an_entry_and_the_binary() {

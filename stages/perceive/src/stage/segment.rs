@@ -575,17 +575,7 @@ mod tests {
 
     /// `SEGMENT_ORACLE`'s defaults as smrun hands them to the stage, plus `extra`.
     fn oracle_params(extra: &[(&str, serde_json::Value)]) -> serde_json::Value {
-        let mut m = serde_json::Map::new();
-        for p in SEGMENT_ORACLE.params {
-            if let Some(text) = p.default {
-                let v: serde_json::Value = serde_json::from_str(text).expect("JSON literal");
-                m.insert(p.name.into(), v);
-            }
-        }
-        for (k, v) in extra {
-            m.insert((*k).into(), v.clone());
-        }
-        serde_json::Value::Object(m)
+        super::super::test_defaults(&SEGMENT_ORACLE, extra)
     }
 
     fn node_config() -> NodeConfig {
