@@ -137,13 +137,7 @@ impl Answering {
                         model.display()
                     )));
                 }
-                let binary = sm_answer::stage::LLAMA.binary;
-                let program = crate::run::find_binary(binary).ok_or_else(|| {
-                    Exit::failure(format!(
-                        "{binary} not found next to smrun or on SM_STAGE_PATH: build it with \
-                         `cargo build -p sm-vlm-llama`"
-                    ))
-                })?;
+                let program = crate::tools::llama_program()?;
                 Ok(Answering::Llama { program, model })
             }
             _ => Ok(Answering::Geometric),

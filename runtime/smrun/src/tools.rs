@@ -224,17 +224,22 @@ pub fn ask(a: &AskArgs) -> Result<(), Exit> {
     Ok(())
 }
 
-/// `smrun ask --backend llama`: replaces this process with `sm-vlm-llama ask`, which links
-/// llama.cpp (smrun does not), so its output and exit status are the answer's.
-fn ask_llama(a: &AskArgs) -> Result<(), Exit> {
-    use std::os::unix::process::CommandExt;
+/// The `vlm.llama` binary (llama.cpp is linked there, not in smrun).
+pub fn llama_program() -> Result<PathBuf, Exit> {
     let binary = sm_answer::stage::LLAMA.binary;
-    let program = crate::run::find_binary(binary).ok_or_else(|| {
+    crate::run::find_binary(binary).ok_or_else(|| {
         Exit::failure(format!(
             "{binary} not found next to smrun or on SM_STAGE_PATH: build it with \
              `cargo build -p sm-vlm-llama`"
         ))
-    })?;
+    })
+}
+
+/// `smrun ask --backend llama`: replaces this process with `sm-vlm-llama ask`, which links
+/// llama.cpp (smrun does not), so its output and exit status are the answer's.
+fn ask_llama(a: &AskArgs) -> Result<(), Exit> {
+    use std::os::unix::process::CommandExt;
+    let program = llama_program()?;
     let model = a
         .model
         .as_ref()
