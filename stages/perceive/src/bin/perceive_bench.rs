@@ -4,18 +4,29 @@
 //! per model): warm-up run, then the median ms per frame of N runs.
 //! `perceive-bench model NAME [--runs N] [--batch B]`: one model in this process.
 //! `perceive-bench match --left L --right R [--disparity D.npz] [--runs N]`: stereo matching.
+//! `perceive-bench masks --scenes DIR... [--frame-step N]`: the depth-cluster masks of the
+//! ground-truth instance boxes (detect.oracle's boxes; ORACLE boxes, model-free masks) against
+//! the instance images, with and without the background planes.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use serde_json::json;
+use sm_messages::CameraIntrinsics;
 use sm_perceive::depth::depth_from_u16;
+use sm_perceive::depth::{DepthMap, OutputKind};
+use sm_perceive::detect::oracle_instances;
 use sm_perceive::detect::{load_detector, DetectConfig};
 use sm_perceive::embed::Embedder;
 use sm_perceive::matching::{bench_match, XFeat, XFeatConfig};
-use sm_perceive::objects::{points_in_camera_for_frame, ObjectParams};
+use sm_perceive::objects::{
+    background_in_box, dominant_depth_mask_without, find_planes, points_in_camera_for_frame,
+    score_mask, MaskParams, MaskScore, ObjectParams, StructureParams,
+};
 use sm_perceive::{load_depth_u16, load_rgb, RgbImage};
+use sm_scene::SceneDir;
+use std::collections::BTreeMap;
 
 const MODELS: [&str; 5] = [
     "detect.centernet",
@@ -136,6 +147,122 @@ fn bench_model(name: &str, runs: usize, batch: usize) -> Result<serde_json::Valu
     }))
 }
 
+/// Totals of one mask variant.
+#[derive(Default)]
+struct MaskTotals {
+    ious: Vec<f64>,
+    per_label: BTreeMap<String, Vec<f64>>,
+    sum: MaskScore,
+    seconds: f64,
+}
+
+impl MaskTotals {
+    fn add(&mut self, label: &str, s: MaskScore) {
+        self.ious.push(s.iou());
+        self.per_label
+            .entry(label.to_string())
+            .or_default()
+            .push(s.iou());
+        self.sum.hit += s.hit;
+        self.sum.on_room += s.on_room;
+        self.sum.on_other += s.on_other;
+        self.sum.truth += s.truth;
+    }
+
+    fn json(&self, variant: &str, frames: usize) -> serde_json::Value {
+        let masked = self.sum.mask_pixels().max(1) as f64;
+        let n = self.ious.len().max(1) as f64;
+        json!({
+            "bench": "masks",
+            "variant": variant,
+            "boxes": "detect.oracle (ORACLE boxes)",
+            "frames": frames,
+            "masks": self.ious.len(),
+            "mean_iou": self.ious.iter().sum::<f64>() / n,
+            "median_iou": if self.ious.is_empty() { 0.0 } else { median(self.ious.clone()) },
+            "precision": self.sum.hit as f64 / masked,
+            "room_share": self.sum.on_room as f64 / masked,
+            "other_object_share": self.sum.on_other as f64 / masked,
+            "recall": self.sum.hit as f64 / self.sum.truth.max(1) as f64,
+            "ms_per_frame": 1e3 * self.seconds / frames.max(1) as f64,
+            "mean_iou_per_label": self.per_label.iter().map(|(l, v)| (l.clone(), json!(v.iter().sum::<f64>() / v.len() as f64))).collect::<serde_json::Map<_, _>>(),
+        })
+    }
+}
+
+/// Depth-cluster masks of every ground-truth instance box of every `step`-th frame, scored
+/// against the instance images; one JSON line per variant.
+fn bench_masks(scenes: &[PathBuf], step: usize) -> Result<()> {
+    let variants: [(&str, Option<StructureParams>); 2] = [
+        ("depth_cluster", None),
+        (
+            "depth_cluster+background_planes",
+            Some(StructureParams::default()),
+        ),
+    ];
+    let mut totals: Vec<MaskTotals> = variants.iter().map(|_| MaskTotals::default()).collect();
+    let mut frames = 0;
+    for dir in scenes {
+        let scene = SceneDir::open(dir).with_context(|| format!("opening {}", dir.display()))?;
+        let labels: BTreeMap<u32, String> = scene
+            .objects()?
+            .with_context(|| format!("{} has no gt/objects.json", dir.display()))?
+            .into_iter()
+            .map(|o| (o.id, o.label))
+            .collect();
+        let cam = scene.camera();
+        let camera = CameraIntrinsics {
+            fx: cam.fx,
+            fy: cam.fy,
+            cx: cam.cx,
+            cy: cam.cy,
+            width: cam.width,
+            height: cam.height,
+        };
+        for index in (0..scene.len()).step_by(step) {
+            let (Some(ids), Some(values)) = (scene.instances(index)?, scene.depth(index)?) else {
+                bail!(
+                    "{} frame {index}: needs depth/ and gt/instances/",
+                    dir.display()
+                );
+            };
+            let depth = DepthMap {
+                width: cam.width,
+                height: cam.height,
+                values,
+                kind: OutputKind::Metric,
+            };
+            let instances = oracle_instances(&ids, cam.width, cam.height, &labels, 100)?;
+            frames += 1;
+            let valid = |x: u32, y: u32| depth.at(x, y).is_some_and(|z| z > 0.0);
+            for ((_, structure), total) in variants.iter().zip(totals.iter_mut()) {
+                let start = Instant::now();
+                let planes = structure
+                    .as_ref()
+                    .map(|s| (find_planes(&depth, &camera, s), s));
+                let params = MaskParams {
+                    structure: structure.clone(),
+                    ..MaskParams::default()
+                };
+                for (id, d) in &instances {
+                    let background = planes
+                        .as_ref()
+                        .and_then(|(p, s)| background_in_box(p, d.bbox, s));
+                    let mask =
+                        dominant_depth_mask_without(&depth, d.bbox, &params, background.as_deref());
+                    let id = u16::try_from(*id).context("instance id above u16")?;
+                    total.add(&d.label, score_mask(&mask, &ids, cam.width, id, valid));
+                }
+                total.seconds += start.elapsed().as_secs_f64();
+            }
+        }
+    }
+    for ((name, _), total) in variants.iter().zip(&totals) {
+        println!("{}", total.json(name, frames));
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let runs: usize = arg(&args, "--runs")
@@ -173,7 +300,23 @@ fn main() -> Result<()> {
             let result = bench_match(Path::new(&left), Path::new(&right), disparity.as_deref().map(Path::new), XFeatConfig::default(), runs)?;
             println!("{}", serde_json::to_string(&result)?);
         }
-        _ => bail!("usage: perceive-bench all|model NAME|match --left L --right R [--disparity D.npz] [--runs N] [--batch B]"),
+        Some("masks") => {
+            let scenes: Vec<PathBuf> = args
+                .iter()
+                .skip_while(|a| *a != "--scenes")
+                .skip(1)
+                .take_while(|a| !a.starts_with("--"))
+                .map(PathBuf::from)
+                .collect();
+            anyhow::ensure!(!scenes.is_empty(), "usage: perceive-bench masks --scenes DIR... [--frame-step N]");
+            let step: usize = arg(&args, "--frame-step")
+                .map(|s| s.parse())
+                .transpose()
+                .context("--frame-step")?
+                .unwrap_or(10);
+            bench_masks(&scenes, step.max(1))?;
+        }
+        _ => bail!("usage: perceive-bench all|model NAME|masks --scenes DIR...|match --left L --right R [--disparity D.npz] [--runs N] [--batch B]"),
     }
     Ok(())
 }

@@ -3,8 +3,9 @@
 
 use sm_messages::{CameraIntrinsics, Detection, ObjectPoints, ObjectPointsEntry};
 
-use super::mask::{dominant_depth_mask, BoxMask, MaskParams};
+use super::mask::{dominant_depth_mask_without, BoxMask, MaskParams};
 use super::outliers::remove_outliers;
+use super::structure::{background_in_box, find_planes};
 use crate::depth::{DepthMap, OutputKind};
 use crate::error::{input, Result};
 
@@ -89,12 +90,25 @@ pub fn points_in_camera_for_frame(
     }
     let mut objects = Vec::new();
     let mut points = Vec::new();
+    // The frame's planes, found once for all its boxes, only when the depth cluster needs them.
+    let planes = match (masks, &params.mask.structure) {
+        (None, Some(s)) if !detections.is_empty() => Some((find_planes(depth, camera, s), s)),
+        _ => None,
+    };
     for (i, detection) in detections.iter().enumerate() {
         let computed;
         let mask = match masks {
             Some(masks) => &masks[i],
             None => {
-                computed = dominant_depth_mask(depth, detection.bbox, &params.mask);
+                let background = planes
+                    .as_ref()
+                    .and_then(|(p, s)| background_in_box(p, detection.bbox, s));
+                computed = dominant_depth_mask_without(
+                    depth,
+                    detection.bbox,
+                    &params.mask,
+                    background.as_deref(),
+                );
                 &computed
             }
         };

@@ -2,6 +2,7 @@
 //! both large and central; the background (a wall or floor behind, other objects at the box
 //! edges) forms other layers, found in the histogram of depths inside the box.
 
+use super::structure::StructureParams;
 use crate::depth::DepthMap;
 
 /// A binary mask over a box of a frame.
@@ -47,6 +48,8 @@ pub struct MaskParams {
     pub border_weight: f32,
     /// The layer ends where the depth histogram falls below this fraction of its peak.
     pub floor_fraction: f32,
+    /// Background planes (floor, walls) removed before the layer is chosen; `None` = off.
+    pub structure: Option<StructureParams>,
 }
 
 impl Default for MaskParams {
@@ -56,6 +59,7 @@ impl Default for MaskParams {
             relative_gap: 0.04,
             border_weight: 0.15,
             floor_fraction: 0.1,
+            structure: Some(StructureParams::default()),
         }
     }
 }
@@ -63,6 +67,19 @@ impl Default for MaskParams {
 /// Mask of the dominant depth layer inside `bbox` (frame pixels). `depth` must be metric
 /// (0 = invalid). Empty when the box holds no valid depth.
 pub fn dominant_depth_mask(depth: &DepthMap, bbox: [f32; 4], params: &MaskParams) -> BoxMask {
+    dominant_depth_mask_without(depth, bbox, params, None)
+}
+
+/// As [`dominant_depth_mask`], with the pixels flagged in `background` (row-major over the
+/// clipped box, from [`super::structure::background_in_box`]) left out of the histogram and
+/// the mask, unless that would leave less than `structure.min_kept` of the box's valid
+/// pixels.
+pub fn dominant_depth_mask_without(
+    depth: &DepthMap,
+    bbox: [f32; 4],
+    params: &MaskParams,
+    background: Option<&[bool]>,
+) -> BoxMask {
     let x0 = bbox[0].floor().clamp(0.0, depth.width as f32) as u32;
     let y0 = bbox[1].floor().clamp(0.0, depth.height as f32) as u32;
     let x1 = bbox[2].ceil().clamp(0.0, depth.width as f32) as u32;
@@ -78,13 +95,33 @@ pub fn dominant_depth_mask(depth: &DepthMap, bbox: [f32; 4], params: &MaskParams
     if w == 0 || h == 0 {
         return mask;
     }
+    let valid_at = |x: u32, y: u32| {
+        let z = depth.values[(y0 + y) as usize * depth.width as usize + (x0 + x) as usize];
+        z > 0.0 && z.is_finite()
+    };
+    let background = background
+        .filter(|b| b.len() == mask.bits.len())
+        .filter(|b| {
+            let (mut valid, mut kept) = (0usize, 0usize);
+            for y in 0..h {
+                for x in 0..w {
+                    if valid_at(x, y) {
+                        valid += 1;
+                        kept += usize::from(!b[(y * w + x) as usize]);
+                    }
+                }
+            }
+            let min_kept = params.structure.as_ref().map_or(0.0, |s| s.min_kept);
+            kept as f32 >= min_kept * valid as f32 && kept > 0
+        });
+    let is_background = |x: u32, y: u32| background.is_some_and(|b| b[(y * w + x) as usize]);
     // (depth, centrality weight) of every valid pixel.
     let (cx, cy) = (w as f32 / 2.0, h as f32 / 2.0);
     let mut samples: Vec<(f32, f32)> = Vec::new();
     for y in 0..h {
         for x in 0..w {
             let z = depth.values[(y0 + y) as usize * depth.width as usize + (x0 + x) as usize];
-            if z > 0.0 && z.is_finite() {
+            if z > 0.0 && z.is_finite() && !is_background(x, y) {
                 let dx = (x as f32 + 0.5 - cx) / cx;
                 let dy = (y as f32 + 0.5 - cy) / cy;
                 let r = (dx * dx + dy * dy).sqrt().min(1.0);
@@ -99,7 +136,8 @@ pub fn dominant_depth_mask(depth: &DepthMap, bbox: [f32; 4], params: &MaskParams
     for y in 0..h {
         for x in 0..w {
             let z = depth.values[(y0 + y) as usize * depth.width as usize + (x0 + x) as usize];
-            mask.bits[(y * w + x) as usize] = z >= near && z <= far && z > 0.0;
+            mask.bits[(y * w + x) as usize] =
+                z >= near && z <= far && z > 0.0 && !is_background(x, y);
         }
     }
     mask

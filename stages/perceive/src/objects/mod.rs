@@ -4,8 +4,12 @@
 
 mod backproject;
 mod mask;
+mod mask_score;
 mod outliers;
+mod structure;
 
 pub use backproject::{backproject, points_in_camera_for_frame, points_to_bytes, ObjectParams};
-pub use mask::{dominant_depth_mask, BoxMask, MaskParams};
+pub use mask::{dominant_depth_mask, dominant_depth_mask_without, BoxMask, MaskParams};
+pub use mask_score::{score_mask, MaskScore};
 pub use outliers::remove_outliers;
+pub use structure::{background_in_box, find_planes, FramePlanes, StructureParams};

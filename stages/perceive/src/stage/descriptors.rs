@@ -154,6 +154,12 @@ pub const SEGMENT_DEPTH: StageDescriptor = StageDescriptor {
             Some("0.1"),
             "the cluster grows while density >= this fraction of the peak",
         ),
+        ParamDecl::new(
+            "background_planes",
+            ParamType::Bool,
+            Some("true"),
+            "leave out planes that go on past the box (floor, walls)",
+        ),
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],

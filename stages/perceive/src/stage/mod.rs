@@ -110,6 +110,7 @@ mod tests {
         assert_eq!(p.relative_gap as f32, mask.relative_gap);
         assert_eq!(p.border_weight as f32, mask.border_weight);
         assert_eq!(p.floor_fraction as f32, mask.floor_fraction);
+        assert_eq!(p.background_planes, mask.structure.is_some());
         assert_eq!(p.outlier_k as f32, lib.outlier_k);
         assert_eq!(p.stride as u32, lib.stride);
         assert_eq!(p.min_points as usize, lib.min_points);

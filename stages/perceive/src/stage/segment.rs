@@ -23,7 +23,9 @@ use super::held::{depth_map, rgb_view, Held};
 use super::inputs::{hold_frame, Inputs};
 use super::service::positive;
 use crate::depth::OutputKind;
-use crate::objects::{points_in_camera_for_frame, BoxMask, MaskParams, ObjectParams};
+use crate::objects::{
+    points_in_camera_for_frame, BoxMask, MaskParams, ObjectParams, StructureParams,
+};
 use crate::segment::{oracle_masks, Sam, SamConfig, ORACLE_KIND};
 
 /// Initial size of an `ObjectPoints` message (grows on demand).
@@ -36,6 +38,7 @@ pub struct DepthClusterParams {
     pub relative_gap: f64,
     pub border_weight: f64,
     pub floor_fraction: f64,
+    pub background_planes: bool,
     pub outlier_k: f64,
     pub stride: i64,
     pub min_points: i64,
@@ -129,6 +132,7 @@ impl Stage for SegmentDepth {
             relative_gap: p.relative_gap as f32,
             border_weight: p.border_weight as f32,
             floor_fraction: p.floor_fraction as f32,
+            structure: p.background_planes.then(StructureParams::default),
         };
         Ok(SegmentDepth {
             params: object_params(p.outlier_k, p.stride, p.min_points, mask)?,
