@@ -1,7 +1,7 @@
 //! Object fusion: same-label detections across frames whose 3D extents overlap become one
 //! object, in the levelled memory frame, and the result is an `sm_memory::Memory`.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashSet};
 
 use nalgebra::Point3;
 use sm_memory::{Memory, MemoryObject, OrientedBox, RoomExtent, MEMORY_VERSION};
@@ -51,6 +51,15 @@ pub struct FusionParams {
     /// The room's footprint from the walls the depth saw (`stride_px = 0`: the floor
     /// cells seen, which miss the floor under furniture and out of view).
     pub room: RoomParams,
+    /// An object with at least this fraction of its points on another label's object (in
+    /// `copy_cell_m` voxels), which in turn has at least 0.8 of that fraction on it, is
+    /// dropped when another object of its label exists: one mask took the other object's
+    /// pixels (the table in front of a toilet segmented as the toilet) in several views.
+    /// Of two such objects, the one more inside the other goes. One-sided containment is not
+    /// a copy: a table whose mask swallowed the chairs under it contains them, but the
+    /// chairs are real. 0 = off.
+    pub copy_fraction: f64,
+    pub copy_cell_m: f64,
 }
 
 impl Default for FusionParams {
@@ -70,6 +79,8 @@ impl Default for FusionParams {
             floor: FloorParams::default(),
             room: RoomParams::default(),
             min_views: 2,
+            copy_fraction: 0.75,
+            copy_cell_m: 0.06,
         }
     }
 }
@@ -177,6 +188,54 @@ impl Cluster {
     }
 }
 
+fn voxel(p: &Point3<f64>, cell: f64) -> (i64, i64, i64) {
+    (
+        (p.x / cell).floor() as i64,
+        (p.y / cell).floor() as i64,
+        (p.z / cell).floor() as i64,
+    )
+}
+
+/// Removes objects whose points mostly lie on an object of another label (see
+/// [`FusionParams::copy_fraction`]).
+fn drop_label_copies(clusters: &mut Vec<Cluster>, params: &FusionParams) {
+    let cell = params.copy_cell_m.max(1e-3);
+    let grids: Vec<HashSet<(i64, i64, i64)>> = clusters
+        .iter()
+        .map(|c| c.world.iter().map(|p| voxel(p, cell)).collect())
+        .collect();
+    let inside = |a: usize, b: usize| {
+        let pts = &clusters[a].world;
+        let on = pts
+            .iter()
+            .filter(|p| grids[b].contains(&voxel(p, cell)))
+            .count();
+        on as f64 / pts.len().max(1) as f64
+    };
+    let mut dropped = vec![false; clusters.len()];
+    for a in 0..clusters.len() {
+        for b in 0..clusters.len() {
+            if a == b || dropped[a] || dropped[b] || clusters[a].label == clusters[b].label {
+                continue;
+            }
+            let (fa, fb) = (inside(a, b), inside(b, a));
+            let a_is_copy = fa >= params.copy_fraction
+                && fb >= 0.8 * params.copy_fraction
+                && (fa > fb || (fa == fb && clusters[a].frames.len() < clusters[b].frames.len()));
+            let another_of_label = (0..clusters.len())
+                .any(|c| c != a && !dropped[c] && clusters[c].label == clusters[a].label);
+            if a_is_copy && another_of_label {
+                dropped[a] = true;
+            }
+        }
+    }
+    let mut k = 0;
+    clusters.retain(|_| {
+        k += 1;
+        !dropped[k - 1]
+    });
+}
+
 /// Fuses the objects of all posed frames. Frames are visited in frame-index order; each
 /// detection joins the most-overlapping same-label object that no detection of its own
 /// frame is already part of (two chairs side by side in one view stay two chairs); then
@@ -264,6 +323,9 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
         let Some((i, j)) = pair else { break };
         let other = clusters.swap_remove(j);
         clusters[i].absorb(other, params);
+    }
+    if params.copy_fraction > 0.0 {
+        drop_label_copies(&mut clusters, params);
     }
     if params.min_views > 1 {
         let confirmed: BTreeSet<String> = clusters
@@ -449,6 +511,73 @@ impl Fusion {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A cluster of `label` from points, seen in `views` frames.
+    fn cluster(label: &str, points: Vec<Point3<f64>>, views: u64) -> Cluster {
+        Cluster {
+            label: label.into(),
+            root: points.clone(),
+            world: points,
+            lo: [0.0; 3],
+            hi: [0.0; 3],
+            frames: (0..views).collect(),
+            members: Vec::new(),
+            recovered: 0,
+        }
+    }
+
+    /// Points 2 cm apart on a horizontal rectangle at height `z`.
+    fn slab(x0: f64, y0: f64, w: f64, d: f64, z: f64) -> Vec<Point3<f64>> {
+        let (nx, ny) = ((w / 0.02) as usize, (d / 0.02) as usize);
+        (0..nx * ny)
+            .map(|i| Point3::new(x0 + 0.02 * (i % nx) as f64, y0 + 0.02 * (i / nx) as f64, z))
+            .collect()
+    }
+
+    fn labels(clusters: &[Cluster]) -> Vec<&str> {
+        clusters.iter().map(|c| c.label.as_str()).collect()
+    }
+
+    #[test]
+    fn a_mask_that_took_another_object_is_dropped() {
+        let table = slab(0.0, 0.0, 1.0, 0.6, 0.75);
+        // The toilet's views segmented the table in front of it: the same surface, 1 cm off.
+        let phantom: Vec<Point3<f64>> = table
+            .iter()
+            .map(|p| p + nalgebra::Vector3::new(0.01, 0.0, 0.0))
+            .collect();
+        let toilet = slab(2.0, 0.0, 0.4, 0.6, 0.4);
+        let mut clusters = vec![
+            cluster("table", table, 15),
+            cluster("toilet", phantom, 12),
+            cluster("toilet", toilet, 7),
+        ];
+        drop_label_copies(&mut clusters, &FusionParams::default());
+        assert_eq!(labels(&clusters), ["table", "toilet"]);
+        assert_eq!(clusters[1].frames.len(), 7, "the real toilet stays");
+    }
+
+    #[test]
+    fn one_sided_containment_and_the_only_object_of_a_label_are_kept() {
+        // A table whose mask swallowed the chair under it contains the chair's points, but
+        // the chair holds little of the table: both are real.
+        let seat = slab(0.3, 0.1, 0.4, 0.4, 0.45);
+        let mut table = slab(0.0, 0.0, 1.2, 0.8, 0.75);
+        table.extend(seat.iter().copied());
+        let mut clusters = vec![
+            cluster("table", table.clone(), 10),
+            cluster("chair", seat, 8),
+        ];
+        drop_label_copies(&mut clusters, &FusionParams::default());
+        assert_eq!(labels(&clusters), ["table", "chair"]);
+        // A copy with no other object of its label is all the memory knows of it.
+        let mut clusters = vec![
+            cluster("table", table.clone(), 10),
+            cluster("toilet", table, 3),
+        ];
+        drop_label_copies(&mut clusters, &FusionParams::default());
+        assert_eq!(labels(&clusters), ["table", "toilet"]);
+    }
 
     #[test]
     fn colours_are_unique() {

@@ -148,7 +148,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 8] = [
+const REFINE_ONLY: [ParamDecl; 9] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -197,9 +197,15 @@ const REFINE_ONLY: [ParamDecl; 8] = [
         Some("2"),
         "an object seen in fewer key frames is dropped when objects of its label seen in this many exist (1 = keep all)",
     ),
+    ParamDecl::new(
+        "copy_fraction",
+        ParamType::Float,
+        Some("0.75"),
+        "drop an object with this share of its points on another label's object that shares 0.8 of it back, when its label has another object (0 = off)",
+    ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 13] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 14] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

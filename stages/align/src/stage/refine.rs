@@ -44,6 +44,7 @@ pub struct RefineStageParams {
     pub merge_margin_m: f64,
     pub up: String,
     pub min_views: i64,
+    pub copy_fraction: f64,
 }
 
 pub struct RefineGeometry {
@@ -71,7 +72,13 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         "parameter min_views must be >= 1, got {}",
         p.min_views
     );
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&p.copy_fraction),
+        "parameter copy_fraction must lie in [0, 1], got {}",
+        p.copy_fraction
+    );
     let fusion = FusionParams {
+        copy_fraction: p.copy_fraction,
         min_overlap: p.min_overlap,
         merge_margin_m: p.merge_margin_m,
         up,
