@@ -44,6 +44,11 @@ pub struct NodeStats {
     /// publishing samples, draining events, receiving and parsing.
     #[serde(default)]
     pub transport_ms: f64,
+    /// The CPU time of the same calls (this thread's clock), waits and blob writes excluded
+    /// alike. On a machine with more runnable processes than cores, wall time inside a call
+    /// also holds the time the process waited for a core; this does not.
+    #[serde(default)]
+    pub transport_cpu_ms: f64,
     pub messages_in: u64,
     pub messages_out: u64,
     pub bytes_in: u64,
@@ -57,9 +62,28 @@ pub struct NodeStats {
 pub(crate) struct TransportTimer {
     meter: Meter,
     start: std::time::Instant,
+    cpu_start: Duration,
     blocked_at_start: Duration,
     writes_at_start: Duration,
+    writes_cpu_at_start: Duration,
     outermost: bool,
+}
+
+/// CPU time of the calling thread (`CLOCK_THREAD_CPUTIME_ID`); zero if the clock fails.
+fn thread_cpu() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Duration::ZERO;
+    }
+    Duration::new(
+        u64::try_from(ts.tv_sec).unwrap_or(0),
+        u32::try_from(ts.tv_nsec).unwrap_or(0),
+    )
 }
 
 impl Drop for TransportTimer {
@@ -76,6 +100,14 @@ impl Drop for TransportTimer {
                 .saturating_sub(self.writes_at_start);
             let spent = self.start.elapsed().saturating_sub(waited + written);
             inner.transport.set(inner.transport.get() + spent);
+            let written_cpu = inner
+                .stage_writes_cpu
+                .get()
+                .saturating_sub(self.writes_cpu_at_start);
+            let cpu = thread_cpu()
+                .saturating_sub(self.cpu_start)
+                .saturating_sub(written_cpu);
+            inner.transport_cpu.set(inner.transport_cpu.get() + cpu);
         }
     }
 }
@@ -90,8 +122,10 @@ pub struct Meter {
 struct MeterInner {
     blocked: Cell<Duration>,
     transport: Cell<Duration>,
-    /// Time the stage's own blob-writing closures ran inside transport calls.
+    transport_cpu: Cell<Duration>,
+    /// Time the stage's own blob-writing closures ran inside transport calls (wall, CPU).
     stage_writes: Cell<Duration>,
+    stage_writes_cpu: Cell<Duration>,
     /// Nesting depth of transport calls, so that only the outermost one is timed.
     transport_depth: Cell<u32>,
     ports: RefCell<Vec<Rc<RefCell<PortStats>>>>,
@@ -126,12 +160,20 @@ impl Meter {
     pub(crate) fn transport(&self) -> TransportTimer {
         let depth = self.inner.transport_depth.get();
         self.inner.transport_depth.set(depth + 1);
+        let outermost = depth == 0;
         TransportTimer {
             meter: self.clone(),
             start: std::time::Instant::now(),
+            // Only the outermost call is counted, so only it needs the (system call) clock.
+            cpu_start: if outermost {
+                thread_cpu()
+            } else {
+                Duration::ZERO
+            },
             blocked_at_start: self.blocked(),
             writes_at_start: self.inner.stage_writes.get(),
-            outermost: depth == 0,
+            writes_cpu_at_start: self.inner.stage_writes_cpu.get(),
+            outermost,
         }
     }
 
@@ -139,15 +181,23 @@ impl Meter {
     /// work (producing the data), not transport.
     pub(crate) fn stage_write<R>(&self, f: impl FnOnce() -> R) -> R {
         let t = std::time::Instant::now();
+        let cpu = thread_cpu();
         let r = f();
         let w = &self.inner.stage_writes;
         w.set(w.get() + t.elapsed());
+        let c = &self.inner.stage_writes_cpu;
+        c.set(c.get() + thread_cpu().saturating_sub(cpu));
         r
     }
 
     /// Time spent inside transport calls so far, waits excluded.
     pub fn transport_time(&self) -> Duration {
         self.inner.transport.get()
+    }
+
+    /// CPU time spent inside transport calls so far, waits and blob writes excluded.
+    pub fn transport_cpu_time(&self) -> Duration {
+        self.inner.transport_cpu.get()
     }
 
     /// Time spent blocked in runtime waits so far.
@@ -176,6 +226,7 @@ impl Meter {
             busy_ms: (wall - blocked).as_secs_f64() * 1e3,
             blocked_ms: blocked.as_secs_f64() * 1e3,
             transport_ms: self.transport_time().as_secs_f64() * 1e3,
+            transport_cpu_ms: self.transport_cpu_time().as_secs_f64() * 1e3,
             outcome,
             ..NodeStats::default()
         };

@@ -221,6 +221,19 @@ fn two_hundred_frames_arrive_intact_and_in_order() {
         mid.transport_ms,
         mid.busy_ms
     );
+    // Its CPU time in those calls is measured too, and a thread cannot use more CPU than
+    // the wall time it spent (1 ms of clock granularity allowed).
+    assert!(
+        mid.transport_cpu_ms > 0.0,
+        "transport CPU {} ms",
+        mid.transport_cpu_ms
+    );
+    assert!(
+        mid.transport_cpu_ms <= mid.transport_ms + 1.0,
+        "transport CPU {} ms > wall {} ms",
+        mid.transport_cpu_ms,
+        mid.transport_ms
+    );
     assert_no_leftovers(&run.prefix);
 }
 

@@ -53,6 +53,9 @@ pub struct NodeStats {
     /// Time in the runtime's transport calls (waits excluded), when the node reported it.
     #[serde(default)]
     pub transport_s: Option<f64>,
+    /// CPU time of those calls (the node's thread clock), when the node reported it.
+    #[serde(default)]
+    pub transport_cpu_s: Option<f64>,
     /// Shared memory this node owns (e.g. the frame store), counted once, by its owner.
     pub shm_bytes: Option<u64>,
     /// The node's own `OUT/nodes/<id>.json`, verbatim (`None` when it wrote none or it was
@@ -71,6 +74,8 @@ pub struct Totals {
     pub busy_s: f64,
     #[serde(default)]
     pub transport_s: f64,
+    #[serde(default)]
+    pub transport_cpu_s: f64,
     pub shm_bytes: u64,
     pub cpu_s: f64,
     /// Sum of the nodes' peak RSS (an upper bound of the run's peak, as peaks need not
@@ -116,6 +121,7 @@ impl RunStats {
             t.bytes_out += n.bytes_out.unwrap_or(0);
             t.busy_s += n.busy_s.unwrap_or(0.0);
             t.transport_s += n.transport_s.unwrap_or(0.0);
+            t.transport_cpu_s += n.transport_cpu_s.unwrap_or(0.0);
             t.shm_bytes += n.shm_bytes.unwrap_or(0);
             t.cpu_s += n.user_cpu_s + n.sys_cpu_s;
             t.peak_rss_bytes_sum += n.peak_rss_bytes;
@@ -171,6 +177,8 @@ pub(crate) fn apply_counters(stats: &mut NodeStats, counters: Option<serde_json:
         let f = |key: &str| obj.get(key).and_then(serde_json::Value::as_f64);
         stats.busy_s = f("busy_s").or_else(|| f("busy_ms").map(|ms| ms / 1e3));
         stats.transport_s = f("transport_s").or_else(|| f("transport_ms").map(|ms| ms / 1e3));
+        stats.transport_cpu_s =
+            f("transport_cpu_s").or_else(|| f("transport_cpu_ms").map(|ms| ms / 1e3));
     }
     stats.counters = counters;
 }
@@ -196,6 +204,7 @@ mod tests {
             bytes_out: None,
             busy_s: None,
             transport_s: None,
+            transport_cpu_s: None,
             shm_bytes: None,
             counters: None,
         }

@@ -436,6 +436,7 @@ impl<'a> Run<'a> {
                 bytes_out: None,
                 busy_s: None,
                 transport_s: None,
+                transport_cpu_s: None,
                 shm_bytes: None,
                 counters: None,
             };
