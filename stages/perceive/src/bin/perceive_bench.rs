@@ -4,7 +4,8 @@
 //! per model): warm-up run, then the median ms per frame of N runs.
 //! `perceive-bench model NAME [--runs N] [--batch B]`: one model in this process.
 //! `perceive-bench match --left L --right R [--disparity D.npz] [--runs N]`: stereo matching.
-//! `perceive-bench masks --scenes DIR... [--frame-step N]`: the depth-cluster masks of the
+//! `perceive-bench masks --scenes DIR... [--frame-step N] [--floor-fraction F]
+//! [--border-weight W]`: the depth-cluster masks of the
 //! ground-truth instance boxes (detect.oracle's boxes; ORACLE boxes, model-free masks) against
 //! the instance images, with and without the background planes.
 
@@ -22,7 +23,7 @@ use sm_perceive::embed::Embedder;
 use sm_perceive::matching::{bench_match, XFeat, XFeatConfig};
 use sm_perceive::objects::{
     background_in_box, dominant_depth_mask_without, find_planes, points_in_camera_for_frame,
-    score_mask, MaskParams, MaskScore, ObjectParams, StructureParams,
+    remove_outliers, score_mask, MaskParams, MaskScore, ObjectParams, StructureParams,
 };
 use sm_perceive::{load_depth_u16, load_rgb, RgbImage};
 use sm_scene::SceneDir;
@@ -151,6 +152,11 @@ fn bench_model(name: &str, runs: usize, batch: usize) -> Result<serde_json::Valu
 #[derive(Default)]
 struct MaskTotals {
     ious: Vec<f64>,
+    /// Per mask: metres by which the points' trimmed extent (3 % per side and axis, as
+    /// fusion trims) reaches past the instance's, summed over both sides of x, y, z.
+    overreach: Vec<f64>,
+    /// The same for the instance's extent reaching past the points' (what the mask missed).
+    underreach: Vec<f64>,
     per_label: BTreeMap<String, Vec<f64>>,
     sum: MaskScore,
     seconds: f64,
@@ -185,14 +191,34 @@ impl MaskTotals {
             "other_object_share": self.sum.on_other as f64 / masked,
             "recall": self.sum.hit as f64 / self.sum.truth.max(1) as f64,
             "ms_per_frame": 1e3 * self.seconds / frames.max(1) as f64,
+            "median_overreach_m": if self.overreach.is_empty() { 0.0 } else { median(self.overreach.clone()) },
+            "mean_overreach_m": self.overreach.iter().sum::<f64>() / self.overreach.len().max(1) as f64,
+            "mean_underreach_m": self.underreach.iter().sum::<f64>() / self.underreach.len().max(1) as f64,
             "mean_iou_per_label": self.per_label.iter().map(|(l, v)| (l.clone(), json!(v.iter().sum::<f64>() / v.len() as f64))).collect::<serde_json::Map<_, _>>(),
         })
     }
 }
 
+/// Per axis, the 3rd and 97th percentiles of the points (`None` for fewer than 10 points).
+fn trimmed_extent(points: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3])> {
+    if points.len() < 10 {
+        return None;
+    }
+    let mut lo = [0.0; 3];
+    let mut hi = [0.0; 3];
+    for a in 0..3 {
+        let mut v: Vec<f64> = points.iter().map(|p| p[a]).collect();
+        v.sort_by(f64::total_cmp);
+        let k = v.len() * 3 / 100;
+        lo[a] = v[k];
+        hi[a] = v[v.len() - 1 - k];
+    }
+    Some((lo, hi))
+}
+
 /// Depth-cluster masks of every ground-truth instance box of every `step`-th frame, scored
 /// against the instance images; one JSON line per variant.
-fn bench_masks(scenes: &[PathBuf], step: usize) -> Result<()> {
+fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()> {
     let variants: [(&str, Option<StructureParams>); 2] = [
         ("depth_cluster", None),
         (
@@ -242,7 +268,7 @@ fn bench_masks(scenes: &[PathBuf], step: usize) -> Result<()> {
                     .map(|s| (find_planes(&depth, &camera, s), s));
                 let params = MaskParams {
                     structure: structure.clone(),
-                    ..MaskParams::default()
+                    ..base.clone()
                 };
                 for (id, d) in &instances {
                     let background = planes
@@ -252,6 +278,28 @@ fn bench_masks(scenes: &[PathBuf], step: usize) -> Result<()> {
                         dominant_depth_mask_without(&depth, d.bbox, &params, background.as_deref());
                     let id = u16::try_from(*id).context("instance id above u16")?;
                     total.add(&d.label, score_mask(&mask, &ids, cam.width, id, valid));
+                    let truth: Vec<(u32, u32)> = (mask.y0..mask.y0 + mask.height)
+                        .flat_map(|y| (mask.x0..mask.x0 + mask.width).map(move |x| (x, y)))
+                        .filter(|&(x, y)| ids[(y * cam.width + x) as usize] == id)
+                        .collect();
+                    let lift = |px: &mut dyn Iterator<Item = (u32, u32)>| -> Vec<[f64; 3]> {
+                        px.filter_map(|(x, y)| {
+                            let z = f64::from(depth.at(x, y)?);
+                            (z > 0.0).then(|| [(f64::from(x) - cam.cx) * z / cam.fx, (f64::from(y) - cam.cy) * z / cam.fy, z])
+                        })
+                        .collect()
+                    };
+                    // As the segmenter does: its outlier cut, then fusion's trim.
+                    let kept: Vec<[f32; 3]> = remove_outliers(
+                        &lift(&mut mask.pixels()).iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect::<Vec<_>>(),
+                        ObjectParams::default().outlier_k,
+                    );
+                    let got = trimmed_extent(&kept.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect::<Vec<_>>());
+                    let want = trimmed_extent(&lift(&mut truth.into_iter()));
+                    if let (Some(got), Some(want)) = (got, want) {
+                        total.overreach.push((0..3).map(|a| (want.0[a] - got.0[a]).max(0.0) + (got.1[a] - want.1[a]).max(0.0)).sum());
+                        total.underreach.push((0..3).map(|a| (got.0[a] - want.0[a]).max(0.0) + (want.1[a] - got.1[a]).max(0.0)).sum());
+                    }
                 }
                 total.seconds += start.elapsed().as_secs_f64();
             }
@@ -314,7 +362,14 @@ fn main() -> Result<()> {
                 .transpose()
                 .context("--frame-step")?
                 .unwrap_or(10);
-            bench_masks(&scenes, step.max(1))?;
+            let mut base = MaskParams::default();
+            if let Some(v) = arg(&args, "--floor-fraction") {
+                base.floor_fraction = v.parse().context("--floor-fraction")?;
+            }
+            if let Some(v) = arg(&args, "--border-weight") {
+                base.border_weight = v.parse().context("--border-weight")?;
+            }
+            bench_masks(&scenes, step.max(1), &base)?;
         }
         _ => bail!("usage: perceive-bench all|model NAME|masks --scenes DIR...|match --left L --right R [--disparity D.npz] [--runs N] [--batch B]"),
     }
