@@ -776,9 +776,9 @@ pub fn recv_any(
     }
     let _timer = inputs[0].meter.transport();
     loop {
-        for input in inputs.iter() {
-            input.drain_events()?;
-        }
+        // Messages are taken from the queues whatever the wake-up events say; the events
+        // are drained below, after a wait, and only on the inputs whose socket woke it (an
+        // event left from an earlier call makes one wait return at once, no more).
         for step in 0..n {
             let i = (*cursor + step) % n;
             if let Some(m) = inputs[i].try_recv()? {
@@ -795,28 +795,35 @@ pub fn recv_any(
         for input in inputs.iter_mut() {
             input.reap_dead_producers();
         }
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Ipc>()
-            .map_err(|e| TransportError::iox("waitset create", "recv_any", e))?;
-        let mut guards = Vec::with_capacity(n);
-        for input in inputs.iter().filter(|i| !i.is_ended()) {
-            guards.push(
-                waitset
-                    .attach_notification(input.listener())
-                    .map_err(|e| TransportError::iox("waitset attach", &input.service, e))?,
-            );
-        }
+        // poll(2) on the listeners' sockets rather than an iceoryx2 WaitSet: a WaitSet is an
+        // epoll instance built per wait, and iceoryx2 reads /proc/sys/fs/epoll/max_user_watches
+        // on every attach (about 12 000 /proc reads in a 300-frame demo run).
+        let waiting: Vec<usize> = (0..n).filter(|&i| !inputs[i].is_ended()).collect();
+        let mut fds: Vec<libc::pollfd> = waiting
+            .iter()
+            .map(|&i| libc::pollfd {
+                // SAFETY: the descriptor stays owned by the listener, which outlives the call.
+                fd: unsafe { inputs[i].listener().file_descriptor().native_handle() },
+                events: libc::POLLIN,
+                revents: 0,
+            })
+            .collect();
         let waited = Instant::now();
-        let result = waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, WAIT_SLICE);
+        let timeout_ms = i32::try_from(WAIT_SLICE.as_millis()).unwrap_or(i32::MAX);
+        // SAFETY: `fds` is a valid array of `fds.len()` pollfd structs for the call.
+        let rc = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, timeout_ms) };
         if let Some(first) = inputs.first() {
             first.meter.add_blocked(waited.elapsed());
         }
-        drop(guards);
-        if let Err(e) = result {
-            if !stop_requested() {
-                return Err(TransportError::iox("waitset wait", "recv_any", e));
+        if rc < 0 {
+            let err = std::io::Error::last_os_error();
+            if err.kind() != std::io::ErrorKind::Interrupted && !stop_requested() {
+                return Err(TransportError::iox("poll", "recv_any", err));
+            }
+        }
+        for (fd, &i) in fds.iter().zip(&waiting) {
+            if fd.revents != 0 {
+                inputs[i].drain_events()?;
             }
         }
     }

@@ -87,6 +87,60 @@ fn meta_and_f32_blob_round_trip_and_stream_ends_on_drop() {
 }
 
 #[test]
+fn recv_any_sleeps_until_a_later_message_wakes_it() {
+    let (t, prefix) = transport("wake");
+    let meter = Meter::new();
+    let mut a =
+        OutputPort::create(&t, &meter, "a", "t/wake/a", 1, OutputOptions::default()).unwrap();
+    let mut ia = InputPort::open(&t, &meter, "ia", "t/wake/a").unwrap();
+    // The second input's producer lives in another thread (ports are not Send) and sends
+    // after 300 ms; the first input stays quiet.
+    let thread_prefix = prefix.clone();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let producer = std::thread::spawn(move || {
+        let t = Transport::new(&thread_prefix, "test/wake-producer").unwrap();
+        let meter = Meter::new();
+        let mut b =
+            OutputPort::create(&t, &meter, "b", "t/wake/b2", 1, OutputOptions::default()).unwrap();
+        ready_tx.send(()).unwrap();
+        b.wait_for_consumers().unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        b.send(&7u32).unwrap();
+        drop(b);
+        // Dropping the port ends the stream; the publisher lives on until the consumer let go.
+        sm_runtime::linger().unwrap();
+    });
+    ready_rx.recv().unwrap();
+    let mut ib = InputPort::open(&t, &meter, "ib", "t/wake/b2").unwrap();
+    let start = Instant::now();
+    let cpu_before = meter.transport_cpu_time();
+    let mut cursor = 0;
+    let (which, m) = recv_any(&mut [&mut ia, &mut ib], &mut cursor)
+        .unwrap()
+        .expect("a message");
+    let waited = start.elapsed();
+    assert_eq!((which, m.meta::<u32>().unwrap()), (1, 7));
+    assert!(
+        waited >= Duration::from_millis(250),
+        "woke after {waited:?}"
+    );
+    assert!(waited < Duration::from_secs(3), "woke after {waited:?}");
+    // It slept in poll(2) rather than spinning: a few ms of CPU for a 300 ms wait.
+    let cpu = meter.transport_cpu_time() - cpu_before;
+    assert!(
+        cpu < Duration::from_millis(30),
+        "{cpu:?} of CPU while waiting"
+    );
+    assert!(meter.blocked() >= Duration::from_millis(250));
+    drop(m);
+    drop(ib);
+    producer.join().unwrap();
+    a.close().unwrap();
+    drop((ia, a, t));
+    cleanup(&prefix);
+}
+
+#[test]
 fn recv_any_merges_inputs_until_all_end() {
     let (t, prefix) = transport("any");
     let meter = Meter::new();

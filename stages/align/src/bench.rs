@@ -163,6 +163,11 @@ pub struct SceneReport {
     pub sequential_ate_m: Option<f64>,
     pub mst_unaligned: Vec<u64>,
     pub sequential_unaligned: Vec<u64>,
+    /// The sequential chain with the same bridges through ordinary frames as the MST (a
+    /// failed consecutive pair no longer ends the chain), so that the two are compared over
+    /// about the same frames.
+    pub sequential_bridged_ate_m: Option<f64>,
+    pub sequential_bridged_unaligned: Vec<u64>,
     /// Bridges made and the key frames they aligned (MST only).
     pub bridges: usize,
     pub bridged_key_frames: usize,
@@ -314,6 +319,9 @@ pub struct AlignBenchReport {
     /// Mean of |area - gt| / gt over scenes with both (the room-size questions' error).
     pub floor_area_rel_error: Option<f64>,
     pub sequential_aligned_fraction: Option<f64>,
+    /// The sequential chain with bridges (see [`SceneReport::sequential_bridged_ate_m`]).
+    pub sequential_bridged_ate_m: Option<f64>,
+    pub sequential_bridged_aligned_fraction: Option<f64>,
     pub matcher: String,
     pub oracle: Vec<String>,
     pub scenes: Vec<SceneReport>,
@@ -490,6 +498,18 @@ pub fn run_scene(
     })?;
     let mst_ate = ate_of(&mst, &gt);
     let seq_ate = ate_of(&seq, &gt);
+    let mut seq_bridged = seq.clone();
+    bridge_unaligned(
+        &mut seq_bridged,
+        &available,
+        &params.bridge,
+        |a, b| 0.5 * (scene.similarity[a * n + b] + scene.similarity[b * n + a]),
+        |x, y| match (position.get(&x), position.get(&y)) {
+            (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
+            _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
+        },
+    );
+    let seq_bridged_ate = ate_of(&seq_bridged, &gt);
 
     let mut frames: Vec<FrameObjects> = (0..n)
         .map(|i| FrameObjects {
@@ -532,6 +552,8 @@ pub fn run_scene(
         sequential_ate_m: seq_ate.map(|a| a.rmse_m),
         mst_unaligned: mst.poses().unaligned,
         sequential_unaligned: seq.poses().unaligned,
+        sequential_bridged_ate_m: seq_bridged_ate.map(|a| a.rmse_m),
+        sequential_bridged_unaligned: seq_bridged.poses().unaligned,
         bridges: bridges.len(),
         bridged_key_frames: bridges.iter().map(|b| b.aligned.len()).sum(),
         bridges_refused: bridging.refused,
@@ -633,6 +655,15 @@ pub fn aggregate(
                 .collect(),
         ),
         sequential_aligned_fraction: aligned_fraction(&reports, |r| r.sequential_unaligned.len()),
+        sequential_bridged_ate_m: mean(
+            reports
+                .iter()
+                .filter_map(|r| r.sequential_bridged_ate_m)
+                .collect(),
+        ),
+        sequential_bridged_aligned_fraction: aligned_fraction(&reports, |r| {
+            r.sequential_bridged_unaligned.len()
+        }),
         matcher,
         oracle,
         scenes: reports,

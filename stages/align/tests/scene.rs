@@ -370,6 +370,8 @@ fn bench_on_synthetic_revisit_room() {
     for key in [
         "mst_ate_m",
         "sequential_ate_m",
+        "sequential_bridged_ate_m",
+        "sequential_bridged_aligned_fraction",
         "object_centre_error_m",
         "count_accuracy",
         "scenes",
@@ -383,6 +385,8 @@ fn bench_on_synthetic_revisit_room() {
         "unaligned {:?}",
         s.mst_unaligned
     );
+    // Bridging only adds frames to the chronological chain.
+    assert!(s.sequential_bridged_unaligned.len() <= s.sequential_unaligned.len());
     let mst = report.mst_ate_m.expect("ate");
     assert!(mst < 0.05, "mst ATE {mst}");
     let obj = report.object_centre_error_m.expect("object error");

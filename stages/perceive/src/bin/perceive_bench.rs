@@ -285,20 +285,48 @@ fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()>
                     let lift = |px: &mut dyn Iterator<Item = (u32, u32)>| -> Vec<[f64; 3]> {
                         px.filter_map(|(x, y)| {
                             let z = f64::from(depth.at(x, y)?);
-                            (z > 0.0).then(|| [(f64::from(x) - cam.cx) * z / cam.fx, (f64::from(y) - cam.cy) * z / cam.fy, z])
+                            (z > 0.0).then(|| {
+                                [
+                                    (f64::from(x) - cam.cx) * z / cam.fx,
+                                    (f64::from(y) - cam.cy) * z / cam.fy,
+                                    z,
+                                ]
+                            })
                         })
                         .collect()
                     };
                     // As the segmenter does: its outlier cut, then fusion's trim.
                     let kept: Vec<[f32; 3]> = remove_outliers(
-                        &lift(&mut mask.pixels()).iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect::<Vec<_>>(),
+                        &lift(&mut mask.pixels())
+                            .iter()
+                            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+                            .collect::<Vec<_>>(),
                         ObjectParams::default().outlier_k,
                     );
-                    let got = trimmed_extent(&kept.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect::<Vec<_>>());
+                    let got = trimmed_extent(
+                        &kept
+                            .iter()
+                            .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])
+                            .collect::<Vec<_>>(),
+                    );
                     let want = trimmed_extent(&lift(&mut truth.into_iter()));
                     if let (Some(got), Some(want)) = (got, want) {
-                        total.overreach.push((0..3).map(|a| (want.0[a] - got.0[a]).max(0.0) + (got.1[a] - want.1[a]).max(0.0)).sum());
-                        total.underreach.push((0..3).map(|a| (got.0[a] - want.0[a]).max(0.0) + (want.1[a] - got.1[a]).max(0.0)).sum());
+                        total.overreach.push(
+                            (0..3)
+                                .map(|a| {
+                                    (want.0[a] - got.0[a]).max(0.0)
+                                        + (got.1[a] - want.1[a]).max(0.0)
+                                })
+                                .sum(),
+                        );
+                        total.underreach.push(
+                            (0..3)
+                                .map(|a| {
+                                    (got.0[a] - want.0[a]).max(0.0)
+                                        + (want.1[a] - got.1[a]).max(0.0)
+                                })
+                                .sum(),
+                        );
                     }
                 }
                 total.seconds += start.elapsed().as_secs_f64();
