@@ -8,12 +8,15 @@
 use std::cell::RefCell;
 use std::mem::MaybeUninit;
 use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
@@ -65,6 +68,22 @@ impl Default for OutputOptions {
     }
 }
 
+/// A publisher's backpressure handler: flags the wait and keeps retrying (the
+/// `RetryUntilDelivered` strategy), except that a stop request gives up on the full consumer
+/// so that a stage blocked on a stalled consumer still stops promptly.
+fn backpressure_handler(
+    flag: Arc<AtomicBool>,
+) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
+    move |_info: &BackpressureInfo| {
+        flag.store(true, Ordering::Relaxed);
+        if stop_requested() {
+            BackpressureAction::DiscardData
+        } else {
+            BackpressureAction::Retry
+        }
+    }
+}
+
 /// The sending end of a stream (see [`OutputPort`], which owns one).
 pub struct OutputStream {
     port: String,
@@ -81,6 +100,10 @@ pub struct OutputStream {
     meter: Meter,
     /// The run's iceoryx2 prefix, to reap dead consumers while lingering on close.
     prefix: String,
+    /// Set by the publisher's backpressure handler while a send waits for a full consumer
+    /// queue; iceoryx2 waits inside `send()`, so this is how that wait is told apart from
+    /// transport work.
+    backpressured: Arc<AtomicBool>,
 }
 
 impl std::fmt::Debug for OutputStream {
@@ -104,6 +127,7 @@ impl OutputStream {
     ) -> Result<Self, TransportError> {
         let name = service_name(service)?;
         let slots = consumers.max(1);
+        let backpressured = Arc::new(AtomicBool::new(false));
         // No payload_alignment: for a `[u8]` slice iceoryx2 pads every element to the
         // alignment (16x the memory); blobs are aligned by address instead (`Layout::at`).
         let factory = transport
@@ -130,6 +154,7 @@ impl OutputStream {
             })
             .max_loaned_samples(2)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(backpressure_handler(backpressured.clone()))
             .create()
             .map_err(|e| TransportError::iox("publisher create", service, e))?;
         let event = transport
@@ -159,6 +184,7 @@ impl OutputStream {
             stats: meter.register(port, direction, service),
             meter: meter.clone(),
             prefix: transport.prefix().to_string(),
+            backpressured,
         })
     }
 
@@ -305,9 +331,18 @@ impl OutputStream {
             // SAFETY: every byte of the payload was written above (meta, padding, blob via
             // `fill`, which receives the bytes as initialised shared memory).
             let sample = unsafe { sample.assume_init() };
+            let sending = Instant::now();
             let delivered = sample
                 .send()
                 .map_err(|e| TransportError::iox("send", &self.service, e))?;
+            if self.backpressured.swap(false, Ordering::Relaxed) {
+                // The send waited for a consumer to make room: a wait, not transport work.
+                let waited = sending.elapsed();
+                self.meter.add_blocked(waited);
+                let mut stats = self.stats.borrow_mut();
+                stats.backpressure_waits += 1;
+                stats.backpressure_ms += waited.as_secs_f64() * 1e3;
+            }
             let expected = self
                 .factory
                 .dynamic_config()

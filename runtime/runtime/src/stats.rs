@@ -24,6 +24,12 @@ pub struct PortStats {
     pub retries: u64,
     /// Duplicates (retried sends) dropped on receive.
     pub duplicates: u64,
+    /// Sends that waited because a consumer's queue was full, and how long they waited in
+    /// all (counted as blocked time, not transport).
+    #[serde(default)]
+    pub backpressure_waits: u64,
+    #[serde(default)]
+    pub backpressure_ms: f64,
     /// Shared memory this port owns (publishers/servers only), resident bytes at exit or peak.
     pub shm_bytes: Option<u64>,
     /// Most samples held at once (frame store readers).

@@ -141,6 +141,59 @@ fn recv_any_sleeps_until_a_later_message_wakes_it() {
 }
 
 #[test]
+fn a_send_waiting_for_a_full_consumer_is_blocked_time_not_transport() {
+    let (t, prefix) = transport("bp");
+    let meter = Meter::new();
+    let options = OutputOptions {
+        buffer: 1,
+        ..OutputOptions::default()
+    };
+    let mut out = OutputPort::create(&t, &meter, "o", "t/bp/o", 1, options).unwrap();
+    // The consumer (its own thread: ports are not Send) connects, then reads nothing for
+    // 400 ms, so the producer's second and third sends wait for room in its queue of one.
+    let thread_prefix = prefix.clone();
+    let consumer = std::thread::spawn(move || {
+        let t = Transport::new(&thread_prefix, "test/bp-consumer").unwrap();
+        let meter = Meter::new();
+        let mut input = InputPort::open(&t, &meter, "i", "t/bp/o").unwrap();
+        std::thread::sleep(Duration::from_millis(400));
+        let mut got = Vec::new();
+        while let Some(m) = input.recv().unwrap() {
+            got.push(m.meta::<u32>().unwrap());
+        }
+        got
+    });
+    out.wait_for_consumers().unwrap();
+    let start = Instant::now();
+    for n in 0..3u32 {
+        out.send(&n).unwrap();
+    }
+    let sending = start.elapsed();
+    out.close().unwrap();
+    drop(out);
+    sm_runtime::linger().unwrap();
+    assert_eq!(consumer.join().unwrap(), vec![0, 1, 2]);
+    assert!(
+        sending >= Duration::from_millis(250),
+        "sends took {sending:?}"
+    );
+    let port = meter.ports().into_iter().find(|p| p.port == "o").unwrap();
+    assert!(port.backpressure_waits >= 1, "{port:?}");
+    assert!(
+        meter.blocked() >= Duration::from_millis(250),
+        "{:?}",
+        meter.blocked()
+    );
+    assert!(
+        meter.transport_time() < Duration::from_millis(150),
+        "the wait counted as transport: {:?}",
+        meter.transport_time()
+    );
+    drop(t);
+    cleanup(&prefix);
+}
+
+#[test]
 fn recv_any_merges_inputs_until_all_end() {
     let (t, prefix) = transport("any");
     let meter = Meter::new();
