@@ -213,6 +213,7 @@ impl OutputStream {
             return Ok(());
         }
         let start = Instant::now();
+        let waiting = self.meter.waiting();
         while self.factory.dynamic_config().number_of_subscribers() < self.consumers {
             if stop_requested() {
                 return Err(TransportError::Stopped);
@@ -230,7 +231,7 @@ impl OutputStream {
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        self.meter.add_blocked(start.elapsed());
+        drop(waiting);
         self.connected = true;
         Ok(())
     }
@@ -332,6 +333,7 @@ impl OutputStream {
             // `fill`, which receives the bytes as initialised shared memory).
             let sample = unsafe { sample.assume_init() };
             let sending = Instant::now();
+            let sending_cpu = crate::stats::thread_cpu();
             let delivered = sample
                 .send()
                 .map_err(|e| TransportError::iox("send", &self.service, e))?;
@@ -339,6 +341,8 @@ impl OutputStream {
                 // The send waited for a consumer to make room: a wait, not transport work.
                 let waited = sending.elapsed();
                 self.meter.add_blocked(waited);
+                self.meter
+                    .add_wait_cpu(crate::stats::thread_cpu().saturating_sub(sending_cpu));
                 let mut stats = self.stats.borrow_mut();
                 stats.backpressure_waits += 1;
                 stats.backpressure_ms += waited.as_secs_f64() * 1e3;
@@ -397,7 +401,7 @@ impl OutputStream {
     /// Blocks until every consumer has disconnected (dropped its input), e.g. so that a
     /// frame store's owner outlives its readers. Dead consumers are reaped on the way.
     pub fn wait_until_consumers_left(&mut self, prefix: &str) -> Result<(), TransportError> {
-        let start = Instant::now();
+        let waiting = self.meter.waiting();
         let mut last_reap = Instant::now();
         while self.factory.dynamic_config().number_of_subscribers() > 0 {
             if stop_requested() {
@@ -409,7 +413,7 @@ impl OutputStream {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        self.meter.add_blocked(start.elapsed());
+        drop(waiting);
         Ok(())
     }
 
@@ -585,6 +589,7 @@ impl InputPort {
     ) -> Result<Self, TransportError> {
         let name = service_name(service)?;
         let start = Instant::now();
+        let waiting = meter.waiting();
         let timeout = connect_timeout();
         let wait = |what: &str| -> Result<(), TransportError> {
             if stop_requested() {
@@ -619,7 +624,7 @@ impl InputPort {
                 Err(_) => wait("the producer's event service")?,
             }
         };
-        meter.add_blocked(start.elapsed());
+        drop(waiting);
         let listener = event
             .listener_builder()
             .create()
@@ -694,10 +699,10 @@ impl InputPort {
                 slice = slice.min(left);
             }
             self.reap_dead_producers();
-            let waited = Instant::now();
+            let waiting = self.meter.waiting();
             let result = self.listener.timed_wait(|_| {}, slice);
             just_waited = true;
-            self.meter.add_blocked(waited.elapsed());
+            drop(waiting);
             if let Err(e) = result {
                 if !stop_requested() {
                     return Err(TransportError::iox("listener wait", &self.service, e));
@@ -843,13 +848,11 @@ pub fn recv_any(
                 revents: 0,
             })
             .collect();
-        let waited = Instant::now();
+        let wait = inputs[0].meter.waiting();
         let timeout_ms = i32::try_from(WAIT_SLICE.as_millis()).unwrap_or(i32::MAX);
         // SAFETY: `fds` is a valid array of `fds.len()` pollfd structs for the call.
         let rc = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, timeout_ms) };
-        if let Some(first) = inputs.first() {
-            first.meter.add_blocked(waited.elapsed());
-        }
+        drop(wait);
         if rc < 0 {
             let err = std::io::Error::last_os_error();
             if err.kind() != std::io::ErrorKind::Interrupted && !stop_requested() {

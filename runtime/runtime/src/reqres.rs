@@ -166,9 +166,9 @@ impl ServerPort {
             if stop_requested() {
                 return Err(TransportError::Stopped);
             }
-            let waited = Instant::now();
+            let waiting = self.meter.waiting();
             let result = self.listener.timed_wait(|_| {}, WAIT_SLICE);
-            self.meter.add_blocked(waited.elapsed());
+            drop(waiting);
             if let Err(e) = result {
                 if !stop_requested() {
                     return Err(TransportError::iox("listener wait", &self.service, e));
@@ -313,6 +313,7 @@ impl ClientPort {
     ) -> Result<Self, TransportError> {
         let name = service_name(service)?;
         let start = Instant::now();
+        let waiting = meter.waiting();
         let timeout = connect_timeout();
         let wait = |what: &str| -> Result<(), TransportError> {
             if stop_requested() {
@@ -353,7 +354,7 @@ impl ClientPort {
         };
         let req = open_event(req_event(service))?;
         let resp = open_event(resp_event(service))?;
-        meter.add_blocked(start.elapsed());
+        drop(waiting);
         let client = factory
             .client_builder()
             .initial_max_slice_len(4096)
@@ -475,9 +476,9 @@ impl ClientPort {
             if stop_requested() {
                 return Err(TransportError::Stopped);
             }
-            let waited = Instant::now();
+            let waiting = self.meter.waiting();
             let result = self.listener.timed_wait(|_| {}, WAIT_SLICE);
-            self.meter.add_blocked(waited.elapsed());
+            drop(waiting);
             if let Err(e) = result {
                 if !stop_requested() {
                     return Err(TransportError::iox("listener wait", &self.service, e));

@@ -72,11 +72,12 @@ pub(crate) struct TransportTimer {
     blocked_at_start: Duration,
     writes_at_start: Duration,
     writes_cpu_at_start: Duration,
+    wait_cpu_at_start: Duration,
     outermost: bool,
 }
 
 /// CPU time of the calling thread (`CLOCK_THREAD_CPUTIME_ID`); zero if the clock fails.
-fn thread_cpu() -> Duration {
+pub(crate) fn thread_cpu() -> Duration {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
@@ -110,11 +111,27 @@ impl Drop for TransportTimer {
                 .stage_writes_cpu
                 .get()
                 .saturating_sub(self.writes_cpu_at_start);
+            let wait_cpu = inner.wait_cpu.get().saturating_sub(self.wait_cpu_at_start);
             let cpu = thread_cpu()
                 .saturating_sub(self.cpu_start)
-                .saturating_sub(written_cpu);
+                .saturating_sub(written_cpu + wait_cpu);
             inner.transport_cpu.set(inner.transport_cpu.get() + cpu);
         }
+    }
+}
+
+/// Guard of one wait (see [`Meter::waiting`]).
+pub(crate) struct WaitTimer {
+    meter: Meter,
+    start: std::time::Instant,
+    cpu_start: Duration,
+}
+
+impl Drop for WaitTimer {
+    fn drop(&mut self) {
+        self.meter.add_blocked(self.start.elapsed());
+        self.meter
+            .add_wait_cpu(thread_cpu().saturating_sub(self.cpu_start));
     }
 }
 
@@ -132,6 +149,9 @@ struct MeterInner {
     /// Time the stage's own blob-writing closures ran inside transport calls (wall, CPU).
     stage_writes: Cell<Duration>,
     stage_writes_cpu: Cell<Duration>,
+    /// CPU a wait burnt inside a transport call (iceoryx2 spins and yields while a full
+    /// consumer queue holds a send back); a wait's, like its wall time, so not transport's.
+    wait_cpu: Cell<Duration>,
     /// Nesting depth of transport calls, so that only the outermost one is timed.
     transport_depth: Cell<u32>,
     ports: RefCell<Vec<Rc<RefCell<PortStats>>>>,
@@ -162,6 +182,21 @@ impl Meter {
         self.inner.blocked.set(self.inner.blocked.get() + d);
     }
 
+    /// Times a wait from now until the guard drops: its wall time is blocked time and its
+    /// CPU (a poll loop's, a spin's) is not transport CPU.
+    pub(crate) fn waiting(&self) -> WaitTimer {
+        WaitTimer {
+            meter: self.clone(),
+            start: std::time::Instant::now(),
+            cpu_start: thread_cpu(),
+        }
+    }
+
+    /// A wait inside a transport call that used the CPU (see `wait_cpu`).
+    pub(crate) fn add_wait_cpu(&self, d: Duration) {
+        self.inner.wait_cpu.set(self.inner.wait_cpu.get() + d);
+    }
+
     /// Times a runtime call from now until the guard drops, into `transport_ms`.
     pub(crate) fn transport(&self) -> TransportTimer {
         let depth = self.inner.transport_depth.get();
@@ -179,6 +214,7 @@ impl Meter {
             blocked_at_start: self.blocked(),
             writes_at_start: self.inner.stage_writes.get(),
             writes_cpu_at_start: self.inner.stage_writes_cpu.get(),
+            wait_cpu_at_start: self.inner.wait_cpu.get(),
             outermost,
         }
     }

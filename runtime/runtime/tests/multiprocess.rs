@@ -222,17 +222,19 @@ fn two_hundred_frames_arrive_intact_and_in_order() {
         mid.busy_ms
     );
     // Its CPU time in those calls is measured too, and a thread cannot use more CPU than
-    // the wall time it spent (1 ms of clock granularity allowed).
+    // the wall time it spent (the CPU clock's window closes a system call later than the
+    // wall clock's, once per call: 10 % and 2 ms allowed).
     assert!(
         mid.transport_cpu_ms > 0.0,
         "transport CPU {} ms",
         mid.transport_cpu_ms
     );
     assert!(
-        mid.transport_cpu_ms <= mid.transport_ms + 1.0,
-        "transport CPU {} ms > wall {} ms",
+        mid.transport_cpu_ms <= 1.1 * mid.transport_ms + 2.0,
+        "transport CPU {} ms > wall {} ms ({:?})",
         mid.transport_cpu_ms,
-        mid.transport_ms
+        mid.transport_ms,
+        mid
     );
     assert_no_leftovers(&run.prefix);
 }
