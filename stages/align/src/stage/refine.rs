@@ -443,4 +443,22 @@ mod tests {
         assert_eq!(refine, Some(RefineParams::default()));
         assert_eq!(fusion, FusionParams::default());
     }
+
+    #[test]
+    fn out_of_range_fusion_parameters_are_refused_by_name() {
+        let with = |key: &str, value: serde_json::Value| {
+            let mut v = defaults(&REFINE_GEOMETRY);
+            v[key] = value;
+            let p: RefineStageParams = serde_json::from_value(v).unwrap();
+            algorithm_params(&p).map(|_| ()).unwrap_err().to_string()
+        };
+        assert_eq!(
+            with("copy_fraction", 1.5.into()),
+            "parameter copy_fraction must lie in [0, 1], got 1.5"
+        );
+        assert_eq!(
+            with("min_views", 0.into()),
+            "parameter min_views must be >= 1, got 0"
+        );
+    }
 }
