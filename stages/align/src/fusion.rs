@@ -60,6 +60,12 @@ pub struct FusionParams {
     /// chairs are real. 0 = off.
     pub copy_fraction: f64,
     pub copy_cell_m: f64,
+    /// An object more of whose members refinement recovered than the detector found is
+    /// dropped when another object of its label exists: refinement recovers missed views of
+    /// objects the detector saw, so an object that is mostly recoveries is where recovered
+    /// masks landed on something else (a wall strip, a chair behind the table). `false`
+    /// keeps them.
+    pub drop_mostly_recovered: bool,
 }
 
 impl Default for FusionParams {
@@ -81,6 +87,7 @@ impl Default for FusionParams {
             min_views: 2,
             copy_fraction: 0.75,
             copy_cell_m: 0.06,
+            drop_mostly_recovered: true,
         }
     }
 }
@@ -194,6 +201,18 @@ fn voxel(p: &Point3<f64>, cell: f64) -> (i64, i64, i64) {
         (p.y / cell).floor() as i64,
         (p.z / cell).floor() as i64,
     )
+}
+
+/// Removes objects with more recovered than detected members (see
+/// [`FusionParams::drop_mostly_recovered`]) whose label has another object.
+fn drop_mostly_recovered(clusters: &mut Vec<Cluster>) {
+    let mostly = |c: &Cluster| 2 * c.recovered > c.members.len();
+    let kept_labels: BTreeSet<String> = clusters
+        .iter()
+        .filter(|c| !mostly(c))
+        .map(|c| c.label.clone())
+        .collect();
+    clusters.retain(|c| !mostly(c) || !kept_labels.contains(&c.label));
 }
 
 /// Removes objects whose points mostly lie on an object of another label (see
@@ -326,6 +345,9 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
     }
     if params.copy_fraction > 0.0 {
         drop_label_copies(&mut clusters, params);
+    }
+    if params.drop_mostly_recovered {
+        drop_mostly_recovered(&mut clusters);
     }
     if params.min_views > 1 {
         let confirmed: BTreeSet<String> = clusters
@@ -577,6 +599,23 @@ mod tests {
         ];
         drop_label_copies(&mut clusters, &FusionParams::default());
         assert_eq!(labels(&clusters), ["table", "toilet"]);
+    }
+
+    #[test]
+    fn an_object_made_mostly_of_recoveries_goes_unless_it_is_its_labels_only_one() {
+        let mut detected = cluster("table", slab(0.0, 0.0, 1.0, 0.6, 0.75), 4);
+        detected.members = vec![(0, 0), (1, 0), (2, 0), (3, 0)];
+        detected.recovered = 1;
+        let mut sliver = cluster("table", slab(3.0, 0.0, 0.2, 0.1, 0.75), 3);
+        sliver.members = vec![(4, 1), (5, 1), (6, 1)];
+        sliver.recovered = 2;
+        let mut lone = cluster("bed", slab(5.0, 0.0, 1.0, 1.0, 0.5), 2);
+        lone.members = vec![(4, 2), (5, 2)];
+        lone.recovered = 2;
+        let mut clusters = vec![detected, sliver, lone];
+        drop_mostly_recovered(&mut clusters);
+        assert_eq!(labels(&clusters), ["table", "bed"]);
+        assert_eq!(clusters[0].members.len(), 4, "the detected table stays");
     }
 
     #[test]

@@ -148,7 +148,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 9] = [
+const REFINE_ONLY: [ParamDecl; 10] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -203,9 +203,15 @@ const REFINE_ONLY: [ParamDecl; 9] = [
         Some("0.75"),
         "drop an object with this share of its points on another label's object that shares 0.8 of it back, when its label has another object (0 = off)",
     ),
+    ParamDecl::new(
+        "drop_mostly_recovered",
+        ParamType::Bool,
+        Some("true"),
+        "drop an object with more recovered than detected views, when its label has another object",
+    ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 14] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 15] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

@@ -45,6 +45,7 @@ pub struct RefineStageParams {
     pub up: String,
     pub min_views: i64,
     pub copy_fraction: f64,
+    pub drop_mostly_recovered: bool,
 }
 
 pub struct RefineGeometry {
@@ -79,6 +80,7 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
     );
     let fusion = FusionParams {
         copy_fraction: p.copy_fraction,
+        drop_mostly_recovered: p.drop_mostly_recovered,
         min_overlap: p.min_overlap,
         merge_margin_m: p.merge_margin_m,
         up,
