@@ -63,8 +63,9 @@ pub struct FusionParams {
     /// An object more of whose members refinement recovered than the detector found is
     /// dropped when another object of its label exists: refinement recovers missed views of
     /// objects the detector saw, so an object that is mostly recoveries is where recovered
-    /// masks landed on something else (a wall strip, a chair behind the table). `false`
-    /// keeps them.
+    /// masks landed on something else (a wall strip, a chair behind the table). Off by
+    /// default: on the 20 evaluation layouts it fixed 2 counts and broke an appearance
+    /// order and a size (README, Evaluation).
     pub drop_mostly_recovered: bool,
 }
 
@@ -87,7 +88,7 @@ impl Default for FusionParams {
             min_views: 2,
             copy_fraction: 0.75,
             copy_cell_m: 0.06,
-            drop_mostly_recovered: true,
+            drop_mostly_recovered: false,
         }
     }
 }

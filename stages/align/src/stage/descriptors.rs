@@ -206,7 +206,7 @@ const REFINE_ONLY: [ParamDecl; 10] = [
     ParamDecl::new(
         "drop_mostly_recovered",
         ParamType::Bool,
-        Some("true"),
+        Some("false"),
         "drop an object with more recovered than detected views, when its label has another object",
     ),
 ];
