@@ -64,8 +64,8 @@ pub struct FusionParams {
     /// dropped when another object of its label exists: refinement recovers missed views of
     /// objects the detector saw, so an object that is mostly recoveries is where recovered
     /// masks landed on something else (a wall strip, a chair behind the table). Off by
-    /// default: on the 20 evaluation layouts it fixed 2 counts and broke an appearance
-    /// order and a size (README, Evaluation).
+    /// default: on the 20 evaluation layouts it fixed one count and improved another but
+    /// broke an appearance order and a size (README, Evaluation).
     pub drop_mostly_recovered: bool,
 }
 
