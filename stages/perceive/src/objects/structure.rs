@@ -21,13 +21,15 @@ pub struct StructureParams {
     pub max_planes: usize,
     /// A plane needs at least this fraction of the frame's sampled valid pixels.
     pub min_fraction: f32,
-    /// Inlier distance: `max(distance_m, relative_distance * depth)`.
+    /// Inlier distance: `max(distance_m, relative_distance * depth)`; 2 % is about 1.5x the
+    /// median relative error of the simulated sensor depth (a tighter band leaves most of a
+    /// noisy floor off its plane, a wider one takes more of an object's base with it).
     pub distance_m: f32,
     pub relative_distance: f32,
     /// The ring around a box extends this fraction of the box's width/height on each side.
     pub ring: f32,
-    /// A plane is background in a box when its pixel density in the ring is at least this
-    /// fraction of its density in the box.
+    /// A plane piece is background in a box when its pixel density in the ring is at least
+    /// this fraction of its density in the box.
     pub density_ratio: f32,
     /// When removing the background would leave less than this fraction of the box's valid
     /// pixels, nothing is removed (the object itself is planar and fills its box's surround,
