@@ -10,7 +10,7 @@ use serde::Serialize;
 use sm_memory::MemoryObject;
 use sm_messages::CameraIntrinsics;
 
-use crate::bridge::{bridge_unaligned, Bridge, BridgeParams};
+use crate::bridge::{bridge_unaligned, Bridge, BridgeParams, Bridging};
 use crate::camera::DepthView;
 use crate::error::{AlignError, PairFailure};
 use crate::fusion::{fuse_objects, FusionParams};
@@ -482,16 +482,23 @@ pub fn run_scene(
     )?;
     let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
     let available: Vec<u64> = position.keys().copied().collect();
-    let bridging = bridge_unaligned(
-        &mut mst,
-        &available,
-        &params.bridge,
-        |a, b| 0.5 * (scene.similarity[a * n + b] + scene.similarity[b * n + a]),
-        |x, y| match (position.get(&x), position.get(&y)) {
-            (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
-            _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
-        },
-    );
+    // Bridges through the ordinary frames, for the MST and for the sequential chain alike.
+    let bridge = |alignment: &mut Alignment,
+                  cache: &mut PairCache,
+                  matcher: &mut dyn PairMatcher|
+     -> Bridging {
+        bridge_unaligned(
+            alignment,
+            &available,
+            &params.bridge,
+            |a, b| 0.5 * (scene.similarity[a * n + b] + scene.similarity[b * n + a]),
+            |x, y| match (position.get(&x), position.get(&y)) {
+                (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
+                _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
+            },
+        )
+    };
+    let bridging = bridge(&mut mst, &mut cache, matcher);
     let bridges = bridging.bridges;
     let seq = align_sequential(&indices, &scene.similarity, |a, b| {
         cache.align(scene, matcher, &views, &params.pair, a, b)
@@ -499,16 +506,7 @@ pub fn run_scene(
     let mst_ate = ate_of(&mst, &gt);
     let seq_ate = ate_of(&seq, &gt);
     let mut seq_bridged = seq.clone();
-    bridge_unaligned(
-        &mut seq_bridged,
-        &available,
-        &params.bridge,
-        |a, b| 0.5 * (scene.similarity[a * n + b] + scene.similarity[b * n + a]),
-        |x, y| match (position.get(&x), position.get(&y)) {
-            (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
-            _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
-        },
-    );
+    bridge(&mut seq_bridged, &mut cache, matcher);
     let seq_bridged_ate = ate_of(&seq_bridged, &gt);
 
     let mut frames: Vec<FrameObjects> = (0..n)

@@ -57,7 +57,7 @@ pub fn load_bench_scene(
     similarity: Option<Vec<f64>>,
     opts: &SceneInputOptions,
 ) -> Result<BenchScene, AlignError> {
-    let k = intrinsics(dir);
+    let k = dir.camera().intrinsics();
     let poses = gt_poses(dir)?;
     let gt = dir
         .objects()
@@ -149,24 +149,12 @@ pub fn load_bridge_frames(
     indices: &[usize],
     opts: &SceneInputOptions,
 ) -> Result<Vec<BenchFrame>, AlignError> {
-    let k = intrinsics(dir);
+    let k = dir.camera().intrinsics();
     let poses = gt_poses(dir)?;
     indices
         .iter()
         .map(|&i| load_frame(dir, i, &k, &poses, opts))
         .collect()
-}
-
-fn intrinsics(dir: &SceneDir) -> CameraIntrinsics {
-    let cam = dir.camera();
-    CameraIntrinsics {
-        fx: cam.fx,
-        fy: cam.fy,
-        cx: cam.cx,
-        cy: cam.cy,
-        width: cam.width,
-        height: cam.height,
-    }
 }
 
 fn gt_poses(dir: &SceneDir) -> Result<Vec<FramePose>, AlignError> {

@@ -237,14 +237,7 @@ fn on_a_rendered_room_oracle_masks_are_the_instances_and_land_on_their_depth() {
         .map(|o| (o.id, o.label))
         .collect();
     let cam = *scene.camera();
-    let camera = CameraIntrinsics {
-        fx: cam.fx,
-        fy: cam.fy,
-        cx: cam.cx,
-        cy: cam.cy,
-        width: cam.width,
-        height: cam.height,
-    };
+    let camera = cam.intrinsics();
     let (w, h) = (cam.width, cam.height);
     let (mut oracle_err, mut cluster_err) = (Vec::new(), Vec::new());
     let mut objects = 0;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use serde::Deserialize;
 use sm_graph::NodeConfig;
-use sm_messages::{CameraIntrinsics, Depth, Frame, PixelFormat, Query};
+use sm_messages::{Depth, Frame, PixelFormat, Query};
 use sm_runtime::{PortOptions, Stage, StageContext};
 use sm_scene::SceneDir;
 
@@ -80,14 +80,7 @@ impl Stage for SceneSource {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let cam = *self.scene.camera();
-        let intrinsics = CameraIntrinsics {
-            fx: cam.fx,
-            fy: cam.fy,
-            cx: cam.cx,
-            cy: cam.cy,
-            width: cam.width,
-            height: cam.height,
-        };
+        let intrinsics = cam.intrinsics();
         let mut camera = ctx.output("camera")?;
         camera.send(&intrinsics)?;
         camera.close()?;

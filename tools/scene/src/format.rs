@@ -23,6 +23,18 @@ pub struct Camera {
 pub const DEFAULT_GT_DEPTH_SCALE: f64 = 4000.0;
 
 impl Camera {
+    /// The pinhole intrinsics, as the stages exchange them.
+    pub fn intrinsics(&self) -> sm_messages::CameraIntrinsics {
+        sm_messages::CameraIntrinsics {
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            width: self.width,
+            height: self.height,
+        }
+    }
+
     /// The renderer's camera: a PrimeSense-like 525 px focal length at 640x480, scaled to
     /// other resolutions so the field of view stays the same (about 63 x 49 degrees).
     pub fn default_for(width: u32, height: u32) -> Camera {

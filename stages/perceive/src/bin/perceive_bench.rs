@@ -14,7 +14,6 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use serde_json::json;
-use sm_messages::CameraIntrinsics;
 use sm_perceive::depth::depth_from_u16;
 use sm_perceive::depth::{DepthMap, OutputKind};
 use sm_perceive::detect::oracle_instances;
@@ -45,6 +44,17 @@ fn repo_file(relative: &str) -> Result<PathBuf> {
         }
     }
     bail!("{relative} not found above the executable or the crate")
+}
+
+/// The value after `name`, parsed; `None` when the flag is absent.
+fn parsed<T: std::str::FromStr>(args: &[String], name: &str) -> Result<Option<T>>
+where
+    T::Err: std::error::Error + Send + Sync + 'static,
+{
+    arg(args, name)
+        .map(|s| s.parse())
+        .transpose()
+        .with_context(|| format!("{name}: expected a number"))
 }
 
 fn arg(args: &[String], name: &str) -> Option<String> {
@@ -237,14 +247,7 @@ fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()>
             .map(|o| (o.id, o.label))
             .collect();
         let cam = scene.camera();
-        let camera = CameraIntrinsics {
-            fx: cam.fx,
-            fy: cam.fy,
-            cx: cam.cx,
-            cy: cam.cy,
-            width: cam.width,
-            height: cam.height,
-        };
+        let camera = cam.intrinsics();
         for index in (0..scene.len()).step_by(step) {
             let (Some(ids), Some(values)) = (scene.instances(index)?, scene.depth(index)?) else {
                 bail!(
@@ -341,16 +344,8 @@ fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()>
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let runs: usize = arg(&args, "--runs")
-        .map(|s| s.parse())
-        .transpose()
-        .context("--runs")?
-        .unwrap_or(10);
-    let batch: usize = arg(&args, "--batch")
-        .map(|s| s.parse())
-        .transpose()
-        .context("--batch")?
-        .unwrap_or(1);
+    let runs: usize = parsed(&args, "--runs")?.unwrap_or(10);
+    let batch: usize = parsed(&args, "--batch")?.unwrap_or(1);
     match args.get(1).map(String::as_str) {
         Some("model") => {
             let name = args.get(2).context("usage: perceive-bench model NAME")?;
@@ -385,17 +380,13 @@ fn main() -> Result<()> {
                 .map(PathBuf::from)
                 .collect();
             anyhow::ensure!(!scenes.is_empty(), "usage: perceive-bench masks --scenes DIR... [--frame-step N]");
-            let step: usize = arg(&args, "--frame-step")
-                .map(|s| s.parse())
-                .transpose()
-                .context("--frame-step")?
-                .unwrap_or(10);
+            let step: usize = parsed(&args, "--frame-step")?.unwrap_or(10);
             let mut base = MaskParams::default();
-            if let Some(v) = arg(&args, "--floor-fraction") {
-                base.floor_fraction = v.parse().context("--floor-fraction")?;
+            if let Some(v) = parsed(&args, "--floor-fraction")? {
+                base.floor_fraction = v;
             }
-            if let Some(v) = arg(&args, "--border-weight") {
-                base.border_weight = v.parse().context("--border-weight")?;
+            if let Some(v) = parsed(&args, "--border-weight")? {
+                base.border_weight = v;
             }
             bench_masks(&scenes, step.max(1), &base)?;
         }
