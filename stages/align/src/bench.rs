@@ -18,6 +18,7 @@ use crate::metrics::{align_poses, camera_centre_ate, count_accuracy, match_objec
 use crate::objects::{FrameObjects, ObservedObject};
 use crate::oracle::{oracle_matches, OracleFrame};
 use crate::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
+use crate::pose_graph::{refine_with_loops, PoseGraphParams, PoseGraphReport};
 use crate::refine::{refine_geometry, RefineParams};
 use crate::tree::{align_sequential, Alignment, MstParams};
 use crate::view_check::{align_mst_view_checked, ViewCheckParams};
@@ -134,6 +135,9 @@ pub struct BenchParams {
     /// Tree edges checked against the views they connect (`pairs_per_edge = 0`: off).
     pub view_check: ViewCheckParams,
     pub view_check_rounds: usize,
+    /// Pose-graph refinement of the tree's poses over every verified key-frame pair
+    /// (`iterations = 0`: the paper's tree alone).
+    pub pose_graph: PoseGraphParams,
     /// What stood in for models, reported in the JSON (e.g. `["depth:sensor",
     /// "detect.oracle"]`).
     pub oracle: Vec<String>,
@@ -149,6 +153,7 @@ impl Default for BenchParams {
             bridge: BridgeParams::default(),
             view_check: ViewCheckParams::default(),
             view_check_rounds: 3,
+            pose_graph: PoseGraphParams::default(),
             oracle: Vec::new(),
         }
     }
@@ -160,6 +165,10 @@ pub struct SceneReport {
     pub name: String,
     pub key_frames: usize,
     pub mst_ate_m: Option<f64>,
+    /// The same tree and bridges without the pose-graph refinement (the paper's
+    /// `align.mst`).
+    pub mst_tree_ate_m: Option<f64>,
+    pub pose_graph: PoseGraphReport,
     pub sequential_ate_m: Option<f64>,
     pub mst_unaligned: Vec<u64>,
     pub sequential_unaligned: Vec<u64>,
@@ -307,6 +316,8 @@ fn edge_reports(
 pub struct AlignBenchReport {
     /// Mean over scenes.
     pub mst_ate_m: Option<f64>,
+    /// Mean over scenes of the tree without the pose-graph refinement.
+    pub mst_tree_ate_m: Option<f64>,
     pub sequential_ate_m: Option<f64>,
     /// Median over all matched objects of all scenes.
     pub object_centre_error_m: Option<f64>,
@@ -480,6 +491,20 @@ pub fn run_scene(
         params.view_check_rounds,
         |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
     )?;
+    let mut tree_only = mst.clone();
+    let known: Vec<((usize, usize), Result<PairAlignment, PairFailure>)> = cache
+        .results
+        .iter()
+        .filter(|(&(a, b), _)| a < n && b < n)
+        .map(|(&k, r)| (k, r.clone()))
+        .collect();
+    let pose_graph = refine_with_loops(
+        &mut mst,
+        &scene.similarity,
+        known.iter().map(|((a, b), r)| (*a, *b, r)),
+        &params.pose_graph,
+        |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
+    );
     let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
     let available: Vec<u64> = position.keys().copied().collect();
     // Bridges through the ordinary frames, for the MST and for the sequential chain alike.
@@ -499,6 +524,8 @@ pub fn run_scene(
         )
     };
     let bridging = bridge(&mut mst, &mut cache, matcher);
+    bridge(&mut tree_only, &mut cache, matcher);
+    let tree_ate = ate_of(&tree_only, &gt);
     let bridges = bridging.bridges;
     let seq = align_sequential(&indices, &scene.similarity, |a, b| {
         cache.align(scene, matcher, &views, &params.pair, a, b)
@@ -547,6 +574,8 @@ pub fn run_scene(
         name: scene.name.clone(),
         key_frames: n,
         mst_ate_m: mst_ate.map(|a| a.rmse_m),
+        mst_tree_ate_m: tree_ate.map(|a| a.rmse_m),
+        pose_graph,
         sequential_ate_m: seq_ate.map(|a| a.rmse_m),
         mst_unaligned: mst.poses().unaligned,
         sequential_unaligned: seq.poses().unaligned,
@@ -639,6 +668,7 @@ pub fn aggregate(
     let cats: usize = reports.iter().map(|r| r.count_categories).sum();
     AlignBenchReport {
         mst_ate_m: mean(reports.iter().filter_map(|r| r.mst_ate_m).collect()),
+        mst_tree_ate_m: mean(reports.iter().filter_map(|r| r.mst_tree_ate_m).collect()),
         sequential_ate_m: mean(reports.iter().filter_map(|r| r.sequential_ate_m).collect()),
         object_centre_error_m: median(&all_errors),
         count_accuracy: (cats > 0).then(|| exact as f64 / cats as f64),

@@ -50,6 +50,8 @@ pub struct DirBenchOptions {
     pub bridge: crate::bridge::BridgeParams,
     /// Cross pairs per tree edge in the view check (0 = off).
     pub view_check_pairs: usize,
+    /// Pose-graph iterations (0: the tree alone).
+    pub pose_graph_iterations: usize,
 }
 
 impl Default for DirBenchOptions {
@@ -64,6 +66,7 @@ impl Default for DirBenchOptions {
             verify_triangles: crate::tree::MstParams::default().verify_triangles,
             bridge: crate::bridge::BridgeParams::default(),
             view_check_pairs: crate::view_check::ViewCheckParams::default().pairs_per_edge,
+            pose_graph_iterations: crate::pose_graph::PoseGraphParams::default().iterations,
         }
     }
 }
@@ -171,6 +174,7 @@ pub fn bench_scene_dirs(
     params.mst.verify_triangles = opts.verify_triangles;
     params.bridge = opts.bridge.clone();
     params.view_check.pairs_per_edge = opts.view_check_pairs;
+    params.pose_graph.iterations = opts.pose_graph_iterations;
     let noise = match opts.depth {
         DepthChoice::Sensor => DepthNoise::for_source("sensor"),
         DepthChoice::Exact => DepthNoise::EXACT,

@@ -25,6 +25,7 @@ pub mod metrics;
 pub mod objects;
 pub mod oracle;
 pub mod pairwise;
+pub mod pose_graph;
 pub mod refine;
 pub mod reprojection;
 pub mod room;
@@ -46,6 +47,10 @@ pub use level::{Levelling, UpSource};
 pub use metrics::{camera_centre_ate, count_accuracy, match_objects, Ate};
 pub use objects::{FrameObjects, ObservedObject};
 pub use pairwise::{align_pair, DepthNoise, FrameView, PairAlignment, PairParams, PixelMatch};
+pub use pose_graph::{
+    constraints_of, loop_candidates, refine_poses, refine_with_loops, Constraint, PoseGraphParams,
+    PoseGraphReport,
+};
 pub use refine::{refine_geometry, Recovery, RefineParams};
 pub use tree::{align_mst, align_sequential, Alignment, MstParams};
 pub use view_check::{align_mst_view_checked, inconsistent_edges, EdgeVerdict, ViewCheckParams};

@@ -43,6 +43,15 @@ pub struct RefineParams {
     pub match_box_growth: f32,
     /// Objects with fewer points than this are not used as guides.
     pub min_source_points: usize,
+    /// A recovery is kept only when at least this share of its points lies near the guide's
+    /// own points (within the cells of [`RefineParams::surface_cell_m`] around them): the
+    /// pixels of an object's 3D extent in a frame that missed it can be floor, wall or a
+    /// neighbour when the poses are a little off or the extent is loose, and such a mask
+    /// then fuses into a second object of the label. 0 = off.
+    pub min_surface_agreement: f64,
+    /// Cell size of that test (m); a point counts as near when its cell or one of the 26
+    /// around it holds a guide point, so "near" is between one and about 3.5 cells.
+    pub surface_cell_m: f64,
 }
 
 impl Default for RefineParams {
@@ -61,6 +70,8 @@ impl Default for RefineParams {
             max_projected_points: 400,
             match_box_growth: 0.25,
             min_source_points: 20,
+            min_surface_agreement: 0.5,
+            surface_cell_m: 0.05,
         }
     }
 }
@@ -257,6 +268,31 @@ fn recover_mask(
         .collect()
 }
 
+fn cell_of(p: &Point3<f64>, cell: f64) -> (i64, i64, i64) {
+    let c = |v: f64| (v / cell).floor() as i64;
+    (c(p.x), c(p.y), c(p.z))
+}
+
+/// Share of `points` whose cell, or one of the 26 around it, holds one of `guide` (cells of
+/// `cell` metres); 0 for no points.
+pub fn surface_agreement(points: &[Point3<f64>], guide: &[Point3<f64>], cell: f64) -> f64 {
+    if points.is_empty() || cell.is_nan() || cell <= 0.0 {
+        return 0.0;
+    }
+    let occupied: std::collections::HashSet<(i64, i64, i64)> =
+        guide.iter().map(|p| cell_of(p, cell)).collect();
+    let near = points
+        .iter()
+        .filter(|p| {
+            let (x, y, z) = cell_of(p, cell);
+            (-1..=1).any(|dx| {
+                (-1..=1).any(|dy| (-1..=1).any(|dz| occupied.contains(&(x + dx, y + dy, z + dz))))
+            })
+        })
+        .count();
+    near as f64 / points.len() as f64
+}
+
 /// Recovers objects that a frame's detector missed although the poses say they are in view.
 /// Recovered objects are appended to the target frame's `objects` (with `recovered_from`
 /// set) and listed in the returned report. Only detected objects guide recoveries, so a
@@ -359,6 +395,15 @@ where
     if mask.len() < params.min_mask_pixels {
         return None;
     }
+    if params.min_surface_agreement > 0.0 {
+        let root_from_t = tgt.root_from_camera?;
+        let recovered: Vec<Point3<f64>> = mask.iter().map(|(_, p)| root_from_t * p).collect();
+        if surface_agreement(&recovered, &in_root, params.surface_cell_m)
+            < params.min_surface_agreement
+        {
+            return None;
+        }
+    }
     let w = tgt.depth.width() as u32;
     let pix: Vec<[f32; 2]> = mask
         .iter()
@@ -381,4 +426,27 @@ where
         mask: mask.iter().map(|(i, _)| *i).collect(),
     };
     Some((obj, rec))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn surface_agreement_counts_points_within_a_cell_of_the_guide() {
+        // The guide: a 50 cm square of a vertical face at y = 2, every 2 cm.
+        let guide: Vec<Point3<f64>> = (0..25)
+            .flat_map(|i| (0..25).map(move |k| Point3::new(0.02 * i as f64, 2.0, 0.02 * k as f64)))
+            .collect();
+        // Half of the points lie on the face, half on the floor 40 cm in front of it.
+        let mut points: Vec<Point3<f64>> = (0..10)
+            .map(|i| Point3::new(0.05 * i as f64, 2.01, 0.3))
+            .collect();
+        points.extend((0..10).map(|i| Point3::new(0.05 * i as f64, 1.6, 0.0)));
+        assert_eq!(surface_agreement(&points, &guide, 0.05), 0.5);
+        assert_eq!(surface_agreement(&points[..10], &guide, 0.05), 1.0);
+        assert_eq!(surface_agreement(&points[10..], &guide, 0.05), 0.0);
+        assert_eq!(surface_agreement(&[], &guide, 0.05), 0.0);
+        assert_eq!(surface_agreement(&points, &guide, 0.0), 0.0);
+    }
 }

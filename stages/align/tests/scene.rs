@@ -166,6 +166,70 @@ fn refinement_recovers_object_hidden_from_detector() {
     assert_eq!(frames[3].objects.len(), d_chairs_before);
 }
 
+/// A guide whose points are off its object (a wrong pose, a loose mask) puts its extent over
+/// another object in the frame that "missed" it: the table top there is not the guide's
+/// surface, so nothing is recovered; with the surface test off, the table top becomes a
+/// second chair.
+#[test]
+fn a_displaced_guide_recovers_nothing_from_another_surface() {
+    let boxes = room();
+    let k = intrinsics();
+    let a = shoot([1.0, 0.0, 1.4], [1.2, 2.5, 0.5], &boxes);
+    let b = shoot([2.0, 0.2, 1.4], [1.5, 2.6, 0.5], &boxes);
+    let run = |min_surface_agreement: f64| {
+        let shots = [&a, &b];
+        let views: Vec<DepthView> = shots
+            .iter()
+            .map(|s| DepthView::new(W, H, &s.depth).expect("depth"))
+            .collect();
+        let root_from_world = a.pose.inverse();
+        let mut frames: Vec<FrameObjects> = shots
+            .iter()
+            .zip(&views)
+            .enumerate()
+            .map(|(i, (s, v))| FrameObjects {
+                index: 10 * i as u64,
+                intrinsics: k,
+                depth: *v,
+                root_from_camera: Some(root_from_world * s.pose),
+                objects: objects_from_instance_mask(&s.ids, v, &k, 5, labels(&boxes)),
+            })
+            .collect();
+        // Frame A keeps only chair 1, moved by (1.0, 1.3, 0) m in the world, into the table
+        // behind it; frame B has no detections at all.
+        frames[0]
+            .objects
+            .retain(|o| o.label == "chair" && o.bbox[0] < 60.0);
+        assert_eq!(frames[0].objects.len(), 1);
+        let camera_from_world = a.pose.inverse();
+        let shift = camera_from_world.rotation * nalgebra::Vector3::new(1.0, 1.3, 0.0);
+        for p in &mut frames[0].objects[0].points_in_camera {
+            *p += shift;
+        }
+        frames[1].objects.clear();
+        let params = RefineParams {
+            depth_noise: sm_align::DepthNoise::EXACT,
+            min_surface_agreement,
+            ..RefineParams::default()
+        };
+        refine_geometry(&mut frames, &params, |_, _| None)
+    };
+    let loose = run(0.0);
+    assert!(
+        loose.iter().any(|r| r.frame == 10 && r.label == "chair"),
+        "without the surface test the table is taken: {loose:?}"
+    );
+    let on_table = loose
+        .iter()
+        .filter(|r| r.frame == 10)
+        .flat_map(|r| r.mask.iter())
+        .filter(|&&i| b.ids[i as usize] == 3)
+        .count();
+    assert!(on_table > 0, "the loose recovery is table pixels");
+    let checked = run(RefineParams::default().min_surface_agreement);
+    assert!(checked.iter().all(|r| r.frame != 10), "{checked:?}");
+}
+
 fn gt_objects(boxes: &[SceneBox]) -> Vec<MemoryObject> {
     boxes
         .iter()

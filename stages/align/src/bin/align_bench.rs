@@ -1,7 +1,7 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--view-check PAIRS] [--key-frame-list I,J,...]` (0 = no bridge
-//! frames / no view check; the list replaces
+//! [--bridge-gap FRAMES] [--view-check PAIRS] [--pose-graph ITERATIONS] [--key-frame-list
+//! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
 //! smrun.
@@ -72,6 +72,10 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--view-check" => {
                 opts.view_check_pairs = value(i)?.parse().context("--view-check")?;
+                i += 1;
+            }
+            "--pose-graph" => {
+                opts.pose_graph_iterations = value(i)?.parse().context("--pose-graph")?;
                 i += 1;
             }
             "--bridge-gap" => {

@@ -19,7 +19,8 @@ use super::matcher::{MatcherParams, StageMatcher};
 use crate::bridge::{bridge_unaligned, BridgeParams, Bridging};
 use crate::error::{AlignError, PairFailure};
 use crate::kabsch::to_mat4;
-use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairParams};
+use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairAlignment, PairParams};
+use crate::pose_graph::{refine_with_loops, PoseGraphParams};
 use crate::reprojection::ReprojectionParams;
 use crate::tree::{align_sequential, Alignment, MstParams};
 use crate::view_check::{align_mst_view_checked, ViewCheckParams};
@@ -56,6 +57,8 @@ pub struct AlignParams {
     pub bridge_gap: Option<i64>,
     /// `align.mst` only.
     pub view_check: Option<i64>,
+    /// `align.mst` only.
+    pub pose_graph: Option<bool>,
 }
 
 /// Which multi-frame method.
@@ -72,6 +75,7 @@ struct Aligner {
     mst: MstParams,
     bridge: BridgeParams,
     view_check: ViewCheckParams,
+    pose_graph: PoseGraphParams,
 }
 
 pub struct AlignMst(Aligner);
@@ -145,6 +149,14 @@ impl Aligner {
             },
             ..ViewCheckParams::default()
         };
+        let pose_graph = PoseGraphParams {
+            iterations: if p.pose_graph.unwrap_or(false) {
+                PoseGraphParams::default().iterations
+            } else {
+                0
+            },
+            ..PoseGraphParams::default()
+        };
         let matcher = StageMatcher::load(&MatcherParams {
             matcher: p.matcher,
             scene: p.scene,
@@ -159,6 +171,7 @@ impl Aligner {
             mst,
             bridge,
             view_check,
+            pose_graph,
         })
     }
 
@@ -398,8 +411,14 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         pairs += 1;
         r
     };
+    // Every key-frame pair aligned, for the pose graph (failures too: not tried again).
+    let mut known: Vec<(usize, usize, Result<PairAlignment, PairFailure>)> = Vec::new();
     let mut alignment = {
-        let mut align_one = |x: usize, y: usize| align_frames(frames[x], frames[y]);
+        let mut align_one = |x: usize, y: usize| {
+            let r = align_frames(frames[x], frames[y]);
+            known.push((x, y, r.clone()));
+            r
+        };
         match a.method {
             Method::Mst => align_mst_view_checked(
                 &frames,
@@ -415,6 +434,15 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         }
         .context("alignment")?
     };
+    let pose_graph = (a.method == Method::Mst).then(|| {
+        refine_with_loops(
+            &mut alignment,
+            &similarity,
+            known.iter().map(|(x, y, r)| (*x, *y, r)),
+            &a.pose_graph,
+            |x, y| align_frames(frames[x], frames[y]),
+        )
+    });
     let bridging = if a.method == Method::Mst {
         // Ordinary frames with both pixels and depth can carry a bridge.
         let available: Vec<u64> = g
@@ -454,6 +482,7 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         .into_iter()
         .collect();
     let timing = json!({
+        "pose_graph": pose_graph,
         "pairs": pairs,
         "ms_matching_per_pair": if pairs == 0 { 0.0 } else { 1e3 * match_s / pairs as f64 },
         "ms_align_per_pair": if pairs == 0 { 0.0 } else { 1e3 * align_s / pairs as f64 },
@@ -591,6 +620,7 @@ mod tests {
         assert_eq!(p.min_similarity, None);
         assert_eq!(p.bridge_gap, None);
         assert_eq!(p.view_check, None);
+        assert_eq!(p.pose_graph, None);
     }
 
     #[test]

@@ -100,7 +100,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 18] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 22] = concat(
+const MST_PARAMS: [ParamDecl; 23] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -127,6 +127,12 @@ const MST_PARAMS: [ParamDecl; 22] = concat(
             Some("4"),
             "pairs of aligned key frames checked per tree edge, most similar first, by the depth and colour agreement of their pose through the tree; the edge that disagreeing pairs implicate and no agreeing pair clears is refused and the tree rebuilt, up to 3 times (0 = off, the paper's tree)",
         ),
+        ParamDecl::new(
+            "pose_graph",
+            ParamType::Bool,
+            Some("false"),
+            "refine the tree's poses by a robust least-squares fit to every verified key-frame pair (tree edges and the pairs aligned to check them), before bridging (false = the paper's tree)",
+        ),
     ],
 );
 
@@ -148,7 +154,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 10] = [
+const REFINE_ONLY: [ParamDecl; 11] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -172,6 +178,12 @@ const REFINE_ONLY: [ParamDecl; 10] = [
         ParamType::Int,
         Some("4"),
         "consistent matches needed to place the candidate box by matches",
+    ),
+    ParamDecl::new(
+        "min_surface_agreement",
+        ParamType::Float,
+        Some("0.5"),
+        "a recovered mask is kept only when this share of its points lies within a 5 cm cell of the guiding view's points (0 = off)",
     ),
     ParamDecl::new(
         "min_overlap",
@@ -211,7 +223,7 @@ const REFINE_ONLY: [ParamDecl; 10] = [
     ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 15] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 16] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

@@ -40,6 +40,7 @@ pub struct RefineStageParams {
     pub min_inside_fraction: f64,
     pub min_visible_fraction: f64,
     pub min_refine_matches: i64,
+    pub min_surface_agreement: f64,
     pub min_overlap: f64,
     pub merge_margin_m: f64,
     pub up: String,
@@ -62,10 +63,16 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         "camera_mean" => UpSource::CameraMean,
         other => anyhow::bail!("parameter up must be auto or camera_mean, got {other:?}"),
     };
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&p.min_surface_agreement),
+        "parameter min_surface_agreement must lie in [0, 1], got {}",
+        p.min_surface_agreement
+    );
     let refine = p.refine.then(|| RefineParams {
         min_inside_fraction: p.min_inside_fraction,
         min_visible_fraction: p.min_visible_fraction,
         min_matches: p.min_refine_matches as usize,
+        min_surface_agreement: p.min_surface_agreement,
         ..RefineParams::default()
     });
     anyhow::ensure!(
@@ -457,6 +464,10 @@ mod tests {
         assert_eq!(
             with("copy_fraction", 1.5.into()),
             "parameter copy_fraction must lie in [0, 1], got 1.5"
+        );
+        assert_eq!(
+            with("min_surface_agreement", (-0.1).into()),
+            "parameter min_surface_agreement must lie in [0, 1], got -0.1"
         );
         assert_eq!(
             with("min_views", 0.into()),
