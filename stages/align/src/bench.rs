@@ -135,8 +135,8 @@ pub struct BenchParams {
     /// Tree edges checked against the views they connect (`pairs_per_edge = 0`: off).
     pub view_check: ViewCheckParams,
     pub view_check_rounds: usize,
-    /// Pose-graph refinement of the tree's poses over every verified key-frame pair
-    /// (`iterations = 0`: the paper's tree alone).
+    /// Pose-graph refinement (`align.mst` `pose_graph = true`), run beside the stage's
+    /// default (off) and reported as `mst_pose_graph_ate_m` (`iterations = 0`: not run).
     pub pose_graph: PoseGraphParams,
     /// What stood in for models, reported in the JSON (e.g. `["depth:sensor",
     /// "detect.oracle"]`).
@@ -165,9 +165,9 @@ pub struct SceneReport {
     pub name: String,
     pub key_frames: usize,
     pub mst_ate_m: Option<f64>,
-    /// The same tree and bridges without the pose-graph refinement (the paper's
-    /// `align.mst`).
-    pub mst_tree_ate_m: Option<f64>,
+    /// The same tree refined by the pose graph before the same bridging
+    /// (`pose_graph = true`; `None` when not run).
+    pub mst_pose_graph_ate_m: Option<f64>,
     pub pose_graph: PoseGraphReport,
     pub sequential_ate_m: Option<f64>,
     pub mst_unaligned: Vec<u64>,
@@ -316,8 +316,8 @@ fn edge_reports(
 pub struct AlignBenchReport {
     /// Mean over scenes.
     pub mst_ate_m: Option<f64>,
-    /// Mean over scenes of the tree without the pose-graph refinement.
-    pub mst_tree_ate_m: Option<f64>,
+    /// Mean over scenes of the tree refined by the pose graph.
+    pub mst_pose_graph_ate_m: Option<f64>,
     pub sequential_ate_m: Option<f64>,
     /// Median over all matched objects of all scenes.
     pub object_centre_error_m: Option<f64>,
@@ -491,7 +491,7 @@ pub fn run_scene(
         params.view_check_rounds,
         |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
     )?;
-    let mut tree_only = mst.clone();
+    let mut refined = mst.clone();
     let known: Vec<((usize, usize), Result<PairAlignment, PairFailure>)> = cache
         .results
         .iter()
@@ -499,7 +499,7 @@ pub fn run_scene(
         .map(|(&k, r)| (k, r.clone()))
         .collect();
     let pose_graph = refine_with_loops(
-        &mut mst,
+        &mut refined,
         &scene.similarity,
         known.iter().map(|((a, b), r)| (*a, *b, r)),
         &params.pose_graph,
@@ -524,8 +524,12 @@ pub fn run_scene(
         )
     };
     let bridging = bridge(&mut mst, &mut cache, matcher);
-    bridge(&mut tree_only, &mut cache, matcher);
-    let tree_ate = ate_of(&tree_only, &gt);
+    let refined_ate = if params.pose_graph.iterations > 0 {
+        bridge(&mut refined, &mut cache, matcher);
+        ate_of(&refined, &gt)
+    } else {
+        None
+    };
     let bridges = bridging.bridges;
     let seq = align_sequential(&indices, &scene.similarity, |a, b| {
         cache.align(scene, matcher, &views, &params.pair, a, b)
@@ -574,7 +578,7 @@ pub fn run_scene(
         name: scene.name.clone(),
         key_frames: n,
         mst_ate_m: mst_ate.map(|a| a.rmse_m),
-        mst_tree_ate_m: tree_ate.map(|a| a.rmse_m),
+        mst_pose_graph_ate_m: refined_ate.map(|a| a.rmse_m),
         pose_graph,
         sequential_ate_m: seq_ate.map(|a| a.rmse_m),
         mst_unaligned: mst.poses().unaligned,
@@ -668,7 +672,12 @@ pub fn aggregate(
     let cats: usize = reports.iter().map(|r| r.count_categories).sum();
     AlignBenchReport {
         mst_ate_m: mean(reports.iter().filter_map(|r| r.mst_ate_m).collect()),
-        mst_tree_ate_m: mean(reports.iter().filter_map(|r| r.mst_tree_ate_m).collect()),
+        mst_pose_graph_ate_m: mean(
+            reports
+                .iter()
+                .filter_map(|r| r.mst_pose_graph_ate_m)
+                .collect(),
+        ),
         sequential_ate_m: mean(reports.iter().filter_map(|r| r.sequential_ate_m).collect()),
         object_centre_error_m: median(&all_errors),
         count_accuracy: (cats > 0).then(|| exact as f64 / cats as f64),
