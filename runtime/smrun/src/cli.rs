@@ -109,6 +109,13 @@ pub struct AlignArgs {
     /// tree left out to an aligned one (0 = no bridges, the paper's tree).
     #[arg(long, default_value_t = 40)]
     pub bridge_gap: u64,
+    /// Gauss-Newton iterations of the pose-graph variant reported beside the tree as
+    /// `mst_pose_graph_ate_m` (0 = not run).
+    #[arg(long, default_value_t = 20)]
+    pub pose_graph: usize,
+    /// Loop pairs aligned per key frame for the pose-graph variant.
+    #[arg(long, default_value_t = 0)]
+    pub loop_pairs: usize,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -252,6 +259,8 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     max_gap_frames: a.bridge_gap,
                     ..sm_align::BridgeParams::default()
                 },
+                pose_graph_iterations: a.pose_graph,
+                loop_pairs_per_frame: a.loop_pairs,
                 ..DirBenchOptions::default()
             };
             let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)

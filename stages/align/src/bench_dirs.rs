@@ -52,6 +52,8 @@ pub struct DirBenchOptions {
     pub view_check_pairs: usize,
     /// Pose-graph iterations (0: the tree alone).
     pub pose_graph_iterations: usize,
+    /// Loop pairs aligned per key frame for the pose graph.
+    pub loop_pairs_per_frame: usize,
 }
 
 impl Default for DirBenchOptions {
@@ -67,6 +69,8 @@ impl Default for DirBenchOptions {
             bridge: crate::bridge::BridgeParams::default(),
             view_check_pairs: crate::view_check::ViewCheckParams::default().pairs_per_edge,
             pose_graph_iterations: crate::pose_graph::PoseGraphParams::default().iterations,
+            loop_pairs_per_frame: crate::pose_graph::PoseGraphParams::default()
+                .extra_pairs_per_frame,
         }
     }
 }
@@ -175,6 +179,7 @@ pub fn bench_scene_dirs(
     params.bridge = opts.bridge.clone();
     params.view_check.pairs_per_edge = opts.view_check_pairs;
     params.pose_graph.iterations = opts.pose_graph_iterations;
+    params.pose_graph.extra_pairs_per_frame = opts.loop_pairs_per_frame;
     let noise = match opts.depth {
         DepthChoice::Sensor => DepthNoise::for_source("sensor"),
         DepthChoice::Exact => DepthNoise::EXACT,

@@ -581,7 +581,13 @@ mod tests {
         };
         refine_poses(&mut a, &all, &off);
         assert_eq!(a.root_from_camera, before);
-        let report = refine_poses(&mut a, &all, &PoseGraphParams::default());
+        // The drift of four links (6 degrees) is past the default gate; widen it.
+        let wide = PoseGraphParams {
+            gate_rotation_deg: 20.0,
+            gate_translation_m: 1.0,
+            ..PoseGraphParams::default()
+        };
+        let report = refine_poses(&mut a, &all, &wide);
         assert!(a.root_from_camera[5].is_none());
         assert_eq!(report.constraints, 5);
         assert!(centre_error(&a, &gt, 4) < centre_error(&chain_alignment(&chain, 6), &gt, 4));

@@ -1,6 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--view-check PAIRS] [--pose-graph ITERATIONS] [--key-frame-list
+//! [--bridge-gap FRAMES] [--view-check PAIRS] [--pose-graph ITERATIONS] [--loop-pairs N] [--key-frame-list
 //! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
@@ -76,6 +76,10 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--pose-graph" => {
                 opts.pose_graph_iterations = value(i)?.parse().context("--pose-graph")?;
+                i += 1;
+            }
+            "--loop-pairs" => {
+                opts.loop_pairs_per_frame = value(i)?.parse().context("--loop-pairs")?;
                 i += 1;
             }
             "--bridge-gap" => {
