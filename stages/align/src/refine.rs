@@ -49,6 +49,11 @@ pub struct RefineParams {
     /// neighbour when the poses are a little off or the extent is loose, and such a mask
     /// then fuses into a second object of the label. 0 = off.
     pub min_surface_agreement: f64,
+    /// Objects whose box comes within this many pixels of the image border are not used as
+    /// guides: the border cuts them, so their extent is a fragment and their mask (the depth
+    /// cluster of a sliver box) is often another surface, which the guide would then find
+    /// again in every frame it projects into. Negative = off.
+    pub guide_border_px: f32,
     /// Cell size of that test (m); a point counts as near when its cell or one of the 26
     /// around it holds a guide point, so "near" is between one and about 3.5 cells.
     pub surface_cell_m: f64,
@@ -71,6 +76,7 @@ impl Default for RefineParams {
             match_box_growth: 0.25,
             min_source_points: 20,
             min_surface_agreement: 0.5,
+            guide_border_px: -1.0,
             surface_cell_m: 0.05,
         }
     }
@@ -349,6 +355,14 @@ where
 {
     if object.recovered_from.is_some() || object.points_in_camera.len() < params.min_source_points {
         return None;
+    }
+    if params.guide_border_px >= 0.0 {
+        let (w, h) = (src.intrinsics.width as f32, src.intrinsics.height as f32);
+        let m = params.guide_border_px;
+        let b = object.bbox;
+        if b[0] <= m || b[1] <= m || b[2] >= w - 1.0 - m || b[3] >= h - 1.0 - m {
+            return None;
+        }
     }
     let root_from_s = src.root_from_camera?;
     let in_root: Vec<Point3<f64>> = object

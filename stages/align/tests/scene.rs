@@ -176,7 +176,7 @@ fn a_displaced_guide_recovers_nothing_from_another_surface() {
     let k = intrinsics();
     let a = shoot([1.0, 0.0, 1.4], [1.2, 2.5, 0.5], &boxes);
     let b = shoot([2.0, 0.2, 1.4], [1.5, 2.6, 0.5], &boxes);
-    let run = |min_surface_agreement: f64| {
+    let run = |min_surface_agreement: f64, guide_border_px: f32| {
         let shots = [&a, &b];
         let views: Vec<DepthView> = shots
             .iter()
@@ -210,11 +210,12 @@ fn a_displaced_guide_recovers_nothing_from_another_surface() {
         let params = RefineParams {
             depth_noise: sm_align::DepthNoise::EXACT,
             min_surface_agreement,
+            guide_border_px,
             ..RefineParams::default()
         };
         refine_geometry(&mut frames, &params, |_, _| None)
     };
-    let loose = run(0.0);
+    let loose = run(0.0, -1.0);
     assert!(
         loose.iter().any(|r| r.frame == 10 && r.label == "chair"),
         "without the surface test the table is taken: {loose:?}"
@@ -226,8 +227,25 @@ fn a_displaced_guide_recovers_nothing_from_another_surface() {
         .filter(|&&i| b.ids[i as usize] == 3)
         .count();
     assert!(on_table > 0, "the loose recovery is table pixels");
-    let checked = run(RefineParams::default().min_surface_agreement);
+    let checked = run(RefineParams::default().min_surface_agreement, -1.0);
     assert!(checked.iter().all(|r| r.frame != 10), "{checked:?}");
+    // The chair's box in A reaches within `margin` pixels of A's border: as a guide it is
+    // refused whatever it would recover, and one pixel less lets it guide again.
+    let b0 = {
+        let v = DepthView::new(W, H, &a.depth).expect("depth");
+        let objs = objects_from_instance_mask(&a.ids, &v, &k, 5, labels(&boxes));
+        let c = objs
+            .into_iter()
+            .find(|o| o.label == "chair" && o.bbox[0] < 60.0)
+            .expect("chair 1 in A");
+        c.bbox
+    };
+    let margin = b0[0]
+        .min(b0[1])
+        .min(W as f32 - 1.0 - b0[2])
+        .min(H as f32 - 1.0 - b0[3]);
+    assert!(run(0.0, margin).iter().all(|r| r.frame != 10));
+    assert!(run(0.0, margin - 1.0).iter().any(|r| r.frame == 10));
 }
 
 fn gt_objects(boxes: &[SceneBox]) -> Vec<MemoryObject> {

@@ -154,7 +154,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 11] = [
+const REFINE_ONLY: [ParamDecl; 12] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -184,6 +184,12 @@ const REFINE_ONLY: [ParamDecl; 11] = [
         ParamType::Float,
         Some("0.5"),
         "a recovered mask is kept only when this share of its points lies within a 5 cm cell of the guiding view's points (0 = off)",
+    ),
+    ParamDecl::new(
+        "guide_border_px",
+        ParamType::Float,
+        Some("-1.0"),
+        "objects whose box comes within this many pixels of the image border guide no recovery (the border cuts them); negative = off",
     ),
     ParamDecl::new(
         "min_overlap",
@@ -223,7 +229,7 @@ const REFINE_ONLY: [ParamDecl; 11] = [
     ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 16] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 17] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

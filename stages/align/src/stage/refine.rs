@@ -41,6 +41,7 @@ pub struct RefineStageParams {
     pub min_visible_fraction: f64,
     pub min_refine_matches: i64,
     pub min_surface_agreement: f64,
+    pub guide_border_px: f64,
     pub min_overlap: f64,
     pub merge_margin_m: f64,
     pub up: String,
@@ -73,6 +74,7 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         min_visible_fraction: p.min_visible_fraction,
         min_matches: p.min_refine_matches as usize,
         min_surface_agreement: p.min_surface_agreement,
+        guide_border_px: p.guide_border_px as f32,
         ..RefineParams::default()
     });
     anyhow::ensure!(
