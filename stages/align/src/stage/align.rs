@@ -616,6 +616,8 @@ mod tests {
             p.view_check,
             Some(ViewCheckParams::default().pairs_per_edge as i64)
         );
+        // Off by default: measured in the README (demo 82.5 with it, 83.5 without).
+        assert_eq!(p.pose_graph, Some(false));
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_SEQUENTIAL)).unwrap();
         assert_eq!(p.min_similarity, None);
         assert_eq!(p.bridge_gap, None);
