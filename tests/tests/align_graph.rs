@@ -219,3 +219,73 @@ fn mst_alignment_and_fusion_match_ground_truth() {
     );
     assert!(out.path().join("memory.png").is_file());
 }
+
+/// `align.mst` with `pose_graph = true` (off by default) as a real process: the fit uses every
+/// tree edge, says what it did in `tree.json`, and keeps the poses as close to the ground
+/// truth as the tree's own test asks.
+#[test]
+fn pose_graph_variant_refines_the_tree_and_reports_its_fit() {
+    const FRAMES: u64 = 30;
+    let scene = tempfile::tempdir().unwrap();
+    let scene_dir = scene.path().join("scene");
+    render_random_scene(&scene_dir, FRAMES);
+    let out = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "tests/graphs/align.toml",
+        "--input",
+        scene_dir.to_str().unwrap(),
+        "--set",
+        &format!("detect.scene=\"{}\"", scene_dir.display()),
+        "--set",
+        "align.pose_graph=true",
+        "--out",
+        out.path().to_str().unwrap(),
+        "--timeout",
+        "240",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let tree = read_json(&out.path().join("tree.json"));
+    let fit = &tree["timing"]["pose_graph"];
+    // The tree over the fit's frames has one edge per free frame, and each is a constraint
+    // (tree.json's edges also hold the bridges made after the fit).
+    let free = fit["free_frames"].as_u64().unwrap();
+    assert!(free >= 3, "{fit}");
+    assert!(fit["constraints"].as_u64().unwrap() >= free, "{fit}");
+    assert!(fit["iterations"].as_u64().unwrap() >= 1, "{fit}");
+    assert!(
+        fit["final_cost"].as_f64().unwrap() <= fit["initial_cost"].as_f64().unwrap(),
+        "{fit}"
+    );
+    assert!(fit["max_move_m"].as_f64().unwrap() < 0.15, "{fit}");
+
+    let poses = read_json(&out.path().join("poses.json"));
+    let est: BTreeMap<u64, Mat4> = poses["poses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p["frame"].as_u64().unwrap(), mat4(&p["root_from_camera"])))
+        .collect();
+    let root = poses["root"].as_u64().unwrap();
+    assert!(
+        centre(&est[&root]).iter().all(|x| x.abs() < 1e-9),
+        "{poses}"
+    );
+    let gt = read_json(&scene_dir.join("gt/poses.json"));
+    let world_from: BTreeMap<u64, Mat4> = gt["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| (f["index"].as_u64().unwrap(), mat4(&f["world_from_camera"])))
+        .collect();
+    let root_from_world = rigid_inverse(&world_from[&root]);
+    let sq: f64 = est
+        .iter()
+        .map(|(i, root_from_cam)| {
+            let truth = centre(&mul(&root_from_world, &world_from[i]));
+            let e = centre(root_from_cam);
+            (0..3).map(|k| (truth[k] - e[k]).powi(2)).sum::<f64>()
+        })
+        .sum();
+    let rmse = (sq / est.len() as f64).sqrt();
+    assert!(rmse <= 0.10, "camera-centre RMSE {rmse:.3} m: {poses}");
+}
