@@ -139,6 +139,8 @@ fn mst_alignment_and_fusion_match_ground_truth() {
 
     // The tree: n-1 edges over the aligned frames, each with its pair confidence.
     let tree = read_json(&out.path().join("tree.json"));
+    // The pose graph is off by default: the paper's tree.
+    assert!(tree["timing"]["pose_graph"].is_null(), "{tree}");
     let edges = tree["edges"].as_array().unwrap();
     assert_eq!(edges.len(), est.len() - 1, "{tree}");
     assert!(

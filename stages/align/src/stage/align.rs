@@ -434,7 +434,8 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         }
         .context("alignment")?
     };
-    let pose_graph = (a.method == Method::Mst).then(|| {
+    // `null` in tree.json when the fit is off.
+    let pose_graph = (a.method == Method::Mst && a.pose_graph.iterations > 0).then(|| {
         refine_with_loops(
             &mut alignment,
             &similarity,
