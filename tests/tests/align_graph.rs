@@ -53,6 +53,57 @@ fn centre(t: &Mat4) -> [f64; 3] {
     [t[0][3], t[1][3], t[2][3]]
 }
 
+/// Runs tests/graphs/align.toml on a rendered scene into `out`, with `extra` arguments.
+fn run_align_graph(scene_dir: &std::path::Path, out: &std::path::Path, extra: &[&str]) {
+    let scene_param = format!("detect.scene=\"{}\"", scene_dir.display());
+    let mut args = vec![
+        "tests/graphs/align.toml",
+        "--input",
+        scene_dir.to_str().unwrap(),
+        "--set",
+        &scene_param,
+        "--out",
+        out.to_str().unwrap(),
+        "--timeout",
+        "240",
+    ];
+    args.extend_from_slice(extra);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+/// `root_from_camera` per frame of a poses.json.
+fn posed(poses: &serde_json::Value) -> BTreeMap<u64, Mat4> {
+    poses["poses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p["frame"].as_u64().unwrap(), mat4(&p["root_from_camera"])))
+        .collect()
+}
+
+/// Camera-centre RMSE of `root_from_camera` poses against the scene's ground truth anchored
+/// at the root (the best rigid alignment, ATE, can only do better).
+fn centre_rmse_from_root(est: &BTreeMap<u64, Mat4>, root: u64, scene_dir: &std::path::Path) -> f64 {
+    let gt = read_json(&scene_dir.join("gt/poses.json"));
+    let world_from: BTreeMap<u64, Mat4> = gt["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| (f["index"].as_u64().unwrap(), mat4(&f["world_from_camera"])))
+        .collect();
+    let root_from_world = rigid_inverse(&world_from[&root]);
+    let sq: f64 = est
+        .iter()
+        .map(|(i, root_from_cam)| {
+            let truth = centre(&mul(&root_from_world, &world_from[i]));
+            let e = centre(root_from_cam);
+            (0..3).map(|k| (truth[k] - e[k]).powi(2)).sum::<f64>()
+        })
+        .sum();
+    (sq / est.len() as f64).sqrt()
+}
+
 #[test]
 fn mst_alignment_and_fusion_match_ground_truth() {
     const FRAMES: u64 = 30;
@@ -61,18 +112,7 @@ fn mst_alignment_and_fusion_match_ground_truth() {
     render_random_scene(&scene_dir, FRAMES);
 
     let out = tempfile::tempdir().unwrap();
-    let o = run(&[
-        "tests/graphs/align.toml",
-        "--input",
-        scene_dir.to_str().unwrap(),
-        "--set",
-        &format!("detect.scene=\"{}\"", scene_dir.display()),
-        "--out",
-        out.path().to_str().unwrap(),
-        "--timeout",
-        "240",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    run_align_graph(&scene_dir, out.path(), &[]);
 
     // Poses: every key frame either posed or reported unaligned, the root at identity.
     let keyframes = read_json(&out.path().join("keyframes.json"));
@@ -87,12 +127,7 @@ fn mst_alignment_and_fusion_match_ground_truth() {
     let poses = read_json(&out.path().join("poses.json"));
     assert_eq!(poses["method"], "align.mst", "{poses}");
     assert_eq!(poses["matcher"], "match.xfeat", "{poses}");
-    let est: BTreeMap<u64, Mat4> = poses["poses"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| (p["frame"].as_u64().unwrap(), mat4(&p["root_from_camera"])))
-        .collect();
+    let est = posed(&poses);
     let unaligned: BTreeSet<u64> = poses["unaligned"]
         .as_array()
         .unwrap()
@@ -118,23 +153,7 @@ fn mst_alignment_and_fusion_match_ground_truth() {
 
     // Against ground truth, anchored at the root: the best rigid alignment (ATE) can only
     // do better than this.
-    let gt = read_json(&scene_dir.join("gt/poses.json"));
-    let world_from: BTreeMap<u64, Mat4> = gt["frames"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| (f["index"].as_u64().unwrap(), mat4(&f["world_from_camera"])))
-        .collect();
-    let root_from_world = rigid_inverse(&world_from[&root]);
-    let sq: f64 = est
-        .iter()
-        .map(|(i, root_from_cam)| {
-            let truth = centre(&mul(&root_from_world, &world_from[i]));
-            let e = centre(root_from_cam);
-            (0..3).map(|k| (truth[k] - e[k]).powi(2)).sum::<f64>()
-        })
-        .sum();
-    let rmse = (sq / est.len() as f64).sqrt();
+    let rmse = centre_rmse_from_root(&est, root, &scene_dir);
     assert!(rmse <= 0.10, "camera-centre RMSE {rmse:.3} m: {poses}");
 
     // The tree: n-1 edges over the aligned frames, each with its pair confidence.
@@ -232,20 +251,7 @@ fn pose_graph_variant_refines_the_tree_and_reports_its_fit() {
     let scene_dir = scene.path().join("scene");
     render_random_scene(&scene_dir, FRAMES);
     let out = tempfile::tempdir().unwrap();
-    let o = run(&[
-        "tests/graphs/align.toml",
-        "--input",
-        scene_dir.to_str().unwrap(),
-        "--set",
-        &format!("detect.scene=\"{}\"", scene_dir.display()),
-        "--set",
-        "align.pose_graph=true",
-        "--out",
-        out.path().to_str().unwrap(),
-        "--timeout",
-        "240",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    run_align_graph(&scene_dir, out.path(), &["--set", "align.pose_graph=true"]);
     let tree = read_json(&out.path().join("tree.json"));
     let fit = &tree["timing"]["pose_graph"];
     // The tree over the fit's frames has one edge per free frame, and each is a constraint
@@ -261,33 +267,12 @@ fn pose_graph_variant_refines_the_tree_and_reports_its_fit() {
     assert!(fit["max_move_m"].as_f64().unwrap() < 0.15, "{fit}");
 
     let poses = read_json(&out.path().join("poses.json"));
-    let est: BTreeMap<u64, Mat4> = poses["poses"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| (p["frame"].as_u64().unwrap(), mat4(&p["root_from_camera"])))
-        .collect();
+    let est = posed(&poses);
     let root = poses["root"].as_u64().unwrap();
     assert!(
         centre(&est[&root]).iter().all(|x| x.abs() < 1e-9),
         "{poses}"
     );
-    let gt = read_json(&scene_dir.join("gt/poses.json"));
-    let world_from: BTreeMap<u64, Mat4> = gt["frames"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| (f["index"].as_u64().unwrap(), mat4(&f["world_from_camera"])))
-        .collect();
-    let root_from_world = rigid_inverse(&world_from[&root]);
-    let sq: f64 = est
-        .iter()
-        .map(|(i, root_from_cam)| {
-            let truth = centre(&mul(&root_from_world, &world_from[i]));
-            let e = centre(root_from_cam);
-            (0..3).map(|k| (truth[k] - e[k]).powi(2)).sum::<f64>()
-        })
-        .sum();
-    let rmse = (sq / est.len() as f64).sqrt();
+    let rmse = centre_rmse_from_root(&est, root, &scene_dir);
     assert!(rmse <= 0.10, "camera-centre RMSE {rmse:.3} m: {poses}");
 }

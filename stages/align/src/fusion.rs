@@ -10,7 +10,7 @@ use crate::error::AlignError;
 use crate::footprint::oriented_box;
 use crate::kabsch::to_mat4;
 use crate::level::{estimate_levelling, sample_scene_points, FloorParams, Levelling, UpSource};
-use crate::objects::{trimmed_bounds, FrameObjects};
+use crate::objects::{trimmed_bounds, voxel_of, FrameObjects};
 use crate::room::{room_footprint, Footprint, RoomParams};
 
 /// Tuning of [`fuse_objects`].
@@ -196,14 +196,6 @@ impl Cluster {
     }
 }
 
-fn voxel(p: &Point3<f64>, cell: f64) -> (i64, i64, i64) {
-    (
-        (p.x / cell).floor() as i64,
-        (p.y / cell).floor() as i64,
-        (p.z / cell).floor() as i64,
-    )
-}
-
 /// Removes objects with more recovered than detected members (see
 /// [`FusionParams::drop_mostly_recovered`]) whose label has another object.
 fn drop_mostly_recovered(clusters: &mut Vec<Cluster>) {
@@ -222,13 +214,13 @@ fn drop_label_copies(clusters: &mut Vec<Cluster>, params: &FusionParams) {
     let cell = params.copy_cell_m.max(1e-3);
     let grids: Vec<HashSet<(i64, i64, i64)>> = clusters
         .iter()
-        .map(|c| c.world.iter().map(|p| voxel(p, cell)).collect())
+        .map(|c| c.world.iter().map(|p| voxel_of(p, cell)).collect())
         .collect();
     let inside = |a: usize, b: usize| {
         let pts = &clusters[a].world;
         let on = pts
             .iter()
-            .filter(|p| grids[b].contains(&voxel(p, cell)))
+            .filter(|p| grids[b].contains(&voxel_of(p, cell)))
             .count();
         on as f64 / pts.len().max(1) as f64
     };

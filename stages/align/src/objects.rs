@@ -87,6 +87,15 @@ pub fn trimmed_bounds(points: &[Point3<f64>], trim: f64) -> Option<([f64; 3], [f
     Some((lo, hi))
 }
 
+/// The `cell`-metre voxel holding `p` (fusion's copy test and refinement's surface test).
+pub fn voxel_of(p: &Point3<f64>, cell: f64) -> (i64, i64, i64) {
+    (
+        (p.x / cell).floor() as i64,
+        (p.y / cell).floor() as i64,
+        (p.z / cell).floor() as i64,
+    )
+}
+
 /// Intersection over the smaller box's area of two pixel boxes; 0 for empty boxes.
 pub fn box_overlap_min(a: &[f32; 4], b: &[f32; 4]) -> f64 {
     let area = |r: &[f32; 4]| f64::from((r[2] - r[0]).max(0.0)) * f64::from((r[3] - r[1]).max(0.0));

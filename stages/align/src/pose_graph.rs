@@ -276,18 +276,24 @@ pub fn refine_poses(
     let n = alignment.root_from_camera.len();
     let poses = &mut alignment.root_from_camera;
     let gate_rot = params.gate_rotation_deg.to_radians();
-    let (kept, gated): (Vec<Constraint>, Vec<Constraint>) = constraints
+    let mut kept = Vec::new();
+    let mut gated = 0usize;
+    for c in constraints
         .iter()
         .filter(|c| c.a < n && c.b < n && c.a != c.b)
-        .filter(|c| poses[c.a].is_some() && poses[c.b].is_some())
-        .partition(|c| match (poses[c.a], poses[c.b]) {
-            (Some(xa), Some(xb)) => {
-                let r = residual(c, &xa, &xb);
-                Vector3::new(r[0], r[1], r[2]).norm() <= gate_rot
-                    && Vector3::new(r[3], r[4], r[5]).norm() <= params.gate_translation_m
-            }
-            _ => false,
-        });
+    {
+        let (Some(xa), Some(xb)) = (poses[c.a], poses[c.b]) else {
+            continue;
+        };
+        let r = residual(c, &xa, &xb);
+        if Vector3::new(r[0], r[1], r[2]).norm() <= gate_rot
+            && Vector3::new(r[3], r[4], r[5]).norm() <= params.gate_translation_m
+        {
+            kept.push(*c);
+        } else {
+            gated += 1;
+        }
+    }
     // Free variables: aligned frames other than the root, 6 each.
     let mut slot = vec![None; n];
     let mut free = 0usize;
@@ -302,7 +308,7 @@ pub fn refine_poses(
     let initial_cost = cost(&kept, &sigmas, poses, k);
     let mut report = PoseGraphReport {
         constraints: kept.len(),
-        gated_out: gated.len(),
+        gated_out: gated,
         free_frames: free,
         initial_cost,
         final_cost: initial_cost,
@@ -460,6 +466,13 @@ mod tests {
         }
     }
 
+    /// The chain 0-1-...-`links`, each link measured without error.
+    fn exact_chain(gt: &[Isometry3<f64>], links: usize) -> Vec<Constraint> {
+        (0..links)
+            .map(|k| measured(gt, k, k + 1, Isometry3::identity()))
+            .collect()
+    }
+
     fn chain_alignment(edges: &[Constraint], n: usize) -> Alignment {
         let edges: Vec<AlignedEdge> = edges
             .iter()
@@ -524,9 +537,7 @@ mod tests {
     #[test]
     fn a_wrong_loop_pair_is_gated_out_and_exact_poses_stay() {
         let gt = truth();
-        let chain: Vec<Constraint> = (0..5)
-            .map(|k| measured(&gt, k, k + 1, Isometry3::identity()))
-            .collect();
+        let chain = exact_chain(&gt, 5);
         let mut a = chain_alignment(&chain, 6);
         let mut all = chain.clone();
         all.push(measured(&gt, 0, 4, Isometry3::identity()));
@@ -545,9 +556,7 @@ mod tests {
     #[test]
     fn one_biased_pair_is_outvoted() {
         let gt = truth();
-        let chain: Vec<Constraint> = (0..5)
-            .map(|k| measured(&gt, k, k + 1, Isometry3::identity()))
-            .collect();
+        let chain = exact_chain(&gt, 5);
         let mut a = chain_alignment(&chain, 6);
         let mut all = chain.clone();
         for (x, y) in [(0, 2), (1, 3), (2, 4), (3, 5)] {
@@ -596,9 +605,7 @@ mod tests {
     #[test]
     fn loop_candidates_are_the_most_similar_untried_aligned_pairs() {
         let gt = truth();
-        let chain: Vec<Constraint> = (0..4)
-            .map(|k| measured(&gt, k, k + 1, Isometry3::identity()))
-            .collect();
+        let chain = exact_chain(&gt, 4);
         // Frame 5 is not aligned; similarity falls with the distance in the list.
         let a = chain_alignment(&chain, 6);
         let sim: Vec<f64> = (0..36)
@@ -616,9 +623,7 @@ mod tests {
     #[test]
     fn constraints_skip_refused_pairs_and_duplicates() {
         let gt = truth();
-        let chain: Vec<Constraint> = (0..5)
-            .map(|k| measured(&gt, k, k + 1, Isometry3::identity()))
-            .collect();
+        let chain = exact_chain(&gt, 5);
         let mut a = chain_alignment(&chain, 6);
         a.attempts.push(crate::tree::PairAttempt {
             a: 2,

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 use nalgebra::{Isometry3, Point3};
 
 use crate::camera::{in_image, project, unproject};
-use crate::objects::{box_overlap_min, trimmed_bounds, FrameObjects, ObservedObject};
+use crate::objects::{box_overlap_min, trimmed_bounds, voxel_of, FrameObjects, ObservedObject};
 use crate::pairwise::{DepthNoise, PixelMatch};
 
 /// Tuning of [`refine_geometry`].
@@ -274,11 +274,6 @@ fn recover_mask(
         .collect()
 }
 
-fn cell_of(p: &Point3<f64>, cell: f64) -> (i64, i64, i64) {
-    let c = |v: f64| (v / cell).floor() as i64;
-    (c(p.x), c(p.y), c(p.z))
-}
-
 /// Share of `points` whose cell, or one of the 26 around it, holds one of `guide` (cells of
 /// `cell` metres); 0 for no points.
 pub fn surface_agreement(points: &[Point3<f64>], guide: &[Point3<f64>], cell: f64) -> f64 {
@@ -286,11 +281,11 @@ pub fn surface_agreement(points: &[Point3<f64>], guide: &[Point3<f64>], cell: f6
         return 0.0;
     }
     let occupied: std::collections::HashSet<(i64, i64, i64)> =
-        guide.iter().map(|p| cell_of(p, cell)).collect();
+        guide.iter().map(|p| voxel_of(p, cell)).collect();
     let near = points
         .iter()
         .filter(|p| {
-            let (x, y, z) = cell_of(p, cell);
+            let (x, y, z) = voxel_of(p, cell);
             (-1..=1).any(|dx| {
                 (-1..=1).any(|dy| (-1..=1).any(|dz| occupied.contains(&(x + dx, y + dy, z + dz))))
             })

@@ -60,6 +60,36 @@ fn shoot(eye: [f64; 3], target: [f64; 3], boxes: &[SceneBox]) -> Rendered {
     Rendered { pose, depth, ids }
 }
 
+fn depth_views<'a>(shots: &[&'a Rendered]) -> Vec<DepthView<'a>> {
+    shots
+        .iter()
+        .map(|s| DepthView::new(W, H, &s.depth).expect("depth"))
+        .collect()
+}
+
+/// Shot `i` as frame `10 i` with its true pose in the first shot's camera and the objects of
+/// its instance mask (at least 5 pixels).
+fn posed_frames<'a>(
+    shots: &[&Rendered],
+    views: &[DepthView<'a>],
+    boxes: &[SceneBox],
+) -> Vec<FrameObjects<'a>> {
+    let k = intrinsics();
+    let root_from_world = shots[0].pose.inverse();
+    shots
+        .iter()
+        .zip(views)
+        .enumerate()
+        .map(|(i, (s, v))| FrameObjects {
+            index: 10 * i as u64,
+            intrinsics: k,
+            depth: *v,
+            root_from_camera: Some(root_from_world * s.pose),
+            objects: objects_from_instance_mask(&s.ids, v, &k, 5, labels(boxes)),
+        })
+        .collect()
+}
+
 fn iou(mask: &[u32], ids: &[u32], id: u32) -> f64 {
     let truth: std::collections::HashSet<u32> = ids
         .iter()
@@ -86,23 +116,8 @@ fn refinement_recovers_object_hidden_from_detector() {
     let c = shoot([1.0, 0.0, 1.4], [1.0, -3.0, 1.0], &boxes); // looks away
     let d = shoot([0.3, 0.0, 1.0], [1.05, 2.25, 0.45], &boxes); // chair 1 behind the screen
     let shots = [&a, &b, &c, &d];
-    let views: Vec<DepthView> = shots
-        .iter()
-        .map(|s| DepthView::new(W, H, &s.depth).expect("depth"))
-        .collect();
-    let root_from_world = a.pose.inverse();
-    let mut frames: Vec<FrameObjects> = shots
-        .iter()
-        .zip(&views)
-        .enumerate()
-        .map(|(i, (s, v))| FrameObjects {
-            index: 10 * i as u64,
-            intrinsics: k,
-            depth: *v,
-            root_from_camera: Some(root_from_world * s.pose),
-            objects: objects_from_instance_mask(&s.ids, v, &k, 5, labels(&boxes)),
-        })
-        .collect();
+    let views = depth_views(&shots);
+    let mut frames = posed_frames(&shots, &views, &boxes);
     let chair_in_b = frames[1]
         .objects
         .iter()
@@ -178,23 +193,8 @@ fn a_displaced_guide_recovers_nothing_from_another_surface() {
     let b = shoot([2.0, 0.2, 1.4], [1.5, 2.6, 0.5], &boxes);
     let run = |min_surface_agreement: f64, guide_border_px: f32| {
         let shots = [&a, &b];
-        let views: Vec<DepthView> = shots
-            .iter()
-            .map(|s| DepthView::new(W, H, &s.depth).expect("depth"))
-            .collect();
-        let root_from_world = a.pose.inverse();
-        let mut frames: Vec<FrameObjects> = shots
-            .iter()
-            .zip(&views)
-            .enumerate()
-            .map(|(i, (s, v))| FrameObjects {
-                index: 10 * i as u64,
-                intrinsics: k,
-                depth: *v,
-                root_from_camera: Some(root_from_world * s.pose),
-                objects: objects_from_instance_mask(&s.ids, v, &k, 5, labels(&boxes)),
-            })
-            .collect();
+        let views = depth_views(&shots);
+        let mut frames = posed_frames(&shots, &views, &boxes);
         // Frame A keeps only chair 1, moved by (1.0, 1.3, 0) m in the world, into the table
         // behind it; frame B has no detections at all.
         frames[0]
