@@ -116,6 +116,19 @@ pub struct AlignArgs {
     /// Loop pairs aligned per key frame for the pose-graph variant.
     #[arg(long, default_value_t = 0)]
     pub loop_pairs: usize,
+    /// View check: pairs of views checked per tree edge (0 = off; default as align.mst).
+    #[arg(long)]
+    pub view_check: Option<usize>,
+    /// View check: colour agreement below which a pair of views disagrees.
+    #[arg(long)]
+    pub view_colour: Option<f64>,
+    /// View check: share of disagreeing pairs that refuses an edge (1 = any agreeing pair
+    /// clears it).
+    #[arg(long)]
+    pub view_share: Option<f64>,
+    /// View check: tree edges refused at most.
+    #[arg(long)]
+    pub view_rounds: Option<usize>,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -261,6 +274,18 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 },
                 pose_graph_iterations: a.pose_graph,
                 loop_pairs_per_frame: a.loop_pairs,
+                view_check: {
+                    let d = sm_align::view_check::ViewCheckParams::default();
+                    sm_align::view_check::ViewCheckParams {
+                        pairs_per_edge: a.view_check.unwrap_or(d.pairs_per_edge),
+                        min_colour_ratio: a.view_colour.unwrap_or(d.min_colour_ratio),
+                        min_disagreeing_share: a.view_share.unwrap_or(d.min_disagreeing_share),
+                        ..d
+                    }
+                },
+                view_check_rounds: a
+                    .view_rounds
+                    .unwrap_or(sm_align::view_check::VIEW_CHECK_ROUNDS),
                 ..DirBenchOptions::default()
             };
             let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)

@@ -152,7 +152,7 @@ impl Default for BenchParams {
             fusion: FusionParams::default(),
             bridge: BridgeParams::default(),
             view_check: ViewCheckParams::default(),
-            view_check_rounds: 3,
+            view_check_rounds: crate::view_check::VIEW_CHECK_ROUNDS,
             pose_graph: PoseGraphParams::default(),
             oracle: Vec::new(),
         }

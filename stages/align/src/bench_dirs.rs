@@ -48,8 +48,11 @@ pub struct DirBenchOptions {
     /// `align.mst`'s triangle check ([`crate::tree::MstParams::verify_triangles`]).
     pub verify_triangles: usize,
     pub bridge: crate::bridge::BridgeParams,
-    /// Cross pairs per tree edge in the view check (0 = off).
-    pub view_check_pairs: usize,
+    /// The view check of tree edges (`pairs_per_edge` 0 = off) and its rounds.
+    pub view_check: crate::view_check::ViewCheckParams,
+    pub view_check_rounds: usize,
+    /// Dense depth refinement of each pair ([`crate::icp`]; `None`: matches only).
+    pub icp: Option<crate::icp::IcpParams>,
     /// Pose-graph iterations (0: the tree alone).
     pub pose_graph_iterations: usize,
     /// Loop pairs aligned per key frame for the pose graph.
@@ -67,7 +70,9 @@ impl Default for DirBenchOptions {
             xfeat: XFeatConfig::default(),
             verify_triangles: crate::tree::MstParams::default().verify_triangles,
             bridge: crate::bridge::BridgeParams::default(),
-            view_check_pairs: crate::view_check::ViewCheckParams::default().pairs_per_edge,
+            view_check: crate::view_check::ViewCheckParams::default(),
+            view_check_rounds: BenchParams::default().view_check_rounds,
+            icp: crate::pairwise::PairParams::default().icp,
             pose_graph_iterations: crate::pose_graph::PoseGraphParams::default().iterations,
             loop_pairs_per_frame: crate::pose_graph::PoseGraphParams::default()
                 .extra_pairs_per_frame,
@@ -177,7 +182,8 @@ pub fn bench_scene_dirs(
     };
     params.mst.verify_triangles = opts.verify_triangles;
     params.bridge = opts.bridge.clone();
-    params.view_check.pairs_per_edge = opts.view_check_pairs;
+    params.view_check = opts.view_check.clone();
+    params.view_check_rounds = opts.view_check_rounds;
     params.pose_graph.iterations = opts.pose_graph_iterations;
     params.pose_graph.extra_pairs_per_frame = opts.loop_pairs_per_frame;
     let noise = match opts.depth {
@@ -185,6 +191,7 @@ pub fn bench_scene_dirs(
         DepthChoice::Exact => DepthNoise::EXACT,
     };
     params.pair.depth_noise = noise;
+    params.pair.icp = opts.icp.clone();
     if let Some(r) = params.refine.as_mut() {
         r.depth_noise = noise;
     }

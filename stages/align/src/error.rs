@@ -47,9 +47,10 @@ pub enum PairFailure {
     },
     /// The pair joined the tree, but the views it put side by side contradict it (points
     /// of one side in front of the other side's surfaces, or on other colours).
-    #[error("views inconsistent: {disagreed} pairs of views through it disagree, none agrees (worst depth agreement {worst_depth_ratio:.2})")]
+    #[error("views inconsistent: {disagreed} pairs of views through it disagree, {agreed} agree (worst depth agreement {worst_depth_ratio:.2})")]
     ViewsInconsistent {
         disagreed: usize,
+        agreed: usize,
         worst_depth_ratio: f64,
     },
     /// The inputs are malformed (sizes disagree, NaN, ...).

@@ -18,6 +18,7 @@ pub mod consistency;
 pub mod error;
 pub mod footprint;
 pub mod fusion;
+pub mod icp;
 pub mod kabsch;
 pub mod level;
 pub mod matching;

@@ -9,6 +9,7 @@ use sm_messages::{CameraIntrinsics, Detections, Grounding};
 use crate::camera::{check_intrinsics, unproject, DepthView};
 use crate::consistency::{depth_consistency, label_consistency};
 use crate::error::PairFailure;
+use crate::icp::{refine_icp, IcpParams};
 use crate::kabsch::fit_rigid_weighted;
 use crate::reprojection::{refine_reprojection, ReprojectionParams};
 
@@ -131,6 +132,9 @@ pub struct PairParams {
     pub fallback_to_all_matches: bool,
     /// Refine the RANSAC transform on the pixels' reprojection error (`None`: Kabsch only).
     pub reprojection: Option<ReprojectionParams>,
+    /// Then refine it on the two depth maps ([`crate::icp`]; `None`: matches only). Kept
+    /// only when the matches still support it.
+    pub icp: Option<IcpParams>,
     /// The transform must put at least this share of each frame's comparable depth points on
     /// the other frame's surface rather than in front of it
     /// ([`crate::consistency::depth_consistency`]); 0 disables the check.
@@ -164,6 +168,7 @@ impl Default for PairParams {
             require_both_in_boxes: false,
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
+            icp: None,
             min_depth_consistency: 0.97,
             min_colour_consistency: 0.8,
             consistency_stride_px: 8,
@@ -332,6 +337,15 @@ fn align_correspondences(
             // Keep the refinement only if the 3D evidence still supports it.
             if let Ok(refined) = finish(corr, t, &judge) {
                 if refined.inliers as f64 >= 0.9 * out.inliers as f64 {
+                    out = refined;
+                }
+            }
+        }
+    }
+    if let Some(ip) = &params.icp {
+        if let Ok(fit) = refine_icp(a, b, out.b_from_a, &params.depth_noise, ip) {
+            if let Ok(refined) = finish(corr, fit.b_from_a, &judge) {
+                if refined.inliers as f64 >= ip.min_match_support * out.inliers as f64 {
                     out = refined;
                 }
             }

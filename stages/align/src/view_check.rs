@@ -14,6 +14,10 @@ use crate::error::{AlignError, PairFailure};
 use crate::pairwise::{DepthNoise, FrameView, PairAlignment};
 use crate::tree::{align_mst, Alignment, MstParams};
 
+/// Tree edges [`align_mst_view_checked`] may refuse (one per round) in the stage and the
+/// bench.
+pub const VIEW_CHECK_ROUNDS: usize = 6;
+
 /// Tuning of [`inconsistent_edges`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewCheckParams {
@@ -27,6 +31,9 @@ pub struct ViewCheckParams {
     pub min_colour_ratio: f64,
     /// Pixel stride of the consistency check.
     pub stride_px: usize,
+    /// An edge is blamed when at least two checked pairs through it disagree and they are
+    /// at least this share of the checked pairs through it (1.0: one agreeing pair clears it).
+    pub min_disagreeing_share: f64,
 }
 
 impl Default for ViewCheckParams {
@@ -35,8 +42,9 @@ impl Default for ViewCheckParams {
             pairs_per_edge: 4,
             min_comparable: 300,
             min_depth_ratio: 0.9,
-            min_colour_ratio: 0.7,
+            min_colour_ratio: 0.8,
             stride_px: 8,
+            min_disagreeing_share: 0.8,
         }
     }
 }
@@ -47,9 +55,10 @@ pub struct EdgeVerdict {
     /// Positions of the edge's frames.
     pub a: usize,
     pub b: usize,
-    /// Checked pairs of views whose tree path runs through the edge and disagree; there
-    /// are none that agree (those would clear it).
+    /// Checked pairs of views whose tree path runs through the edge and disagree, and
+    /// those that agree (too few to clear it).
     pub disagreed: usize,
+    pub agreed: usize,
     /// Lowest depth ratio among them.
     pub worst_depth_ratio: f64,
 }
@@ -102,13 +111,36 @@ fn path_edges(
     Some(out)
 }
 
-/// Tree edges that the views they put side by side contradict, most contradicted first.
+/// Whether an edge that `bad` checked pairs contradict and `good` pairs support is blamed.
+///
+/// In a symmetric room a look-alike pose can make a few overlapping views agree by chance
+/// (walls at right angles match walls), so a share below 1 lets a clear majority against an
+/// edge outvote them; two disagreeing pairs are always needed.
+fn blamed(bad: usize, good: usize, min_share: f64) -> bool {
+    bad >= 2 && bad as f64 >= min_share * (bad + good) as f64
+}
+
+/// Orders blamed edges least supported first: an edge no pair agrees with is refused
+/// before one that a few look-alike views agree with, however many pairs run through the
+/// latter (right edges next to a wrong one collect its disagreements too); then by count,
+/// then by the worst depth agreement.
+fn rank(verdicts: &mut [EdgeVerdict]) {
+    let share = |v: &EdgeVerdict| v.disagreed as f64 / (v.disagreed + v.agreed).max(1) as f64;
+    verdicts.sort_by(|x, y| {
+        share(y)
+            .total_cmp(&share(x))
+            .then(y.disagreed.cmp(&x.disagreed))
+            .then(x.worst_depth_ratio.total_cmp(&y.worst_depth_ratio))
+    });
+}
+
+/// Tree edges that the views they put side by side contradict, least supported first ([`rank`]).
 ///
 /// Pairs of aligned key frames that are not tree edges are checked in order of similarity
 /// (up to `pairs_per_edge` per edge in all): their relative pose composed through the tree
 /// must make their depth maps agree. A pair that disagrees implicates every edge on its tree
-/// path, one that agrees clears them, so an edge is blamed when at least two pairs through
-/// it disagree and none agrees; on a chain with one wrong link that is the link every
+/// path, one that agrees supports them, so an edge is blamed when at least two pairs
+/// through it disagree and they make `min_disagreeing_share` of its checked pairs; on a chain with one wrong link that is the link every
 /// disagreeing pair runs through. `views` are the key frames' views by position.
 pub fn inconsistent_edges(
     alignment: &Alignment,
@@ -176,19 +208,16 @@ pub fn inconsistent_edges(
         }
     }
     let mut out: Vec<EdgeVerdict> = (0..m)
-        .filter(|&k| bad[k] >= 2 && good[k] == 0)
+        .filter(|&k| blamed(bad[k], good[k], params.min_disagreeing_share))
         .map(|k| EdgeVerdict {
             a: alignment.edges[k].a,
             b: alignment.edges[k].b,
             disagreed: bad[k],
+            agreed: good[k],
             worst_depth_ratio: worst[k],
         })
         .collect();
-    out.sort_by(|x, y| {
-        y.disagreed
-            .cmp(&x.disagreed)
-            .then(x.worst_depth_ratio.total_cmp(&y.worst_depth_ratio))
-    });
+    rank(&mut out);
     out
 }
 
@@ -243,6 +272,7 @@ where
             (worst.a.min(worst.b), worst.a.max(worst.b)),
             PairFailure::ViewsInconsistent {
                 disagreed: worst.disagreed,
+                agreed: worst.agreed,
                 worst_depth_ratio: worst.worst_depth_ratio,
             },
         );
@@ -343,6 +373,40 @@ mod tests {
                 1.0 - 0.1 * (i as f64 - j as f64).abs()
             })
             .collect()
+    }
+
+    #[test]
+    fn an_edge_is_blamed_by_two_disagreeing_pairs_making_the_share() {
+        // A share of 1: any agreeing pair clears the edge.
+        assert!(blamed(2, 0, 1.0));
+        assert!(!blamed(9, 1, 1.0));
+        // A share of 0.75: nine against one is blamed, three against one is, two against one is not.
+        assert!(blamed(9, 1, 0.75));
+        assert!(blamed(3, 1, 0.75));
+        assert!(!blamed(2, 1, 0.75));
+        // One disagreeing pair is never enough, whatever the share.
+        assert!(!blamed(1, 0, 0.5));
+        assert!(!blamed(0, 0, 0.0));
+    }
+
+    #[test]
+    fn the_edge_no_view_supports_ranks_before_a_busier_supported_one() {
+        let v = |a, disagreed, agreed, worst| EdgeVerdict {
+            a,
+            b: a + 1,
+            disagreed,
+            agreed,
+            worst_depth_ratio: worst,
+        };
+        let mut out = vec![
+            v(0, 9, 1, 0.2),
+            v(2, 3, 0, 0.5),
+            v(4, 3, 0, 0.1),
+            v(6, 4, 0, 0.9),
+        ];
+        rank(&mut out);
+        let order: Vec<usize> = out.iter().map(|e| e.a).collect();
+        assert_eq!(order, vec![6, 4, 2, 0]);
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--view-check PAIRS] [--pose-graph ITERATIONS] [--loop-pairs N] [--key-frame-list
+//! [--bridge-gap FRAMES] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--key-frame-list
 //! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
@@ -71,7 +71,28 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                 i += 1;
             }
             "--view-check" => {
-                opts.view_check_pairs = value(i)?.parse().context("--view-check")?;
+                opts.view_check.pairs_per_edge = value(i)?.parse().context("--view-check")?;
+                i += 1;
+            }
+            "--view-colour" => {
+                opts.view_check.min_colour_ratio = value(i)?.parse().context("--view-colour")?;
+                i += 1;
+            }
+            "--icp" => {
+                opts.icp = match value(i)?.as_str() {
+                    "on" => Some(sm_align::icp::IcpParams::default()),
+                    "off" => None,
+                    v => bail!("--icp must be on or off, got {v}"),
+                };
+                i += 1;
+            }
+            "--view-rounds" => {
+                opts.view_check_rounds = value(i)?.parse().context("--view-rounds")?;
+                i += 1;
+            }
+            "--view-share" => {
+                opts.view_check.min_disagreeing_share =
+                    value(i)?.parse().context("--view-share")?;
                 i += 1;
             }
             "--pose-graph" => {

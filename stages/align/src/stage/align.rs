@@ -23,10 +23,7 @@ use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairAlignme
 use crate::pose_graph::{refine_with_loops, PoseGraphParams};
 use crate::reprojection::ReprojectionParams;
 use crate::tree::{align_sequential, Alignment, MstParams};
-use crate::view_check::{align_mst_view_checked, ViewCheckParams};
-
-/// Tree edges refused by the view check before the tree is kept as it is.
-const VIEW_CHECK_ROUNDS: usize = 3;
+use crate::view_check::{align_mst_view_checked, ViewCheckParams, VIEW_CHECK_ROUNDS};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -58,6 +55,12 @@ pub struct AlignParams {
     /// `align.mst` only.
     pub view_check: Option<i64>,
     /// `align.mst` only.
+    pub view_check_colour: Option<f64>,
+    /// `align.mst` only.
+    pub view_check_share: Option<f64>,
+    /// `align.mst` only.
+    pub view_check_rounds: Option<i64>,
+    /// `align.mst` only.
     pub pose_graph: Option<bool>,
 }
 
@@ -75,6 +78,8 @@ struct Aligner {
     mst: MstParams,
     bridge: BridgeParams,
     view_check: ViewCheckParams,
+    /// Tree edges the view check may refuse before the tree is kept as it is.
+    view_check_rounds: usize,
     pose_graph: PoseGraphParams,
 }
 
@@ -120,6 +125,35 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
     })
 }
 
+/// The view check's parameters and rounds (`align.mst`; off when `view_check` is absent).
+fn view_check_params(p: &AlignParams) -> anyhow::Result<(ViewCheckParams, usize)> {
+    let d = ViewCheckParams::default();
+    let count = |name: &str, v: Option<i64>, default: usize| match v {
+        Some(v) => usize::try_from(v)
+            .map_err(|_| anyhow::anyhow!("parameter {name} must be >= 0, got {v}")),
+        None => Ok(default),
+    };
+    let share = |name: &str, v: Option<f64>, default: f64| match v {
+        Some(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        Some(v) => Err(anyhow::anyhow!(
+            "parameter {name} must lie in [0, 1], got {v}"
+        )),
+        None => Ok(default),
+    };
+    let check = ViewCheckParams {
+        pairs_per_edge: count("view_check", p.view_check, 0)?,
+        min_colour_ratio: share("view_check_colour", p.view_check_colour, d.min_colour_ratio)?,
+        min_disagreeing_share: share(
+            "view_check_share",
+            p.view_check_share,
+            d.min_disagreeing_share,
+        )?,
+        ..d
+    };
+    let rounds = count("view_check_rounds", p.view_check_rounds, VIEW_CHECK_ROUNDS)?;
+    Ok((check, rounds))
+}
+
 impl Aligner {
     fn new(p: AlignParams, method: Method) -> anyhow::Result<Self> {
         let pair = pair_params(&p)?;
@@ -141,14 +175,7 @@ impl Aligner {
             },
             None => BridgeParams::off(),
         };
-        let view_check = ViewCheckParams {
-            pairs_per_edge: match p.view_check {
-                Some(v) => usize::try_from(v)
-                    .map_err(|_| anyhow::anyhow!("parameter view_check must be >= 0, got {v}"))?,
-                None => 0,
-            },
-            ..ViewCheckParams::default()
-        };
+        let (view_check, view_check_rounds) = view_check_params(&p)?;
         let pose_graph = PoseGraphParams {
             iterations: if p.pose_graph.unwrap_or(false) {
                 PoseGraphParams::default().iterations
@@ -171,6 +198,7 @@ impl Aligner {
             mst,
             bridge,
             view_check,
+            view_check_rounds,
             pose_graph,
         })
     }
@@ -427,7 +455,7 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
                 &views,
                 &pair.depth_noise,
                 &a.view_check,
-                VIEW_CHECK_ROUNDS,
+                a.view_check_rounds,
                 &mut align_one,
             ),
             Method::Sequential => align_sequential(&frames, &similarity, &mut align_one),
@@ -624,6 +652,34 @@ mod tests {
         assert_eq!(p.bridge_gap, None);
         assert_eq!(p.view_check, None);
         assert_eq!(p.pose_graph, None);
+    }
+
+    #[test]
+    fn view_check_parameters_are_the_library_defaults_and_refused_out_of_range_by_name() {
+        let (check, rounds) = view_check_params(
+            &serde_json::from_value::<AlignParams>(defaults(&ALIGN_MST)).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(check, ViewCheckParams::default());
+        assert_eq!(rounds, VIEW_CHECK_ROUNDS);
+        let with = |key: &str, value: serde_json::Value| {
+            let mut v = defaults(&ALIGN_MST);
+            v[key] = value;
+            let p: AlignParams = serde_json::from_value(v).unwrap();
+            view_check_params(&p).map(|_| ()).unwrap_err().to_string()
+        };
+        assert_eq!(
+            with("view_check_colour", 1.2.into()),
+            "parameter view_check_colour must lie in [0, 1], got 1.2"
+        );
+        assert_eq!(
+            with("view_check_share", (-0.5).into()),
+            "parameter view_check_share must lie in [0, 1], got -0.5"
+        );
+        assert_eq!(
+            with("view_check_rounds", (-1).into()),
+            "parameter view_check_rounds must be >= 0, got -1"
+        );
     }
 
     #[test]

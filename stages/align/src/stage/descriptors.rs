@@ -100,7 +100,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 18] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 23] = concat(
+const MST_PARAMS: [ParamDecl; 26] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -125,7 +125,25 @@ const MST_PARAMS: [ParamDecl; 23] = concat(
             "view_check",
             ParamType::Int,
             Some("4"),
-            "pairs of aligned key frames checked per tree edge, most similar first, by the depth and colour agreement of their pose through the tree; the edge that disagreeing pairs implicate and no agreeing pair clears is refused and the tree rebuilt, up to 3 times (0 = off, the paper's tree)",
+            "pairs of aligned key frames checked per tree edge, most similar first, by the depth and colour agreement of their pose through the tree; the edge that disagreeing pairs implicate (see view_check_share) is refused and the tree rebuilt, up to view_check_rounds times (0 = off, the paper's tree)",
+        ),
+        ParamDecl::new(
+            "view_check_colour",
+            ParamType::Float,
+            Some("0.8"),
+            "a checked pair of views disagrees when fewer of its depth-agreeing points than this share also agree in colour",
+        ),
+        ParamDecl::new(
+            "view_check_share",
+            ParamType::Float,
+            Some("0.8"),
+            "an edge is refused when at least two checked pairs through it disagree and they are at least this share of the checked pairs through it (1.0 = any agreeing pair clears it); the least supported edge goes first",
+        ),
+        ParamDecl::new(
+            "view_check_rounds",
+            ParamType::Int,
+            Some("6"),
+            "tree edges the view check may refuse, one per round, before the tree is kept",
         ),
         ParamDecl::new(
             "pose_graph",
