@@ -10,13 +10,19 @@
 
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
 
-use crate::camera::{in_image, project, unproject};
+use sm_messages::CameraIntrinsics;
+
+use crate::camera::{in_image, project, unproject, DepthView};
 use crate::pairwise::{DepthNoise, FrameView};
 
 /// Tuning of [`refine_icp`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct IcpParams {
-    /// Pixel stride over frame a's depth map.
+    /// Both depth maps are first averaged over cells of this many pixels square (1 = as
+    /// they are). Structured-light depth at 4 m is off by a decimetre per pixel; a plane
+    /// through 5 x 5 such pixels points anywhere, through 5 x 5 cells it is degrees true.
+    pub cell_px: usize,
+    /// Stride over frame a's (averaged) depth map.
     pub stride_px: usize,
     /// Association distance per round (metres); one Gauss-Newton step per round, the
     /// last distance repeated until the step is below `converged_step`.
@@ -37,7 +43,7 @@ pub struct IcpParams {
     /// a bigger move means the association slid along look-alike surfaces.
     pub max_rotation_deg: f64,
     pub max_translation_m: f64,
-    /// Pixel spacing of the 5 x 5 patch that gives frame b's surface plane.
+    /// Spacing (in averaged cells) of the 5 x 5 patch that gives frame b's surface plane.
     pub normal_offset_px: usize,
     /// The caller keeps the refinement only if the matches' inliers under it are at least
     /// this share of those under the start.
@@ -47,16 +53,17 @@ pub struct IcpParams {
 impl Default for IcpParams {
     fn default() -> Self {
         Self {
-            stride_px: 6,
+            cell_px: 8,
+            stride_px: 1,
             max_distance_m: vec![0.5, 0.3, 0.2, 0.12, 0.08, 0.05],
-            extra_steps: 6,
+            extra_steps: 10,
             min_points: 400,
             max_direction_sigma_m: 0.02,
             max_free_directions: 3,
-            converged_step: 1e-5,
+            converged_step: 2e-3,
             max_rotation_deg: 8.0,
             max_translation_m: 0.4,
-            normal_offset_px: 4,
+            normal_offset_px: 1,
             min_match_support: 0.7,
         }
     }
@@ -229,11 +236,95 @@ fn constrained_step(
     Some((dm * y, free))
 }
 
+/// Depth averaged over `cell` x `cell` pixel blocks, with the intrinsics of the smaller
+/// image. A block's value is the mean of its valid pixels within 10 % of their median
+/// (so a block straddling a foreground edge takes the side most of it shows); blocks
+/// less than half valid are holes.
+pub fn block_depth(view: &FrameView, cell: usize) -> (CameraIntrinsics, Vec<f32>) {
+    let cell = cell.max(1);
+    let (w, h) = (view.depth.width() / cell, view.depth.height() / cell);
+    let k = view.intrinsics;
+    let c = cell as f64;
+    let small = CameraIntrinsics {
+        fx: k.fx / c,
+        fy: k.fy / c,
+        cx: (k.cx + 0.5) / c - 0.5,
+        cy: (k.cy + 0.5) / c - 0.5,
+        width: w as u32,
+        height: h as u32,
+    };
+    let mut out = vec![0f32; w * h];
+    let mut vals: Vec<f64> = Vec::with_capacity(cell * cell);
+    for by in 0..h {
+        for bx in 0..w {
+            vals.clear();
+            for y in by * cell..(by + 1) * cell {
+                for x in bx * cell..(bx + 1) * cell {
+                    if let Some(z) = view.depth.at(x, y) {
+                        vals.push(z);
+                    }
+                }
+            }
+            if 2 * vals.len() < cell * cell {
+                continue;
+            }
+            vals.sort_by(f64::total_cmp);
+            let med = vals[vals.len() / 2];
+            let (sum, n) = vals
+                .iter()
+                .filter(|&&z| (z - med).abs() <= 0.1 * med)
+                .fold((0.0, 0usize), |(s, n), &z| (s + z, n + 1));
+            if n > 0 {
+                out[by * w + bx] = (sum / n as f64) as f32;
+            }
+        }
+    }
+    (small, out)
+}
+
 /// Refines `b_from_a` so that frame a's depth points lie on frame b's surfaces, in the
 /// directions those surfaces constrain. Refused ([`IcpRefusal`]) when the overlap is too small, more than
 /// `max_free_directions` are unconstrained, the fit does not converge, or it moved
 /// further than a refinement may.
 pub fn refine_icp(
+    a: &FrameView,
+    b: &FrameView,
+    b_from_a: Isometry3<f64>,
+    noise: &DepthNoise,
+    params: &IcpParams,
+) -> Result<IcpFit, IcpRefusal> {
+    if params.cell_px <= 1 {
+        return refine_on(a, b, b_from_a, noise, params);
+    }
+    let (ka, da) = block_depth(a, params.cell_px);
+    let (kb, db) = block_depth(b, params.cell_px);
+    fn coarse(k: CameraIntrinsics, d: &[f32]) -> Result<FrameView<'_>, IcpRefusal> {
+        Ok(FrameView {
+            intrinsics: k,
+            depth: DepthView::new(k.width, k.height, d)
+                .map_err(|_| IcpRefusal::TooFewPoints { points: 0 })?,
+            boxes: &[],
+            rgb: None,
+            labelled: &[],
+        })
+    }
+    // Averaging n pixels divides their independent noise by sqrt(n).
+    let c = params.cell_px as f64;
+    let averaged = DepthNoise {
+        abs_m: noise.abs_m / c,
+        rel: noise.rel / c,
+        quad_per_m: noise.quad_per_m / c,
+    };
+    refine_on(
+        &coarse(ka, &da)?,
+        &coarse(kb, &db)?,
+        b_from_a,
+        &averaged,
+        params,
+    )
+}
+
+fn refine_on(
     a: &FrameView,
     b: &FrameView,
     b_from_a: Isometry3<f64>,
@@ -314,8 +405,6 @@ pub enum IcpRefusal {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::DepthView;
-    use sm_messages::CameraIntrinsics;
 
     const K: CameraIntrinsics = CameraIntrinsics {
         fx: 120.0,
@@ -402,6 +491,7 @@ mod tests {
     /// The test images are 160 x 120: finer grid and normals than the default's for 640 x 480.
     fn params() -> IcpParams {
         IcpParams {
+            cell_px: 1,
             stride_px: 2,
             normal_offset_px: 1,
             ..IcpParams::default()
