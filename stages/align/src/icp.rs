@@ -419,15 +419,23 @@ mod tests {
     /// table-sized box on the floor, seen from `world_from_camera`; `walls` false leaves
     /// only the floor.
     fn room_depth(world_from_camera: &Isometry3<f64>, walls: bool) -> Vec<f32> {
+        room_depth_seen_by(&K, world_from_camera, walls)
+    }
+
+    fn room_depth_seen_by(
+        k: &CameraIntrinsics,
+        world_from_camera: &Isometry3<f64>,
+        walls: bool,
+    ) -> Vec<f32> {
         let (lo, hi) = ([-3.0, -1.5, -2.0], [3.0, 1.5, 4.0]);
         let (clo, chi) = ([1.2, 0.7, 0.8], [2.2, 1.5, 1.8]);
         let c = world_from_camera.translation.vector;
-        let mut out = Vec::with_capacity((K.width * K.height) as usize);
-        for v in 0..K.height {
-            for u in 0..K.width {
+        let mut out = Vec::with_capacity((k.width * k.height) as usize);
+        for v in 0..k.height {
+            for u in 0..k.width {
                 let d_cam = Vector3::new(
-                    (f64::from(u) - K.cx) / K.fx,
-                    (f64::from(v) - K.cy) / K.fy,
+                    (f64::from(u) - k.cx) / k.fx,
+                    (f64::from(v) - k.cy) / k.fy,
                     1.0,
                 );
                 let d = world_from_camera.rotation * d_cam;
@@ -578,6 +586,97 @@ mod tests {
             refine_icp(&view(&da), &view(&db), start, &DepthNoise::EXACT, &strict),
             Err(IcpRefusal::Unconstrained { free: 3 })
         );
+    }
+
+    #[test]
+    fn blocks_average_noise_away_and_keep_to_one_side_of_an_edge() {
+        // 16 x 8 pixels: a wall at 4 m with +-15 cm quantised noise on the left block,
+        // a block half at 1 m and half at 3 m on the right.
+        let k = CameraIntrinsics {
+            fx: 10.0,
+            fy: 10.0,
+            cx: 7.5,
+            cy: 3.5,
+            width: 16,
+            height: 8,
+        };
+        let mut d = vec![0f32; 16 * 8];
+        for y in 0..8 {
+            for x in 0..8 {
+                d[y * 16 + x] = 4.0 + if (x + y) % 2 == 0 { 0.15 } else { -0.15 };
+            }
+            for x in 8..16 {
+                d[y * 16 + x] = if x < 13 { 1.0 } else { 3.0 };
+            }
+        }
+        let v = FrameView {
+            intrinsics: k,
+            depth: DepthView::new(16, 8, &d).unwrap(),
+            boxes: &[],
+            rgb: None,
+            labelled: &[],
+        };
+        let (small, z) = block_depth(&v, 8);
+        assert_eq!((small.width, small.height), (2, 1));
+        assert!((small.fx - 1.25).abs() < 1e-12 && (small.cx - 0.5).abs() < 1e-12);
+        assert!((z[0] - 4.0).abs() < 1e-4, "{z:?}");
+        // Five of eight columns are at 1 m: the block is the near side, not 1.6 m between.
+        assert!((z[1] - 1.0).abs() < 1e-4, "{z:?}");
+    }
+
+    #[test]
+    fn averaged_cells_refine_a_tilted_start_on_decimetre_noise() {
+        let k = CameraIntrinsics {
+            fx: 525.0,
+            fy: 525.0,
+            cx: 319.5,
+            cy: 239.5,
+            width: 640,
+            height: 480,
+        };
+        let (wa, wb) = (camera(-0.3, 35.0), camera(0.3, 50.0));
+        // Noise of a structured-light sensor at these ranges: uniform within +-3 % of z
+        // (+-12 cm at 4 m), from a fixed linear congruential sequence.
+        let mut seed = 12345u64;
+        let mut noisy = |w: &Isometry3<f64>| {
+            room_depth_seen_by(&k, w, true)
+                .into_iter()
+                .map(|z| {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+                    if z > 0.0 {
+                        z * (1.0 + 0.06 * (u as f32 - 0.5))
+                    } else {
+                        z
+                    }
+                })
+                .collect::<Vec<f32>>()
+        };
+        let (da, db) = (noisy(&wa), noisy(&wb));
+        fn view_k(k: CameraIntrinsics, d: &[f32]) -> FrameView<'_> {
+            FrameView {
+                intrinsics: k,
+                depth: DepthView::new(640, 480, d).unwrap(),
+                boxes: &[],
+                rgb: None,
+                labelled: &[],
+            }
+        }
+        let truth = wb.inverse() * wa;
+        let start = tilt(truth, 4.0, 0.10);
+        let noise = DepthNoise::STRUCTURED_LIGHT;
+        let fit = refine_icp(
+            &view_k(k, &da),
+            &view_k(k, &db),
+            start,
+            &noise,
+            &IcpParams::default(),
+        )
+        .unwrap();
+        let (r, t) = error(&truth, &fit.b_from_a);
+        assert!(r < 0.5 && t < 0.03, "{r} deg, {t} m: {fit:?}");
     }
 
     #[test]
