@@ -18,6 +18,7 @@ use super::held::{depth_header, depth_view, rgb_image, Held};
 use super::matcher::{MatcherParams, StageMatcher};
 use crate::bridge::{bridge_unaligned, BridgeParams, Bridging};
 use crate::error::{AlignError, PairFailure};
+use crate::icp::IcpParams;
 use crate::kabsch::to_mat4;
 use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairAlignment, PairParams};
 use crate::pose_graph::{refine_with_loops, PoseGraphParams};
@@ -43,6 +44,7 @@ pub struct AlignParams {
     pub fallback_to_all_matches: bool,
     pub box_margin_px: f64,
     pub reprojection: bool,
+    pub icp: bool,
     pub min_depth_consistency: f64,
     pub min_colour_consistency: f64,
     pub min_label_consistency: f64,
@@ -118,6 +120,7 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
         fallback_to_all_matches: p.fallback_to_all_matches,
         box_margin_px: p.box_margin_px as f32,
         reprojection: p.reprojection.then(ReprojectionParams::default),
+        icp: p.icp.then(IcpParams::default),
         min_depth_consistency: p.min_depth_consistency,
         min_colour_consistency: p.min_colour_consistency,
         min_label_consistency: p.min_label_consistency,

@@ -64,7 +64,7 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 13] = [
+const PAIR_PARAMS: [ParamDecl; 14] = [
     ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection"),
     ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
     ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.8"), "share of those surface points whose colours must match too (0 = off)"),
@@ -78,6 +78,7 @@ const PAIR_PARAMS: [ParamDecl; 13] = [
     ParamDecl::new("fallback_to_all_matches", ParamType::Bool, Some("true"), "retry with all matches when those in boxes do not align the pair"),
     ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches"),
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
+    ParamDecl::new("icp", ParamType::Bool, Some("true"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment)"),
 ];
 
 const fn concat<const A: usize, const B: usize, const N: usize>(
@@ -99,8 +100,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 18] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 26] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 19] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 27] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
