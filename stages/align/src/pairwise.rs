@@ -133,7 +133,8 @@ pub struct PairParams {
     /// Refine the RANSAC transform on the pixels' reprojection error (`None`: Kabsch only).
     pub reprojection: Option<ReprojectionParams>,
     /// Then refine it on the two depth maps ([`crate::icp`]; `None`: matches only, the
-    /// paper's alignment). Kept only when the matches still support it.
+    /// paper's alignment). Kept only when the matches still support it. Off by default:
+    /// it halves the worst pose errors but the demo's counts got worse (README).
     pub icp: Option<IcpParams>,
     /// The transform must put at least this share of each frame's comparable depth points on
     /// the other frame's surface rather than in front of it
@@ -168,7 +169,7 @@ impl Default for PairParams {
             require_both_in_boxes: false,
             fallback_to_all_matches: true,
             reprojection: Some(ReprojectionParams::default()),
-            icp: Some(IcpParams::default()),
+            icp: None,
             min_depth_consistency: 0.97,
             min_colour_consistency: 0.8,
             consistency_stride_px: 8,
