@@ -71,7 +71,7 @@ impl Default for DirBenchOptions {
             verify_triangles: crate::tree::MstParams::default().verify_triangles,
             bridge: crate::bridge::BridgeParams::default(),
             view_check: crate::view_check::ViewCheckParams::default(),
-            view_check_rounds: BenchParams::default().view_check_rounds,
+            view_check_rounds: crate::view_check::VIEW_CHECK_ROUNDS,
             icp: crate::pairwise::PairParams::default().icp,
             pose_graph_iterations: crate::pose_graph::PoseGraphParams::default().iterations,
             loop_pairs_per_frame: crate::pose_graph::PoseGraphParams::default()

@@ -298,6 +298,8 @@ pub fn refine_icp(
     }
     let (ka, da) = block_depth(a, params.cell_px);
     let (kb, db) = block_depth(b, params.cell_px);
+    // The only way the averaged map is not a valid view is an image smaller than one cell:
+    // no cells, so no points.
     fn coarse(k: CameraIntrinsics, d: &[f32]) -> Result<FrameView<'_>, IcpRefusal> {
         Ok(FrameView {
             intrinsics: k,
@@ -487,9 +489,14 @@ mod tests {
     }
 
     fn view(depth: &[f32]) -> FrameView<'_> {
+        view_of(K, depth)
+    }
+
+    /// A depth-only view (no boxes, pixels or labels: ICP reads none of them).
+    fn view_of(k: CameraIntrinsics, depth: &[f32]) -> FrameView<'_> {
         FrameView {
-            intrinsics: K,
-            depth: DepthView::new(K.width, K.height, depth).unwrap(),
+            intrinsics: k,
+            depth: DepthView::new(k.width, k.height, depth).unwrap(),
             boxes: &[],
             rgb: None,
             labelled: &[],
@@ -609,14 +616,7 @@ mod tests {
                 d[y * 16 + x] = if x < 13 { 1.0 } else { 3.0 };
             }
         }
-        let v = FrameView {
-            intrinsics: k,
-            depth: DepthView::new(16, 8, &d).unwrap(),
-            boxes: &[],
-            rgb: None,
-            labelled: &[],
-        };
-        let (small, z) = block_depth(&v, 8);
+        let (small, z) = block_depth(&view_of(k, &d), 8);
         assert_eq!((small.width, small.height), (2, 1));
         assert!((small.fx - 1.25).abs() < 1e-12 && (small.cx - 0.5).abs() < 1e-12);
         assert!((z[0] - 4.0).abs() < 1e-4, "{z:?}");
@@ -655,21 +655,12 @@ mod tests {
                 .collect::<Vec<f32>>()
         };
         let (da, db) = (noisy(&wa), noisy(&wb));
-        fn view_k(k: CameraIntrinsics, d: &[f32]) -> FrameView<'_> {
-            FrameView {
-                intrinsics: k,
-                depth: DepthView::new(640, 480, d).unwrap(),
-                boxes: &[],
-                rgb: None,
-                labelled: &[],
-            }
-        }
         let truth = wb.inverse() * wa;
         let start = tilt(truth, 4.0, 0.10);
         let noise = DepthNoise::STRUCTURED_LIGHT;
         let fit = refine_icp(
-            &view_k(k, &da),
-            &view_k(k, &db),
+            &view_of(k, &da),
+            &view_of(k, &db),
             start,
             &noise,
             &IcpParams::default(),
