@@ -129,6 +129,13 @@ pub struct AlignArgs {
     /// View check: tree edges refused at most.
     #[arg(long)]
     pub view_rounds: Option<usize>,
+    /// Refine each pair by depth ICP (as align.mst's `icp`).
+    #[arg(long, default_value = "off", value_parser = ["on", "off"])]
+    pub icp: String,
+    /// With --icp on: refuse a pair whose ICP keeps less than this share of the matches'
+    /// inliers (as align.mst's `icp_refuse_below`; 0 = never).
+    #[arg(long, default_value_t = 0.0)]
+    pub icp_refuse_below: f64,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -286,6 +293,10 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 view_check_rounds: a
                     .view_rounds
                     .unwrap_or(sm_align::view_check::VIEW_CHECK_ROUNDS),
+                icp: (a.icp == "on").then(|| sm_align::icp::IcpParams {
+                    refuse_below_support: a.icp_refuse_below,
+                    ..sm_align::icp::IcpParams::default()
+                }),
                 ..DirBenchOptions::default()
             };
             let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)

@@ -274,6 +274,8 @@ pub struct EdgeReport {
     /// [`crate::consistency::depth_consistency`] of the measured transform.
     pub depth_consistency: f64,
     pub colour_consistency: f64,
+    /// What the depth ICP did to this pair (`off` when it was not asked for).
+    pub icp: String,
 }
 
 fn edge_reports(
@@ -281,6 +283,7 @@ fn edge_reports(
     gt: &[(u64, Isometry3<f64>)],
     views: &[FrameView],
     params: &PairParams,
+    pairs: &HashMap<(usize, usize), Result<PairAlignment, PairFailure>>,
 ) -> Vec<EdgeReport> {
     let pose = |p: usize| gt.get(p).map(|(_, t)| *t);
     alignment
@@ -306,6 +309,10 @@ fn edge_reports(
                 translation_error_m: d.translation.vector.norm(),
                 depth_consistency: c.ratio(),
                 colour_consistency: c.colour_ratio(),
+                icp: match pairs.get(&(e.a, e.b)).or_else(|| pairs.get(&(e.b, e.a))) {
+                    Some(Ok(p)) => p.icp.to_string(),
+                    _ => "unknown".into(),
+                },
             })
         })
         .collect()
@@ -620,7 +627,7 @@ pub fn run_scene(
         up_source: fusion.levelling.source.to_string(),
         floor_area_m2: memory.room.as_ref().and_then(|r| r.floor_area_m2),
         gt_floor_area_m2: scene.gt_floor_area_m2,
-        mst_edges: edge_reports(&mst, &gt, &views, &params.pair),
+        mst_edges: edge_reports(&mst, &gt, &views, &params.pair, &cache.results),
         mst_failed: mst
             .attempts
             .iter()

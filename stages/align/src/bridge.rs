@@ -354,6 +354,7 @@ mod tests {
                 candidates: 200,
                 rmse_m: 0.01,
                 box_filtered: false,
+                icp: Default::default(),
             })
         }
     }

@@ -53,6 +53,11 @@ pub enum PairFailure {
         agreed: usize,
         worst_depth_ratio: f64,
     },
+    /// The depth maps' own fit (ICP from the matches' transform) converged to a transform
+    /// that keeps almost none of the matches' inliers: the two kinds of evidence point at
+    /// different poses, so neither is trusted.
+    #[error("depth and matches disagree: the depth fit keeps {kept} of {had} match inliers")]
+    DepthMatchConflict { kept: u32, had: u32 },
     /// The inputs are malformed (sizes disagree, NaN, ...).
     #[error("invalid pair input: {0}")]
     InvalidInput(String),
@@ -68,6 +73,7 @@ impl PairFailure {
             PairFailure::Degenerate(_) => "degenerate",
             PairFailure::CycleInconsistent { .. } => "cycle_inconsistent",
             PairFailure::ViewsInconsistent { .. } => "views_inconsistent",
+            PairFailure::DepthMatchConflict { .. } => "depth_match_conflict",
             PairFailure::InvalidInput(_) => "invalid_input",
         }
     }

@@ -6,6 +6,7 @@ use std::collections::{BTreeSet, HashSet};
 use nalgebra::Point3;
 use sm_memory::{Memory, MemoryObject, OrientedBox, RoomExtent, MEMORY_VERSION};
 
+use crate::carve::{carve, BoxView, CarveParams};
 use crate::error::AlignError;
 use crate::footprint::oriented_box;
 use crate::kabsch::to_mat4;
@@ -67,6 +68,16 @@ pub struct FusionParams {
     /// default: on the 20 evaluation layouts it fixed one count and improved another but
     /// broke an appearance order and a size (README, Evaluation).
     pub drop_mostly_recovered: bool,
+    /// A recovered view does not keep two same-label objects apart. Two detections of a
+    /// label in one frame are two objects (the detector suppressed duplicates), so objects
+    /// that share a frame are not merged; but refinement recovers an object in a frame
+    /// where the detector's box of it sat too far from the projection (poses a little off),
+    /// and that recovery then shares the frame with the detector's own view of the object.
+    /// On: only frames where both objects have a detector view keep them apart.
+    pub recoveries_share_frames: bool,
+    /// Points of a fused object that its views' boxes contradict are dropped before its
+    /// box is fitted ([`crate::carve`]; `min_share` 0 = off).
+    pub carve: CarveParams,
 }
 
 impl Default for FusionParams {
@@ -89,6 +100,8 @@ impl Default for FusionParams {
             copy_fraction: 0.75,
             copy_cell_m: 0.06,
             drop_mostly_recovered: false,
+            recoveries_share_frames: false,
+            carve: CarveParams::default(),
         }
     }
 }
@@ -128,6 +141,8 @@ struct Cluster {
     lo: [f64; 3],
     hi: [f64; 3],
     frames: BTreeSet<u64>,
+    /// Frames with a member the detector found (not a recovery).
+    detected_frames: BTreeSet<u64>,
     members: Vec<(u64, usize)>,
     recovered: usize,
 }
@@ -190,6 +205,7 @@ impl Cluster {
         self.world.extend(other.world);
         self.root.extend(other.root);
         self.frames.extend(other.frames);
+        self.detected_frames.extend(other.detected_frames);
         self.members.extend(other.members);
         self.recovered += other.recovered;
         self.refresh(p);
@@ -286,9 +302,15 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
             let Some((lo, hi)) = padded_bounds(&world, params.trim, params.min_extent_m) else {
                 continue;
             };
+            let recovered = o.recovered_from.is_some();
             let mut best: Option<(usize, f64)> = None;
             for (ci, c) in clusters.iter().enumerate() {
-                if c.label != o.label || c.frames.contains(&f.index) {
+                let apart = if params.recoveries_share_frames {
+                    !recovered && c.detected_frames.contains(&f.index)
+                } else {
+                    c.frames.contains(&f.index)
+                };
+                if c.label != o.label || apart {
                     continue;
                 }
                 let ov = overlap((&lo, &hi), (&c.lo, &c.hi), params.merge_margin_m);
@@ -303,8 +325,13 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
                 lo,
                 hi,
                 frames: BTreeSet::from([f.index]),
+                detected_frames: if recovered {
+                    BTreeSet::new()
+                } else {
+                    BTreeSet::from([f.index])
+                },
                 members: vec![(f.index, oi)],
-                recovered: usize::from(o.recovered_from.is_some()),
+                recovered: usize::from(recovered),
             };
             match best {
                 Some((ci, _)) => clusters[ci].absorb(single, params),
@@ -322,8 +349,13 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
         'outer: for i in 0..clusters.len() {
             for j in i + 1..clusters.len() {
                 let (a, b) = (&clusters[i], &clusters[j]);
+                let apart = if params.recoveries_share_frames {
+                    !a.detected_frames.is_disjoint(&b.detected_frames)
+                } else {
+                    !a.frames.is_disjoint(&b.frames)
+                };
                 if a.label == b.label
-                    && a.frames.is_disjoint(&b.frames)
+                    && !apart
                     && overlap((&a.lo, &a.hi), (&b.lo, &b.hi), params.merge_margin_m)
                         >= params.min_overlap
                 {
@@ -335,6 +367,32 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
         let Some((i, j)) = pair else { break };
         let other = clusters.swap_remove(j);
         clusters[i].absorb(other, params);
+    }
+    if params.carve.min_share > 0.0 {
+        let by_index: std::collections::HashMap<u64, &FrameObjects> =
+            frames.iter().map(|f| (f.index, f)).collect();
+        for c in &mut clusters {
+            let views: Vec<BoxView> = c
+                .members
+                .iter()
+                .filter_map(|&(fi, oi)| {
+                    let frame = *by_index.get(&fi)?;
+                    Some(BoxView {
+                        frame,
+                        bbox: frame.objects.get(oi)?.bbox,
+                    })
+                })
+                .collect();
+            let keep = carve(&c.root, &views, &params.carve);
+            if keep.iter().all(|k| *k) {
+                continue;
+            }
+            let mut flags = keep.iter();
+            c.root.retain(|_| flags.next().copied().unwrap_or(true));
+            let mut flags = keep.iter();
+            c.world.retain(|_| flags.next().copied().unwrap_or(true));
+            c.refresh(params);
+        }
     }
     if params.copy_fraction > 0.0 {
         drop_label_copies(&mut clusters, params);
@@ -526,6 +584,8 @@ impl Fusion {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::objects::ObservedObject;
+    use nalgebra::Isometry3;
 
     /// A cluster of `label` from points, seen in `views` frames.
     fn cluster(label: &str, points: Vec<Point3<f64>>, views: u64) -> Cluster {
@@ -536,6 +596,7 @@ mod tests {
             lo: [0.0; 3],
             hi: [0.0; 3],
             frames: (0..views).collect(),
+            detected_frames: (0..views).collect(),
             members: Vec::new(),
             recovered: 0,
         }
@@ -609,6 +670,64 @@ mod tests {
         drop_mostly_recovered(&mut clusters);
         assert_eq!(labels(&clusters), ["table", "bed"]);
         assert_eq!(clusters[0].members.len(), 4, "the detected table stays");
+    }
+
+    /// Two key frames 0.5 m apart looking down +z at a table top 2 m away; in the second,
+    /// refinement also recovered the table 3 cm off (its box sat too far from the
+    /// detector's to count as detected).
+    fn table_views(recovered_from: Option<u64>) -> (Vec<f32>, Vec<Vec<ObservedObject>>) {
+        let depth = vec![2.0f32; 16 * 12];
+        let view = |dx: f64, rec: Option<u64>| ObservedObject {
+            label: "table".into(),
+            score: 1.0,
+            bbox: [0.0, 0.0, 8.0, 8.0],
+            points_in_camera: slab(-0.4 + dx, -0.3, 0.8, 0.6, 2.0),
+            recovered_from: rec,
+        };
+        let objects = vec![
+            vec![view(0.0, None)],
+            vec![view(-0.5, None), view(-0.47, recovered_from)],
+        ];
+        (depth, objects)
+    }
+
+    fn fused_tables(recovered_from: Option<u64>, share: bool) -> usize {
+        let (depth, objects) = table_views(recovered_from);
+        let frames: Vec<FrameObjects> = objects
+            .into_iter()
+            .enumerate()
+            .map(|(i, objects)| FrameObjects {
+                index: i as u64 * 10,
+                intrinsics: sm_messages::CameraIntrinsics {
+                    fx: 10.0,
+                    fy: 10.0,
+                    cx: 7.5,
+                    cy: 5.5,
+                    width: 16,
+                    height: 12,
+                },
+                depth: crate::camera::DepthView::new(16, 12, &depth).expect("depth"),
+                root_from_camera: Some(Isometry3::translation(0.5 * i as f64, 0.0, 0.0)),
+                objects,
+            })
+            .collect();
+        let params = FusionParams {
+            up: UpSource::CameraMean,
+            min_views: 1,
+            recoveries_share_frames: share,
+            ..FusionParams::default()
+        };
+        let fusion = fuse_objects(&frames, &params).expect("fusion");
+        fusion.objects.iter().filter(|o| o.label == "table").count()
+    }
+
+    #[test]
+    fn a_recovered_view_does_not_keep_one_object_apart() {
+        // The old rule: the shared frame splits the table in two.
+        assert_eq!(fused_tables(Some(0), false), 2);
+        assert_eq!(fused_tables(Some(0), true), 1);
+        // Two detections of a label in one frame stay two objects either way.
+        assert_eq!(fused_tables(None, true), 2);
     }
 
     #[test]

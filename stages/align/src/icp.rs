@@ -48,6 +48,9 @@ pub struct IcpParams {
     /// The caller keeps the refinement only if the matches' inliers under it are at least
     /// this share of those under the start.
     pub min_match_support: f64,
+    /// The caller refuses the pair when a converged refinement keeps fewer than this share
+    /// of the matches' inliers (0: never; the matches' transform is kept instead).
+    pub refuse_below_support: f64,
 }
 
 impl Default for IcpParams {
@@ -65,6 +68,7 @@ impl Default for IcpParams {
             max_translation_m: 0.4,
             normal_offset_px: 1,
             min_match_support: 0.7,
+            refuse_below_support: 0.0,
         }
     }
 }

@@ -14,6 +14,7 @@ pub mod bench;
 pub mod bench_dirs;
 pub mod bridge;
 pub mod camera;
+pub mod carve;
 pub mod consistency;
 pub mod error;
 pub mod footprint;

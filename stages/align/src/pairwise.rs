@@ -9,7 +9,7 @@ use sm_messages::{CameraIntrinsics, Detections, Grounding};
 use crate::camera::{check_intrinsics, unproject, DepthView};
 use crate::consistency::{depth_consistency, label_consistency};
 use crate::error::PairFailure;
-use crate::icp::{refine_icp, IcpParams};
+use crate::icp::{refine_icp, IcpParams, IcpRefusal};
 use crate::kabsch::fit_rigid_weighted;
 use crate::reprojection::{refine_reprojection, ReprojectionParams};
 
@@ -190,6 +190,46 @@ pub struct PairAlignment {
     pub rmse_m: f64,
     /// Whether the box filter was applied (false when it fell back to all matches).
     pub box_filtered: bool,
+    /// What the depth refinement did, so that a benchmark can say why a wrong edge stayed.
+    pub icp: IcpOutcome,
+}
+
+/// What [`crate::icp::refine_icp`] did to one pair.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum IcpOutcome {
+    /// ICP was not asked for.
+    #[default]
+    Off,
+    /// The pair's transform is ICP's; it moved the start this much.
+    Applied {
+        rotation_deg: f64,
+        translation_m: f64,
+        points: usize,
+    },
+    /// ICP kept the start, for this reason.
+    Refused(IcpRefusal),
+    /// ICP's transform kept too few of the matches' inliers, so the matches' one stayed.
+    LostMatches { kept: u32, had: u32 },
+}
+
+impl std::fmt::Display for IcpOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            IcpOutcome::Off => write!(f, "off"),
+            IcpOutcome::Applied {
+                rotation_deg,
+                translation_m,
+                points,
+            } => write!(
+                f,
+                "applied: moved {rotation_deg:.2} deg, {translation_m:.3} m on {points} points"
+            ),
+            IcpOutcome::Refused(r) => write!(f, "refused: {r:?}"),
+            IcpOutcome::LostMatches { kept, had } => {
+                write!(f, "refused: kept {kept} of {had} match inliers")
+            }
+        }
+    }
 }
 
 /// Boxes of a frame's detections whose label is a target or cue of the question (paper
@@ -344,13 +384,37 @@ fn align_correspondences(
         }
     }
     if let Some(ip) = &params.icp {
-        if let Ok(fit) = refine_icp(a, b, out.b_from_a, &params.depth_noise, ip) {
-            if let Ok(refined) = finish(corr, fit.b_from_a, &judge) {
-                if refined.inliers as f64 >= ip.min_match_support * out.inliers as f64 {
-                    out = refined;
+        let start = out.b_from_a;
+        out.icp = match refine_icp(a, b, start, &params.depth_noise, ip) {
+            Err(r) => IcpOutcome::Refused(r),
+            Ok(fit) => {
+                let kept = finish(corr, fit.b_from_a, &judge);
+                let kept_inliers = kept.as_ref().map_or(0, |r| r.inliers);
+                match kept {
+                    Ok(refined)
+                        if refined.inliers as f64 >= ip.min_match_support * out.inliers as f64 =>
+                    {
+                        let moved = start.inverse() * fit.b_from_a;
+                        out = refined;
+                        IcpOutcome::Applied {
+                            rotation_deg: moved.rotation.angle().to_degrees(),
+                            translation_m: moved.translation.vector.norm(),
+                            points: fit.points,
+                        }
+                    }
+                    _ if (kept_inliers as f64) < ip.refuse_below_support * out.inliers as f64 => {
+                        return Err(PairFailure::DepthMatchConflict {
+                            kept: kept_inliers,
+                            had: out.inliers,
+                        });
+                    }
+                    _ => IcpOutcome::LostMatches {
+                        kept: kept_inliers,
+                        had: out.inliers,
+                    },
                 }
             }
-        }
+        };
     }
     out.box_filtered = false;
     if params.min_depth_consistency > 0.0 || params.min_colour_consistency > 0.0 {
@@ -645,5 +709,6 @@ fn finish(
         candidates: corr.len() as u32,
         rmse_m: (sq / inliers.len() as f64).sqrt(),
         box_filtered: false,
+        icp: IcpOutcome::Off,
     })
 }

@@ -637,6 +637,7 @@ mod tests {
             candidates: 200,
             rmse_m: c.rmse_m,
             box_filtered: false,
+            icp: Default::default(),
         };
         let extra = [
             measured(&gt, 0, 2, Isometry3::identity()),

@@ -20,14 +20,17 @@ pub struct RoomParams {
     pub trim: f64,
     /// Orientation search step about the up axis, degrees.
     pub yaw_step_deg: f64,
-    /// When > 0, each wall is moved to the densest `wall_bin_m` bin within this distance
-    /// inside the trimmed extreme on its side: depth noise and a slightly misaligned view
+    /// When > 0, each wall is moved inward from the trimmed extreme on its side, to the wall
+    /// itself, searched within this distance: depth noise and a slightly misaligned view
     /// spread a thin tail outward that the quantile follows (about +10 % of area on the
-    /// rendered layouts). Off by default: where few key frames saw a far wall, the densest
-    /// bin was an object's face instead (a 29.5 m² room measured 19.3 m²), an error far
-    /// worse than the bias.
+    /// rendered layouts). The wall is the density peak reached by climbing inward from the
+    /// outermost `wall_bin_m` bin whose density is at least `wall_min_density` of the
+    /// window's densest bin: the tail is sparse, the wall dense, and a far wall that few key
+    /// frames saw is still outermost even when an object's face nearer in is denser (the
+    /// densest bin alone, `wall_min_density` = 1, measured a 29.5 m² room 19.3 m²).
     pub wall_window_m: f64,
     pub wall_bin_m: f64,
+    pub wall_min_density: f64,
 }
 
 impl Default for RoomParams {
@@ -37,8 +40,9 @@ impl Default for RoomParams {
             max_depth_m: 8.0,
             trim: 0.01,
             yaw_step_deg: 1.0,
-            wall_window_m: 0.0,
+            wall_window_m: 1.0,
             wall_bin_m: 0.05,
+            wall_min_density: 0.4,
         }
     }
 }
@@ -110,21 +114,22 @@ pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Foo
         let v: Vec<f64> = xy.iter().map(|p| -s * p[0] + c * p[1]).collect();
         for (axis, values) in [(0, &u), (1, &v)] {
             let (qlo, qhi, w) = (lo[axis], hi[axis], params.wall_window_m);
-            let near_lo: Vec<f64> = values
+            // Distances inward from each trimmed extreme.
+            let in_lo: Vec<f64> = values
                 .iter()
-                .copied()
-                .filter(|&x| x >= qlo && x <= qlo + w)
+                .map(|&x| x - qlo)
+                .filter(|&d| (0.0..=w).contains(&d))
                 .collect();
-            let near_hi: Vec<f64> = values
+            let in_hi: Vec<f64> = values
                 .iter()
-                .copied()
-                .filter(|&x| x <= qhi && x >= qhi - w)
+                .map(|&x| qhi - x)
+                .filter(|&d| (0.0..=w).contains(&d))
                 .collect();
-            if let Some(x) = densest(&near_lo, params.wall_bin_m) {
-                lo[axis] = x;
+            if let Some(d) = wall_depth(&in_lo, w, params.wall_bin_m, params.wall_min_density) {
+                lo[axis] = qlo + d;
             }
-            if let Some(x) = densest(&near_hi, params.wall_bin_m) {
-                hi[axis] = x;
+            if let Some(d) = wall_depth(&in_hi, w, params.wall_bin_m, params.wall_min_density) {
+                hi[axis] = qhi - d;
             }
         }
     }
@@ -138,21 +143,30 @@ pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Foo
     })
 }
 
-/// Centre of the densest `bin`-wide bin of `values`.
-fn densest(values: &[f64], bin: f64) -> Option<f64> {
-    let first = values.iter().copied().reduce(f64::min)?;
-    let last = values.iter().copied().reduce(f64::max)?;
-    let bins = (((last - first) / bin).floor() as usize + 1).min(100_000);
-    let mut counts = vec![0usize; bins];
-    for x in values {
-        let k = (((x - first) / bin).floor() as usize).min(bins - 1);
-        counts[k] += 1;
+/// How far inward from the trimmed extreme the wall lies, from `inward` (distances in
+/// `[0, window]`): the density peak climbed to from the outermost bin at least `min_density`
+/// of the densest (bins lightly smoothed). `None` with too few points to judge.
+fn wall_depth(inward: &[f64], window: f64, bin: f64, min_density: f64) -> Option<f64> {
+    if inward.len() < 50 || bin <= 0.0 {
+        return None;
     }
-    let (k, _) = counts
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0)))?;
-    Some(first + (k as f64 + 0.5) * bin)
+    let bins = ((window / bin).floor() as usize + 1).min(100_000);
+    let mut counts = vec![0.0f64; bins];
+    for &d in inward {
+        counts[((d / bin).floor() as usize).min(bins - 1)] += 1.0;
+    }
+    let smooth: Vec<f64> = (0..bins)
+        .map(|i| {
+            let at = |j: Option<usize>| j.and_then(|j| counts.get(j)).copied().unwrap_or(0.0);
+            0.25 * (at(i.checked_sub(1)) + 2.0 * counts[i] + at(Some(i + 1)))
+        })
+        .collect();
+    let peak = smooth.iter().copied().fold(0.0, f64::max);
+    let mut i = smooth.iter().position(|&c| c >= min_density * peak)?;
+    while i + 1 < bins && smooth[i + 1] >= smooth[i] {
+        i += 1;
+    }
+    Some((i as f64 + 0.5) * bin)
 }
 
 #[cfg(test)]
@@ -211,16 +225,75 @@ mod tests {
             .map(|p| Point3::new(p.x + 0.25, p.y, p.z))
             .collect();
         pts.extend(stray);
-        let window = RoomParams {
-            wall_window_m: 0.35,
-            ..RoomParams::default()
-        };
-        let f = room_footprint(&pts, &window).unwrap();
+        let f = room_footprint(&pts, &RoomParams::default()).unwrap();
         let (a, b) = (f.size[0].max(f.size[1]), f.size[0].min(f.size[1]));
         assert!((a - 5.0).abs() < 0.06 && (b - 4.0).abs() < 0.06, "{f:?}");
         // The trimmed extreme alone follows the stray view out.
-        let plain = room_footprint(&pts, &RoomParams::default()).unwrap();
+        let plain = room_footprint(&pts, &QUANTILE_ONLY).unwrap();
         assert!(plain.size[0].max(plain.size[1]) > 5.2, "{plain:?}");
+    }
+
+    const QUANTILE_ONLY: RoomParams = RoomParams {
+        stride_px: 16,
+        max_depth_m: 8.0,
+        trim: 0.01,
+        yaw_step_deg: 1.0,
+        wall_window_m: 0.0,
+        wall_bin_m: 0.05,
+        wall_min_density: 0.4,
+    };
+
+    /// Walls of a `w x l` room whose points are spread along each wall's normal by a depth
+    /// noise that grows towards the tail (a few far readings 0.3 m out).
+    fn noisy_walls(w: f64, l: f64) -> Vec<Point3<f64>> {
+        let mut pts = walls(w, l, 0.0, 0.0, 0.0);
+        let mut k = 0u64;
+        for p in pts.iter_mut() {
+            // Deterministic spread in [-0.1, 0.1] m, plus an outward tail on every 12th point.
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let mut d = ((k >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.2;
+            if (k >> 40).is_multiple_of(12) {
+                d = d.abs() + 0.2;
+            }
+            if (p.x.abs() - w / 2.0).abs() < 1e-9 {
+                p.x += d * p.x.signum();
+            } else {
+                p.y += d * p.y.signum();
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn the_noise_tail_outside_the_walls_is_not_room() {
+        let pts = noisy_walls(5.0, 4.0);
+        let plain = room_footprint(&pts, &QUANTILE_ONLY).unwrap();
+        let f = room_footprint(&pts, &RoomParams::default()).unwrap();
+        let truth = 5.0 * 4.0;
+        assert!(plain.area_m2 > 1.05 * truth, "{plain:?}");
+        assert!((f.area_m2 - truth).abs() < 0.03 * truth, "{f:?}");
+    }
+
+    #[test]
+    fn a_far_wall_few_views_saw_beats_a_denser_face_in_front_of_it() {
+        // The +x wall seen by few frames (every other point), a wardrobe face 0.6 m in front
+        // of it twice as dense as that wall.
+        let mut pts: Vec<Point3<f64>> = walls(5.0, 4.0, 0.0, 0.0, 0.0)
+            .into_iter()
+            .enumerate()
+            .filter(|(i, p)| (p.x - 2.5).abs() > 1e-9 || i % 8 < 4)
+            .map(|(_, p)| p)
+            .collect();
+        for i in 0..=120 {
+            for z in [0.3, 0.8, 1.2, 1.7] {
+                pts.push(Point3::new(1.9, -1.2 + 0.02 * i as f64, z));
+            }
+        }
+        let f = room_footprint(&pts, &RoomParams::default()).unwrap();
+        let (a, b) = (f.size[0].max(f.size[1]), f.size[0].min(f.size[1]));
+        assert!((a - 5.0).abs() < 0.06 && (b - 4.0).abs() < 0.06, "{f:?}");
     }
 
     #[test]

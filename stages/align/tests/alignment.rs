@@ -200,6 +200,7 @@ fn exact(truth: &[Isometry3<f64>], a: usize, b: usize) -> PairAlignment {
         candidates: 120,
         rmse_m: 0.01,
         box_filtered: true,
+        icp: Default::default(),
     }
 }
 

@@ -86,6 +86,38 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                 };
                 i += 1;
             }
+            "--icp-min-points" => {
+                let n = value(i)?
+                    .parse()
+                    .context("--icp-min-points takes a count")?;
+                match opts.icp.as_mut() {
+                    Some(ip) => ip.min_points = n,
+                    None => bail!("--icp-min-points needs --icp on before it"),
+                }
+                i += 1;
+            }
+            "--icp-max-move" => {
+                let v = value(i)?;
+                let (deg, m) = v
+                    .split_once(',')
+                    .and_then(|(d, m)| Some((d.parse().ok()?, m.parse().ok()?)))
+                    .with_context(|| format!("--icp-max-move takes DEG,METRES, got {v}"))?;
+                match opts.icp.as_mut() {
+                    Some(ip) => (ip.max_rotation_deg, ip.max_translation_m) = (deg, m),
+                    None => bail!("--icp-max-move needs --icp on before it"),
+                }
+                i += 1;
+            }
+            "--icp-refuse-below" => {
+                let share = value(i)?
+                    .parse()
+                    .context("--icp-refuse-below takes a share")?;
+                match opts.icp.as_mut() {
+                    Some(ip) => ip.refuse_below_support = share,
+                    None => bail!("--icp-refuse-below needs --icp on before it"),
+                }
+                i += 1;
+            }
             "--view-rounds" => {
                 opts.view_check_rounds = value(i)?.parse().context("--view-rounds")?;
                 i += 1;

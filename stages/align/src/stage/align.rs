@@ -45,6 +45,7 @@ pub struct AlignParams {
     pub box_margin_px: f64,
     pub reprojection: bool,
     pub icp: bool,
+    pub icp_refuse_below: f64,
     pub min_depth_consistency: f64,
     pub min_colour_consistency: f64,
     pub min_label_consistency: f64,
@@ -103,6 +104,7 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
         ("min_depth_consistency", p.min_depth_consistency),
         ("min_colour_consistency", p.min_colour_consistency),
         ("min_label_consistency", p.min_label_consistency),
+        ("icp_refuse_below", p.icp_refuse_below),
     ] {
         anyhow::ensure!(
             v.is_finite() && v >= 0.0,
@@ -120,7 +122,10 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
         fallback_to_all_matches: p.fallback_to_all_matches,
         box_margin_px: p.box_margin_px as f32,
         reprojection: p.reprojection.then(ReprojectionParams::default),
-        icp: p.icp.then(IcpParams::default),
+        icp: p.icp.then(|| IcpParams {
+            refuse_below_support: p.icp_refuse_below,
+            ..IcpParams::default()
+        }),
         min_depth_consistency: p.min_depth_consistency,
         min_colour_consistency: p.min_colour_consistency,
         min_label_consistency: p.min_label_consistency,

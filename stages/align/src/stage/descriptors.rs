@@ -64,7 +64,7 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 14] = [
+const PAIR_PARAMS: [ParamDecl; 15] = [
     ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection"),
     ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
     ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.8"), "share of those surface points whose colours must match too (0 = off)"),
@@ -79,6 +79,7 @@ const PAIR_PARAMS: [ParamDecl; 14] = [
     ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches"),
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
     ParamDecl::new("icp", ParamType::Bool, Some("false"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment; measured in the README)"),
+    ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)"),
 ];
 
 const fn concat<const A: usize, const B: usize, const N: usize>(
@@ -100,8 +101,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 19] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 27] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 20] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 28] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -173,7 +174,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 12] = [
+const REFINE_ONLY: [ParamDecl; 14] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -246,9 +247,21 @@ const REFINE_ONLY: [ParamDecl; 12] = [
         Some("false"),
         "drop an object with more recovered than detected views, when its label has another object",
     ),
+    ParamDecl::new(
+        "recoveries_share_frames",
+        ParamType::Bool,
+        Some("false"),
+        "a frame keeps two same-label objects apart only when the detector saw both in it (a recovered view does not)",
+    ),
+    ParamDecl::new(
+        "carve_share",
+        ParamType::Float,
+        Some("0"),
+        "keep an object's point only when this share of its views that see it have it inside their detection box (0 = off)",
+    ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 17] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 19] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

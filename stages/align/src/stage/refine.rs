@@ -17,6 +17,7 @@ use sm_runtime::{recv_any, InputPort, OutputOptions, PortOptions, Stage, StageCo
 
 use super::held::{depth_header, depth_view, rgb_image, Held};
 use super::matcher::{oracle_provenance, MatcherParams, StageMatcher};
+use crate::carve::CarveParams;
 use crate::error::AlignError;
 use crate::fusion::{fuse_objects, Fusion, FusionParams};
 use crate::kabsch::from_mat4;
@@ -48,6 +49,8 @@ pub struct RefineStageParams {
     pub min_views: i64,
     pub copy_fraction: f64,
     pub drop_mostly_recovered: bool,
+    pub recoveries_share_frames: bool,
+    pub carve_share: f64,
 }
 
 pub struct RefineGeometry {
@@ -87,9 +90,19 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         "parameter copy_fraction must lie in [0, 1], got {}",
         p.copy_fraction
     );
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&p.carve_share),
+        "parameter carve_share must lie in [0, 1], got {}",
+        p.carve_share
+    );
     let fusion = FusionParams {
+        carve: CarveParams {
+            min_share: p.carve_share,
+            ..CarveParams::default()
+        },
         copy_fraction: p.copy_fraction,
         drop_mostly_recovered: p.drop_mostly_recovered,
+        recoveries_share_frames: p.recoveries_share_frames,
         min_overlap: p.min_overlap,
         merge_margin_m: p.merge_margin_m,
         up,
