@@ -91,6 +91,44 @@ pub fn min_area_rectangle(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2], f6
     Some((centre, size, yaw))
 }
 
+/// Yaw (in `[0, π/2)`, 1° steps) of the smallest rectangle holding the points between the
+/// `trim` and `1 - trim` quantiles of both of its axes. The hull's rectangle follows every
+/// stray point on the outline (a mask's spill onto the wall beside a bathtub turns its box
+/// by 20–30°); the trimmed one follows the bulk.
+pub fn trimmed_yaw(points: &[[f64; 2]], trim: f64) -> Option<f64> {
+    if points.is_empty() {
+        return None;
+    }
+    let (mut u, mut v) = (
+        Vec::with_capacity(points.len()),
+        Vec::with_capacity(points.len()),
+    );
+    let mut best: Option<(f64, f64)> = None;
+    for k in 0..90 {
+        let yaw = f64::from(k).to_radians();
+        let (s, c) = yaw.sin_cos();
+        u.clear();
+        v.clear();
+        for q in points {
+            u.push(c * q[0] + s * q[1]);
+            v.push(-s * q[0] + c * q[1]);
+        }
+        let span = |w: &mut Vec<f64>| {
+            let n = w.len() - 1;
+            let lo = ((n as f64) * trim).round() as usize;
+            let hi = ((n as f64) * (1.0 - trim)).round() as usize;
+            let a = *w.select_nth_unstable_by(lo, f64::total_cmp).1;
+            let b = *w.select_nth_unstable_by(hi.max(lo), f64::total_cmp).1;
+            b - a
+        };
+        let area = span(&mut u) * span(&mut v);
+        if best.is_none_or(|(a, _)| area < a) {
+            best = Some((area, yaw));
+        }
+    }
+    best.map(|(_, yaw)| yaw)
+}
+
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     let i = ((sorted.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
     sorted[i]
@@ -101,11 +139,14 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// from above are mostly top surface: their few side points are what reaches down). Points far from the footprint's
 /// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
 /// bleeding at the object's silhouette, and a hull would keep every one of them.
+///
+/// `yaw_trim` > 0 takes the yaw from [`trimmed_yaw`] with that trim instead of the hull.
 pub fn oriented_box(
     points: &[Point3<f64>],
     min_extent_m: f64,
     trim: f64,
     bottom_trim: f64,
+    yaw_trim: f64,
 ) -> Option<OrientedBox> {
     let pts: Vec<&Point3<f64>> = points
         .iter()
@@ -134,7 +175,11 @@ pub fn oriented_box(
     let xy: Vec<[f64; 2]> = keep.iter().map(|p| [p.x, p.y]).collect();
     // The hull gives the orientation; the extents come from percentiles along its axes, so
     // that depth noise at the silhouette does not inflate the box.
-    let (_, _, yaw) = min_area_rectangle(&xy)?;
+    let yaw = if yaw_trim > 0.0 {
+        trimmed_yaw(&xy, yaw_trim)?
+    } else {
+        min_area_rectangle(&xy)?.2
+    };
     let (s, c) = yaw.sin_cos();
     let mut u: Vec<f64> = xy.iter().map(|q| c * q[0] + s * q[1]).collect();
     let mut v: Vec<f64> = xy.iter().map(|q| -s * q[0] + c * q[1]).collect();
@@ -185,7 +230,7 @@ mod tests {
                 ));
             }
         }
-        let b = oriented_box(&pts, 0.01, 0.0, 0.0).expect("box");
+        let b = oriented_box(&pts, 0.01, 0.0, 0.0, 0.0).expect("box");
         assert!((b.yaw - yaw).abs() < 1e-6, "yaw {}", b.yaw);
         assert!(
             (b.size[0] - 1.2).abs() < 1e-6 && (b.size[1] - 0.5).abs() < 1e-6,
@@ -194,6 +239,39 @@ mod tests {
         );
         assert!((b.centre[0] - 2.0).abs() < 1e-6 && (b.centre[1] - 1.0).abs() < 1e-6);
         assert!((b.centre[2] - 0.3).abs() < 1e-6 && (b.size[2] - 0.6).abs() < 1e-6);
+    }
+
+    #[test]
+    fn trimmed_yaw_ignores_a_spill_that_turns_the_hull() {
+        // A 1.6 x 0.7 m bathtub top at yaw 0.3 and a thin 0.6 m spill running diagonally
+        // out of one corner (4 % of the points).
+        let yaw = 0.3f64;
+        let (s, c) = yaw.sin_cos();
+        let mut pts = Vec::new();
+        for i in 0..=40 {
+            for j in 0..=17 {
+                let (u, v) = (-0.8 + 0.04 * i as f64, -0.35 + 0.04 * j as f64);
+                pts.push(Point3::new(c * u - s * v, s * u + c * v, 0.5));
+            }
+        }
+        for k in 0..30 {
+            let t = 0.02 * k as f64;
+            let (u, v) = (0.8 + t * 0.7, 0.35 + t * 0.7);
+            pts.push(Point3::new(c * u - s * v, s * u + c * v, 0.5));
+        }
+        let err = |b: &OrientedBox| {
+            let d = (b.yaw - yaw).rem_euclid(std::f64::consts::FRAC_PI_2);
+            d.min(std::f64::consts::FRAC_PI_2 - d).to_degrees()
+        };
+        let hull = oriented_box(&pts, 0.01, 0.05, 0.0, 0.0).expect("box");
+        let trimmed = oriented_box(&pts, 0.01, 0.05, 0.0, 0.05).expect("box");
+        assert!(err(&hull) > 5.0, "hull yaw {:.1} deg off", err(&hull));
+        assert!(
+            err(&trimmed) <= 2.0,
+            "trimmed yaw {:.1} deg off",
+            err(&trimmed)
+        );
+        assert!((trimmed.size[0] - 1.6).abs() < 0.1 && (trimmed.size[1] - 0.7).abs() < 0.1);
     }
 
     #[test]

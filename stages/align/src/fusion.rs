@@ -33,6 +33,9 @@ pub struct FusionParams {
     pub box_trim: f64,
     /// Fraction of points ignored at the bottom of the box.
     pub box_bottom_trim: f64,
+    /// > 0: the box's yaw is the trimmed rectangle's ([`crate::footprint::trimmed_yaw`],
+    /// this fraction per side) rather than the hull's.
+    pub box_yaw_trim: f64,
     /// Detections with fewer points are ignored.
     pub min_points: usize,
     /// Points kept per fused object (evenly strided).
@@ -88,6 +91,7 @@ impl Default for FusionParams {
             merge_margin_m: 0.1,
             box_trim: 0.03,
             box_bottom_trim: 0.005,
+            box_yaw_trim: 0.0,
             snap_to_floor_m: 0.35,
             trim: 0.05,
             min_points: 10,
@@ -410,8 +414,13 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
     }
     let mut objects = Vec::new();
     for c in clusters {
-        let Some(mut bbox) = oriented_box(&c.world, 0.01, params.box_trim, params.box_bottom_trim)
-        else {
+        let Some(mut bbox) = oriented_box(
+            &c.world,
+            0.01,
+            params.box_trim,
+            params.box_bottom_trim,
+            params.box_yaw_trim,
+        ) else {
             continue;
         };
         let bottom = bbox.centre[2] - 0.5 * bbox.size[2];

@@ -258,16 +258,46 @@ fn appearance_order(
         firsts.push((first, c.clone()));
     }
     firsts.sort_by_key(|(f, _)| *f);
-    let order: Vec<String> = firsts.into_iter().map(|(_, c)| c).collect();
+    let order: Vec<String> = firsts.iter().map(|(_, c)| c.clone()).collect();
     let computed = order.join(", ");
-    choose(choices, &computed, |text| {
-        let listed: Vec<&str> = text
+    if choices.is_empty() {
+        return choose(choices, &computed, |_| false);
+    }
+    // Each option is charged, for every pair of categories it orders against the memory's
+    // first sightings, the frames between those sightings: the exact order costs 0, and
+    // so does any order of categories first seen in the same key frame (the memory cannot
+    // tell them apart). A multiple-choice question gets the cheapest option rather than no
+    // answer when the memory's order (one early fragment, a key frame missed) is in none.
+    let first_of = |name: &str| {
+        firsts
+            .iter()
+            .find(|(_, c)| same_category(c, name))
+            .map(|(f, _)| *f)
+    };
+    let cost = |text: &str| -> Option<u64> {
+        let listed: Vec<u64> = text
             .split(',')
             .map(str::trim)
             .filter(|s| !s.is_empty())
-            .collect();
-        listed.len() == order.len() && listed.iter().zip(&order).all(|(a, b)| same_category(a, b))
-    })
+            .map(first_of)
+            .collect::<Option<_>>()?;
+        if listed.len() != order.len() {
+            return None;
+        }
+        let mut total = 0;
+        for i in 0..listed.len() {
+            for j in i + 1..listed.len() {
+                total += listed[i].saturating_sub(listed[j]);
+            }
+        }
+        Some(total)
+    };
+    choices
+        .iter()
+        .filter_map(|c| cost(&c.text).map(|k| (k, c)))
+        .min_by_key(|(k, c)| (*k, c.letter))
+        .map(|(_, c)| letter(c))
+        .ok_or(AnswerError::NoMatchingOption { computed })
 }
 
 fn route(

@@ -168,6 +168,21 @@ fn appearance_order_uses_first_seen_frames() {
 }
 
 #[test]
+fn appearance_order_takes_the_nearest_option_when_none_is_exact() {
+    // chair 5, bed 10, tv 25, sofa 40: no option has that order. B swaps bed and chair
+    // (5 frames apart), C swaps tv and sofa (15 apart), D swaps chair and sofa (35 apart,
+    // and everything between): B is nearest.
+    let q = "What will be the first-time appearance order of the following categories in the video: bed, tv, chair, sofa?";
+    let o = [
+        "A. sofa, tv, bed, chair",
+        "B. bed, chair, tv, sofa",
+        "C. chair, bed, sofa, tv",
+        "D. sofa, bed, tv, chair",
+    ];
+    assert_eq!(ask(q, &o), Parsed::Letter('B'));
+}
+
+#[test]
 fn route_planning_turns() {
     // tv (5,4) facing sofa (5,0): heading -y. At the sofa, the bed (0,0) is at -90° → turn
     // right; heading -x. At the bed, the table (2.5,2) is at -141.3° → turn back.

@@ -174,7 +174,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 14] = [
+const REFINE_ONLY: [ParamDecl; 15] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -259,9 +259,15 @@ const REFINE_ONLY: [ParamDecl; 14] = [
         Some("0"),
         "keep an object's point only when this share of its views that see it have it inside their detection box (0 = off)",
     ),
+    ParamDecl::new(
+        "box_yaw_trim",
+        ParamType::Float,
+        Some("0"),
+        "> 0: an object box's yaw is that of the smallest rectangle holding its points between this quantile and its complement on both axes (0 = the hull's minimum-area rectangle)",
+    ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 19] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 20] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

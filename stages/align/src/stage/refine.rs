@@ -51,6 +51,7 @@ pub struct RefineStageParams {
     pub drop_mostly_recovered: bool,
     pub recoveries_share_frames: bool,
     pub carve_share: f64,
+    pub box_yaw_trim: f64,
 }
 
 pub struct RefineGeometry {
@@ -95,7 +96,13 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         "parameter carve_share must lie in [0, 1], got {}",
         p.carve_share
     );
+    anyhow::ensure!(
+        (0.0..0.5).contains(&p.box_yaw_trim),
+        "parameter box_yaw_trim must lie in [0, 0.5), got {}",
+        p.box_yaw_trim
+    );
     let fusion = FusionParams {
+        box_yaw_trim: p.box_yaw_trim,
         carve: CarveParams {
             min_share: p.carve_share,
             ..CarveParams::default()
