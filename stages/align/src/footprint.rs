@@ -140,7 +140,8 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
 /// bleeding at the object's silhouette, and a hull would keep every one of them.
 ///
-/// `yaw_trim` > 0 takes the yaw from [`trimmed_yaw`] with that trim instead of the hull.
+/// A positive `yaw_trim` takes the yaw from [`trimmed_yaw`] with that trim instead of the
+/// hull.
 pub fn oriented_box(
     points: &[Point3<f64>],
     min_extent_m: f64,

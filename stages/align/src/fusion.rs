@@ -33,8 +33,8 @@ pub struct FusionParams {
     pub box_trim: f64,
     /// Fraction of points ignored at the bottom of the box.
     pub box_bottom_trim: f64,
-    /// > 0: the box's yaw is the trimmed rectangle's ([`crate::footprint::trimmed_yaw`],
-    /// this fraction per side) rather than the hull's.
+    /// When positive, the box's yaw is the trimmed rectangle's
+    /// ([`crate::footprint::trimmed_yaw`], this fraction per side) rather than the hull's.
     pub box_yaw_trim: f64,
     /// Detections with fewer points are ignored.
     pub min_points: usize,
