@@ -91,7 +91,7 @@ impl Default for FusionParams {
             merge_margin_m: 0.1,
             box_trim: 0.03,
             box_bottom_trim: 0.005,
-            box_yaw_trim: 0.0,
+            box_yaw_trim: 0.05,
             snap_to_floor_m: 0.35,
             trim: 0.05,
             min_points: 10,

@@ -262,7 +262,7 @@ const REFINE_ONLY: [ParamDecl; 15] = [
     ParamDecl::new(
         "box_yaw_trim",
         ParamType::Float,
-        Some("0"),
+        Some("0.05"),
         "> 0: an object box's yaw is that of the smallest rectangle holding its points between this quantile and its complement on both axes (0 = the hull's minimum-area rectangle)",
     ),
 ];
