@@ -90,10 +90,7 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                 let n = value(i)?
                     .parse()
                     .context("--icp-min-points takes a count")?;
-                match opts.icp.as_mut() {
-                    Some(ip) => ip.min_points = n,
-                    None => bail!("--icp-min-points needs --icp on before it"),
-                }
+                icp_of(&mut opts, "--icp-min-points")?.min_points = n;
                 i += 1;
             }
             "--icp-max-move" => {
@@ -102,20 +99,15 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                     .split_once(',')
                     .and_then(|(d, m)| Some((d.parse().ok()?, m.parse().ok()?)))
                     .with_context(|| format!("--icp-max-move takes DEG,METRES, got {v}"))?;
-                match opts.icp.as_mut() {
-                    Some(ip) => (ip.max_rotation_deg, ip.max_translation_m) = (deg, m),
-                    None => bail!("--icp-max-move needs --icp on before it"),
-                }
+                let ip = icp_of(&mut opts, "--icp-max-move")?;
+                (ip.max_rotation_deg, ip.max_translation_m) = (deg, m);
                 i += 1;
             }
             "--icp-refuse-below" => {
                 let share = value(i)?
                     .parse()
                     .context("--icp-refuse-below takes a share")?;
-                match opts.icp.as_mut() {
-                    Some(ip) => ip.refuse_below_support = share,
-                    None => bail!("--icp-refuse-below needs --icp on before it"),
-                }
+                icp_of(&mut opts, "--icp-refuse-below")?.refuse_below_support = share;
                 i += 1;
             }
             "--view-rounds" => {
@@ -167,4 +159,14 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The ICP parameters a `--icp-*` flag tunes; `--icp on` must come first.
+fn icp_of<'o>(
+    opts: &'o mut DirBenchOptions,
+    flag: &str,
+) -> anyhow::Result<&'o mut sm_align::icp::IcpParams> {
+    opts.icp
+        .as_mut()
+        .with_context(|| format!("{flag} needs --icp on before it"))
 }
