@@ -655,6 +655,13 @@ mod tests {
         );
         // Off by default: measured in the README (demo 82.5 with it, 83.5 without).
         assert_eq!(p.pose_graph, Some(false));
+        let mut v = defaults(&ALIGN_MST);
+        v["icp_refuse_below"] = (-0.5).into();
+        let p: AlignParams = serde_json::from_value(v).unwrap();
+        assert_eq!(
+            pair_params(&p).unwrap_err().to_string(),
+            "parameter icp_refuse_below must be >= 0, got -0.5"
+        );
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_SEQUENTIAL)).unwrap();
         assert_eq!(p.min_similarity, None);
         assert_eq!(p.bridge_gap, None);

@@ -495,5 +495,13 @@ mod tests {
             with("min_views", 0.into()),
             "parameter min_views must be >= 1, got 0"
         );
+        assert_eq!(
+            with("carve_share", 1.2.into()),
+            "parameter carve_share must lie in [0, 1], got 1.2"
+        );
+        assert_eq!(
+            with("box_yaw_trim", 0.5.into()),
+            "parameter box_yaw_trim must lie in [0, 0.5), got 0.5"
+        );
     }
 }
