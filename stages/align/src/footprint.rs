@@ -96,37 +96,63 @@ pub fn min_area_rectangle(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2], f6
 /// stray point on the outline (a mask's spill onto the wall beside a bathtub turns its box
 /// by 20–30°); the trimmed one follows the bulk.
 pub fn trimmed_yaw(points: &[[f64; 2]], trim: f64) -> Option<f64> {
-    if points.is_empty() {
+    smallest_trimmed_rectangle(points, trim, 1.0).map(|(yaw, _, _)| yaw)
+}
+
+/// The smallest rectangle, over yaws in `[0, π/2)` every `yaw_step_deg`, holding the points
+/// between the `trim` and `1 - trim` quantiles of both its axes: `(yaw, lo, hi)`, the bounds
+/// in the rectangle's axes. `None` without points or with a step that is not positive.
+pub fn smallest_trimmed_rectangle(
+    xy: &[[f64; 2]],
+    trim: f64,
+    yaw_step_deg: f64,
+) -> Option<(f64, [f64; 2], [f64; 2])> {
+    if xy.is_empty() || yaw_step_deg <= 0.0 {
         return None;
     }
-    let (mut u, mut v) = (
-        Vec::with_capacity(points.len()),
-        Vec::with_capacity(points.len()),
-    );
-    let mut best: Option<(f64, f64)> = None;
-    for k in 0..90 {
-        let yaw = f64::from(k).to_radians();
-        let (s, c) = yaw.sin_cos();
-        u.clear();
-        v.clear();
-        for q in points {
-            u.push(c * q[0] + s * q[1]);
-            v.push(-s * q[0] + c * q[1]);
-        }
-        let span = |w: &mut Vec<f64>| {
-            let n = w.len() - 1;
-            let lo = ((n as f64) * trim).round() as usize;
-            let hi = ((n as f64) * (1.0 - trim)).round() as usize;
-            let a = *w.select_nth_unstable_by(lo, f64::total_cmp).1;
-            let b = *w.select_nth_unstable_by(hi.max(lo), f64::total_cmp).1;
-            b - a
-        };
-        let area = span(&mut u) * span(&mut v);
-        if best.is_none_or(|(a, _)| area < a) {
-            best = Some((area, yaw));
+    let mut scratch = (Vec::with_capacity(xy.len()), Vec::with_capacity(xy.len()));
+    let mut best: Option<(f64, f64, [f64; 2], [f64; 2])> = None;
+    let steps = (90.0 / yaw_step_deg).ceil() as usize;
+    for k in 0..steps {
+        let yaw = (k as f64 * yaw_step_deg).to_radians();
+        let (lo, hi) = trimmed_rectangle(xy, yaw, trim, &mut scratch);
+        let area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
+        if best.is_none_or(|b| area < b.0) {
+            best = Some((area, yaw, lo, hi));
         }
     }
-    best.map(|(_, yaw)| yaw)
+    best.map(|(_, yaw, lo, hi)| (yaw, lo, hi))
+}
+
+/// Value at fraction `q` of `v` (reordered in place).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    let k = ((v.len() - 1) as f64 * q).round() as usize;
+    *v.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+/// Trimmed bounds of the points' coordinates along the axis at angle `yaw` and its normal.
+fn trimmed_rectangle(
+    xy: &[[f64; 2]],
+    yaw: f64,
+    trim: f64,
+    scratch: &mut (Vec<f64>, Vec<f64>),
+) -> ([f64; 2], [f64; 2]) {
+    let (s, c) = yaw.sin_cos();
+    scratch.0.clear();
+    scratch.1.clear();
+    for p in xy {
+        scratch.0.push(c * p[0] + s * p[1]);
+        scratch.1.push(-s * p[0] + c * p[1]);
+    }
+    let u = (
+        quantile(&mut scratch.0, trim),
+        quantile(&mut scratch.0, 1.0 - trim),
+    );
+    let v = (
+        quantile(&mut scratch.1, trim),
+        quantile(&mut scratch.1, 1.0 - trim),
+    );
+    ([u.0, v.0], [u.1, v.1])
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {

@@ -205,6 +205,25 @@ impl Cluster {
         }
     }
 
+    /// Whether a view in `frame` must not join this object: it has a view there already
+    /// (with [`FusionParams::recoveries_share_frames`], only detector views of both count).
+    fn kept_apart_by(&self, frame: u64, recovered: bool, p: &FusionParams) -> bool {
+        if p.recoveries_share_frames {
+            !recovered && self.detected_frames.contains(&frame)
+        } else {
+            self.frames.contains(&frame)
+        }
+    }
+
+    /// Whether the two objects share a frame that keeps them apart (as above).
+    fn shares_a_frame_with(&self, other: &Cluster, p: &FusionParams) -> bool {
+        if p.recoveries_share_frames {
+            !self.detected_frames.is_disjoint(&other.detected_frames)
+        } else {
+            !self.frames.is_disjoint(&other.frames)
+        }
+    }
+
     fn absorb(&mut self, other: Cluster, p: &FusionParams) {
         self.world.extend(other.world);
         self.root.extend(other.root);
@@ -309,12 +328,7 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
             let recovered = o.recovered_from.is_some();
             let mut best: Option<(usize, f64)> = None;
             for (ci, c) in clusters.iter().enumerate() {
-                let apart = if params.recoveries_share_frames {
-                    !recovered && c.detected_frames.contains(&f.index)
-                } else {
-                    c.frames.contains(&f.index)
-                };
-                if c.label != o.label || apart {
+                if c.label != o.label || c.kept_apart_by(f.index, recovered, params) {
                     continue;
                 }
                 let ov = overlap((&lo, &hi), (&c.lo, &c.hi), params.merge_margin_m);
@@ -353,13 +367,8 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
         'outer: for i in 0..clusters.len() {
             for j in i + 1..clusters.len() {
                 let (a, b) = (&clusters[i], &clusters[j]);
-                let apart = if params.recoveries_share_frames {
-                    !a.detected_frames.is_disjoint(&b.detected_frames)
-                } else {
-                    !a.frames.is_disjoint(&b.frames)
-                };
                 if a.label == b.label
-                    && !apart
+                    && !a.shares_a_frame_with(b, params)
                     && overlap((&a.lo, &a.hi), (&b.lo, &b.hi), params.merge_margin_m)
                         >= params.min_overlap
                 {

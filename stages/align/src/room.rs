@@ -9,6 +9,8 @@
 
 use nalgebra::Point3;
 
+use crate::footprint::smallest_trimmed_rectangle;
+
 /// Tuning of [`room_footprint`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RoomParams {
@@ -59,55 +61,13 @@ pub struct Footprint {
     pub area_m2: f64,
 }
 
-/// Value at fraction `q` of `v` (reordered in place).
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    let k = ((v.len() - 1) as f64 * q).round() as usize;
-    *v.select_nth_unstable_by(k, f64::total_cmp).1
-}
-
-/// Trimmed bounds of the points' coordinates along the axis at angle `yaw` and its normal.
-fn trimmed_rectangle(
-    xy: &[[f64; 2]],
-    yaw: f64,
-    trim: f64,
-    scratch: &mut (Vec<f64>, Vec<f64>),
-) -> ([f64; 2], [f64; 2]) {
-    let (s, c) = yaw.sin_cos();
-    scratch.0.clear();
-    scratch.1.clear();
-    for p in xy {
-        scratch.0.push(c * p[0] + s * p[1]);
-        scratch.1.push(-s * p[0] + c * p[1]);
-    }
-    let u = (
-        quantile(&mut scratch.0, trim),
-        quantile(&mut scratch.0, 1.0 - trim),
-    );
-    let v = (
-        quantile(&mut scratch.1, trim),
-        quantile(&mut scratch.1, 1.0 - trim),
-    );
-    ([u.0, v.0], [u.1, v.1])
-}
-
 /// The footprint of `points` (levelled frame, z up); `None` with fewer than 100 points.
 pub fn room_footprint(points: &[Point3<f64>], params: &RoomParams) -> Option<Footprint> {
     if points.len() < 100 || params.yaw_step_deg <= 0.0 {
         return None;
     }
     let xy: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
-    let mut scratch = (Vec::with_capacity(xy.len()), Vec::with_capacity(xy.len()));
-    let mut best: Option<(f64, f64, [f64; 2], [f64; 2])> = None;
-    let steps = (90.0 / params.yaw_step_deg).ceil() as usize;
-    for k in 0..steps {
-        let yaw = (k as f64 * params.yaw_step_deg).to_radians();
-        let (lo, hi) = trimmed_rectangle(&xy, yaw, params.trim, &mut scratch);
-        let area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
-        if best.is_none_or(|b| area < b.0) {
-            best = Some((area, yaw, lo, hi));
-        }
-    }
-    let (_, yaw, mut lo, mut hi) = best?;
+    let (yaw, mut lo, mut hi) = smallest_trimmed_rectangle(&xy, params.trim, params.yaw_step_deg)?;
     let (s, c) = yaw.sin_cos();
     if params.wall_window_m > 0.0 && params.wall_bin_m > 0.0 {
         let u: Vec<f64> = xy.iter().map(|p| c * p[0] + s * p[1]).collect();
