@@ -130,8 +130,10 @@ fn number(v: f64, decimals: usize) -> Solution {
     }
 }
 
-/// The instance that stands for a category: the best-supported one (most fused points,
-/// then the largest box), since duplicates in pipeline memories are usually fragments.
+/// The instance that stands for a category: the one seen in the most views, then the one
+/// with the most fused points, then the largest box. Duplicates in pipeline memories are
+/// usually fragments seen in a few views; fused points are thinned to a fixed cap, so a
+/// fragment's point count says little (a 0.3 m piece of a bathtub had more than the tub).
 pub fn representative<'a>(
     memory: &'a Memory,
     category: &'a str,
@@ -139,8 +141,10 @@ pub fn representative<'a>(
     memory
         .objects_of(category)
         .max_by(|a, b| {
-            a.point_count
-                .cmp(&b.point_count)
+            a.frames_seen
+                .len()
+                .cmp(&b.frames_seen.len())
+                .then(a.point_count.cmp(&b.point_count))
                 .then(a.bbox.volume().total_cmp(&b.bbox.volume()))
                 .then(b.id.cmp(&a.id))
         })

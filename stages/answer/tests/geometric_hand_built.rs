@@ -183,6 +183,22 @@ fn appearance_order_takes_the_nearest_option_when_none_is_exact() {
 }
 
 #[test]
+fn a_fragment_with_more_points_but_fewer_views_does_not_stand_for_its_category() {
+    let q = "What is the length of the longest dimension (length, width, or height) of the bed, measured in centimeters?";
+    let mut m = memory();
+    let mut fragment = obj(7, "bed", [0.9, 0.7, 0.3], [0.3, 0.15, 0.3], 12);
+    fragment.point_count = 5000;
+    m.objects.push(fragment);
+    m.objects[0].frames_seen = vec![10, 11, 14, 20, 31];
+    let out = GeometricAnswerer.answer(&m, &Ask::new(q, &[]));
+    assert_eq!(out.parsed, Parsed::Number(200.0));
+    // With the views even, the points decide.
+    m.objects[0].frames_seen = vec![10, 13];
+    let out = GeometricAnswerer.answer(&m, &Ask::new(q, &[]));
+    assert_eq!(out.parsed, Parsed::Number(30.0));
+}
+
+#[test]
 fn route_planning_turns() {
     // tv (5,4) facing sofa (5,0): heading -y. At the sofa, the bed (0,0) is at -90° → turn
     // right; heading -x. At the bed, the table (2.5,2) is at -141.3° → turn back.

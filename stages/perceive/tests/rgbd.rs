@@ -54,7 +54,7 @@ fn tum_objects_back_project_to_the_measured_depth() {
         height: h,
         bits: vec![true; (w * h) as usize],
     };
-    let frame_points = backproject(&depth, &whole, &TUM, 1);
+    let frame_points = backproject(&depth, &whole, &TUM, 1, 0);
     let frame_median = median(frame_points.iter().map(|p| p[2]).collect());
     eprintln!(
         "median frame depth {frame_median} m over {} points",
@@ -93,7 +93,7 @@ fn tum_objects_back_project_to_the_measured_depth() {
             height: (b[3] - b[1]) as u32,
             bits: vec![true; ((b[2] - b[0]) as u32 * (b[3] - b[1]) as u32) as usize],
         };
-        let raw: Vec<f32> = backproject(&depth, &boxed, &TUM, 1)
+        let raw: Vec<f32> = backproject(&depth, &boxed, &TUM, 1, 0)
             .iter()
             .map(|p| p[2])
             .collect();

@@ -174,7 +174,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 15] = [
+const REFINE_ONLY: [ParamDecl; 16] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -265,9 +265,15 @@ const REFINE_ONLY: [ParamDecl; 15] = [
         Some("0.05"),
         "> 0: an object box's yaw is that of the smallest rectangle holding its points between this quantile and its complement on both axes (0 = the hull's minimum-area rectangle)",
     ),
+    ParamDecl::new(
+        "box_trim",
+        ParamType::Float,
+        Some("0.03"),
+        "an object box's sides lie at this quantile of its points (and its complement) along each box axis",
+    ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 20] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 21] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

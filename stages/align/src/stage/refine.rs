@@ -52,6 +52,7 @@ pub struct RefineStageParams {
     pub recoveries_share_frames: bool,
     pub carve_share: f64,
     pub box_yaw_trim: f64,
+    pub box_trim: f64,
 }
 
 pub struct RefineGeometry {
@@ -101,8 +102,14 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         "parameter box_yaw_trim must lie in [0, 0.5), got {}",
         p.box_yaw_trim
     );
+    anyhow::ensure!(
+        (0.0..0.5).contains(&p.box_trim),
+        "parameter box_trim must lie in [0, 0.5), got {}",
+        p.box_trim
+    );
     let fusion = FusionParams {
         box_yaw_trim: p.box_yaw_trim,
+        box_trim: p.box_trim,
         carve: CarveParams {
             min_share: p.carve_share,
             ..CarveParams::default()
@@ -502,6 +509,10 @@ mod tests {
         assert_eq!(
             with("box_yaw_trim", 0.5.into()),
             "parameter box_yaw_trim must lie in [0, 0.5), got 0.5"
+        );
+        assert_eq!(
+            with("box_trim", (-0.01).into()),
+            "parameter box_trim must lie in [0, 0.5), got -0.01"
         );
     }
 }

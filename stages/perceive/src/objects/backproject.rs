@@ -3,6 +3,7 @@
 
 use sm_messages::{CameraIntrinsics, Detection, ObjectPoints, ObjectPointsEntry};
 
+use super::exclusive::resolve_shared_pixels;
 use super::mask::{dominant_depth_mask_without, BoxMask, MaskParams};
 use super::outliers::remove_outliers;
 use super::structure::{background_in_box, find_planes};
@@ -19,6 +20,14 @@ pub struct ObjectParams {
     pub stride: u32,
     /// Objects with fewer points are dropped.
     pub min_points: usize,
+    /// Each pixel's depth is the median over the mask's valid pixels within this many pixels
+    /// (0 = raw depth). Sensor noise runs along the ray, and a face seen head-on is the
+    /// densest part of an object's footprint: its noisy near tail becomes the box's near
+    /// edge, which pulled fused boxes 5–6 cm toward the cameras (oracle masks, sensor depth).
+    pub smooth_px: u32,
+    /// A pixel two masks of the frame hold goes to one of them only
+    /// ([`resolve_shared_pixels`]).
+    pub exclusive: bool,
 }
 
 impl Default for ObjectParams {
@@ -28,33 +37,77 @@ impl Default for ObjectParams {
             outlier_k: 3.0,
             stride: 2,
             min_points: 20,
+            smooth_px: 2,
+            exclusive: false,
         }
     }
 }
 
 /// `points_in_camera` of the masked pixels (pixel centres at integer coordinates, the
-/// convention of `cx = (width - 1) / 2`), every `stride`-th pixel.
+/// convention of `cx = (width - 1) / 2`), every `stride`-th pixel; with `smooth_px > 0` each
+/// depth is [`masked_median_depth`] over that radius.
 pub fn backproject(
     depth: &DepthMap,
     mask: &BoxMask,
     camera: &CameraIntrinsics,
     stride: u32,
+    smooth_px: u32,
 ) -> Vec<[f32; 3]> {
     let stride = stride.max(1);
+    let mut window = Vec::new();
     mask.pixels()
         .filter(|(x, y)| x % stride == 0 && y % stride == 0)
         .filter_map(|(x, y)| {
-            let z = depth.at(x, y)?;
-            (z > 0.0 && z.is_finite()).then(|| {
-                let zf = f64::from(z);
-                [
-                    ((f64::from(x) - camera.cx) * zf / camera.fx) as f32,
-                    ((f64::from(y) - camera.cy) * zf / camera.fy) as f32,
-                    z,
-                ]
-            })
+            let z = valid_depth(depth, x, y)?;
+            let z = if smooth_px == 0 {
+                z
+            } else {
+                masked_median_depth(depth, mask, x, y, smooth_px, &mut window).unwrap_or(z)
+            };
+            let zf = f64::from(z);
+            Some([
+                ((f64::from(x) - camera.cx) * zf / camera.fx) as f32,
+                ((f64::from(y) - camera.cy) * zf / camera.fy) as f32,
+                z,
+            ])
         })
         .collect()
+}
+
+fn valid_depth(depth: &DepthMap, x: u32, y: u32) -> Option<f32> {
+    depth.at(x, y).filter(|z| *z > 0.0 && z.is_finite())
+}
+
+/// Median depth of the mask's valid pixels in the `(2r+1)²` window around `(x, y)`. Only
+/// mask pixels take part, so a silhouette never mixes in the background; the median (not
+/// the mean) keeps a depth step inside the mask (a chair's seat in front of its back) sharp.
+pub fn masked_median_depth(
+    depth: &DepthMap,
+    mask: &BoxMask,
+    x: u32,
+    y: u32,
+    r: u32,
+    window: &mut Vec<f32>,
+) -> Option<f32> {
+    window.clear();
+    let (x1, y1) = (mask.x0 + mask.width, mask.y0 + mask.height);
+    for wy in y.saturating_sub(r).max(mask.y0)..(y + r + 1).min(y1) {
+        let row = ((wy - mask.y0) * mask.width) as usize;
+        for wx in x.saturating_sub(r).max(mask.x0)..(x + r + 1).min(x1) {
+            if !mask.bits[row + (wx - mask.x0) as usize] {
+                continue;
+            }
+            if let Some(z) = valid_depth(depth, wx, wy) {
+                window.push(z);
+            }
+        }
+    }
+    if window.is_empty() {
+        return None;
+    }
+    let mid = window.len() / 2;
+    let (_, m, _) = window.select_nth_unstable_by(mid, f32::total_cmp);
+    Some(*m)
 }
 
 /// Points of every detection of one frame: the depth-cluster mask (or the given mask for
@@ -88,31 +141,35 @@ pub fn points_in_camera_for_frame(
             )));
         }
     }
-    let mut objects = Vec::new();
-    let mut points = Vec::new();
     // The frame's planes, found once for all its boxes, only when the depth cluster needs them.
     let planes = match (masks, &params.mask.structure) {
         (None, Some(s)) if !detections.is_empty() => Some((find_planes(depth, camera, s), s)),
         _ => None,
     };
-    for (i, detection) in detections.iter().enumerate() {
-        let computed;
-        let mask = match masks {
-            Some(masks) => &masks[i],
-            None => {
+    let mut all: Vec<BoxMask> = match masks {
+        Some(given) => given.to_vec(),
+        None => detections
+            .iter()
+            .map(|detection| {
                 let background = planes
                     .as_ref()
                     .and_then(|(p, s)| background_in_box(p, detection.bbox, s));
-                computed = dominant_depth_mask_without(
+                dominant_depth_mask_without(
                     depth,
                     detection.bbox,
                     &params.mask,
                     background.as_deref(),
-                );
-                &computed
-            }
-        };
-        let raw = backproject(depth, mask, camera, params.stride);
+                )
+            })
+            .collect(),
+    };
+    if params.exclusive {
+        resolve_shared_pixels(&mut all, depth);
+    }
+    let mut objects = Vec::new();
+    let mut points = Vec::new();
+    for (i, (detection, mask)) in detections.iter().zip(&all).enumerate() {
+        let raw = backproject(depth, mask, camera, params.stride, params.smooth_px);
         let kept = remove_outliers(&raw, params.outlier_k);
         if kept.len() < params.min_points {
             continue;
@@ -172,9 +229,91 @@ mod tests {
             width: 3,
             height: 3,
         };
-        let p = backproject(&depth, &mask, &camera, 1);
+        let p = backproject(&depth, &mask, &camera, 1, 0);
         assert_eq!(p[4], [0.0, 0.0, 2.0]);
         assert_eq!(p[0], [-1.0, -0.5, 2.0]);
         assert_eq!(p[8], [1.0, 0.5, 2.0]);
+    }
+
+    /// A 2 m wall where every third pixel of a row reads 0.3 m too far (a noise spike),
+    /// masked on its left half, a 5 m background on the right half.
+    fn noisy_wall_with_background() -> (DepthMap, BoxMask, CameraIntrinsics) {
+        let (w, h) = (20u32, 10u32);
+        let mut values = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                values.push(if x >= 10 {
+                    5.0
+                } else if (x + 2 * y) % 3 == 0 {
+                    2.3
+                } else {
+                    2.0
+                });
+            }
+        }
+        let depth = DepthMap {
+            width: w,
+            height: h,
+            values,
+            kind: OutputKind::Metric,
+        };
+        let mask = BoxMask {
+            x0: 0,
+            y0: 0,
+            width: w,
+            height: h,
+            bits: (0..w * h).map(|i| i % w < 10).collect(),
+        };
+        let camera = CameraIntrinsics {
+            fx: 10.0,
+            fy: 10.0,
+            cx: 9.5,
+            cy: 4.5,
+            width: w,
+            height: h,
+        };
+        (depth, mask, camera)
+    }
+
+    #[test]
+    fn smoothing_removes_noise_and_never_reaches_past_the_mask() {
+        let (depth, mask, camera) = noisy_wall_with_background();
+        let raw = backproject(&depth, &mask, &camera, 1, 0);
+        let smooth = backproject(&depth, &mask, &camera, 1, 2);
+        assert_eq!(raw.len(), 100);
+        assert_eq!(smooth.len(), 100);
+        let spread = |p: &[[f32; 3]]| {
+            let z: Vec<f32> = p.iter().map(|q| q[2]).collect();
+            z.iter().copied().fold(f32::MIN, f32::max) - z.iter().copied().fold(f32::MAX, f32::min)
+        };
+        assert!((spread(&raw) - 0.3).abs() < 1e-6);
+        // Every window (at least 3 mask pixels wide, even at the mask's edge beside the 5 m
+        // background) holds one spike in three: the median is the wall's depth everywhere.
+        assert!(smooth.iter().all(|p| p[2] == 2.0), "{smooth:?}");
+        // Pixels keep their ray: x/z and y/z are the pixel's, whatever the depth.
+        for (s, r) in smooth.iter().zip(&raw) {
+            assert!((s[0] / s[2] - r[0] / r[2]).abs() < 1e-6);
+            assert!((s[1] / s[2] - r[1] / r[2]).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn masked_median_of_a_window_outside_every_valid_pixel_is_none() {
+        let (mut depth, mask, _) = noisy_wall_with_background();
+        for v in depth.values.iter_mut() {
+            if *v < 3.0 {
+                *v = 0.0;
+            }
+        }
+        let mut window = Vec::new();
+        assert_eq!(
+            masked_median_depth(&depth, &mask, 3, 3, 2, &mut window),
+            None
+        );
+        assert_eq!(
+            masked_median_depth(&depth, &mask, 9, 3, 1, &mut window),
+            None,
+            "the 5 m pixels beside the mask must not count"
+        );
     }
 }

@@ -3,12 +3,14 @@
 //! `points_in_camera` (x right, y down, z forward, metres), outliers removed.
 
 mod backproject;
+mod exclusive;
 mod mask;
 mod mask_score;
 mod outliers;
 mod structure;
 
 pub use backproject::{backproject, points_in_camera_for_frame, points_to_bytes, ObjectParams};
+pub use exclusive::resolve_shared_pixels;
 pub use mask::{dominant_depth_mask, dominant_depth_mask_without, BoxMask, MaskParams};
 pub use mask_score::{score_mask, MaskScore};
 pub use outliers::remove_outliers;

@@ -94,7 +94,7 @@ const SEGMENT_OUTPUTS: &[PortDecl] = &[PortDecl::output(
     "per-object points_in_camera, one message per incoming Detections",
 )];
 
-const POINT_PARAMS: [ParamDecl; 3] = [
+const POINT_PARAMS: [ParamDecl; 5] = [
     ParamDecl::new(
         "outlier_k",
         ParamType::Float,
@@ -112,6 +112,18 @@ const POINT_PARAMS: [ParamDecl; 3] = [
         ParamType::Int,
         Some("20"),
         "objects with fewer points are dropped",
+    ),
+    ParamDecl::new(
+        "smooth_px",
+        ParamType::Int,
+        Some("2"),
+        "depth = median of the mask's pixels within this radius (0 = raw): sensor noise pulls a box's near face toward the camera",
+    ),
+    ParamDecl::new(
+        "exclusive",
+        ParamType::Bool,
+        Some("false"),
+        "a pixel two masks of a frame hold goes only to the one whose median depth it is nearer",
     ),
 ];
 
@@ -163,6 +175,8 @@ pub const SEGMENT_DEPTH: StageDescriptor = StageDescriptor {
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],
+        POINT_PARAMS[3],
+        POINT_PARAMS[4],
     ],
 };
 
@@ -205,6 +219,8 @@ pub const SEGMENT_SAM: StageDescriptor = StageDescriptor {
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],
+        POINT_PARAMS[3],
+        POINT_PARAMS[4],
     ],
 };
 
@@ -230,6 +246,8 @@ pub const SEGMENT_ORACLE: StageDescriptor = StageDescriptor {
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],
+        POINT_PARAMS[3],
+        POINT_PARAMS[4],
     ],
 };
 

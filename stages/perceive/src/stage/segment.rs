@@ -42,6 +42,8 @@ pub struct DepthClusterParams {
     pub outlier_k: f64,
     pub stride: i64,
     pub min_points: i64,
+    pub smooth_px: i64,
+    pub exclusive: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -54,6 +56,8 @@ pub struct SamParams {
     pub outlier_k: f64,
     pub stride: i64,
     pub min_points: i64,
+    pub smooth_px: i64,
+    pub exclusive: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -64,6 +68,8 @@ pub struct OracleSegmentParams {
     pub outlier_k: f64,
     pub stride: i64,
     pub min_points: i64,
+    pub smooth_px: i64,
+    pub exclusive: bool,
 }
 
 /// `segment.depth`: the dominant depth cluster in each box.
@@ -93,12 +99,40 @@ struct GtInstances {
     unmatched: usize,
 }
 
-fn object_params(
+/// The shared point parameters of any segmenter's `Params`.
+macro_rules! point_params {
+    ($p:expr) => {
+        PointParams {
+            outlier_k: $p.outlier_k,
+            stride: $p.stride,
+            min_points: $p.min_points,
+            smooth_px: $p.smooth_px,
+            exclusive: $p.exclusive,
+        }
+    };
+}
+
+/// The point parameters every segmenter shares, as the graph gave them.
+struct PointParams {
     outlier_k: f64,
     stride: i64,
     min_points: i64,
-    mask: MaskParams,
-) -> anyhow::Result<ObjectParams> {
+    smooth_px: i64,
+    exclusive: bool,
+}
+
+fn object_params(p: PointParams, mask: MaskParams) -> anyhow::Result<ObjectParams> {
+    let PointParams {
+        outlier_k,
+        stride,
+        min_points,
+        smooth_px,
+        exclusive,
+    } = p;
+    anyhow::ensure!(
+        (0..=16).contains(&smooth_px),
+        "parameter smooth_px must lie in [0, 16], got {smooth_px}"
+    );
     anyhow::ensure!(
         outlier_k > 0.0,
         "parameter outlier_k must be > 0, got {outlier_k}"
@@ -109,6 +143,8 @@ fn object_params(
         stride: u32::try_from(positive("stride", stride)?)
             .context("parameter stride is too large")?,
         min_points: positive("min_points", min_points)?,
+        smooth_px: smooth_px as u32,
+        exclusive,
     })
 }
 
@@ -135,7 +171,7 @@ impl Stage for SegmentDepth {
             structure: p.background_planes.then(StructureParams::default),
         };
         Ok(SegmentDepth {
-            params: object_params(p.outlier_k, p.stride, p.min_points, mask)?,
+            params: object_params(point_params!(p), mask)?,
         })
     }
 
@@ -170,7 +206,7 @@ impl Stage for SegmentSam {
             )
         })?;
         Ok(SegmentSam {
-            params: object_params(p.outlier_k, p.stride, p.min_points, MaskParams::default())?,
+            params: object_params(point_params!(p), MaskParams::default())?,
             sam,
             batch,
         })
@@ -212,7 +248,7 @@ impl Stage for SegmentOracle {
             p.scene.display()
         );
         Ok(SegmentOracle {
-            params: object_params(p.outlier_k, p.stride, p.min_points, MaskParams::default())?,
+            params: object_params(point_params!(p), MaskParams::default())?,
             gt: GtInstances {
                 scene,
                 labels,
@@ -606,6 +642,8 @@ mod tests {
         assert_eq!(p.outlier_k as f32, lib.outlier_k);
         assert_eq!(p.stride as u32, lib.stride);
         assert_eq!(p.min_points as usize, lib.min_points);
+        assert_eq!(p.smooth_px as u32, lib.smooth_px);
+        assert_eq!(p.exclusive, lib.exclusive);
     }
 
     #[test]
@@ -624,5 +662,23 @@ mod tests {
         assert!(err.contains("min_iou"), "{err}");
         let err = new(&[("scene", scene.into())]);
         assert!(err.contains("scene"), "{err}");
+    }
+
+    #[test]
+    fn a_smoothing_radius_out_of_range_is_refused_by_its_exact_text() {
+        let new = |v: i64| {
+            let raw = super::super::test_defaults(&SEGMENT_DEPTH, &[("smooth_px", v.into())]);
+            let p: DepthClusterParams = serde_json::from_value(raw).expect("decode");
+            <SegmentDepth as Stage>::new(p, &node_config()).map(|s| s.params.smooth_px)
+        };
+        assert_eq!(new(0).expect("0 is raw depth"), 0);
+        assert_eq!(new(16).expect("16 is the largest"), 16);
+        for bad in [-1, 17] {
+            let err = new(bad).err().map(|e| format!("{e:#}"));
+            assert_eq!(
+                err.as_deref(),
+                Some(format!("parameter smooth_px must lie in [0, 16], got {bad}").as_str())
+            );
+        }
     }
 }
