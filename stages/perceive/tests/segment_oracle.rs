@@ -218,7 +218,7 @@ fn on_a_rendered_room_oracle_masks_are_the_instances_and_land_on_their_depth() {
     let scene = SceneDir::open(tmp.path()).expect("open");
     // The stage accepts the rendered scene as its `scene` parameter.
     let params: sm_perceive::stage::OracleSegmentParams = serde_json::from_value(
-        serde_json::json!({"scene": tmp.path(), "min_iou": 0.5, "outlier_k": 3.0, "stride": 2, "min_points": 20, "smooth_px": 2, "exclusive": false}),
+        serde_json::json!({"scene": tmp.path(), "min_iou": 0.5, "outlier_k": 3.0, "stride": 2, "min_points": 20, "smooth_px": 2, "exclusive": true}),
     )
     .expect("params");
     let config: sm_graph::NodeConfig = serde_json::from_value(serde_json::json!({

@@ -22,7 +22,8 @@ use sm_perceive::embed::Embedder;
 use sm_perceive::matching::{bench_match, XFeat, XFeatConfig};
 use sm_perceive::objects::{
     background_in_box, dominant_depth_mask_without, find_planes, points_in_camera_for_frame,
-    remove_outliers, score_mask, MaskParams, MaskScore, ObjectParams, StructureParams,
+    remove_outliers, resolve_shared_pixels, score_mask, BoxMask, MaskParams, MaskScore,
+    ObjectParams, StructureParams,
 };
 use sm_perceive::{load_depth_u16, load_rgb, RgbImage};
 use sm_scene::SceneDir;
@@ -229,11 +230,18 @@ fn trimmed_extent(points: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3])> {
 /// Depth-cluster masks of every ground-truth instance box of every `step`-th frame, scored
 /// against the instance images; one JSON line per variant.
 fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()> {
-    let variants: [(&str, Option<StructureParams>); 2] = [
-        ("depth_cluster", None),
+    // (name, background planes, exclusive pixels between the frame's masks)
+    let variants: [(&str, Option<StructureParams>, bool); 3] = [
+        ("depth_cluster", None, false),
         (
             "depth_cluster+background_planes",
             Some(StructureParams::default()),
+            false,
+        ),
+        (
+            "depth_cluster+background_planes+exclusive",
+            Some(StructureParams::default()),
+            true,
         ),
     ];
     let mut totals: Vec<MaskTotals> = variants.iter().map(|_| MaskTotals::default()).collect();
@@ -264,7 +272,7 @@ fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()>
             let instances = oracle_instances(&ids, cam.width, cam.height, &labels, 100)?;
             frames += 1;
             let valid = |x: u32, y: u32| depth.at(x, y).is_some_and(|z| z > 0.0);
-            for ((_, structure), total) in variants.iter().zip(totals.iter_mut()) {
+            for ((_, structure, exclusive), total) in variants.iter().zip(totals.iter_mut()) {
                 let start = Instant::now();
                 let planes = structure
                     .as_ref()
@@ -273,14 +281,21 @@ fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()>
                     structure: structure.clone(),
                     ..base.clone()
                 };
-                for (id, d) in &instances {
-                    let background = planes
-                        .as_ref()
-                        .and_then(|(p, s)| background_in_box(p, d.bbox, s));
-                    let mask =
-                        dominant_depth_mask_without(&depth, d.bbox, &params, background.as_deref());
+                let mut masks: Vec<BoxMask> = instances
+                    .iter()
+                    .map(|(_, d)| {
+                        let background = planes
+                            .as_ref()
+                            .and_then(|(p, s)| background_in_box(p, d.bbox, s));
+                        dominant_depth_mask_without(&depth, d.bbox, &params, background.as_deref())
+                    })
+                    .collect();
+                if *exclusive {
+                    resolve_shared_pixels(&mut masks, &depth);
+                }
+                for ((id, d), mask) in instances.iter().zip(&masks) {
                     let id = u16::try_from(*id).context("instance id above u16")?;
-                    total.add(&d.label, score_mask(&mask, &ids, cam.width, id, valid));
+                    total.add(&d.label, score_mask(mask, &ids, cam.width, id, valid));
                     let truth: Vec<(u32, u32)> = (mask.y0..mask.y0 + mask.height)
                         .flat_map(|y| (mask.x0..mask.x0 + mask.width).map(move |x| (x, y)))
                         .filter(|&(x, y)| ids[(y * cam.width + x) as usize] == id)
@@ -336,7 +351,7 @@ fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()>
             }
         }
     }
-    for ((name, _), total) in variants.iter().zip(&totals) {
+    for ((name, _, _), total) in variants.iter().zip(&totals) {
         println!("{}", total.json(name, frames));
     }
     Ok(())

@@ -122,7 +122,7 @@ const POINT_PARAMS: [ParamDecl; 5] = [
     ParamDecl::new(
         "exclusive",
         ParamType::Bool,
-        Some("false"),
+        Some("true"),
         "a pixel two masks of a frame hold goes only to the one whose median depth it is nearer",
     ),
 ];
