@@ -67,9 +67,10 @@ pub struct FusionParams {
     /// An object more of whose members refinement recovered than the detector found is
     /// dropped when another object of its label exists: refinement recovers missed views of
     /// objects the detector saw, so an object that is mostly recoveries is where recovered
-    /// masks landed on something else (a wall strip, a chair behind the table). Off by
-    /// default: on the 20 evaluation layouts it fixed one count and improved another but
-    /// broke an appearance order and a size (README, Evaluation).
+    /// masks landed on something else (a wall strip, a chair behind the table). On since
+    /// session 8 (counting 50.0 -> 56.9 on the 20 evaluation layouts, nothing else moved);
+    /// in session 4, before the representative instance was the most-viewed one, it broke
+    /// an appearance order and a size.
     pub drop_mostly_recovered: bool,
     /// A recovered view does not keep two same-label objects apart. Two detections of a
     /// label in one frame are two objects (the detector suppressed duplicates), so objects
@@ -89,7 +90,7 @@ impl Default for FusionParams {
             min_overlap: 0.2,
             min_extent_m: 0.05,
             merge_margin_m: 0.1,
-            box_trim: 0.03,
+            box_trim: 0.02,
             box_bottom_trim: 0.005,
             box_yaw_trim: 0.05,
             snap_to_floor_m: 0.35,
@@ -103,7 +104,7 @@ impl Default for FusionParams {
             min_views: 2,
             copy_fraction: 0.75,
             copy_cell_m: 0.06,
-            drop_mostly_recovered: false,
+            drop_mostly_recovered: true,
             recoveries_share_frames: false,
             carve: CarveParams::default(),
         }
@@ -733,6 +734,8 @@ mod tests {
             up: UpSource::CameraMean,
             min_views: 1,
             recoveries_share_frames: share,
+            // (On, it would drop the recovered half the old rule splits off.)
+            drop_mostly_recovered: false,
             ..FusionParams::default()
         };
         let fusion = fuse_objects(&frames, &params).expect("fusion");

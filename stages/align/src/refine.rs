@@ -54,6 +54,12 @@ pub struct RefineParams {
     /// cluster of a sliver box) is often another surface, which the guide would then find
     /// again in every frame it projects into. Negative = off.
     pub guide_border_px: f32,
+    /// A guide recovers nothing when the frames that should see it (in view, not occluded)
+    /// but have no same-label detection there outnumber those that do by more than this.
+    /// An object the detector found once and missed in every one of 11 other key frames is
+    /// more likely a misplaced view (a wrong pose, a mask on another surface) than eleven
+    /// misses; recovering it in each of them builds a second object. Negative = off.
+    pub guide_miss_margin: i64,
     /// Cell size of that test (m); a point counts as near when its cell or one of the 26
     /// around it holds a guide point, so "near" is between one and about 3.5 cells.
     pub surface_cell_m: f64,
@@ -77,6 +83,7 @@ impl Default for RefineParams {
             min_source_points: 20,
             min_surface_agreement: 0.5,
             guide_border_px: -1.0,
+            guide_miss_margin: 1,
             surface_cell_m: 0.05,
         }
     }
@@ -312,6 +319,13 @@ where
     let mut cache: HashMap<(usize, usize), Option<Vec<PixelMatch>>> = HashMap::new();
     let mut report = Vec::new();
     let n = frames.len();
+    let trusted: Vec<Vec<bool>> = (0..n)
+        .map(|s| {
+            (0..frames[s].objects.len())
+                .map(|o| guide_is_trusted(frames, s, o, params))
+                .collect()
+        })
+        .collect();
     for t in 0..n {
         for s in 0..n {
             if s == t
@@ -321,6 +335,9 @@ where
                 continue;
             }
             for o in 0..frames[s].objects.len() {
+                if !trusted[s].get(o).copied().unwrap_or(false) {
+                    continue;
+                }
                 let found = {
                     let (src, tgt) = (&frames[s], &frames[t]);
                     let object = &src.objects[o];
@@ -336,6 +353,54 @@ where
         }
     }
     report
+}
+
+/// Where a guide from frame `s` should be seen in frame `t`: its projection when enough of
+/// it is in view and unoccluded, and whether a same-label detection of `t` covers it.
+fn expected_view(
+    src: &FrameObjects,
+    tgt: &FrameObjects,
+    object: &ObservedObject,
+    params: &RefineParams,
+) -> Option<(ProjectedObject, bool)> {
+    let root_from_s = src.root_from_camera?;
+    let in_root: Vec<Point3<f64>> = object
+        .points_in_camera
+        .iter()
+        .map(|p| root_from_s * p)
+        .collect();
+    let proj = project_into(&in_root, tgt, params)?;
+    if proj.inside_fraction < params.min_inside_fraction
+        || proj.visible_fraction < params.min_visible_fraction
+    {
+        return None;
+    }
+    // (A recovery made earlier in `tgt` counts: the object is not recovered twice there.)
+    let detected = tgt.objects.iter().any(|d| {
+        d.label == object.label && box_overlap_min(&d.bbox, &proj.bbox) >= params.detected_overlap
+    });
+    Some((proj, detected))
+}
+
+/// [`RefineParams::guide_miss_margin`]: frames that should see object `o` of frame `s`
+/// and missed it against frames that saw it (before any recovery is added).
+fn guide_is_trusted(frames: &[FrameObjects], s: usize, o: usize, params: &RefineParams) -> bool {
+    if params.guide_miss_margin < 0 {
+        return true;
+    }
+    let object = &frames[s].objects[o];
+    let (mut seen, mut missed) = (0i64, 0i64);
+    for (t, tgt) in frames.iter().enumerate() {
+        if t == s || tgt.root_from_camera.is_none() {
+            continue;
+        }
+        match expected_view(&frames[s], tgt, object, params) {
+            Some((_, true)) => seen += 1,
+            Some((_, false)) => missed += 1,
+            None => {}
+        }
+    }
+    missed <= seen + params.guide_miss_margin
 }
 
 fn recover_one<G>(
@@ -359,24 +424,16 @@ where
             return None;
         }
     }
+    let (proj, detected) = expected_view(src, tgt, object, params)?;
+    if detected {
+        return None;
+    }
     let root_from_s = src.root_from_camera?;
     let in_root: Vec<Point3<f64>> = object
         .points_in_camera
         .iter()
         .map(|p| root_from_s * p)
         .collect();
-    let proj = project_into(&in_root, tgt, params)?;
-    if proj.inside_fraction < params.min_inside_fraction
-        || proj.visible_fraction < params.min_visible_fraction
-    {
-        return None;
-    }
-    let detected = tgt.objects.iter().any(|d| {
-        d.label == object.label && box_overlap_min(&d.bbox, &proj.bbox) >= params.detected_overlap
-    });
-    if detected {
-        return None;
-    }
     let targets = get_matches()
         .map(|m| consistent_targets(src, tgt, object, &m, params))
         .unwrap_or_default();

@@ -181,6 +181,46 @@ fn refinement_recovers_object_hidden_from_detector() {
     assert_eq!(frames[3].objects.len(), d_chairs_before);
 }
 
+/// Chair 1 in view of four key frames. A detector that found it in only one of them and
+/// "missed" it in the other three says more against that one view than for three misses:
+/// it guides nothing (`guide_miss_margin = 1`). Seen in two, missed in two, it guides.
+#[test]
+fn a_guide_that_every_other_view_missed_recovers_nothing() {
+    let boxes = room();
+    let a = shoot([1.0, 0.0, 1.4], [1.2, 2.5, 0.5], &boxes);
+    let b = shoot([2.0, 0.2, 1.4], [1.5, 2.6, 0.5], &boxes);
+    let e = shoot([1.5, 0.1, 1.4], [1.2, 2.4, 0.5], &boxes);
+    let f = shoot([1.3, 0.3, 1.3], [1.1, 2.3, 0.45], &boxes);
+    let shots = [&a, &b, &e, &f];
+    let views = depth_views(&shots);
+    let run = |detected_in_b: bool, guide_miss_margin: i64| {
+        let mut frames = posed_frames(&shots, &views, &boxes);
+        for (i, frame) in frames.iter_mut().enumerate() {
+            let keep_chair_1 = i == 0 || (i == 1 && detected_in_b);
+            frame
+                .objects
+                .retain(|o| o.label == "chair" && keep_chair_1 && o.bbox[0] < 60.0);
+        }
+        assert_eq!(frames[0].objects.len(), 1, "chair 1 in A");
+        assert_eq!(frames[1].objects.len(), usize::from(detected_in_b));
+        let params = RefineParams {
+            depth_noise: sm_align::DepthNoise::EXACT,
+            guide_miss_margin,
+            ..RefineParams::default()
+        };
+        let report = refine_geometry(&mut frames, &params, |_, _| None);
+        let mut into: Vec<(u64, u64)> = report.iter().map(|r| (r.from_frame, r.frame)).collect();
+        into.sort_unstable();
+        into
+    };
+    // Off: A's chair is recovered in B, E and F.
+    assert_eq!(run(false, -1), vec![(0, 10), (0, 20), (0, 30)]);
+    // One view against three misses: nothing.
+    assert_eq!(run(false, 1), vec![]);
+    // Found in A and B: each guides the two frames that missed it.
+    assert_eq!(run(true, 1), vec![(0, 20), (0, 30)]);
+}
+
 /// A guide whose points are off its object (a wrong pose, a loose mask) puts its extent over
 /// another object in the frame that "missed" it: the table top there is not the guide's
 /// surface, so nothing is recovered; with the surface test off, the table top becomes a

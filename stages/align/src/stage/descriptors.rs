@@ -174,7 +174,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 16] = [
+const REFINE_ONLY: [ParamDecl; 17] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -212,6 +212,12 @@ const REFINE_ONLY: [ParamDecl; 16] = [
         "objects whose box comes within this many pixels of the image border guide no recovery (the border cuts them); negative = off",
     ),
     ParamDecl::new(
+        "guide_miss_margin",
+        ParamType::Int,
+        Some("1"),
+        "an object guides no recovery when the key frames that should see it but detected no such object outnumber those that did by more than this; negative = off",
+    ),
+    ParamDecl::new(
         "min_overlap",
         ParamType::Float,
         Some("0.2"),
@@ -244,7 +250,7 @@ const REFINE_ONLY: [ParamDecl; 16] = [
     ParamDecl::new(
         "drop_mostly_recovered",
         ParamType::Bool,
-        Some("false"),
+        Some("true"),
         "drop an object with more recovered than detected views, when its label has another object",
     ),
     ParamDecl::new(
@@ -268,12 +274,12 @@ const REFINE_ONLY: [ParamDecl; 16] = [
     ParamDecl::new(
         "box_trim",
         ParamType::Float,
-        Some("0.03"),
+        Some("0.02"),
         "an object box's sides lie at this quantile of its points (and its complement) along each box axis",
     ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 21] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 22] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

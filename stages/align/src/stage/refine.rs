@@ -43,6 +43,7 @@ pub struct RefineStageParams {
     pub min_refine_matches: i64,
     pub min_surface_agreement: f64,
     pub guide_border_px: f64,
+    pub guide_miss_margin: i64,
     pub min_overlap: f64,
     pub merge_margin_m: f64,
     pub up: String,
@@ -80,6 +81,7 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         min_matches: p.min_refine_matches as usize,
         min_surface_agreement: p.min_surface_agreement,
         guide_border_px: p.guide_border_px as f32,
+        guide_miss_margin: p.guide_miss_margin,
         ..RefineParams::default()
     });
     anyhow::ensure!(
