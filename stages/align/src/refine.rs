@@ -355,21 +355,28 @@ where
     report
 }
 
-/// Where a guide from frame `s` should be seen in frame `t`: its projection when enough of
-/// it is in view and unoccluded, and whether a same-label detection of `t` covers it.
+/// A guide's points in the root frame.
+fn guide_in_root(src: &FrameObjects, object: &ObservedObject) -> Option<Vec<Point3<f64>>> {
+    let root_from_s = src.root_from_camera?;
+    Some(
+        object
+            .points_in_camera
+            .iter()
+            .map(|p| root_from_s * p)
+            .collect(),
+    )
+}
+
+/// Where a guide (`label`, its points in the root frame) should be seen in frame `tgt`: its
+/// projection when enough of it is in view and unoccluded, and whether a same-label
+/// detection of `tgt` covers it.
 fn expected_view(
-    src: &FrameObjects,
+    in_root: &[Point3<f64>],
+    label: &str,
     tgt: &FrameObjects,
-    object: &ObservedObject,
     params: &RefineParams,
 ) -> Option<(ProjectedObject, bool)> {
-    let root_from_s = src.root_from_camera?;
-    let in_root: Vec<Point3<f64>> = object
-        .points_in_camera
-        .iter()
-        .map(|p| root_from_s * p)
-        .collect();
-    let proj = project_into(&in_root, tgt, params)?;
+    let proj = project_into(in_root, tgt, params)?;
     if proj.inside_fraction < params.min_inside_fraction
         || proj.visible_fraction < params.min_visible_fraction
     {
@@ -377,7 +384,7 @@ fn expected_view(
     }
     // (A recovery made earlier in `tgt` counts: the object is not recovered twice there.)
     let detected = tgt.objects.iter().any(|d| {
-        d.label == object.label && box_overlap_min(&d.bbox, &proj.bbox) >= params.detected_overlap
+        d.label == label && box_overlap_min(&d.bbox, &proj.bbox) >= params.detected_overlap
     });
     Some((proj, detected))
 }
@@ -389,12 +396,15 @@ fn guide_is_trusted(frames: &[FrameObjects], s: usize, o: usize, params: &Refine
         return true;
     }
     let object = &frames[s].objects[o];
+    let Some(in_root) = guide_in_root(&frames[s], object) else {
+        return false;
+    };
     let (mut seen, mut missed) = (0i64, 0i64);
     for (t, tgt) in frames.iter().enumerate() {
         if t == s || tgt.root_from_camera.is_none() {
             continue;
         }
-        match expected_view(&frames[s], tgt, object, params) {
+        match expected_view(&in_root, &object.label, tgt, params) {
             Some((_, true)) => seen += 1,
             Some((_, false)) => missed += 1,
             None => {}
@@ -424,16 +434,11 @@ where
             return None;
         }
     }
-    let (proj, detected) = expected_view(src, tgt, object, params)?;
+    let in_root = guide_in_root(src, object)?;
+    let (proj, detected) = expected_view(&in_root, &object.label, tgt, params)?;
     if detected {
         return None;
     }
-    let root_from_s = src.root_from_camera?;
-    let in_root: Vec<Point3<f64>> = object
-        .points_in_camera
-        .iter()
-        .map(|p| root_from_s * p)
-        .collect();
     let targets = get_matches()
         .map(|m| consistent_targets(src, tgt, object, &m, params))
         .unwrap_or_default();
