@@ -4,6 +4,7 @@
 use std::collections::{BTreeSet, HashSet};
 
 use nalgebra::Point3;
+use sm_memory::geometry::{footprint_overlap_area, interval_overlap};
 use sm_memory::{Memory, MemoryObject, OrientedBox, RoomExtent, MEMORY_VERSION};
 
 use crate::carve::{carve, BoxView, CarveParams};
@@ -82,6 +83,15 @@ pub struct FusionParams {
     /// Points of a fused object that its views' boxes contradict are dropped before its
     /// box is fitted ([`crate::carve`]; `min_share` 0 = off).
     pub carve: CarveParams,
+    /// Two same-label objects whose fitted boxes overlap by at least this fraction of the
+    /// smaller footprint (and by half the smaller height) become one, even when a key frame
+    /// saw both: no two real chairs stand on one patch of floor, while a frame's second
+    /// mask of one object (a seat cushion, a part cut off by a nearer object) and a view
+    /// placed a few centimetres off leave such pairs. Before session 9 every same-label
+    /// pair of the 20 evaluation layouts' demo memories that overlapped this much was one
+    /// object split in two (0.79-0.99), and the distinct pairs overlapped 0.2 at most.
+    /// 0 = off.
+    pub footprint_merge: f64,
 }
 
 impl Default for FusionParams {
@@ -107,6 +117,7 @@ impl Default for FusionParams {
             drop_mostly_recovered: true,
             recoveries_share_frames: false,
             carve: CarveParams::default(),
+            footprint_merge: 0.5,
         }
     }
 }
@@ -288,6 +299,68 @@ fn drop_label_copies(clusters: &mut Vec<Cluster>, params: &FusionParams) {
     });
 }
 
+/// The object's box in the levelled frame (`None` for too few points).
+fn fitted_box(c: &Cluster, params: &FusionParams, on_floor: bool) -> Option<OrientedBox> {
+    let mut bbox = oriented_box(
+        &c.world,
+        0.01,
+        params.box_trim,
+        params.box_bottom_trim,
+        params.box_yaw_trim,
+    )?;
+    let bottom = bbox.centre[2] - 0.5 * bbox.size[2];
+    if on_floor && bottom < params.snap_to_floor_m {
+        // Objects rest on the floor (and nothing is below it); their lowest part is the
+        // most often hidden.
+        let top = bbox.centre[2] + 0.5 * bbox.size[2];
+        bbox.centre[2] = 0.5 * top;
+        bbox.size[2] = top;
+    }
+    Some(bbox)
+}
+
+/// Whether two boxes stand on one patch of floor (see [`FusionParams::footprint_merge`]).
+fn share_a_footprint(a: &OrientedBox, b: &OrientedBox, min_share: f64) -> bool {
+    let smaller = a.footprint_area().min(b.footprint_area());
+    let lower = a.size[2].min(b.size[2]);
+    smaller > 0.0
+        && lower > 0.0
+        && footprint_overlap_area(a, b) >= min_share * smaller
+        && interval_overlap(a.z_range(), b.z_range()) >= 0.5 * lower
+}
+
+/// Merges same-label objects that share a footprint, most-overlapping first, refitting the
+/// merged box each time, until no such pair is left.
+fn merge_on_one_footprint(
+    boxed: &mut Vec<(Cluster, OrientedBox)>,
+    params: &FusionParams,
+    on_floor: bool,
+) {
+    loop {
+        let mut best: Option<(usize, usize, f64)> = None;
+        for i in 0..boxed.len() {
+            for j in i + 1..boxed.len() {
+                let ((ca, a), (cb, b)) = (&boxed[i], &boxed[j]);
+                if ca.label != cb.label || !share_a_footprint(a, b, params.footprint_merge) {
+                    continue;
+                }
+                let share =
+                    footprint_overlap_area(a, b) / a.footprint_area().min(b.footprint_area());
+                if best.is_none_or(|(_, _, s)| share > s) {
+                    best = Some((i, j, share));
+                }
+            }
+        }
+        let Some((i, j, _)) = best else { break };
+        let (other, _) = boxed.swap_remove(j);
+        boxed[i].0.absorb(other, params);
+        // More points than either part had, so a box fits; the old one stays if not.
+        if let Some(b) = fitted_box(&boxed[i].0, params, on_floor) {
+            boxed[i].1 = b;
+        }
+    }
+}
+
 /// Fuses the objects of all posed frames. Frames are visited in frame-index order; each
 /// detection joins the most-overlapping same-label object that no detection of its own
 /// frame is already part of (two chairs side by side in one view stay two chairs); then
@@ -422,25 +495,19 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
             .collect();
         clusters.retain(|c| c.frames.len() >= params.min_views || !confirmed.contains(&c.label));
     }
+    let on_floor = levelling.source == "floor_plane";
+    let mut boxed: Vec<(Cluster, OrientedBox)> = clusters
+        .into_iter()
+        .filter_map(|c| {
+            let b = fitted_box(&c, params, on_floor)?;
+            Some((c, b))
+        })
+        .collect();
+    if params.footprint_merge > 0.0 {
+        merge_on_one_footprint(&mut boxed, params, on_floor);
+    }
     let mut objects = Vec::new();
-    for c in clusters {
-        let Some(mut bbox) = oriented_box(
-            &c.world,
-            0.01,
-            params.box_trim,
-            params.box_bottom_trim,
-            params.box_yaw_trim,
-        ) else {
-            continue;
-        };
-        let bottom = bbox.centre[2] - 0.5 * bbox.size[2];
-        if levelling.source == "floor_plane" && bottom < params.snap_to_floor_m {
-            // Objects rest on the floor (and nothing is below it); their lowest part is the
-            // most often hidden.
-            let top = bbox.centre[2] + 0.5 * bbox.size[2];
-            bbox.centre[2] = 0.5 * top;
-            bbox.size[2] = top;
-        }
+    for (c, bbox) in boxed {
         let frames_seen: Vec<u64> = c.frames.iter().copied().collect();
         let first_seen_frame = frames_seen.first().copied().unwrap_or(0);
         let mut members = c.members;
@@ -710,8 +777,9 @@ mod tests {
         (depth, objects)
     }
 
-    fn fused_tables(recovered_from: Option<u64>, share: bool) -> usize {
-        let (depth, objects) = table_views(recovered_from);
+    /// Fuses per-frame views; frame `i` has index `10 i` and sits 0.5 m along x per frame.
+    fn fuse_views(objects: Vec<Vec<ObservedObject>>, params: &FusionParams) -> Fusion {
+        let depth = vec![2.0f32; 16 * 12];
         let frames: Vec<FrameObjects> = objects
             .into_iter()
             .enumerate()
@@ -730,16 +798,72 @@ mod tests {
                 objects,
             })
             .collect();
+        fuse_objects(&frames, params).expect("fusion")
+    }
+
+    fn fused_tables(recovered_from: Option<u64>, share: bool) -> usize {
+        let (_, objects) = table_views(recovered_from);
         let params = FusionParams {
             up: UpSource::CameraMean,
             min_views: 1,
             recoveries_share_frames: share,
             // (On, it would drop the recovered half the old rule splits off.)
             drop_mostly_recovered: false,
+            // The two views of frame 10 lie on one footprint: this test is about frames.
+            footprint_merge: 0.0,
             ..FusionParams::default()
         };
-        let fusion = fuse_objects(&frames, &params).expect("fusion");
+        let fusion = fuse_views(objects, &params);
         fusion.objects.iter().filter(|o| o.label == "table").count()
+    }
+
+    /// Points 4 cm apart filling a camera-frame block.
+    fn block(lo: [f64; 3], hi: [f64; 3]) -> Vec<Point3<f64>> {
+        let n = |a: usize| ((hi[a] - lo[a]) / 0.04).round() as usize + 1;
+        let mut out = Vec::new();
+        for i in 0..n(0) {
+            for j in 0..n(1) {
+                for k in 0..n(2) {
+                    let t = |a: usize, m: usize| lo[a] + 0.04 * m as f64;
+                    out.push(Point3::new(t(0, i), t(1, j), t(2, k)));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_second_mask_on_one_footprint_merges_and_a_neighbour_does_not() {
+        let chair = |lo, hi| ObservedObject {
+            label: "chair".into(),
+            score: 1.0,
+            bbox: [0.0, 0.0, 8.0, 8.0],
+            points_in_camera: block(lo, hi),
+            recovered_from: None,
+        };
+        // One frame: two chairs 20 cm apart, and a second mask of the left one's lower half
+        // (camera y points down).
+        let views = vec![vec![
+            chair([-0.6, -0.5, 2.0], [-0.1, 0.5, 2.5]),
+            chair([0.1, -0.5, 2.0], [0.6, 0.5, 2.5]),
+            chair([-0.6, 0.0, 2.0], [-0.1, 0.5, 2.5]),
+        ]];
+        let params = |footprint_merge| FusionParams {
+            up: UpSource::CameraMean,
+            min_views: 1,
+            footprint_merge,
+            ..FusionParams::default()
+        };
+        let apart = fuse_views(views.clone(), &params(0.0));
+        assert_eq!(apart.objects.len(), 3);
+        let merged = fuse_views(views, &params(0.5));
+        assert_eq!(merged.objects.len(), 2);
+        let mut members: Vec<usize> = merged.objects.iter().map(|o| o.members.len()).collect();
+        members.sort_unstable();
+        assert_eq!(members, vec![1, 2]);
+        // The merged chair keeps the whole chair's height, 1 m.
+        let left = merged.objects.iter().find(|o| o.members.len() == 2).expect("left");
+        assert!((left.bbox.size[2] - 1.0).abs() < 0.05, "{:?}", left.bbox);
     }
 
     #[test]

@@ -121,6 +121,46 @@ pub fn footprint_distance(a: &OrientedBox, b: &OrientedBox) -> f64 {
     best
 }
 
+/// Area in square metres of the intersection of two footprints. Fusion uses it to find two
+/// same-label objects standing on one patch of floor, which no two real objects do.
+pub fn footprint_overlap_area(a: &OrientedBox, b: &OrientedBox) -> f64 {
+    let pb = b.footprint();
+    let mut poly: Vec<P2> = a.footprint().to_vec();
+    // Sutherland-Hodgman: clip `a` by each edge of `b`; both are counter-clockwise, so the
+    // inside of an edge is on its left.
+    for i in 0..4 {
+        let (e0, e1) = (pb[i], pb[(i + 1) % 4]);
+        let edge = sub(e1, e0);
+        let side = |p: P2| cross(edge, sub(p, e0));
+        let mut out = Vec::with_capacity(poly.len() + 1);
+        for (k, &cur) in poly.iter().enumerate() {
+            let prev = poly[(k + poly.len() - 1) % poly.len()];
+            let (sc, sp) = (side(cur), side(prev));
+            if (sc >= 0.0) != (sp >= 0.0) {
+                let t = sp / (sp - sc);
+                out.push([prev[0] + t * (cur[0] - prev[0]), prev[1] + t * (cur[1] - prev[1])]);
+            }
+            if sc >= 0.0 {
+                out.push(cur);
+            }
+        }
+        poly = out;
+        if poly.len() < 3 {
+            return 0.0;
+        }
+    }
+    let mut twice = 0.0;
+    for (k, p) in poly.iter().enumerate() {
+        twice += cross(*p, poly[(k + 1) % poly.len()]);
+    }
+    (0.5 * twice).max(0.0)
+}
+
+/// Overlap of two closed intervals (0 when they are apart).
+pub fn interval_overlap(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (a.1.min(b.1) - a.0.max(b.0)).max(0.0)
+}
+
 /// Gap between two closed intervals (0 when they overlap).
 pub fn interval_gap(a: (f64, f64), b: (f64, f64)) -> f64 {
     (b.0 - a.1).max(a.0 - b.1).max(0.0)
@@ -311,6 +351,29 @@ mod tests {
         let exact = footprint_distance(&a, &b);
         assert!(exact <= best + 1e-12);
         assert!(best - exact < 0.03, "exact {exact} sampled {best}");
+    }
+
+    #[test]
+    fn footprint_overlap_of_shifted_rotated_and_apart_boxes() {
+        let a = bx([0.0, 0.0, 0.5], [2.0, 1.0, 1.0], 0.0);
+        assert!((footprint_overlap_area(&a, &a) - 2.0).abs() < 1e-12);
+        // Shifted by half its length: half the area.
+        let b = bx([1.0, 0.0, 0.5], [2.0, 1.0, 1.0], 0.0);
+        assert!((footprint_overlap_area(&a, &b) - 1.0).abs() < 1e-12);
+        assert!((footprint_overlap_area(&b, &a) - 1.0).abs() < 1e-12);
+        // A unit square turned 45 degrees about the centre of a 2 x 2 square lies inside it.
+        let big = bx([0.0, 0.0, 0.5], [2.0, 2.0, 1.0], 0.0);
+        let diamond = bx([0.0, 0.0, 0.5], [1.0, 1.0, 1.0], std::f64::consts::FRAC_PI_4);
+        assert!((footprint_overlap_area(&big, &diamond) - 1.0).abs() < 1e-12);
+        // Two unit squares, one turned 45 degrees, same centre: the regular octagon,
+        // 2 (sqrt 2 - 1) square metres.
+        let unit = bx([0.0, 0.0, 0.5], [1.0, 1.0, 1.0], 0.0);
+        let octagon = 2.0 * (std::f64::consts::SQRT_2 - 1.0);
+        assert!((footprint_overlap_area(&unit, &diamond) - octagon).abs() < 1e-12);
+        let apart = bx([3.0, 0.0, 0.5], [1.0, 1.0, 1.0], 0.3);
+        assert_eq!(footprint_overlap_area(&a, &apart), 0.0);
+        assert_eq!(interval_overlap((0.0, 1.0), (0.5, 2.0)), 0.5);
+        assert_eq!(interval_overlap((0.0, 1.0), (1.5, 2.0)), 0.0);
     }
 
     #[test]

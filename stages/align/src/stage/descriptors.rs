@@ -174,7 +174,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 17] = [
+const REFINE_ONLY: [ParamDecl; 18] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -277,9 +277,15 @@ const REFINE_ONLY: [ParamDecl; 17] = [
         Some("0.02"),
         "an object box's sides lie at this quantile of its points (and its complement) along each box axis",
     ),
+    ParamDecl::new(
+        "footprint_merge",
+        ParamType::Float,
+        Some("0.5"),
+        "two same-label objects whose boxes overlap by this share of the smaller footprint (and half the smaller height) become one, even when a key frame saw both (0 = off)",
+    ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 22] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 23] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

@@ -54,6 +54,7 @@ pub struct RefineStageParams {
     pub carve_share: f64,
     pub box_yaw_trim: f64,
     pub box_trim: f64,
+    pub footprint_merge: f64,
 }
 
 pub struct RefineGeometry {
@@ -109,7 +110,13 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         "parameter box_trim must lie in [0, 0.5), got {}",
         p.box_trim
     );
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&p.footprint_merge),
+        "parameter footprint_merge must lie in [0, 1], got {}",
+        p.footprint_merge
+    );
     let fusion = FusionParams {
+        footprint_merge: p.footprint_merge,
         box_yaw_trim: p.box_yaw_trim,
         box_trim: p.box_trim,
         carve: CarveParams {
@@ -515,6 +522,10 @@ mod tests {
         assert_eq!(
             with("box_trim", (-0.01).into()),
             "parameter box_trim must lie in [0, 0.5), got -0.01"
+        );
+        assert_eq!(
+            with("footprint_merge", 1.5.into()),
+            "parameter footprint_merge must lie in [0, 1], got 1.5"
         );
     }
 }
