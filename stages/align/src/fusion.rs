@@ -862,7 +862,11 @@ mod tests {
         members.sort_unstable();
         assert_eq!(members, vec![1, 2]);
         // The merged chair keeps the whole chair's height, 1 m.
-        let left = merged.objects.iter().find(|o| o.members.len() == 2).expect("left");
+        let left = merged
+            .objects
+            .iter()
+            .find(|o| o.members.len() == 2)
+            .expect("left");
         assert!((left.bbox.size[2] - 1.0).abs() < 0.05, "{:?}", left.bbox);
     }
 

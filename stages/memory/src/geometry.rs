@@ -138,7 +138,10 @@ pub fn footprint_overlap_area(a: &OrientedBox, b: &OrientedBox) -> f64 {
             let (sc, sp) = (side(cur), side(prev));
             if (sc >= 0.0) != (sp >= 0.0) {
                 let t = sp / (sp - sc);
-                out.push([prev[0] + t * (cur[0] - prev[0]), prev[1] + t * (cur[1] - prev[1])]);
+                out.push([
+                    prev[0] + t * (cur[0] - prev[0]),
+                    prev[1] + t * (cur[1] - prev[1]),
+                ]);
             }
             if sc >= 0.0 {
                 out.push(cur);
@@ -363,7 +366,11 @@ mod tests {
         assert!((footprint_overlap_area(&b, &a) - 1.0).abs() < 1e-12);
         // A unit square turned 45 degrees about the centre of a 2 x 2 square lies inside it.
         let big = bx([0.0, 0.0, 0.5], [2.0, 2.0, 1.0], 0.0);
-        let diamond = bx([0.0, 0.0, 0.5], [1.0, 1.0, 1.0], std::f64::consts::FRAC_PI_4);
+        let diamond = bx(
+            [0.0, 0.0, 0.5],
+            [1.0, 1.0, 1.0],
+            std::f64::consts::FRAC_PI_4,
+        );
         assert!((footprint_overlap_area(&big, &diamond) - 1.0).abs() < 1e-12);
         // Two unit squares, one turned 45 degrees, same centre: the regular octagon,
         // 2 (sqrt 2 - 1) square metres.
