@@ -319,14 +319,13 @@ fn fitted_box(c: &Cluster, params: &FusionParams, on_floor: bool) -> Option<Orie
     Some(bbox)
 }
 
-/// Whether two boxes stand on one patch of floor (see [`FusionParams::footprint_merge`]).
-fn share_a_footprint(a: &OrientedBox, b: &OrientedBox, min_share: f64) -> bool {
+/// The share of the smaller footprint two boxes have in common, when they also share half
+/// the smaller height (`None` otherwise); see [`FusionParams::footprint_merge`].
+fn footprint_share(a: &OrientedBox, b: &OrientedBox) -> Option<f64> {
     let smaller = a.footprint_area().min(b.footprint_area());
     let lower = a.size[2].min(b.size[2]);
-    smaller > 0.0
-        && lower > 0.0
-        && footprint_overlap_area(a, b) >= min_share * smaller
-        && interval_overlap(a.z_range(), b.z_range()) >= 0.5 * lower
+    (smaller > 0.0 && lower > 0.0 && interval_overlap(a.z_range(), b.z_range()) >= 0.5 * lower)
+        .then(|| footprint_overlap_area(a, b) / smaller)
 }
 
 /// Merges same-label objects that share a footprint, most-overlapping first, refitting the
@@ -341,12 +340,13 @@ fn merge_on_one_footprint(
         for i in 0..boxed.len() {
             for j in i + 1..boxed.len() {
                 let ((ca, a), (cb, b)) = (&boxed[i], &boxed[j]);
-                if ca.label != cb.label || !share_a_footprint(a, b, params.footprint_merge) {
+                if ca.label != cb.label {
                     continue;
                 }
-                let share =
-                    footprint_overlap_area(a, b) / a.footprint_area().min(b.footprint_area());
-                if best.is_none_or(|(_, _, s)| share > s) {
+                let Some(share) = footprint_share(a, b) else {
+                    continue;
+                };
+                if share >= params.footprint_merge && best.is_none_or(|(_, _, s)| share > s) {
                     best = Some((i, j, share));
                 }
             }
