@@ -99,6 +99,55 @@ pub fn trimmed_yaw(points: &[[f64; 2]], trim: f64) -> Option<f64> {
     smallest_trimmed_rectangle(points, trim, 1.0).map(|(yaw, _, _)| yaw)
 }
 
+/// How an object box's yaw is chosen from its footprint points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum YawFit {
+    /// The hull's minimum-area rectangle.
+    Hull,
+    /// [`trimmed_yaw`] with this trim.
+    Area { trim: f64 },
+    /// [`edge_fit_yaw`] with this trim.
+    Edges { trim: f64 },
+}
+
+/// Depth noise left on smoothed object points (m): nearer than this to a rectangle edge
+/// counts as on it in [`edge_fit_yaw`].
+const EDGE_NOISE_M: f64 = 0.02;
+
+/// Yaw (in `[0, π/2)`, 1° steps) of the rectangle whose edges the points lie on: each
+/// point scores `1 / max(d, 2 cm)` for its distance `d` to the nearest edge of the
+/// rectangle between the `trim` and `1 - trim` quantiles of both axes; the best total wins
+/// (the closeness criterion of L-shape fitting for laser scans). The cameras see an object's
+/// faces, not its footprint: from a corner those are two perpendicular faces, and the
+/// smallest rectangle around such an L ties with one along its diagonal (both have the
+/// legs' product as area), so [`trimmed_yaw`] turned two of the evaluation's refrigerators
+/// and a table by 28–42°. Points on the faces lie on the true rectangle's edges only.
+pub fn edge_fit_yaw(xy: &[[f64; 2]], trim: f64) -> Option<f64> {
+    if xy.is_empty() {
+        return None;
+    }
+    let mut scratch = (Vec::with_capacity(xy.len()), Vec::with_capacity(xy.len()));
+    let mut best: Option<(f64, f64)> = None;
+    for k in 0..90 {
+        let yaw = f64::from(k).to_radians();
+        let (lo, hi) = trimmed_rectangle(xy, yaw, trim, &mut scratch);
+        let (s, c) = yaw.sin_cos();
+        let score: f64 = xy
+            .iter()
+            .map(|p| {
+                let (u, v) = (c * p[0] + s * p[1], -s * p[0] + c * p[1]);
+                let du = (u - lo[0]).min(hi[0] - u).max(0.0);
+                let dv = (v - lo[1]).min(hi[1] - v).max(0.0);
+                1.0 / du.min(dv).max(EDGE_NOISE_M)
+            })
+            .sum();
+        if best.is_none_or(|b| score > b.0) {
+            best = Some((score, yaw));
+        }
+    }
+    best.map(|(_, yaw)| yaw)
+}
+
 /// The smallest rectangle, over yaws in `[0, π/2)` every `yaw_step_deg`, holding the points
 /// between the `trim` and `1 - trim` quantiles of both its axes: `(yaw, lo, hi)`, the bounds
 /// in the rectangle's axes. `None` without points or with a step that is not positive.
@@ -166,14 +215,13 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
 /// bleeding at the object's silhouette, and a hull would keep every one of them.
 ///
-/// A positive `yaw_trim` takes the yaw from [`trimmed_yaw`] with that trim instead of the
-/// hull.
+/// `yaw_fit` chooses the orientation ([`YawFit`]).
 pub fn oriented_box(
     points: &[Point3<f64>],
     min_extent_m: f64,
     trim: f64,
     bottom_trim: f64,
-    yaw_trim: f64,
+    yaw_fit: YawFit,
 ) -> Option<OrientedBox> {
     let pts: Vec<&Point3<f64>> = points
         .iter()
@@ -200,12 +248,12 @@ pub fn oriented_box(
         .map(|(p, _)| *p)
         .collect();
     let xy: Vec<[f64; 2]> = keep.iter().map(|p| [p.x, p.y]).collect();
-    // The hull gives the orientation; the extents come from percentiles along its axes, so
-    // that depth noise at the silhouette does not inflate the box.
-    let yaw = if yaw_trim > 0.0 {
-        trimmed_yaw(&xy, yaw_trim)?
-    } else {
-        min_area_rectangle(&xy)?.2
+    // The extents come from percentiles along the chosen axes, so that depth noise at the
+    // silhouette does not inflate the box.
+    let yaw = match yaw_fit {
+        YawFit::Hull => min_area_rectangle(&xy)?.2,
+        YawFit::Area { trim } => trimmed_yaw(&xy, trim)?,
+        YawFit::Edges { trim } => edge_fit_yaw(&xy, trim)?,
     };
     let (s, c) = yaw.sin_cos();
     let mut u: Vec<f64> = xy.iter().map(|q| c * q[0] + s * q[1]).collect();
@@ -242,6 +290,12 @@ pub fn oriented_box(
 mod tests {
     use super::*;
 
+    /// How far a box's yaw is from `yaw`, in degrees, modulo the box's 90° symmetry.
+    fn yaw_error_deg(b: &OrientedBox, yaw: f64) -> f64 {
+        let d = (b.yaw - yaw).rem_euclid(std::f64::consts::FRAC_PI_2);
+        d.min(std::f64::consts::FRAC_PI_2 - d).to_degrees()
+    }
+
     #[test]
     fn min_area_rectangle_recovers_rotated_footprint() {
         let yaw = 0.4f64;
@@ -257,7 +311,7 @@ mod tests {
                 ));
             }
         }
-        let b = oriented_box(&pts, 0.01, 0.0, 0.0, 0.0).expect("box");
+        let b = oriented_box(&pts, 0.01, 0.0, 0.0, YawFit::Hull).expect("box");
         assert!((b.yaw - yaw).abs() < 1e-6, "yaw {}", b.yaw);
         assert!(
             (b.size[0] - 1.2).abs() < 1e-6 && (b.size[1] - 0.5).abs() < 1e-6,
@@ -286,12 +340,11 @@ mod tests {
             let (u, v) = (0.8 + t * 0.7, 0.35 + t * 0.7);
             pts.push(Point3::new(c * u - s * v, s * u + c * v, 0.5));
         }
-        let err = |b: &OrientedBox| {
-            let d = (b.yaw - yaw).rem_euclid(std::f64::consts::FRAC_PI_2);
-            d.min(std::f64::consts::FRAC_PI_2 - d).to_degrees()
-        };
-        let hull = oriented_box(&pts, 0.01, 0.05, 0.0, 0.0).expect("box");
-        let trimmed = oriented_box(&pts, 0.01, 0.05, 0.0, 0.05).expect("box");
+        let err = |b: &OrientedBox| yaw_error_deg(b, yaw);
+        let hull = oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Hull).expect("box");
+        let trimmed =
+            oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Area { trim: 0.05 }).expect("box");
+        let edges = oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Edges { trim: 0.05 }).expect("box");
         assert!(err(&hull) > 5.0, "hull yaw {:.1} deg off", err(&hull));
         assert!(
             err(&trimmed) <= 2.0,
@@ -299,6 +352,51 @@ mod tests {
             err(&trimmed)
         );
         assert!((trimmed.size[0] - 1.6).abs() < 0.1 && (trimmed.size[1] - 0.7).abs() < 0.1);
+        assert!(
+            err(&edges) <= 2.0,
+            "edge-fit yaw {:.1} deg off",
+            err(&edges)
+        );
+    }
+
+    /// Points on two faces of a 1.04 x 0.79 m box at yaw 0.35, seen from the corner between
+    /// them, with up to 1 cm of (deterministic) noise across each face.
+    fn two_faces() -> Vec<Point3<f64>> {
+        let yaw = 0.35f64;
+        let (s, c) = yaw.sin_cos();
+        let (a, b) = (0.52, 0.395);
+        let mut pts = Vec::new();
+        for k in 0..=104 {
+            let t = k as f64 / 104.0;
+            let n = 0.01 * ((k * 7919 % 13) as f64 / 6.0 - 1.0);
+            // the face at v = +b, u in [-a, a]; the face at u = +a, v in [-b, b]
+            for (u, v) in [(-a + 2.0 * a * t, b + n), (a + n, -b + 2.0 * b * t)] {
+                for z in [0.2, 0.8, 1.4] {
+                    pts.push(Point3::new(c * u - s * v, s * u + c * v, z));
+                }
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn edge_fit_yaw_follows_two_faces_the_area_criterion_turns() {
+        let yaw = 0.35f64;
+        let err = |b: &OrientedBox| yaw_error_deg(b, yaw);
+        let pts = two_faces();
+        let area = oriented_box(&pts, 0.01, 0.02, 0.0, YawFit::Area { trim: 0.05 }).expect("box");
+        let edges = oriented_box(&pts, 0.01, 0.02, 0.0, YawFit::Edges { trim: 0.05 }).expect("box");
+        assert!(err(&area) > 20.0, "area yaw only {:.1} deg off", err(&area));
+        assert!(
+            err(&edges) <= 1.0,
+            "edge-fit yaw {:.1} deg off",
+            err(&edges)
+        );
+        assert!(
+            (edges.size[0] - 1.04).abs() < 0.06 && (edges.size[1] - 0.79).abs() < 0.06,
+            "{:?}",
+            edges.size
+        );
     }
 
     #[test]

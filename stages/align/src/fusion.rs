@@ -9,7 +9,7 @@ use sm_memory::{Memory, MemoryObject, OrientedBox, RoomExtent, MEMORY_VERSION};
 
 use crate::carve::{carve, BoxView, CarveParams};
 use crate::error::AlignError;
-use crate::footprint::oriented_box;
+use crate::footprint::{oriented_box, YawFit};
 use crate::kabsch::to_mat4;
 use crate::level::{estimate_levelling, sample_scene_points, FloorParams, Levelling, UpSource};
 use crate::objects::{trimmed_bounds, voxel_of, FrameObjects};
@@ -24,7 +24,10 @@ pub struct FusionParams {
     /// face-on still has a volume to overlap with.
     pub min_extent_m: f64,
     /// Extents are grown by this much per side before the overlap test: partial views of
-    /// one object and depth noise leave its views' extents apart by a few centimetres.
+    /// one object (a sofa's two ends, a table's legs seen past chairs) and depth noise
+    /// leave its views' extents apart by up to a few tens of centimetres. Distinct
+    /// same-label neighbours still stay apart where a key frame sees both (see
+    /// `shares_a_frame_with`), which is what lets the margin be this wide.
     pub merge_margin_m: f64,
     /// Fraction trimmed per side and axis when measuring an extent.
     pub trim: f64,
@@ -34,9 +37,8 @@ pub struct FusionParams {
     pub box_trim: f64,
     /// Fraction of points ignored at the bottom of the box.
     pub box_bottom_trim: f64,
-    /// When positive, the box's yaw is the trimmed rectangle's
-    /// ([`crate::footprint::trimmed_yaw`], this fraction per side) rather than the hull's.
-    pub box_yaw_trim: f64,
+    /// How the box's yaw is chosen ([`YawFit`]).
+    pub box_yaw: YawFit,
     /// Detections with fewer points are ignored.
     pub min_points: usize,
     /// Points kept per fused object (evenly strided).
@@ -99,10 +101,10 @@ impl Default for FusionParams {
         Self {
             min_overlap: 0.2,
             min_extent_m: 0.05,
-            merge_margin_m: 0.1,
+            merge_margin_m: 0.3,
             box_trim: 0.02,
             box_bottom_trim: 0.005,
-            box_yaw_trim: 0.05,
+            box_yaw: YawFit::Edges { trim: 0.05 },
             snap_to_floor_m: 0.35,
             trim: 0.05,
             min_points: 10,
@@ -306,7 +308,7 @@ fn fitted_box(c: &Cluster, params: &FusionParams, on_floor: bool) -> Option<Orie
         0.01,
         params.box_trim,
         params.box_bottom_trim,
-        params.box_yaw_trim,
+        params.box_yaw,
     )?;
     let bottom = bbox.centre[2] - 0.5 * bbox.size[2];
     if on_floor && bottom < params.snap_to_floor_m {

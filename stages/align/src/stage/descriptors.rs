@@ -174,7 +174,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 18] = [
+const REFINE_ONLY: [ParamDecl; 19] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -226,7 +226,7 @@ const REFINE_ONLY: [ParamDecl; 18] = [
     ParamDecl::new(
         "merge_margin_m",
         ParamType::Float,
-        Some("0.1"),
+        Some("0.3"),
         "extents are grown by this per side before the overlap test",
     ),
     ParamDecl::new(
@@ -266,10 +266,16 @@ const REFINE_ONLY: [ParamDecl; 18] = [
         "keep an object's point only when this share of its views that see it have it inside their detection box (0 = off)",
     ),
     ParamDecl::new(
+        "box_yaw",
+        ParamType::Enum(&["edges", "area", "hull"]),
+        Some("\"edges\""),
+        "an object box's yaw: the rectangle whose edges its points lie on (edges), the smallest rectangle holding them (area), both between the box_yaw_trim quantiles, or the hull's minimum-area rectangle",
+    ),
+    ParamDecl::new(
         "box_yaw_trim",
         ParamType::Float,
         Some("0.05"),
-        "> 0: an object box's yaw is that of the smallest rectangle holding its points between this quantile and its complement on both axes (0 = the hull's minimum-area rectangle)",
+        "box_yaw edges and area consider an object's points between this quantile and its complement on both axes",
     ),
     ParamDecl::new(
         "box_trim",
@@ -285,7 +291,7 @@ const REFINE_ONLY: [ParamDecl; 18] = [
     ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 23] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 24] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

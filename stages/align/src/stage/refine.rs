@@ -19,6 +19,7 @@ use super::held::{depth_header, depth_view, rgb_image, Held};
 use super::matcher::{oracle_provenance, MatcherParams, StageMatcher};
 use crate::carve::CarveParams;
 use crate::error::AlignError;
+use crate::footprint::YawFit;
 use crate::fusion::{fuse_objects, Fusion, FusionParams};
 use crate::kabsch::from_mat4;
 use crate::level::UpSource;
@@ -52,6 +53,7 @@ pub struct RefineStageParams {
     pub drop_mostly_recovered: bool,
     pub recoveries_share_frames: bool,
     pub carve_share: f64,
+    pub box_yaw: String,
     pub box_yaw_trim: f64,
     pub box_trim: f64,
     pub footprint_merge: f64,
@@ -115,9 +117,19 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         "parameter footprint_merge must lie in [0, 1], got {}",
         p.footprint_merge
     );
+    let box_yaw = match p.box_yaw.as_str() {
+        "edges" => YawFit::Edges {
+            trim: p.box_yaw_trim,
+        },
+        "area" => YawFit::Area {
+            trim: p.box_yaw_trim,
+        },
+        "hull" => YawFit::Hull,
+        other => anyhow::bail!("parameter box_yaw must be edges, area or hull, got {other:?}"),
+    };
     let fusion = FusionParams {
         footprint_merge: p.footprint_merge,
-        box_yaw_trim: p.box_yaw_trim,
+        box_yaw,
         box_trim: p.box_trim,
         carve: CarveParams {
             min_share: p.carve_share,
@@ -506,6 +518,10 @@ mod tests {
         assert_eq!(
             with("min_surface_agreement", (-0.1).into()),
             "parameter min_surface_agreement must lie in [0, 1], got -0.1"
+        );
+        assert_eq!(
+            with("box_yaw", "diagonal".into()),
+            "parameter box_yaw must be edges, area or hull, got \"diagonal\""
         );
         assert_eq!(
             with("min_views", 0.into()),
