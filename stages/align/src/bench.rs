@@ -276,6 +276,11 @@ pub struct EdgeReport {
     pub colour_consistency: f64,
     /// What the depth ICP did to this pair (`off` when it was not asked for).
     pub icp: String,
+    /// The pair's [`crate::pairwise::FitQuality`] and candidate count.
+    pub candidates: u32,
+    pub mean_chi2: f64,
+    pub rotation_sigma_deg: f64,
+    pub translation_sigma_m: f64,
 }
 
 fn edge_reports(
@@ -299,6 +304,10 @@ fn edge_reports(
                 &params.depth_noise,
                 params.consistency_stride_px,
             );
+            let pair = match pairs.get(&(e.a, e.b)).or_else(|| pairs.get(&(e.b, e.a))) {
+                Some(Ok(p)) => Some(p),
+                _ => None,
+            };
             Some(EdgeReport {
                 a: alignment.frames[e.a],
                 b: alignment.frames[e.b],
@@ -309,10 +318,11 @@ fn edge_reports(
                 translation_error_m: d.translation.vector.norm(),
                 depth_consistency: c.ratio(),
                 colour_consistency: c.colour_ratio(),
-                icp: match pairs.get(&(e.a, e.b)).or_else(|| pairs.get(&(e.b, e.a))) {
-                    Some(Ok(p)) => p.icp.to_string(),
-                    _ => "unknown".into(),
-                },
+                icp: pair.map_or_else(|| "unknown".into(), |p| p.icp.to_string()),
+                candidates: pair.map_or(0, |p| p.candidates),
+                mean_chi2: pair.map_or(f64::NAN, |p| p.fit.mean_chi2),
+                rotation_sigma_deg: pair.map_or(f64::NAN, |p| p.fit.rotation_sigma_deg),
+                translation_sigma_m: pair.map_or(f64::NAN, |p| p.fit.translation_sigma_m),
             })
         })
         .collect()

@@ -47,6 +47,8 @@ pub struct DirBenchOptions {
     pub xfeat: XFeatConfig,
     /// `align.mst`'s triangle check ([`crate::tree::MstParams::verify_triangles`]).
     pub verify_triangles: usize,
+    /// [`crate::tree::MstParams::defer_rotation_sigma_deg`].
+    pub defer_rotation_sigma_deg: f64,
     pub bridge: crate::bridge::BridgeParams,
     /// The view check of tree edges (`pairs_per_edge` 0 = off) and its rounds.
     pub view_check: crate::view_check::ViewCheckParams,
@@ -69,6 +71,7 @@ impl Default for DirBenchOptions {
             depth: DepthChoice::Sensor,
             xfeat: XFeatConfig::default(),
             verify_triangles: crate::tree::MstParams::default().verify_triangles,
+            defer_rotation_sigma_deg: crate::tree::MstParams::default().defer_rotation_sigma_deg,
             bridge: crate::bridge::BridgeParams::default(),
             view_check: crate::view_check::ViewCheckParams::default(),
             view_check_rounds: crate::view_check::VIEW_CHECK_ROUNDS,
@@ -181,6 +184,7 @@ pub fn bench_scene_dirs(
         ..BenchParams::default()
     };
     params.mst.verify_triangles = opts.verify_triangles;
+    params.mst.defer_rotation_sigma_deg = opts.defer_rotation_sigma_deg;
     params.bridge = opts.bridge.clone();
     params.view_check = opts.view_check.clone();
     params.view_check_rounds = opts.view_check_rounds;

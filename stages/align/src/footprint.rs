@@ -209,11 +209,84 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i]
 }
 
+/// A connected part counts as the object's body when it holds at least this share of the
+/// points the distance cut kept.
+const BODY_MIN_CORE_SHARE: f64 = 0.1;
+
+/// `core` widened by every point 3D-connected to a substantial part of it.
+///
+/// The distance cut in [`oriented_box`] is centred on the median point, so where the views
+/// crowd one end of a long object (a sofa seen mostly from its near end) it also drops the
+/// far end, and the box comes out short. Points that continue the same surface are kept
+/// again: voxels of `voxel_m` joined through their 26 neighbours, and every part holding at
+/// least `min_core_share` of the core points is body. Depth that bled past a silhouette
+/// onto a wall behind, or a look-alike merged from across the room, is separated from the
+/// body by a gap and stays cut.
+pub fn with_connected_body(
+    pts: &[&Point3<f64>],
+    core: &[bool],
+    voxel_m: f64,
+    min_core_share: f64,
+) -> Vec<bool> {
+    use std::collections::HashMap;
+    let key = |p: &Point3<f64>| {
+        [
+            (p.x / voxel_m).floor() as i64,
+            (p.y / voxel_m).floor() as i64,
+            (p.z / voxel_m).floor() as i64,
+        ]
+    };
+    let mut voxels: HashMap<[i64; 3], usize> = HashMap::new();
+    let point_voxel: Vec<usize> = pts
+        .iter()
+        .map(|p| {
+            let n = voxels.len();
+            *voxels.entry(key(p)).or_insert(n)
+        })
+        .collect();
+    let mut parent: Vec<usize> = (0..voxels.len()).collect();
+    fn find(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    for (k, &i) in &voxels {
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(&j) = voxels.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                        let (ri, rj) = (find(&mut parent, i), find(&mut parent, j));
+                        if ri != rj {
+                            parent[ri] = rj;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let component: Vec<usize> = point_voxel.iter().map(|&v| find(&mut parent, v)).collect();
+    let mut core_in: HashMap<usize, usize> = HashMap::new();
+    for (c, _) in component.iter().zip(core).filter(|(_, k)| **k) {
+        *core_in.entry(*c).or_default() += 1;
+    }
+    let core_total = core.iter().filter(|k| **k).count();
+    let needed = (min_core_share * core_total as f64).max(1.0);
+    component
+        .iter()
+        .zip(core)
+        .map(|(c, k)| *k || core_in.get(c).is_some_and(|&n| n as f64 >= needed))
+        .collect()
+}
+
 /// Oriented box of points in a levelled (+z up) frame; `trim` is the fraction of points
 /// ignored at each end of every axis but the bottom, where `bottom_trim` is (objects seen
 /// from above are mostly top surface: their few side points are what reaches down). Points far from the footprint's
 /// median (beyond 3x the median distance + 5 cm) are dropped first: they are depth
-/// bleeding at the object's silhouette, and a hull would keep every one of them.
+/// bleeding at the object's silhouette, and a hull would keep every one of them. With
+/// `body_voxel_m > 0`, points connected to the kept ones through voxels of that size come
+/// back ([`with_connected_body`]).
 ///
 /// `yaw_fit` chooses the orientation ([`YawFit`]).
 pub fn oriented_box(
@@ -222,6 +295,7 @@ pub fn oriented_box(
     trim: f64,
     bottom_trim: f64,
     yaw_fit: YawFit,
+    body_voxel_m: f64,
 ) -> Option<OrientedBox> {
     let pts: Vec<&Point3<f64>> = points
         .iter()
@@ -241,10 +315,16 @@ pub fn oriented_box(
         .map(|p| ((p.x - mx).powi(2) + (p.y - my).powi(2)).sqrt())
         .collect();
     let md = median(dist.clone());
+    let core: Vec<bool> = dist.iter().map(|d| *d <= 3.0 * md + 0.05).collect();
+    let kept = if body_voxel_m > 0.0 {
+        with_connected_body(&pts, &core, body_voxel_m, BODY_MIN_CORE_SHARE)
+    } else {
+        core
+    };
     let keep: Vec<&Point3<f64>> = pts
         .iter()
-        .zip(&dist)
-        .filter(|(_, d)| **d <= 3.0 * md + 0.05)
+        .zip(&kept)
+        .filter(|(_, k)| **k)
         .map(|(p, _)| *p)
         .collect();
     let xy: Vec<[f64; 2]> = keep.iter().map(|p| [p.x, p.y]).collect();
@@ -296,6 +376,47 @@ mod tests {
         d.min(std::f64::consts::FRAC_PI_2 - d).to_degrees()
     }
 
+    /// A 1.8 m sofa's front face seen mostly at its near end: 85 % of the points within
+    /// 0.4 m of one end, the rest continuous but sparse along it, plus a patch of depth that
+    /// bled onto a wall 1 m past the far end. The median-centred distance cut alone drops
+    /// the far end; connectivity brings the sofa's far end back and leaves the wall patch out.
+    #[test]
+    fn connected_body_keeps_a_crowded_objects_far_end_and_not_a_detached_spill() {
+        let mut pts = Vec::new();
+        let face =
+            |u: f64, j: usize| Point3::new(u, 0.03 * (j % 3) as f64, 0.1 + 0.8 * j as f64 / 20.0);
+        for i in 0..400 {
+            for j in 0..=20 {
+                pts.push(face(0.4 * i as f64 / 399.0, j));
+            }
+        }
+        for i in 0..50 {
+            for j in (0..=20).step_by(2) {
+                pts.push(face(0.4 + 1.4 * i as f64 / 49.0, j));
+            }
+        }
+        for i in 0..10 {
+            for j in 0..10 {
+                pts.push(Point3::new(
+                    2.8 + 0.02 * i as f64,
+                    0.0,
+                    0.3 + 0.02 * j as f64,
+                ));
+            }
+        }
+        let length = |voxel: f64| {
+            oriented_box(&pts, 0.01, 0.0, 0.0, YawFit::Hull, voxel)
+                .expect("box")
+                .size[0]
+        };
+        assert!(length(0.0) < 1.3, "distance cut alone: {}", length(0.0));
+        assert!(
+            (length(0.06) - 1.8).abs() < 0.02,
+            "with the body: {}",
+            length(0.06)
+        );
+    }
+
     #[test]
     fn min_area_rectangle_recovers_rotated_footprint() {
         let yaw = 0.4f64;
@@ -311,7 +432,7 @@ mod tests {
                 ));
             }
         }
-        let b = oriented_box(&pts, 0.01, 0.0, 0.0, YawFit::Hull).expect("box");
+        let b = oriented_box(&pts, 0.01, 0.0, 0.0, YawFit::Hull, 0.0).expect("box");
         assert!((b.yaw - yaw).abs() < 1e-6, "yaw {}", b.yaw);
         assert!(
             (b.size[0] - 1.2).abs() < 1e-6 && (b.size[1] - 0.5).abs() < 1e-6,
@@ -341,10 +462,11 @@ mod tests {
             pts.push(Point3::new(c * u - s * v, s * u + c * v, 0.5));
         }
         let err = |b: &OrientedBox| yaw_error_deg(b, yaw);
-        let hull = oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Hull).expect("box");
+        let hull = oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Hull, 0.0).expect("box");
         let trimmed =
-            oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Area { trim: 0.05 }).expect("box");
-        let edges = oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Edges { trim: 0.05 }).expect("box");
+            oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Area { trim: 0.05 }, 0.0).expect("box");
+        let edges =
+            oriented_box(&pts, 0.01, 0.05, 0.0, YawFit::Edges { trim: 0.05 }, 0.0).expect("box");
         assert!(err(&hull) > 5.0, "hull yaw {:.1} deg off", err(&hull));
         assert!(
             err(&trimmed) <= 2.0,
@@ -384,8 +506,10 @@ mod tests {
         let yaw = 0.35f64;
         let err = |b: &OrientedBox| yaw_error_deg(b, yaw);
         let pts = two_faces();
-        let area = oriented_box(&pts, 0.01, 0.02, 0.0, YawFit::Area { trim: 0.05 }).expect("box");
-        let edges = oriented_box(&pts, 0.01, 0.02, 0.0, YawFit::Edges { trim: 0.05 }).expect("box");
+        let area =
+            oriented_box(&pts, 0.01, 0.02, 0.0, YawFit::Area { trim: 0.05 }, 0.0).expect("box");
+        let edges =
+            oriented_box(&pts, 0.01, 0.02, 0.0, YawFit::Edges { trim: 0.05 }, 0.0).expect("box");
         assert!(err(&area) > 20.0, "area yaw only {:.1} deg off", err(&area));
         assert!(
             err(&edges) <= 1.0,

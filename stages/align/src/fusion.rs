@@ -39,6 +39,9 @@ pub struct FusionParams {
     pub box_bottom_trim: f64,
     /// How the box's yaw is chosen ([`YawFit`]).
     pub box_yaw: YawFit,
+    /// Voxel size that joins points the box's distance cut dropped back to the object's
+    /// body ([`crate::footprint::with_connected_body`]); 0 keeps the distance cut alone.
+    pub box_body_voxel_m: f64,
     /// Detections with fewer points are ignored.
     pub min_points: usize,
     /// Points kept per fused object (evenly strided).
@@ -105,6 +108,7 @@ impl Default for FusionParams {
             box_trim: 0.02,
             box_bottom_trim: 0.005,
             box_yaw: YawFit::Edges { trim: 0.05 },
+            box_body_voxel_m: 0.06,
             snap_to_floor_m: 0.35,
             trim: 0.05,
             min_points: 10,
@@ -309,6 +313,7 @@ fn fitted_box(c: &Cluster, params: &FusionParams, on_floor: bool) -> Option<Orie
         params.box_trim,
         params.box_bottom_trim,
         params.box_yaw,
+        params.box_body_voxel_m,
     )?;
     let bottom = bbox.centre[2] - 0.5 * bbox.size[2];
     if on_floor && bottom < params.snap_to_floor_m {

@@ -1,7 +1,7 @@
 //! Pairwise alignment (paper §5.1): matches inside task-object boxes, lifted to 3D with each
 //! frame's depth, then a rigid `b_from_a` by weighted Kabsch inside RANSAC.
 
-use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sm_messages::{CameraIntrinsics, Detections, Grounding};
@@ -192,6 +192,23 @@ pub struct PairAlignment {
     pub box_filtered: bool,
     /// What the depth refinement did, so that a benchmark can say why a wrong edge stayed.
     pub icp: IcpOutcome,
+    /// How well the inliers pin the transform down, under the pair's noise model.
+    pub fit: FitQuality,
+}
+
+/// How well a pair's inliers determine its transform, from the same noise model that
+/// classified them. RMSE in metres mixes near and far points; these are whitened.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FitQuality {
+    /// Mean squared Mahalanobis residual of the inliers: about 3 (less, as the inlier gate
+    /// truncates it) when the transform is right and the noise model fits, closer to the
+    /// gate's mean when wrong matches were fitted.
+    pub mean_chi2: f64,
+    /// Largest standard deviation of the rotation (degrees) and of frame a's camera centre
+    /// in frame b (metres) that the inliers' geometry and noise allow (inverse of the
+    /// Gauss-Newton information matrix): large when the inliers are few, far, or bunched.
+    pub rotation_sigma_deg: f64,
+    pub translation_sigma_m: f64,
 }
 
 /// What [`crate::icp::refine_icp`] did to one pair.
@@ -489,6 +506,20 @@ impl<'a> Judge<'a> {
         }
     }
 
+    /// Covariance of correspondence `i`'s residual under a transform whose rotation is
+    /// `rot` (the isotropic model's when no anisotropic one was built).
+    fn residual_covariance(
+        &self,
+        i: usize,
+        c: &Correspondence,
+        rot: &Matrix3<f64>,
+    ) -> Matrix3<f64> {
+        match self.covariances.as_ref().and_then(|v| v.get(i)) {
+            Some((cov_a, cov_b)) => rot * cov_a * rot.transpose() + cov_b,
+            None => Matrix3::identity() * self.params.depth_noise.pair_variance(c).max(1e-12),
+        }
+    }
+
     /// `(is inlier, MSAC cost)` of correspondence `i` under `t`, whose rotation is `rot`.
     fn judge(
         &self,
@@ -710,5 +741,55 @@ fn finish(
         rmse_m: (sq / inliers.len() as f64).sqrt(),
         box_filtered: false,
         icp: IcpOutcome::Off,
+        fit: fit_quality(corr, &inliers, &b_from_a, judge),
     })
+}
+
+/// [`FitQuality`] of `b_from_a` on the given inliers.
+fn fit_quality(
+    corr: &[Correspondence],
+    inliers: &[usize],
+    b_from_a: &Isometry3<f64>,
+    judge: &Judge,
+) -> FitQuality {
+    let rot = b_from_a.rotation.to_rotation_matrix().into_inner();
+    let mut information = Matrix6::<f64>::zeros();
+    let mut chi2 = 0.0;
+    for &i in inliers {
+        let c = &corr[i];
+        let cov = judge.residual_covariance(i, c, &rot);
+        let Some(inv) = cov.try_inverse() else {
+            continue;
+        };
+        let r = b_from_a * c.a - c.b;
+        chi2 += (r.transpose() * inv * r)[(0, 0)];
+        // Residual's Jacobian for a left perturbation (dθ, dt) of b_from_a: [-[R a]x, I].
+        let ra = rot * c.a.coords;
+        let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(-ra.cross_matrix()));
+        j.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&Matrix3::identity());
+        information += j.transpose() * inv * j;
+    }
+    let sigma = |block: Matrix3<f64>| {
+        block
+            .symmetric_eigenvalues()
+            .iter()
+            .fold(0.0f64, |m, &v| m.max(v))
+            .max(0.0)
+            .sqrt()
+    };
+    let (rotation_sigma_deg, translation_sigma_m) = match information.try_inverse() {
+        Some(cov) => (
+            sigma(cov.fixed_view::<3, 3>(0, 0).into_owned()).to_degrees(),
+            sigma(cov.fixed_view::<3, 3>(3, 3).into_owned()),
+        ),
+        None => (f64::INFINITY, f64::INFINITY),
+    };
+    FitQuality {
+        mean_chi2: chi2 / inliers.len().max(1) as f64,
+        rotation_sigma_deg,
+        translation_sigma_m,
+    }
 }

@@ -638,6 +638,7 @@ mod tests {
             rmse_m: c.rmse_m,
             box_filtered: false,
             icp: Default::default(),
+            fit: Default::default(),
         };
         let extra = [
             measured(&gt, 0, 2, Isometry3::identity()),

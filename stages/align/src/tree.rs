@@ -265,6 +265,12 @@ pub struct MstParams {
     pub max_cycle_rotation_deg: f64,
     /// ...and moves by at most this much.
     pub max_cycle_translation_m: f64,
+    /// A pair whose inliers leave its rotation this uncertain (predicted standard deviation,
+    /// [`crate::pairwise::FitQuality`]) joins the tree only after every more certain pair:
+    /// it still connects what nothing else does, but cannot take the place of a better
+    /// supported path. On the alignment bench the tree edges more than 3 degrees or 15 cm
+    /// off had a median of 1.1 degrees, the others 0.2 (`f64::INFINITY`: the paper's order).
+    pub defer_rotation_sigma_deg: f64,
 }
 
 impl Default for MstParams {
@@ -274,6 +280,7 @@ impl Default for MstParams {
             verify_triangles: 2,
             max_cycle_rotation_deg: 5.0,
             max_cycle_translation_m: 0.15,
+            defer_rotation_sigma_deg: 1.0,
         }
     }
 }
@@ -407,6 +414,29 @@ where
     let mut sets = DisjointSets::new(n);
     let mut edges = Vec::new();
     let mut attempts = Vec::new();
+    // Verified pairs too uncertain to go first, in Kruskal's order.
+    let mut deferred: Vec<(WeightedEdge, PairAlignment)> = Vec::new();
+    let join = |sets: &mut DisjointSets,
+                edges: &mut Vec<AlignedEdge>,
+                attempts: &mut Vec<PairAttempt>,
+                e: &WeightedEdge,
+                p: &PairAlignment| {
+        sets.union(e.a, e.b);
+        edges.push(AlignedEdge {
+            a: e.a,
+            b: e.b,
+            weight: e.weight,
+            b_from_a: p.b_from_a,
+            inliers: p.inliers,
+            rmse_m: p.rmse_m,
+        });
+        attempts.push(PairAttempt {
+            a: e.a,
+            b: e.b,
+            weight: e.weight,
+            failure: None,
+        });
+    };
     for e in candidates {
         if edges.len() + 1 >= n {
             break;
@@ -421,29 +451,21 @@ where
             verify_in_triangles(&mut pairs, similarity, n, (e.a, e.b), &p, params).map(|()| p)
         });
         match result {
-            Ok(p) => {
-                sets.union(e.a, e.b);
-                edges.push(AlignedEdge {
-                    a: e.a,
-                    b: e.b,
-                    weight: e.weight,
-                    b_from_a: p.b_from_a,
-                    inliers: p.inliers,
-                    rmse_m: p.rmse_m,
-                });
-                attempts.push(PairAttempt {
-                    a: e.a,
-                    b: e.b,
-                    weight: e.weight,
-                    failure: None,
-                });
+            Ok(p) if p.fit.rotation_sigma_deg > params.defer_rotation_sigma_deg => {
+                deferred.push((e, p));
             }
+            Ok(p) => join(&mut sets, &mut edges, &mut attempts, &e, &p),
             Err(f) => attempts.push(PairAttempt {
                 a: e.a,
                 b: e.b,
                 weight: e.weight,
                 failure: Some(f),
             }),
+        }
+    }
+    for (e, p) in deferred {
+        if sets.find(e.a) != sets.find(e.b) {
+            join(&mut sets, &mut edges, &mut attempts, &e, &p);
         }
     }
     let eq3_root = select_root_among(similarity, n, &(0..n).collect::<Vec<_>>()).unwrap_or(0);

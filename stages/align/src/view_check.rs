@@ -461,6 +461,7 @@ mod tests {
                 rmse_m: 0.01,
                 box_filtered: false,
                 icp: Default::default(),
+                fit: Default::default(),
             })
         };
         let check = ViewCheckParams {

@@ -201,6 +201,7 @@ fn exact(truth: &[Isometry3<f64>], a: usize, b: usize) -> PairAlignment {
         rmse_m: 0.01,
         box_filtered: true,
         icp: Default::default(),
+        fit: Default::default(),
     }
 }
 
@@ -501,6 +502,67 @@ fn task_boxes_keep_target_and_cue_labels() {
     assert_eq!(sm_align::pairwise::task_boxes(&detections, &none).len(), 3);
 }
 
+/// The fit quality is whitened by the pair's own noise model: right matches with noise as
+/// the model says score a mean squared Mahalanobis residual near χ²₃'s mean (3, less the
+/// inlier gate's truncation), and the same count of matches bunched in a 20 cm patch pins
+/// the rotation down far less than matches spread over the view, by the predicted standard
+/// deviation and by the error actually made.
+#[test]
+fn fit_quality_is_whitened_and_predicts_rotation_uncertainty() {
+    let truth = iso([0.2, -0.1, 0.3], [0.05, 0.3, -0.02]);
+    let params = PairParams {
+        depth_noise: sm_align::DepthNoise::EXACT,
+        pixel_sigma_px: None,
+        reprojection: None,
+        ..PairParams::default()
+    };
+    let fit = |half_x: f64, half_y: f64, seed: u64| {
+        let mut rng = Noise(seed);
+        let corr: Vec<_> = (0..200)
+            .map(|_| {
+                let a = Point3::new(
+                    half_x * (2.0 * rng.unit() - 1.0),
+                    half_y * (2.0 * rng.unit() - 1.0),
+                    2.0 + 0.1 * rng.unit(),
+                );
+                // Per axis as the isotropic model has it: both ends' depth error.
+                let sigma = (2.0f64).sqrt() * params.depth_noise.sigma(a.z);
+                let b = truth * a + rng.vec3(sigma);
+                Correspondence { a, b, weight: 1.0 }
+            })
+            .collect();
+        ransac_rigid(&corr, &params).expect("alignment")
+    };
+    let spread = fit(1.5, 0.8, 5);
+    let bunched = fit(0.1, 0.1, 5);
+    assert!(
+        (1.5..3.2).contains(&spread.fit.mean_chi2),
+        "mean chi2 {}",
+        spread.fit.mean_chi2
+    );
+    assert!(
+        bunched.fit.rotation_sigma_deg > 8.0 * spread.fit.rotation_sigma_deg,
+        "bunched {} deg vs spread {} deg",
+        bunched.fit.rotation_sigma_deg,
+        spread.fit.rotation_sigma_deg
+    );
+    assert!(
+        rot_err_deg(&bunched.b_from_a, &truth) > 2.0 * rot_err_deg(&spread.b_from_a, &truth),
+        "errors: bunched {} deg, spread {} deg",
+        rot_err_deg(&bunched.b_from_a, &truth),
+        rot_err_deg(&spread.b_from_a, &truth)
+    );
+    for f in [&spread, &bunched] {
+        assert!(
+            rot_err_deg(&f.b_from_a, &truth) < 4.0 * f.fit.rotation_sigma_deg,
+            "error {} deg beyond 4 predicted sigma {} deg",
+            rot_err_deg(&f.b_from_a, &truth),
+            f.fit.rotation_sigma_deg
+        );
+        assert!(f.fit.translation_sigma_m > 0.0 && f.fit.translation_sigma_m < 0.05);
+    }
+}
+
 /// Far matches that are wrong by a sideways shift: the isotropic depth-noise threshold at
 /// 3-4 m (tens of centimetres) takes them as inliers; the anisotropic model, which allows
 /// depth error only along the viewing ray, refuses them.
@@ -616,4 +678,98 @@ fn triangle_check_refuses_a_wrong_pair_the_tree_would_take_first() {
         .edges
         .iter()
         .any(|e| (e.a, e.b) == (x, y) || (e.a, e.b) == (y, x)));
+}
+
+/// The most similar pair's inliers leave its rotation loose (bunched on one object) and it
+/// is 4 degrees off, within what the triangle check allows. In the paper's order it joins
+/// first and moves its frame; deferred, its ends join through certain pairs and it is never
+/// used, while a frame whose only usable pair is uncertain still joins through it.
+#[test]
+fn uncertain_pairs_join_only_what_certain_pairs_cannot() {
+    let truth: Vec<_> = (0..5)
+        .map(|i| {
+            iso(
+                [0.5 * i as f64, 0.1 * i as f64, 0.0],
+                [0.0, 0.15 * i as f64, 0.0],
+            )
+        })
+        .collect();
+    let n = truth.len();
+    let mut sim = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            sim[i * n + j] = if i == j {
+                1.0
+            } else {
+                0.8 - 0.1 * (i as f64 - j as f64).abs()
+            };
+        }
+    }
+    let (x, y) = (1, 2);
+    sim[x * n + y] = 0.99;
+    sim[y * n + x] = 0.99;
+    let lone = 4;
+    let tilt = iso([0.0, 0.0, 0.0], [0.0, 4f64.to_radians(), 0.0]);
+    let align = |a: usize, b: usize| -> Result<PairAlignment, PairFailure> {
+        let mut p = exact(&truth, a, b);
+        p.fit.rotation_sigma_deg = 0.2;
+        if (a.min(b), a.max(b)) == (x, y) {
+            p.b_from_a = tilt * p.b_from_a;
+            p.fit.rotation_sigma_deg = 2.5;
+        }
+        if a == lone || b == lone {
+            if a.min(b) != 3 {
+                return Err(PairFailure::TooFewMatches {
+                    total: 2,
+                    kept: 2,
+                    needed: 12,
+                });
+            }
+            p.fit.rotation_sigma_deg = 2.5;
+        }
+        Ok(p)
+    };
+    let frames: Vec<u64> = (0..n as u64).collect();
+    let worst_rotation = |mst: &sm_align::tree::Alignment| {
+        let root_from_world = truth[mst.root].inverse();
+        (0..n)
+            .map(|i| {
+                rot_err_deg(
+                    &mst.root_from_camera[i].expect("aligned"),
+                    &(root_from_world * truth[i]),
+                )
+            })
+            .fold(0.0, f64::max)
+    };
+    let uses = |mst: &sm_align::tree::Alignment, p: (usize, usize)| {
+        mst.edges.iter().any(|e| (e.a.min(e.b), e.a.max(e.b)) == p)
+    };
+    let base = MstParams {
+        verify_triangles: 0,
+        ..MstParams::default()
+    };
+    let paper = MstParams {
+        defer_rotation_sigma_deg: f64::INFINITY,
+        ..base.clone()
+    };
+    let in_order = align_mst(&frames, &sim, &paper, align).expect("mst");
+    assert!(uses(&in_order, (x, y)));
+    assert!(
+        worst_rotation(&in_order) > 3.9,
+        "{}",
+        worst_rotation(&in_order)
+    );
+    let deferred = align_mst(&frames, &sim, &base, align).expect("mst");
+    assert!(!uses(&deferred, (x, y)));
+    assert!(
+        uses(&deferred, (3, lone)),
+        "the lone frame joins through its one pair"
+    );
+    assert_eq!(deferred.edges.len(), n - 1);
+    assert!(deferred.unaligned.is_empty());
+    assert!(
+        worst_rotation(&deferred) < 1e-7,
+        "{}",
+        worst_rotation(&deferred)
+    );
 }

@@ -61,6 +61,13 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                 opts.verify_triangles = value(i)?.parse().context("--verify-triangles")?;
                 i += 1;
             }
+            "--defer-rotation-sigma" => {
+                let v: f64 = value(i)?
+                    .parse()
+                    .context("--defer-rotation-sigma takes degrees")?;
+                opts.defer_rotation_sigma_deg = if v > 0.0 { v } else { f64::INFINITY };
+                i += 1;
+            }
             "--key-frame-list" => {
                 let list = value(i)?
                     .split(',')

@@ -54,6 +54,8 @@ pub struct AlignParams {
     /// `align.mst` only.
     pub verify_triangles: Option<i64>,
     /// `align.mst` only.
+    pub defer_rotation_sigma: Option<f64>,
+    /// `align.mst` only.
     pub bridge_gap: Option<i64>,
     /// `align.mst` only.
     pub view_check: Option<i64>,
@@ -170,9 +172,17 @@ impl Aligner {
                 .map_err(|_| anyhow::anyhow!("parameter verify_triangles must be >= 0, got {v}"))?,
             None => 0,
         };
+        let defer_rotation_sigma_deg = match p.defer_rotation_sigma {
+            Some(v) if v.is_nan() || v < 0.0 => {
+                anyhow::bail!("parameter defer_rotation_sigma must be >= 0 degrees, got {v}")
+            }
+            Some(v) if v > 0.0 => v,
+            _ => f64::INFINITY,
+        };
         let mst = MstParams {
             min_similarity: p.min_similarity.unwrap_or(f64::NEG_INFINITY),
             verify_triangles,
+            defer_rotation_sigma_deg,
             ..MstParams::default()
         };
         let bridge = match p.bridge_gap {
@@ -655,6 +665,17 @@ mod tests {
         );
         // Off by default: measured in the README (demo 82.5 with it, 83.5 without).
         assert_eq!(p.pose_graph, Some(false));
+        assert_eq!(
+            p.defer_rotation_sigma,
+            Some(MstParams::default().defer_rotation_sigma_deg)
+        );
+        let mut v = defaults(&ALIGN_MST);
+        v["defer_rotation_sigma"] = (-1.0).into();
+        let p: AlignParams = serde_json::from_value(v).unwrap();
+        assert_eq!(
+            Aligner::new(p, Method::Mst).err().map(|e| e.to_string()),
+            Some("parameter defer_rotation_sigma must be >= 0 degrees, got -1".into())
+        );
         let mut v = defaults(&ALIGN_MST);
         v["icp_refuse_below"] = (-0.5).into();
         let p: AlignParams = serde_json::from_value(v).unwrap();

@@ -102,7 +102,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 20] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 28] = concat(
+const MST_PARAMS: [ParamDecl; 29] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -116,6 +116,12 @@ const MST_PARAMS: [ParamDecl; 28] = concat(
             ParamType::Int,
             Some("2"),
             "check each tree pair in this many triangles through a third key frame and refuse it when all disagree (0 = off, the paper's tree)",
+        ),
+        ParamDecl::new(
+            "defer_rotation_sigma",
+            ParamType::Float,
+            Some("1.0"),
+            "a pair whose inliers leave its rotation more uncertain than this (predicted standard deviation, degrees) joins the tree only after every more certain pair, so it connects what nothing else does but does not replace a better supported path (0 = off, the paper's order)",
         ),
         ParamDecl::new(
             "bridge_gap",
@@ -174,7 +180,7 @@ pub const ALIGN_SEQUENTIAL: StageDescriptor = StageDescriptor {
     params: &SEQUENTIAL_PARAMS,
 };
 
-const REFINE_ONLY: [ParamDecl; 19] = [
+const REFINE_ONLY: [ParamDecl; 20] = [
     ParamDecl::new(
         "refine",
         ParamType::Bool,
@@ -284,6 +290,12 @@ const REFINE_ONLY: [ParamDecl; 19] = [
         "an object box's sides lie at this quantile of its points (and its complement) along each box axis",
     ),
     ParamDecl::new(
+        "box_body_voxel",
+        ParamType::Float,
+        Some("0.06"),
+        "points beyond an object box's distance cut come back when they connect to its body through voxels of this size in metres (a long object's far end seen by few views; 0 = distance cut only)",
+    ),
+    ParamDecl::new(
         "footprint_merge",
         ParamType::Float,
         Some("0.5"),
@@ -291,7 +303,7 @@ const REFINE_ONLY: [ParamDecl; 19] = [
     ),
 ];
 
-const REFINE_PARAMS: [ParamDecl; 24] = concat(MATCHER_PARAMS, REFINE_ONLY);
+const REFINE_PARAMS: [ParamDecl; 25] = concat(MATCHER_PARAMS, REFINE_ONLY);
 
 pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
     kind: "refine.geometry",

@@ -56,6 +56,7 @@ pub struct RefineStageParams {
     pub box_yaw: String,
     pub box_yaw_trim: f64,
     pub box_trim: f64,
+    pub box_body_voxel: f64,
     pub footprint_merge: f64,
 }
 
@@ -113,6 +114,11 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         p.box_trim
     );
     anyhow::ensure!(
+        (0.0..=0.5).contains(&p.box_body_voxel),
+        "parameter box_body_voxel must lie in [0, 0.5] metres, got {}",
+        p.box_body_voxel
+    );
+    anyhow::ensure!(
         (0.0..=1.0).contains(&p.footprint_merge),
         "parameter footprint_merge must lie in [0, 1], got {}",
         p.footprint_merge
@@ -131,6 +137,7 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
         footprint_merge: p.footprint_merge,
         box_yaw,
         box_trim: p.box_trim,
+        box_body_voxel_m: p.box_body_voxel,
         carve: CarveParams {
             min_share: p.carve_share,
             ..CarveParams::default()
@@ -538,6 +545,10 @@ mod tests {
         assert_eq!(
             with("box_trim", (-0.01).into()),
             "parameter box_trim must lie in [0, 0.5), got -0.01"
+        );
+        assert_eq!(
+            with("box_body_voxel", 0.8.into()),
+            "parameter box_body_voxel must lie in [0, 0.5] metres, got 0.8"
         );
         assert_eq!(
             with("footprint_merge", 1.5.into()),
