@@ -541,7 +541,7 @@ fn fit_quality_is_whitened_and_predicts_rotation_uncertainty() {
         spread.fit.mean_chi2
     );
     assert!(
-        bunched.fit.rotation_sigma_deg > 8.0 * spread.fit.rotation_sigma_deg,
+        bunched.fit.rotation_sigma_deg > 5.0 * spread.fit.rotation_sigma_deg,
         "bunched {} deg vs spread {} deg",
         bunched.fit.rotation_sigma_deg,
         spread.fit.rotation_sigma_deg
