@@ -105,6 +105,10 @@ pub struct AlignArgs {
     /// Triangles each MST pair is checked in (0 = the paper's tree, no check).
     #[arg(long, default_value_t = 2)]
     pub verify_triangles: usize,
+    /// Predicted rotation standard deviation (degrees) above which a pair joins the tree
+    /// only after every more certain pair (0 = the paper's order).
+    #[arg(long, default_value_t = 1.0)]
+    pub defer_rotation_sigma: f64,
     /// Farthest (in frames) a bridge through ordinary frames reaches from a key frame the
     /// tree left out to an aligned one (0 = no bridges, the paper's tree).
     #[arg(long, default_value_t = 40)]
@@ -256,6 +260,12 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
         }
         BenchCommand::Align(a) => {
             let _ = a.json;
+            if a.defer_rotation_sigma.is_nan() || a.defer_rotation_sigma < 0.0 {
+                return Err(Exit::usage(format!(
+                    "--defer-rotation-sigma must be >= 0 degrees, got {}",
+                    a.defer_rotation_sigma
+                )));
+            }
             use sm_align::bench_dirs::{BenchMatcher, BenchSimilarity, DirBenchOptions};
             let opts = DirBenchOptions {
                 key_frames: a.key_frames.max(2),
@@ -275,6 +285,11 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     sm_align::scene_input::DepthChoice::Sensor
                 },
                 verify_triangles: a.verify_triangles,
+                defer_rotation_sigma_deg: if a.defer_rotation_sigma > 0.0 {
+                    a.defer_rotation_sigma
+                } else {
+                    f64::INFINITY
+                },
                 bridge: sm_align::BridgeParams {
                     max_gap_frames: a.bridge_gap,
                     ..sm_align::BridgeParams::default()
