@@ -260,12 +260,15 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
         }
         BenchCommand::Align(a) => {
             let _ = a.json;
-            if a.defer_rotation_sigma.is_nan() || a.defer_rotation_sigma < 0.0 {
-                return Err(Exit::usage(format!(
+            let defer_rotation_sigma_deg = sm_align::tree::defer_rotation_sigma_from_deg(
+                a.defer_rotation_sigma,
+            )
+            .ok_or_else(|| {
+                Exit::usage(format!(
                     "--defer-rotation-sigma must be >= 0 degrees, got {}",
                     a.defer_rotation_sigma
-                )));
-            }
+                ))
+            })?;
             use sm_align::bench_dirs::{BenchMatcher, BenchSimilarity, DirBenchOptions};
             let opts = DirBenchOptions {
                 key_frames: a.key_frames.max(2),
@@ -285,11 +288,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     sm_align::scene_input::DepthChoice::Sensor
                 },
                 verify_triangles: a.verify_triangles,
-                defer_rotation_sigma_deg: if a.defer_rotation_sigma > 0.0 {
-                    a.defer_rotation_sigma
-                } else {
-                    f64::INFINITY
-                },
+                defer_rotation_sigma_deg,
                 bridge: sm_align::BridgeParams {
                     max_gap_frames: a.bridge_gap,
                     ..sm_align::BridgeParams::default()

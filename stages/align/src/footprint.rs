@@ -1,6 +1,8 @@
 //! Oriented boxes from object points: yaw from the minimum-area rectangle of the footprint
 //! (convex hull + rotating edges), height from trimmed up-axis percentiles.
 
+use crate::objects::voxel_of;
+use crate::tree::DisjointSets;
 use nalgebra::Point3;
 use sm_memory::OrientedBox;
 
@@ -229,44 +231,27 @@ pub fn with_connected_body(
     min_core_share: f64,
 ) -> Vec<bool> {
     use std::collections::HashMap;
-    let key = |p: &Point3<f64>| {
-        [
-            (p.x / voxel_m).floor() as i64,
-            (p.y / voxel_m).floor() as i64,
-            (p.z / voxel_m).floor() as i64,
-        ]
-    };
-    let mut voxels: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut voxels: HashMap<(i64, i64, i64), usize> = HashMap::new();
     let point_voxel: Vec<usize> = pts
         .iter()
         .map(|p| {
             let n = voxels.len();
-            *voxels.entry(key(p)).or_insert(n)
+            *voxels.entry(voxel_of(p, voxel_m)).or_insert(n)
         })
         .collect();
-    let mut parent: Vec<usize> = (0..voxels.len()).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
-    for (k, &i) in &voxels {
+    let mut sets = DisjointSets::new(voxels.len());
+    for (&(x, y, z), &i) in &voxels {
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    if let Some(&j) = voxels.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        let (ri, rj) = (find(&mut parent, i), find(&mut parent, j));
-                        if ri != rj {
-                            parent[ri] = rj;
-                        }
+                    if let Some(&j) = voxels.get(&(x + dx, y + dy, z + dz)) {
+                        sets.union(i, j);
                     }
                 }
             }
         }
     }
-    let component: Vec<usize> = point_voxel.iter().map(|&v| find(&mut parent, v)).collect();
+    let component: Vec<usize> = point_voxel.iter().map(|&v| sets.find(v)).collect();
     let mut core_in: HashMap<usize, usize> = HashMap::new();
     for (c, _) in component.iter().zip(core).filter(|(_, k)| **k) {
         *core_in.entry(*c).or_default() += 1;

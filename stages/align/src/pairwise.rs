@@ -514,10 +514,15 @@ impl<'a> Judge<'a> {
         c: &Correspondence,
         rot: &Matrix3<f64>,
     ) -> Matrix3<f64> {
-        match self.covariances.as_ref().and_then(|v| v.get(i)) {
-            Some((cov_a, cov_b)) => rot * cov_a * rot.transpose() + cov_b,
-            None => Matrix3::identity() * self.params.depth_noise.pair_variance(c).max(1e-12),
-        }
+        self.anisotropic_covariance(i, rot).unwrap_or_else(|| {
+            Matrix3::identity() * self.params.depth_noise.pair_variance(c).max(1e-12)
+        })
+    }
+
+    /// Covariance of correspondence `i`'s residual under the anisotropic model, if built.
+    fn anisotropic_covariance(&self, i: usize, rot: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+        let (cov_a, cov_b) = self.covariances.as_ref()?.get(i)?;
+        Some(rot * cov_a * rot.transpose() + cov_b)
     }
 
     /// `(is inlier, MSAC cost)` of correspondence `i` under `t`, whose rotation is `rot`.
@@ -529,9 +534,8 @@ impl<'a> Judge<'a> {
         rot: &Matrix3<f64>,
     ) -> (bool, f64) {
         let r = t * c.a - c.b;
-        match self.covariances.as_ref().and_then(|v| v.get(i)) {
-            Some((cov_a, cov_b)) => {
-                let cov = rot * cov_a * rot.transpose() + cov_b;
+        match self.anisotropic_covariance(i, rot) {
+            Some(cov) => {
                 let d2 = cov
                     .try_inverse()
                     .map(|inv| (r.transpose() * inv * r)[(0, 0)])

@@ -273,6 +273,19 @@ pub struct MstParams {
     pub defer_rotation_sigma_deg: f64,
 }
 
+/// [`MstParams::defer_rotation_sigma_deg`] from a user's degrees, where 0 means off (the
+/// paper's order); `None` for a negative or NaN value, which each caller reports in its own
+/// words.
+pub fn defer_rotation_sigma_from_deg(deg: f64) -> Option<f64> {
+    if deg.is_nan() || deg < 0.0 {
+        None
+    } else if deg == 0.0 {
+        Some(f64::INFINITY)
+    } else {
+        Some(deg)
+    }
+}
+
 impl Default for MstParams {
     fn default() -> Self {
         Self {

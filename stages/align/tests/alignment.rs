@@ -612,12 +612,12 @@ fn anisotropic_inliers_refuse_sideways_errors_that_depth_noise_would_excuse() {
     );
 }
 
-/// The most similar pair is confidently wrong (a symmetric room's look-alike wall turned by
-/// 90 degrees). Without the triangle check it joins the tree first and moves its frame; with
-/// it, the triangles through the other frames contradict it, it is refused, and the frame
-/// joins through a correct pair instead.
-#[test]
-fn triangle_check_refuses_a_wrong_pair_the_tree_would_take_first() {
+/// The pair of [`walk_with_a_most_similar_pair`] that is more similar than any other.
+const MOST_SIMILAR: (usize, usize) = (1, 2);
+
+/// Five key frames along a turning walk whose similarity falls with the index gap, except
+/// for [`MOST_SIMILAR`]: `(world_from_camera, similarity)`.
+fn walk_with_a_most_similar_pair() -> (Vec<Isometry3<f64>>, Vec<f64>) {
     let truth: Vec<_> = (0..5)
         .map(|i| {
             iso(
@@ -637,9 +637,38 @@ fn triangle_check_refuses_a_wrong_pair_the_tree_would_take_first() {
             };
         }
     }
-    let (x, y) = (1, 2);
+    let (x, y) = MOST_SIMILAR;
     sim[x * n + y] = 0.99;
     sim[y * n + x] = 0.99;
+    (truth, sim)
+}
+
+/// The largest `error` of a tree's aligned poses against the truth, in the root's frame.
+fn worst_error(
+    mst: &sm_align::tree::Alignment,
+    truth: &[Isometry3<f64>],
+    error: fn(&Isometry3<f64>, &Isometry3<f64>) -> f64,
+) -> f64 {
+    let root_from_world = truth[mst.root].inverse();
+    (0..truth.len())
+        .map(|i| {
+            error(
+                &mst.root_from_camera[i].expect("aligned"),
+                &(root_from_world * truth[i]),
+            )
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The most similar pair is confidently wrong (a symmetric room's look-alike wall turned by
+/// 90 degrees). Without the triangle check it joins the tree first and moves its frame; with
+/// it, the triangles through the other frames contradict it, it is refused, and the frame
+/// joins through a correct pair instead.
+#[test]
+fn triangle_check_refuses_a_wrong_pair_the_tree_would_take_first() {
+    let (truth, sim) = walk_with_a_most_similar_pair();
+    let n = truth.len();
+    let (x, y) = MOST_SIMILAR;
     let quarter_turn = iso([0.3, 0.0, 0.4], [0.0, std::f64::consts::FRAC_PI_2, 0.0]);
     let align = |a: usize, b: usize| -> Result<PairAlignment, PairFailure> {
         let mut p = exact(&truth, a, b);
@@ -651,17 +680,7 @@ fn triangle_check_refuses_a_wrong_pair_the_tree_would_take_first() {
         Ok(p)
     };
     let frames: Vec<u64> = (0..n as u64).collect();
-    let worst = |mst: &sm_align::tree::Alignment| {
-        let root_from_world = truth[mst.root].inverse();
-        (0..n)
-            .map(|i| {
-                trans_err(
-                    &mst.root_from_camera[i].expect("aligned"),
-                    &(root_from_world * truth[i]),
-                )
-            })
-            .fold(0.0, f64::max)
-    };
+    let worst = |mst: &sm_align::tree::Alignment| worst_error(mst, &truth, trans_err);
     let paper = MstParams {
         verify_triangles: 0,
         ..MstParams::default()
@@ -686,28 +705,9 @@ fn triangle_check_refuses_a_wrong_pair_the_tree_would_take_first() {
 /// used, while a frame whose only usable pair is uncertain still joins through it.
 #[test]
 fn uncertain_pairs_join_only_what_certain_pairs_cannot() {
-    let truth: Vec<_> = (0..5)
-        .map(|i| {
-            iso(
-                [0.5 * i as f64, 0.1 * i as f64, 0.0],
-                [0.0, 0.15 * i as f64, 0.0],
-            )
-        })
-        .collect();
+    let (truth, sim) = walk_with_a_most_similar_pair();
     let n = truth.len();
-    let mut sim = vec![0.0; n * n];
-    for i in 0..n {
-        for j in 0..n {
-            sim[i * n + j] = if i == j {
-                1.0
-            } else {
-                0.8 - 0.1 * (i as f64 - j as f64).abs()
-            };
-        }
-    }
-    let (x, y) = (1, 2);
-    sim[x * n + y] = 0.99;
-    sim[y * n + x] = 0.99;
+    let (x, y) = MOST_SIMILAR;
     let lone = 4;
     let tilt = iso([0.0, 0.0, 0.0], [0.0, 4f64.to_radians(), 0.0]);
     let align = |a: usize, b: usize| -> Result<PairAlignment, PairFailure> {
@@ -730,17 +730,7 @@ fn uncertain_pairs_join_only_what_certain_pairs_cannot() {
         Ok(p)
     };
     let frames: Vec<u64> = (0..n as u64).collect();
-    let worst_rotation = |mst: &sm_align::tree::Alignment| {
-        let root_from_world = truth[mst.root].inverse();
-        (0..n)
-            .map(|i| {
-                rot_err_deg(
-                    &mst.root_from_camera[i].expect("aligned"),
-                    &(root_from_world * truth[i]),
-                )
-            })
-            .fold(0.0, f64::max)
-    };
+    let worst_rotation = |mst: &sm_align::tree::Alignment| worst_error(mst, &truth, rot_err_deg);
     let uses = |mst: &sm_align::tree::Alignment, p: (usize, usize)| {
         mst.edges.iter().any(|e| (e.a.min(e.b), e.a.max(e.b)) == p)
     };

@@ -65,7 +65,10 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                 let v: f64 = value(i)?
                     .parse()
                     .context("--defer-rotation-sigma takes degrees")?;
-                opts.defer_rotation_sigma_deg = if v > 0.0 { v } else { f64::INFINITY };
+                opts.defer_rotation_sigma_deg = sm_align::tree::defer_rotation_sigma_from_deg(v)
+                    .with_context(|| {
+                        format!("--defer-rotation-sigma must be >= 0 degrees, got {v}")
+                    })?;
                 i += 1;
             }
             "--key-frame-list" => {

@@ -173,11 +173,10 @@ impl Aligner {
             None => 0,
         };
         let defer_rotation_sigma_deg = match p.defer_rotation_sigma {
-            Some(v) if v.is_nan() || v < 0.0 => {
-                anyhow::bail!("parameter defer_rotation_sigma must be >= 0 degrees, got {v}")
-            }
-            Some(v) if v > 0.0 => v,
-            _ => f64::INFINITY,
+            Some(v) => crate::tree::defer_rotation_sigma_from_deg(v).ok_or_else(|| {
+                anyhow::anyhow!("parameter defer_rotation_sigma must be >= 0 degrees, got {v}")
+            })?,
+            None => f64::INFINITY,
         };
         let mst = MstParams {
             min_similarity: p.min_similarity.unwrap_or(f64::NEG_INFINITY),
