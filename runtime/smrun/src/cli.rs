@@ -105,6 +105,9 @@ pub struct AlignArgs {
     /// Triangles each MST pair is checked in (0 = the paper's tree, no check).
     #[arg(long, default_value_t = 2)]
     pub verify_triangles: usize,
+    /// Other pairs between two sub-trees each joining pair is checked against (0 = off).
+    #[arg(long, default_value_t = 3)]
+    pub verify_links: usize,
     /// Predicted rotation standard deviation (degrees) above which a pair joins the tree
     /// only after every more certain pair (0 = the paper's order).
     #[arg(long, default_value_t = 1.0)]
@@ -288,6 +291,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     sm_align::scene_input::DepthChoice::Sensor
                 },
                 verify_triangles: a.verify_triangles,
+                verify_links: a.verify_links,
                 defer_rotation_sigma_deg,
                 bridge: sm_align::BridgeParams {
                     max_gap_frames: a.bridge_gap,

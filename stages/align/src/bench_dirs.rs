@@ -47,6 +47,8 @@ pub struct DirBenchOptions {
     pub xfeat: XFeatConfig,
     /// `align.mst`'s triangle check ([`crate::tree::MstParams::verify_triangles`]).
     pub verify_triangles: usize,
+    /// [`crate::tree::MstParams::verify_links`].
+    pub verify_links: usize,
     /// [`crate::tree::MstParams::defer_rotation_sigma_deg`].
     pub defer_rotation_sigma_deg: f64,
     pub bridge: crate::bridge::BridgeParams,
@@ -71,6 +73,7 @@ impl Default for DirBenchOptions {
             depth: DepthChoice::Sensor,
             xfeat: XFeatConfig::default(),
             verify_triangles: crate::tree::MstParams::default().verify_triangles,
+            verify_links: crate::tree::MstParams::default().verify_links,
             defer_rotation_sigma_deg: crate::tree::MstParams::default().defer_rotation_sigma_deg,
             bridge: crate::bridge::BridgeParams::default(),
             view_check: crate::view_check::ViewCheckParams::default(),
@@ -184,6 +187,7 @@ pub fn bench_scene_dirs(
         ..BenchParams::default()
     };
     params.mst.verify_triangles = opts.verify_triangles;
+    params.mst.verify_links = opts.verify_links;
     params.mst.defer_rotation_sigma_deg = opts.defer_rotation_sigma_deg;
     params.bridge = opts.bridge.clone();
     params.view_check = opts.view_check.clone();

@@ -45,6 +45,16 @@ pub enum PairFailure {
         rotation_deg: f64,
         translation_m: f64,
     },
+    /// The pair would join two sub-trees, but most of the other aligned pairs between them,
+    /// composed through the sub-trees, put them elsewhere: one wrong pair there would move
+    /// every frame of one side.
+    #[error("links inconsistent: {disagreed} other pair(s) between the two sub-trees disagree by up to {rotation_deg:.1} deg / {translation_m:.2} m, {agreed} agree")]
+    LinksInconsistent {
+        disagreed: usize,
+        agreed: usize,
+        rotation_deg: f64,
+        translation_m: f64,
+    },
     /// The pair joined the tree, but the views it put side by side contradict it (points
     /// of one side in front of the other side's surfaces, or on other colours).
     #[error("views inconsistent: {disagreed} pairs of views through it disagree, {agreed} agree (worst depth agreement {worst_depth_ratio:.2})")]
@@ -72,6 +82,7 @@ impl PairFailure {
             PairFailure::DepthInconsistent { .. } => "depth_inconsistent",
             PairFailure::Degenerate(_) => "degenerate",
             PairFailure::CycleInconsistent { .. } => "cycle_inconsistent",
+            PairFailure::LinksInconsistent { .. } => "links_inconsistent",
             PairFailure::ViewsInconsistent { .. } => "views_inconsistent",
             PairFailure::DepthMatchConflict { .. } => "depth_match_conflict",
             PairFailure::InvalidInput(_) => "invalid_input",

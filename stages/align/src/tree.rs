@@ -271,6 +271,13 @@ pub struct MstParams {
     /// supported path. On the alignment bench the tree edges more than 3 degrees or 15 cm
     /// off had a median of 1.1 degrees, the others 0.2 (`f64::INFINITY`: the paper's order).
     pub defer_rotation_sigma_deg: f64,
+    /// A pair that would join two sub-trees of at least two frames each is checked against
+    /// up to this many other aligned pairs between them (most similar first), each composed
+    /// through the sub-trees; a pair that two or more of them contradict, and more of them
+    /// contradict than confirm, is refused ([`PairFailure::LinksInconsistent`]). One wrong
+    /// pair there moves a whole sub-tree, and the triangle check cannot see it when the
+    /// triangles' third pairs fail. 0 disables the check (the paper's tree).
+    pub verify_links: usize,
 }
 
 /// [`MstParams::defer_rotation_sigma_deg`] from a user's degrees, where 0 means off (the
@@ -294,6 +301,7 @@ impl Default for MstParams {
             max_cycle_rotation_deg: 5.0,
             max_cycle_translation_m: 0.15,
             defer_rotation_sigma_deg: 1.0,
+            verify_links: 3,
         }
     }
 }
@@ -387,6 +395,120 @@ where
     }
 }
 
+/// The sub-trees Kruskal has grown so far, with each frame's pose in its sub-tree's anchor
+/// frame, so that a pair between two sub-trees can be compared with the others between them.
+struct SubTrees {
+    /// Sub-tree id per position (the id is the position of the sub-tree's anchor).
+    id: Vec<usize>,
+    /// Members by sub-tree id.
+    members: Vec<Vec<usize>>,
+    /// `anchor_from_frame` per position, for its current sub-tree's anchor.
+    anchor_from_frame: Vec<Isometry3<f64>>,
+}
+
+impl SubTrees {
+    fn new(n: usize) -> Self {
+        Self {
+            id: (0..n).collect(),
+            members: (0..n).map(|i| vec![i]).collect(),
+            anchor_from_frame: vec![Isometry3::identity(); n],
+        }
+    }
+
+    /// Moves `b`'s sub-tree into `a`'s through the edge `b_from_a`.
+    fn join(&mut self, a: usize, b: usize, b_from_a: &Isometry3<f64>) {
+        let (ia, ib) = (self.id[a], self.id[b]);
+        if ia == ib {
+            return;
+        }
+        // anchorA_from_anchorB = anchorA_from_a * a_from_b * b_from_anchorB.
+        let a_anchor_from_b_anchor =
+            self.anchor_from_frame[a] * b_from_a.inverse() * self.anchor_from_frame[b].inverse();
+        let moved = std::mem::take(&mut self.members[ib]);
+        for &m in &moved {
+            self.anchor_from_frame[m] = a_anchor_from_b_anchor * self.anchor_from_frame[m];
+            self.id[m] = ia;
+        }
+        self.members[ia].extend(moved);
+    }
+
+    /// `b_from_a` implied by the pair `j_from_i` (`i` in `a`'s sub-tree, `j` in `b`'s),
+    /// composed through both sub-trees.
+    fn implied_b_from_a(
+        &self,
+        (a, b): (usize, usize),
+        (i, j): (usize, usize),
+        j_from_i: &Isometry3<f64>,
+    ) -> Isometry3<f64> {
+        let f = &self.anchor_from_frame;
+        f[b].inverse() * f[j] * j_from_i * f[i].inverse() * f[a]
+    }
+}
+
+/// Checks `b_from_a` against the other aligned pairs between `a`'s and `b`'s sub-trees
+/// ([`MstParams::verify_links`]). Sub-trees of one frame are left to the triangle check.
+fn verify_between_subtrees<F>(
+    pairs: &mut PairResults<F>,
+    similarity: &[f64],
+    n: usize,
+    subtrees: &SubTrees,
+    (a, b): (usize, usize),
+    candidate: &PairAlignment,
+    params: &MstParams,
+) -> Result<(), PairFailure>
+where
+    F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
+{
+    let (side_a, side_b) = (
+        &subtrees.members[subtrees.id[a]],
+        &subtrees.members[subtrees.id[b]],
+    );
+    if params.verify_links == 0 || side_a.len() < 2 || side_b.len() < 2 {
+        return Ok(());
+    }
+    let mut links: Vec<(f64, usize, usize)> = side_a
+        .iter()
+        .flat_map(|&i| side_b.iter().map(move |&j| (i, j)))
+        .filter(|&(i, j)| (i, j) != (a, b))
+        .map(|(i, j)| (weight(similarity, n, i, j), i, j))
+        .filter(|(w, _, _)| *w >= params.min_similarity)
+        .collect();
+    links.sort_by(|x, y| y.0.total_cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+    // Most links between distant sub-trees fail to align; trying a bounded number keeps
+    // the check's cost near that of the triangle check.
+    let max_tries = 3 * params.verify_links;
+    let (mut agreed, mut disagreed, mut worst_rot, mut worst_t) = (0usize, 0usize, 0.0f64, 0.0f64);
+    for &(_, i, j) in links.iter().take(max_tries) {
+        if agreed + disagreed >= params.verify_links {
+            break;
+        }
+        let Ok(link) = pairs.get(i, j) else {
+            continue;
+        };
+        let implied = subtrees.implied_b_from_a((a, b), (i, j), &link.b_from_a);
+        let diff = candidate.b_from_a.inverse() * implied;
+        let rot = diff.rotation.angle().to_degrees();
+        let t = diff.translation.vector.norm();
+        if rot <= params.max_cycle_rotation_deg && t <= params.max_cycle_translation_m {
+            agreed += 1;
+        } else {
+            disagreed += 1;
+            worst_rot = worst_rot.max(rot);
+            worst_t = worst_t.max(t);
+        }
+    }
+    if disagreed >= 2 && disagreed > agreed {
+        Err(PairFailure::LinksInconsistent {
+            disagreed,
+            agreed,
+            rotation_deg: worst_rot,
+            translation_m: worst_t,
+        })
+    } else {
+        Ok(())
+    }
+}
+
 /// `align.mst`: the maximum spanning tree over the pairs whose alignment succeeds.
 ///
 /// `align(i, j)` aligns position `i` to position `j` (`j_from_i`). It is called lazily, in
@@ -429,12 +551,15 @@ where
     let mut attempts = Vec::new();
     // Verified pairs too uncertain to go first, in Kruskal's order.
     let mut deferred: Vec<(WeightedEdge, PairAlignment)> = Vec::new();
+    let mut subtrees = SubTrees::new(n);
     let join = |sets: &mut DisjointSets,
+                subtrees: &mut SubTrees,
                 edges: &mut Vec<AlignedEdge>,
                 attempts: &mut Vec<PairAttempt>,
                 e: &WeightedEdge,
                 p: &PairAlignment| {
         sets.union(e.a, e.b);
+        subtrees.join(e.a, e.b, &p.b_from_a);
         edges.push(AlignedEdge {
             a: e.a,
             b: e.b,
@@ -463,11 +588,25 @@ where
             }
             verify_in_triangles(&mut pairs, similarity, n, (e.a, e.b), &p, params).map(|()| p)
         });
-        match result {
+        let result = match result {
             Ok(p) if p.fit.rotation_sigma_deg > params.defer_rotation_sigma_deg => {
                 deferred.push((e, p));
+                continue;
             }
-            Ok(p) => join(&mut sets, &mut edges, &mut attempts, &e, &p),
+            Ok(p) => verify_between_subtrees(
+                &mut pairs,
+                similarity,
+                n,
+                &subtrees,
+                (e.a, e.b),
+                &p,
+                params,
+            )
+            .map(|()| p),
+            Err(f) => Err(f),
+        };
+        match result {
+            Ok(p) => join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p),
             Err(f) => attempts.push(PairAttempt {
                 a: e.a,
                 b: e.b,
@@ -477,8 +616,18 @@ where
         }
     }
     for (e, p) in deferred {
-        if sets.find(e.a) != sets.find(e.b) {
-            join(&mut sets, &mut edges, &mut attempts, &e, &p);
+        if sets.find(e.a) == sets.find(e.b) {
+            continue;
+        }
+        match verify_between_subtrees(&mut pairs, similarity, n, &subtrees, (e.a, e.b), &p, params)
+        {
+            Ok(()) => join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p),
+            Err(f) => attempts.push(PairAttempt {
+                a: e.a,
+                b: e.b,
+                weight: e.weight,
+                failure: Some(f),
+            }),
         }
     }
     let eq3_root = select_root_among(similarity, n, &(0..n).collect::<Vec<_>>()).unwrap_or(0);

@@ -763,3 +763,83 @@ fn uncertain_pairs_join_only_what_certain_pairs_cannot() {
         worst_rotation(&deferred)
     );
 }
+
+/// Two rooms' worth of frames, 0-2 and 3-5, aligned exactly within each. The most similar
+/// pair between them, 2-3, is confidently wrong (6 degrees and half a metre, as on a
+/// rendered layout where it joined eight frames to six), and the triangles through it are
+/// blind: neither end aligns with the other side's other frames. The paper's tree takes it
+/// and moves a whole side; the link check finds the four other aligned pairs between the
+/// sides composing to another transform, refuses it, and joins the sides through one of them.
+#[test]
+fn link_check_refuses_a_pair_that_would_move_a_whole_subtree() {
+    let truth: Vec<_> = (0..6)
+        .map(|i| {
+            iso(
+                [0.4 * i as f64, 0.0, 0.1 * i as f64],
+                [0.0, 0.2 * i as f64, 0.0],
+            )
+        })
+        .collect();
+    let n = truth.len();
+    let side = |i: usize| i / 3;
+    let mut sim = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            sim[i * n + j] = match (i == j, side(i) == side(j)) {
+                (true, _) => 1.0,
+                (false, true) => 0.9 - 0.01 * (i as f64 - j as f64).abs(),
+                (false, false) => 0.5 - 0.01 * (i as f64 - j as f64).abs(),
+            };
+        }
+    }
+    sim[2 * n + 3] = 0.85;
+    sim[3 * n + 2] = 0.85;
+    let wrong = iso([0.5, 0.0, 0.0], [0.0, 6f64.to_radians(), 0.0]);
+    let align = |a: usize, b: usize| -> Result<PairAlignment, PairFailure> {
+        let pair = (a.min(b), a.max(b));
+        if pair == (2, 3) {
+            let mut p = exact(&truth, a, b);
+            p.b_from_a = wrong * p.b_from_a;
+            return Ok(p);
+        }
+        if side(a) != side(b) && (a == 2 || b == 2 || a == 3 || b == 3) {
+            return Err(PairFailure::TooFewInliers {
+                inliers: 3,
+                candidates: 40,
+                needed: 15,
+                min_ratio: 0.2,
+            });
+        }
+        Ok(exact(&truth, a, b))
+    };
+    let frames: Vec<u64> = (0..n as u64).collect();
+    let unchecked = MstParams {
+        verify_links: 0,
+        ..MstParams::default()
+    };
+    let paper = align_mst(&frames, &sim, &unchecked, align).expect("mst");
+    assert!(
+        worst_error(&paper, &truth, trans_err) > 0.3,
+        "the wrong pair moves a side"
+    );
+    let checked = align_mst(&frames, &sim, &MstParams::default(), align).expect("mst");
+    assert!(
+        worst_error(&checked, &truth, trans_err) < 1e-9,
+        "worst error {}",
+        worst_error(&checked, &truth, trans_err)
+    );
+    let refusal = checked
+        .attempts
+        .iter()
+        .find_map(|t| match &t.failure {
+            Some(f @ PairFailure::LinksInconsistent { .. }) => Some(((t.a, t.b), f.clone())),
+            _ => None,
+        })
+        .expect("2-3 refused");
+    assert_eq!(refusal.0, (2, 3));
+    assert_eq!(
+        refusal.1.to_string(),
+        "links inconsistent: 3 other pair(s) between the two sub-trees disagree by up to 6.0 deg / 0.47 m, 0 agree"
+    );
+    assert_eq!(checked.edges.len(), n - 1);
+}

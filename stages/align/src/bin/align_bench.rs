@@ -61,6 +61,10 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                 opts.verify_triangles = value(i)?.parse().context("--verify-triangles")?;
                 i += 1;
             }
+            "--verify-links" => {
+                opts.verify_links = value(i)?.parse().context("--verify-links")?;
+                i += 1;
+            }
             "--defer-rotation-sigma" => {
                 let v: f64 = value(i)?
                     .parse()

@@ -54,6 +54,8 @@ pub struct AlignParams {
     /// `align.mst` only.
     pub verify_triangles: Option<i64>,
     /// `align.mst` only.
+    pub verify_links: Option<i64>,
+    /// `align.mst` only.
     pub defer_rotation_sigma: Option<f64>,
     /// `align.mst` only.
     pub bridge_gap: Option<i64>,
@@ -172,6 +174,11 @@ impl Aligner {
                 .map_err(|_| anyhow::anyhow!("parameter verify_triangles must be >= 0, got {v}"))?,
             None => 0,
         };
+        let verify_links = match p.verify_links {
+            Some(v) => usize::try_from(v)
+                .map_err(|_| anyhow::anyhow!("parameter verify_links must be >= 0, got {v}"))?,
+            None => 0,
+        };
         let defer_rotation_sigma_deg = match p.defer_rotation_sigma {
             Some(v) => crate::tree::defer_rotation_sigma_from_deg(v).ok_or_else(|| {
                 anyhow::anyhow!("parameter defer_rotation_sigma must be >= 0 degrees, got {v}")
@@ -181,6 +188,7 @@ impl Aligner {
         let mst = MstParams {
             min_similarity: p.min_similarity.unwrap_or(f64::NEG_INFINITY),
             verify_triangles,
+            verify_links,
             defer_rotation_sigma_deg,
             ..MstParams::default()
         };

@@ -102,7 +102,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 20] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 29] = concat(
+const MST_PARAMS: [ParamDecl; 30] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -116,6 +116,12 @@ const MST_PARAMS: [ParamDecl; 29] = concat(
             ParamType::Int,
             Some("2"),
             "check each tree pair in this many triangles through a third key frame and refuse it when all disagree (0 = off, the paper's tree)",
+        ),
+        ParamDecl::new(
+            "verify_links",
+            ParamType::Int,
+            Some("3"),
+            "a pair that would join two sub-trees of two or more frames is checked against up to this many other aligned pairs between them, composed through the sub-trees, and refused when two or more disagree and they outnumber those that agree (0 = off, the paper's tree)",
         ),
         ParamDecl::new(
             "defer_rotation_sigma",
