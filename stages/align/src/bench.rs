@@ -184,6 +184,9 @@ pub struct SceneReport {
     pub bridges_refused: usize,
     /// Bridge hops that failed: `(frame a, frame b, reason)`.
     pub bridge_failed_hops: Vec<(u64, u64, String)>,
+    /// Tree edges (frame indices) that alone joined two sub-trees and that a bridge through
+    /// the ordinary frames replaced ([`crate::bridge::BridgeParams::check_joins`]).
+    pub joins_replaced: Vec<(u64, u64)>,
     /// Each bridge hop against the ground-truth relative pose.
     pub bridge_hops: Vec<HopReport>,
     pub mst_root: u64,
@@ -609,6 +612,11 @@ pub fn run_scene(
             .failed_hops
             .iter()
             .map(|(a, b, f)| (*a, *b, f.to_string()))
+            .collect(),
+        joins_replaced: bridging
+            .joins_replaced
+            .iter()
+            .map(|&(a, b)| (indices[a], indices[b]))
             .collect(),
         bridge_hops: hop_reports(&bridges, &all, &indices),
         mst_root: indices[mst.root],

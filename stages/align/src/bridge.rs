@@ -16,7 +16,7 @@ use nalgebra::Isometry3;
 
 use crate::error::PairFailure;
 use crate::pairwise::PairAlignment;
-use crate::tree::{compose_from_root, AlignedEdge, Alignment, DisjointSets};
+use crate::tree::{compose_from_root, AlignedEdge, Alignment, DisjointSets, PairAttempt};
 
 /// Tuning of [`bridge_unaligned`].
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +33,11 @@ pub struct BridgeParams {
     pub cross_check: bool,
     pub max_disagreement_deg: f64,
     pub max_disagreement_m: f64,
+    /// Tree edges that alone joined two sub-trees ([`Alignment::unverified_joins`]) are
+    /// checked by cutting them and bridging the cut-off side: when the bridge places it
+    /// beyond the two bounds above from where the edge did, and none of its hops rests on
+    /// fewer inliers than the edge, the bridge replaces the edge.
+    pub check_joins: bool,
 }
 
 impl Default for BridgeParams {
@@ -44,6 +49,7 @@ impl Default for BridgeParams {
             cross_check: true,
             max_disagreement_deg: 5.0,
             max_disagreement_m: 0.15,
+            check_joins: true,
         }
     }
 }
@@ -99,7 +105,7 @@ fn align_span<F>(
     failed: &mut Vec<(u64, u64, PairFailure)>,
 ) -> Option<Vec<(u64, u64, PairAlignment)>>
 where
-    F: FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
+    F: FnMut(u64, u64) -> Result<PairAlignment, PairFailure> + ?Sized,
 {
     if *budget == 0 {
         return None;
@@ -145,10 +151,52 @@ where
     let mut available: Vec<u64> = available.to_vec();
     available.sort_unstable();
     available.dedup();
+    let mut failed_hops = Vec::new();
+    let mut joins_replaced = Vec::new();
+    if params.check_joins {
+        for (a, b) in alignment.unverified_joins.clone() {
+            if let Some(made) = check_join(
+                alignment,
+                (a, b),
+                &available,
+                params,
+                &similarity,
+                &mut align,
+            ) {
+                failed_hops.extend(made.failed_hops);
+                if made.replaced {
+                    bridges.extend(made.bridges);
+                    joins_replaced.push((a, b));
+                }
+            }
+        }
+    }
+    let mut rest = bridge_groups(alignment, &available, params, &similarity, &mut align);
+    bridges.append(&mut rest.bridges);
+    failed_hops.append(&mut rest.failed_hops);
+    Bridging {
+        bridges,
+        refused: rest.refused,
+        failed_hops,
+        joins_replaced,
+    }
+}
+
+/// [`bridge_unaligned`] after the join check: bridges every unaligned group (`available`
+/// sorted and deduplicated).
+fn bridge_groups(
+    alignment: &mut Alignment,
+    available: &[u64],
+    params: &BridgeParams,
+    similarity: &dyn Fn(usize, usize) -> f64,
+    align: &mut dyn FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
+) -> Bridging {
+    let n = alignment.frames.len();
+    let mut bridges = Vec::new();
+    let mut failed_hops = Vec::new();
     let detached = alignment.detached.clone();
     let mut tried: BTreeSet<(usize, usize)> = BTreeSet::new();
     let mut refused = 0usize;
-    let mut failed_hops = Vec::new();
     loop {
         let unaligned: Vec<usize> = (0..n)
             .filter(|&i| alignment.root_from_camera[i].is_none())
@@ -208,14 +256,9 @@ where
                 tried.insert((u, v));
                 let mut budget = params.max_pairs_per_bridge;
                 let (fu, fv) = (alignment.frames[u], alignment.frames[v]);
-                let Some(hops) = align_span(
-                    fu,
-                    fv,
-                    &available,
-                    &mut budget,
-                    &mut align,
-                    &mut failed_hops,
-                ) else {
+                let Some(hops) =
+                    align_span(fu, fv, available, &mut budget, align, &mut failed_hops)
+                else {
                     continue;
                 };
                 let (Some(root_from_v), Some(u_from_anchor)) = (
@@ -302,7 +345,94 @@ where
         bridges,
         refused,
         failed_hops,
+        joins_replaced: Vec::new(),
     }
+}
+
+/// What [`check_join`] found.
+struct JoinCheck {
+    replaced: bool,
+    bridges: Vec<Bridge>,
+    failed_hops: Vec<(u64, u64, PairFailure)>,
+}
+
+/// Cuts the tree edge `(a, b)`, bridges the side it cut off from the root, and keeps the
+/// bridge instead of the edge when the two place that side apart
+/// ([`BridgeParams::check_joins`]). `None` when the edge is not in the tree or cutting it
+/// leaves fewer than two frames on the far side.
+fn check_join(
+    alignment: &mut Alignment,
+    (a, b): (usize, usize),
+    available: &[u64],
+    params: &BridgeParams,
+    similarity: &dyn Fn(usize, usize) -> f64,
+    align: &mut dyn FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
+) -> Option<JoinCheck> {
+    let n = alignment.frames.len();
+    let k = alignment
+        .edges
+        .iter()
+        .position(|e| (e.a, e.b) == (a, b) || (e.a, e.b) == (b, a))?;
+    let mut trial = alignment.clone();
+    let edge = trial.edges.remove(k);
+    let reached = compose_from_root(n, trial.root, &trial.edges);
+    let side: Vec<usize> = (0..n)
+        .filter(|&i| alignment.root_from_camera[i].is_some() && reached[i].is_none())
+        .collect();
+    if side.len() < 2 {
+        return None;
+    }
+    let (inner, kept): (Vec<AlignedEdge>, Vec<AlignedEdge>) = trial
+        .edges
+        .iter()
+        .partition(|e| side.contains(&e.a) && side.contains(&e.b));
+    trial.edges = kept;
+    trial.detached.extend(inner);
+    trial.root_from_camera = reached;
+    trial.unverified_joins.clear();
+    let made = bridge_groups(&mut trial, available, params, similarity, align);
+    let mut check = JoinCheck {
+        replaced: false,
+        bridges: Vec::new(),
+        failed_hops: made.failed_hops,
+    };
+    let end = if side.contains(&a) { a } else { b };
+    let (Some(by_edge), Some(by_bridge)) =
+        (alignment.root_from_camera[end], trial.root_from_camera[end])
+    else {
+        return Some(check);
+    };
+    // A chain is as strong as its weakest hop: one that rests on fewer inliers than the
+    // edge does is no better evidence than the edge.
+    let weakest = made
+        .bridges
+        .iter()
+        .filter(|b| b.aligned.iter().any(|i| side.contains(i)))
+        .map(|b| b.min_inliers)
+        .min()
+        .unwrap_or(0);
+    if side.iter().any(|&i| trial.root_from_camera[i].is_none()) || weakest < edge.inliers {
+        return Some(check);
+    }
+    let d = by_edge.inverse() * by_bridge;
+    let (rotation_deg, translation_m) =
+        (d.rotation.angle().to_degrees(), d.translation.vector.norm());
+    if rotation_deg <= params.max_disagreement_deg && translation_m <= params.max_disagreement_m {
+        return Some(check);
+    }
+    trial.attempts.push(PairAttempt {
+        a: edge.a,
+        b: edge.b,
+        weight: edge.weight,
+        failure: Some(PairFailure::BridgeInconsistent {
+            rotation_deg,
+            translation_m,
+        }),
+    });
+    *alignment = trial;
+    check.replaced = true;
+    check.bridges = made.bridges;
+    Some(check)
 }
 
 /// A chain's hops `(from, to, to_from_from)`, in order.
@@ -322,6 +452,8 @@ pub struct Bridging {
     pub refused: usize,
     /// Every hop that failed `(from, to, why)`, video frame indices.
     pub failed_hops: Vec<(u64, u64, PairFailure)>,
+    /// Tree edges `(a, b)` (positions) that a bridge replaced ([`BridgeParams::check_joins`]).
+    pub joins_replaced: Vec<(usize, usize)>,
 }
 
 #[cfg(test)]
@@ -381,6 +513,7 @@ mod tests {
             }],
             attempts: Vec::new(),
             unaligned: vec![2, 3],
+            unverified_joins: Vec::new(),
         }
     }
 

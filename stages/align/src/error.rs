@@ -55,6 +55,14 @@ pub enum PairFailure {
         rotation_deg: f64,
         translation_m: f64,
     },
+    /// The pair was the only one joining two sub-trees, and a chain through the ordinary
+    /// frames between them places one side elsewhere: the chain's short hops are trusted
+    /// over one wide-baseline pair that nothing else confirms.
+    #[error("bridge inconsistent: a chain through the ordinary frames places the other side {rotation_deg:.1} deg / {translation_m:.2} m from this pair")]
+    BridgeInconsistent {
+        rotation_deg: f64,
+        translation_m: f64,
+    },
     /// The pair joined the tree, but the views it put side by side contradict it (points
     /// of one side in front of the other side's surfaces, or on other colours).
     #[error("views inconsistent: {disagreed} pairs of views through it disagree, {agreed} agree (worst depth agreement {worst_depth_ratio:.2})")]
@@ -83,6 +91,7 @@ impl PairFailure {
             PairFailure::Degenerate(_) => "degenerate",
             PairFailure::CycleInconsistent { .. } => "cycle_inconsistent",
             PairFailure::LinksInconsistent { .. } => "links_inconsistent",
+            PairFailure::BridgeInconsistent { .. } => "bridge_inconsistent",
             PairFailure::ViewsInconsistent { .. } => "views_inconsistent",
             PairFailure::DepthMatchConflict { .. } => "depth_match_conflict",
             PairFailure::InvalidInput(_) => "invalid_input",

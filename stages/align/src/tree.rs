@@ -61,6 +61,10 @@ pub struct Alignment {
     pub attempts: Vec<PairAttempt>,
     /// Positions left out because no usable edge connects them to the root.
     pub unaligned: Vec<usize>,
+    /// Tree edges `(a, b)` that joined two sub-trees of two or more frames with no other
+    /// aligned pair between them to confirm them ([`MstParams::verify_links`]); the bridge
+    /// step checks them through the ordinary frames ([`crate::bridge::BridgeParams::check_joins`]).
+    pub unverified_joins: Vec<(usize, usize)>,
 }
 
 impl Alignment {
@@ -447,6 +451,7 @@ impl SubTrees {
 
 /// Checks `b_from_a` against the other aligned pairs between `a`'s and `b`'s sub-trees
 /// ([`MstParams::verify_links`]). Sub-trees of one frame are left to the triangle check.
+/// `Ok(false)`: a join of two multi-frame sub-trees that no other pair confirmed.
 fn verify_between_subtrees<F>(
     pairs: &mut PairResults<F>,
     similarity: &[f64],
@@ -455,7 +460,7 @@ fn verify_between_subtrees<F>(
     (a, b): (usize, usize),
     candidate: &PairAlignment,
     params: &MstParams,
-) -> Result<(), PairFailure>
+) -> Result<bool, PairFailure>
 where
     F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
 {
@@ -464,7 +469,7 @@ where
         &subtrees.members[subtrees.id[b]],
     );
     if params.verify_links == 0 || side_a.len() < 2 || side_b.len() < 2 {
-        return Ok(());
+        return Ok(true);
     }
     let mut links: Vec<(f64, usize, usize)> = side_a
         .iter()
@@ -505,7 +510,7 @@ where
             translation_m: worst_t,
         })
     } else {
-        Ok(())
+        Ok(agreed > 0)
     }
 }
 
@@ -552,6 +557,7 @@ where
     // Verified pairs too uncertain to go first, in Kruskal's order.
     let mut deferred: Vec<(WeightedEdge, PairAlignment)> = Vec::new();
     let mut subtrees = SubTrees::new(n);
+    let mut unverified_joins = Vec::new();
     let join = |sets: &mut DisjointSets,
                 subtrees: &mut SubTrees,
                 edges: &mut Vec<AlignedEdge>,
@@ -602,11 +608,16 @@ where
                 &p,
                 params,
             )
-            .map(|()| p),
+            .map(|confirmed| (p, confirmed)),
             Err(f) => Err(f),
         };
         match result {
-            Ok(p) => join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p),
+            Ok((p, confirmed)) => {
+                if !confirmed {
+                    unverified_joins.push((e.a, e.b));
+                }
+                join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p)
+            }
             Err(f) => attempts.push(PairAttempt {
                 a: e.a,
                 b: e.b,
@@ -621,7 +632,12 @@ where
         }
         match verify_between_subtrees(&mut pairs, similarity, n, &subtrees, (e.a, e.b), &p, params)
         {
-            Ok(()) => join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p),
+            Ok(confirmed) => {
+                if !confirmed {
+                    unverified_joins.push((e.a, e.b));
+                }
+                join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p)
+            }
             Err(f) => attempts.push(PairAttempt {
                 a: e.a,
                 b: e.b,
@@ -662,6 +678,7 @@ where
         detached,
         attempts,
         unaligned,
+        unverified_joins,
     })
 }
 
@@ -726,6 +743,7 @@ where
         detached: Vec::new(),
         attempts,
         unaligned,
+        unverified_joins: Vec::new(),
     })
 }
 

@@ -349,6 +349,7 @@ mod tests {
             detached: Vec::new(),
             attempts: Vec::new(),
             unaligned: Vec::new(),
+            unverified_joins: Vec::new(),
         };
         (a, depths)
     }
