@@ -517,6 +517,107 @@ mod tests {
         }
     }
 
+    /// [`alignment`] with the group joined to frame 10 by one wide pair, 8 degrees off,
+    /// resting on `inliers` and marked as a join nothing else confirmed.
+    fn joined_by_a_wrong_pair(inliers: u32) -> Alignment {
+        let mut a = alignment();
+        let wrong = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 8f64.to_radians());
+        a.edges = vec![
+            AlignedEdge {
+                a: 0,
+                b: 1,
+                weight: 0.9,
+                b_from_a: walk(10).inverse() * walk(0),
+                inliers: 90,
+                rmse_m: 0.01,
+            },
+            a.detached[0],
+            AlignedEdge {
+                a: 2,
+                b: 1,
+                weight: 0.7,
+                b_from_a: wrong * (walk(10).inverse() * walk(30)),
+                inliers,
+                rmse_m: 0.02,
+            },
+        ];
+        a.detached.clear();
+        a.root_from_camera = compose_from_root(4, 0, &a.edges);
+        a.unaligned.clear();
+        a.unverified_joins = vec![(2, 1)];
+        a
+    }
+
+    fn worst_rotation_deg(a: &Alignment) -> f64 {
+        a.frames
+            .iter()
+            .enumerate()
+            .map(|(p, &f)| {
+                let want = walk(0).inverse() * walk(f);
+                let got = a.root_from_camera[p].expect("aligned");
+                (want.inverse() * got).rotation.angle().to_degrees()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn a_lone_wrong_join_is_replaced_by_a_stronger_bridge_and_a_stronger_join_is_kept() {
+        let available: Vec<u64> = (0..40).collect();
+        let mut calls = Vec::new();
+        let mut weak = joined_by_a_wrong_pair(20);
+        assert!(worst_rotation_deg(&weak) > 7.9);
+        let made = bridge_unaligned(
+            &mut weak,
+            &available,
+            &BridgeParams::default(),
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
+        assert_eq!(made.joins_replaced, vec![(2, 1)]);
+        assert!(
+            worst_rotation_deg(&weak) < 1e-6,
+            "{}",
+            worst_rotation_deg(&weak)
+        );
+        assert!(!weak
+            .edges
+            .iter()
+            .any(|e| (e.a, e.b) == (2, 1) && e.inliers == 20));
+        let refusal = weak.attempts.last().and_then(|t| t.failure.clone());
+        assert_eq!(
+            refusal.map(|f| f.to_string()).as_deref(),
+            Some("bridge inconsistent: a chain through the ordinary frames places the other side 8.0 deg / 0.28 m from this pair")
+        );
+        // Every hop of the chain has 94 or more inliers: an edge resting on more stays.
+        let mut calls = Vec::new();
+        let mut strong = joined_by_a_wrong_pair(120);
+        let made = bridge_unaligned(
+            &mut strong,
+            &available,
+            &BridgeParams::default(),
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
+        assert!(made.joins_replaced.is_empty());
+        assert!(worst_rotation_deg(&strong) > 7.9);
+        // Switched off, the weak join stays too.
+        let mut calls = Vec::new();
+        let mut off = joined_by_a_wrong_pair(20);
+        let unchecked = BridgeParams {
+            check_joins: false,
+            ..BridgeParams::default()
+        };
+        let made = bridge_unaligned(
+            &mut off,
+            &available,
+            &unchecked,
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
+        assert!(made.joins_replaced.is_empty());
+        assert!(worst_rotation_deg(&off) > 7.9);
+    }
+
     #[test]
     fn a_group_is_bridged_through_the_frames_between_and_moves_whole() {
         let mut a = alignment();
