@@ -91,6 +91,10 @@ pub struct Bridge {
     pub max_rmse_m: f64,
     /// Positions this bridge aligned (the whole group).
     pub aligned: Vec<usize>,
+    /// The group's key frame (position) a second chain started at, when that chain, to
+    /// another aligned key frame, placed the group within the disagreement bounds of this
+    /// one (`None`: a lone chain, accepted but not confirmed).
+    pub confirmed_from: Option<usize>,
     pub hops: Vec<BridgeHop>,
 }
 
@@ -281,6 +285,7 @@ fn bridge_groups(
                     continue;
                 }
             }
+            let confirmed_from = found.get(1).map(|f| f.0);
             let Some((u, v, hops, _)) = found.into_iter().next() else {
                 continue;
             };
@@ -321,6 +326,7 @@ fn bridge_groups(
                 min_inliers,
                 max_rmse_m,
                 aligned: moved,
+                confirmed_from,
                 hops: hops
                     .iter()
                     .map(|(from, to, p)| BridgeHop {
@@ -403,15 +409,22 @@ fn check_join(
         return Some(check);
     };
     // A chain is as strong as its weakest hop: one that rests on fewer inliers than the
-    // edge does is no better evidence than the edge.
-    let weakest = made
+    // edge does is no better evidence than the edge. And a chain that disagrees may be
+    // blaming the edge for an error inside the side it placed (it reaches that side at
+    // another frame than the edge does), so a second chain, reaching the side at another
+    // of its frames, must confirm it.
+    let placing: Vec<&Bridge> = made
         .bridges
         .iter()
         .filter(|b| b.aligned.iter().any(|i| side.contains(i)))
-        .map(|b| b.min_inliers)
-        .min()
-        .unwrap_or(0);
-    if side.iter().any(|&i| trial.root_from_camera[i].is_none()) || weakest < edge.inliers {
+        .collect();
+    let weakest = placing.iter().map(|b| b.min_inliers).min().unwrap_or(0);
+    if side.iter().any(|&i| trial.root_from_camera[i].is_none())
+        || weakest < edge.inliers
+        || !placing
+            .iter()
+            .all(|b| b.confirmed_from.is_some_and(|u| u != b.from))
+    {
         return Some(check);
     }
     let d = by_edge.inverse() * by_bridge;

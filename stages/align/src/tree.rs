@@ -449,6 +449,11 @@ impl SubTrees {
     }
 }
 
+/// A link composes its pair with two paths through the sub-trees, each with its own error,
+/// so it agrees within this multiple of the triangle check's bounds. At 1x, right pairs
+/// were refused on the alignment bench (41159555: 0.6 degrees off, links 4.7 / 0.27 m away).
+const LINK_TOLERANCE: f64 = 2.0;
+
 /// Checks `b_from_a` against the other aligned pairs between `a`'s and `b`'s sub-trees
 /// ([`MstParams::verify_links`]). Sub-trees of one frame are left to the triangle check.
 /// `Ok(false)`: a join of two multi-frame sub-trees that no other pair confirmed.
@@ -494,7 +499,9 @@ where
         let diff = candidate.b_from_a.inverse() * implied;
         let rot = diff.rotation.angle().to_degrees();
         let t = diff.translation.vector.norm();
-        if rot <= params.max_cycle_rotation_deg && t <= params.max_cycle_translation_m {
+        if rot <= LINK_TOLERANCE * params.max_cycle_rotation_deg
+            && t <= LINK_TOLERANCE * params.max_cycle_translation_m
+        {
             agreed += 1;
         } else {
             disagreed += 1;
