@@ -530,35 +530,43 @@ mod tests {
         }
     }
 
-    /// [`alignment`] with the group joined to frame 10 by one wide pair, 8 degrees off,
-    /// resting on `inliers` and marked as a join nothing else confirmed.
+    /// Key frames 10, 44 (aligned, root 10) and the group {30, 34}, joined to 44 by one wide
+    /// pair 8 degrees off that rests on `inliers`, marked as a join nothing else confirmed.
+    /// The group's frames are nearest to different aligned ones (34 to 44, 30 to 10), so
+    /// two chains from two of its frames can check the pair.
     fn joined_by_a_wrong_pair(inliers: u32) -> Alignment {
-        let mut a = alignment();
+        let exact = |a: usize, b: usize, fa: u64, fb: u64| AlignedEdge {
+            a,
+            b,
+            weight: 0.9,
+            b_from_a: walk(fb).inverse() * walk(fa),
+            inliers: 90,
+            rmse_m: 0.01,
+        };
         let wrong = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 8f64.to_radians());
-        a.edges = vec![
-            AlignedEdge {
-                a: 0,
-                b: 1,
-                weight: 0.9,
-                b_from_a: walk(10).inverse() * walk(0),
-                inliers: 90,
-                rmse_m: 0.01,
-            },
-            a.detached[0],
+        let edges = vec![
+            exact(0, 1, 10, 44),
+            exact(3, 2, 34, 30),
             AlignedEdge {
                 a: 2,
                 b: 1,
                 weight: 0.7,
-                b_from_a: wrong * (walk(10).inverse() * walk(30)),
+                b_from_a: wrong * (walk(44).inverse() * walk(30)),
                 inliers,
                 rmse_m: 0.02,
             },
         ];
-        a.detached.clear();
-        a.root_from_camera = compose_from_root(4, 0, &a.edges);
-        a.unaligned.clear();
-        a.unverified_joins = vec![(2, 1)];
-        a
+        Alignment {
+            method: "align.mst".into(),
+            frames: vec![10, 44, 30, 34],
+            root: 0,
+            root_from_camera: compose_from_root(4, 0, &edges),
+            edges,
+            detached: Vec::new(),
+            attempts: Vec::new(),
+            unaligned: Vec::new(),
+            unverified_joins: vec![(2, 1)],
+        }
     }
 
     fn worst_rotation_deg(a: &Alignment) -> f64 {
@@ -566,7 +574,7 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(p, &f)| {
-                let want = walk(0).inverse() * walk(f);
+                let want = walk(10).inverse() * walk(f);
                 let got = a.root_from_camera[p].expect("aligned");
                 (want.inverse() * got).rotation.angle().to_degrees()
             })
@@ -575,7 +583,7 @@ mod tests {
 
     #[test]
     fn a_lone_wrong_join_is_replaced_by_a_stronger_bridge_and_a_stronger_join_is_kept() {
-        let available: Vec<u64> = (0..40).collect();
+        let available: Vec<u64> = (0..50).collect();
         let mut calls = Vec::new();
         let mut weak = joined_by_a_wrong_pair(20);
         assert!(worst_rotation_deg(&weak) > 7.9);
@@ -599,7 +607,7 @@ mod tests {
         let refusal = weak.attempts.last().and_then(|t| t.failure.clone());
         assert_eq!(
             refusal.map(|f| f.to_string()).as_deref(),
-            Some("bridge inconsistent: a chain through the ordinary frames places the other side 8.0 deg / 0.28 m from this pair")
+            Some("bridge inconsistent: a chain through the ordinary frames places the other side 8.0 deg / 0.20 m from this pair")
         );
         // Every hop of the chain has 94 or more inliers: an edge resting on more stays.
         let mut calls = Vec::new();
@@ -613,6 +621,23 @@ mod tests {
         );
         assert!(made.joins_replaced.is_empty());
         assert!(worst_rotation_deg(&strong) > 7.9);
+        // A lone chain (no second chain asked for) may be blaming the edge for an error
+        // inside the side, so it does not replace the edge.
+        let mut calls = Vec::new();
+        let mut lone = joined_by_a_wrong_pair(20);
+        let single = BridgeParams {
+            cross_check: false,
+            ..BridgeParams::default()
+        };
+        let made = bridge_unaligned(
+            &mut lone,
+            &available,
+            &single,
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
+        assert!(made.joins_replaced.is_empty());
+        assert!(worst_rotation_deg(&lone) > 7.9);
         // Switched off, the weak join stays too.
         let mut calls = Vec::new();
         let mut off = joined_by_a_wrong_pair(20);
