@@ -588,6 +588,37 @@ where
             failure: None,
         });
     };
+    let refuse = |attempts: &mut Vec<PairAttempt>, e: &WeightedEdge, f: PairFailure| {
+        attempts.push(PairAttempt {
+            a: e.a,
+            b: e.b,
+            weight: e.weight,
+            failure: Some(f),
+        })
+    };
+    // A verified pair joins unless the other pairs between its two sub-trees refuse it.
+    macro_rules! settle {
+        ($e:expr, $p:expr) => {{
+            let (e, p) = (&$e, &$p);
+            match verify_between_subtrees(
+                &mut pairs,
+                similarity,
+                n,
+                &subtrees,
+                (e.a, e.b),
+                p,
+                params,
+            ) {
+                Ok(confirmed) => {
+                    if !confirmed {
+                        unverified_joins.push((e.a, e.b));
+                    }
+                    join(&mut sets, &mut subtrees, &mut edges, &mut attempts, e, p)
+                }
+                Err(f) => refuse(&mut attempts, e, f),
+            }
+        }};
+    }
     for e in candidates {
         if edges.len() + 1 >= n {
             break;
@@ -601,56 +632,17 @@ where
             }
             verify_in_triangles(&mut pairs, similarity, n, (e.a, e.b), &p, params).map(|()| p)
         });
-        let result = match result {
+        match result {
             Ok(p) if p.fit.rotation_sigma_deg > params.defer_rotation_sigma_deg => {
                 deferred.push((e, p));
-                continue;
             }
-            Ok(p) => verify_between_subtrees(
-                &mut pairs,
-                similarity,
-                n,
-                &subtrees,
-                (e.a, e.b),
-                &p,
-                params,
-            )
-            .map(|confirmed| (p, confirmed)),
-            Err(f) => Err(f),
-        };
-        match result {
-            Ok((p, confirmed)) => {
-                if !confirmed {
-                    unverified_joins.push((e.a, e.b));
-                }
-                join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p)
-            }
-            Err(f) => attempts.push(PairAttempt {
-                a: e.a,
-                b: e.b,
-                weight: e.weight,
-                failure: Some(f),
-            }),
+            Ok(p) => settle!(e, p),
+            Err(f) => refuse(&mut attempts, &e, f),
         }
     }
     for (e, p) in deferred {
-        if sets.find(e.a) == sets.find(e.b) {
-            continue;
-        }
-        match verify_between_subtrees(&mut pairs, similarity, n, &subtrees, (e.a, e.b), &p, params)
-        {
-            Ok(confirmed) => {
-                if !confirmed {
-                    unverified_joins.push((e.a, e.b));
-                }
-                join(&mut sets, &mut subtrees, &mut edges, &mut attempts, &e, &p)
-            }
-            Err(f) => attempts.push(PairAttempt {
-                a: e.a,
-                b: e.b,
-                weight: e.weight,
-                failure: Some(f),
-            }),
+        if sets.find(e.a) != sets.find(e.b) {
+            settle!(e, p);
         }
     }
     let eq3_root = select_root_among(similarity, n, &(0..n).collect::<Vec<_>>()).unwrap_or(0);
