@@ -38,6 +38,12 @@ pub struct BridgeParams {
     /// beyond the two bounds above from where the edge did, and none of its hops rests on
     /// fewer inliers than the edge, the bridge replaces the edge.
     pub check_joins: bool,
+    /// Each interior frame of a chain is checked: the two hops through it, composed, against
+    /// the direct pair that skips it. When the direct pair aligns on at least as many
+    /// inliers as the weaker hop and the two disagree beyond the bounds above, the chain is
+    /// refused (the group tries its next candidate). A hop between two near frames can still
+    /// rest on look-alike texture; one such hop carries its error to the whole group.
+    pub verify_hops: bool,
 }
 
 impl Default for BridgeParams {
@@ -50,6 +56,7 @@ impl Default for BridgeParams {
             max_disagreement_deg: 5.0,
             max_disagreement_m: 0.15,
             check_joins: true,
+            verify_hops: true,
         }
     }
 }
@@ -265,6 +272,12 @@ fn bridge_groups(
                 else {
                     continue;
                 };
+                if params.verify_hops {
+                    if let Some(refused) = inconsistent_hop(&hops, params, &failed_hops, align) {
+                        failed_hops.push(refused);
+                        continue;
+                    }
+                }
                 let (Some(root_from_v), Some(u_from_anchor)) = (
                     alignment.root_from_camera[v],
                     compose_from_root(n, u, &inner)[anchor],
@@ -455,6 +468,49 @@ type Hops = Vec<(u64, u64, PairAlignment)>;
 fn compose(hops: &Hops) -> Isometry3<f64> {
     hops.iter()
         .fold(Isometry3::identity(), |acc, (_, _, p)| p.b_from_a * acc)
+}
+
+/// The first interior frame of `hops` whose two hops, composed, disagree with the direct
+/// pair that skips it ([`BridgeParams::verify_hops`]), as a failed pair `(from, to, why)`
+/// over the skipped span. A direct pair that fails (already in `failed`: the span the chain
+/// halved), or that rests on fewer inliers than the weaker of the two hops, is no evidence
+/// either way.
+fn inconsistent_hop(
+    hops: &Hops,
+    params: &BridgeParams,
+    failed: &[(u64, u64, PairFailure)],
+    align: &mut dyn FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
+) -> Option<(u64, u64, PairFailure)> {
+    for w in hops.windows(2) {
+        let [(from, via, first), (_, to, second)] = w else {
+            continue;
+        };
+        if failed.iter().any(|(a, b, _)| (a, b) == (from, to)) {
+            continue;
+        }
+        let Ok(direct) = align(*from, *to) else {
+            continue;
+        };
+        if direct.inliers < first.inliers.min(second.inliers) {
+            continue;
+        }
+        let to_from_from = second.b_from_a * first.b_from_a;
+        let d = direct.b_from_a.inverse() * to_from_from;
+        let (rotation_deg, translation_m) =
+            (d.rotation.angle().to_degrees(), d.translation.vector.norm());
+        if rotation_deg > params.max_disagreement_deg || translation_m > params.max_disagreement_m {
+            return Some((
+                *from,
+                *to,
+                PairFailure::HopsInconsistent {
+                    via: *via,
+                    rotation_deg,
+                    translation_m,
+                },
+            ));
+        }
+    }
+    None
 }
 
 /// What [`bridge_unaligned`] did.
@@ -691,8 +747,101 @@ mod tests {
         assert_eq!(a.edges.len(), 2);
         assert!(a.detached.is_empty());
         assert_eq!((a.edges[1].a, a.edges[1].b), (2, 1));
-        // Direct 30->10 failed, then 30->20 failed, then 30->25, 25->20, 20->15, 15->10.
-        assert_eq!(calls.len(), 7, "{calls:?}");
+        // Direct 30->10 failed, then 30->20 failed, then 30->25, 25->20, 20->15, 15->10;
+        // then the hop check's one new skip pair, 25->15 (30->20 and 20->10 had failed).
+        assert_eq!(calls.len(), 8, "{calls:?}");
+    }
+
+    /// Exact pairs between frames at most 6 apart (inliers 100 - gap), and the skip pair
+    /// 25 -> 15 on `skip_inliers`, except that the hop 25 -> 20 rests on look-alike texture:
+    /// 8 degrees off.
+    fn aligner_with_a_wrong_hop(
+        skip_inliers: u32,
+        calls: &mut Vec<(u64, u64)>,
+    ) -> impl FnMut(u64, u64) -> Result<PairAlignment, PairFailure> + '_ {
+        let mut exact = aligner(6, calls);
+        move |a, b| {
+            let wrong = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 8f64.to_radians());
+            match (a, b) {
+                (25, 20) => exact(a, b).map(|p| PairAlignment {
+                    b_from_a: wrong * p.b_from_a,
+                    ..p
+                }),
+                (25, 15) => Ok(PairAlignment {
+                    b_from_a: walk(15).inverse() * walk(25),
+                    inliers: skip_inliers,
+                    ..exact(24, 20).expect("4 apart")
+                }),
+                _ => exact(a, b),
+            }
+        }
+    }
+
+    #[test]
+    fn a_chain_whose_hops_a_stronger_skip_pair_contradicts_is_not_used() {
+        let available: Vec<u64> = (0..40).collect();
+        // The first chain, 30 -> 25 -> 20 -> 15 -> 10, carries the wrong hop; the skip pair
+        // 25 -> 15 (100 inliers, more than either hop through 20) refuses it, and the next
+        // candidate, 34 -> 28 -> 22 -> 16 -> 10, places the group exactly.
+        let mut a = alignment();
+        let mut calls = Vec::new();
+        let made = bridge_unaligned(
+            &mut a,
+            &available,
+            &BridgeParams::default(),
+            |_, _| 0.5,
+            aligner_with_a_wrong_hop(100, &mut calls),
+        );
+        let refused: Vec<String> = made
+            .failed_hops
+            .iter()
+            .filter(|(_, _, f)| f.kind() == "hops_inconsistent")
+            .map(|(x, y, f)| format!("{x}->{y}: {f}"))
+            .collect();
+        assert_eq!(
+            refused,
+            vec!["25->15: hops inconsistent: the two hops through frame 20 and this pair disagree by 8.0 deg / 0.07 m"]
+        );
+        assert_eq!(made.bridges.len(), 1);
+        assert_eq!(made.bridges[0].chain, vec![34, 28, 22, 16, 10]);
+        let worst = |a: &Alignment| {
+            a.frames
+                .iter()
+                .enumerate()
+                .map(|(p, &f)| {
+                    let want = walk(0).inverse() * walk(f);
+                    a.root_from_camera[p]
+                        .map_or(f64::INFINITY, |got| (want.inverse() * got).rotation.angle())
+                })
+                .fold(0.0, f64::max)
+        };
+        assert!(worst(&a) < 1e-9, "{}", worst(&a));
+        // Off, or with a skip pair weaker than the hops (90 inliers), the wrong chain is
+        // used: no second chain reaches another aligned key frame (frame 0) within the
+        // budget, so nothing contradicts it, and the group lands 8 degrees off.
+        for (params, skip) in [
+            (
+                BridgeParams {
+                    verify_hops: false,
+                    ..BridgeParams::default()
+                },
+                100,
+            ),
+            (BridgeParams::default(), 90),
+        ] {
+            let mut a = alignment();
+            let mut calls = Vec::new();
+            let made = bridge_unaligned(
+                &mut a,
+                &available,
+                &params,
+                |_, _| 0.5,
+                aligner_with_a_wrong_hop(skip, &mut calls),
+            );
+            assert_eq!(made.bridges.len(), 1);
+            assert_eq!(made.bridges[0].chain, vec![30, 25, 20, 15, 10]);
+            assert!(worst(&a).to_degrees() > 7.9, "{}", worst(&a));
+        }
     }
 
     #[test]

@@ -63,6 +63,15 @@ pub enum PairFailure {
         rotation_deg: f64,
         translation_m: f64,
     },
+    /// The two hops of a bridge chain through frame `via`, composed, and the direct pair
+    /// between their ends (reported as this pair) disagree: one of them rests on look-alike
+    /// texture, and the chain is not used.
+    #[error("hops inconsistent: the two hops through frame {via} and this pair disagree by {rotation_deg:.1} deg / {translation_m:.2} m")]
+    HopsInconsistent {
+        via: u64,
+        rotation_deg: f64,
+        translation_m: f64,
+    },
     /// The pair joined the tree, but the views it put side by side contradict it (points
     /// of one side in front of the other side's surfaces, or on other colours).
     #[error("views inconsistent: {disagreed} pairs of views through it disagree, {agreed} agree (worst depth agreement {worst_depth_ratio:.2})")]
@@ -92,6 +101,7 @@ impl PairFailure {
             PairFailure::CycleInconsistent { .. } => "cycle_inconsistent",
             PairFailure::LinksInconsistent { .. } => "links_inconsistent",
             PairFailure::BridgeInconsistent { .. } => "bridge_inconsistent",
+            PairFailure::HopsInconsistent { .. } => "hops_inconsistent",
             PairFailure::ViewsInconsistent { .. } => "views_inconsistent",
             PairFailure::DepthMatchConflict { .. } => "depth_match_conflict",
             PairFailure::InvalidInput(_) => "invalid_input",

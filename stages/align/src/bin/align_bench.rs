@@ -1,6 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--key-frame-list
+//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--key-frame-list
 //! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
@@ -139,6 +139,14 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--loop-pairs" => {
                 opts.loop_pairs_per_frame = value(i)?.parse().context("--loop-pairs")?;
+                i += 1;
+            }
+            "--bridge-verify-hops" => {
+                opts.bridge.verify_hops = match value(i)?.as_str() {
+                    "on" => true,
+                    "off" => false,
+                    v => bail!("--bridge-verify-hops must be on or off, got {v}"),
+                };
                 i += 1;
             }
             "--bridge-gap" => {

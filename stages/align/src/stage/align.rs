@@ -60,6 +60,8 @@ pub struct AlignParams {
     /// `align.mst` only.
     pub bridge_gap: Option<i64>,
     /// `align.mst` only.
+    pub bridge_verify_hops: Option<bool>,
+    /// `align.mst` only.
     pub view_check: Option<i64>,
     /// `align.mst` only.
     pub view_check_colour: Option<f64>,
@@ -196,6 +198,9 @@ impl Aligner {
             Some(v) => BridgeParams {
                 max_gap_frames: u64::try_from(v)
                     .map_err(|_| anyhow::anyhow!("parameter bridge_gap must be >= 0, got {v}"))?,
+                verify_hops: p
+                    .bridge_verify_hops
+                    .unwrap_or(BridgeParams::default().verify_hops),
                 ..BridgeParams::default()
             },
             None => BridgeParams::off(),

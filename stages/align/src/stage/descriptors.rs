@@ -102,7 +102,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 20] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 30] = concat(
+const MST_PARAMS: [ParamDecl; 31] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -134,6 +134,12 @@ const MST_PARAMS: [ParamDecl; 30] = concat(
             ParamType::Int,
             Some("40"),
             "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many frames away (0 = off, the paper's tree)",
+        ),
+        ParamDecl::new(
+            "bridge_verify_hops",
+            ParamType::Bool,
+            Some("true"),
+            "each interior frame of a bridge chain is checked: its two hops composed against the direct pair that skips it; a chain they contradict is not used (false = every measured chain is used)",
         ),
         ParamDecl::new(
             "view_check",
