@@ -116,6 +116,10 @@ pub struct AlignArgs {
     /// tree left out to an aligned one (0 = no bridges, the paper's tree).
     #[arg(long, default_value_t = 40)]
     pub bridge_gap: u64,
+    /// Check each interior frame of a bridge chain against the direct pair that skips it
+    /// (`align.mst` `bridge_verify_hops`).
+    #[arg(long, default_value = "off", value_parser = ["on", "off"])]
+    pub bridge_verify_hops: String,
     /// Gauss-Newton iterations of the pose-graph variant reported beside the tree as
     /// `mst_pose_graph_ate_m` (0 = not run).
     #[arg(long, default_value_t = 20)]
@@ -295,6 +299,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 defer_rotation_sigma_deg,
                 bridge: sm_align::BridgeParams {
                     max_gap_frames: a.bridge_gap,
+                    verify_hops: a.bridge_verify_hops == "on",
                     ..sm_align::BridgeParams::default()
                 },
                 pose_graph_iterations: a.pose_graph,

@@ -43,6 +43,9 @@ pub struct BridgeParams {
     /// inliers as the weaker hop and the two disagree beyond the bounds above, the chain is
     /// refused (the group tries its next candidate). A hop between two near frames can still
     /// rest on look-alike texture; one such hop carries its error to the whole group.
+    /// Off by default: in the evaluation it refused the wrong one of two disagreeing chains,
+    /// and the other, alone, then placed its group through an error no skip pair could see
+    /// (README).
     pub verify_hops: bool,
 }
 
@@ -56,7 +59,7 @@ impl Default for BridgeParams {
             max_disagreement_deg: 5.0,
             max_disagreement_m: 0.15,
             check_joins: true,
-            verify_hops: true,
+            verify_hops: false,
         }
     }
 }
@@ -747,9 +750,24 @@ mod tests {
         assert_eq!(a.edges.len(), 2);
         assert!(a.detached.is_empty());
         assert_eq!((a.edges[1].a, a.edges[1].b), (2, 1));
-        // Direct 30->10 failed, then 30->20 failed, then 30->25, 25->20, 20->15, 15->10;
-        // then the hop check's one new skip pair, 25->15 (30->20 and 20->10 had failed).
+        // Direct 30->10 failed, then 30->20 failed, then 30->25, 25->20, 20->15, 15->10.
+        assert_eq!(calls.len(), 7, "{calls:?}");
+        // With the hop check, one more: the skip pair 25->15 (30->20 and 20->10 had failed).
+        let mut a = alignment();
+        let mut calls = Vec::new();
+        let checked = BridgeParams {
+            verify_hops: true,
+            ..single.clone()
+        };
+        bridge_unaligned(
+            &mut a,
+            &available,
+            &checked,
+            |_, _| 0.5,
+            aligner(6, &mut calls),
+        );
         assert_eq!(calls.len(), 8, "{calls:?}");
+        assert!(a.unaligned.is_empty());
     }
 
     /// Exact pairs between frames at most 6 apart (inliers 100 - gap), and the skip pair
@@ -783,12 +801,16 @@ mod tests {
         // The first chain, 30 -> 25 -> 20 -> 15 -> 10, carries the wrong hop; the skip pair
         // 25 -> 15 (100 inliers, more than either hop through 20) refuses it, and the next
         // candidate, 34 -> 28 -> 22 -> 16 -> 10, places the group exactly.
+        let checked = BridgeParams {
+            verify_hops: true,
+            ..BridgeParams::default()
+        };
         let mut a = alignment();
         let mut calls = Vec::new();
         let made = bridge_unaligned(
             &mut a,
             &available,
-            &BridgeParams::default(),
+            &checked,
             |_, _| 0.5,
             aligner_with_a_wrong_hop(100, &mut calls),
         );
@@ -819,16 +841,7 @@ mod tests {
         // Off, or with a skip pair weaker than the hops (90 inliers), the wrong chain is
         // used: no second chain reaches another aligned key frame (frame 0) within the
         // budget, so nothing contradicts it, and the group lands 8 degrees off.
-        for (params, skip) in [
-            (
-                BridgeParams {
-                    verify_hops: false,
-                    ..BridgeParams::default()
-                },
-                100,
-            ),
-            (BridgeParams::default(), 90),
-        ] {
+        for (params, skip) in [(BridgeParams::default(), 100), (checked, 90)] {
             let mut a = alignment();
             let mut calls = Vec::new();
             let made = bridge_unaligned(

@@ -138,7 +138,7 @@ const MST_PARAMS: [ParamDecl; 31] = concat(
         ParamDecl::new(
             "bridge_verify_hops",
             ParamType::Bool,
-            Some("true"),
+            Some("false"),
             "each interior frame of a bridge chain is checked: its two hops composed against the direct pair that skips it; a chain they contradict is not used (false = every measured chain is used)",
         ),
         ParamDecl::new(
