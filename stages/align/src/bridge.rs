@@ -65,6 +65,15 @@ impl Default for BridgeParams {
 }
 
 impl BridgeParams {
+    /// How far apart two placements of the same frame are, `(rotation_deg, translation_m)`
+    /// of `a_from_b`, when beyond the disagreement bounds; `None` within them.
+    fn beyond_bounds(&self, a_from_b: &Isometry3<f64>) -> Option<(f64, f64)> {
+        let rotation_deg = a_from_b.rotation.angle().to_degrees();
+        let translation_m = a_from_b.translation.vector.norm();
+        (rotation_deg > self.max_disagreement_deg || translation_m > self.max_disagreement_m)
+            .then_some((rotation_deg, translation_m))
+    }
+
     /// No bridging (the paper's tree).
     pub fn off() -> Self {
         Self {
@@ -291,9 +300,9 @@ fn bridge_groups(
                 found.push((u, v, hops, root_from_anchor));
             }
             if let [first, second] = found.as_slice() {
-                let d = first.3.inverse() * second.3;
-                if d.rotation.angle().to_degrees() > params.max_disagreement_deg
-                    || d.translation.vector.norm() > params.max_disagreement_m
+                if params
+                    .beyond_bounds(&(first.3.inverse() * second.3))
+                    .is_some()
                 {
                     // Two measured chains that place the group differently: neither is
                     // trusted, and the group stays unaligned.
@@ -443,12 +452,11 @@ fn check_join(
     {
         return Some(check);
     }
-    let d = by_edge.inverse() * by_bridge;
-    let (rotation_deg, translation_m) =
-        (d.rotation.angle().to_degrees(), d.translation.vector.norm());
-    if rotation_deg <= params.max_disagreement_deg && translation_m <= params.max_disagreement_m {
+    let Some((rotation_deg, translation_m)) =
+        params.beyond_bounds(&(by_edge.inverse() * by_bridge))
+    else {
         return Some(check);
-    }
+    };
     trial.attempts.push(PairAttempt {
         a: edge.a,
         b: edge.b,
@@ -498,10 +506,9 @@ fn inconsistent_hop(
             continue;
         }
         let to_from_from = second.b_from_a * first.b_from_a;
-        let d = direct.b_from_a.inverse() * to_from_from;
-        let (rotation_deg, translation_m) =
-            (d.rotation.angle().to_degrees(), d.translation.vector.norm());
-        if rotation_deg > params.max_disagreement_deg || translation_m > params.max_disagreement_m {
+        if let Some((rotation_deg, translation_m)) =
+            params.beyond_bounds(&(direct.b_from_a.inverse() * to_from_from))
+        {
             return Some((
                 *from,
                 *to,
@@ -628,16 +635,22 @@ mod tests {
         }
     }
 
-    fn worst_rotation_deg(a: &Alignment) -> f64 {
+    /// Largest rotation error of any key frame against the walk, in the frame of `root`.
+    fn worst_rotation_deg_from(a: &Alignment, root: u64) -> f64 {
         a.frames
             .iter()
             .enumerate()
             .map(|(p, &f)| {
-                let want = walk(10).inverse() * walk(f);
+                let want = walk(root).inverse() * walk(f);
                 let got = a.root_from_camera[p].expect("aligned");
                 (want.inverse() * got).rotation.angle().to_degrees()
             })
             .fold(0.0, f64::max)
+    }
+
+    /// [`worst_rotation_deg_from`] the root of [`joined_by_a_wrong_pair`] (frame 10).
+    fn worst_rotation_deg(a: &Alignment) -> f64 {
+        worst_rotation_deg_from(a, 10)
     }
 
     #[test]
@@ -826,18 +839,8 @@ mod tests {
         );
         assert_eq!(made.bridges.len(), 1);
         assert_eq!(made.bridges[0].chain, vec![34, 28, 22, 16, 10]);
-        let worst = |a: &Alignment| {
-            a.frames
-                .iter()
-                .enumerate()
-                .map(|(p, &f)| {
-                    let want = walk(0).inverse() * walk(f);
-                    a.root_from_camera[p]
-                        .map_or(f64::INFINITY, |got| (want.inverse() * got).rotation.angle())
-                })
-                .fold(0.0, f64::max)
-        };
-        assert!(worst(&a) < 1e-9, "{}", worst(&a));
+        let worst = worst_rotation_deg_from(&a, 0);
+        assert!(worst < 1e-9f64.to_degrees(), "{worst}");
         // Off, or with a skip pair weaker than the hops (90 inliers), the wrong chain is
         // used: no second chain reaches another aligned key frame (frame 0) within the
         // budget, so nothing contradicts it, and the group lands 8 degrees off.
@@ -853,7 +856,8 @@ mod tests {
             );
             assert_eq!(made.bridges.len(), 1);
             assert_eq!(made.bridges[0].chain, vec![30, 25, 20, 15, 10]);
-            assert!(worst(&a).to_degrees() > 7.9, "{}", worst(&a));
+            let worst = worst_rotation_deg_from(&a, 0);
+            assert!(worst > 7.9, "{worst}");
         }
     }
 
