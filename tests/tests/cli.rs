@@ -50,6 +50,27 @@ fn run_rejects_bad_overrides_and_missing_files_with_exit_code_2() {
 }
 
 #[test]
+fn bench_align_rejects_a_depth_window_noise_out_of_range_with_exit_code_2() {
+    let o = run(&[
+        "bench",
+        "align",
+        "--scenes",
+        "tests/graphs",
+        "--depth-window",
+        "3",
+        "--depth-window-noise",
+        "1.5",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("--depth-window-noise must be in (0, 1], got 1.5"),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
 fn graph_prints_mermaid_and_stages_lists_kinds() {
     let o = run(&["graph", "tests/graphs/pipe.toml"]);
     assert!(o.status.success());

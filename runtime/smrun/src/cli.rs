@@ -147,6 +147,14 @@ pub struct AlignArgs {
     /// inliers (as align.mst's `icp_refuse_below`; 0 = never).
     #[arg(long, default_value_t = 0.0)]
     pub icp_refuse_below: f64,
+    /// Each match's depth fitted over the (2r+1)^2 pixels of its surface, r = this
+    /// (as align.mst's `depth_window`; 0 = the pixel under the keypoint).
+    #[arg(long)]
+    pub depth_window: Option<usize>,
+    /// The fitted depths' error as a share of one sensor pixel's (as align.mst's
+    /// `depth_window_noise`).
+    #[arg(long)]
+    pub depth_window_noise: Option<f64>,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -267,6 +275,13 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
         }
         BenchCommand::Align(a) => {
             let _ = a.json;
+            if let Some(k) = a.depth_window_noise {
+                if !(k > 0.0 && k <= 1.0) {
+                    return Err(Exit::usage(format!(
+                        "--depth-window-noise must be in (0, 1], got {k}"
+                    )));
+                }
+            }
             let defer_rotation_sigma_deg = sm_align::tree::defer_rotation_sigma_from_deg(
                 a.defer_rotation_sigma,
             )
@@ -320,6 +335,12 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     refuse_below_support: a.icp_refuse_below,
                     ..sm_align::icp::IcpParams::default()
                 }),
+                depth_window_px: a
+                    .depth_window
+                    .unwrap_or(DirBenchOptions::default().depth_window_px),
+                depth_window_noise: a
+                    .depth_window_noise
+                    .unwrap_or(DirBenchOptions::default().depth_window_noise),
                 ..DirBenchOptions::default()
             };
             let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)

@@ -61,6 +61,10 @@ pub struct DirBenchOptions {
     pub pose_graph_iterations: usize,
     /// Loop pairs aligned per key frame for the pose graph.
     pub loop_pairs_per_frame: usize,
+    /// [`crate::pairwise::PairParams::depth_window_px`].
+    pub depth_window_px: usize,
+    /// [`crate::pairwise::PairParams::depth_window_noise`].
+    pub depth_window_noise: f64,
 }
 
 impl Default for DirBenchOptions {
@@ -82,6 +86,8 @@ impl Default for DirBenchOptions {
             pose_graph_iterations: crate::pose_graph::PoseGraphParams::default().iterations,
             loop_pairs_per_frame: crate::pose_graph::PoseGraphParams::default()
                 .extra_pairs_per_frame,
+            depth_window_px: crate::pairwise::PairParams::default().depth_window_px,
+            depth_window_noise: crate::pairwise::PairParams::default().depth_window_noise,
         }
     }
 }
@@ -200,6 +206,8 @@ pub fn bench_scene_dirs(
     };
     params.pair.depth_noise = noise;
     params.pair.icp = opts.icp.clone();
+    params.pair.depth_window_px = opts.depth_window_px;
+    params.pair.depth_window_noise = opts.depth_window_noise;
     if let Some(r) = params.refine.as_mut() {
         r.depth_noise = noise;
     }

@@ -593,6 +593,7 @@ mod tests {
             attempts: Vec::new(),
             unaligned: vec![2, 3],
             unverified_joins: Vec::new(),
+            uncertain_joins: Vec::new(),
         }
     }
 
@@ -632,6 +633,7 @@ mod tests {
             attempts: Vec::new(),
             unaligned: Vec::new(),
             unverified_joins: vec![(2, 1)],
+            uncertain_joins: Vec::new(),
         }
     }
 

@@ -96,6 +96,87 @@ impl<'a> DepthView<'a> {
     }
 }
 
+/// Depth of one surface fitted over a window of pixels, and how many pixels it rests on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FittedDepth {
+    pub z: f64,
+    pub pixels: usize,
+}
+
+impl DepthView<'_> {
+    /// Depth at `(u, v)` from a plane fitted over the `(2·radius+1)²` window around it.
+    ///
+    /// A structured-light pixel is noisy by several centimetres at 2 m, independently of
+    /// its neighbours, so one pixel under a keypoint tilts a pair's fit by degrees; the
+    /// window averages that noise away. Only pixels on the keypoint's own surface take part:
+    /// those within `gate(z)` metres of the lookup at the keypoint, then within `gate` of
+    /// the first plane, so that a window across a silhouette keeps to one side. The plane
+    /// (not a mean) keeps slanted floors and walls unbiased. `None` where [`Self::sample`]
+    /// has none; the plain lookup (with `pixels: 1`) where too few pixels remain.
+    pub fn sample_fitted(
+        &self,
+        u: f64,
+        v: f64,
+        radius: usize,
+        gate: impl Fn(f64) -> f64,
+    ) -> Option<FittedDepth> {
+        let z0 = self.sample(u, v)?;
+        let plain = FittedDepth { z: z0, pixels: 1 };
+        if radius == 0 {
+            return Some(plain);
+        }
+        let (xc, yc) = (u.round() as i64, v.round() as i64);
+        let r = radius as i64;
+        let mut pts: Vec<(f64, f64, f64)> =
+            Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
+        let g0 = gate(z0);
+        for y in (yc - r)..=(yc + r) {
+            for x in (xc - r)..=(xc + r) {
+                if x < 0 || y < 0 {
+                    continue;
+                }
+                if let Some(z) = self.at(x as usize, y as usize) {
+                    if (z - z0).abs() <= g0 {
+                        pts.push((x as f64 - u, y as f64 - v, z));
+                    }
+                }
+            }
+        }
+        let min_pixels = 6;
+        let Some(first) = fit_plane(&pts) else {
+            return Some(plain);
+        };
+        let g1 = gate(first[0]);
+        pts.retain(|&(dx, dy, z)| (z - (first[0] + first[1] * dx + first[2] * dy)).abs() <= g1);
+        if pts.len() < min_pixels {
+            return Some(plain);
+        }
+        let plane = fit_plane(&pts).unwrap_or(first);
+        (plane[0].is_finite() && plane[0] > 0.0)
+            .then_some(FittedDepth {
+                z: plane[0],
+                pixels: pts.len(),
+            })
+            .or(Some(plain))
+    }
+}
+
+/// Least-squares `z = a + b·dx + c·dy`; `None` when fewer than 6 points or degenerate.
+fn fit_plane(pts: &[(f64, f64, f64)]) -> Option<[f64; 3]> {
+    if pts.len() < 6 {
+        return None;
+    }
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for &(dx, dy, z) in pts {
+        let row = nalgebra::Vector3::new(1.0, dx, dy);
+        ata += row * row.transpose();
+        atb += row * z;
+    }
+    let x = ata.try_inverse()? * atb;
+    Some([x[0], x[1], x[2]])
+}
+
 /// Camera-frame point (x right, y down, z forward) seen at pixel `(u, v)` with depth `z`.
 pub fn unproject(k: &CameraIntrinsics, u: f64, v: f64, z: f64) -> Point3<f64> {
     Point3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z)

@@ -320,6 +320,7 @@ pub fn refine_icp(
         abs_m: noise.abs_m / c,
         rel: noise.rel / c,
         quad_per_m: noise.quad_per_m / c,
+        per_pixel: noise.per_pixel,
     };
     refine_on(
         &coarse(ka, &da)?,

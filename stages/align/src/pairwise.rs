@@ -48,6 +48,10 @@ pub struct DepthNoise {
     pub abs_m: f64,
     pub rel: f64,
     pub quad_per_m: f64,
+    /// Whether the error is independent from pixel to pixel (a sensor's), so that fitting a
+    /// surface over a window of pixels reduces it; a depth model errs smoothly across a
+    /// window, and rendered depth has no noise to reduce.
+    pub per_pixel: bool,
 }
 
 impl DepthNoise {
@@ -56,6 +60,7 @@ impl DepthNoise {
         abs_m: 0.004,
         rel: 0.003,
         quad_per_m: 0.0,
+        per_pixel: false,
     };
     /// Structured-light sensors (Kinect v1 / PrimeSense, TUM RGB-D, sm-scene's simulated
     /// sensor): about 1 cm at 1 m, growing with z².
@@ -63,12 +68,14 @@ impl DepthNoise {
         abs_m: 0.003,
         rel: 0.0,
         quad_per_m: 0.01,
+        per_pixel: true,
     };
     /// Monocular metric depth models: a few percent of the range.
     pub const MONOCULAR: DepthNoise = DepthNoise {
         abs_m: 0.01,
         rel: 0.05,
         quad_per_m: 0.0,
+        per_pixel: false,
     };
 
     /// The model for a `Depth` message's `source` (`"sensor"`, `"model:<name>"`,
@@ -78,6 +85,16 @@ impl DepthNoise {
             "sensor" => DepthNoise::STRUCTURED_LIGHT,
             "oracle" | "exact" => DepthNoise::EXACT,
             _ => DepthNoise::MONOCULAR,
+        }
+    }
+
+    /// The same model with every term multiplied by `k`.
+    pub fn scaled(&self, k: f64) -> DepthNoise {
+        DepthNoise {
+            abs_m: self.abs_m * k,
+            rel: self.rel * k,
+            quad_per_m: self.quad_per_m * k,
+            per_pixel: self.per_pixel,
         }
     }
 
@@ -103,6 +120,15 @@ pub struct PairParams {
     pub min_inlier_ratio: f64,
     /// Depth error model of the frames' depth source.
     pub depth_noise: DepthNoise,
+    /// Each match's depth is fitted over a `(2·r+1)²` pixel window of its surface
+    /// (0: the pixel under the keypoint alone).
+    pub depth_window_px: usize,
+    /// The fitted depths' error as a share of one pixel's (`depth_noise`), when that noise
+    /// is per pixel: thresholds and weights of the correspondences follow it, the depth-map
+    /// checks keep `depth_noise`. Less than `1/(2r+1)` would claim more than the window
+    /// holds; the default leaves room for pixels the fit drops and for noise that is not
+    /// quite independent.
+    pub depth_window_noise: f64,
     /// A residual within this many standard deviations (of both ends' depth error) is an
     /// inlier (isotropic model, used when `pixel_sigma_px` is `None`).
     pub inlier_sigmas: f64,
@@ -157,6 +183,8 @@ impl Default for PairParams {
             min_inliers: 15,
             min_inlier_ratio: 0.2,
             depth_noise: DepthNoise::STRUCTURED_LIGHT,
+            depth_window_px: 0,
+            depth_window_noise: 0.25,
             inlier_sigmas: 2.5,
             pixel_sigma_px: Some(2.0),
             inlier_chi2: 11.34,
@@ -302,6 +330,19 @@ pub fn filter_matches_to_boxes(
 /// Lifts matches to 3D with each frame's depth; matches without valid depth at either end,
 /// or with a non-finite or non-positive score, are dropped.
 pub fn lift_matches(a: &FrameView, b: &FrameView, matches: &[PixelMatch]) -> Vec<Correspondence> {
+    lift_matches_fitted(a, b, matches, 0, &DepthNoise::EXACT)
+}
+
+/// [`lift_matches`] with each end's depth fitted over a window of `radius` pixels
+/// ([`crate::camera::DepthView::sample_fitted`]), gated at 3 σ of `noise`.
+pub fn lift_matches_fitted(
+    a: &FrameView,
+    b: &FrameView,
+    matches: &[PixelMatch],
+    radius: usize,
+    noise: &DepthNoise,
+) -> Vec<Correspondence> {
+    let gate = |z: f64| 3.0 * noise.sigma(z);
     matches
         .iter()
         .filter_map(|(pa, pb, score)| {
@@ -310,8 +351,8 @@ pub fn lift_matches(a: &FrameView, b: &FrameView, matches: &[PixelMatch]) -> Vec
             }
             let (ua, va) = (f64::from(pa[0]), f64::from(pa[1]));
             let (ub, vb) = (f64::from(pb[0]), f64::from(pb[1]));
-            let za = a.depth.sample(ua, va)?;
-            let zb = b.depth.sample(ub, vb)?;
+            let za = a.depth.sample_fitted(ua, va, radius, gate)?.z;
+            let zb = b.depth.sample_fitted(ub, vb, radius, gate)?.z;
             Some(Correspondence {
                 a: unproject(&a.intrinsics, ua, va, za),
                 b: unproject(&b.intrinsics, ub, vb, zb),
@@ -349,7 +390,10 @@ pub fn align_pair(
         params.box_margin_px,
         params.require_both_in_boxes,
     );
-    let first = align_correspondences(a, b, &lift_matches(a, b, &boxed), params);
+    let lift = |m: &[PixelMatch]| {
+        lift_matches_fitted(a, b, m, params.depth_window_px, &params.depth_noise)
+    };
+    let first = align_correspondences(a, b, &lift(&boxed), params);
     match first {
         Ok(mut out) => {
             out.box_filtered = true;
@@ -359,7 +403,7 @@ pub fn align_pair(
         // box far away) while the rest of the view aligns the pair well; every check below
         // still applies to the retry, so a wrong transform is refused either way.
         Err(e) if params.fallback_to_all_matches && boxed.len() < matches.len() => {
-            align_correspondences(a, b, &lift_matches(a, b, matches), params).map_err(|e2| {
+            align_correspondences(a, b, &lift(matches), params).map_err(|e2| {
                 // Report the attempt that got further.
                 if matches!(e2, PairFailure::TooFewMatches { .. }) {
                     e
@@ -380,7 +424,8 @@ fn align_correspondences(
     params: &PairParams,
 ) -> Result<PairAlignment, PairFailure> {
     let focal = Some(0.5 * (b.intrinsics.fx + b.intrinsics.fy));
-    let judge = Judge::new(params, focal, corr);
+    let lifted = lifted_params(params);
+    let judge = Judge::new(&lifted, focal, corr);
     let mut out = ransac_judged(corr, &judge)?;
     if let Some(rp) = &params.reprojection {
         let (inliers, _) = classify(corr, &out.b_from_a, &judge);
@@ -388,7 +433,7 @@ fn align_correspondences(
             corr,
             &inliers,
             &b.intrinsics,
-            &params.depth_noise,
+            &lifted.depth_noise,
             out.b_from_a,
             rp,
         ) {
@@ -457,6 +502,15 @@ fn align_correspondences(
         }
     }
     Ok(out)
+}
+
+/// `params` with the depth noise of the lifted correspondences (see `depth_window_noise`).
+fn lifted_params(params: &PairParams) -> PairParams {
+    let mut p = params.clone();
+    if params.depth_window_px > 0 && params.depth_noise.per_pixel {
+        p.depth_noise = params.depth_noise.scaled(params.depth_window_noise);
+    }
+    p
 }
 
 fn threshold(c: &Correspondence, params: &PairParams) -> f64 {

@@ -495,6 +495,7 @@ mod tests {
             attempts: Vec::new(),
             unaligned: Vec::new(),
             unverified_joins: Vec::new(),
+            uncertain_joins: Vec::new(),
         }
     }
 

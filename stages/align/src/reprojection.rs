@@ -275,6 +275,7 @@ mod tests {
             abs_m: 0.003,
             rel: 0.0,
             quad_per_m: 0.01,
+            per_pixel: true,
         };
         let mut corr = Vec::new();
         let mut s = 1u64;

@@ -65,6 +65,9 @@ pub struct Alignment {
     /// aligned pair between them to confirm them ([`MstParams::verify_links`]); the bridge
     /// step checks them through the ordinary frames ([`crate::bridge::BridgeParams::check_joins`]).
     pub unverified_joins: Vec<(usize, usize)>,
+    /// Tree edges `(a, b)` that joined only after every more certain pair, because their
+    /// rotation is uncertain ([`MstParams::defer_rotation_sigma_deg`]).
+    pub uncertain_joins: Vec<(usize, usize)>,
 }
 
 impl Alignment {
@@ -565,6 +568,7 @@ where
     let mut deferred: Vec<(WeightedEdge, PairAlignment)> = Vec::new();
     let mut subtrees = SubTrees::new(n);
     let mut unverified_joins = Vec::new();
+    let mut uncertain_joins = Vec::new();
     let join = |sets: &mut DisjointSets,
                 subtrees: &mut SubTrees,
                 edges: &mut Vec<AlignedEdge>,
@@ -642,7 +646,11 @@ where
     }
     for (e, p) in deferred {
         if sets.find(e.a) != sets.find(e.b) {
+            let before = edges.len();
             settle!(e, p);
+            if edges.len() > before {
+                uncertain_joins.push((e.a, e.b));
+            }
         }
     }
     let eq3_root = select_root_among(similarity, n, &(0..n).collect::<Vec<_>>()).unwrap_or(0);
@@ -678,6 +686,7 @@ where
         attempts,
         unaligned,
         unverified_joins,
+        uncertain_joins,
     })
 }
 
@@ -743,6 +752,7 @@ where
         attempts,
         unaligned,
         unverified_joins: Vec::new(),
+        uncertain_joins: Vec::new(),
     })
 }
 

@@ -61,6 +61,8 @@ pub struct EdgeVerdict {
     pub agreed: usize,
     /// Lowest depth ratio among them.
     pub worst_depth_ratio: f64,
+    /// The edge's own inliers.
+    pub inliers: u32,
 }
 
 /// Each aligned position's parent edge (index into `alignment.edges`) and depth in the tree.
@@ -123,7 +125,10 @@ fn blamed(bad: usize, good: usize, min_share: f64) -> bool {
 /// Orders blamed edges least supported first: an edge no pair agrees with is refused
 /// before one that a few look-alike views agree with, however many pairs run through the
 /// latter (right edges next to a wrong one collect its disagreements too); then by count,
-/// then by the worst depth agreement.
+/// then by the worst depth agreement, then by the edge's inliers: a leaf frame whose only
+/// comparable views run through two edges blames both alike, and the one resting on fewer
+/// inliers is the likelier culprit (a wrong pair's pose can leave its own frame comparable
+/// with nothing, so its views never testify against it alone).
 fn rank(verdicts: &mut [EdgeVerdict]) {
     let share = |v: &EdgeVerdict| v.disagreed as f64 / (v.disagreed + v.agreed).max(1) as f64;
     verdicts.sort_by(|x, y| {
@@ -131,6 +136,7 @@ fn rank(verdicts: &mut [EdgeVerdict]) {
             .total_cmp(&share(x))
             .then(y.disagreed.cmp(&x.disagreed))
             .then(x.worst_depth_ratio.total_cmp(&y.worst_depth_ratio))
+            .then(x.inliers.cmp(&y.inliers))
     });
 }
 
@@ -177,6 +183,9 @@ pub fn inconsistent_edges(
     let budget = params.pairs_per_edge * alignment.edges.len();
     let m = alignment.edges.len();
     let (mut bad, mut good, mut worst) = (vec![0usize; m], vec![0usize; m], vec![1.0f64; m]);
+    // Which checked pairs disagree through each edge, to tell when one edge's evidence is
+    // wholly another's.
+    let mut bad_pairs: Vec<Vec<usize>> = vec![Vec::new(); m];
     let mut compared = 0usize;
     for &(_, i, j) in &pairs {
         if compared >= budget {
@@ -201,24 +210,82 @@ pub fn inconsistent_edges(
         for k in path {
             if disagrees {
                 bad[k] += 1;
+                bad_pairs[k].push(compared);
                 worst[k] = worst[k].min(c.ratio());
             } else {
                 good[k] += 1;
             }
         }
     }
-    let mut out: Vec<EdgeVerdict> = (0..m)
+    let blamed_edges: Vec<usize> = (0..m)
         .filter(|&k| blamed(bad[k], good[k], params.min_disagreeing_share))
-        .map(|k| EdgeVerdict {
+        .collect();
+    let mut out: Vec<EdgeVerdict> = blamed_edges
+        .iter()
+        .map(|&k| EdgeVerdict {
             a: alignment.edges[k].a,
             b: alignment.edges[k].b,
             disagreed: bad[k],
             agreed: good[k],
             worst_depth_ratio: worst[k],
+            inliers: alignment.edges[k].inliers,
         })
         .collect();
     rank(&mut out);
+    explain_away(
+        &mut out,
+        |v| {
+            let k = blamed_edges
+                .iter()
+                .copied()
+                .find(|&k| alignment.edges[k].a == v.a && alignment.edges[k].b == v.b);
+            k.map_or(&[][..], |k| &bad_pairs[k][..])
+        },
+        |v| {
+            alignment
+                .uncertain_joins
+                .iter()
+                .any(|&(a, b)| (a, b) == (v.a, v.b) || (b, a) == (v.a, v.b))
+        },
+    );
     out
+}
+
+/// Moves to the front, in place of the first-ranked edge, a blamed edge that joined the
+/// tree as uncertain (its rotation's predicted spread above
+/// [`crate::tree::MstParams::defer_rotation_sigma_deg`]) through which every pair that
+/// disagrees through the first also runs, when the first is not uncertain itself.
+///
+/// The views cannot tell such two edges apart: each disagreement the first collects, the
+/// other collects too, and the other may collect a few agreements from look-alike views
+/// that its own wrong pose makes (a near-symmetric room), which [`rank`] reads as support.
+/// Its own fit then says which is the likelier wrong one. (Preferring the edge on fewer
+/// inliers instead made one layout of the bench worse: README.)
+fn explain_away<'a>(
+    verdicts: &mut [EdgeVerdict],
+    bad_pairs: impl Fn(&EdgeVerdict) -> &'a [usize],
+    uncertain: impl Fn(&EdgeVerdict) -> bool,
+) {
+    let Some(first) = verdicts.first() else {
+        return;
+    };
+    if uncertain(first) {
+        return;
+    }
+    let covered = bad_pairs(first);
+    let other = verdicts
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter(|(_, v)| uncertain(v))
+        .find(|(_, v)| {
+            let theirs = bad_pairs(v);
+            covered.iter().all(|p| theirs.contains(p))
+        })
+        .map(|(i, _)| i);
+    if let Some(i) = other {
+        verdicts[..=i].rotate_right(1);
+    }
 }
 
 /// `align.mst` with its tree edges checked against the views they connect: the edge the
@@ -350,6 +417,7 @@ mod tests {
             attempts: Vec::new(),
             unaligned: Vec::new(),
             unverified_joins: Vec::new(),
+            uncertain_joins: Vec::new(),
         };
         (a, depths)
     }
@@ -392,22 +460,64 @@ mod tests {
 
     #[test]
     fn the_edge_no_view_supports_ranks_before_a_busier_supported_one() {
-        let v = |a, disagreed, agreed, worst| EdgeVerdict {
+        let v = |a, disagreed, agreed, worst, inliers| EdgeVerdict {
             a,
             b: a + 1,
             disagreed,
             agreed,
             worst_depth_ratio: worst,
+            inliers,
         };
         let mut out = vec![
-            v(0, 9, 1, 0.2),
-            v(2, 3, 0, 0.5),
-            v(4, 3, 0, 0.1),
-            v(6, 4, 0, 0.9),
+            v(0, 9, 1, 0.2, 50),
+            v(2, 3, 0, 0.5, 50),
+            v(4, 3, 0, 0.1, 50),
+            v(6, 4, 0, 0.9, 50),
+            // The same evidence against two edges: the one on fewer inliers goes first.
+            v(8, 4, 0, 0.9, 70),
+            v(10, 4, 0, 0.9, 300),
         ];
         rank(&mut out);
         let order: Vec<usize> = out.iter().map(|e| e.a).collect();
-        assert_eq!(order, vec![6, 4, 2, 0]);
+        assert_eq!(order, vec![6, 8, 10, 4, 2, 0]);
+    }
+
+    #[test]
+    fn an_edge_whose_every_disagreement_an_uncertain_edge_shares_is_not_blamed_first() {
+        let v = |a, disagreed, agreed, inliers| EdgeVerdict {
+            a,
+            b: a + 1,
+            disagreed,
+            agreed,
+            worst_depth_ratio: 0.96,
+            inliers,
+        };
+        // A right leaf edge behind a wrong, uncertain one: the leaf's 6 views disagree
+        // through both; the wrong pose's own views agree twice by look-alike.
+        let pairs = |e: &EdgeVerdict| -> &'static [usize] {
+            match e.a {
+                0 => &[1, 2, 3, 4, 5, 6],
+                10 | 30 => &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
+                _ => &[20, 21],
+            }
+        };
+        let uncertain = |e: &EdgeVerdict| e.a == 10 || e.a == 20;
+        let order = |out: &[EdgeVerdict]| out.iter().map(|e| e.a).collect::<Vec<_>>();
+        let mut out = vec![v(0, 6, 0, 302), v(10, 11, 2, 70), v(20, 2, 0, 40)];
+        rank(&mut out);
+        assert_eq!(order(&out), vec![0, 20, 10]);
+        explain_away(&mut out, pairs, uncertain);
+        assert_eq!(order(&out), vec![10, 0, 20]);
+        // A certain edge sharing every disagreement leaves rank's order (fewer inliers
+        // alone is no evidence), and so does an uncertain one that misses one of them.
+        let mut out = vec![v(0, 6, 0, 302), v(30, 11, 2, 70), v(20, 2, 0, 40)];
+        rank(&mut out);
+        explain_away(&mut out, pairs, uncertain);
+        assert_eq!(order(&out), vec![0, 20, 30]);
+        // Nor when the first is uncertain itself.
+        let mut out = vec![v(20, 6, 0, 40), v(10, 11, 2, 70)];
+        explain_away(&mut out, pairs, uncertain);
+        assert_eq!(order(&out), vec![20, 10]);
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--key-frame-list
+//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--depth-window PX] [--depth-window-noise SHARE] [--key-frame-list
 //! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
@@ -151,6 +151,22 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--bridge-gap" => {
                 opts.bridge.max_gap_frames = value(i)?.parse().context("--bridge-gap")?;
+                i += 1;
+            }
+            "--depth-window" => {
+                opts.depth_window_px = value(i)?
+                    .parse()
+                    .context("--depth-window takes a radius in pixels")?;
+                i += 1;
+            }
+            "--depth-window-noise" => {
+                let k: f64 = value(i)?
+                    .parse()
+                    .context("--depth-window-noise takes a share")?;
+                if !(k > 0.0 && k <= 1.0) {
+                    bail!("--depth-window-noise must be in (0, 1], got {k}");
+                }
+                opts.depth_window_noise = k;
                 i += 1;
             }
             "--json" => {}

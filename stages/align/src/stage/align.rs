@@ -46,6 +46,8 @@ pub struct AlignParams {
     pub reprojection: bool,
     pub icp: bool,
     pub icp_refuse_below: f64,
+    pub depth_window: i64,
+    pub depth_window_noise: f64,
     pub min_depth_consistency: f64,
     pub min_colour_consistency: f64,
     pub min_label_consistency: f64,
@@ -117,8 +119,22 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
             "parameter {name} must be >= 0, got {v}"
         );
     }
+    anyhow::ensure!(
+        (0..=16).contains(&p.depth_window),
+        "parameter depth_window must be 0 to 16 pixels, got {}",
+        p.depth_window
+    );
+    anyhow::ensure!(
+        p.depth_window_noise.is_finite()
+            && p.depth_window_noise > 0.0
+            && p.depth_window_noise <= 1.0,
+        "parameter depth_window_noise must be in (0, 1], got {}",
+        p.depth_window_noise
+    );
     Ok(PairParams {
         min_matches: count("min_matches", p.min_matches)?,
+        depth_window_px: p.depth_window as usize,
+        depth_window_noise: p.depth_window_noise,
         min_inliers: count("min_inliers", p.min_inliers)?,
         min_inlier_ratio: p.min_inlier_ratio,
         inlier_sigmas: p.inlier_sigmas,
@@ -695,6 +711,23 @@ mod tests {
             pair_params(&p).unwrap_err().to_string(),
             "parameter icp_refuse_below must be >= 0, got -0.5"
         );
+        for (key, value, text) in [
+            (
+                "depth_window",
+                serde_json::json!(17),
+                "parameter depth_window must be 0 to 16 pixels, got 17",
+            ),
+            (
+                "depth_window_noise",
+                serde_json::json!(0.0),
+                "parameter depth_window_noise must be in (0, 1], got 0",
+            ),
+        ] {
+            let mut v = defaults(&ALIGN_MST);
+            v[key] = value;
+            let p: AlignParams = serde_json::from_value(v).unwrap();
+            assert_eq!(pair_params(&p).unwrap_err().to_string(), text);
+        }
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_SEQUENTIAL)).unwrap();
         assert_eq!(p.min_similarity, None);
         assert_eq!(p.bridge_gap, None);

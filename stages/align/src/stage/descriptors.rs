@@ -64,7 +64,7 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 15] = [
+const PAIR_PARAMS: [ParamDecl; 17] = [
     ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection"),
     ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
     ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.8"), "share of those surface points whose colours must match too (0 = off)"),
@@ -80,6 +80,8 @@ const PAIR_PARAMS: [ParamDecl; 15] = [
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
     ParamDecl::new("icp", ParamType::Bool, Some("false"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment; measured in the README)"),
     ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)"),
+    ParamDecl::new("depth_window", ParamType::Int, Some("0"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint; 3 halves the bench's pose error but cost answers in the evaluation: README)"),
+    ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)"),
 ];
 
 const fn concat<const A: usize, const B: usize, const N: usize>(
@@ -101,8 +103,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 20] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 31] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 22] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 33] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
