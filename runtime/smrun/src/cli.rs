@@ -82,7 +82,7 @@ pub enum BenchCommand {
     /// Key frame selection against rendered ground truth (oracle detector).
     Sampler(SamplerArgs),
     /// Viewpoint alignment (MST vs sequential), refinement and fusion on rendered scenes.
-    Align(AlignArgs),
+    Align(Box<AlignArgs>),
 }
 
 #[derive(Debug, Args)]
