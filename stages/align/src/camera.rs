@@ -142,28 +142,33 @@ impl DepthView<'_> {
                 }
             }
         }
-        let min_pixels = 6;
         let Some(first) = fit_plane(&pts) else {
             return Some(plain);
         };
         let g1 = gate(first[0]);
         pts.retain(|&(dx, dy, z)| (z - (first[0] + first[1] * dx + first[2] * dy)).abs() <= g1);
-        if pts.len() < min_pixels {
+        if pts.len() < MIN_FIT_PIXELS {
             return Some(plain);
         }
         let plane = fit_plane(&pts).unwrap_or(first);
-        (plane[0].is_finite() && plane[0] > 0.0)
-            .then_some(FittedDepth {
+        Some(if plane[0].is_finite() && plane[0] > 0.0 {
+            FittedDepth {
                 z: plane[0],
                 pixels: pts.len(),
-            })
-            .or(Some(plain))
+            }
+        } else {
+            plain
+        })
     }
 }
 
-/// Least-squares `z = a + b·dx + c·dy`; `None` when fewer than 6 points or degenerate.
+/// Fewest pixels a window's plane is fitted to (twice the plane's three unknowns).
+const MIN_FIT_PIXELS: usize = 6;
+
+/// Least-squares `z = a + b·dx + c·dy`; `None` when fewer than [`MIN_FIT_PIXELS`] points
+/// or degenerate.
 fn fit_plane(pts: &[(f64, f64, f64)]) -> Option<[f64; 3]> {
-    if pts.len() < 6 {
+    if pts.len() < MIN_FIT_PIXELS {
         return None;
     }
     let mut ata = nalgebra::Matrix3::<f64>::zeros();
