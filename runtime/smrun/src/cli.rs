@@ -140,6 +140,10 @@ pub struct AlignArgs {
     /// View check: tree edges refused at most.
     #[arg(long)]
     pub view_rounds: Option<usize>,
+    /// View check: blamed edges tried per round, the refusal its views agree with most kept
+    /// (as align.mst's `view_check_lookahead`; 1 = the first ranked).
+    #[arg(long)]
+    pub view_lookahead: Option<usize>,
     /// Refine each pair by depth ICP (as align.mst's `icp`).
     #[arg(long, default_value = "off", value_parser = ["on", "off"])]
     pub icp: String,
@@ -325,6 +329,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                         pairs_per_edge: a.view_check.unwrap_or(d.pairs_per_edge),
                         min_colour_ratio: a.view_colour.unwrap_or(d.min_colour_ratio),
                         min_disagreeing_share: a.view_share.unwrap_or(d.min_disagreeing_share),
+                        lookahead: a.view_lookahead.unwrap_or(d.lookahead),
                         ..d
                     }
                 },

@@ -96,11 +96,14 @@ impl<'a> DepthView<'a> {
     }
 }
 
-/// Depth of one surface fitted over a window of pixels, and how many pixels it rests on.
+/// Depth of one surface fitted over a window of pixels, how many pixels it rests on, and
+/// how steeply the surface's depth changes across the image (metres per pixel; 0 for a
+/// plain lookup, which measures no slope).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FittedDepth {
     pub z: f64,
     pub pixels: usize,
+    pub gradient_m_per_px: f64,
 }
 
 impl DepthView<'_> {
@@ -121,7 +124,11 @@ impl DepthView<'_> {
         gate: impl Fn(f64) -> f64,
     ) -> Option<FittedDepth> {
         let z0 = self.sample(u, v)?;
-        let plain = FittedDepth { z: z0, pixels: 1 };
+        let plain = FittedDepth {
+            z: z0,
+            pixels: 1,
+            gradient_m_per_px: 0.0,
+        };
         if radius == 0 {
             return Some(plain);
         }
@@ -155,6 +162,7 @@ impl DepthView<'_> {
             FittedDepth {
                 z: plane[0],
                 pixels: pts.len(),
+                gradient_m_per_px: plane[1].hypot(plane[2]),
             }
         } else {
             plain

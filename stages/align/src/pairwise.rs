@@ -39,6 +39,23 @@ pub struct Correspondence {
     /// The same scene point in frame b's camera coordinates.
     pub b: Point3<f64>,
     pub weight: f64,
+    /// Depth error of each end beyond [`DepthNoise`] (metres, 0 when unknown): where the
+    /// depth was fitted over a window, the keypoint's own pixel error times the surface's
+    /// depth gradient. A keypoint a pixel off on a slanted floor reads another depth, and no
+    /// averaging over the window removes that.
+    pub extra_depth_sigma_m: [f64; 2],
+}
+
+impl Correspondence {
+    /// A correspondence whose depths carry only the noise model's error.
+    pub fn new(a: Point3<f64>, b: Point3<f64>, weight: f64) -> Self {
+        Self {
+            a,
+            b,
+            weight,
+            extra_depth_sigma_m: [0.0; 2],
+        }
+    }
 }
 
 /// Depth error model, `σ(z) = abs + rel·z + quad·z²` metres: inlier thresholds and fit
@@ -103,9 +120,15 @@ impl DepthNoise {
         self.abs_m + self.rel * z + self.quad_per_m * z * z
     }
 
+    /// [`Self::sigma`] with an independent extra error (metres) added in quadrature.
+    pub fn sigma_with(&self, z: f64, extra_m: f64) -> f64 {
+        self.sigma(z).hypot(extra_m)
+    }
+
     /// Variance of the residual of one correspondence (both ends noisy).
     fn pair_variance(&self, c: &Correspondence) -> f64 {
-        self.sigma(c.a.z).powi(2) + self.sigma(c.b.z).powi(2)
+        let [ea, eb] = c.extra_depth_sigma_m;
+        self.sigma_with(c.a.z, ea).powi(2) + self.sigma_with(c.b.z, eb).powi(2)
     }
 }
 
@@ -330,17 +353,20 @@ pub fn filter_matches_to_boxes(
 /// Lifts matches to 3D with each frame's depth; matches without valid depth at either end,
 /// or with a non-finite or non-positive score, are dropped.
 pub fn lift_matches(a: &FrameView, b: &FrameView, matches: &[PixelMatch]) -> Vec<Correspondence> {
-    lift_matches_fitted(a, b, matches, 0, &DepthNoise::EXACT)
+    lift_matches_fitted(a, b, matches, 0, &DepthNoise::EXACT, 0.0)
 }
 
 /// [`lift_matches`] with each end's depth fitted over a window of `radius` pixels
-/// ([`crate::camera::DepthView::sample_fitted`]), gated at 3 σ of `noise`.
+/// ([`crate::camera::DepthView::sample_fitted`]), gated at 3 σ of `noise`; a keypoint
+/// error of `pixel_sigma_px` along the fitted surface's gradient becomes each end's
+/// [`Correspondence::extra_depth_sigma_m`].
 pub fn lift_matches_fitted(
     a: &FrameView,
     b: &FrameView,
     matches: &[PixelMatch],
     radius: usize,
     noise: &DepthNoise,
+    pixel_sigma_px: f64,
 ) -> Vec<Correspondence> {
     let gate = |z: f64| 3.0 * noise.sigma(z);
     matches
@@ -351,12 +377,16 @@ pub fn lift_matches_fitted(
             }
             let (ua, va) = (f64::from(pa[0]), f64::from(pa[1]));
             let (ub, vb) = (f64::from(pb[0]), f64::from(pb[1]));
-            let za = a.depth.sample_fitted(ua, va, radius, gate)?.z;
-            let zb = b.depth.sample_fitted(ub, vb, radius, gate)?.z;
+            let fa = a.depth.sample_fitted(ua, va, radius, gate)?;
+            let fb = b.depth.sample_fitted(ub, vb, radius, gate)?;
             Some(Correspondence {
-                a: unproject(&a.intrinsics, ua, va, za),
-                b: unproject(&b.intrinsics, ub, vb, zb),
+                a: unproject(&a.intrinsics, ua, va, fa.z),
+                b: unproject(&b.intrinsics, ub, vb, fb.z),
                 weight: f64::from(*score),
+                extra_depth_sigma_m: [
+                    pixel_sigma_px * fa.gradient_m_per_px,
+                    pixel_sigma_px * fb.gradient_m_per_px,
+                ],
             })
         })
         .collect()
@@ -391,7 +421,14 @@ pub fn align_pair(
         params.require_both_in_boxes,
     );
     let lift = |m: &[PixelMatch]| {
-        lift_matches_fitted(a, b, m, params.depth_window_px, &params.depth_noise)
+        lift_matches_fitted(
+            a,
+            b,
+            m,
+            params.depth_window_px,
+            &params.depth_noise,
+            params.pixel_sigma_px.unwrap_or(0.0),
+        )
     };
     let first = align_correspondences(a, b, &lift(&boxed), params);
     match first {
@@ -548,8 +585,16 @@ impl<'a> Judge<'a> {
             corr.iter()
                 .map(|c| {
                     (
-                        point_covariance(&c.a.coords, noise.sigma(c.a.z), ang),
-                        point_covariance(&c.b.coords, noise.sigma(c.b.z), ang),
+                        point_covariance(
+                            &c.a.coords,
+                            noise.sigma_with(c.a.z, c.extra_depth_sigma_m[0]),
+                            ang,
+                        ),
+                        point_covariance(
+                            &c.b.coords,
+                            noise.sigma_with(c.b.z, c.extra_depth_sigma_m[1]),
+                            ang,
+                        ),
                     )
                 })
                 .collect()

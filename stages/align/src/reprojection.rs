@@ -112,10 +112,10 @@ fn observations(
             Some(Obs {
                 ray_a: c.a.coords / c.a.z,
                 z_a: c.a.z,
-                sigma_a: noise.sigma(c.a.z).max(1e-6),
+                sigma_a: noise.sigma_with(c.a.z, c.extra_depth_sigma_m[0]).max(1e-6),
                 uv_b: project(kb, &c.b)?,
                 z_b: c.b.z,
-                sigma_b: noise.sigma(c.b.z).max(1e-6),
+                sigma_b: noise.sigma_with(c.b.z, c.extra_depth_sigma_m[1]).max(1e-6),
                 weight: c.weight,
             })
         })
@@ -295,11 +295,11 @@ mod tests {
             // Depth noise on both ends, pixels exact.
             let za = z + noise.sigma(z) * rnd();
             let zb = bt.z + noise.sigma(bt.z) * rnd();
-            corr.push(Correspondence {
-                a: crate::camera::unproject(&k, u, v, za),
-                b: crate::camera::unproject(&k, uvb[0], uvb[1], zb),
-                weight: 1.0,
-            });
+            corr.push(Correspondence::new(
+                crate::camera::unproject(&k, u, v, za),
+                crate::camera::unproject(&k, uvb[0], uvb[1], zb),
+                1.0,
+            ));
         }
         let start = Isometry3::from_parts(
             Translation3::new(0.05, 0.02, -0.03),

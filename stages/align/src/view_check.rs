@@ -34,6 +34,13 @@ pub struct ViewCheckParams {
     /// An edge is blamed when at least two checked pairs through it disagree and they are
     /// at least this share of the checked pairs through it (1.0: one agreeing pair clears it).
     pub min_disagreeing_share: f64,
+    /// Blamed edges [`align_mst_view_checked`] tries refusing per round, best ranked first:
+    /// the first whose rebuilt tree no checked view contradicts is refused, else the first
+    /// ranked (1: the first ranked, unseen). A pair of views that disagrees blames every
+    /// edge on its path alike, so a wrong edge deep in a subtree and the right edge that
+    /// hangs the subtree on the tree collect the same evidence; only the tree each refusal
+    /// leaves tells them apart.
+    pub lookahead: usize,
 }
 
 impl Default for ViewCheckParams {
@@ -45,6 +52,7 @@ impl Default for ViewCheckParams {
             min_colour_ratio: 0.8,
             stride_px: 8,
             min_disagreeing_share: 0.8,
+            lookahead: 3,
         }
     }
 }
@@ -149,6 +157,17 @@ fn rank(verdicts: &mut [EdgeVerdict]) {
 /// through it disagree and they make `min_disagreeing_share` of its checked pairs; on a chain with one wrong link that is the link every
 /// disagreeing pair runs through. `views` are the key frames' views by position.
 pub fn inconsistent_edges(
+    alignment: &Alignment,
+    views: &[FrameView],
+    similarity: &[f64],
+    noise: &DepthNoise,
+    params: &ViewCheckParams,
+) -> Vec<EdgeVerdict> {
+    check_tree(alignment, views, similarity, noise, params)
+}
+
+/// [`inconsistent_edges`].
+fn check_tree(
     alignment: &Alignment,
     views: &[FrameView],
     similarity: &[f64],
@@ -288,10 +307,12 @@ fn explain_away<'a>(
     }
 }
 
-/// `align.mst` with its tree edges checked against the views they connect: the edge the
-/// views contradict most is refused ([`PairFailure::ViewsInconsistent`]) and the tree is
-/// rebuilt without it (Kruskal then takes the next best pair), for up to `max_rounds`
-/// rounds. Pairs are aligned once across rounds.
+/// `align.mst` with its tree edges checked against the views they connect: an edge the
+/// views contradict is refused ([`PairFailure::ViewsInconsistent`]) and the tree is rebuilt
+/// without it (Kruskal then takes the next best pair), for up to `max_rounds` rounds. The
+/// first ranked blamed edge is refused, unless refusing one of the next
+/// ([`ViewCheckParams::lookahead`] in all) leaves a tree no checked view contradicts while
+/// refusing the first does not. Pairs are aligned once across rounds and trials.
 #[allow(clippy::too_many_arguments)]
 pub fn align_mst_view_checked<F>(
     frames: &[u64],
@@ -307,10 +328,8 @@ where
     F: FnMut(usize, usize) -> Result<PairAlignment, PairFailure>,
 {
     let mut done: HashMap<(usize, usize), Result<PairAlignment, PairFailure>> = HashMap::new();
-    let mut refused: BTreeMap<(usize, usize), PairFailure> = BTreeMap::new();
-    let mut round = 0;
-    loop {
-        let alignment = align_mst(frames, similarity, params, |i, j| {
+    let build = |refused: &BTreeMap<(usize, usize), PairFailure>| {
+        align_mst(frames, similarity, params, |i, j| {
             let key = (i.min(j), i.max(j));
             if let Some(f) = refused.get(&key) {
                 return Err(f.clone());
@@ -327,24 +346,77 @@ where
                     ..p
                 })
             }
-        })?;
-        if round >= max_rounds {
-            return Ok(alignment);
+        })
+    };
+    refuse_by_views(frames, max_rounds, check.lookahead, build, |t| {
+        check_tree(t, views, similarity, noise, check)
+    })
+}
+
+/// The rounds of [`align_mst_view_checked`] over any tree builder (`refused` pairs fail) and
+/// any check of a tree.
+fn refuse_by_views<B, C>(
+    frames: &[u64],
+    max_rounds: usize,
+    lookahead: usize,
+    mut build: B,
+    mut check: C,
+) -> Result<Alignment, AlignError>
+where
+    B: FnMut(&BTreeMap<(usize, usize), PairFailure>) -> Result<Alignment, AlignError>,
+    C: FnMut(&Alignment) -> Vec<EdgeVerdict>,
+{
+    let refusal = |v: &EdgeVerdict| {
+        (
+            (v.a.min(v.b), v.a.max(v.b)),
+            PairFailure::ViewsInconsistent {
+                disagreed: v.disagreed,
+                agreed: v.agreed,
+                worst_depth_ratio: v.worst_depth_ratio,
+            },
+        )
+    };
+    let mut refused: BTreeMap<(usize, usize), PairFailure> = BTreeMap::new();
+    let mut alignment = build(&refused)?;
+    for round in 0..max_rounds {
+        let bad = check(&alignment);
+        for v in &bad {
+            tracing::debug!(
+                "view check round {round}: edge {}-{} blamed by {} pairs, {} agree (worst depth {:.2}, {} inliers)",
+                frames[v.a], frames[v.b], v.disagreed, v.agreed, v.worst_depth_ratio, v.inliers
+            );
         }
-        let bad = inconsistent_edges(&alignment, views, similarity, noise, check);
-        let Some(worst) = bad.first() else {
+        // The first ranked refusal, kept unless a later candidate's tree is clean. A
+        // clean tree, not a better tally of agreements: in a symmetric room a wrong
+        // placement wins look-alike agreements, and a tally then refused right edges
+        // round after round around the wrong one (README).
+        let mut chosen: Option<((usize, usize), PairFailure, Alignment)> = None;
+        for (k, v) in bad.iter().take(lookahead.max(1)).enumerate() {
+            let (key, failure) = refusal(v);
+            let mut trial = refused.clone();
+            trial.insert(key, failure.clone());
+            let rebuilt = build(&trial)?;
+            let clean = lookahead > 1 && check(&rebuilt).is_empty();
+            tracing::debug!(
+                "view check round {round}: refusing {}-{} leaves a {} tree",
+                frames[v.a],
+                frames[v.b],
+                if clean { "clean" } else { "contradicted" }
+            );
+            if k == 0 || clean {
+                chosen = Some((key, failure, rebuilt));
+            }
+            if clean {
+                break;
+            }
+        }
+        let Some((key, failure, rebuilt)) = chosen else {
             return Ok(alignment);
         };
-        refused.insert(
-            (worst.a.min(worst.b), worst.a.max(worst.b)),
-            PairFailure::ViewsInconsistent {
-                disagreed: worst.disagreed,
-                agreed: worst.agreed,
-                worst_depth_ratio: worst.worst_depth_ratio,
-            },
-        );
-        round += 1;
+        refused.insert(key, failure);
+        alignment = rebuilt;
     }
+    Ok(alignment)
 }
 
 #[cfg(test)]
@@ -609,5 +681,83 @@ mod tests {
             let d = want.inverse() * got;
             assert!(d.rotation.angle() < 1e-9 && d.translation.vector.norm() < 1e-9);
         }
+    }
+
+    #[test]
+    fn looking_ahead_refuses_the_edge_whose_refusal_leaves_a_clean_tree() {
+        // A right edge (0, 1) hangs frame 1, through which a wrong edge (1, 2) hangs the
+        // rest; the wrong edge's pose makes one look-alike view agree, so the right edge,
+        // blamed by fewer pairs that all disagree, ranks first. Only refusing the wrong
+        // one leaves a tree no view contradicts.
+        let frames = [0, 10, 20, 30];
+        let mut sim = vec![0.3; 16];
+        for (i, j, w) in [
+            (0, 1, 0.99),
+            (1, 2, 0.98),
+            (2, 3, 0.97),
+            (0, 2, 0.6),
+            (1, 3, 0.4),
+        ] {
+            sim[i * 4 + j] = w;
+            sim[j * 4 + i] = w;
+        }
+        let params = MstParams {
+            verify_triangles: 0,
+            ..MstParams::default()
+        };
+        let build = |refused: &BTreeMap<(usize, usize), PairFailure>| {
+            align_mst(&frames, &sim, &params, |i, j| {
+                if let Some(f) = refused.get(&(i.min(j), i.max(j))) {
+                    return Err(f.clone());
+                }
+                Ok(PairAlignment {
+                    b_from_a: Isometry3::identity(),
+                    inliers: 100,
+                    candidates: 200,
+                    rmse_m: 0.01,
+                    box_filtered: false,
+                    icp: Default::default(),
+                    fit: Default::default(),
+                })
+            })
+        };
+        let has = |t: &Alignment, a: usize, b: usize| {
+            t.edges
+                .iter()
+                .any(|e| (e.a.min(e.b), e.a.max(e.b)) == (a, b))
+        };
+        let verdict = |a, b, disagreed, agreed| EdgeVerdict {
+            a,
+            b,
+            disagreed,
+            agreed,
+            worst_depth_ratio: 0.5,
+            inliers: 100,
+        };
+        let check = |t: &Alignment| {
+            if !has(t, 1, 2) {
+                return Vec::new();
+            }
+            let mut out = Vec::new();
+            if has(t, 0, 1) {
+                out.push(verdict(0, 1, 3, 0));
+            }
+            out.push(verdict(1, 2, 5, 1));
+            rank(&mut out);
+            out
+        };
+        let refused_pairs = |t: &Alignment| -> Vec<(usize, usize)> {
+            t.attempts
+                .iter()
+                .filter(|a| matches!(a.failure, Some(PairFailure::ViewsInconsistent { .. })))
+                .map(|a| (a.a.min(a.b), a.a.max(a.b)))
+                .collect()
+        };
+        let greedy = refuse_by_views(&frames, 6, 1, build, check).unwrap();
+        assert_eq!(refused_pairs(&greedy), vec![(0, 1), (1, 2)]);
+        let ahead = refuse_by_views(&frames, 6, 3, build, check).unwrap();
+        assert_eq!(refused_pairs(&ahead), vec![(1, 2)]);
+        assert!(has(&ahead, 0, 1) && !has(&ahead, 1, 2), "{:?}", ahead.edges);
+        assert!(ahead.root_from_camera.iter().all(Option::is_some));
     }
 }

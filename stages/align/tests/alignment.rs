@@ -59,7 +59,7 @@ fn ransac_kabsch_recovers_transform_with_30_percent_outliers() {
         } else {
             truth * a + rng.vec3(0.005)
         };
-        corr.push(Correspondence { a, b, weight: 1.0 });
+        corr.push(Correspondence::new(a, b, 1.0));
     }
     assert_eq!(outliers, 60);
     let out = ransac_rigid(&corr, &exact_params()).expect("alignment");
@@ -88,10 +88,12 @@ fn ransac_kabsch_recovers_transform_with_30_percent_outliers() {
 fn ransac_refuses_random_and_degenerate_input() {
     let mut rng = Noise(3);
     let random: Vec<_> = (0..60)
-        .map(|_| Correspondence {
-            a: Point3::new(rng.unit() * 3.0, rng.unit() * 3.0, rng.unit() * 3.0),
-            b: Point3::new(rng.unit() * 3.0, rng.unit() * 3.0, rng.unit() * 3.0),
-            weight: 1.0,
+        .map(|_| {
+            Correspondence::new(
+                Point3::new(rng.unit() * 3.0, rng.unit() * 3.0, rng.unit() * 3.0),
+                Point3::new(rng.unit() * 3.0, rng.unit() * 3.0, rng.unit() * 3.0),
+                1.0,
+            )
         })
         .collect();
     assert!(matches!(
@@ -102,11 +104,7 @@ fn ransac_refuses_random_and_degenerate_input() {
     let line: Vec<_> = (0..40)
         .map(|i| {
             let a = Point3::new(0.05 * i as f64, 0.0, 2.0);
-            Correspondence {
-                a,
-                b: truth * a,
-                weight: 1.0,
-            }
+            Correspondence::new(a, truth * a, 1.0)
         })
         .collect();
     assert!(matches!(
@@ -528,7 +526,7 @@ fn fit_quality_is_whitened_and_predicts_rotation_uncertainty() {
                 // Per axis as the isotropic model has it: both ends' depth error.
                 let sigma = (2.0f64).sqrt() * params.depth_noise.sigma(a.z);
                 let b = truth * a + rng.vec3(sigma);
-                Correspondence { a, b, weight: 1.0 }
+                Correspondence::new(a, b, 1.0)
             })
             .collect();
         ransac_rigid(&corr, &params).expect("alignment")
@@ -586,7 +584,7 @@ fn anisotropic_inliers_refuse_sideways_errors_that_depth_noise_would_excuse() {
             b += Vector3::new(0.15, 0.0, 0.0);
             wrong.push(corr.len());
         }
-        corr.push(Correspondence { a, b, weight: 1.0 });
+        corr.push(Correspondence::new(a, b, 1.0));
     }
     let params = PairParams {
         reprojection: None,

@@ -71,6 +71,16 @@ fn a_fitted_depth_follows_a_slanted_surface_and_keeps_to_its_side_of_an_edge() {
     let f = view.sample_fitted(4.3, 5.6, 3, gate).expect("fitted");
     assert!((f.z - (2.0 + 0.043 + 0.112)).abs() < 1e-5, "{f:?}");
     assert_eq!(f.pixels, 49);
+    // Its gradient is the slope's, |(0.01, 0.02)| m per pixel; a lookup measures none.
+    assert!(
+        (f.gradient_m_per_px - 0.01f64.hypot(0.02)).abs() < 1e-6,
+        "{f:?}"
+    );
+    assert_eq!(
+        view.sample_fitted(4.3, 5.6, 0, gate)
+            .map(|f| f.gradient_m_per_px),
+        Some(0.0)
+    );
     // Beside the edge the window keeps to the keypoint's own surface.
     let near = view.sample_fitted(10.0, 5.0, 3, gate).expect("fitted");
     assert!((near.z - 1.0).abs() < 1e-6 && near.pixels == 28, "{near:?}");
@@ -182,4 +192,32 @@ fn pairs_on_noisy_sensor_depth_align_better_with_fitted_depths() {
     let (raw, fitted) = (mean(&raw_rot), mean(&fit_rot));
     assert!(fitted < 0.6 * raw, "raw {raw_rot:?} fitted {fit_rot:?}");
     assert!(fitted < 0.5, "fitted {fit_rot:?}");
+}
+
+#[test]
+fn a_fitted_match_on_a_slope_carries_its_keypoint_error_along_the_gradient() {
+    let k = intrinsics();
+    let (w, h) = (k.width as usize, k.height as usize);
+    let slope: Vec<f32> = (0..w * h)
+        .map(|i| (2.0 + 0.01 * (i % w) as f64 + 0.02 * (i / w) as f64) as f32)
+        .collect();
+    let flat = vec![2.5f32; w * h];
+    let view = |depth| FrameView {
+        intrinsics: k,
+        depth,
+        boxes: &[],
+        rgb: None,
+        labelled: &[],
+    };
+    let a = view(DepthView::new(W, H, &slope).expect("a"));
+    let b = view(DepthView::new(W, H, &flat).expect("b"));
+    let matches = [([30.2f32, 40.7], [50.5f32, 20.3], 0.9f32)];
+    let noise = DepthNoise::STRUCTURED_LIGHT;
+    let fitted = sm_align::pairwise::lift_matches_fitted(&a, &b, &matches, 3, &noise, 2.0);
+    let [ea, eb] = fitted[0].extra_depth_sigma_m;
+    assert!((ea - 2.0 * 0.01f64.hypot(0.02)).abs() < 1e-6, "{ea}");
+    assert!(eb.abs() < 1e-9, "a level surface adds nothing: {eb}");
+    // The pixel under the keypoint measures no slope, so nothing is added.
+    let plain = sm_align::pairwise::lift_matches_fitted(&a, &b, &matches, 0, &noise, 2.0);
+    assert_eq!(plain[0].extra_depth_sigma_m, [0.0, 0.0]);
 }

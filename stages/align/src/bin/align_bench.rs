@@ -1,6 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--depth-window PX] [--depth-window-noise SHARE] [--key-frame-list
+//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--view-lookahead N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--depth-window PX] [--depth-window-noise SHARE] [--key-frame-list
 //! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
@@ -124,6 +124,12 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                 icp_of(&mut opts, "--icp-refuse-below")?.refuse_below_support = share;
                 i += 1;
             }
+            "--view-lookahead" => {
+                opts.view_check.lookahead = value(i)?
+                    .parse()
+                    .context("--view-lookahead takes a count of edges")?;
+                i += 1;
+            }
             "--view-rounds" => {
                 opts.view_check_rounds = value(i)?.parse().context("--view-rounds")?;
                 i += 1;
@@ -182,6 +188,8 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
 }
 
 fn main() -> ExitCode {
+    // `RUST_LOG=sm_align=debug` shows the view check's verdicts and trials per scene.
+    sm_runtime::stage::init_tracing();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let run = || -> anyhow::Result<String> {
         let (scenes, opts) = parse(&args)?;

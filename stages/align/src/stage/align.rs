@@ -72,6 +72,8 @@ pub struct AlignParams {
     /// `align.mst` only.
     pub view_check_rounds: Option<i64>,
     /// `align.mst` only.
+    pub view_check_lookahead: Option<i64>,
+    /// `align.mst` only.
     pub pose_graph: Option<bool>,
 }
 
@@ -178,6 +180,7 @@ fn view_check_params(p: &AlignParams) -> anyhow::Result<(ViewCheckParams, usize)
             p.view_check_share,
             d.min_disagreeing_share,
         )?,
+        lookahead: count("view_check_lookahead", p.view_check_lookahead, d.lookahead)?,
         ..d
     };
     let rounds = count("view_check_rounds", p.view_check_rounds, VIEW_CHECK_ROUNDS)?;
@@ -756,6 +759,10 @@ mod tests {
         assert_eq!(
             with("view_check_share", (-0.5).into()),
             "parameter view_check_share must lie in [0, 1], got -0.5"
+        );
+        assert_eq!(
+            with("view_check_lookahead", (-1).into()),
+            "parameter view_check_lookahead must be >= 0, got -1"
         );
         assert_eq!(
             with("view_check_rounds", (-1).into()),

@@ -80,7 +80,7 @@ const PAIR_PARAMS: [ParamDecl; 17] = [
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
     ParamDecl::new("icp", ParamType::Bool, Some("false"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment; measured in the README)"),
     ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)"),
-    ParamDecl::new("depth_window", ParamType::Int, Some("0"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint; 3 halves the bench's pose error but cost answers in the evaluation: README)"),
+    ParamDecl::new("depth_window", ParamType::Int, Some("0"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third but cost answers in the evaluation: README)"),
     ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)"),
 ];
 
@@ -104,7 +104,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 22] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 33] = concat(
+const MST_PARAMS: [ParamDecl; 34] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -166,6 +166,12 @@ const MST_PARAMS: [ParamDecl; 33] = concat(
             ParamType::Int,
             Some("6"),
             "tree edges the view check may refuse, one per round, before the tree is kept",
+        ),
+        ParamDecl::new(
+            "view_check_lookahead",
+            ParamType::Int,
+            Some("3"),
+            "blamed edges the view check tries refusing per round, best ranked first: the first whose rebuilt tree no checked pair of views contradicts is refused, else the first ranked (1 = always the first ranked; a wrong edge deep in a subtree and the right edge hanging that subtree on the tree collect the same disagreements)",
         ),
         ParamDecl::new(
             "pose_graph",
