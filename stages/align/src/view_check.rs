@@ -378,8 +378,10 @@ where
     };
     let mut refused: BTreeMap<(usize, usize), PairFailure> = BTreeMap::new();
     let mut alignment = build(&refused)?;
+    // The chosen trial's verdicts, when its look-ahead already checked it.
+    let mut checked: Option<Vec<EdgeVerdict>> = None;
     for round in 0..max_rounds {
-        let bad = check(&alignment);
+        let bad = checked.take().unwrap_or_else(|| check(&alignment));
         for v in &bad {
             tracing::debug!(
                 "view check round {round}: edge {}-{} blamed by {} pairs, {} agree (worst depth {:.2}, {} inliers)",
@@ -390,13 +392,14 @@ where
         // clean tree, not a better tally of agreements: in a symmetric room a wrong
         // placement wins look-alike agreements, and a tally then refused right edges
         // round after round around the wrong one (README).
-        let mut chosen: Option<((usize, usize), PairFailure, Alignment)> = None;
+        let mut chosen = None;
         for (k, v) in bad.iter().take(lookahead.max(1)).enumerate() {
             let (key, failure) = refusal(v);
             let mut trial = refused.clone();
             trial.insert(key, failure.clone());
             let rebuilt = build(&trial)?;
-            let clean = lookahead > 1 && check(&rebuilt).is_empty();
+            let verdicts = (lookahead > 1).then(|| check(&rebuilt));
+            let clean = verdicts.as_ref().is_some_and(Vec::is_empty);
             tracing::debug!(
                 "view check round {round}: refusing {}-{} leaves a {} tree",
                 frames[v.a],
@@ -404,17 +407,18 @@ where
                 if clean { "clean" } else { "contradicted" }
             );
             if k == 0 || clean {
-                chosen = Some((key, failure, rebuilt));
+                chosen = Some((key, failure, rebuilt, verdicts));
             }
             if clean {
                 break;
             }
         }
-        let Some((key, failure, rebuilt)) = chosen else {
+        let Some((key, failure, rebuilt, verdicts)) = chosen else {
             return Ok(alignment);
         };
         refused.insert(key, failure);
         alignment = rebuilt;
+        checked = verdicts;
     }
     Ok(alignment)
 }
@@ -505,6 +509,19 @@ mod tests {
                 labelled: &[],
             })
             .collect()
+    }
+
+    /// A pair alignment on 100 of 200 matches.
+    fn pair(b_from_a: Isometry3<f64>) -> PairAlignment {
+        PairAlignment {
+            b_from_a,
+            inliers: 100,
+            candidates: 200,
+            rmse_m: 0.01,
+            box_filtered: false,
+            icp: Default::default(),
+            fit: Default::default(),
+        }
     }
 
     fn similarity() -> Vec<f64> {
@@ -636,16 +653,10 @@ mod tests {
             } else {
                 0.0
             };
-            Ok(PairAlignment {
-                b_from_a: UnitQuaternion::from_axis_angle(&Vector3::y_axis(), err.to_radians())
+            Ok(pair(
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), err.to_radians())
                     * (world_from[b].inverse() * world_from[a]),
-                inliers: 100,
-                candidates: 200,
-                rmse_m: 0.01,
-                box_filtered: false,
-                icp: Default::default(),
-                fit: Default::default(),
-            })
+            ))
         };
         let check = ViewCheckParams {
             min_comparable: 100,
@@ -710,15 +721,7 @@ mod tests {
                 if let Some(f) = refused.get(&(i.min(j), i.max(j))) {
                     return Err(f.clone());
                 }
-                Ok(PairAlignment {
-                    b_from_a: Isometry3::identity(),
-                    inliers: 100,
-                    candidates: 200,
-                    rmse_m: 0.01,
-                    box_filtered: false,
-                    icp: Default::default(),
-                    fit: Default::default(),
-                })
+                Ok(pair(Isometry3::identity()))
             })
         };
         let has = |t: &Alignment, a: usize, b: usize| {
