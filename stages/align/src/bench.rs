@@ -2,7 +2,7 @@
 //! The verb loads scenes and supplies a matcher; this module does the rest and returns the
 //! JSON report.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::time::Instant;
 
 use nalgebra::Isometry3;
@@ -177,6 +177,12 @@ pub struct SceneReport {
     /// about the same frames.
     pub sequential_bridged_ate_m: Option<f64>,
     pub sequential_bridged_unaligned: Vec<u64>,
+    /// The MST's and the bridged chain's ATE over only the key frames both aligned (and how
+    /// many): each ATE above is over its own aligned frames, and a chain that left most
+    /// frames out scores its few neighbours, which is no comparison.
+    pub mst_ate_common_m: Option<f64>,
+    pub sequential_bridged_ate_common_m: Option<f64>,
+    pub common_key_frames: usize,
     /// Bridges made and the key frames they aligned (MST only).
     pub bridges: usize,
     pub bridged_key_frames: usize,
@@ -353,6 +359,12 @@ pub struct AlignBenchReport {
     /// The sequential chain with bridges (see [`SceneReport::sequential_bridged_ate_m`]).
     pub sequential_bridged_ate_m: Option<f64>,
     pub sequential_bridged_aligned_fraction: Option<f64>,
+    /// Means over the scenes with both of [`SceneReport::mst_ate_common_m`] and
+    /// [`SceneReport::sequential_bridged_ate_common_m`], and the first over the second:
+    /// the two methods on the same key frames.
+    pub mst_ate_common_m: Option<f64>,
+    pub sequential_bridged_ate_common_m: Option<f64>,
+    pub mst_over_sequential_bridged_common: Option<f64>,
     pub matcher: String,
     pub oracle: Vec<String>,
     pub scenes: Vec<SceneReport>,
@@ -445,6 +457,34 @@ fn ate_of(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Option<crate::
     camera_centre_ate(&alignment.aligned(), gt)
         .ok()
         .filter(|a| a.matched >= 2 || gt.len() < 2)
+}
+
+/// The ATEs of `a` and of `b` over the key frames both aligned, and how many those are
+/// (`None` when fewer than two).
+fn ates_on_common(
+    a: &Alignment,
+    b: &Alignment,
+    gt: &[(u64, Isometry3<f64>)],
+) -> Option<(f64, f64, usize)> {
+    let in_b: HashSet<u64> = b.aligned().iter().map(|(f, _)| *f).collect();
+    let on_a: Vec<(u64, Isometry3<f64>)> = a
+        .aligned()
+        .into_iter()
+        .filter(|(f, _)| in_b.contains(f))
+        .collect();
+    let in_both: HashSet<u64> = on_a.iter().map(|(f, _)| *f).collect();
+    let on_b: Vec<(u64, Isometry3<f64>)> = b
+        .aligned()
+        .into_iter()
+        .filter(|(f, _)| in_both.contains(f))
+        .collect();
+    let ate = |poses: &[(u64, Isometry3<f64>)]| {
+        camera_centre_ate(poses, gt)
+            .ok()
+            .filter(|x| x.matched >= 2)
+            .map(|x| x.rmse_m)
+    };
+    Some((ate(&on_a)?, ate(&on_b)?, in_both.len()))
 }
 
 /// Runs one scene: MST and sequential alignment on the same key frames, refinement and
@@ -559,6 +599,7 @@ pub fn run_scene(
     let mut seq_bridged = seq.clone();
     bridge(&mut seq_bridged, &mut cache, matcher);
     let seq_bridged_ate = ate_of(&seq_bridged, &gt);
+    let common = ates_on_common(&mst, &seq_bridged, &gt);
 
     let mut frames: Vec<FrameObjects> = (0..n)
         .map(|i| FrameObjects {
@@ -605,6 +646,9 @@ pub fn run_scene(
         sequential_unaligned: seq.poses().unaligned,
         sequential_bridged_ate_m: seq_bridged_ate.map(|a| a.rmse_m),
         sequential_bridged_unaligned: seq_bridged.poses().unaligned,
+        mst_ate_common_m: common.map(|c| c.0),
+        sequential_bridged_ate_common_m: common.map(|c| c.1),
+        common_key_frames: common.map_or(0, |c| c.2),
         bridges: bridges.len(),
         bridged_key_frames: bridges.iter().map(|b| b.aligned.len()).sum(),
         bridges_refused: bridging.refused,
@@ -695,6 +739,12 @@ pub fn aggregate(
         .collect();
     let exact: usize = reports.iter().map(|r| r.count_exact).sum();
     let cats: usize = reports.iter().map(|r| r.count_categories).sum();
+    let both: Vec<(f64, f64)> = reports
+        .iter()
+        .filter_map(|r| Some((r.mst_ate_common_m?, r.sequential_bridged_ate_common_m?)))
+        .collect();
+    let common_mst = mean(both.iter().map(|b| b.0).collect());
+    let common_seq = mean(both.iter().map(|b| b.1).collect());
     AlignBenchReport {
         mst_ate_m: mean(reports.iter().filter_map(|r| r.mst_ate_m).collect()),
         mst_pose_graph_ate_m: mean(
@@ -726,6 +776,12 @@ pub fn aggregate(
         sequential_bridged_aligned_fraction: aligned_fraction(&reports, |r| {
             r.sequential_bridged_unaligned.len()
         }),
+        mst_ate_common_m: common_mst,
+        sequential_bridged_ate_common_m: common_seq,
+        mst_over_sequential_bridged_common: match (common_mst, common_seq) {
+            (Some(m), Some(s)) if s > 0.0 => Some(m / s),
+            _ => None,
+        },
         matcher,
         oracle,
         scenes: reports,

@@ -52,11 +52,12 @@ pub struct FusionParams {
     pub max_points_per_view: usize,
     pub up: UpSource,
     pub floor: FloorParams,
-    /// An object seen in fewer key frames than this is dropped when objects of its label
-    /// seen in at least this many exist: a one-view object beside multi-view ones of the
-    /// same label is most often a fragment (a mask that took part of a neighbour, a view
-    /// a few centimetres off), while the only object of its label is kept however rarely
-    /// seen. 1 = keep everything.
+    /// An object the detector saw in fewer key frames than this is dropped when objects of
+    /// its label it saw in at least this many exist: a one-view object beside multi-view
+    /// ones of the same label is most often a fragment (a mask that took part of a
+    /// neighbour, a view a few centimetres off), while the only object of its label is kept
+    /// however rarely seen. Views refinement recovered do not count (they are placed from
+    /// the detected ones). 1 = keep everything.
     pub min_views: usize,
     /// The room's footprint from the walls the depth saw (`stride_px = 0`: the floor
     /// cells seen, which miss the floor under furniture and out of view).
@@ -263,6 +264,20 @@ fn drop_mostly_recovered(clusters: &mut Vec<Cluster>) {
         .map(|c| c.label.clone())
         .collect();
     clusters.retain(|c| !mostly(c) || !kept_labels.contains(&c.label));
+}
+
+/// Removes objects the detector saw in fewer than `min_views` key frames when objects of
+/// their label it saw in that many exist (see [`FusionParams::min_views`]). Recovered views
+/// do not count: refinement places them from the object's own detected views, so they add
+/// no evidence that the object exists (a sofa box whose depth mask took the chair in front
+/// of it was detected once and recovered once, and counted a third sofa).
+fn drop_unconfirmed(clusters: &mut Vec<Cluster>, min_views: usize) {
+    let confirmed: BTreeSet<String> = clusters
+        .iter()
+        .filter(|c| c.detected_frames.len() >= min_views)
+        .map(|c| c.label.clone())
+        .collect();
+    clusters.retain(|c| c.detected_frames.len() >= min_views || !confirmed.contains(&c.label));
 }
 
 /// Removes objects whose points mostly lie on an object of another label (see
@@ -495,12 +510,7 @@ pub fn fuse_objects(frames: &[FrameObjects], params: &FusionParams) -> Result<Fu
         drop_mostly_recovered(&mut clusters);
     }
     if params.min_views > 1 {
-        let confirmed: BTreeSet<String> = clusters
-            .iter()
-            .filter(|c| c.frames.len() >= params.min_views)
-            .map(|c| c.label.clone())
-            .collect();
-        clusters.retain(|c| c.frames.len() >= params.min_views || !confirmed.contains(&c.label));
+        drop_unconfirmed(&mut clusters, params.min_views);
     }
     let on_floor = levelling.source == "floor_plane";
     let mut boxed: Vec<(Cluster, OrientedBox)> = clusters
@@ -763,6 +773,28 @@ mod tests {
         drop_mostly_recovered(&mut clusters);
         assert_eq!(labels(&clusters), ["table", "bed"]);
         assert_eq!(clusters[0].members.len(), 4, "the detected table stays");
+    }
+
+    #[test]
+    fn a_view_refinement_recovered_does_not_confirm_a_one_view_object() {
+        let sofa = |x: f64, detected: u64, recovered: u64| {
+            let mut c = cluster("sofa", slab(x, 0.0, 1.0, 0.8, 0.4), detected + recovered);
+            c.detected_frames = (0..detected).collect();
+            c.recovered = recovered as usize;
+            c
+        };
+        let mut lone = cluster("tv", slab(6.0, 0.0, 1.0, 0.1, 0.9), 2);
+        lone.detected_frames = BTreeSet::from([0]);
+        lone.recovered = 1;
+        let mut clusters = vec![sofa(0.0, 5, 0), sofa(2.0, 2, 3), sofa(4.0, 1, 1), lone];
+        drop_unconfirmed(&mut clusters, 2);
+        let kept: Vec<(&str, usize)> = clusters
+            .iter()
+            .map(|c| (c.label.as_str(), c.detected_frames.len()))
+            .collect();
+        // The sofa detected once and recovered once goes; one detected twice stays however
+        // many recoveries it has; the only tv stays.
+        assert_eq!(kept, [("sofa", 5), ("sofa", 2), ("tv", 1)]);
     }
 
     /// Two key frames 0.5 m apart looking down +z at a table top 2 m away; in the second,

@@ -509,6 +509,21 @@ fn bench_on_synthetic_revisit_room() {
     );
     // Bridging only adds frames to the chronological chain.
     assert!(s.sequential_bridged_unaligned.len() <= s.sequential_unaligned.len());
+    // The same-frames comparison is over every key frame the chain aligned (the tree
+    // aligned them all), so the tree's figure there is its figure over all only when the
+    // chain left none out.
+    assert_eq!(
+        s.common_key_frames,
+        s.key_frames - s.sequential_bridged_unaligned.len()
+    );
+    if s.sequential_bridged_unaligned.is_empty() {
+        assert_eq!(s.mst_ate_common_m, s.mst_ate_m);
+        assert_eq!(
+            s.sequential_bridged_ate_common_m,
+            s.sequential_bridged_ate_m
+        );
+    }
+    assert!(v.get("mst_over_sequential_bridged_common").is_some());
     let mst = report.mst_ate_m.expect("ate");
     assert!(mst < 0.05, "mst ATE {mst}");
     let obj = report.object_centre_error_m.expect("object error");

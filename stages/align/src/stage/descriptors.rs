@@ -265,7 +265,7 @@ const REFINE_ONLY: [ParamDecl; 20] = [
         "min_views",
         ParamType::Int,
         Some("2"),
-        "an object seen in fewer key frames is dropped when objects of its label seen in this many exist (1 = keep all)",
+        "an object the detector saw in fewer key frames (recovered views not counted) is dropped when objects of its label it saw in this many exist (1 = keep all)",
     ),
     ParamDecl::new(
         "copy_fraction",
