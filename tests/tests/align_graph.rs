@@ -158,8 +158,10 @@ fn mst_alignment_and_fusion_match_ground_truth() {
 
     // The tree: n-1 edges over the aligned frames, each with its pair confidence.
     let tree = read_json(&out.path().join("tree.json"));
-    // The pose graph is off by default: the paper's tree.
-    assert!(tree["timing"]["pose_graph"].is_null(), "{tree}");
+    // The pose graph is on by default (session 17), with chains through the ordinary
+    // frames between key frames consecutive in time.
+    let fit = &tree["timing"]["pose_graph"];
+    assert!(fit["odometry_constraints"].as_u64().unwrap() >= 1, "{fit}");
     let edges = tree["edges"].as_array().unwrap();
     assert_eq!(edges.len(), est.len() - 1, "{tree}");
     assert!(
@@ -241,17 +243,17 @@ fn mst_alignment_and_fusion_match_ground_truth() {
     assert!(out.path().join("memory.png").is_file());
 }
 
-/// `align.mst` with `pose_graph = true` (off by default) as a real process: the fit uses every
-/// tree edge, says what it did in `tree.json`, and keeps the poses as close to the ground
-/// truth as the tree's own test asks.
+/// `align.mst`'s pose graph as a real process: the fit uses every tree edge and says what
+/// it did in `tree.json`; with `pose_graph = false` (the paper's tree) it is absent. Both
+/// keep the poses as close to the ground truth as the tree's own test asks.
 #[test]
-fn pose_graph_variant_refines_the_tree_and_reports_its_fit() {
+fn pose_graph_refines_the_tree_and_reports_its_fit_and_turns_off() {
     const FRAMES: u64 = 30;
     let scene = tempfile::tempdir().unwrap();
     let scene_dir = scene.path().join("scene");
     render_random_scene(&scene_dir, FRAMES);
     let out = tempfile::tempdir().unwrap();
-    run_align_graph(&scene_dir, out.path(), &["--set", "align.pose_graph=true"]);
+    run_align_graph(&scene_dir, out.path(), &[]);
     let tree = read_json(&out.path().join("tree.json"));
     let fit = &tree["timing"]["pose_graph"];
     // The tree over the fit's frames has one edge per free frame, and each is a constraint
@@ -273,6 +275,16 @@ fn pose_graph_variant_refines_the_tree_and_reports_its_fit() {
         centre(&est[&root]).iter().all(|x| x.abs() < 1e-9),
         "{poses}"
     );
+    let rmse = centre_rmse_from_root(&est, root, &scene_dir);
+    assert!(rmse <= 0.10, "camera-centre RMSE {rmse:.3} m: {poses}");
+
+    let off = tempfile::tempdir().unwrap();
+    run_align_graph(&scene_dir, off.path(), &["--set", "align.pose_graph=false"]);
+    let tree = read_json(&off.path().join("tree.json"));
+    assert!(tree["timing"]["pose_graph"].is_null(), "{tree}");
+    let poses = read_json(&off.path().join("poses.json"));
+    let est = posed(&poses);
+    let root = poses["root"].as_u64().unwrap();
     let rmse = centre_rmse_from_root(&est, root, &scene_dir);
     assert!(rmse <= 0.10, "camera-centre RMSE {rmse:.3} m: {poses}");
 }

@@ -127,6 +127,10 @@ pub struct AlignArgs {
     /// Loop pairs aligned per key frame for the pose-graph variant.
     #[arg(long, default_value_t = 0)]
     pub loop_pairs: usize,
+    /// The pose-graph variant also fits chains through the ordinary frames between key
+    /// frames consecutive in time (`align.mst` `odometry`).
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    pub odometry: String,
     /// View check: pairs of views checked per tree edge (0 = off; default as align.mst).
     #[arg(long)]
     pub view_check: Option<usize>,
@@ -323,6 +327,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 },
                 pose_graph_iterations: a.pose_graph,
                 loop_pairs_per_frame: a.loop_pairs,
+                odometry: a.odometry == "on",
                 view_check: {
                     let d = sm_align::view_check::ViewCheckParams::default();
                     sm_align::view_check::ViewCheckParams {

@@ -10,7 +10,7 @@ use serde::Serialize;
 use sm_memory::MemoryObject;
 use sm_messages::CameraIntrinsics;
 
-use crate::bridge::{bridge_unaligned, Bridge, BridgeParams, Bridging};
+use crate::bridge::{bridge_unaligned, odometry_constraints, Bridge, BridgeParams, Bridging};
 use crate::camera::DepthView;
 use crate::error::{AlignError, PairFailure};
 use crate::fusion::{fuse_objects, FusionParams};
@@ -182,6 +182,8 @@ pub struct SceneReport {
     /// frames out scores its few neighbours, which is no comparison.
     pub mst_ate_common_m: Option<f64>,
     pub sequential_bridged_ate_common_m: Option<f64>,
+    /// The pose graph's variant on the same frames (when it ran; its frames count too).
+    pub mst_pose_graph_ate_common_m: Option<f64>,
     pub common_key_frames: usize,
     /// Bridges made and the key frames they aligned (MST only).
     pub bridges: usize,
@@ -365,6 +367,9 @@ pub struct AlignBenchReport {
     pub mst_ate_common_m: Option<f64>,
     pub sequential_bridged_ate_common_m: Option<f64>,
     pub mst_over_sequential_bridged_common: Option<f64>,
+    /// The same for the pose graph's variant (over the scenes where it ran).
+    pub mst_pose_graph_ate_common_m: Option<f64>,
+    pub mst_pose_graph_over_sequential_bridged_common: Option<f64>,
     pub matcher: String,
     pub oracle: Vec<String>,
     pub scenes: Vec<SceneReport>,
@@ -459,32 +464,37 @@ fn ate_of(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Option<crate::
         .filter(|a| a.matched >= 2 || gt.len() < 2)
 }
 
-/// The ATEs of `a` and of `b` over the key frames both aligned, and how many those are
-/// (`None` when fewer than two).
+/// The ATE of each alignment over the key frames all of them aligned, and how many those
+/// are (`None` when fewer than two).
 fn ates_on_common(
-    a: &Alignment,
-    b: &Alignment,
+    alignments: &[&Alignment],
     gt: &[(u64, Isometry3<f64>)],
-) -> Option<(f64, f64, usize)> {
-    let in_b: HashSet<u64> = b.aligned().iter().map(|(f, _)| *f).collect();
-    let on_a: Vec<(u64, Isometry3<f64>)> = a
-        .aligned()
-        .into_iter()
-        .filter(|(f, _)| in_b.contains(f))
+) -> Option<(Vec<f64>, usize)> {
+    let sets: Vec<HashSet<u64>> = alignments
+        .iter()
+        .map(|a| a.aligned().iter().map(|(f, _)| *f).collect())
         .collect();
-    let in_both: HashSet<u64> = on_a.iter().map(|(f, _)| *f).collect();
-    let on_b: Vec<(u64, Isometry3<f64>)> = b
-        .aligned()
-        .into_iter()
-        .filter(|(f, _)| in_both.contains(f))
+    let first = sets.first()?;
+    let common: HashSet<u64> = first
+        .iter()
+        .copied()
+        .filter(|f| sets.iter().all(|s| s.contains(f)))
         .collect();
-    let ate = |poses: &[(u64, Isometry3<f64>)]| {
-        camera_centre_ate(poses, gt)
-            .ok()
-            .filter(|x| x.matched >= 2)
-            .map(|x| x.rmse_m)
-    };
-    Some((ate(&on_a)?, ate(&on_b)?, in_both.len()))
+    let ates = alignments
+        .iter()
+        .map(|a| {
+            let on: Vec<(u64, Isometry3<f64>)> = a
+                .aligned()
+                .into_iter()
+                .filter(|(f, _)| common.contains(f))
+                .collect();
+            camera_centre_ate(&on, gt)
+                .ok()
+                .filter(|x| x.matched >= 2)
+                .map(|x| x.rmse_m)
+        })
+        .collect::<Option<Vec<f64>>>()?;
+    Some((ates, common.len()))
 }
 
 /// Runs one scene: MST and sequential alignment on the same key frames, refinement and
@@ -552,6 +562,23 @@ pub fn run_scene(
         |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
     )?;
     let mut refined = mst.clone();
+    let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
+    let mut available: Vec<u64> = position.keys().copied().collect();
+    available.sort_unstable();
+    let odometry = if params.pose_graph.iterations > 0 && params.pose_graph.odometry {
+        odometry_constraints(
+            &refined,
+            &available,
+            &params.bridge,
+            &params.pose_graph,
+            |x, y| match (position.get(&x), position.get(&y)) {
+                (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
+                _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
+            },
+        )
+    } else {
+        Vec::new()
+    };
     let known: Vec<((usize, usize), Result<PairAlignment, PairFailure>)> = cache
         .results
         .iter()
@@ -562,11 +589,10 @@ pub fn run_scene(
         &mut refined,
         &scene.similarity,
         known.iter().map(|((a, b), r)| (*a, *b, r)),
+        &odometry,
         &params.pose_graph,
         |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
     );
-    let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
-    let available: Vec<u64> = position.keys().copied().collect();
     // Bridges through the ordinary frames, for the MST and for the sequential chain alike.
     let bridge = |alignment: &mut Alignment,
                   cache: &mut PairCache,
@@ -599,14 +625,27 @@ pub fn run_scene(
     let mut seq_bridged = seq.clone();
     bridge(&mut seq_bridged, &mut cache, matcher);
     let seq_bridged_ate = ate_of(&seq_bridged, &gt);
-    let common = ates_on_common(&mst, &seq_bridged, &gt);
+    // The pose graph's variant joins the same-frames comparison when it ran.
+    let compared: Vec<&Alignment> = if refined_ate.is_some() {
+        vec![&mst, &seq_bridged, &refined]
+    } else {
+        vec![&mst, &seq_bridged]
+    };
+    let common = ates_on_common(&compared, &gt);
+    // Refinement, fusion and the object figures take the poses the stage would output: the
+    // pose graph's when it ran (`align.mst` `pose_graph`), else the tree's.
+    let output = if refined_ate.is_some() {
+        &refined
+    } else {
+        &mst
+    };
 
     let mut frames: Vec<FrameObjects> = (0..n)
         .map(|i| FrameObjects {
             index: indices[i],
             intrinsics: scene.frames[i].intrinsics,
             depth: depths[i],
-            root_from_camera: mst.root_from_camera[i],
+            root_from_camera: output.root_from_camera[i],
             objects: scene.frames[i].objects.clone(),
         })
         .collect();
@@ -618,7 +657,7 @@ pub fn run_scene(
     };
     let fusion = fuse_objects(&frames, &params.fusion)?;
     let memory = fusion.to_memory(indices[mst.root], "bench.align");
-    let map_alignment = mst_ate.and_then(|_| align_poses(&mst.aligned(), &gt).ok());
+    let map_alignment = ate_of(output, &gt).and_then(|_| align_poses(&output.aligned(), &gt).ok());
     let (errors, matched) = match map_alignment {
         Some(gt_from_root) => {
             let gt_from_memory = gt_from_root * fusion.levelling.world_from_root.inverse();
@@ -646,9 +685,10 @@ pub fn run_scene(
         sequential_unaligned: seq.poses().unaligned,
         sequential_bridged_ate_m: seq_bridged_ate.map(|a| a.rmse_m),
         sequential_bridged_unaligned: seq_bridged.poses().unaligned,
-        mst_ate_common_m: common.map(|c| c.0),
-        sequential_bridged_ate_common_m: common.map(|c| c.1),
-        common_key_frames: common.map_or(0, |c| c.2),
+        mst_ate_common_m: common.as_ref().map(|c| c.0[0]),
+        sequential_bridged_ate_common_m: common.as_ref().map(|c| c.0[1]),
+        mst_pose_graph_ate_common_m: common.as_ref().and_then(|c| c.0.get(2).copied()),
+        common_key_frames: common.as_ref().map_or(0, |c| c.1),
         bridges: bridges.len(),
         bridged_key_frames: bridges.iter().map(|b| b.aligned.len()).sum(),
         bridges_refused: bridging.refused,
@@ -745,6 +785,20 @@ pub fn aggregate(
         .collect();
     let common_mst = mean(both.iter().map(|b| b.0).collect());
     let common_seq = mean(both.iter().map(|b| b.1).collect());
+    let with_graph: Vec<(f64, f64)> = reports
+        .iter()
+        .filter_map(|r| {
+            Some((
+                r.mst_pose_graph_ate_common_m?,
+                r.sequential_bridged_ate_common_m?,
+            ))
+        })
+        .collect();
+    let common_graph = mean(with_graph.iter().map(|b| b.0).collect());
+    let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    };
     AlignBenchReport {
         mst_ate_m: mean(reports.iter().filter_map(|r| r.mst_ate_m).collect()),
         mst_pose_graph_ate_m: mean(
@@ -778,10 +832,12 @@ pub fn aggregate(
         }),
         mst_ate_common_m: common_mst,
         sequential_bridged_ate_common_m: common_seq,
-        mst_over_sequential_bridged_common: match (common_mst, common_seq) {
-            (Some(m), Some(s)) if s > 0.0 => Some(m / s),
-            _ => None,
-        },
+        mst_over_sequential_bridged_common: ratio(common_mst, common_seq),
+        mst_pose_graph_ate_common_m: common_graph,
+        mst_pose_graph_over_sequential_bridged_common: ratio(
+            common_graph,
+            mean(with_graph.iter().map(|b| b.1).collect()),
+        ),
         matcher,
         oracle,
         scenes: reports,

@@ -61,6 +61,8 @@ pub struct DirBenchOptions {
     pub pose_graph_iterations: usize,
     /// Loop pairs aligned per key frame for the pose graph.
     pub loop_pairs_per_frame: usize,
+    /// [`crate::pose_graph::PoseGraphParams::odometry`].
+    pub odometry: bool,
     /// [`crate::pairwise::PairParams::depth_window_px`].
     pub depth_window_px: usize,
     /// [`crate::pairwise::PairParams::depth_window_noise`].
@@ -86,6 +88,7 @@ impl Default for DirBenchOptions {
             pose_graph_iterations: crate::pose_graph::PoseGraphParams::default().iterations,
             loop_pairs_per_frame: crate::pose_graph::PoseGraphParams::default()
                 .extra_pairs_per_frame,
+            odometry: crate::pose_graph::PoseGraphParams::default().odometry,
             depth_window_px: crate::pairwise::PairParams::default().depth_window_px,
             depth_window_noise: crate::pairwise::PairParams::default().depth_window_noise,
         }
@@ -200,6 +203,7 @@ pub fn bench_scene_dirs(
     params.view_check_rounds = opts.view_check_rounds;
     params.pose_graph.iterations = opts.pose_graph_iterations;
     params.pose_graph.extra_pairs_per_frame = opts.loop_pairs_per_frame;
+    params.pose_graph.odometry = opts.odometry;
     let noise = match opts.depth {
         DepthChoice::Sensor => DepthNoise::for_source("sensor"),
         DepthChoice::Exact => DepthNoise::EXACT,

@@ -16,6 +16,7 @@ use nalgebra::Isometry3;
 
 use crate::error::PairFailure;
 use crate::pairwise::PairAlignment;
+use crate::pose_graph::{pair_sigma_m, Constraint, PoseGraphParams};
 use crate::tree::{compose_from_root, AlignedEdge, Alignment, DisjointSets, PairAttempt};
 
 /// Tuning of [`bridge_unaligned`].
@@ -470,6 +471,56 @@ fn check_join(
     check.replaced = true;
     check.bridges = made.bridges;
     Some(check)
+}
+
+/// Relative poses between key frames consecutive in time that both have a pose, each
+/// measured through the ordinary frames between them (a direct pair first, halved where it
+/// fails, as a bridge's span; `available` sorted ascending), for the pose graph
+/// ([`crate::pose_graph::PoseGraphParams::odometry`]). Spans longer than
+/// `params.max_gap_frames`, or that cannot be closed within `params.max_pairs_per_bridge`
+/// pairs, give none. A chain's translation uncertainty is its hops' in quadrature.
+pub fn odometry_constraints<F>(
+    alignment: &Alignment,
+    available: &[u64],
+    params: &BridgeParams,
+    pose_graph: &PoseGraphParams,
+    mut align: F,
+) -> Vec<Constraint>
+where
+    F: FnMut(u64, u64) -> Result<PairAlignment, PairFailure>,
+{
+    let mut order: Vec<usize> = (0..alignment.frames.len())
+        .filter(|&i| alignment.root_from_camera[i].is_some())
+        .collect();
+    order.sort_by_key(|&i| alignment.frames[i]);
+    let mut out = Vec::new();
+    for w in order.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (fa, fb) = (alignment.frames[a], alignment.frames[b]);
+        if fb - fa > params.max_gap_frames {
+            continue;
+        }
+        let mut budget = params.max_pairs_per_bridge;
+        let mut failed = Vec::new();
+        let Some(hops) = align_span(fa, fb, available, &mut budget, &mut align, &mut failed) else {
+            continue;
+        };
+        let variance: f64 = hops
+            .iter()
+            .map(|(_, _, p)| pair_sigma_m(p.rmse_m, p.inliers, pose_graph).powi(2))
+            .sum();
+        out.push(Constraint {
+            a,
+            b,
+            b_from_a: compose(&hops),
+            inliers: hops.iter().map(|(_, _, p)| p.inliers).min().unwrap_or(0),
+            rmse_m: hops.iter().map(|(_, _, p)| p.rmse_m).fold(0.0, f64::max),
+            // One hop is the direct pair: its own uncertainty, and a duplicate of the
+            // caller's pair when that was aligned too.
+            sigma_m: (hops.len() > 1).then(|| variance.sqrt()),
+        });
+    }
+    out
 }
 
 /// A chain's hops `(from, to, to_from_from)`, in order.
@@ -963,5 +1014,55 @@ mod tests {
         assert!(made.bridges.is_empty());
         assert_eq!(a.unaligned, vec![2, 3]);
         assert!(a.root_from_camera[2].is_none() && a.root_from_camera[3].is_none());
+    }
+
+    /// Key frames 0, 10, 30 and 80 with poses (frame 20 has none, so 10 and 30 are
+    /// consecutive): each consecutive pair within the gap gets its chain through the
+    /// ordinary frames, exact here, with the hops' uncertainty in quadrature.
+    #[test]
+    fn odometry_measures_consecutive_key_frames_through_the_ordinary_frames() {
+        let frames = vec![0, 10, 20, 30, 80];
+        let root_from = |f: u64| Some(walk(0).inverse() * walk(f));
+        let a = Alignment {
+            method: "align.mst".into(),
+            frames,
+            root: 0,
+            root_from_camera: vec![
+                root_from(0),
+                root_from(10),
+                None,
+                root_from(30),
+                root_from(80),
+            ],
+            edges: Vec::new(),
+            detached: Vec::new(),
+            attempts: Vec::new(),
+            unaligned: vec![2],
+            unverified_joins: Vec::new(),
+            uncertain_joins: Vec::new(),
+        };
+        let available: Vec<u64> = (0..=80).collect();
+        let mut calls = Vec::new();
+        let pg = PoseGraphParams::default();
+        let got = odometry_constraints(
+            &a,
+            &available,
+            &BridgeParams::default(),
+            &pg,
+            aligner(6, &mut calls),
+        );
+        // 30 -> 80 is 50 frames apart, past the 40-frame gap.
+        let ends: Vec<(usize, usize)> = got.iter().map(|c| (c.a, c.b)).collect();
+        assert_eq!(ends, [(0, 1), (1, 3)]);
+        for c in &got {
+            let want = walk(a.frames[c.b]).inverse() * walk(a.frames[c.a]);
+            let off = (c.b_from_a.inverse() * want).translation.vector.norm();
+            assert!(off < 1e-9, "{off}");
+        }
+        // 0 -> 10 halves once (5-frame hops, two of them); 10 -> 30 twice (four).
+        let hop = pair_sigma_m(0.01, 95, &pg);
+        assert!((got[0].sigma_m.expect("chain") - hop * 2f64.sqrt()).abs() < 1e-12);
+        assert!((got[1].sigma_m.expect("chain") - hop * 2.0).abs() < 1e-12);
+        assert!(!calls.iter().any(|&(x, y)| x == 80 || y == 80));
     }
 }

@@ -206,7 +206,7 @@ impl Default for PairParams {
             min_inliers: 15,
             min_inlier_ratio: 0.2,
             depth_noise: DepthNoise::STRUCTURED_LIGHT,
-            depth_window_px: 0,
+            depth_window_px: 3,
             depth_window_noise: 0.25,
             inlier_sigmas: 2.5,
             pixel_sigma_px: Some(2.0),

@@ -23,6 +23,9 @@ pub struct Constraint {
     pub b_from_a: Isometry3<f64>,
     pub inliers: u32,
     pub rmse_m: f64,
+    /// Translation standard deviation when known otherwise (a chain of hops composed: the
+    /// hops' own, in quadrature); `None`: from `inliers` and `rmse_m` ([`pair_sigma_m`]).
+    pub sigma_m: Option<f64>,
 }
 
 /// Tuning of [`refine_poses`].
@@ -52,6 +55,17 @@ pub struct PoseGraphParams {
     /// sit about this far from the camera, so a rotation error of `sigma / lever` moves
     /// them as much as the translation error does.
     pub lever_m: f64,
+    /// Also fit to each pair of key frames consecutive in time, measured through the
+    /// ordinary frames between them ([`crate::bridge::odometry_constraints`]): hops between
+    /// frames a few indices apart are accurate to a tenth of a degree, so a chain of them
+    /// drifts slowly, while a tree edge between two distant views can be biased by degrees
+    /// with a small spread. The tree's edges anchor the loop; the chains hold it locally.
+    pub odometry: bool,
+    /// An odometry chain is gated this many times wider than a pair: the chains are there
+    /// to pull back frames a biased tree edge carried away, which puts them beyond the
+    /// pairs' gate exactly where they are needed (every hop passed the pairwise checks,
+    /// and a look-alike hop is tens of degrees off).
+    pub odometry_gate_factor: f64,
 }
 
 impl Default for PoseGraphParams {
@@ -65,6 +79,8 @@ impl Default for PoseGraphParams {
             sigma_per_standard_error: 4.0,
             min_sigma_m: 0.01,
             lever_m: 2.0,
+            odometry: true,
+            odometry_gate_factor: 3.0,
         }
     }
 }
@@ -87,6 +103,9 @@ pub struct PoseGraphReport {
     /// Loop pairs aligned for the fit, and how many of them succeeded.
     pub loop_pairs_tried: usize,
     pub loop_pairs_aligned: usize,
+    /// Chains through the ordinary frames between consecutive key frames offered to the fit
+    /// ([`PoseGraphParams::odometry`]).
+    pub odometry_constraints: usize,
 }
 
 /// The constraints of an alignment: its tree edges and every other successful pair in
@@ -114,6 +133,7 @@ pub fn constraints_of<'p>(
                 b_from_a: e.b_from_a,
                 inliers: e.inliers,
                 rmse_m: e.rmse_m,
+                sigma_m: None,
             });
         }
     }
@@ -131,6 +151,7 @@ pub fn constraints_of<'p>(
                 b_from_a: p.b_from_a,
                 inliers: p.inliers,
                 rmse_m: p.rmse_m,
+                sigma_m: None,
             });
         }
     }
@@ -180,6 +201,7 @@ pub fn refine_with_loops<'p, F>(
     alignment: &mut Alignment,
     similarity: &[f64],
     known: impl IntoIterator<Item = (usize, usize, &'p Result<PairAlignment, crate::PairFailure>)>,
+    extra: &[Constraint],
     params: &PoseGraphParams,
     mut align: F,
 ) -> PoseGraphReport
@@ -204,8 +226,18 @@ where
         .iter()
         .filter_map(|(a, b, r)| r.as_ref().ok().map(|p| (*a, *b, p)))
         .chain(fresh.iter().map(|(a, b, p)| (*a, *b, p)));
-    let constraints = constraints_of(alignment, pairs);
+    let mut constraints = constraints_of(alignment, pairs);
+    let key = |c: &Constraint| (c.a.min(c.b), c.a.max(c.b));
+    let measured: std::collections::BTreeSet<(usize, usize)> =
+        constraints.iter().map(key).collect();
+    // A chain whose ends were also aligned directly adds a second, independent measurement.
+    constraints.extend(
+        extra
+            .iter()
+            .filter(|c| c.sigma_m.is_some() || !measured.contains(&key(c))),
+    );
     let mut report = refine_poses(alignment, &constraints, params);
+    report.odometry_constraints = extra.len();
     report.loop_pairs_tried = candidates.len();
     report.loop_pairs_aligned = fresh.len();
     report
@@ -234,10 +266,18 @@ fn perturbed(x: &Isometry3<f64>, d: &[f64]) -> Isometry3<f64> {
     x * step
 }
 
+/// A measured pair's translation standard deviation (see
+/// [`PoseGraphParams::sigma_per_standard_error`]).
+pub fn pair_sigma_m(rmse_m: f64, inliers: u32, params: &PoseGraphParams) -> f64 {
+    let standard_error = rmse_m / (inliers.max(1) as f64).sqrt();
+    (params.sigma_per_standard_error * standard_error).max(params.min_sigma_m)
+}
+
 /// Per-axis inverse standard deviations `[rotation x3; translation x3]` of a pair.
 fn whitening(c: &Constraint, params: &PoseGraphParams) -> Vector6<f64> {
-    let standard_error = c.rmse_m / (c.inliers.max(1) as f64).sqrt();
-    let sigma_t = (params.sigma_per_standard_error * standard_error).max(params.min_sigma_m);
+    let sigma_t = c
+        .sigma_m
+        .unwrap_or_else(|| pair_sigma_m(c.rmse_m, c.inliers, params));
     let sigma_r = sigma_t / params.lever_m.max(1e-3);
     let (r, t) = (1.0 / sigma_r, 1.0 / sigma_t);
     Vector6::new(r, r, r, t, t, t)
@@ -286,8 +326,14 @@ pub fn refine_poses(
             continue;
         };
         let r = residual(c, &xa, &xb);
-        if Vector3::new(r[0], r[1], r[2]).norm() <= gate_rot
-            && Vector3::new(r[3], r[4], r[5]).norm() <= params.gate_translation_m
+        // Chains (their own sigma) are odometry; see `odometry_gate_factor`.
+        let widen = if c.sigma_m.is_some() {
+            params.odometry_gate_factor.max(1.0)
+        } else {
+            1.0
+        };
+        if Vector3::new(r[0], r[1], r[2]).norm() <= widen * gate_rot
+            && Vector3::new(r[3], r[4], r[5]).norm() <= widen * params.gate_translation_m
         {
             kept.push(*c);
         } else {
@@ -463,6 +509,20 @@ mod tests {
             b_from_a: err * (gt[b].inverse() * gt[a]),
             inliers: 100,
             rmse_m: 0.02,
+            sigma_m: None,
+        }
+    }
+
+    /// A pair alignment that measured `c`.
+    fn loop_pair_alignment(c: &Constraint) -> PairAlignment {
+        PairAlignment {
+            b_from_a: c.b_from_a,
+            inliers: c.inliers,
+            candidates: 200,
+            rmse_m: c.rmse_m,
+            box_filtered: false,
+            icp: Default::default(),
+            fit: Default::default(),
         }
     }
 
@@ -575,6 +635,74 @@ mod tests {
         }
     }
 
+    /// The tree hangs frames 3-5 on one wide edge 0-5 that is 3 degrees and 8 cm off but
+    /// rests on many inliers, as the bench's worst tree edges do (a loop pair the tree's
+    /// checks aligned, 2-4, is past the pairs' gate and left out). Chains between the frames
+    /// consecutive in time, exact and as certain as the bench's median hop error (3.7 mm),
+    /// pull the three back. A chain that is the direct pair (`sigma_m` `None`) duplicating a
+    /// tree edge is not counted twice; the chain 2-3, which closes the loop through the
+    /// biased edge, is past the pairs' gate and inside the chains' wider one.
+    #[test]
+    fn odometry_chains_pull_back_frames_a_biased_wide_edge_carried() {
+        let gt = truth();
+        let biased = Constraint {
+            inliers: 400,
+            rmse_m: 0.01,
+            ..measured(&gt, 0, 5, pose(0.08, 0.0, 3.0))
+        };
+        let tree = vec![
+            measured(&gt, 0, 1, Isometry3::identity()),
+            measured(&gt, 1, 2, Isometry3::identity()),
+            biased,
+            measured(&gt, 5, 4, Isometry3::identity()),
+            measured(&gt, 4, 3, Isometry3::identity()),
+        ];
+        let loop_pair = measured(&gt, 2, 4, Isometry3::identity());
+        let fit = loop_pair_alignment(&loop_pair);
+        let known = [(2usize, 4usize, Ok(fit))];
+        let params = PoseGraphParams::default();
+        let mut odometry: Vec<Constraint> = (0..5)
+            .map(|k| Constraint {
+                sigma_m: Some(0.004),
+                ..measured(&gt, k, k + 1, Isometry3::identity())
+            })
+            .collect();
+        odometry[0].sigma_m = None;
+        let refine = |extra: &[Constraint], params: &PoseGraphParams| {
+            let mut a = chain_alignment(&tree, 6);
+            let report = refine_with_loops(
+                &mut a,
+                &[],
+                known.iter().map(|(x, y, r)| (*x, *y, r)),
+                extra,
+                params,
+                |_, _| Err(crate::PairFailure::Degenerate("no loop pairs here".into())),
+            );
+            let errors: Vec<f64> = (3..6).map(|i| centre_error(&a, &gt, i)).collect();
+            (report, errors)
+        };
+        let before: Vec<f64> = (3..6)
+            .map(|i| centre_error(&chain_alignment(&tree, 6), &gt, i))
+            .collect();
+        let (_, without) = refine(&[], &params);
+        let (report, with) = refine(&odometry, &params);
+        eprintln!("before {before:?} without {without:?} with {with:?}");
+        assert_eq!(report.odometry_constraints, 5);
+        assert_eq!((report.constraints, report.gated_out), (9, 1));
+        for k in 0..3 {
+            assert!(
+                with[k] < 0.5 * without[k].min(before[k]),
+                "{with:?} {without:?}"
+            );
+        }
+        let narrow = PoseGraphParams {
+            odometry_gate_factor: 1.0,
+            ..params.clone()
+        };
+        let (report, _) = refine(&odometry, &narrow);
+        assert_eq!(report.gated_out, 2);
+    }
+
     #[test]
     fn off_moves_nothing_and_unaligned_frames_stay_unaligned() {
         let gt = truth();
@@ -633,15 +761,7 @@ mod tests {
             weight: 0.5,
             failure: Some(crate::error::PairFailure::Degenerate("test".into())),
         });
-        let p = |c: &Constraint| PairAlignment {
-            b_from_a: c.b_from_a,
-            inliers: c.inliers,
-            candidates: 200,
-            rmse_m: c.rmse_m,
-            box_filtered: false,
-            icp: Default::default(),
-            fit: Default::default(),
-        };
+        let p = loop_pair_alignment;
         let extra = [
             measured(&gt, 0, 2, Isometry3::identity()),
             measured(&gt, 1, 3, Isometry3::identity()),

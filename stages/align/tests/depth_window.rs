@@ -174,6 +174,7 @@ fn pairs_on_noisy_sensor_depth_align_better_with_fitted_depths() {
         };
         let base = PairParams {
             depth_noise: noise,
+            depth_window_px: 0,
             min_depth_consistency: 0.0,
             min_colour_consistency: 0.0,
             ..PairParams::default()

@@ -1,6 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--view-lookahead N] [--icp on|off] [--pose-graph ITERATIONS] [--loop-pairs N] [--depth-window PX] [--depth-window-noise SHARE] [--key-frame-list
+//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--view-lookahead N] [--icp on|off] [--pose-graph ITERATIONS] [--odometry on|off] [--loop-pairs N] [--depth-window PX] [--depth-window-noise SHARE] [--key-frame-list
 //! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
@@ -141,6 +141,14 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--pose-graph" => {
                 opts.pose_graph_iterations = value(i)?.parse().context("--pose-graph")?;
+                i += 1;
+            }
+            "--odometry" => {
+                opts.odometry = match value(i)?.as_str() {
+                    "on" => true,
+                    "off" => false,
+                    v => bail!("--odometry must be on or off, got {v}"),
+                };
                 i += 1;
             }
             "--loop-pairs" => {

@@ -16,7 +16,7 @@ use sm_runtime::{recv_any, InputPort, Stage, StageContext};
 
 use super::held::{depth_header, depth_view, rgb_image, Held};
 use super::matcher::{MatcherParams, StageMatcher};
-use crate::bridge::{bridge_unaligned, BridgeParams, Bridging};
+use crate::bridge::{bridge_unaligned, odometry_constraints, BridgeParams, Bridging};
 use crate::error::{AlignError, PairFailure};
 use crate::icp::IcpParams;
 use crate::kabsch::to_mat4;
@@ -75,6 +75,8 @@ pub struct AlignParams {
     pub view_check_lookahead: Option<i64>,
     /// `align.mst` only.
     pub pose_graph: Option<bool>,
+    /// `align.mst` only.
+    pub odometry: Option<bool>,
 }
 
 /// Which multi-frame method.
@@ -231,6 +233,7 @@ impl Aligner {
             } else {
                 0
             },
+            odometry: p.odometry.unwrap_or(false),
             ..PoseGraphParams::default()
         };
         let matcher = StageMatcher::load(&MatcherParams {
@@ -512,22 +515,35 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         .context("alignment")?
     };
     // `null` in tree.json when the fit is off.
+    // Ordinary frames with both pixels and depth can carry a bridge or an odometry chain.
+    let mut available: Vec<u64> = g
+        .depth
+        .indices()
+        .filter(|&i| g.frames.get(i).is_some())
+        .collect();
+    available.sort_unstable();
     let pose_graph = (a.method == Method::Mst && a.pose_graph.iterations > 0).then(|| {
+        let odometry = if a.pose_graph.odometry {
+            odometry_constraints(
+                &alignment,
+                &available,
+                &a.bridge,
+                &a.pose_graph,
+                &mut align_frames,
+            )
+        } else {
+            Vec::new()
+        };
         refine_with_loops(
             &mut alignment,
             &similarity,
             known.iter().map(|(x, y, r)| (*x, *y, r)),
+            &odometry,
             &a.pose_graph,
             |x, y| align_frames(frames[x], frames[y]),
         )
     });
     let bridging = if a.method == Method::Mst {
-        // Ordinary frames with both pixels and depth can carry a bridge.
-        let available: Vec<u64> = g
-            .depth
-            .indices()
-            .filter(|&i| g.frames.get(i).is_some())
-            .collect();
         let n = frames.len();
         bridge_unaligned(
             &mut alignment,
@@ -694,8 +710,9 @@ mod tests {
             p.view_check,
             Some(ViewCheckParams::default().pairs_per_edge as i64)
         );
-        // Off by default: measured in the README (demo 82.5 with it, 83.5 without).
-        assert_eq!(p.pose_graph, Some(false));
+        // On since session 17, with the odometry chains (README: Alignment).
+        assert_eq!(p.pose_graph, Some(true));
+        assert_eq!(p.odometry, Some(true));
         assert_eq!(
             p.defer_rotation_sigma,
             Some(MstParams::default().defer_rotation_sigma_deg)
@@ -736,6 +753,7 @@ mod tests {
         assert_eq!(p.bridge_gap, None);
         assert_eq!(p.view_check, None);
         assert_eq!(p.pose_graph, None);
+        assert_eq!(p.odometry, None);
     }
 
     #[test]

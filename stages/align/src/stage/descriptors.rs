@@ -80,7 +80,7 @@ const PAIR_PARAMS: [ParamDecl; 17] = [
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
     ParamDecl::new("icp", ParamType::Bool, Some("false"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment; measured in the README)"),
     ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)"),
-    ParamDecl::new("depth_window", ParamType::Int, Some("0"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third but cost answers in the evaluation: README)"),
+    ParamDecl::new("depth_window", ParamType::Int, Some("3"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third against 0: README)"),
     ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)"),
 ];
 
@@ -104,7 +104,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 22] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 34] = concat(
+const MST_PARAMS: [ParamDecl; 35] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -176,8 +176,14 @@ const MST_PARAMS: [ParamDecl; 34] = concat(
         ParamDecl::new(
             "pose_graph",
             ParamType::Bool,
-            Some("false"),
+            Some("true"),
             "refine the tree's poses by a robust least-squares fit to every verified key-frame pair (tree edges and the pairs aligned to check them), before bridging (false = the paper's tree)",
+        ),
+        ParamDecl::new(
+            "odometry",
+            ParamType::Bool,
+            Some("true"),
+            "with pose_graph: also fit to each pair of key frames consecutive in time, measured through the ordinary frames between them (short hops drift slowly where a wide tree edge can be degrees off)",
         ),
     ],
 );
