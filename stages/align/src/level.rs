@@ -183,6 +183,11 @@ pub fn fit_floor(
             normal
         };
         if normal.dot(&guess) < cos_tilt {
+            tracing::debug!(
+                round,
+                tilt_deg = normal.dot(&guess).clamp(-1.0, 1.0).acos().to_degrees(),
+                "floor refused: plane tilted past max_tilt_deg from the cameras' up"
+            );
             return None;
         }
         up = normal;
@@ -194,6 +199,11 @@ pub fn fit_floor(
         .filter(|&i| (up.dot(&points[i].coords) - offset).abs() < params.inlier_m)
         .collect();
     if (inliers.len() as f64) < params.min_fraction * n as f64 {
+        tracing::debug!(
+            inliers = inliers.len(),
+            points = n,
+            "floor refused: fewer inliers than min_fraction"
+        );
         return None;
     }
     let below = points
@@ -201,6 +211,11 @@ pub fn fit_floor(
         .filter(|p| up.dot(&p.coords) < offset - params.below_margin_m)
         .count();
     if below as f64 > params.max_below_fraction * n as f64 {
+        tracing::debug!(
+            below,
+            points = n,
+            "floor refused: more points than max_below_fraction beneath it"
+        );
         return None;
     }
     Some(Plane {
