@@ -63,6 +63,8 @@ pub struct DirBenchOptions {
     pub loop_pairs_per_frame: usize,
     /// [`crate::pose_graph::PoseGraphParams::odometry`].
     pub odometry: bool,
+    /// [`crate::pose_graph::PoseGraphParams::chain_rotation_sigma_factor`].
+    pub chain_rotation_sigma_factor: f64,
     /// [`crate::pairwise::PairParams::depth_window_px`].
     pub depth_window_px: usize,
     /// [`crate::pairwise::PairParams::depth_window_noise`].
@@ -89,6 +91,8 @@ impl Default for DirBenchOptions {
             loop_pairs_per_frame: crate::pose_graph::PoseGraphParams::default()
                 .extra_pairs_per_frame,
             odometry: crate::pose_graph::PoseGraphParams::default().odometry,
+            chain_rotation_sigma_factor: crate::pose_graph::PoseGraphParams::default()
+                .chain_rotation_sigma_factor,
             depth_window_px: crate::pairwise::PairParams::default().depth_window_px,
             depth_window_noise: crate::pairwise::PairParams::default().depth_window_noise,
         }
@@ -204,6 +208,7 @@ pub fn bench_scene_dirs(
     params.pose_graph.iterations = opts.pose_graph_iterations;
     params.pose_graph.extra_pairs_per_frame = opts.loop_pairs_per_frame;
     params.pose_graph.odometry = opts.odometry;
+    params.pose_graph.chain_rotation_sigma_factor = opts.chain_rotation_sigma_factor;
     let noise = match opts.depth {
         DepthChoice::Sensor => DepthNoise::for_source("sensor"),
         DepthChoice::Exact => DepthNoise::EXACT,

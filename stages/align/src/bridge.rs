@@ -478,7 +478,8 @@ fn check_join(
 /// fails, as a bridge's span; `available` sorted ascending), for the pose graph
 /// ([`crate::pose_graph::PoseGraphParams::odometry`]). Spans longer than
 /// `params.max_gap_frames`, or that cannot be closed within `params.max_pairs_per_bridge`
-/// pairs, give none. A chain's translation uncertainty is its hops' in quadrature.
+/// pairs, give none. A chain's translation uncertainty is its hops' in quadrature, and so is
+/// its rotation's with [`PoseGraphParams::chain_rotation_sigma_factor`].
 pub fn odometry_constraints<F>(
     alignment: &Alignment,
     available: &[u64],
@@ -518,6 +519,14 @@ where
             // One hop is the direct pair: its own uncertainty, and a duplicate of the
             // caller's pair when that was aligned too.
             sigma_m: (hops.len() > 1).then(|| variance.sqrt()),
+            rotation_sigma_rad: (pose_graph.chain_rotation_sigma_factor > 0.0).then(|| {
+                pose_graph.chain_rotation_sigma_factor
+                    * hops
+                        .iter()
+                        .map(|(_, _, p)| p.fit.rotation_sigma_deg.to_radians().powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+            }),
         });
     }
     out

@@ -26,6 +26,9 @@ pub struct Constraint {
     /// Translation standard deviation when known otherwise (a chain of hops composed: the
     /// hops' own, in quadrature); `None`: from `inliers` and `rmse_m` ([`pair_sigma_m`]).
     pub sigma_m: Option<f64>,
+    /// Rotation standard deviation (radians) when known otherwise, used where it is above
+    /// `sigma / lever_m`; `None`: `sigma / lever_m` alone.
+    pub rotation_sigma_rad: Option<f64>,
 }
 
 /// Tuning of [`refine_poses`].
@@ -66,6 +69,11 @@ pub struct PoseGraphParams {
     /// pairs' gate exactly where they are needed (every hop passed the pairwise checks,
     /// and a look-alike hop is tens of degrees off).
     pub odometry_gate_factor: f64,
+    /// A chain's rotation uncertainty is at least this many times its hops' own (the
+    /// largest rotation standard deviation of each hop's fit, in quadrature), beside the
+    /// `sigma / lever_m` every pair gets: a chain through one poorly held hop should not tilt
+    /// the frames it joins. 0 = off (the default: measured in the README, not yet taken).
+    pub chain_rotation_sigma_factor: f64,
 }
 
 impl Default for PoseGraphParams {
@@ -81,6 +89,7 @@ impl Default for PoseGraphParams {
             lever_m: 2.0,
             odometry: true,
             odometry_gate_factor: 3.0,
+            chain_rotation_sigma_factor: 0.0,
         }
     }
 }
@@ -134,6 +143,7 @@ pub fn constraints_of<'p>(
                 inliers: e.inliers,
                 rmse_m: e.rmse_m,
                 sigma_m: None,
+                rotation_sigma_rad: None,
             });
         }
     }
@@ -152,6 +162,7 @@ pub fn constraints_of<'p>(
                 inliers: p.inliers,
                 rmse_m: p.rmse_m,
                 sigma_m: None,
+                rotation_sigma_rad: None,
             });
         }
     }
@@ -278,7 +289,7 @@ fn whitening(c: &Constraint, params: &PoseGraphParams) -> Vector6<f64> {
     let sigma_t = c
         .sigma_m
         .unwrap_or_else(|| pair_sigma_m(c.rmse_m, c.inliers, params));
-    let sigma_r = sigma_t / params.lever_m.max(1e-3);
+    let sigma_r = (sigma_t / params.lever_m.max(1e-3)).max(c.rotation_sigma_rad.unwrap_or(0.0));
     let (r, t) = (1.0 / sigma_r, 1.0 / sigma_t);
     Vector6::new(r, r, r, t, t, t)
 }
@@ -510,6 +521,7 @@ mod tests {
             inliers: 100,
             rmse_m: 0.02,
             sigma_m: None,
+            rotation_sigma_rad: None,
         }
     }
 
@@ -701,6 +713,35 @@ mod tests {
         };
         let (report, _) = refine(&odometry, &narrow);
         assert_eq!(report.gated_out, 2);
+    }
+
+    /// A chain's own rotation uncertainty loosens its rotation rows where it is above the
+    /// lever rule, and never tightens them; the translation rows keep the chain's sigma.
+    #[test]
+    fn a_chain_rotation_uncertainty_only_loosens_its_rotation() {
+        let gt = truth();
+        let p = PoseGraphParams::default();
+        let c = Constraint {
+            sigma_m: Some(0.02),
+            ..measured(&gt, 0, 1, Isometry3::identity())
+        };
+        let w = whitening(&c, &p);
+        assert!((w[0] - p.lever_m / 0.02).abs() < 1e-9, "{w:?}");
+        assert!((w[3] - 50.0).abs() < 1e-9, "{w:?}");
+        let loose = whitening(
+            &Constraint {
+                rotation_sigma_rad: Some(0.05),
+                ..c
+            },
+            &p,
+        );
+        assert!((loose[0] - 20.0).abs() < 1e-9, "{loose:?}");
+        assert_eq!(loose[3], w[3]);
+        let tight = Constraint {
+            rotation_sigma_rad: Some(0.001),
+            ..c
+        };
+        assert_eq!(whitening(&tight, &p), w);
     }
 
     #[test]

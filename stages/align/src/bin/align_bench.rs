@@ -1,6 +1,6 @@
 //! `align-bench --scenes DIR... [--key-frames N] [--matcher xfeat|oracle]
 //! [--similarity embed|oracle] [--depth sensor|exact] [--verify-triangles N]
-//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--view-lookahead N] [--icp on|off] [--pose-graph ITERATIONS] [--odometry on|off] [--loop-pairs N] [--depth-window PX] [--depth-window-noise SHARE] [--key-frame-list
+//! [--bridge-gap FRAMES] [--bridge-verify-hops on|off] [--view-check PAIRS] [--view-colour RATIO] [--view-share SHARE] [--view-rounds N] [--view-lookahead N] [--icp on|off] [--pose-graph ITERATIONS] [--odometry on|off] [--chain-rotation-sigma K] [--loop-pairs N] [--depth-window PX] [--depth-window-noise SHARE] [--key-frame-list
 //! I,J,...]` (0 = no bridge frames / no view check / the tree without pose-graph refinement; the list replaces
 //! evenly spaced key frames, e.g. to replay a pipeline run's key frames): the same report as
 //! `smrun bench align --json`, in a small binary that builds in release without the rest of
@@ -149,6 +149,16 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
                     "off" => false,
                     v => bail!("--odometry must be on or off, got {v}"),
                 };
+                i += 1;
+            }
+            "--chain-rotation-sigma" => {
+                let k: f64 = value(i)?
+                    .parse()
+                    .context("--chain-rotation-sigma takes a factor")?;
+                if !(k.is_finite() && k >= 0.0) {
+                    bail!("--chain-rotation-sigma must be >= 0, got {k}");
+                }
+                opts.chain_rotation_sigma_factor = k;
                 i += 1;
             }
             "--loop-pairs" => {
