@@ -77,6 +77,8 @@ pub struct AlignParams {
     pub pose_graph: Option<bool>,
     /// `align.mst` only.
     pub odometry: Option<bool>,
+    /// `align.mst` only.
+    pub chain_rotation_sigma: Option<f64>,
 }
 
 /// Which multi-frame method.
@@ -234,6 +236,13 @@ impl Aligner {
                 0
             },
             odometry: p.odometry.unwrap_or(false),
+            chain_rotation_sigma_factor: match p.chain_rotation_sigma {
+                Some(k) if !(k.is_finite() && k >= 0.0) => {
+                    anyhow::bail!("parameter chain_rotation_sigma must be >= 0, got {k}")
+                }
+                Some(k) => k,
+                None => PoseGraphParams::default().chain_rotation_sigma_factor,
+            },
             ..PoseGraphParams::default()
         };
         let matcher = StageMatcher::load(&MatcherParams {
@@ -713,6 +722,17 @@ mod tests {
         // On since session 17, with the odometry chains (README: Alignment).
         assert_eq!(p.pose_graph, Some(true));
         assert_eq!(p.odometry, Some(true));
+        assert_eq!(
+            p.chain_rotation_sigma,
+            Some(PoseGraphParams::default().chain_rotation_sigma_factor)
+        );
+        let mut v = defaults(&ALIGN_MST);
+        v["chain_rotation_sigma"] = (-1.0).into();
+        let bad: AlignParams = serde_json::from_value(v).unwrap();
+        assert_eq!(
+            Aligner::new(bad, Method::Mst).err().map(|e| e.to_string()),
+            Some("parameter chain_rotation_sigma must be >= 0, got -1".into())
+        );
         assert_eq!(
             p.defer_rotation_sigma,
             Some(MstParams::default().defer_rotation_sigma_deg)

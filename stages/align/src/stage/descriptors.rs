@@ -104,7 +104,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 22] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 35] = concat(
+const MST_PARAMS: [ParamDecl; 36] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -184,6 +184,12 @@ const MST_PARAMS: [ParamDecl; 35] = concat(
             ParamType::Bool,
             Some("true"),
             "with pose_graph: also fit to each pair of key frames consecutive in time, measured through the ordinary frames between them (short hops drift slowly where a wide tree edge can be degrees off)",
+        ),
+        ParamDecl::new(
+            "chain_rotation_sigma",
+            ParamType::Float,
+            Some("0.0"),
+            "with odometry: a chain's rotation uncertainty is at least this many times its hops' fitted rotation uncertainties in quadrature (0 = from its translation uncertainty alone; README)",
         ),
     ],
 );
