@@ -565,16 +565,21 @@ pub fn run_scene(
     let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
     let mut available: Vec<u64> = position.keys().copied().collect();
     available.sort_unstable();
+    // Aligns video frame `x` to `y` (bridges and odometry chains are in video frames).
+    let align_frames = |cache: &mut PairCache, matcher: &mut dyn PairMatcher, x: u64, y: u64| match (
+        position.get(&x),
+        position.get(&y),
+    ) {
+        (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
+        _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
+    };
     let odometry = if params.pose_graph.iterations > 0 && params.pose_graph.odometry {
         odometry_constraints(
             &refined,
             &available,
             &params.bridge,
             &params.pose_graph,
-            |x, y| match (position.get(&x), position.get(&y)) {
-                (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
-                _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
-            },
+            |x, y| align_frames(&mut cache, matcher, x, y),
         )
     } else {
         Vec::new()
@@ -603,10 +608,7 @@ pub fn run_scene(
             &available,
             &params.bridge,
             |a, b| 0.5 * (scene.similarity[a * n + b] + scene.similarity[b * n + a]),
-            |x, y| match (position.get(&x), position.get(&y)) {
-                (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
-                _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
-            },
+            |x, y| align_frames(cache, matcher, x, y),
         )
     };
     let bridging = bridge(&mut mst, &mut cache, matcher);
@@ -625,20 +627,14 @@ pub fn run_scene(
     let mut seq_bridged = seq.clone();
     bridge(&mut seq_bridged, &mut cache, matcher);
     let seq_bridged_ate = ate_of(&seq_bridged, &gt);
-    // The pose graph's variant joins the same-frames comparison when it ran.
-    let compared: Vec<&Alignment> = if refined_ate.is_some() {
-        vec![&mst, &seq_bridged, &refined]
-    } else {
-        vec![&mst, &seq_bridged]
+    // Refinement, fusion and the object figures take the poses the stage would output: the
+    // pose graph's when it ran (`align.mst` `pose_graph`), else the tree's. The pose graph's
+    // variant also joins the same-frames comparison then.
+    let (output, output_ate, compared): (&Alignment, _, Vec<&Alignment>) = match refined_ate {
+        Some(ate) => (&refined, Some(ate), vec![&mst, &seq_bridged, &refined]),
+        None => (&mst, mst_ate, vec![&mst, &seq_bridged]),
     };
     let common = ates_on_common(&compared, &gt);
-    // Refinement, fusion and the object figures take the poses the stage would output: the
-    // pose graph's when it ran (`align.mst` `pose_graph`), else the tree's.
-    let output = if refined_ate.is_some() {
-        &refined
-    } else {
-        &mst
-    };
 
     let mut frames: Vec<FrameObjects> = (0..n)
         .map(|i| FrameObjects {
@@ -657,7 +653,7 @@ pub fn run_scene(
     };
     let fusion = fuse_objects(&frames, &params.fusion)?;
     let memory = fusion.to_memory(indices[mst.root], "bench.align");
-    let map_alignment = ate_of(output, &gt).and_then(|_| align_poses(&output.aligned(), &gt).ok());
+    let map_alignment = output_ate.and_then(|_| align_poses(&output.aligned(), &gt).ok());
     let (errors, matched) = match map_alignment {
         Some(gt_from_root) => {
             let gt_from_memory = gt_from_root * fusion.levelling.world_from_root.inverse();

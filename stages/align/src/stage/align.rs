@@ -726,24 +726,28 @@ mod tests {
             p.chain_rotation_sigma,
             Some(PoseGraphParams::default().chain_rotation_sigma_factor)
         );
-        let mut v = defaults(&ALIGN_MST);
-        v["chain_rotation_sigma"] = (-1.0).into();
-        let bad: AlignParams = serde_json::from_value(v).unwrap();
-        assert_eq!(
-            Aligner::new(bad, Method::Mst).err().map(|e| e.to_string()),
-            Some("parameter chain_rotation_sigma must be >= 0, got -1".into())
-        );
         assert_eq!(
             p.defer_rotation_sigma,
             Some(MstParams::default().defer_rotation_sigma_deg)
         );
-        let mut v = defaults(&ALIGN_MST);
-        v["defer_rotation_sigma"] = (-1.0).into();
-        let p: AlignParams = serde_json::from_value(v).unwrap();
-        assert_eq!(
-            Aligner::new(p, Method::Mst).err().map(|e| e.to_string()),
-            Some("parameter defer_rotation_sigma must be >= 0 degrees, got -1".into())
-        );
+        for (key, text) in [
+            (
+                "chain_rotation_sigma",
+                "parameter chain_rotation_sigma must be >= 0, got -1",
+            ),
+            (
+                "defer_rotation_sigma",
+                "parameter defer_rotation_sigma must be >= 0 degrees, got -1",
+            ),
+        ] {
+            let mut v = defaults(&ALIGN_MST);
+            v[key] = (-1.0).into();
+            let bad: AlignParams = serde_json::from_value(v).unwrap();
+            assert_eq!(
+                Aligner::new(bad, Method::Mst).err().map(|e| e.to_string()),
+                Some(text.into())
+            );
+        }
         let mut v = defaults(&ALIGN_MST);
         v["icp_refuse_below"] = (-0.5).into();
         let p: AlignParams = serde_json::from_value(v).unwrap();
