@@ -83,6 +83,37 @@ pub enum BenchCommand {
     Sampler(SamplerArgs),
     /// Viewpoint alignment (MST vs sequential), refinement and fusion on rendered scenes.
     Align(Box<AlignArgs>),
+    /// A graph on a real walk (scene directory with gt/poses.json), scored against its
+    /// ground-truth poses and reference objects.
+    Real(RealArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RealArgs {
+    /// The walk: a scene directory with gt/poses.json.
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// The graph to run.
+    #[arg(long, default_value = "graphs/real.toml")]
+    pub graph: PathBuf,
+    /// Override a parameter: NODE.PARAM=VALUE.
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    /// Reference objects measured from the walk (e.g. data/real-reference/office/objects.json).
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+    /// The question the graph is asked.
+    #[arg(long, default_value = "How many chair(s) are in this room?")]
+    pub query: String,
+    /// Output folder of the run (default: a temporary folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stop the graph and fail after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub timeout: Option<u64>,
+    /// Print JSON (the only format).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -280,6 +311,10 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 serde_json::to_string(&r).map_err(|e| Exit::failure(e.to_string()))?
             );
             Ok(())
+        }
+        BenchCommand::Real(a) => {
+            let _ = a.json;
+            crate::bench_real::bench_real(&a)
         }
         BenchCommand::Align(a) => {
             let _ = a.json;

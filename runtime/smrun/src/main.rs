@@ -1,8 +1,10 @@
 //! `smrun`: validate, draw and run SpatialMind graphs, plus the project's tools
 //! (benchmarks, scene rendering, evaluation, asking a saved memory).
 
+mod bench_real;
 mod cli;
 mod eval;
+mod real;
 mod registry;
 mod run;
 mod tools;

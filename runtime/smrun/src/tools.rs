@@ -19,6 +19,22 @@ pub fn data_dir() -> PathBuf {
 pub enum SceneCommand {
     /// Render a room layout into a scene directory with full ground truth and questions.
     Render(RenderArgs),
+    /// Write every n-th frame of a scene as a new scene (the same walk at a lower frame
+    /// rate, renumbered, with its fps in camera.json).
+    Resample(ResampleArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ResampleArgs {
+    /// The scene directory to read.
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Keep every this many frames (3 turns 30 fps into 10).
+    #[arg(long)]
+    pub every: usize,
+    /// The scene directory to write.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -67,8 +83,22 @@ fn usage(e: impl std::fmt::Display) -> Exit {
     Exit::usage(e.to_string())
 }
 
+fn resample(a: &ResampleArgs) -> Result<(), Exit> {
+    if a.every == 0 {
+        return Err(usage("--every must be >= 1"));
+    }
+    let scene = sm_scene::SceneDir::open(&a.input).map_err(usage)?;
+    let r = sm_scene::resample::resample(&scene, a.every, &a.out)
+        .map_err(|e| Exit::failure(e.to_string()))?;
+    println!("{}: {} frames at {} fps", a.out.display(), r.frames, r.fps);
+    Ok(())
+}
+
 pub fn scene(cmd: SceneCommand) -> Result<(), Exit> {
-    let SceneCommand::Render(a) = cmd;
+    let a = match cmd {
+        SceneCommand::Render(a) => a,
+        SceneCommand::Resample(a) => return resample(&a),
+    };
     let mut jobs: Vec<(String, sm_memory::Memory, String)> = Vec::new();
     if a.random {
         let layout = sm_scene::random_layout(a.seed);

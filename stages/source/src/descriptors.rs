@@ -36,7 +36,7 @@ pub const SCENE: StageDescriptor = StageDescriptor {
             "fps",
             ParamType::Float,
             Some("0.0"),
-            "frame rate of the recording, for timestamps (0 = the scene's gt/scene.json, else 30)",
+            "frame rate of the recording, for timestamps (0 = camera.json's fps, else gt/scene.json's, else the median step of gt/poses.json's timestamps, else 30)",
         ),
     ],
 };

@@ -47,12 +47,9 @@ impl Stage for SceneSource {
             p.fps
         } else {
             scene
-                .info()
-                .ok()
-                .flatten()
-                .map(|i| i.fps)
-                .filter(|f| *f > 0.0)
-                .unwrap_or(30.0)
+                .fps()
+                .with_context(|| format!("scene {}", p.path.display()))?
+                .0
         };
         let mut indices: Vec<usize> = (0..scene.len()).step_by(p.stride as usize).collect();
         if p.max_frames > 0 {

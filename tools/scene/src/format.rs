@@ -17,10 +17,18 @@ pub struct Camera {
     /// `gt/depth/` PNG value per metre; defaults to [`DEFAULT_GT_DEPTH_SCALE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gt_depth_scale: Option<f64>,
+    /// Frames per second of the recording. Stages count time in seconds (bridge reach,
+    /// windows), so the same walk at another frame rate behaves the same; without it the
+    /// rate comes from `gt/scene.json`, then `gt/poses.json`'s timestamps, else 30.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fps: Option<f64>,
 }
 
 /// `gt/depth` stores metres * 4000 (0.25 mm steps, up to 16.38 m).
 pub const DEFAULT_GT_DEPTH_SCALE: f64 = 4000.0;
+
+/// Frame rate of a scene that states none and has no timestamps.
+pub const DEFAULT_FPS: f64 = 30.0;
 
 impl Camera {
     /// The pinhole intrinsics, as the stages exchange them.
@@ -48,6 +56,7 @@ impl Camera {
             height,
             depth_scale: Some(5000.0),
             gt_depth_scale: Some(DEFAULT_GT_DEPTH_SCALE),
+            fps: None,
         }
     }
 }

@@ -17,6 +17,7 @@ pub mod questions;
 pub mod raster;
 pub mod reader;
 pub mod render;
+pub mod resample;
 pub mod score;
 pub mod sensor;
 pub mod texture;

@@ -10,7 +10,7 @@ use sm_memory::Memory;
 use crate::error::{invalid, io_err, Result, SceneError};
 use crate::format::{
     Camera, FramePose, GtObject, ObjectsFile, PosesFile, Question, SceneInfo, VisibilityFile,
-    DEFAULT_GT_DEPTH_SCALE,
+    DEFAULT_FPS, DEFAULT_GT_DEPTH_SCALE,
 };
 
 /// An opened scene directory. Only `camera.json` and the frame list are read by
@@ -194,6 +194,30 @@ impl SceneDir {
         read_optional_json(&self.root.join("gt/scene.json"))
     }
 
+    /// Frames per second and where the figure came from: `camera.json`'s `fps`, the
+    /// renderer's `gt/scene.json`, the median step of `gt/poses.json`'s timestamps, else
+    /// 30 (`"default"`).
+    pub fn fps(&self) -> Result<(f64, &'static str)> {
+        if let Some(f) = self.camera.fps {
+            return Ok((f, "camera.json"));
+        }
+        if let Some(f) = self.info()?.map(|i| i.fps).filter(|f| *f > 0.0) {
+            return Ok((f, "gt/scene.json"));
+        }
+        if let Some(poses) = self.poses()? {
+            let mut steps: Vec<f64> = poses
+                .windows(2)
+                .map(|w| w[1].timestamp_s - w[0].timestamp_s)
+                .filter(|d| d.is_finite() && *d > 0.0)
+                .collect();
+            steps.sort_by(f64::total_cmp);
+            if let Some(step) = steps.get(steps.len() / 2) {
+                return Ok((1.0 / step, "gt/poses.json"));
+            }
+        }
+        Ok((DEFAULT_FPS, "default"))
+    }
+
     /// `gt/memory.json` when present.
     pub fn gt_memory(&self) -> Result<Option<Memory>> {
         read_optional_json(&self.root.join("gt/memory.json"))
@@ -280,6 +304,7 @@ fn validate_camera(c: &Camera, path: &Path) -> Result<()> {
     for (name, v) in [
         ("depth_scale", c.depth_scale),
         ("gt_depth_scale", c.gt_depth_scale),
+        ("fps", c.fps),
     ] {
         if let Some(v) = v {
             if !(v.is_finite() && v > 0.0) {

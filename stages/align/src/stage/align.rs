@@ -11,7 +11,7 @@ use anyhow::Context;
 use serde::Deserialize;
 use serde_json::json;
 use sm_graph::NodeConfig;
-use sm_messages::{CameraIntrinsics, Detections, Grounding, KeyFrames, Similarity};
+use sm_messages::{CameraIntrinsics, Detections, Frame, Grounding, KeyFrames, Similarity};
 use sm_runtime::{recv_any, InputPort, Stage, StageContext};
 
 use super::held::{depth_header, depth_view, rgb_image, Held};
@@ -60,7 +60,7 @@ pub struct AlignParams {
     /// `align.mst` only.
     pub defer_rotation_sigma: Option<f64>,
     /// `align.mst` only.
-    pub bridge_gap: Option<i64>,
+    pub bridge_gap_s: Option<f64>,
     /// `align.mst` only.
     pub bridge_verify_hops: Option<bool>,
     /// `align.mst` only.
@@ -94,6 +94,9 @@ struct Aligner {
     pair: PairParams,
     mst: MstParams,
     bridge: BridgeParams,
+    /// How far in time a bridge (and an odometry chain) may reach; turned into
+    /// `bridge.max_gap_frames` at the video's frame rate once the frames arrive.
+    bridge_gap_s: f64,
     view_check: ViewCheckParams,
     /// Tree edges the view check may refuse before the tree is kept as it is.
     view_check_rounds: usize,
@@ -217,10 +220,13 @@ impl Aligner {
             defer_rotation_sigma_deg,
             ..MstParams::default()
         };
-        let bridge = match p.bridge_gap {
-            Some(v) => BridgeParams {
-                max_gap_frames: u64::try_from(v)
-                    .map_err(|_| anyhow::anyhow!("parameter bridge_gap must be >= 0, got {v}"))?,
+        let bridge_gap_s = p.bridge_gap_s.unwrap_or(0.0);
+        anyhow::ensure!(
+            bridge_gap_s.is_finite() && bridge_gap_s >= 0.0,
+            "parameter bridge_gap_s must be >= 0 seconds, got {bridge_gap_s}"
+        );
+        let bridge = match p.bridge_gap_s {
+            Some(_) => BridgeParams {
                 verify_hops: p
                     .bridge_verify_hops
                     .unwrap_or(BridgeParams::default().verify_hops),
@@ -258,6 +264,7 @@ impl Aligner {
             pair,
             mst,
             bridge,
+            bridge_gap_s,
             view_check,
             view_check_rounds,
             pose_graph,
@@ -372,6 +379,44 @@ fn similarity_of(s: &Similarity, frames: &[u64]) -> anyhow::Result<Vec<f64>> {
     Ok(out)
 }
 
+/// `bridge_gap_s`'s default: 40 frames of a rendered walk at its usual 5 fps (one frame
+/// per 20 cm of walking), the reach the bridges were measured with.
+#[cfg(test)]
+const BRIDGE_GAP_S: f64 = 8.0;
+
+/// The video's frame rate from the held frames' timestamps: the median of index steps per
+/// second between consecutive held frames (`None` with fewer than two, or a clock that
+/// does not advance).
+fn frame_rate(frames: &Held) -> anyhow::Result<Option<f64>> {
+    let mut stamps = Vec::new();
+    for i in frames.indices() {
+        if let Some(m) = frames.get(i) {
+            let f: Frame = m.meta().context("decoding a Frame header")?;
+            stamps.push((f.index, f.timestamp_ns));
+        }
+    }
+    Ok(median_rate(&stamps))
+}
+
+/// Frames per second from `(index, timestamp_ns)` pairs in index order.
+pub(crate) fn median_rate(stamps: &[(u64, u64)]) -> Option<f64> {
+    let mut rates: Vec<f64> = stamps
+        .windows(2)
+        .filter(|w| w[1].1 > w[0].1 && w[1].0 > w[0].0)
+        .map(|w| (w[1].0 - w[0].0) as f64 / ((w[1].1 - w[0].1) as f64 * 1e-9))
+        .collect();
+    rates.sort_by(f64::total_cmp);
+    rates.get(rates.len() / 2).copied()
+}
+
+/// A reach in seconds as a number of frames at `fps` (at least one when the reach is on).
+pub(crate) fn gap_frames(seconds: f64, fps: f64) -> u64 {
+    if seconds <= 0.0 {
+        return 0;
+    }
+    ((seconds * fps).round() as u64).max(1)
+}
+
 fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     let mut poses_out = ctx.output("poses")?;
     let mut tree_out = ctx.output("tree")?;
@@ -382,6 +427,15 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         .as_ref()
         .context("no key frames arrived on input `keyframes`")?;
     let targets: BTreeSet<u64> = keyframes.indices.iter().copied().collect();
+    if a.bridge_gap_s > 0.0 {
+        let fps = frame_rate(&g.frames)?;
+        a.bridge.max_gap_frames = fps.map_or(0, |f| gap_frames(a.bridge_gap_s, f));
+        tracing::debug!(
+            "bridges reach {} frames ({} s at {fps:?} fps)",
+            a.bridge.max_gap_frames,
+            a.bridge_gap_s
+        );
+    }
     // Ordinary frames stay held (in shared memory, not copied) until bridging is done.
     if a.bridge.max_gap_frames == 0 {
         g.frames.release_all_but(&targets);
@@ -698,6 +752,30 @@ mod tests {
     use crate::stage::descriptors::{defaults, ALIGN_MST, ALIGN_SEQUENTIAL};
 
     #[test]
+    fn the_bridge_reach_in_seconds_is_the_same_walk_at_any_frame_rate() {
+        let at = |fps: f64| -> Vec<(u64, u64)> {
+            (0..10)
+                .map(|i| (i, (i as f64 / fps * 1e9) as u64))
+                .collect()
+        };
+        for fps in [10.0, 15.0, 30.0] {
+            let rate = median_rate(&at(fps)).unwrap();
+            assert!((rate - fps).abs() < 1e-6, "{rate} vs {fps}");
+            assert_eq!(gap_frames(2.0, rate), (2.0 * fps) as u64);
+        }
+        // A stride of 3 keeps the original indices and timestamps: still 30 fps.
+        let strided: Vec<_> = at(30.0).into_iter().step_by(3).collect();
+        assert!((median_rate(&strided).unwrap() - 30.0).abs() < 1e-6);
+        // A jump between two fragments of a walk does not move the median.
+        let mut jump = at(30.0);
+        jump.push((10, 80_000_000_000));
+        assert!((median_rate(&jump).unwrap() - 30.0).abs() < 1e-6);
+        assert_eq!(median_rate(&at(30.0)[..1]), None);
+        assert_eq!(gap_frames(0.0, 30.0), 0);
+        assert_eq!(gap_frames(0.01, 30.0), 1);
+    }
+
+    #[test]
     fn descriptor_defaults_are_the_library_defaults() {
         for d in [ALIGN_MST, ALIGN_SEQUENTIAL] {
             let p: AlignParams = serde_json::from_value(defaults(&d)).unwrap();
@@ -711,10 +789,7 @@ mod tests {
         }
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_MST)).unwrap();
         assert_eq!(p.min_similarity, Some(-1.0));
-        assert_eq!(
-            p.bridge_gap,
-            Some(BridgeParams::default().max_gap_frames as i64)
-        );
+        assert_eq!(p.bridge_gap_s, Some(BRIDGE_GAP_S));
         assert_eq!(
             p.view_check,
             Some(ViewCheckParams::default().pairs_per_edge as i64)
@@ -774,7 +849,7 @@ mod tests {
         }
         let p: AlignParams = serde_json::from_value(defaults(&ALIGN_SEQUENTIAL)).unwrap();
         assert_eq!(p.min_similarity, None);
-        assert_eq!(p.bridge_gap, None);
+        assert_eq!(p.bridge_gap_s, None);
         assert_eq!(p.view_check, None);
         assert_eq!(p.pose_graph, None);
         assert_eq!(p.odometry, None);

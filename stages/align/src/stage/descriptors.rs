@@ -132,10 +132,10 @@ const MST_PARAMS: [ParamDecl; 36] = concat(
             "a pair whose inliers leave its rotation more uncertain than this (predicted standard deviation, degrees) joins the tree only after every more certain pair, so it connects what nothing else does but does not replace a better supported path (0 = off, the paper's order)",
         ),
         ParamDecl::new(
-            "bridge_gap",
-            ParamType::Int,
-            Some("40"),
-            "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many frames away (0 = off, the paper's tree)",
+            "bridge_gap_s",
+            ParamType::Float,
+            Some("8.0"),
+            "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many seconds away; the odometry chains reach as far (0 = off, the paper's tree)",
         ),
         ParamDecl::new(
             "bridge_verify_hops",

@@ -8,6 +8,12 @@
 //! [--border-weight W]`: the depth-cluster masks of the
 //! ground-truth instance boxes (detect.oracle's boxes; ORACLE boxes, model-free masks) against
 //! the instance images, with and without the background planes.
+//! `perceive-bench real-boxes [--data DIR] [--detectors centernet,nanodet]`: the model
+//! detectors on real ScanNet frames, scored against the scene's 3D boxes projected into each
+//! frame (recall at IoU 0.5 and 0.3 per COCO class, unmatched detections), at the stage's
+//! default score threshold and at 0.1; one JSON object. `DIR` holds `scannet0000/` (or is
+//! it); default `SM_REAL_DATA`, else `../shared/data/real` from the workspace root. No depth
+//! is used, so occluded boxes still count as visible.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -17,6 +23,7 @@ use serde_json::json;
 use sm_perceive::depth::depth_from_u16;
 use sm_perceive::depth::{DepthMap, OutputKind};
 use sm_perceive::detect::oracle_instances;
+use sm_perceive::detect::real_boxes::{self, ClassRecall, RealBoxes, VisibilityRule};
 use sm_perceive::detect::{load_detector, DetectConfig};
 use sm_perceive::embed::Embedder;
 use sm_perceive::matching::{bench_match, XFeat, XFeatConfig};
@@ -357,6 +364,107 @@ fn bench_masks(scenes: &[PathBuf], step: usize, base: &MaskParams) -> Result<()>
     Ok(())
 }
 
+/// Rounds for printing: three decimals are well inside what three frames can resolve.
+fn round3(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+fn recall_json(c: &ClassRecall) -> serde_json::Value {
+    json!({
+        "gt": c.gt,
+        "recall_iou50": c.recall_iou50().map(round3),
+        "recall_iou30": c.recall_iou30().map(round3),
+    })
+}
+
+/// The low score threshold every detector also runs at, after the stage's default: what a
+/// looser setting would add.
+const LOW_THRESHOLD: f32 = 0.1;
+
+/// `perceive-bench real-boxes`: see the module doc.
+fn bench_real_boxes(data: &Path, detectors: &[String]) -> Result<serde_json::Value> {
+    let dir = real_boxes::scene_dir(data);
+    let rule = VisibilityRule::default();
+    let scene = RealBoxes::load(&dir, &rule)
+        .with_context(|| format!("loading the real frames at {}", dir.display()))?;
+    let frame_name = |f: usize| {
+        scene
+            .annotations
+            .frames
+            .get(f)
+            .map_or_else(|| f.to_string(), |fr| fr.image.clone())
+    };
+    let default_threshold = DetectConfig::default().score_threshold;
+    let mut runs = Vec::new();
+    for name in detectors {
+        let kind = if name.starts_with("detect.") {
+            name.clone()
+        } else {
+            format!("detect.{name}")
+        };
+        for threshold in [default_threshold, LOW_THRESHOLD] {
+            let mut detector = load_detector(
+                &kind,
+                DetectConfig {
+                    score_threshold: threshold,
+                    ..DetectConfig::default()
+                },
+            )
+            .with_context(|| format!("loading {kind}"))?;
+            // The first call pays for session warm-up; time the second.
+            scene
+                .detect(detector.as_mut())
+                .with_context(|| format!("{kind}: warm-up"))?;
+            let start = Instant::now();
+            let detections = scene
+                .detect(detector.as_mut())
+                .with_context(|| format!("{kind}: detecting"))?;
+            let ms = start.elapsed().as_secs_f64() * 1000.0 / scene.images.len().max(1) as f64;
+            let report = scene.score(&detections)?;
+            runs.push(json!({
+                "kind": kind,
+                "threshold": round3(f64::from(threshold)),
+                "per_class": report
+                    .per_class
+                    .iter()
+                    .map(|(c, r)| (c.clone(), recall_json(r)))
+                    .collect::<serde_json::Map<_, _>>(),
+                "recall_iou50": report.recall_iou50().map(round3),
+                "recall_iou30": report.recall_iou30().map(round3),
+                "annotated_class_detections": report.annotated_class_detections,
+                "unmatched_detections": report.unmatched_detections,
+                "ignored_detections": report.ignored_detections,
+                "unannotated_class_detections": report.unannotated_class_detections,
+                "hits_iou30": report.hits.iter().map(|h| json!({
+                    "frame": frame_name(h.frame),
+                    "object": h.object,
+                    "label": h.label,
+                    "iou": round3(f64::from(h.iou)),
+                    "score": round3(f64::from(h.score)),
+                })).collect::<Vec<_>>(),
+                "ms_per_frame": (ms * 100.0).round() / 100.0,
+            }));
+        }
+    }
+    Ok(json!({
+        "bench": "real-boxes",
+        "data": dir.display().to_string(),
+        "frames": scene.images.len(),
+        "gt_boxes": scene.scored_boxes(),
+        "gt_boxes_per_frame_all_labels": scene.kept_per_frame(),
+        "visibility": {
+            "near_m": rule.near_m,
+            "min_visible_fraction": rule.min_visible_fraction,
+            "min_area_px": rule.min_area_px,
+            "centre_in_image": true,
+        },
+        "note": "no depth: occlusion not tested (a hidden box in view still counts); GT 2D boxes are projections of world-axis-aligned 3D boxes (looser than drawn boxes, hence IoU 0.3 too); unmatched_detections counts detections of annotated COCO classes matching no kept box at IoU 0.3 and no partly visible (dropped) box of their class; detections of classes the scene does not annotate (chairs are visible but unannotated) are listed, not judged",
+        "detectors": runs,
+        "skipped_labels": real_boxes::skipped_labels(&scene.annotations),
+        "skipped_visible": scene.skipped_visible(),
+    }))
+}
+
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let runs: usize = parsed(&args, "--runs")?.unwrap_or(10);
@@ -405,7 +513,18 @@ fn main() -> Result<()> {
             }
             bench_masks(&scenes, step.max(1), &base)?;
         }
-        _ => bail!("usage: perceive-bench all|model NAME|masks --scenes DIR...|match --left L --right R [--disparity D.npz] [--runs N] [--batch B]"),
+        Some("real-boxes") => {
+            let data = arg(&args, "--data").map_or_else(real_boxes::default_data_root, PathBuf::from);
+            let detectors: Vec<String> = arg(&args, "--detectors")
+                .unwrap_or_else(|| String::from("centernet,nanodet"))
+                .split(',')
+                .filter(|s| !s.is_empty())
+                .map(str::to_string)
+                .collect();
+            anyhow::ensure!(!detectors.is_empty(), "--detectors: expected e.g. centernet,nanodet");
+            println!("{}", bench_real_boxes(&data, &detectors)?);
+        }
+        _ => bail!("usage: perceive-bench all|model NAME|masks --scenes DIR...|match --left L --right R [--disparity D.npz]|real-boxes [--data DIR] [--detectors centernet,nanodet] [--runs N] [--batch B]"),
     }
     Ok(())
 }

@@ -1,11 +1,13 @@
 //! Object detectors. Every backend turns a batch of frames into per-frame
 //! [`sm_messages::Detection`]s with boxes in original pixels, so the stage can swap
 //! backends by name (`detect.centernet`, `detect.nanodet`, `detect.oracle`).
+//! [`real_boxes`] measures the model detectors on real frames against projected 3D boxes.
 
 mod centernet;
 mod nanodet;
 mod nms;
 mod oracle;
+pub mod real_boxes;
 
 pub use centernet::CenterNet;
 pub use nanodet::NanoDet;

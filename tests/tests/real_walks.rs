@@ -1,0 +1,162 @@
+//! Real walks as real processes: `smrun bench real` runs `graphs/real.toml` (CenterNet,
+//! sensor depth, XFeat, MobileNetV2; no oracle) on the real office walk and its figures are
+//! checked against the walk's ground-truth poses and the reference objects measured from
+//! its fused depth (`data/real-reference/office/objects.json`).
+//!
+//! The walk is research data the project may not redistribute: it is read from
+//! `SM_REAL_DATA` (the folder holding `office/`), else `../shared/data/real`. Without it
+//! the tests say so and pass; CI (`.ci/run`) refuses to start without it.
+
+mod common;
+
+use std::path::PathBuf;
+
+use common::*;
+
+fn real_data() -> Option<PathBuf> {
+    let root = std::env::var_os("SM_REAL_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared/data/real"));
+    if root.join("office/gt/poses.json").is_file() {
+        Some(root)
+    } else {
+        eprintln!(
+            "skipped: real data not found at {} (set SM_REAL_DATA)",
+            root.display()
+        );
+        None
+    }
+}
+
+fn bench_real(scene: &std::path::Path, extra: &[&str]) -> serde_json::Value {
+    let scene = scene.display().to_string();
+    let mut args = vec![
+        "bench",
+        "real",
+        "--scene",
+        &scene,
+        "--reference",
+        "data/real-reference/office/objects.json",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let o = run(&args);
+    assert!(o.status.success(), "smrun bench real failed:\n{}", text(&o));
+    serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("bench real printed no JSON ({e}):\n{}", text(&o)))
+}
+
+fn reference_score<'a>(report: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    report["reference"]["objects"]
+        .as_array()
+        .and_then(|a| a.iter().find(|o| o["name"] == name))
+        .unwrap_or_else(|| panic!("no reference object {name} in {report}"))
+}
+
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// Labels of the memory's objects, sorted.
+fn labels(report: &serde_json::Value) -> Vec<String> {
+    let mut l: Vec<String> = report["objects"]
+        .as_array()
+        .expect("objects")
+        .iter()
+        .map(|o| o["label"].as_str().unwrap_or_default().to_string())
+        .collect();
+    l.sort();
+    l
+}
+
+/// The office with the real detector: the fragment that holds the root aligns whole and
+/// within 5 cm of the ground-truth trajectory, the floor is found and lies on the
+/// reference floor, and the one chair the detector sees whole is measured right.
+#[test]
+fn office_rgbd_with_the_real_detector_against_ground_truth() {
+    let Some(data) = real_data() else { return };
+    let r = bench_real(&data.join("office"), &[]);
+    assert_eq!(r["provenance"], "pipeline", "no oracle may contribute: {r}");
+    let root = r["fragments"]
+        .as_array()
+        .and_then(|a| a.iter().find(|f| f["contains_root"] == true))
+        .unwrap_or_else(|| panic!("no fragment holds the root: {r}"));
+    let share = f(&root["aligned"]) / f(&root["keyframes"]);
+    assert!(share >= 0.9, "root fragment aligned {share}: {r}");
+    assert!(f(&r["ate_mean_m"]) <= 0.05, "ATE {}", r["ate_mean_m"]);
+    assert_eq!(r["floor_found"], true, "{r}");
+    let floor = &r["reference"]["floor"];
+    assert!(f(&floor["height_max_abs_m"]) <= 0.05, "floor {floor}");
+    assert!(f(&floor["tilt_deg"]) <= 2.0, "floor {floor}");
+    let chair = reference_score(&r, "chair_1");
+    assert_eq!(chair["found"], 1, "{chair}");
+    assert!(f(&chair["longest_side_rel_err"]).abs() <= 0.2, "{chair}");
+    assert!(f(&chair["centre_err_m"]) <= 0.15, "{chair}");
+}
+
+/// The same walk at 30, 15 and 10 fps (every frame, every 2nd, every 3rd, renumbered with
+/// the rate in camera.json): the root's fragment aligns the same share of its key frames
+/// (within one frame) and the memory holds the same objects, of the same sizes.
+#[test]
+fn office_at_30_15_and_10_fps_builds_the_same_memory() {
+    let Some(data) = real_data() else { return };
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let mut reports = vec![bench_real(&data.join("office"), &[])];
+    for every in ["2", "3"] {
+        let scene = tmp.path().join(format!("every{every}"));
+        let out = scene.display().to_string();
+        let office = data.join("office").display().to_string();
+        let o = run(&[
+            "scene", "resample", "--input", &office, "--every", every, "--out", &out,
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        reports.push(bench_real(&scene, &[]));
+    }
+    let root_missing = |r: &serde_json::Value| -> f64 {
+        let root = r["fragments"]
+            .as_array()
+            .and_then(|a| a.iter().find(|f| f["contains_root"] == true))
+            .unwrap_or_else(|| panic!("no fragment holds the root: {r}"));
+        f(&root["keyframes"]) - f(&root["aligned"])
+    };
+    let base = &reports[0];
+    for r in &reports[1..] {
+        assert!(
+            (root_missing(r) - root_missing(base)).abs() <= 1.0,
+            "unaligned key frames of the root's fragment differ:\n{base}\n{r}"
+        );
+        assert_eq!(labels(r), labels(base), "{base}\n{r}");
+        for name in ["chair_1", "chair_2", "chair_3"] {
+            let (a, b) = (reference_score(base, name), reference_score(r, name));
+            assert_eq!(a["found"], b["found"], "{name}: {a} vs {b}");
+            if a["found"] != 0 {
+                let d = f(&a["longest_side_rel_err"]) - f(&b["longest_side_rel_err"]);
+                assert!(d.abs() <= 0.1, "{name}: {a} vs {b}");
+            }
+        }
+    }
+}
+
+/// A walk without ground-truth poses cannot be scored: a usage error naming the folder,
+/// before anything starts.
+#[test]
+fn bench_real_refuses_a_walk_without_poses() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let scene = tmp.path().join("walk");
+    std::fs::create_dir_all(scene.join("frames")).expect("frames/");
+    std::fs::write(
+        scene.join("camera.json"),
+        r#"{"fx": 500, "fy": 500, "cx": 3.5, "cy": 2.5, "width": 8, "height": 6}"#,
+    )
+    .expect("camera.json");
+    image::RgbImage::new(8, 6)
+        .save(scene.join("frames/000000.png"))
+        .expect("frame");
+    let dir = scene.display().to_string();
+    let o = run(&["bench", "real", "--scene", &dir, "--json"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim(),
+        format!("error: {dir}: no gt/poses.json (a real walk needs its ground-truth poses)")
+    );
+}
