@@ -172,7 +172,9 @@ fn score_run(
         (Some(_), None) => Some(json!({ "error": "no aligned frame: no fit" })),
         _ => None,
     };
+    let command: Vec<String> = std::env::args().collect();
     Ok(json!({
+        "command": command.join(" "),
         "scene": args.scene,
         "graph": args.graph,
         "provenance": memory.provenance,

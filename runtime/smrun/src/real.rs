@@ -108,7 +108,7 @@ pub fn error_stats(errors: &[f64]) -> Option<ErrorStats> {
     let mut sorted = errors.to_vec();
     sorted.sort_by(f64::total_cmp);
     let mid = sorted.len() / 2;
-    let median = if sorted.len() % 2 == 0 {
+    let median = if sorted.len().is_multiple_of(2) {
         0.5 * (sorted[mid - 1] + sorted[mid])
     } else {
         sorted[mid]
