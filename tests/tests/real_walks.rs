@@ -160,3 +160,39 @@ fn bench_real_refuses_a_walk_without_poses() {
         format!("error: {dir}: no gt/poses.json (a real walk needs its ground-truth poses)")
     );
 }
+
+/// Resampling needs a positive step, and a reference file that does not parse is named.
+#[test]
+fn resample_and_reference_errors_name_what_is_wrong() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("out").display().to_string();
+    let o = run(&[
+        "scene", "resample", "--input", "graphs", "--every", "0", "--out", &out,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim(),
+        "error: --every must be >= 1"
+    );
+    let Some(data) = real_data() else { return };
+    let bad = tmp.path().join("objects.json");
+    std::fs::write(&bad, "{\"objects\": []}").expect("write");
+    let (scene, reference) = (
+        data.join("office").display().to_string(),
+        bad.display().to_string(),
+    );
+    let o = run(&[
+        "bench",
+        "real",
+        "--scene",
+        &scene,
+        "--reference",
+        &reference,
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim(),
+        format!("error: {reference}: missing field `reference_from_world` at line 1 column 15")
+    );
+}
