@@ -124,7 +124,11 @@ fn score_run(
     let est = memory_poses(out, &memory)?;
     let keys = key_frames(out)?;
     let objects_report: Value = read_json(&out.join("objects.json"))?;
-    let up_source = objects_report["up_source"].as_str().unwrap_or("unknown");
+    let up_source = memory
+        .up_source
+        .as_deref()
+        .or(objects_report["up_source"].as_str())
+        .unwrap_or("unknown");
     let fit = trajectory_error(&est, gt);
     let errors: Vec<f64> = fit
         .as_ref()

@@ -680,6 +680,7 @@ impl Fusion {
             world_from_root_camera: Some(to_mat4(&self.levelling.world_from_root)),
             objects,
             room,
+            up_source: Some(self.levelling.source.to_string()),
         }
     }
 }

@@ -69,7 +69,8 @@ pub struct Levelling {
     pub world_from_root: Isometry3<f64>,
     /// Unit up vector in root-camera coordinates.
     pub up_in_root: Vector3<f64>,
-    /// `"floor_plane"`, `"camera_mean"` or `"given"`.
+    /// `"floor_plane"`, `"lowest_points"` (no floor plane fitted), `"camera_mean"` (no depth
+    /// points) or `"given"`.
     pub source: &'static str,
     /// Area of the observed floor (10 cm cells), when a floor was fitted.
     pub floor_area_m2: Option<f64>,
@@ -304,6 +305,21 @@ pub fn levelling_transform(
     ))
 }
 
+/// Share of the depth points below the height that becomes z = 0 when no floor plane fits.
+pub const LOWEST_QUANTILE: f64 = 0.01;
+
+/// The height (along `up`) below which `quantile` of the points lie (`None` for fewer
+/// than 30 points, too few to say where the bottom of the scene is).
+pub fn lowest_height(points: &[Point3<f64>], up: &Vector3<f64>, quantile: f64) -> Option<f64> {
+    if points.len() < 30 {
+        return None;
+    }
+    let mut h: Vec<f64> = points.iter().map(|p| up.dot(&p.coords)).collect();
+    h.sort_by(f64::total_cmp);
+    let i = ((quantile.clamp(0.0, 1.0) * (h.len() - 1) as f64).round() as usize).min(h.len() - 1);
+    Some(h[i])
+}
+
 /// Estimates the up axis of the scene and the levelling transform.
 pub fn estimate_levelling(
     frames: &[FrameObjects],
@@ -344,6 +360,23 @@ pub fn estimate_levelling(
     let up_vec = up_vec
         .try_normalize(1e-9)
         .ok_or_else(|| AlignError::InvalidInput("zero up vector".into()))?;
+    if up == UpSource::Auto {
+        // No floor plane: objects still stand on z = 0 if the floor was seen at all, so
+        // z = 0 goes to the lowest depth points (a low quantile, not the minimum, against
+        // stray points); the memory says so in `up_source`.
+        let pts = sample_scene_points(frames, params.stride_px, params.max_depth_m);
+        if let Some(offset) = lowest_height(&pts, &up_vec, LOWEST_QUANTILE) {
+            tracing::info!(
+                "no floor plane found: z = 0 at the lowest depth points, up from the cameras"
+            );
+            return Ok(Levelling {
+                world_from_root: levelling_transform(&up_vec, Some(offset))?,
+                up_in_root: up_vec,
+                source: "lowest_points",
+                floor_area_m2: None,
+            });
+        }
+    }
     Ok(Levelling {
         world_from_root: levelling_transform(&up_vec, None)?,
         up_in_root: up_vec,
@@ -355,6 +388,58 @@ pub fn estimate_levelling(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One camera at the root looking at a 45° ramp (`y + z = 3` in camera coordinates):
+    /// no plane within `max_tilt_deg` of the cameras' up, so no floor.
+    #[test]
+    fn without_a_floor_plane_z_0_goes_to_the_lowest_points_and_says_so() {
+        let (w, h) = (64u32, 48u32);
+        let intrinsics = sm_messages::CameraIntrinsics {
+            fx: 60.0,
+            fy: 60.0,
+            cx: 31.5,
+            cy: 23.5,
+            width: w,
+            height: h,
+        };
+        let depth: Vec<f32> = (0..h)
+            .flat_map(|y| {
+                let v = (y as f64 - intrinsics.cy) / intrinsics.fy;
+                (0..w).map(move |_| (3.0 / (1.0 + v)) as f32)
+            })
+            .collect();
+        let frame = FrameObjects {
+            index: 0,
+            intrinsics,
+            depth: crate::camera::DepthView::new(w, h, &depth).expect("depth"),
+            root_from_camera: Some(Isometry3::identity()),
+            objects: Vec::new(),
+        };
+        let params = FloorParams {
+            stride_px: 2,
+            ..FloorParams::default()
+        };
+        let l = estimate_levelling(std::slice::from_ref(&frame), UpSource::Auto, &params)
+            .expect("levelling");
+        assert_eq!(l.source, "lowest_points");
+        assert!((l.up_in_root - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-9);
+        let pts = sample_scene_points(std::slice::from_ref(&frame), 2, params.max_depth_m);
+        let levelled: Vec<Point3<f64>> = pts.iter().map(|p| l.world_from_root * p).collect();
+        let z0 = lowest_height(&levelled, &Vector3::z(), LOWEST_QUANTILE).expect("points");
+        assert!(z0.abs() < 1e-9, "lowest points at z = {z0}");
+    }
+
+    #[test]
+    fn the_lowest_height_ignores_a_few_stray_points_below() {
+        let up = Vector3::z();
+        let mut pts: Vec<Point3<f64>> = (0..200)
+            .map(|i| Point3::new(i as f64 * 0.01, 0.0, 0.5 + (i % 10) as f64 * 0.1))
+            .collect();
+        // One stray point far below: under the 1 % quantile's reach (2 of 201).
+        pts.push(Point3::new(0.0, 0.0, -3.0));
+        assert_eq!(lowest_height(&pts, &up, LOWEST_QUANTILE), Some(0.5));
+        assert_eq!(lowest_height(&pts[..10], &up, LOWEST_QUANTILE), None);
+    }
 
     #[test]
     fn levelling_maps_up_to_z_and_forward_to_y() {

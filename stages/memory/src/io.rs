@@ -198,6 +198,7 @@ fn from_value_located(value: Value, path: &Path) -> Result<Memory, MemoryError> 
         "world_from_root_camera",
         "objects",
         "room",
+        "up_source",
     ];
     if let Some(k) = map.keys().find(|k| !known.contains(&k.as_str())) {
         return Err(parse_err(k.clone(), "unknown field".into()));
@@ -212,6 +213,7 @@ fn from_value_located(value: Value, path: &Path) -> Result<Memory, MemoryError> 
         &parse_err,
     )?;
     check::<Option<RoomExtent>>(map.get("room"), "room", false, &parse_err)?;
+    check::<Option<String>>(map.get("up_source"), "up_source", false, &parse_err)?;
     match map.get("objects") {
         None => return Err(parse_err("objects".into(), "missing".into())),
         Some(Value::Array(objects)) => {

@@ -47,6 +47,12 @@ pub struct Memory {
     pub objects: Vec<MemoryObject>,
     /// Extent of the observed space.
     pub room: Option<RoomExtent>,
+    /// How the memory was levelled, so a reader knows what z = 0 means: `"floor_plane"` (a
+    /// fitted floor), `"lowest_points"` (no floor plane was found: z = 0 at the lowest depth
+    /// points seen, up from the cameras), `"camera_mean"` (no depth points: z = 0 at the
+    /// root camera), `"given"`; `None` for layouts (ground truth: z = 0 is the floor).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub up_source: Option<String>,
 }
 
 /// One fused object.
@@ -103,6 +109,7 @@ impl Memory {
             world_from_root_camera: None,
             objects: Vec::new(),
             room: None,
+            up_source: None,
         }
     }
 

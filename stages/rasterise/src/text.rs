@@ -53,6 +53,13 @@ pub fn text_block(memory: &Memory) -> String {
         }
         s.push('\n');
     }
+    match memory.up_source.as_deref() {
+        Some("lowest_points") => {
+            s.push_str("floor: not found; z = 0 is the lowest surface seen, heights are rough\n")
+        }
+        Some("camera_mean") => s.push_str("floor: not found; z = 0 is the camera's height\n"),
+        _ => {}
+    }
     if let Some((p, h)) = crate::bev::camera_pose_xy(memory) {
         let _ = writeln!(
             s,
@@ -75,4 +82,21 @@ pub fn legend_block(memory: &Memory) -> String {
         s.push_str("(no objects)\n");
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_memory_levelled_without_a_floor_says_so() {
+        let mut m = Memory::new("pipeline");
+        m.up_source = Some("floor_plane".into());
+        assert!(!text_block(&m).contains("floor:"));
+        m.up_source = Some("lowest_points".into());
+        assert!(text_block(&m)
+            .contains("floor: not found; z = 0 is the lowest surface seen, heights are rough\n"));
+        m.up_source = None;
+        assert!(!text_block(&m).contains("floor:"));
+    }
 }

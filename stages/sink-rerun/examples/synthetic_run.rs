@@ -150,6 +150,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         world_from_root_camera: Some(world_from_root),
         objects: objects.clone(),
         room: None,
+        up_source: None,
     };
     sink.on_memory(&memory)?;
     let (bev, size) = render_bev(&objects);

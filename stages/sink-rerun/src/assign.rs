@@ -135,6 +135,7 @@ mod tests {
             world_from_root_camera: world_from_root,
             objects,
             room: None,
+            up_source: None,
         }
     }
 

@@ -89,6 +89,7 @@ pub fn memory() -> Memory {
             object(2, "dining table", [60, 180, 75], [1.0, 3.0, 0.0]),
         ],
         room: None,
+        up_source: None,
     }
 }
 
