@@ -34,7 +34,9 @@ fn memory_poses(
         Some(m) => from_mat4(m).map_err(|e| Exit::failure(format!("memory.json: {e}")))?,
         None => Isometry3::identity(),
     };
-    let list = poses["poses"].as_array().cloned().unwrap_or_default();
+    let list = poses["poses"]
+        .as_array()
+        .ok_or_else(|| Exit::failure("poses.json: no `poses` array"))?;
     list.iter()
         .map(|p| {
             let frame = p["frame"]
@@ -103,7 +105,13 @@ pub fn bench_real(args: &RealArgs) -> Result<(), Exit> {
         message: format!("{} (log: {}/log.txt)", e.message, out.display()),
     })?;
     let wall_s = started.elapsed().as_secs_f64();
-    let report = score_run(&out, &scene, &gt, reference.as_ref(), args, wall_s)?;
+    let timestamps: Vec<f64> = gt_poses.iter().map(|p| p.timestamp_s).collect();
+    let walk = Walk {
+        scene: &scene,
+        gt: &gt,
+        timestamps: &timestamps,
+    };
+    let report = score_run(&out, &walk, reference.as_ref(), args, wall_s)?;
     println!(
         "{}",
         serde_json::to_string(&report).map_err(|e| Exit::failure(e.to_string()))?
@@ -111,10 +119,17 @@ pub fn bench_real(args: &RealArgs) -> Result<(), Exit> {
     Ok(())
 }
 
+/// The walk a run is scored against.
+struct Walk<'a> {
+    scene: &'a sm_scene::SceneDir,
+    /// `(frame, world_from_camera)` from `gt/poses.json`.
+    gt: &'a [(u64, Isometry3<f64>)],
+    timestamps: &'a [f64],
+}
+
 fn score_run(
     out: &Path,
-    scene: &sm_scene::SceneDir,
-    gt: &[(u64, Isometry3<f64>)],
+    walk: &Walk,
     reference: Option<&ReferenceFile>,
     args: &RealArgs,
     wall_s: f64,
@@ -129,21 +144,13 @@ fn score_run(
         .as_deref()
         .or(objects_report["up_source"].as_str())
         .unwrap_or("unknown");
-    let fit = trajectory_error(&est, gt);
+    let fit = trajectory_error(&est, walk.gt);
     let errors: Vec<f64> = fit
         .as_ref()
         .map(|f| f.per_frame.iter().map(|p| p.1).collect())
         .unwrap_or_default();
     let stats = error_stats(&errors);
-    let timestamps: Vec<f64> = scene
-        .poses()
-        .ok()
-        .flatten()
-        .unwrap_or_default()
-        .iter()
-        .map(|p| p.timestamp_s)
-        .collect();
-    let frags: Vec<Value> = fragments(&timestamps, FRAGMENT_GAP_S)
+    let frags: Vec<Value> = fragments(walk.timestamps, FRAGMENT_GAP_S)
         .into_iter()
         .map(|r| {
             let k = keys.iter().filter(|i| r.contains(i)).count();
@@ -171,7 +178,7 @@ fn score_run(
         .iter()
         .map(|o| json!({ "label": o.label, "size": o.bbox.size, "centre": o.bbox.centre, "yaw": o.bbox.yaw }))
         .collect();
-    let reference_json = match (reference, pose_fit(&est, gt)) {
+    let reference_json = match (reference, pose_fit(&est, walk.gt)) {
         (Some(r), Some(f)) => Some(score_reference(r, f, &memory)?),
         (Some(_), None) => Some(json!({ "error": "no aligned frame: no fit" })),
         _ => None,
@@ -182,7 +189,7 @@ fn score_run(
         "scene": args.scene,
         "graph": args.graph,
         "provenance": memory.provenance,
-        "frames": scene.len(),
+        "frames": walk.scene.len(),
         "keyframes": keys.len(),
         "aligned": est.len(),
         "ate_mean_m": stats.map(|s| s.mean),
