@@ -72,7 +72,7 @@ pub struct PoseGraphParams {
     /// A chain's rotation uncertainty is at least this many times its hops' own (the
     /// largest rotation standard deviation of each hop's fit, in quadrature), beside the
     /// `sigma / lever_m` every pair gets: a chain through one poorly held hop should not tilt
-    /// the frames it joins. 0 = off (the default: measured in the README, not yet taken).
+    /// the frames it joins. 0 = off (the default: measured in docs/RESULTS.md, not yet taken).
     pub chain_rotation_sigma_factor: f64,
 }
 

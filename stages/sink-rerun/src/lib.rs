@@ -8,7 +8,7 @@
 //!   output, and [`LogStats`] counting everything that could not be logged;
 //! - [`SceneSink`]: one `on_*` call per received message; it joins poses, intrinsics,
 //!   per-frame points and the memory into frustums, trees and per-object clouds;
-//! - [`paths`]: the entity paths (table in that module and in the README);
+//! - [`paths`]: the entity paths (table in that module);
 //! - [`stage`]: the `sink.rerun` stage (ports, parameters, `OUT/sink.rerun.json`);
 //! - [`rrd`]: reading a saved recording back through the `rerun` CLI (tests, checks).
 

@@ -794,7 +794,7 @@ mod tests {
             p.view_check,
             Some(ViewCheckParams::default().pairs_per_edge as i64)
         );
-        // On since session 17, with the odometry chains (README: Alignment).
+        // On by default, with the odometry chains (docs/RESULTS.md: alignment).
         assert_eq!(p.pose_graph, Some(true));
         assert_eq!(p.odometry, Some(true));
         assert_eq!(

@@ -78,9 +78,9 @@ const PAIR_PARAMS: [ParamDecl; 17] = [
     ParamDecl::new("fallback_to_all_matches", ParamType::Bool, Some("true"), "retry with all matches when those in boxes do not align the pair"),
     ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches"),
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
-    ParamDecl::new("icp", ParamType::Bool, Some("false"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment; measured in the README)"),
+    ParamDecl::new("icp", ParamType::Bool, Some("false"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment; measured in docs/RESULTS.md)"),
     ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)"),
-    ParamDecl::new("depth_window", ParamType::Int, Some("3"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third against 0: README)"),
+    ParamDecl::new("depth_window", ParamType::Int, Some("3"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third against 0: docs/RESULTS.md)"),
     ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)"),
 ];
 
@@ -189,7 +189,7 @@ const MST_PARAMS: [ParamDecl; 36] = concat(
             "chain_rotation_sigma",
             ParamType::Float,
             Some("0.0"),
-            "with odometry: a chain's rotation uncertainty is at least this many times its hops' fitted rotation uncertainties in quadrature (0 = from its translation uncertainty alone; README)",
+            "with odometry: a chain's rotation uncertainty is at least this many times its hops' fitted rotation uncertainties in quadrature (0 = from its translation uncertainty alone; docs/RESULTS.md)",
         ),
     ],
 );
