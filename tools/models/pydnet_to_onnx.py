@@ -577,6 +577,38 @@ def verify(buf, out_path, frames_dir):
     }
 
 
+MANIFEST_ENTRY = """# Written by tools/models/pydnet_to_onnx.py next to the converted model. The weights are
+# for research use only, so this entry is not in the project's models/manifest.toml:
+# `perceive-bench mono-depth --manifest THIS_FILE` reads it.
+[[model]]
+name = "depth.pydnet"
+file = "{file}"
+sha256 = "{sha256}"
+source = "GitHub FilippoAleotti/mobilePydnet @ 0fc30306, optimized_pydnet++.tflite (sha256 {tflite_sha256}), converted by tools/models/pydnet_to_onnx.py"
+source_version = "0fc30306"
+licence = "code Apache-2.0; weights for research use only"
+description = "PyDNet++ monocular depth, relative (grows with depth, no metric scale)"
+output_kind = "relative_depth"
+inputs = [{{ name = "im0", dtype = "float32", shape = [1, 448, 640, 3] }}]
+outputs = [{{ name = "depth", dtype = "float32", shape = [1, 448, 640, 1] }}]
+[model.preprocessing]
+width = 640
+height = 448
+layout = "nhwc"
+channels = "rgb"
+scale = 0.00392156862745098
+"""
+
+
+def write_manifest(onnx_path, sha256, tflite_sha256):
+    """manifest.toml beside the model, with the one entry that describes it."""
+    path = os.path.join(os.path.dirname(os.path.abspath(onnx_path)), "manifest.toml")
+    with open(path, "w") as f:
+        f.write(MANIFEST_ENTRY.format(file=os.path.basename(onnx_path), sha256=sha256,
+                                      tflite_sha256=tflite_sha256))
+    return path
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tflite", default=DEFAULT_TFLITE, help="input .tflite (default: %(default)s)")
@@ -602,6 +634,7 @@ def main(argv=None):
         "opset": OPSET,
         "ir_version": model.ir_version,
     }
+    result["manifest"] = write_manifest(args.out, result["sha256"], result["tflite_sha256"])
     if args.verify:
         result.update(verify(buf, args.out, args.verify))
     print(json.dumps(result))

@@ -8,6 +8,12 @@
 //! [--border-weight W]`: the depth-cluster masks of the
 //! ground-truth instance boxes (detect.oracle's boxes; ORACLE boxes, model-free masks) against
 //! the instance images, with and without the background planes.
+//! `perceive-bench mono-depth --manifest M --model NAME --scene DIR [--frame-step N]`: a
+//! monocular depth model (e.g. PyDNet++ from `tools/models/pydnet_to_onnx.py`, whose
+//! manifest it writes beside the model) on a scene's frames against its sensor depth,
+//! scaled by the sensor itself (ORACLE scale): per frame (scale and shift fitted to each
+//! frame) and once for the whole walk (one scale and shift fitted to every frame pooled),
+//! AbsRel and δ < 1.25 over sensor pixels up to 10 m.
 //! `perceive-bench real-boxes [--data DIR] [--detectors centernet,nanodet]`: the model
 //! detectors on real ScanNet frames, scored against the scene's 3D boxes projected into each
 //! frame (recall at IoU 0.5 and 0.3 per COCO class, unmatched detections), at the stage's
@@ -381,6 +387,80 @@ fn recall_json(c: &ClassRecall) -> serde_json::Value {
 /// looser setting would add.
 const LOW_THRESHOLD: f32 = 0.1;
 
+/// `perceive-bench mono-depth`: see the module doc.
+fn bench_mono_depth(
+    manifest: &Path,
+    name: &str,
+    scene_dir: &Path,
+    step: usize,
+) -> Result<serde_json::Value> {
+    use sm_perceive::depth::metrics::{depth_scores, fit_affine};
+    use sm_perceive::depth::{align_depth, DepthModel, MetricCue};
+    const MAX_M: f32 = 10.0;
+    let manifest =
+        sm_onnx::Manifest::load(manifest).with_context(|| manifest.display().to_string())?;
+    let mut model = DepthModel::load(&manifest, name, 1)?;
+    let scene = SceneDir::open(scene_dir)?;
+    anyhow::ensure!(
+        scene.has_depth(),
+        "{}: no depth/ to score against",
+        scene_dir.display()
+    );
+    let (mut per_frame, mut maps, mut ms) = (Vec::new(), Vec::new(), Vec::new());
+    for i in (0..scene.len()).step_by(step.max(1)) {
+        let rgb = scene.frame(i)?;
+        let frame = RgbImage::new(rgb.width(), rgb.height(), rgb.into_raw())?;
+        let truth = scene
+            .depth(i)?
+            .with_context(|| format!("frame {i}: no depth"))?;
+        let t0 = Instant::now();
+        let pred = model.predict(&[frame.view()])?.remove(0);
+        ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        let truth_map = sm_perceive::depth::DepthMap {
+            width: pred.width,
+            height: pred.height,
+            values: truth.clone(),
+            kind: OutputKind::Metric,
+        };
+        let (aligned, _) = align_depth(&pred, &MetricCue::Dense(&truth_map))?;
+        per_frame.push(
+            depth_scores(&aligned.values, &truth, MAX_M)
+                .with_context(|| format!("frame {i}: no valid pixel"))?,
+        );
+        maps.push((pred, truth));
+    }
+    // One scale and shift for the whole walk, from every 7th valid pixel of every frame.
+    let pairs: Vec<(f64, f64)> = maps
+        .iter()
+        .flat_map(|(p, t)| p.values.iter().zip(t).step_by(7))
+        .filter(|(_, &t)| t > 0.0 && t <= MAX_M)
+        .map(|(&p, &t)| (p as f64, t as f64))
+        .collect();
+    let (scale, shift) = fit_affine(&pairs).context("no pixel to fit the walk's scale to")?;
+    let walk: Vec<_> = maps
+        .iter()
+        .filter_map(|(p, t)| {
+            let v: Vec<f32> = p
+                .values
+                .iter()
+                .map(|x| (scale * *x as f64 + shift) as f32)
+                .collect();
+            depth_scores(&v, t, MAX_M)
+        })
+        .collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    Ok(json!({
+        "bench": "mono-depth",
+        "model": name,
+        "scene": scene_dir.display().to_string(),
+        "frames": per_frame.len(),
+        "oracle": "scale and shift fitted to the sensor depth",
+        "per_frame_fit": { "abs_rel": mean(&per_frame.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&per_frame.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
+        "walk_fit": { "scale": scale, "shift": shift, "abs_rel": mean(&walk.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&walk.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
+        "ms_per_frame": median(ms),
+    }))
+}
+
 /// `perceive-bench real-boxes`: see the module doc.
 fn bench_real_boxes(data: &Path, detectors: &[String]) -> Result<serde_json::Value> {
     let dir = real_boxes::scene_dir(data);
@@ -513,6 +593,14 @@ fn main() -> Result<()> {
             }
             bench_masks(&scenes, step.max(1), &base)?;
         }
+        Some("mono-depth") => {
+            let usage = "usage: perceive-bench mono-depth --manifest M --model NAME --scene DIR [--frame-step N]";
+            let manifest = arg(&args, "--manifest").context(usage)?;
+            let model = arg(&args, "--model").context(usage)?;
+            let scene = arg(&args, "--scene").context(usage)?;
+            let step: usize = parsed(&args, "--frame-step")?.unwrap_or(10);
+            println!("{}", bench_mono_depth(Path::new(&manifest), &model, Path::new(&scene), step)?);
+        }
         Some("real-boxes") => {
             let data = arg(&args, "--data").map_or_else(real_boxes::default_data_root, PathBuf::from);
             let detectors: Vec<String> = arg(&args, "--detectors")
@@ -524,7 +612,7 @@ fn main() -> Result<()> {
             anyhow::ensure!(!detectors.is_empty(), "--detectors: expected e.g. centernet,nanodet");
             println!("{}", bench_real_boxes(&data, &detectors)?);
         }
-        _ => bail!("usage: perceive-bench all|model NAME|masks --scenes DIR...|match --left L --right R [--disparity D.npz]|real-boxes [--data DIR] [--detectors centernet,nanodet] [--runs N] [--batch B]"),
+        _ => bail!("usage: perceive-bench all|model NAME|masks --scenes DIR...|match --left L --right R [--disparity D.npz]|mono-depth --manifest M --model NAME --scene DIR|real-boxes [--data DIR] [--detectors centernet,nanodet] [--runs N] [--batch B]"),
     }
     Ok(())
 }

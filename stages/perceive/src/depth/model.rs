@@ -1,9 +1,11 @@
-//! `depth.model`: any monocular depth ONNX with the Depth-Anything-V2 signature
-//! `[1,3,H,W] -> [1,H,W]` (518 for the public exports). Input size, normalisation and
-//! whether the output is metric depth, relative depth or relative disparity come from the
-//! model's manifest entry (`output_kind`), so a user's export is a manifest entry away.
+//! `depth.model`: any monocular depth ONNX with one image input, `[b,3,H,W]` (NCHW, the
+//! Depth-Anything-V2 exports at 518) or `[b,H,W,3]` (NHWC, as the manifest's preprocessing
+//! `layout` says; PyDNet++ at 640x448), and one depth plane per image out, `[b,H,W]`,
+//! `[b,H,W,1]` or `[b,1,H,W]`. Input size, normalisation and whether the output is metric
+//! depth, relative depth or relative disparity come from the model's manifest entry
+//! (`output_kind`), so a user's export is a manifest entry away.
 
-use sm_onnx::{resize_plane, ImageRef, Input, Manifest, Model, Preprocessing};
+use sm_onnx::{resize_plane, ImageRef, Input, Layout, Manifest, Model, Preprocessing};
 
 use super::DepthMap;
 use crate::detect::{chunks, fixed_batch, io_names};
@@ -38,6 +40,44 @@ pub struct DepthModel {
     prep: Preprocessing,
     kind: OutputKind,
     batch_size: usize,
+    plane: PlaneShape,
+}
+
+/// Where the plane's height and width sit in the output tensor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PlaneShape {
+    /// `[b,H,W]`
+    Bhw,
+    /// `[b,H,W,1]`
+    Bhw1,
+    /// `[b,1,H,W]`
+    B1hw,
+}
+
+impl PlaneShape {
+    fn of(shape: &[i64]) -> Option<PlaneShape> {
+        match shape {
+            [_, _, _] => Some(PlaneShape::Bhw),
+            [_, _, _, 1] => Some(PlaneShape::Bhw1),
+            [_, 1, _, _] => Some(PlaneShape::B1hw),
+            _ => None,
+        }
+    }
+
+    fn rank(self) -> usize {
+        match self {
+            PlaneShape::Bhw => 3,
+            PlaneShape::Bhw1 | PlaneShape::B1hw => 4,
+        }
+    }
+
+    /// `(height, width)` of an output of this shape.
+    fn size(self, shape: &[usize]) -> (usize, usize) {
+        match self {
+            PlaneShape::Bhw | PlaneShape::Bhw1 => (shape[1], shape[2]),
+            PlaneShape::B1hw => (shape[2], shape[3]),
+        }
+    }
 }
 
 impl DepthModel {
@@ -64,20 +104,25 @@ impl DepthModel {
                 "output_kind `{kind_text}` must be metric, relative_depth or relative_disparity"
             ))
         })?;
+        let channels_at = match prep.layout {
+            Layout::Nchw => 1,
+            Layout::Nhwc => 3,
+        };
         let input_ok = entry.inputs.len() == 1
             && entry.inputs[0].shape.len() == 4
-            && entry.inputs[0].shape[1] == 3;
-        let output_ok = entry.outputs.first().is_some_and(|o| o.shape.len() == 3);
-        if !input_ok || !output_ok {
+            && entry.inputs[0].shape[channels_at] == 3;
+        let plane = entry.outputs.first().and_then(|o| PlaneShape::of(&o.shape));
+        let (true, Some(plane)) = (input_ok, plane) else {
             return Err(fail(String::from(
-                "expected one input [b,3,H,W] and an output [b,H,W]",
+                "expected one input [b,3,H,W] (or [b,H,W,3] with layout nhwc) and an output [b,H,W], [b,H,W,1] or [b,1,H,W]",
             )));
-        }
+        };
         Ok(DepthModel {
             model,
             prep,
             kind,
             batch_size,
+            plane,
         })
     }
 
@@ -101,8 +146,8 @@ impl DepthModel {
                 self.prep.batch_shape(batch.len()),
                 &tensor,
             )])?;
-            let (shape, values) = outputs.f32(&output_name, 3)?;
-            let (oh, ow) = (shape[1], shape[2]);
+            let (shape, values) = outputs.f32(&output_name, self.plane.rank())?;
+            let (oh, ow) = self.plane.size(shape);
             if shape[0] != batch.len() || oh == 0 || ow == 0 {
                 return Err(PerceiveError::Model {
                     model: self.name().to_string(),
