@@ -394,7 +394,9 @@ fn bench_mono_depth(
     scene_dir: &Path,
     step: usize,
 ) -> Result<serde_json::Value> {
-    use sm_perceive::depth::metrics::{depth_scores, fit_affine};
+    use sm_perceive::depth::metrics::{
+        depth_scores, fit_affine, scale_from_known_heights, KNOWN_HEIGHTS_M,
+    };
     use sm_perceive::depth::{align_depth, DepthModel, MetricCue};
     const MAX_M: f32 = 10.0;
     let manifest =
@@ -406,7 +408,10 @@ fn bench_mono_depth(
         "{}: no depth/ to score against",
         scene_dir.display()
     );
+    let mut detector = load_detector("detect.centernet", DetectConfig::default())?;
+    let fy = scene.camera().fy as f32;
     let (mut per_frame, mut maps, mut ms) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut median_fit, mut known) = (Vec::new(), Vec::new());
     for i in (0..scene.len()).step_by(step.max(1)) {
         let rgb = scene.frame(i)?;
         let frame = RgbImage::new(rgb.width(), rgb.height(), rgb.into_raw())?;
@@ -427,6 +432,35 @@ fn bench_mono_depth(
             depth_scores(&aligned.values, &truth, MAX_M)
                 .with_context(|| format!("frame {i}: no valid pixel"))?,
         );
+        let scaled =
+            |s: f64| -> Vec<f32> { pred.values.iter().map(|p| (s * *p as f64) as f32).collect() };
+        // Scale only, from the sensor (an oracle): the median of truth / prediction.
+        let mut r: Vec<f64> = pred
+            .values
+            .iter()
+            .zip(&truth)
+            .filter(|(p, t)| **p > 0.0 && **t > 0.0 && **t <= MAX_M)
+            .map(|(p, t)| f64::from(*t) / f64::from(*p))
+            .collect();
+        r.sort_by(f64::total_cmp);
+        if let Some(s) = r.get(r.len() / 2) {
+            median_fit.extend(depth_scores(&scaled(*s), &truth, MAX_M));
+        }
+        // Scale only, from CenterNet boxes of objects of known height (no sensor).
+        let boxes: Vec<([f32; 4], f32)> = detector
+            .detect(&[frame.view()])?
+            .remove(0)
+            .into_iter()
+            .filter_map(|d| {
+                KNOWN_HEIGHTS_M
+                    .iter()
+                    .find(|(l, _)| *l == d.label)
+                    .map(|(_, h)| (d.bbox, *h))
+            })
+            .collect();
+        if let Some((s, _)) = scale_from_known_heights(&pred, &boxes, fy, 2.0) {
+            known.extend(depth_scores(&scaled(s), &truth, MAX_M));
+        }
         maps.push((pred, truth));
     }
     // One scale and shift for the whole walk, from every 7th valid pixel of every frame.
@@ -454,9 +488,11 @@ fn bench_mono_depth(
         "model": name,
         "scene": scene_dir.display().to_string(),
         "frames": per_frame.len(),
-        "oracle": "scale and shift fitted to the sensor depth",
+        "oracle": "per_frame_fit, walk_fit and per_frame_scale_only take the scale from the sensor depth; known_heights does not",
         "per_frame_fit": { "abs_rel": mean(&per_frame.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&per_frame.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
         "walk_fit": { "scale": scale, "shift": shift, "abs_rel": mean(&walk.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&walk.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
+        "per_frame_scale_only": { "abs_rel": mean(&median_fit.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&median_fit.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
+        "known_heights": { "no_sensor": true, "detector": "detect.centernet", "frames_scaled": known.len(), "abs_rel": mean(&known.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&known.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
         "ms_per_frame": median(ms),
     }))
 }

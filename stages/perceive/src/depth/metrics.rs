@@ -83,3 +83,80 @@ mod tests {
         assert!(fit_affine(&[(1.0, 1.0), (1.0, 2.0)]).is_none());
     }
 }
+
+/// Typical real heights of COCO classes whose height varies little, metres: a prior for
+/// recovering a monocular model's scale without a depth sensor. Tables and chairs follow
+/// office and dining furniture norms (seat-back chairs 0.80–0.90 m, tables 0.72–0.76 m).
+pub const KNOWN_HEIGHTS_M: &[(&str, f32)] = &[
+    ("chair", 0.85),
+    ("couch", 0.85),
+    ("dining table", 0.75),
+    ("toilet", 0.75),
+    ("refrigerator", 1.75),
+    ("person", 1.70),
+];
+
+/// The scale that turns relative depth `pred` into metres in one frame from detections of
+/// objects of known height: each box that does not touch the image border (a cut box is
+/// shorter than its object) gives `z = fy * height / box height` against the median
+/// prediction in the central half of its box; the frame's scale is the median of `z / p`.
+/// Returns the scale and the number of boxes used; `None` without a usable box.
+pub fn scale_from_known_heights(
+    pred: &super::DepthMap,
+    boxes: &[([f32; 4], f32)],
+    fy: f32,
+    border_px: f32,
+) -> Option<(f64, usize)> {
+    let (w, h) = (pred.width as f32, pred.height as f32);
+    let mut ratios: Vec<f64> = boxes
+        .iter()
+        .filter(|(b, height)| {
+            *height > 0.0
+                && b[0] > border_px
+                && b[1] > border_px
+                && b[2] < w - border_px
+                && b[3] < h - border_px
+                && b[3] - b[1] > 8.0
+        })
+        .filter_map(|(b, height)| {
+            let z = f64::from(fy * height / (b[3] - b[1]));
+            let (qw, qh) = ((b[2] - b[0]) / 4.0, (b[3] - b[1]) / 4.0);
+            let mut inside: Vec<f64> = Vec::new();
+            for y in (b[1] + qh) as u32..(b[3] - qh) as u32 {
+                for x in (b[0] + qw) as u32..(b[2] - qw) as u32 {
+                    if let Some(p) = pred.at(x, y).filter(|p| p.is_finite() && *p > 0.0) {
+                        inside.push(f64::from(p));
+                    }
+                }
+            }
+            inside.sort_by(f64::total_cmp);
+            inside.get(inside.len() / 2).map(|p| z / p)
+        })
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let n = ratios.len();
+    ratios.get(n / 2).map(|s| (*s, n))
+}
+
+#[cfg(test)]
+mod known_height_tests {
+    use super::*;
+    use crate::depth::{DepthMap, OutputKind};
+
+    #[test]
+    fn a_whole_box_of_known_height_sets_the_scale_and_a_cut_one_does_not() {
+        // Relative depth 2.0 everywhere; a 0.85 m chair 85 px tall at fy = 200 is 2 m away.
+        let pred = DepthMap {
+            width: 100,
+            height: 100,
+            values: vec![2.0; 100 * 100],
+            kind: OutputKind::RelativeDepth,
+        };
+        let whole = ([20.0, 10.0, 60.0, 95.0], 0.85);
+        let (s, n) = scale_from_known_heights(&pred, &[whole], 200.0, 2.0).unwrap();
+        assert_eq!(n, 1);
+        assert!((s - 1.0).abs() < 1e-6, "{s}");
+        let cut = ([20.0, 0.0, 60.0, 95.0], 0.85);
+        assert!(scale_from_known_heights(&pred, &[cut], 200.0, 2.0).is_none());
+    }
+}
