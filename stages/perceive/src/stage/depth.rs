@@ -13,9 +13,17 @@ use sm_runtime::{OutputOptions, PortOptions, Stage, StageContext};
 
 use super::artefacts::write_jsonl;
 use super::held::{depth_map, rgb_view};
-use super::keyframed::gather;
+use super::keyframed::gather_with;
 use super::service::{batches, positive};
-use crate::depth::{align_depth, DepthModel, MetricCue, OutputKind};
+use crate::depth::metrics::{scale_from_known_heights, KNOWN_HEIGHTS_M};
+use crate::depth::{align_depth, DepthMap, DepthModel, MetricCue, OutputKind};
+
+/// A key frame waiting for its metres: index, its own known-height scale and box count
+/// (`None` without a whole box of a known height), relative depth.
+type Unscaled = (u64, Option<(f64, usize)>, DepthMap);
+
+/// Boxes this close to the image border are cut objects: too short for a height cue.
+const BORDER_PX: f32 = 2.0;
 
 /// Initial size of one depth message (640x480 f32 + meta); grows on demand.
 const DEPTH_BYTES: usize = 640 * 480 * 4 + 4096;
@@ -24,6 +32,7 @@ const DEPTH_BYTES: usize = 640 * 480 * 4 + 4096;
 #[serde(deny_unknown_fields)]
 pub struct DepthParams {
     pub model: String,
+    pub manifest: String,
     pub batch: i64,
     pub max_frames: i64,
 }
@@ -41,7 +50,12 @@ impl Stage for DepthStage {
     fn new(p: DepthParams, _config: &NodeConfig) -> anyhow::Result<Self> {
         let batch = positive("batch", p.batch)?;
         let capacity = positive("max_frames", p.max_frames)?;
-        let manifest = Manifest::discover()?;
+        let manifest = if p.manifest.is_empty() {
+            Manifest::discover()?
+        } else {
+            Manifest::load(std::path::Path::new(&p.manifest))
+                .with_context(|| format!("parameter manifest = {:?}", p.manifest))?
+        };
         let model = DepthModel::load(&manifest, &p.model, batch).with_context(|| {
             format!(
                 "depth.model needs a user-supplied monocular depth ONNX: add a manifest entry \
@@ -73,7 +87,7 @@ impl Stage for DepthStage {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut store = ctx.frame_store_writer("depth")?;
-        let mut g = gather(ctx, Some("depth"))?;
+        let mut g = gather_with(ctx, Some("depth"), true)?;
         anyhow::ensure!(
             g.targets.len() <= self.capacity,
             "{} key frames exceed the output store's capacity (parameter max_frames = {})",
@@ -82,6 +96,7 @@ impl Stage for DepthStage {
         );
         let source = format!("model:{}", self.name);
         let mut log = Vec::with_capacity(g.targets.len());
+        let mut unscaled: Vec<Unscaled> = Vec::new();
         for batch in batches(&g.targets, self.batch) {
             let predictions = {
                 let views = batch
@@ -111,6 +126,12 @@ impl Stage for DepthStage {
                         (map, entry)
                     }
                     Some(_) => anyhow::bail!("the metric cue of frame {i} is not metric depth"),
+                    None if g.camera.is_some() && g.detections.contains_key(&i) => {
+                        // Published once every key frame's scale is known (see below).
+                        unscaled.push((i, known_height_scale(&prediction, &g, i)?, prediction));
+                        g.frames.release(i);
+                        continue;
+                    }
                     None => {
                         if prediction.kind != OutputKind::Metric {
                             tracing::warn!("frame {i}: no metric cue, publishing relative depth");
@@ -129,6 +150,11 @@ impl Stage for DepthStage {
             }
         }
         drop(g);
+        for (i, map, entry) in scale_by_known_heights(unscaled)? {
+            let (meta, bytes) = map.to_message(i, &source);
+            store.publish(i, &meta, bytes.len(), |buf| buf.copy_from_slice(&bytes))?;
+            log.push(entry);
+        }
         let path = write_jsonl(ctx.out_dir(), &format!("{}.depth.jsonl", ctx.id()), &log)?;
         tracing::info!(
             "depth of {} key frames ({source}) -> {}",
@@ -138,4 +164,75 @@ impl Stage for DepthStage {
         store.finish()?;
         Ok(())
     }
+}
+
+/// A key frame's scale from its detections of objects of known height (no depth sensor):
+/// the median over its whole boxes of [`KNOWN_HEIGHTS_M`] classes, with the number of
+/// boxes; `None` when it has no such box.
+fn known_height_scale(
+    prediction: &DepthMap,
+    g: &super::keyframed::Gathered,
+    i: u64,
+) -> anyhow::Result<Option<(f64, usize)>> {
+    anyhow::ensure!(
+        prediction.kind == OutputKind::RelativeDepth,
+        "frame {i}: known-height scaling needs a relative_depth model, not {:?}",
+        prediction.kind
+    );
+    let fy = g.camera.as_ref().map_or(0.0, |c| c.fy as f32);
+    let boxes: Vec<([f32; 4], f32)> = g
+        .detections
+        .get(&i)
+        .map(|d| d.detections.as_slice())
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|d| {
+            KNOWN_HEIGHTS_M
+                .iter()
+                .find(|(l, _)| *l == d.label)
+                .map(|(_, h)| (d.bbox, *h))
+        })
+        .collect();
+    Ok(scale_from_known_heights(prediction, &boxes, fy, BORDER_PX))
+}
+
+/// Metres for every key frame: each by its own known-height scale, and a frame with no
+/// whole box of a known height by the median scale of those with one (the model's scale
+/// drifts between frames, so its own is better where there is one). No frame with a box at
+/// all is an error: there is nothing to take metres from.
+fn scale_by_known_heights(
+    frames: Vec<Unscaled>,
+) -> anyhow::Result<Vec<(u64, DepthMap, serde_json::Value)>> {
+    if frames.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut own: Vec<f64> = frames.iter().filter_map(|f| f.1.map(|s| s.0)).collect();
+    own.sort_by(f64::total_cmp);
+    let Some(&fallback) = own.get(own.len() / 2) else {
+        anyhow::bail!(
+            "no key frame shows a whole object of known height ({}): no metric scale without a depth cue",
+            KNOWN_HEIGHTS_M.iter().map(|(l, _)| *l).collect::<Vec<_>>().join(", ")
+        );
+    };
+    Ok(frames
+        .into_iter()
+        .map(|(i, scale, prediction)| {
+            let (s, boxes) = scale.unwrap_or((fallback, 0));
+            let values = prediction
+                .values
+                .iter()
+                .map(|p| (s * f64::from(*p)) as f32)
+                .collect();
+            let map = DepthMap {
+                values,
+                kind: OutputKind::Metric,
+                ..prediction
+            };
+            let entry = serde_json::json!({
+                "index": i, "aligned": true, "cue": "known_heights", "scale": s,
+                "boxes": boxes, "scale_from": if boxes > 0 { "own boxes" } else { "median of the other key frames" },
+            });
+            (i, map, entry)
+        })
+        .collect())
 }

@@ -281,6 +281,12 @@ pub const DEPTH_MODEL: StageDescriptor = StageDescriptor {
             "Depth",
             "metric cue for relative models (frame store)",
         ),
+        PortDecl::optional(
+            "detections",
+            "Detections",
+            "without a depth cue: each key frame's scale from its whole boxes of objects of known height (chair 0.85 m, dining table 0.75 m, ...; no depth sensor)",
+        ),
+        PortDecl::optional("camera", "Camera", "intrinsics, for the known-height scale"),
     ],
     outputs: &[PortDecl::output(
         "depth",
@@ -293,6 +299,12 @@ pub const DEPTH_MODEL: StageDescriptor = StageDescriptor {
             ParamType::String,
             Some("\"depth.anything_v2\""),
             "manifest entry of the depth model",
+        ),
+        ParamDecl::new(
+            "manifest",
+            ParamType::Path,
+            Some("\"\""),
+            "manifest file holding that entry (\"\" = the project's models/manifest.toml; models that may not be redistributed, e.g. PyDNet++, keep theirs beside the file)",
         ),
         ParamDecl::new("batch", ParamType::Int, Some("1"), "frames per model call"),
         ParamDecl::new(
