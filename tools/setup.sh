@@ -11,6 +11,8 @@ tools/fetch-rerun.sh
 # the SmolLM2-135M GGUF.
 tools/install-llama-deps.sh
 tools/fetch-smollm2.sh
+# graphs/paper-rgb.toml's depth network, converted from weights kept outside the project.
+tools/convert-pydnet.sh
 if [ "${1:-}" != "--fetch-only" ]; then
   cargo build --release --workspace --bins
 fi

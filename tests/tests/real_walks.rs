@@ -196,3 +196,67 @@ fn resample_and_reference_errors_name_what_is_wrong() {
         format!("error: {reference}: missing field `reference_from_world` at line 1 column 15")
     );
 }
+
+/// PyDNet++ converted by `tools/convert-pydnet.sh` (its weights stay outside the project).
+fn pydnet_manifest() -> Option<PathBuf> {
+    let m = repo_root().join(".cache/models/manifest.toml");
+    if m.is_file() {
+        Some(m)
+    } else {
+        eprintln!(
+            "skipped: {} not found (run tools/convert-pydnet.sh with the PyDNet++ weights)",
+            m.display()
+        );
+        None
+    }
+}
+
+/// RGB only: PyDNet++ scaled per frame from CenterNet's boxes of objects of known height,
+/// with no sensor anywhere, is within AbsRel 0.25 of the office's sensor depth.
+#[test]
+fn office_monocular_depth_scaled_without_a_sensor() {
+    let (Some(data), Some(manifest)) = (real_data(), pydnet_manifest()) else {
+        return;
+    };
+    let (m, scene) = (
+        manifest.display().to_string(),
+        data.join("office").display().to_string(),
+    );
+    let o = std::process::Command::new(bin_dir().join("perceive-bench"))
+        .args(["mono-depth", "--manifest", &m, "--model", "depth.pydnet"])
+        .args(["--scene", &scene, "--frame-step", "10"])
+        .output()
+        .expect("start perceive-bench");
+    assert!(o.status.success(), "{}", text(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    let known = &r["known_heights"];
+    assert_eq!(known["no_sensor"], true);
+    assert!(f(&known["frames_scaled"]) >= 6.0, "{r}");
+    assert!(f(&known["abs_rel"]) <= 0.25, "{r}");
+    // The oracle per-frame fit is the floor any recovery can reach.
+    assert!(
+        f(&r["per_frame_fit"]["abs_rel"]) <= f(&known["abs_rel"]),
+        "{r}"
+    );
+}
+
+/// The RGB-only graph on the office: runs end to end with no depth sensor, aligns the key
+/// frames of one fragment whole within 5 cm, and measures the chair it sees whole.
+#[test]
+fn office_rgb_only_graph_without_a_depth_sensor() {
+    let (Some(data), Some(_)) = (real_data(), pydnet_manifest()) else {
+        return;
+    };
+    let r = bench_real(&data.join("office"), &["--graph", "graphs/paper-rgb.toml"]);
+    assert_eq!(r["provenance"], "pipeline", "{r}");
+    let whole = r["fragments"]
+        .as_array()
+        .expect("fragments")
+        .iter()
+        .any(|fr| f(&fr["keyframes"]) > 0.0 && fr["aligned"] == fr["keyframes"]);
+    assert!(whole, "no fragment aligned whole: {r}");
+    assert!(f(&r["ate_mean_m"]) <= 0.05, "{r}");
+    let chair = reference_score(&r, "chair_1");
+    assert_eq!(chair["found"], 1, "{chair}");
+    assert!(f(&chair["longest_side_rel_err"]).abs() <= 0.3, "{chair}");
+}
