@@ -236,3 +236,42 @@ fn scale_by_known_heights(
         })
         .collect())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn relative(v: f32) -> DepthMap {
+        DepthMap {
+            width: 2,
+            height: 1,
+            values: vec![v, 2.0 * v],
+            kind: OutputKind::RelativeDepth,
+        }
+    }
+
+    #[test]
+    fn a_frame_without_a_known_height_takes_the_median_scale_of_the_others() {
+        let frames = vec![
+            (3, Some((2.0, 1)), relative(1.0)),
+            (5, None, relative(1.0)),
+            (7, Some((4.0, 2)), relative(1.0)),
+            (9, Some((3.0, 1)), relative(1.0)),
+        ];
+        let out = scale_by_known_heights(frames).unwrap();
+        let scales: Vec<(u64, f32)> = out.iter().map(|(i, m, _)| (*i, m.values[0])).collect();
+        assert_eq!(scales, vec![(3, 2.0), (5, 3.0), (7, 4.0), (9, 3.0)]);
+        assert!(out.iter().all(|(_, m, _)| m.kind == OutputKind::Metric));
+        assert_eq!(out[1].2["scale_from"], "median of the other key frames");
+    }
+
+    #[test]
+    fn no_frame_with_a_known_height_is_an_error_that_lists_the_classes() {
+        let err = scale_by_known_heights(vec![(0, None, relative(1.0))]).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "no key frame shows a whole object of known height (chair, couch, dining table, toilet, refrigerator, person): no metric scale without a depth cue"
+        );
+        assert!(scale_by_known_heights(Vec::new()).unwrap().is_empty());
+    }
+}
