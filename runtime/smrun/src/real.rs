@@ -34,35 +34,29 @@ pub struct TrajectoryError {
     pub per_frame: Vec<(u64, f64)>,
 }
 
-/// Umeyama without scale over the frames both trajectories have: metric depth fixes the
-/// scale, so a scale fit would hide scale errors. `None` with fewer than 3 such frames
-/// (a rigid fit of two centres leaves the rotation about their line free).
+/// Umeyama without scale over the frames both trajectories have (sm-align's
+/// `camera_centre_ate`): metric depth fixes the scale, so a scale fit would hide scale
+/// errors. `None` with fewer than 3 such frames (a rigid fit of two centres leaves the
+/// rotation about their line free).
 pub fn trajectory_error(
     est: &[(u64, Isometry3<f64>)],
     gt: &[(u64, Isometry3<f64>)],
 ) -> Option<TrajectoryError> {
-    let mut pairs: Vec<(u64, Point3<f64>, Point3<f64>)> = est
-        .iter()
-        .filter_map(|(i, e)| {
-            let g = gt.iter().find(|(j, _)| j == i)?;
-            Some((
-                *i,
-                Point3::from(e.translation.vector),
-                Point3::from(g.1.translation.vector),
-            ))
-        })
-        .collect();
-    pairs.sort_by_key(|p| p.0);
-    if pairs.len() < 3 {
+    let ate = sm_align::camera_centre_ate(est, gt).ok()?;
+    if ate.matched < 3 {
         return None;
     }
-    let a: Vec<Point3<f64>> = pairs.iter().map(|p| p.1).collect();
-    let b: Vec<Point3<f64>> = pairs.iter().map(|p| p.2).collect();
-    let fit = sm_align::kabsch::fit_rigid(&a, &b).ok()?;
-    let per_frame = pairs
+    let gt_by: std::collections::HashMap<u64, &Isometry3<f64>> =
+        gt.iter().map(|(i, t)| (*i, t)).collect();
+    let mut per_frame: Vec<(u64, f64)> = est
         .iter()
-        .map(|(i, e, g)| (*i, (fit.b_from_a * e - g).norm()))
+        .filter_map(|(i, e)| {
+            let g = gt_by.get(i)?;
+            let moved = ate.gt_from_est * Point3::from(e.translation.vector);
+            Some((*i, (moved - Point3::from(g.translation.vector)).norm()))
+        })
         .collect();
+    per_frame.sort_by_key(|p| p.0);
     Some(TrajectoryError { per_frame })
 }
 

@@ -104,15 +104,12 @@ fn link_or_copy(from: &Path, to: &Path) -> Result<()> {
     Ok(())
 }
 
+/// [`crate::writer::write_json`], creating the folder first.
 fn write_json<T: serde::Serialize>(path: &Path, v: &T) -> Result<()> {
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(io_err(parent))?;
     }
-    let text = serde_json::to_vec_pretty(v).map_err(|source| SceneError::Json {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    fs::write(path, text).map_err(io_err(path))
+    crate::writer::write_json(path, v)
 }
 
 #[cfg(test)]

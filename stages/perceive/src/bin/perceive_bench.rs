@@ -395,7 +395,8 @@ fn bench_mono_depth(
     step: usize,
 ) -> Result<serde_json::Value> {
     use sm_perceive::depth::metrics::{
-        depth_scores, fit_affine, scale_from_known_heights, KNOWN_HEIGHTS_M,
+        depth_scores, fit_affine, known_height_boxes, scale_from_known_heights,
+        KNOWN_HEIGHT_BORDER_PX,
     };
     use sm_perceive::depth::{align_depth, DepthModel, MetricCue};
     const MAX_M: f32 = 10.0;
@@ -447,18 +448,8 @@ fn bench_mono_depth(
             median_fit.extend(depth_scores(&scaled(*s), &truth, MAX_M));
         }
         // Scale only, from CenterNet boxes of objects of known height (no sensor).
-        let boxes: Vec<([f32; 4], f32)> = detector
-            .detect(&[frame.view()])?
-            .remove(0)
-            .into_iter()
-            .filter_map(|d| {
-                KNOWN_HEIGHTS_M
-                    .iter()
-                    .find(|(l, _)| *l == d.label)
-                    .map(|(_, h)| (d.bbox, *h))
-            })
-            .collect();
-        if let Some((s, _)) = scale_from_known_heights(&pred, &boxes, fy, 2.0) {
+        let boxes = known_height_boxes(&detector.detect(&[frame.view()])?.remove(0));
+        if let Some((s, _)) = scale_from_known_heights(&pred, &boxes, fy, KNOWN_HEIGHT_BORDER_PX) {
             known.extend(depth_scores(&scaled(s), &truth, MAX_M));
         }
         maps.push((pred, truth));

@@ -96,6 +96,22 @@ pub const KNOWN_HEIGHTS_M: &[(&str, f32)] = &[
     ("person", 1.70),
 ];
 
+/// Boxes this close to the image border are cut objects: too short for a height cue.
+pub const KNOWN_HEIGHT_BORDER_PX: f32 = 2.0;
+
+/// The detections of [`KNOWN_HEIGHTS_M`] classes, each with its class's height.
+pub fn known_height_boxes(detections: &[sm_messages::Detection]) -> Vec<([f32; 4], f32)> {
+    detections
+        .iter()
+        .filter_map(|d| {
+            KNOWN_HEIGHTS_M
+                .iter()
+                .find(|(l, _)| *l == d.label)
+                .map(|(_, h)| (d.bbox, *h))
+        })
+        .collect()
+}
+
 /// The scale that turns relative depth `pred` into metres in one frame from detections of
 /// objects of known height: each box that does not touch the image border (a cut box is
 /// shorter than its object) gives `z = fy * height / box height` against the median

@@ -160,46 +160,36 @@ pub fn skipped_labels(annotations: &Annotations) -> Vec<String> {
     labels.into_iter().map(str::to_string).collect()
 }
 
-/// A pinhole camera in pixels, `(0, 0)` the top-left corner of the top-left pixel.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pinhole {
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    pub width: u32,
-    pub height: u32,
+/// The colour camera: the pipeline's own intrinsics type.
+pub type Pinhole = sm_messages::CameraIntrinsics;
+
+/// Intrinsics from a 4x4 (or 3x3 padded) matrix `[[fx, 0, cx, 0], [0, fy, cy, 0], ...]`.
+pub fn pinhole_from_4x4(k: &[[f64; 4]; 4], width: u32, height: u32) -> Result<Pinhole> {
+    let camera = Pinhole {
+        fx: k[0][0],
+        fy: k[1][1],
+        cx: k[0][2],
+        cy: k[1][2],
+        width,
+        height,
+    };
+    let finite = [camera.fx, camera.fy, camera.cx, camera.cy]
+        .iter()
+        .all(|v| v.is_finite());
+    if !finite || camera.fx <= 0.0 || camera.fy <= 0.0 || width == 0 || height == 0 {
+        return Err(input(format!(
+            "unusable intrinsics {k:?} for a {width}x{height} image"
+        )));
+    }
+    Ok(camera)
 }
 
-impl Pinhole {
-    /// From a 4x4 (or 3x3 padded) intrinsic matrix `[[fx, 0, cx, 0], [0, fy, cy, 0], ...]`.
-    pub fn from_4x4(k: &[[f64; 4]; 4], width: u32, height: u32) -> Result<Pinhole> {
-        let camera = Pinhole {
-            fx: k[0][0],
-            fy: k[1][1],
-            cx: k[0][2],
-            cy: k[1][2],
-            width,
-            height,
-        };
-        let finite = [camera.fx, camera.fy, camera.cx, camera.cy]
-            .iter()
-            .all(|v| v.is_finite());
-        if !finite || camera.fx <= 0.0 || camera.fy <= 0.0 || width == 0 || height == 0 {
-            return Err(input(format!(
-                "unusable intrinsics {k:?} for a {width}x{height} image"
-            )));
-        }
-        Ok(camera)
-    }
-
-    /// Pixel position of a camera-frame point (x right, y down, z forward); `z` must be > 0.
-    pub fn project(&self, p: [f64; 3]) -> [f64; 2] {
-        [
-            self.fx * p[0] / p[2] + self.cx,
-            self.fy * p[1] / p[2] + self.cy,
-        ]
-    }
+/// Pixel position of a camera-frame point (x right, y down, z forward); `z` must be > 0.
+pub fn project(camera: &Pinhole, p: [f64; 3]) -> [f64; 2] {
+    [
+        camera.fx * p[0] / p[2] + camera.cx,
+        camera.fy * p[1] / p[2] + camera.cy,
+    ]
 }
 
 /// A rigid transform `p' = R p + t`.
@@ -351,7 +341,7 @@ pub fn project_box(
     ];
     for p in &front {
         // Edge crossings sit exactly on the plane; never divide by less than it.
-        let [u, v] = camera.project([p[0], p[1], p[2].max(near_m)]);
+        let [u, v] = project(camera, [p[0], p[1], p[2].max(near_m)]);
         full = [
             full[0].min(u),
             full[1].min(v),
@@ -367,7 +357,7 @@ pub fn project_box(
         full[3].clamp(0.0, h),
     ];
     let clipped = (area(clipped) > 0.0).then_some(clipped);
-    let centre = (centre_in_camera[2] > near_m).then(|| camera.project(centre_in_camera));
+    let centre = (centre_in_camera[2] > near_m).then(|| project(camera, centre_in_camera));
     Some(Projection {
         full,
         clipped,
@@ -434,7 +424,7 @@ pub struct GtBox {
 /// or outside the image are left out.
 pub fn project_scene(annotations: &Annotations, rule: &VisibilityRule) -> Result<Vec<Vec<GtBox>>> {
     let [width, height] = annotations.image_size_wh;
-    let camera = Pinhole::from_4x4(&annotations.intrinsics_color_4x4, width, height)?;
+    let camera = pinhole_from_4x4(&annotations.intrinsics_color_4x4, width, height)?;
     let mut frames = Vec::with_capacity(annotations.frames.len());
     for (f, frame) in annotations.frames.iter().enumerate() {
         let camera_from_world = Rigid::from_4x4(&frame.cam_to_world_4x4)

@@ -15,15 +15,14 @@ use super::artefacts::write_jsonl;
 use super::held::{depth_map, rgb_view};
 use super::keyframed::gather_with;
 use super::service::{batches, positive};
-use crate::depth::metrics::{scale_from_known_heights, KNOWN_HEIGHTS_M};
+use crate::depth::metrics::{
+    known_height_boxes, scale_from_known_heights, KNOWN_HEIGHTS_M, KNOWN_HEIGHT_BORDER_PX,
+};
 use crate::depth::{align_depth, DepthMap, DepthModel, MetricCue, OutputKind};
 
 /// A key frame waiting for its metres: index, its own known-height scale and box count
 /// (`None` without a whole box of a known height), relative depth.
 type Unscaled = (u64, Option<(f64, usize)>, DepthMap);
-
-/// Boxes this close to the image border are cut objects: too short for a height cue.
-const BORDER_PX: f32 = 2.0;
 
 /// Initial size of one depth message (640x480 f32 + meta); grows on demand.
 const DEPTH_BYTES: usize = 640 * 480 * 4 + 4096;
@@ -180,20 +179,14 @@ fn known_height_scale(
         prediction.kind
     );
     let fy = g.camera.as_ref().map_or(0.0, |c| c.fy as f32);
-    let boxes: Vec<([f32; 4], f32)> = g
-        .detections
-        .get(&i)
-        .map(|d| d.detections.as_slice())
-        .unwrap_or_default()
-        .iter()
-        .filter_map(|d| {
-            KNOWN_HEIGHTS_M
-                .iter()
-                .find(|(l, _)| *l == d.label)
-                .map(|(_, h)| (d.bbox, *h))
-        })
-        .collect();
-    Ok(scale_from_known_heights(prediction, &boxes, fy, BORDER_PX))
+    let detections = g.detections.get(&i).map(|d| d.detections.as_slice());
+    let boxes = known_height_boxes(detections.unwrap_or_default());
+    Ok(scale_from_known_heights(
+        prediction,
+        &boxes,
+        fy,
+        KNOWN_HEIGHT_BORDER_PX,
+    ))
 }
 
 /// Metres for every key frame: each by its own known-height scale, and a frame with no
