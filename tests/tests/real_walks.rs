@@ -70,8 +70,9 @@ fn labels(report: &serde_json::Value) -> Vec<String> {
 }
 
 /// The office with the real detector: the fragment that holds the root aligns whole and
-/// within 5 cm of the ground-truth trajectory, the floor is found and lies on the
-/// reference floor, and the one chair the detector sees whole is measured right.
+/// within 2.5 cm of the ground-truth trajectory (2.0 cm measured, docs/RESULTS.md), the
+/// floor is found and lies on the reference floor, and each of the three reference chairs
+/// is in the memory once, measured right, with no other chair beside them.
 #[test]
 fn office_rgbd_with_the_real_detector_against_ground_truth() {
     let Some(data) = real_data() else { return };
@@ -83,15 +84,19 @@ fn office_rgbd_with_the_real_detector_against_ground_truth() {
         .unwrap_or_else(|| panic!("no fragment holds the root: {r}"));
     let share = f(&root["aligned"]) / f(&root["keyframes"]);
     assert!(share >= 0.9, "root fragment aligned {share}: {r}");
-    assert!(f(&r["ate_mean_m"]) <= 0.05, "ATE {}", r["ate_mean_m"]);
+    assert!(f(&r["ate_mean_m"]) <= 0.025, "ATE {}", r["ate_mean_m"]);
     assert_eq!(r["floor_found"], true, "{r}");
     let floor = &r["reference"]["floor"];
     assert!(f(&floor["height_max_abs_m"]) <= 0.05, "floor {floor}");
     assert!(f(&floor["tilt_deg"]) <= 2.0, "floor {floor}");
-    let chair = reference_score(&r, "chair_1");
-    assert_eq!(chair["found"], 1, "{chair}");
-    assert!(f(&chair["longest_side_rel_err"]).abs() <= 0.2, "{chair}");
-    assert!(f(&chair["centre_err_m"]) <= 0.15, "{chair}");
+    for name in ["chair_1", "chair_2", "chair_3"] {
+        let chair = reference_score(&r, name);
+        assert_eq!(chair["found"], 1, "{chair}");
+        assert!(f(&chair["longest_side_rel_err"]).abs() <= 0.2, "{chair}");
+        assert!(f(&chair["centre_err_m"]) <= 0.15, "{chair}");
+    }
+    let chairs = labels(&r).iter().filter(|l| *l == "chair").count();
+    assert_eq!(chairs, 3, "one memory object per chair: {r}");
 }
 
 /// The same walk at 30, 15 and 10 fps (every frame, every 2nd, every 3rd, renumbered with

@@ -194,6 +194,10 @@ pub struct AlignArgs {
     /// `depth_window_noise`).
     #[arg(long)]
     pub depth_window_noise: Option<f64>,
+    /// Where each pair's matches come from: the task's object boxes or the whole image
+    /// (as align.mst's `match_region`).
+    #[arg(long, default_value = "boxes", value_parser = ["boxes", "image"])]
+    pub match_region: String,
     /// Print JSON (the only format).
     #[arg(long)]
     pub json: bool,
@@ -386,6 +390,8 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 depth_window_noise: a
                     .depth_window_noise
                     .unwrap_or(DirBenchOptions::default().depth_window_noise),
+                match_region: sm_align::pairwise::MatchRegion::parse(&a.match_region)
+                    .unwrap_or(sm_align::pairwise::MatchRegion::Boxes),
                 ..DirBenchOptions::default()
             };
             let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)

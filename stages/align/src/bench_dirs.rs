@@ -69,6 +69,8 @@ pub struct DirBenchOptions {
     pub depth_window_px: usize,
     /// [`crate::pairwise::PairParams::depth_window_noise`].
     pub depth_window_noise: f64,
+    /// [`crate::pairwise::PairParams::match_region`].
+    pub match_region: crate::pairwise::MatchRegion,
 }
 
 impl Default for DirBenchOptions {
@@ -95,6 +97,7 @@ impl Default for DirBenchOptions {
                 .chain_rotation_sigma_factor,
             depth_window_px: crate::pairwise::PairParams::default().depth_window_px,
             depth_window_noise: crate::pairwise::PairParams::default().depth_window_noise,
+            match_region: crate::pairwise::PairParams::default().match_region,
         }
     }
 }
@@ -217,6 +220,7 @@ pub fn bench_scene_dirs(
     params.pair.icp = opts.icp.clone();
     params.pair.depth_window_px = opts.depth_window_px;
     params.pair.depth_window_noise = opts.depth_window_noise;
+    params.pair.match_region = opts.match_region;
     if let Some(r) = params.refine.as_mut() {
         r.depth_noise = noise;
     }

@@ -172,6 +172,9 @@ pub struct PairParams {
     pub refine_rounds: usize,
     /// Second principal spread of the inliers below this (metres) is degenerate.
     pub min_spread_m: f64,
+    /// Where matches are taken from: the task's object boxes (the paper's), or the whole
+    /// image.
+    pub match_region: MatchRegion,
     /// Boxes are grown by this many pixels before filtering matches.
     pub box_margin_px: f32,
     /// Both ends of a match must fall in a box of their frame (else either end suffices).
@@ -216,6 +219,7 @@ impl Default for PairParams {
             seed: 0x5EED_A11C,
             refine_rounds: 3,
             min_spread_m: 0.02,
+            match_region: MatchRegion::Boxes,
             box_margin_px: 4.0,
             require_both_in_boxes: false,
             fallback_to_all_matches: true,
@@ -326,6 +330,30 @@ fn in_any_box(p: [f32; 2], boxes: &[[f32; 4]], margin: f32) -> bool {
     })
 }
 
+/// Where a pair's matches are taken from.
+///
+/// The paper keeps matches inside the task's object boxes so that walls and floors do not
+/// bias the fit; on rendered rooms with exact boxes that holds. On real structured-light
+/// depth the matches bunched on two or three objects leave the camera's sideways motion
+/// traded against its yaw (the office walk's key-frame steps come out half as long as
+/// they are); matches spread over the whole view pin both (docs/RESULTS.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MatchRegion {
+    Boxes,
+    Image,
+}
+
+impl MatchRegion {
+    /// The parameter's spelling (`"boxes"`, `"image"`).
+    pub fn parse(s: &str) -> Option<MatchRegion> {
+        match s {
+            "boxes" => Some(MatchRegion::Boxes),
+            "image" => Some(MatchRegion::Image),
+            _ => None,
+        }
+    }
+}
+
 /// Keeps the matches inside the frames' object boxes (paper §5.1: walls and floors are
 /// excluded because they bias the fit).
 pub fn filter_matches_to_boxes(
@@ -413,13 +441,16 @@ pub fn align_pair(
             )));
         }
     }
-    let boxed = filter_matches_to_boxes(
-        matches,
-        a.boxes,
-        b.boxes,
-        params.box_margin_px,
-        params.require_both_in_boxes,
-    );
+    let boxed = match params.match_region {
+        MatchRegion::Boxes => filter_matches_to_boxes(
+            matches,
+            a.boxes,
+            b.boxes,
+            params.box_margin_px,
+            params.require_both_in_boxes,
+        ),
+        MatchRegion::Image => matches.to_vec(),
+    };
     let lift = |m: &[PixelMatch]| {
         lift_matches_fitted(
             a,
@@ -433,7 +464,7 @@ pub fn align_pair(
     let first = align_correspondences(a, b, &lift(&boxed), params);
     match first {
         Ok(mut out) => {
-            out.box_filtered = true;
+            out.box_filtered = params.match_region == MatchRegion::Boxes;
             Ok(out)
         }
         // Task boxes can hold too few correct matches (a bed's repeated texture, a small

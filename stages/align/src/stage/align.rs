@@ -20,7 +20,9 @@ use crate::bridge::{bridge_unaligned, odometry_constraints, BridgeParams, Bridgi
 use crate::error::{AlignError, PairFailure};
 use crate::icp::IcpParams;
 use crate::kabsch::to_mat4;
-use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, PairAlignment, PairParams};
+use crate::pairwise::{
+    align_pair, task_boxes, DepthNoise, FrameView, MatchRegion, PairAlignment, PairParams,
+};
 use crate::pose_graph::{refine_with_loops, PoseGraphParams};
 use crate::reprojection::ReprojectionParams;
 use crate::tree::{align_sequential, Alignment, MstParams};
@@ -40,6 +42,7 @@ pub struct AlignParams {
     pub inlier_sigmas: f64,
     pub pixel_sigma_px: f64,
     pub max_iterations: i64,
+    pub match_region: String,
     pub require_both_in_boxes: bool,
     pub fallback_to_all_matches: bool,
     pub box_margin_px: f64,
@@ -149,6 +152,12 @@ fn pair_params(p: &AlignParams) -> anyhow::Result<PairParams> {
         inlier_sigmas: p.inlier_sigmas,
         pixel_sigma_px: (p.pixel_sigma_px > 0.0).then_some(p.pixel_sigma_px),
         max_iterations: count("max_iterations", p.max_iterations)?,
+        match_region: MatchRegion::parse(&p.match_region).ok_or_else(|| {
+            anyhow::anyhow!(
+                "parameter match_region must be \"boxes\" or \"image\", got {:?}",
+                p.match_region
+            )
+        })?,
         require_both_in_boxes: p.require_both_in_boxes,
         fallback_to_all_matches: p.fallback_to_all_matches,
         box_margin_px: p.box_margin_px as f32,
@@ -840,6 +849,11 @@ mod tests {
                 "depth_window_noise",
                 serde_json::json!(0.0),
                 "parameter depth_window_noise must be in (0, 1], got 0",
+            ),
+            (
+                "match_region",
+                serde_json::json!("walls"),
+                "parameter match_region must be \"boxes\" or \"image\", got \"walls\"",
             ),
         ] {
             let mut v = defaults(&ALIGN_MST);

@@ -64,7 +64,7 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
             ),
 ];
 
-const PAIR_PARAMS: [ParamDecl; 17] = [
+const PAIR_PARAMS: [ParamDecl; 18] = [
     ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection"),
     ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
     ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.8"), "share of those surface points whose colours must match too (0 = off)"),
@@ -74,6 +74,7 @@ const PAIR_PARAMS: [ParamDecl; 17] = [
     ParamDecl::new("inlier_sigmas", ParamType::Float, Some("2.5"), "inlier threshold in standard deviations of the depth error (isotropic model, pixel_sigma_px = 0)"),
     ParamDecl::new("pixel_sigma_px", ParamType::Float, Some("2.0"), "keypoint noise in pixels of the anisotropic inlier model (depth error along the ray, pixel error across it); 0 = isotropic depth-error model"),
     ParamDecl::new("max_iterations", ParamType::Int, Some("500"), "RANSAC iterations at most"),
+    ParamDecl::new("match_region", ParamType::Enum(&["boxes", "image"]), Some("\"boxes\""), "matches are taken from the task's object boxes (the paper's) or from the whole IMAGE (real sensor depth: the office walk's ATE 3.9 -> 2.4 cm, docs/RESULTS.md)"),
     ParamDecl::new("require_both_in_boxes", ParamType::Bool, Some("false"), "both ends of a match must lie in a task box (else either)"),
     ParamDecl::new("fallback_to_all_matches", ParamType::Bool, Some("true"), "retry with all matches when those in boxes do not align the pair"),
     ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches"),
@@ -103,8 +104,8 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
     out
 }
 
-const SEQUENTIAL_PARAMS: [ParamDecl; 22] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 36] = concat(
+const SEQUENTIAL_PARAMS: [ParamDecl; 23] = concat(MATCHER_PARAMS, PAIR_PARAMS);
+const MST_PARAMS: [ParamDecl; 37] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(

@@ -48,6 +48,11 @@ pub struct MaskParams {
     pub border_weight: f32,
     /// The layer ends where the depth histogram falls below this fraction of its peak.
     pub floor_fraction: f32,
+    /// The layer is the nearest peak of the histogram that holds at least this share of the
+    /// highest one (1 = the highest). What a box frames stands in front of what it
+    /// overlaps: a chair pushed in under a desk fills less of its box than the desk behind
+    /// it, and the highest peak is then the desk.
+    pub near_layer_share: f32,
     /// Background planes (floor, walls) removed before the layer is chosen; `None` = off.
     pub structure: Option<StructureParams>,
 }
@@ -59,6 +64,7 @@ impl Default for MaskParams {
             relative_gap: 0.04,
             border_weight: 0.15,
             floor_fraction: 0.1,
+            near_layer_share: 1.0,
             structure: Some(StructureParams::default()),
         }
     }
@@ -176,11 +182,12 @@ fn dominant_layer(samples: &[(f32, f32)], params: &MaskParams) -> (f32, f32) {
                 / 9.0
         })
         .collect();
-    let peak = smooth
+    let highest = smooth
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))
         .map_or(0, |(i, _)| i);
+    let peak = nearest_peak(&smooth, highest, params.near_layer_share);
     let floor = smooth[peak] * params.floor_fraction;
     let depth_of = |bin: usize| ((bin as i64 + lo) as f32 * log_step).exp();
     // Empty bins allowed in a row: the gap threshold in bins at the peak's depth.
@@ -213,6 +220,21 @@ fn dominant_layer(samples: &[(f32, f32)], params: &MaskParams) -> (f32, f32) {
     (depth_of(first), depth_of(last + 1))
 }
 
+/// The nearest local maximum of `smooth` at least `share` of the highest one (at
+/// `highest`); `highest` itself when none nearer qualifies or `share >= 1`.
+fn nearest_peak(smooth: &[f32], highest: usize, share: f32) -> usize {
+    if share >= 1.0 {
+        return highest;
+    }
+    let bar = smooth[highest] * share;
+    (0..highest)
+        .find(|&i| {
+            let left = i.checked_sub(1).map_or(0.0, |j| smooth[j]);
+            smooth[i] >= bar && smooth[i] >= left && smooth[i] >= smooth[i + 1]
+        })
+        .unwrap_or(highest)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -241,5 +263,44 @@ mod tests {
         assert!(mask
             .pixels()
             .all(|(x, y)| (5..15).contains(&x) && (5..15).contains(&y)));
+    }
+
+    /// A chair (1.5 m, the lower third of its box) in front of a desk (1.9 m, the rest):
+    /// the highest peak is the desk's; with `near_layer_share` 0.5 the mask is the chair.
+    #[test]
+    fn the_nearest_strong_layer_is_the_object_in_front() {
+        let (w, h) = (30usize, 30usize);
+        let values: Vec<f32> = (0..w * h)
+            .map(|i| if i / w >= 18 { 1.5 } else { 1.9 })
+            .collect();
+        let depth = DepthMap {
+            width: w as u32,
+            height: h as u32,
+            values,
+            kind: OutputKind::Metric,
+        };
+        let bbox = [0.0, 0.0, w as f32, h as f32];
+        let plain = MaskParams {
+            structure: None,
+            ..MaskParams::default()
+        };
+        let desk = dominant_depth_mask(&depth, bbox, &plain);
+        assert_eq!(desk.count(), 18 * w);
+        assert!(desk.pixels().all(|(_, y)| y < 18));
+        let near = MaskParams {
+            near_layer_share: 0.5,
+            ..plain
+        };
+        let chair = dominant_depth_mask(&depth, bbox, &near);
+        assert_eq!(chair.count(), 12 * w);
+        assert!(chair.pixels().all(|(_, y)| y >= 18));
+    }
+
+    #[test]
+    fn a_nearer_peak_below_the_share_is_passed_over() {
+        let smooth = [0.0, 3.0, 1.0, 0.0, 10.0, 2.0];
+        assert_eq!(nearest_peak(&smooth, 4, 1.0), 4);
+        assert_eq!(nearest_peak(&smooth, 4, 0.5), 4);
+        assert_eq!(nearest_peak(&smooth, 4, 0.3), 1);
     }
 }

@@ -167,6 +167,12 @@ pub const SEGMENT_DEPTH: StageDescriptor = StageDescriptor {
             "the cluster grows while density >= this fraction of the peak",
         ),
         ParamDecl::new(
+            "near_layer_share",
+            ParamType::Float,
+            Some("1.0"),
+            "the cluster starts at the nearest histogram peak at least this share of the highest (1 = the highest): what a box frames stands in front of what it overlaps",
+        ),
+        ParamDecl::new(
             "background_planes",
             ParamType::Bool,
             Some("true"),

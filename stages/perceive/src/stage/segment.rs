@@ -38,6 +38,7 @@ pub struct DepthClusterParams {
     pub relative_gap: f64,
     pub border_weight: f64,
     pub floor_fraction: f64,
+    pub near_layer_share: f64,
     pub background_planes: bool,
     pub outlier_k: f64,
     pub stride: i64,
@@ -157,6 +158,7 @@ impl Stage for SegmentDepth {
             ("relative_gap", p.relative_gap),
             ("border_weight", p.border_weight),
             ("floor_fraction", p.floor_fraction),
+            ("near_layer_share", p.near_layer_share),
         ] {
             anyhow::ensure!(
                 v.is_finite() && v >= 0.0,
@@ -168,6 +170,7 @@ impl Stage for SegmentDepth {
             relative_gap: p.relative_gap as f32,
             border_weight: p.border_weight as f32,
             floor_fraction: p.floor_fraction as f32,
+            near_layer_share: p.near_layer_share as f32,
             structure: p.background_planes.then(StructureParams::default),
         };
         Ok(SegmentDepth {
