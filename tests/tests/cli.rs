@@ -40,6 +40,12 @@ fn run_rejects_bad_overrides_and_missing_files_with_exit_code_2() {
         "{}",
         text(&o)
     );
+    let o = run(&["frobnicate"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: unknown command `frobnicate` and no graph file of that name (commands: run, check, graph, stages, bench, scene, eval, ask, memory, clean; `smrun --help`)\n"
+    );
     let o = run(&["tests/graphs/pipe.toml", "--query", "how many?"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(

@@ -123,3 +123,124 @@ fn sigint_stops_every_node_within_two_seconds() {
     assert!(took < Duration::from_secs(2), "took {took:?}");
     assert_eq!(status.code(), Some(130));
 }
+
+/// `kill -9` of smrun: its nodes die with it (parent-death signal) but its shared memory
+/// stays, named with its PID; `smrun clean --dry-run` lists it and `smrun clean` removes it.
+#[test]
+fn shared_memory_of_a_killed_smrun_is_found_and_removed() {
+    let out = tempfile::tempdir().unwrap();
+    let out_str = out.path().to_str().unwrap().to_string();
+    let mut child = smrun()
+        .args([
+            "tests/graphs/pipe.toml",
+            "--out",
+            &out_str,
+            "--set",
+            "source.frames=100000",
+            "--set",
+            "sink.expect=100000",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let owned = format!("p{}_", child.id());
+    let start = Instant::now();
+    while (processes_mentioning(&out_str).len() < 3 || shm_files_containing(&owned).is_empty())
+        && start.elapsed() < Duration::from_secs(20)
+    {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        !shm_files_containing(&owned).is_empty(),
+        "no shared memory named {owned}"
+    );
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    child.wait().unwrap();
+    let killed = Instant::now();
+    while !processes_mentioning(&out_str).is_empty() && killed.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(processes_mentioning(&out_str).is_empty(), "orphaned nodes");
+    let left = shm_files_containing(&owned).len();
+    assert!(left > 0, "nothing leaked to clean");
+
+    let dry = run(&["clean", "--dry-run"]);
+    assert_eq!(dry.status.code(), Some(0), "{}", text(&dry));
+    let line = String::from_utf8_lossy(&dry.stdout)
+        .lines()
+        .find(|l| l.contains(&owned[..owned.len() - 1]))
+        .map(str::to_string)
+        .unwrap_or_else(|| panic!("run not listed:\n{}", text(&dry)));
+    assert!(line.starts_with("would remove "), "{line}");
+    assert!(
+        line.ends_with(&format!(
+            "(smrun pid {} is gone)",
+            &owned[1..owned.len() - 1]
+        )),
+        "{line}"
+    );
+    assert_eq!(
+        shm_files_containing(&owned).len(),
+        left,
+        "a dry run removed files"
+    );
+
+    let clean = run(&["clean"]);
+    assert_eq!(clean.status.code(), Some(0), "{}", text(&clean));
+    assert!(text(&clean).contains("removed "), "{}", text(&clean));
+    assert!(
+        shm_files_containing(&owned).is_empty(),
+        "left: {:?}",
+        shm_files_containing(&owned)
+    );
+}
+
+/// A source that fails before its first frame (a corrupt first frame) is named as the
+/// failed node, with its own error, within seconds: it does not wait for consumers that
+/// wait for it, and no other node is blamed.
+#[test]
+fn a_source_failing_before_its_first_frame_is_named_at_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    render_random_scene(&scene, 6);
+    std::fs::write(scene.join("frames/000000.png"), b"not a png").unwrap();
+    let out = tmp.path().join("out");
+    let started = Instant::now();
+    let o = run(&[
+        "tests/graphs/sampler.toml",
+        "--input",
+        scene.to_str().unwrap(),
+        "--set",
+        &format!("detect.scene=\"{}\"", scene.display()),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let took = started.elapsed();
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        took < Duration::from_secs(10),
+        "took {took:?}:\n{}",
+        text(&o)
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    let last = stderr
+        .lines()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_default();
+    assert!(
+        last.starts_with("error: node `source` (source.scene) failed: exit code 1"),
+        "{last}\n{stderr}"
+    );
+    let cause = stderr
+        .lines()
+        .find(|l| l.contains("ERROR node 'source' failed:"))
+        .unwrap_or_default();
+    assert!(
+        cause.ends_with(&format!(
+            "reading frame 0: {}: cannot decode or encode image: Format error decoding Png: Invalid PNG signature.",
+            scene.join("frames/000000.png").display()
+        )),
+        "the cause is said once: {cause}"
+    );
+}

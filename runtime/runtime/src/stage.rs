@@ -414,7 +414,7 @@ fn run_stage<S: Stage>(config: NodeConfig) -> ExitCode {
     let mut stage = match S::new(params, &config) {
         Ok(s) => s,
         Err(e) => {
-            tracing::error!("node '{}': failed to start: {e:#}", config.id);
+            tracing::error!("node '{}': failed to start: {}", config.id, chain(&e));
             return ExitCode::from(EXIT_FAILURE);
         }
     };
@@ -433,13 +433,6 @@ fn run_stage<S: Stage>(config: NodeConfig) -> ExitCode {
     let result = stage.run(&mut ctx);
     drop(stage);
     ctx.close_untaken();
-    // Every port is dropped now: keep the closed outputs alive until their consumers have
-    // read them (see `OutputPort`).
-    if let Err(e) = crate::pubsub::linger() {
-        if !matches!(e, TransportError::Stopped) {
-            tracing::warn!("waiting for consumers to finish reading: {e}");
-        }
-    }
     let (code, outcome) = match &result {
         Ok(()) => (ExitCode::SUCCESS, "ok".to_string()),
         Err(e) if is_stop(e) => {
@@ -447,12 +440,41 @@ fn run_stage<S: Stage>(config: NodeConfig) -> ExitCode {
             (ExitCode::SUCCESS, "stopped".to_string())
         }
         Err(e) => {
-            tracing::error!("node '{}' failed: {e:#}", config.id);
-            (ExitCode::from(EXIT_FAILURE), format!("error: {e:#}"))
+            // Reported at once, and no lingering: the graph fails with this node, and its
+            // consumers may be waiting for inputs that will never come, so waiting for them
+            // to let go would stall the run and leave another node to be blamed.
+            tracing::error!("node '{}' failed: {}", config.id, chain(e));
+            (ExitCode::from(EXIT_FAILURE), format!("error: {}", chain(e)))
         }
     };
+    // Every port is dropped now: keep the closed outputs alive until their consumers have
+    // read them (see `OutputPort`).
+    if result.is_ok() {
+        if let Err(e) = crate::pubsub::linger() {
+            if !matches!(e, TransportError::Stopped) {
+                tracing::warn!("waiting for consumers to finish reading: {e}");
+            }
+        }
+    }
     write_stats_logged(&config, ctx.meter(), started, outcome);
     code
+}
+
+/// An error and its causes, `: `-separated, each cause left out when the text before it
+/// already says it (errors that print their source would otherwise repeat it).
+pub fn chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 fn write_stats_logged(config: &NodeConfig, meter: &Meter, started: Instant, outcome: String) {
@@ -469,6 +491,19 @@ fn write_stats_logged(config: &NodeConfig, meter: &Meter, started: Instant, outc
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn an_error_chain_says_each_cause_once() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("bad png: {0}")]
+        struct Decode(#[source] std::io::Error);
+        let io = std::io::Error::other("invalid signature");
+        let e = anyhow::Error::new(Decode(io)).context("reading frame 0");
+        assert_eq!(chain(&e), "reading frame 0: bad png: invalid signature");
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(chain(&plain), "outer: inner");
+    }
+
     use super::*;
 
     #[test]

@@ -38,6 +38,15 @@ pub enum Command {
     /// Ground-truth spatial memories.
     #[command(subcommand)]
     Memory(crate::tools::MemoryCommand),
+    /// Remove the shared memory of runs whose smrun is gone (killed with SIGKILL).
+    Clean(CleanArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct CleanArgs {
+    /// List what would be removed, remove nothing.
+    #[arg(long)]
+    pub dry_run: bool,
 }
 
 #[derive(Debug, Args)]
@@ -258,8 +267,12 @@ pub struct TransportArgs {
     pub scale: Option<f64>,
 }
 
+/// The commands, as `smrun --help` lists them.
+pub const COMMANDS: &[&str] = &[
+    "run", "check", "graph", "stages", "bench", "scene", "eval", "ask", "memory", "clean",
+];
 const VERBS: &[&str] = &[
-    "run", "check", "graph", "stages", "bench", "scene", "memory", "eval", "ask", "help",
+    "run", "check", "graph", "stages", "bench", "scene", "memory", "eval", "ask", "clean", "help",
 ];
 
 /// `smrun GRAPH.toml ...` is `smrun run GRAPH.toml ...`.

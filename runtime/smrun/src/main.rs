@@ -2,6 +2,7 @@
 //! (benchmarks, scene rendering, evaluation, asking a saved memory).
 
 mod bench_real;
+mod clean;
 mod cli;
 mod eval;
 mod real;
@@ -72,6 +73,7 @@ fn main() -> ExitCode {
         Command::Memory(c) => tools::memory(c),
         Command::Ask(a) => tools::ask(&a),
         Command::Eval(a) => eval::eval(&a),
+        Command::Clean(a) => clean::clean(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -20,7 +20,21 @@ fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Exit> {
 }
 
 fn load(path: &Path, registry: &Registry, overrides: &[Override]) -> Result<Graph, Exit> {
+    if let Some(word) = unknown_command(path) {
+        return Err(Exit::usage(format!(
+            "unknown command `{word}` and no graph file of that name (commands: {}; `smrun --help`)",
+            crate::cli::COMMANDS.join(", ")
+        )));
+    }
     sm_graph::load_graph(path, registry, overrides).map_err(|e| Exit::usage(e.to_string()))
+}
+
+/// `smrun WORD` with WORD neither a file nor anything like a path (no extension, no
+/// folder) was meant as a command.
+fn unknown_command(path: &Path) -> Option<&str> {
+    let word = path.to_str()?;
+    let pathlike = word.contains(std::path::MAIN_SEPARATOR) || path.extension().is_some();
+    (!pathlike && !path.exists()).then_some(word)
 }
 
 pub fn check(args: &CheckArgs) -> Result<(), Exit> {
@@ -196,7 +210,7 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         .with_context(|| format!("cannot create output folder {}", out_dir.display()))?;
     let out_dir = std::fs::canonicalize(&out_dir)
         .with_context(|| format!("cannot resolve {}", out_dir.display()))?;
-    let prefix = format!("sm{run_id}_");
+    let prefix = sm_supervisor::run_prefix(&run_id, std::process::id());
     let configs = sm_graph::node_configs(&graph, &registry, &run_id, &out_dir, &prefix);
 
     let mut specs = Vec::new();

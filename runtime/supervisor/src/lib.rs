@@ -17,7 +17,10 @@ pub mod stats;
 pub mod status;
 pub mod supervisor;
 
-pub use cleanup::{default_shm_dirs, remove_prefixed_files};
+pub use cleanup::{
+    default_shm_dirs, process_alive, remove_prefixed_files, remove_stale_runs, run_prefix,
+    stale_runs, StaleRun,
+};
 pub use error::{NodeFailure, SupervisorError};
 pub use output::{LogLine, Progress, Stream, PROGRESS_MARKER};
 pub use spec::{CleanupError, CleanupFn, LaunchSpec, LogFn, ProgressFn, RunOptions};

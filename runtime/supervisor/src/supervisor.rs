@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
-use crate::cleanup::remove_prefixed_files;
+use crate::cleanup::{process_alive, remove_prefixed_files, remove_stale_runs};
 use crate::error::{NodeFailure, SupervisorError};
 use crate::event::{Event, Usage};
 use crate::output::{LogLine, Progress, Stream, Tail};
@@ -172,6 +172,16 @@ fn clean_transport(opts: &RunOptions, prefixes: &BTreeSet<&str>) -> Vec<PathBuf>
         }
     }
     let mut removed = Vec::new();
+    // Runs whose smrun was killed (SIGKILL cannot be caught) left their files behind.
+    for run in remove_stale_runs(&opts.shm_dirs, process_alive) {
+        tracing::info!(
+            prefix = %run.prefix,
+            owner_pid = run.owner_pid,
+            files = run.paths.len(),
+            "removed the shared memory of a run whose smrun is gone"
+        );
+        removed.extend(run.paths);
+    }
     for prefix in prefixes {
         removed.extend(remove_prefixed_files(&opts.shm_dirs, prefix));
     }
