@@ -120,6 +120,10 @@ pub struct ParamDecl {
     /// Default as a TOML literal (`"3"`, `"1.5"`, `"\"bev+text\""`); `None` = required.
     pub default: Option<&'static str>,
     pub doc: &'static str,
+    /// Inclusive bounds of a numeric parameter (`int`, `float`), checked by `smrun check`
+    /// and before any process starts; `None` = unbounded on that side.
+    pub min: Option<f64>,
+    pub max: Option<f64>,
 }
 
 impl ParamDecl {
@@ -134,6 +138,51 @@ impl ParamDecl {
             ty,
             default,
             doc,
+            min: None,
+            max: None,
+        }
+    }
+
+    /// The value must be at least `min`.
+    pub const fn min(mut self, min: f64) -> Self {
+        self.min = Some(min);
+        self
+    }
+
+    /// The value must lie in `[min, max]`.
+    pub const fn range(mut self, min: f64, max: f64) -> Self {
+        self.min = Some(min);
+        self.max = Some(max);
+        self
+    }
+
+    /// Why `value` is out of this parameter's range (`None`: in range, or not bounded).
+    pub fn out_of_range(&self, value: f64) -> Option<String> {
+        let fmt = |v: f64| match self.ty {
+            ParamType::Int => format!("{}", v as i64),
+            _ => format!("{v}"),
+        };
+        match (self.min, self.max) {
+            (Some(lo), Some(hi)) if !(lo..=hi).contains(&value) => {
+                Some(format!("must lie in [{}, {}]", fmt(lo), fmt(hi)))
+            }
+            (Some(lo), None) if value < lo => Some(format!("must be >= {}", fmt(lo))),
+            (None, Some(hi)) if value > hi => Some(format!("must be <= {}", fmt(hi))),
+            _ => None,
+        }
+    }
+
+    /// The range as `smrun stages` prints it (`""` when unbounded).
+    pub fn range_text(&self) -> String {
+        let fmt = |v: f64| match self.ty {
+            ParamType::Int => format!("{}", v as i64),
+            _ => format!("{v}"),
+        };
+        match (self.min, self.max) {
+            (Some(lo), Some(hi)) => format!(", in [{}, {}]", fmt(lo), fmt(hi)),
+            (Some(lo), None) => format!(", >= {}", fmt(lo)),
+            (None, Some(hi)) => format!(", <= {}", fmt(hi)),
+            (None, None) => String::new(),
         }
     }
 }

@@ -453,7 +453,22 @@ fn check_params(
         let value = match values.get(p.name) {
             Some((v, origin)) => {
                 match convert(v, p.ty, base_dir, matches!(origin, Origin::File(_))) {
-                    Ok(j) => j,
+                    Ok(j) => {
+                        if let Some(why) = j.as_f64().and_then(|x| p.out_of_range(x)) {
+                            let msg = format!(
+                                "parameter \"{}\" of node \"{id}\" ({}) {why}, found {}",
+                                p.name,
+                                desc.kind,
+                                short(v)
+                            );
+                            match origin {
+                                Origin::File(o) => ctx.at(*o, msg),
+                                Origin::Arg(a) => ctx.arg(a, msg),
+                            }
+                            continue;
+                        }
+                        j
+                    }
                     Err(expected) => {
                         let msg = format!(
                             "parameter \"{}\" of node \"{id}\" expects {expected}, found {} {}",

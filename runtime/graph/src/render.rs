@@ -76,9 +76,10 @@ pub fn describe_stages(registry: &Registry) -> String {
                 .unwrap_or_else(|| " (required)".to_string());
             let _ = writeln!(
                 s,
-                "    param {:<13} {}{default} — {}",
+                "    param {:<13} {}{default}{} — {}",
                 p.name,
                 type_name(p.ty),
+                p.range_text(),
                 p.doc
             );
         }

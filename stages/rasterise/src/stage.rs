@@ -33,13 +33,15 @@ pub const DESCRIPTOR: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("640"),
             "image width in pixels",
-        ),
+        )
+        .range(0.0, u32::MAX as f64),
         ParamDecl::new(
             "height",
             ParamType::Int,
             Some("640"),
             "image height in pixels",
-        ),
+        )
+        .range(0.0, u32::MAX as f64),
         ParamDecl::new(
             "format",
             ParamType::Enum(&["bev+text", "text", "points"]),

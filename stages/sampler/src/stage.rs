@@ -55,35 +55,39 @@ const OUTPUTS: &[PortDecl] = &[PortDecl::output(
     "the key frame selection; each revision replaces the previous one",
 )];
 
-/// The parameters every sampler kind accepts; only `budget`'s default differs by kind.
+/// The parameters every sampler kind accepts; only `budget`'s default and lower bound
+/// differ by kind (`sampler.uniform` needs at least one frame).
 macro_rules! sampler_params {
-    ($budget:literal, $budget_doc:literal) => {
+    ($budget:literal, $budget_min:literal, $budget_doc:literal) => {
         &[
             ParamDecl::new(
                 "iterations",
                 ParamType::Int,
                 Some("20"),
                 "search iterations of Algorithm 1",
-            ),
+            )
+            .min(0.0),
             ParamDecl::new(
                 "batch",
                 ParamType::Int,
                 Some("4"),
                 "select batch m: frames scored per iteration",
-            ),
+            )
+            .min(1.0),
             ParamDecl::new(
                 "scored_fraction",
                 ParamType::Float,
                 Some("0.0"),
                 "> 0: choose m so the iterations score this fraction of the frames",
-            ),
+            )
+            .range(0.0, 1.0),
             ParamDecl::new(
                 "gamma",
                 ParamType::Float,
                 Some("1.5"),
                 "utility threshold for selection",
             ),
-            ParamDecl::new("window", ParamType::Int, Some("3"), "similarity window r"),
+            ParamDecl::new("window", ParamType::Int, Some("3"), "similarity window r").min(0.0),
             ParamDecl::new(
                 "band_k",
                 ParamType::Float,
@@ -103,26 +107,29 @@ macro_rules! sampler_params {
                 Some("0.0"),
                 "detections below this confidence do not count",
             ),
-            ParamDecl::new("budget", ParamType::Int, Some($budget), $budget_doc),
+            ParamDecl::new("budget", ParamType::Int, Some($budget), $budget_doc).min($budget_min),
             ParamDecl::new(
                 "margin",
                 ParamType::Float,
                 Some("0.1"),
                 "hysteresis: a candidate must beat a key frame by this much to replace it",
-            ),
+            )
+            .min(0.0),
             ParamDecl::new(
                 "nms_radius",
                 ParamType::Int,
                 Some("4"),
                 "temporal NMS of the budgeted key frames: one within this many positions of another is redundant (0 = rank by utility, the paper's rule)",
-            ),
+            )
+            .min(0.0),
             ParamDecl::new("seed", ParamType::Int, Some("0"), "seed of SAMPLE"),
             ParamDecl::new(
                 "fps",
                 ParamType::Float,
                 Some("0.0"),
                 "video frame rate for sampler.all (0 = from the frames' timestamps)",
-            ),
+            )
+            .min(0.0),
             ParamDecl::new(
                 "mask_selected",
                 ParamType::Bool,
@@ -134,13 +141,15 @@ macro_rules! sampler_params {
                 ParamType::Float,
                 Some("0.0"),
                 "exploration share of SAMPLE: (1 - e) NORMALIZE(S * N) + e uniform (0 = the paper's rule)",
-            ),
+            )
+            .range(0.0, 1.0),
             ParamDecl::new(
                 "min_gap",
                 ParamType::Int,
                 Some("3"),
                 "smallest distance between a sampled frame and every scored one (1 = the paper's rule)",
-            ),
+            )
+            .min(1.0),
             ParamDecl::new(
                 "drop_scored_misses",
                 ParamType::Bool,
@@ -158,7 +167,8 @@ macro_rules! sampler_params {
                 ParamType::Int,
                 Some("8"),
                 "colour histogram bins per channel for SIMILARITY",
-            ),
+            )
+            .range(1.0, 64.0),
         ]
     };
 }
@@ -169,7 +179,7 @@ pub const ITERATIVE: StageDescriptor = StageDescriptor {
     doc: "Algorithm 1: sample, detect, accumulate similarity-width Gaussian kernels, keep S >= gamma within the budget",
     inputs: INPUTS,
     outputs: OUTPUTS,
-    params: sampler_params!("16", "frame budget B_t (0 = every frame at S >= gamma)"),
+    params: sampler_params!("16", 0.0, "frame budget B_t (0 = every frame at S >= gamma)"),
 };
 
 pub const UNIFORM: StageDescriptor = StageDescriptor {
@@ -178,7 +188,7 @@ pub const UNIFORM: StageDescriptor = StageDescriptor {
     doc: "Baseline: budget evenly spaced frames, no detector",
     inputs: INPUTS,
     outputs: OUTPUTS,
-    params: sampler_params!("16", "number of frames (> 0)"),
+    params: sampler_params!("16", 1.0, "number of frames (> 0)"),
 };
 
 pub const ALL: StageDescriptor = StageDescriptor {
@@ -187,7 +197,7 @@ pub const ALL: StageDescriptor = StageDescriptor {
     doc: "Baseline: every frame at 1 fps, no detector",
     inputs: INPUTS,
     outputs: OUTPUTS,
-    params: sampler_params!("0", "frame budget (0 = no cap)"),
+    params: sampler_params!("0", 0.0, "frame budget (0 = no cap)"),
 };
 
 pub const EXHAUSTIVE: StageDescriptor = StageDescriptor {
@@ -196,7 +206,7 @@ pub const EXHAUSTIVE: StageDescriptor = StageDescriptor {
     doc: "Retrieval baseline: detect every frame, keep S >= gamma",
     inputs: INPUTS,
     outputs: OUTPUTS,
-    params: sampler_params!("0", "frame budget (0 = every frame at S >= gamma)"),
+    params: sampler_params!("0", 0.0, "frame budget (0 = every frame at S >= gamma)"),
 };
 
 pub const DESCRIPTORS: &[StageDescriptor] = &[ITERATIVE, UNIFORM, ALL, EXHAUSTIVE];

@@ -31,13 +31,15 @@ pub const SCENE: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("1"),
             "publish every n-th frame",
-        ),
+        )
+        .min(1.0),
         ParamDecl::new(
             "fps",
             ParamType::Float,
             Some("0.0"),
             "frame rate of the recording, for timestamps (0 = camera.json's fps, else gt/scene.json's, else the median step of gt/poses.json's timestamps, else 30)",
-        ),
+        )
+        .min(0.0),
     ],
 };
 
@@ -72,7 +74,8 @@ pub const VIDEO: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("640"),
             "output width (height keeps the aspect ratio)",
-        ),
+        )
+        .min(16.0),
         ParamDecl::new(
             "hfov_deg",
             ParamType::Float,

@@ -65,24 +65,25 @@ const MATCHER_PARAMS: [ParamDecl; 5] = [
 ];
 
 const PAIR_PARAMS: [ParamDecl; 18] = [
-    ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection"),
-    ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)"),
-    ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.8"), "share of those surface points whose colours must match too (0 = off)"),
-    ParamDecl::new("min_matches", ParamType::Int, Some("12"), "fewer usable 3D correspondences fail the pair"),
-    ParamDecl::new("min_inliers", ParamType::Int, Some("15"), "fewer RANSAC inliers fail the pair"),
-    ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.2"), "inliers / correspondences below this fail the pair"),
-    ParamDecl::new("inlier_sigmas", ParamType::Float, Some("2.5"), "inlier threshold in standard deviations of the depth error (isotropic model, pixel_sigma_px = 0)"),
-    ParamDecl::new("pixel_sigma_px", ParamType::Float, Some("2.0"), "keypoint noise in pixels of the anisotropic inlier model (depth error along the ray, pixel error across it); 0 = isotropic depth-error model"),
-    ParamDecl::new("max_iterations", ParamType::Int, Some("500"), "RANSAC iterations at most"),
+    ParamDecl::new("min_label_consistency", ParamType::Float, Some("0.6"), "share of objects a pair's transform puts in the other view that must land on a same-label detection").min(0.0),
+    ParamDecl::new("min_depth_consistency", ParamType::Float, Some("0.97"), "share of depth points a pair's transform must put on the other view's surface, not in front of it (0 = off)").min(0.0),
+    ParamDecl::new("min_colour_consistency", ParamType::Float, Some("0.8"), "share of those surface points whose colours must match too (0 = off)").min(0.0),
+    ParamDecl::new("min_matches", ParamType::Int, Some("12"), "fewer usable 3D correspondences fail the pair").min(1.0),
+    ParamDecl::new("min_inliers", ParamType::Int, Some("15"), "fewer RANSAC inliers fail the pair").min(1.0),
+    ParamDecl::new("min_inlier_ratio", ParamType::Float, Some("0.2"), "inliers / correspondences below this fail the pair").min(0.0),
+    ParamDecl::new("inlier_sigmas", ParamType::Float, Some("2.5"), "inlier threshold in standard deviations of the depth error (isotropic model, pixel_sigma_px = 0)").min(0.0),
+    ParamDecl::new("pixel_sigma_px", ParamType::Float, Some("2.0"), "keypoint noise in pixels of the anisotropic inlier model (depth error along the ray, pixel error across it); 0 = isotropic depth-error model").min(0.0),
+    ParamDecl::new("max_iterations", ParamType::Int, Some("500"), "RANSAC iterations at most").min(1.0),
     ParamDecl::new("match_region", ParamType::Enum(&["boxes", "image"]), Some("\"boxes\""), "matches are taken from the task's object boxes (the paper's) or from the whole IMAGE (real sensor depth: the office walk's ATE 3.9 -> 2.4 cm, docs/RESULTS.md)"),
     ParamDecl::new("require_both_in_boxes", ParamType::Bool, Some("false"), "both ends of a match must lie in a task box (else either)"),
     ParamDecl::new("fallback_to_all_matches", ParamType::Bool, Some("true"), "retry with all matches when those in boxes do not align the pair"),
-    ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches"),
+    ParamDecl::new("box_margin_px", ParamType::Float, Some("4.0"), "boxes are grown by this before filtering matches").min(0.0),
     ParamDecl::new("reprojection", ParamType::Bool, Some("true"), "refine each pair on the pixels' reprojection error"),
     ParamDecl::new("icp", ParamType::Bool, Some("false"), "then refine it by point-to-plane ICP on the two depth maps averaged over 8 px cells, kept when the matches still support it (false = matches only, the paper's alignment; measured in docs/RESULTS.md)"),
-    ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)"),
-    ParamDecl::new("depth_window", ParamType::Int, Some("3"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third against 0: docs/RESULTS.md)"),
-    ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)"),
+    ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)").min(0.0),
+    ParamDecl::new("depth_window", ParamType::Int, Some("3"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third against 0: docs/RESULTS.md)").range(0.0, 16.0),
+    // The stage takes (0, 1]: only the upper bound is inclusive.
+    ParamDecl { max: Some(1.0), ..ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)") },
 ];
 
 const fn concat<const A: usize, const B: usize, const N: usize>(
@@ -119,25 +120,29 @@ const MST_PARAMS: [ParamDecl; 37] = concat(
             ParamType::Int,
             Some("2"),
             "check each tree pair in this many triangles through a third key frame and refuse it when all disagree (0 = off, the paper's tree)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "verify_links",
             ParamType::Int,
             Some("3"),
             "a pair that would join two sub-trees of two or more frames is checked against up to this many other aligned pairs between them, composed through the sub-trees, and refused when two or more disagree and they outnumber those that agree (0 = off, the paper's tree)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "defer_rotation_sigma",
             ParamType::Float,
             Some("1.0"),
             "a pair whose inliers leave its rotation more uncertain than this (predicted standard deviation, degrees) joins the tree only after every more certain pair, so it connects what nothing else does but does not replace a better supported path (0 = off, the paper's order)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "bridge_gap_s",
             ParamType::Float,
             Some("8.0"),
             "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many seconds away; the odometry chains reach as far (0 = off, the paper's tree)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "bridge_verify_hops",
             ParamType::Bool,
@@ -149,31 +154,36 @@ const MST_PARAMS: [ParamDecl; 37] = concat(
             ParamType::Int,
             Some("4"),
             "pairs of aligned key frames checked per tree edge, most similar first, by the depth and colour agreement of their pose through the tree; the edge that disagreeing pairs implicate (see view_check_share) is refused and the tree rebuilt, up to view_check_rounds times (0 = off, the paper's tree)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "view_check_colour",
             ParamType::Float,
             Some("0.8"),
             "a checked pair of views disagrees when fewer of its depth-agreeing points than this share also agree in colour",
-        ),
+        )
+        .range(0.0, 1.0),
         ParamDecl::new(
             "view_check_share",
             ParamType::Float,
             Some("0.8"),
             "an edge is refused when at least two checked pairs through it disagree and they are at least this share of the checked pairs through it (1.0 = any agreeing pair clears it); the least supported edge goes first",
-        ),
+        )
+        .range(0.0, 1.0),
         ParamDecl::new(
             "view_check_rounds",
             ParamType::Int,
             Some("6"),
             "tree edges the view check may refuse, one per round, before the tree is kept",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "view_check_lookahead",
             ParamType::Int,
             Some("3"),
             "blamed edges the view check tries refusing per round, best ranked first: the first whose rebuilt tree no checked pair of views contradicts is refused, else the first ranked (1 = always the first ranked; a wrong edge deep in a subtree and the right edge hanging that subtree on the tree collect the same disagreements)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "pose_graph",
             ParamType::Bool,
@@ -191,7 +201,8 @@ const MST_PARAMS: [ParamDecl; 37] = concat(
             ParamType::Float,
             Some("0.0"),
             "with odometry: a chain's rotation uncertainty is at least this many times its hops' fitted rotation uncertainties in quadrature (0 = from its translation uncertainty alone; docs/RESULTS.md)",
-        ),
+        )
+        .min(0.0),
     ],
 );
 
@@ -225,25 +236,29 @@ const REFINE_ONLY: [ParamDecl; 20] = [
         ParamType::Float,
         Some("0.6"),
         "share of an object's projection inside the image to expect it there",
-    ),
+    )
+    .min(0.0),
     ParamDecl::new(
         "min_visible_fraction",
         ParamType::Float,
         Some("0.25"),
         "share of the projection not occluded by the depth map",
-    ),
+    )
+    .min(0.0),
     ParamDecl::new(
         "min_refine_matches",
         ParamType::Int,
         Some("4"),
         "consistent matches needed to place the candidate box by matches",
-    ),
+    )
+    .min(1.0),
     ParamDecl::new(
         "min_surface_agreement",
         ParamType::Float,
         Some("0.5"),
         "a recovered mask is kept only when this share of its points lies within a 5 cm cell of the guiding view's points (0 = off)",
-    ),
+    )
+    .range(0.0, 1.0),
     ParamDecl::new(
         "guide_border_px",
         ParamType::Float,
@@ -261,13 +276,15 @@ const REFINE_ONLY: [ParamDecl; 20] = [
         ParamType::Float,
         Some("0.2"),
         "same-label extents overlapping this much (of the smaller) fuse",
-    ),
+    )
+    .min(0.0),
     ParamDecl::new(
         "merge_margin_m",
         ParamType::Float,
         Some("0.3"),
         "extents are grown by this per side before the overlap test",
-    ),
+    )
+    .min(0.0),
     ParamDecl::new(
         "up",
         ParamType::Enum(&["auto", "camera_mean"]),
@@ -279,13 +296,15 @@ const REFINE_ONLY: [ParamDecl; 20] = [
         ParamType::Int,
         Some("2"),
         "an object the detector saw in fewer key frames (recovered views not counted) is dropped when objects of its label it saw in this many exist (1 = keep all)",
-    ),
+    )
+    .min(1.0),
     ParamDecl::new(
         "copy_fraction",
         ParamType::Float,
         Some("0.75"),
         "drop an object with this share of its points on another label's object that shares 0.8 of it back, when its label has another object (0 = off)",
-    ),
+    )
+    .range(0.0, 1.0),
     ParamDecl::new(
         "drop_mostly_recovered",
         ParamType::Bool,
@@ -303,7 +322,8 @@ const REFINE_ONLY: [ParamDecl; 20] = [
         ParamType::Float,
         Some("0"),
         "keep an object's point only when this share of its views that see it have it inside their detection box (0 = off)",
-    ),
+    )
+    .range(0.0, 1.0),
     ParamDecl::new(
         "box_yaw",
         ParamType::Enum(&["edges", "area", "hull"]),
@@ -315,25 +335,29 @@ const REFINE_ONLY: [ParamDecl; 20] = [
         ParamType::Float,
         Some("0.05"),
         "box_yaw edges and area consider an object's points between this quantile and its complement on both axes",
-    ),
+    )
+    .min(0.0),
     ParamDecl::new(
         "box_trim",
         ParamType::Float,
         Some("0.02"),
         "an object box's sides lie at this quantile of its points (and its complement) along each box axis",
-    ),
+    )
+    .min(0.0),
     ParamDecl::new(
         "box_body_voxel",
         ParamType::Float,
         Some("0.06"),
         "points beyond an object box's distance cut come back when they connect to its body through voxels of this size in metres (a long object's far end seen by few views; 0 = distance cut only)",
-    ),
+    )
+    .range(0.0, 0.5),
     ParamDecl::new(
         "footprint_merge",
         ParamType::Float,
         Some("0.5"),
         "two same-label objects whose boxes overlap by this share of the smaller footprint (and half the smaller height) become one, even when a key frame saw both (0 = off)",
-    ),
+    )
+    .range(0.0, 1.0),
 ];
 
 const REFINE_PARAMS: [ParamDecl; 25] = concat(MATCHER_PARAMS, REFINE_ONLY);

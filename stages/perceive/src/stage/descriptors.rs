@@ -27,25 +27,28 @@ const DETECT_OUTPUTS: &[PortDecl] = &[
 ];
 
 const MODEL_DETECT_PARAMS: &[ParamDecl] = &[
-    ParamDecl::new("batch", ParamType::Int, Some("4"), "frames per model call"),
+    ParamDecl::new("batch", ParamType::Int, Some("4"), "frames per model call").min(1.0),
     ParamDecl::new(
         "score_threshold",
         ParamType::Float,
         Some("0.3"),
         "detections below this score are dropped",
-    ),
+    )
+    .range(0.0, 1.0),
     ParamDecl::new(
         "iou_threshold",
         ParamType::Float,
         Some("0.6"),
         "same-class boxes overlapping more are suppressed",
-    ),
+    )
+    .range(0.0, 1.0),
     ParamDecl::new(
         "max_detections",
         ParamType::Int,
         Some("100"),
         "at most this many detections per frame",
-    ),
+    )
+    .min(1.0),
 ];
 
 pub const CENTERNET: StageDescriptor = StageDescriptor {
@@ -84,7 +87,8 @@ pub const ORACLE: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("100"),
             "an object needs this many visible pixels to be detected",
-        ),
+        )
+        .min(1.0),
     ],
 };
 
@@ -106,19 +110,22 @@ const POINT_PARAMS: [ParamDecl; 5] = [
         ParamType::Int,
         Some("2"),
         "back-project every n-th mask pixel each way",
-    ),
+    )
+    .range(1.0, u32::MAX as f64),
     ParamDecl::new(
         "min_points",
         ParamType::Int,
         Some("20"),
         "objects with fewer points are dropped",
-    ),
+    )
+    .min(1.0),
     ParamDecl::new(
         "smooth_px",
         ParamType::Int,
         Some("2"),
         "depth = median of the mask's pixels within this radius (0 = raw): sensor noise pulls a box's near face toward the camera",
-    ),
+    )
+    .range(0.0, 16.0),
     ParamDecl::new(
         "exclusive",
         ParamType::Bool,
@@ -147,31 +154,36 @@ pub const SEGMENT_DEPTH: StageDescriptor = StageDescriptor {
             ParamType::Float,
             Some("0.08"),
             "depth gap that ends the cluster, metres",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "relative_gap",
             ParamType::Float,
             Some("0.04"),
             "depth gap that ends the cluster, fraction of its depth",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "border_weight",
             ParamType::Float,
             Some("0.15"),
             "histogram weight of box-border pixels (centre = 1)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "floor_fraction",
             ParamType::Float,
             Some("0.1"),
             "the cluster grows while density >= this fraction of the peak",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "near_layer_share",
             ParamType::Float,
             Some("1.0"),
             "the cluster starts at the nearest histogram peak at least this share of the highest (1 = the highest): what a box frames stands in front of what it overlaps",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "background_planes",
             ParamType::Bool,
@@ -221,7 +233,8 @@ pub const SEGMENT_SAM: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("1"),
             "frames per encoder call",
-        ),
+        )
+        .min(1.0),
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],
@@ -243,12 +256,16 @@ pub const SEGMENT_ORACLE: StageDescriptor = StageDescriptor {
             None,
             "rendered scene directory (gt/instances/, gt/objects.json)",
         ),
-        ParamDecl::new(
-            "min_iou",
-            ParamType::Float,
-            Some("0.5"),
-            "a detection takes the same-label instance whose box overlaps it most, if by this IoU",
-        ),
+        // The stage takes (0, 1]: only the upper bound is inclusive.
+        ParamDecl {
+            max: Some(1.0),
+            ..ParamDecl::new(
+                "min_iou",
+                ParamType::Float,
+                Some("0.5"),
+                "a detection takes the same-label instance whose box overlaps it most, if by this IoU",
+            )
+        },
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],
@@ -267,12 +284,7 @@ pub const EMBED: StageDescriptor = StageDescriptor {
         "Similarity",
         "similarity of the final key frames, one message",
     )],
-    params: &[ParamDecl::new(
-        "batch",
-        ParamType::Int,
-        Some("8"),
-        "frames per model call",
-    )],
+    params: &[ParamDecl::new("batch", ParamType::Int, Some("8"), "frames per model call").min(1.0)],
 };
 
 pub const DEPTH_MODEL: StageDescriptor = StageDescriptor {
@@ -312,13 +324,14 @@ pub const DEPTH_MODEL: StageDescriptor = StageDescriptor {
             Some("\"\""),
             "manifest file holding that entry (\"\" = the project's models/manifest.toml; models that may not be redistributed, e.g. PyDNet++, keep theirs beside the file)",
         ),
-        ParamDecl::new("batch", ParamType::Int, Some("1"), "frames per model call"),
+        ParamDecl::new("batch", ParamType::Int, Some("1"), "frames per model call").min(1.0),
         ParamDecl::new(
             "max_frames",
             ParamType::Int,
             Some("256"),
             "capacity of the output frame store",
-        ),
+        )
+        .min(1.0),
     ],
 };
 

@@ -87,7 +87,8 @@ pub const DESCRIPTOR: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("1"),
             "log frames and depth maps whose index is a multiple of this (keeps files small)",
-        ),
+        )
+        .min(1.0),
         ParamDecl::new(
             "recording_name",
             ParamType::String,
