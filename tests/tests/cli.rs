@@ -40,6 +40,30 @@ fn run_rejects_bad_overrides_and_missing_files_with_exit_code_2() {
         "{}",
         text(&o)
     );
+    let o = run(&["graphs/paper.toml", "--input", "/nonexistent/walk"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: --input /nonexistent/walk: no such file or directory\n"
+    );
+    // `check` refuses what a start would: parameter ranges come from the descriptors.
+    let o = run(&["check", "graphs/paper.toml", "--set", "sampler.budget=-5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: --set sampler.budget=-5: parameter \"budget\" of node \"sampler\" (sampler.iterative) must be >= 0, found -5\n"
+    );
+    let o = run(&[
+        "check",
+        "graphs/paper.toml",
+        "--set",
+        "align.depth_window=99",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: --set align.depth_window=99: parameter \"depth_window\" of node \"align\" (align.mst) must lie in [0, 16], found 99\n"
+    );
     let o = run(&["frobnicate"]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
@@ -177,4 +201,45 @@ fn eval_answers_over_saved_memories_and_checks_the_answerer() {
         "{}",
         text(&o)
     );
+}
+
+/// `smrun ask` refuses a question its reasoner cannot parse (exit 2, naming the flag), and
+/// answers one it can.
+#[test]
+fn ask_refuses_an_empty_or_unparseable_question() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    render_random_scene(&scene, 4);
+    let memory = scene.join("gt/memory.json");
+    let memory = memory.to_str().unwrap();
+    let o = run(&["ask", "--memory", memory, "--question", "  ", "--json"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: --question is empty\n"
+    );
+    let o = run(&[
+        "ask",
+        "--memory",
+        memory,
+        "--question",
+        "blah blah",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: --question: cannot parse the question \"blah blah\": no known question template matches\n"
+    );
+    let o = run(&[
+        "ask",
+        "--memory",
+        memory,
+        "--question",
+        "How many chair(s) are in this room?",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!(v["answer"].is_number(), "{v}");
 }

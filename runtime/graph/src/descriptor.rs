@@ -149,6 +149,12 @@ impl ParamDecl {
         self
     }
 
+    /// The value must be at most `max`.
+    pub const fn max(mut self, max: f64) -> Self {
+        self.max = Some(max);
+        self
+    }
+
     /// The value must lie in `[min, max]`.
     pub const fn range(mut self, min: f64, max: f64) -> Self {
         self.min = Some(min);

@@ -146,6 +146,12 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
                 req.graph.display()
             )));
         }
+        if !input.exists() {
+            return Err(Exit::usage(format!(
+                "--input {}: no such file or directory",
+                input.display()
+            )));
+        }
         let abs = std::path::absolute(input).unwrap_or_else(|_| input.clone());
         for target in &header.input_params {
             let value = toml::Value::String(abs.to_string_lossy().into_owned());

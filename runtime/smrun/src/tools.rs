@@ -240,6 +240,11 @@ pub fn ask(a: &AskArgs) -> Result<(), Exit> {
     if a.model.is_some() || a.mmproj.is_some() {
         return Err(usage("--model and --mmproj need --backend llama"));
     }
+    if a.question.trim().is_empty() {
+        return Err(usage("--question is empty"));
+    }
+    // The geometric reasoner answers the questions it can parse; any other is a usage error.
+    sm_answer::parse_question(&a.question).map_err(|e| usage(format!("--question: {e}")))?;
     let memory = sm_memory::Memory::load(&a.memory).map_err(usage)?;
     let ask = sm_answer::Ask {
         question: a.question.clone(),

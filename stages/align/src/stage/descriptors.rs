@@ -83,7 +83,7 @@ const PAIR_PARAMS: [ParamDecl; 18] = [
     ParamDecl::new("icp_refuse_below", ParamType::Float, Some("0"), "with icp: refuse the pair when ICP converges to a transform that keeps less than this share of the matches' inliers (depth and matches disagree; 0 = keep the matches' transform)").min(0.0),
     ParamDecl::new("depth_window", ParamType::Int, Some("3"), "each match's depth is a plane fitted over the (2r+1)^2 pixels of its surface around the keypoint, r = this (0 = the pixel under the keypoint), with the keypoint's pixel error along the plane's slope added to its error (3 cuts the bench's pose error by a third against 0: docs/RESULTS.md)").range(0.0, 16.0),
     // The stage takes (0, 1]: only the upper bound is inclusive.
-    ParamDecl { max: Some(1.0), ..ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)") },
+    ParamDecl::new("depth_window_noise", ParamType::Float, Some("0.25"), "with depth_window: the fitted depths' error as a share of one sensor pixel's, for the inlier test and the fit's weights (sensor depth only: a depth model's error is smooth over the window)").max(1.0),
 ];
 
 const fn concat<const A: usize, const B: usize, const N: usize>(

@@ -257,15 +257,13 @@ pub const SEGMENT_ORACLE: StageDescriptor = StageDescriptor {
             "rendered scene directory (gt/instances/, gt/objects.json)",
         ),
         // The stage takes (0, 1]: only the upper bound is inclusive.
-        ParamDecl {
-            max: Some(1.0),
-            ..ParamDecl::new(
-                "min_iou",
-                ParamType::Float,
-                Some("0.5"),
-                "a detection takes the same-label instance whose box overlaps it most, if by this IoU",
-            )
-        },
+        ParamDecl::new(
+            "min_iou",
+            ParamType::Float,
+            Some("0.5"),
+            "a detection takes the same-label instance whose box overlaps it most, if by this IoU",
+        )
+        .max(1.0),
         POINT_PARAMS[0],
         POINT_PARAMS[1],
         POINT_PARAMS[2],
