@@ -243,3 +243,53 @@ fn ask_refuses_an_empty_or_unparseable_question() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     assert!(v["answer"].is_number(), "{v}");
 }
+
+/// `check --input` (and every start, before any process) checks the scene directory:
+/// frame sizes, depth numbering, and depth the graph needs but the scene lacks.
+#[test]
+fn check_with_input_finds_what_the_run_would_fail_on() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    render_random_scene(&scene, 4);
+    let dir = scene.to_str().unwrap();
+    let o = run(&["check", "graphs/paper.toml", "--input", dir]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+
+    std::fs::remove_file(scene.join("depth/000002.png")).unwrap();
+    let o = run(&["check", "graphs/paper.toml", "--input", dir]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        format!(
+            "error: node \"source\" (source.scene): {dir}/depth/000003.png: field `file name`: images must be numbered from 000000 without gaps or duplicates; expected index 2\n"
+        )
+    );
+
+    std::fs::remove_dir_all(scene.join("depth")).unwrap();
+    let o = run(&["check", "graphs/paper.toml", "--input", dir]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        format!(
+            "error: {dir}: no depth/ folder, but \"segment\" (segment.depth), \"align\" (align.mst), \"refine\" (refine.geometry) need source/depth; for frames only, run graphs/paper-rgb.toml (depth from a model)\n"
+        )
+    );
+
+    let camera = scene.join("camera.json");
+    let text_before = std::fs::read_to_string(&camera).unwrap();
+    let mut cam: serde_json::Value = serde_json::from_str(&text_before).unwrap();
+    let width = cam["width"].as_u64().unwrap();
+    let height = cam["height"].as_u64().unwrap();
+    cam["width"] = serde_json::json!(width * 2);
+    cam["cx"] = serde_json::json!(width as f64);
+    std::fs::write(&camera, cam.to_string()).unwrap();
+    let o = run(&["graphs/paper-rgb.toml", "--input", dir]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        format!(
+            "error: node \"source\" (source.scene): {dir}/frames/000000.png: field `size`: {width}x{height} differs from camera.json's {}x{height}\n",
+            width * 2
+        )
+    );
+}

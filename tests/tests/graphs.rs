@@ -196,15 +196,18 @@ fn shared_memory_of_a_killed_smrun_is_found_and_removed() {
     );
 }
 
-/// A source that fails before its first frame (a corrupt first frame) is named as the
-/// failed node, with its own error, within seconds: it does not wait for consumers that
-/// wait for it, and no other node is blamed.
+/// A source that fails mid-stream (a frame whose header is fine, so the check before the
+/// start passes, but whose data is cut off) is named as the failed node, with its own error
+/// said once, within seconds: it does not wait for consumers that wait for it, and no other
+/// node is blamed.
 #[test]
-fn a_source_failing_before_its_first_frame_is_named_at_once() {
+fn a_source_failing_mid_stream_is_named_at_once() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = tmp.path().join("scene");
     render_random_scene(&scene, 6);
-    std::fs::write(scene.join("frames/000000.png"), b"not a png").unwrap();
+    let frame = scene.join("frames/000003.png");
+    let bytes = std::fs::read(&frame).unwrap();
+    std::fs::write(&frame, &bytes[..200]).unwrap();
     let out = tmp.path().join("out");
     let started = Instant::now();
     let o = run(&[
@@ -236,11 +239,16 @@ fn a_source_failing_before_its_first_frame_is_named_at_once() {
         .lines()
         .find(|l| l.contains("ERROR node 'source' failed:"))
         .unwrap_or_default();
+    let said = cause
+        .split_once("failed: ")
+        .map(|(_, c)| c)
+        .unwrap_or_default();
     assert!(
-        cause.ends_with(&format!(
-            "reading frame 0: {}: cannot decode or encode image: Format error decoding Png: Invalid PNG signature.",
-            scene.join("frames/000000.png").display()
-        )),
-        "the cause is said once: {cause}"
+        said.starts_with(&format!("reading frame 3: {}: ", frame.display())),
+        "{cause}"
     );
+    let parts: Vec<&str> = said.split(": ").collect();
+    for (n, p) in parts.iter().enumerate() {
+        assert!(!parts[n + 1..].contains(p), "said twice: {cause}");
+    }
 }

@@ -135,3 +135,59 @@ fn a_graph_of_real_stages_saves_a_verified_recording_with_every_fed_entity() {
     assert!(summary.entity(paths::DETECTIONS).is_none());
     assert_eq!(summary.children(paths::CAMERAS).count(), 0);
 }
+
+/// `connect` with no viewer at the address: one warning, the graph finishes (exit 0), and
+/// the recording is kept in OUT/run.rrd, verified and holding the frames.
+#[test]
+fn connect_without_a_viewer_warns_once_and_keeps_the_recording() {
+    let cli = rerun_cli();
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    let out = tmp.path().join("out");
+    render_random_scene(&scene, FRAMES);
+    // A port nothing listens on: bound, then closed.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .unwrap()
+        .port();
+    let started = std::time::Instant::now();
+    let o = run(&[
+        "run",
+        "tests/graphs/rerun.toml",
+        "--input",
+        scene.to_str().unwrap(),
+        "--set",
+        &format!("memory.path={:?}", scene.to_str().unwrap()),
+        "--set",
+        "rerun.mode=\"connect\"",
+        "--set",
+        &format!("rerun.url=\"rerun+http://127.0.0.1:{port}/proxy\""),
+        "--set",
+        "rerun.flush_timeout_s=2.0",
+        "--out",
+        out.to_str().unwrap(),
+        "--timeout",
+        "120",
+    ]);
+    let took = started.elapsed();
+    assert!(o.status.success(), "graph run: {}", text(&o));
+    assert!(took.as_secs() < 60, "took {took:?}");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let warnings: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("no Rerun viewer took the recording"))
+        .collect();
+    assert_eq!(warnings.len(), 1, "{stderr}");
+    assert!(
+        warnings[0].ends_with(&format!("it is saved in {}", out.join("run.rrd").display())),
+        "{}",
+        warnings[0]
+    );
+    let rrd_path = out.join("run.rrd");
+    rrd::verify_with_cli(&cli, &rrd_path).unwrap();
+    let summary = rrd::read_summary(&rrd_path).unwrap();
+    let image = summary
+        .entity(paths::FRAME_IMAGE)
+        .expect("frames in the copy");
+    assert_eq!(image.rows as u64, FRAMES / EVERY_NTH, "{image:?}");
+}

@@ -80,6 +80,10 @@ pub struct CheckArgs {
     /// Override a parameter: NODE.PARAM=VALUE.
     #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
     pub set: Vec<String>,
+    /// Also check the input a run would get (`check`: the scene directory's camera.json,
+    /// frame sizes and numbering, and depth/ if the graph needs it).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]

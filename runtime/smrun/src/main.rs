@@ -5,6 +5,7 @@ mod bench_real;
 mod clean;
 mod cli;
 mod eval;
+mod preflight;
 mod real;
 mod registry;
 mod run;

@@ -38,10 +38,42 @@ fn unknown_command(path: &Path) -> Option<&str> {
 }
 
 pub fn check(args: &CheckArgs) -> Result<(), Exit> {
-    let overrides = parse_overrides(&args.set)?;
-    let g = load(&args.graph, &registry(), &overrides)?;
+    let registry = registry();
+    let mut overrides = parse_overrides(&args.set)?;
+    let mut g = load(&args.graph, &registry, &overrides)?;
+    if let Some(input) = &args.input {
+        overrides.extend(input_overrides(&g, &args.graph, input)?);
+        g = load(&args.graph, &registry, &overrides)?;
+        crate::preflight::check_scene_inputs(&g, &registry)?;
+    }
     println!("{}: ok ({} nodes)", args.graph.display(), g.nodes.len());
     Ok(())
+}
+
+/// The overrides `--input PATH` makes: the graph's declared input parameters set to PATH.
+fn input_overrides(header: &Graph, graph: &Path, input: &Path) -> Result<Vec<Override>, Exit> {
+    if header.input_params.is_empty() {
+        return Err(Exit::usage(format!(
+            "--input: graph {} declares no input parameter ([graph] input = \"NODE.PARAM\")",
+            graph.display()
+        )));
+    }
+    if !input.exists() {
+        return Err(Exit::usage(format!(
+            "--input {}: no such file or directory",
+            input.display()
+        )));
+    }
+    let abs = std::path::absolute(input).unwrap_or_else(|_| input.to_path_buf());
+    header
+        .input_params
+        .iter()
+        .map(|target| {
+            let value = toml::Value::String(abs.to_string_lossy().into_owned());
+            Override::from_target(target, value, &format!("--input {}", input.display()))
+                .map_err(|e| Exit::usage(e.to_string()))
+        })
+        .collect()
 }
 
 pub fn graph(args: &CheckArgs) -> Result<(), Exit> {
@@ -140,26 +172,7 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
     // `--input` and `--query` set the parameters the graph names; read the header first.
     let header = load(&req.graph, &registry, &overrides)?;
     if let Some(input) = &req.input {
-        if header.input_params.is_empty() {
-            return Err(Exit::usage(format!(
-                "--input: graph {} declares no input parameter ([graph] input = \"NODE.PARAM\")",
-                req.graph.display()
-            )));
-        }
-        if !input.exists() {
-            return Err(Exit::usage(format!(
-                "--input {}: no such file or directory",
-                input.display()
-            )));
-        }
-        let abs = std::path::absolute(input).unwrap_or_else(|_| input.clone());
-        for target in &header.input_params {
-            let value = toml::Value::String(abs.to_string_lossy().into_owned());
-            overrides.push(
-                Override::from_target(target, value, &format!("--input {}", input.display()))
-                    .map_err(|e| Exit::usage(e.to_string()))?,
-            );
-        }
+        overrides.extend(input_overrides(&header, &req.graph, input)?);
     }
     if let Some(q) = &req.query {
         let target = header.query_param.as_deref().ok_or_else(|| {
@@ -206,6 +219,7 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         }
     }
     let graph = load(&req.graph, &registry, &overrides)?;
+    crate::preflight::check_scene_inputs(&graph, &registry)?;
 
     let run_id = new_run_id();
     let out_dir = req

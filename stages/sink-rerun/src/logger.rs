@@ -34,6 +34,9 @@ pub struct LoggerOptions {
     pub blueprint: bool,
     /// Longest wait for the sink when closing (connect/spawn; a file is always waited for).
     pub flush_timeout: Duration,
+    /// `connect` also writes the recording here, so that it is kept when no viewer takes it
+    /// (`None`: the viewer only).
+    pub connect_copy: Option<PathBuf>,
 }
 
 impl Default for LoggerOptions {
@@ -43,6 +46,7 @@ impl Default for LoggerOptions {
             recording_name: None,
             blueprint: true,
             flush_timeout: Duration::from_secs(10),
+            connect_copy: None,
         }
     }
 }
@@ -104,7 +108,10 @@ impl RerunLogger {
                 }
                 builder.save(path)?
             }
-            SinkMode::Connect { url } => builder.connect_grpc_opts(url.clone())?,
+            SinkMode::Connect { url } => match &options.connect_copy {
+                Some(copy) => builder.set_sinks((grpc_sink(url)?, file_sink(copy)?))?,
+                None => builder.connect_grpc_opts(url.clone())?,
+            },
             SinkMode::Spawn { executable, port } => {
                 let executable = find_viewer(executable.as_deref())?;
                 match viewer_version(&executable) {
@@ -238,6 +245,21 @@ impl RerunLogger {
             _ => self.rec.flush_with_timeout(self.options.flush_timeout),
         };
         if let Err(e) = flushed {
+            if let (SinkMode::Connect { url }, Some(copy)) =
+                (&self.mode, &self.options.connect_copy)
+            {
+                // The viewer is not there (or too slow): the copy holds everything, and the
+                // graph's results do not depend on a viewer, so this is a warning.
+                tracing::warn!(
+                    "no Rerun viewer took the recording at {url} within {:?} ({e}); it is saved in {}",
+                    self.options.flush_timeout,
+                    copy.display()
+                );
+                let copy = copy.clone();
+                self.rec.disconnect();
+                check_written(&copy)?;
+                return Ok(self.stats);
+            }
             let err = self.fail(SinkError::Flush(e.to_string()));
             self.rec.disconnect();
             return Err(err);
@@ -250,6 +272,30 @@ impl RerunLogger {
         }
         Ok(self.stats)
     }
+}
+
+/// The gRPC sink of a `rerun+http://HOST:PORT/proxy` address.
+fn grpc_sink(url: &str) -> Result<rerun::sink::GrpcSink, SinkError> {
+    use rerun::external::re_uri::RedapUri;
+    match url.parse::<RedapUri>() {
+        Ok(RedapUri::Proxy(uri)) => Ok(rerun::sink::GrpcSink::new(uri)),
+        _ => Err(SinkError::Mode(format!(
+            "`connect` needs a proxy address like rerun+http://127.0.0.1:9876/proxy, got {url:?}"
+        ))),
+    }
+}
+
+/// A file sink at `path`, its folder created.
+fn file_sink(path: &PathBuf) -> Result<rerun::sink::FileSink, SinkError> {
+    let not_written = |reason: String| SinkError::NotWritten {
+        path: path.clone(),
+        reason,
+    };
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .map_err(|e| not_written(format!("cannot create {}: {e}", parent.display())))?;
+    }
+    rerun::sink::FileSink::new(path).map_err(|e| not_written(e.to_string()))
 }
 
 fn check_written(path: &PathBuf) -> Result<(), SinkError> {

@@ -26,6 +26,9 @@ use crate::{LogStats, LoggerOptions, SceneSink, SinkError, SinkMode};
 
 /// File name of the stage's report in `OUT/`.
 pub const REPORT_FILE: &str = "sink.rerun.json";
+/// In `connect` mode the recording is also written here (in OUT), so that it is kept when no
+/// viewer takes it.
+pub const CONNECT_COPY: &str = "run.rrd";
 
 /// The inputs, in the order they are taken (and reported).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
@@ -170,6 +173,7 @@ impl Stage for RerunSink {
             recording_name: Some(recording_name),
             blueprint: p.blueprint,
             flush_timeout: Duration::from_secs_f64(p.flush_timeout_s),
+            connect_copy: Some(config.out_dir.join(CONNECT_COPY)),
             ..LoggerOptions::default()
         };
         Ok(RerunSink {

@@ -104,6 +104,44 @@ impl SceneDir {
         self.has_depth
     }
 
+    /// Checks what a run would otherwise find only when it gets there: every frame's size
+    /// against `camera.json` (from the file headers), the first frame decoding, and with
+    /// `depth/` one 16-bit PNG per frame, numbered as `frames/`, the first of them decoding.
+    pub fn check_files(&self) -> Result<()> {
+        for path in &self.frames {
+            let (w, h) = image::image_dimensions(path).map_err(|source| SceneError::Image {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            self.check_size(path, w, h)?;
+        }
+        self.frame(0)?;
+        if !self.has_depth {
+            return Ok(());
+        }
+        let dir = self.root.join("depth");
+        let depth = list_numbered(&dir, &["png"])?;
+        if depth.len() != self.frames.len() {
+            return Err(invalid(
+                &dir,
+                "frame count",
+                format!(
+                    "{} depth images for {} frames (one depth/NNNNNN.png per frame)",
+                    depth.len(),
+                    self.frames.len()
+                ),
+            ));
+        }
+        for path in &depth {
+            let (w, h) = image::image_dimensions(path).map_err(|source| SceneError::Image {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            self.check_size(path, w, h)?;
+        }
+        self.depth(0).map(|_| ())
+    }
+
     /// Sensor depth of frame `index` in metres (0 = no measurement), `None` without `depth/`.
     pub fn depth(&self, index: usize) -> Result<Option<Vec<f32>>> {
         if !self.has_depth {
@@ -372,7 +410,7 @@ fn list_numbered(dir: &Path, exts: &[&str]) -> Result<Vec<PathBuf>> {
             return Err(invalid(
                 path,
                 "file name",
-                format!("frames must be numbered from 000000 without gaps or duplicates; expected index {i}"),
+                format!("images must be numbered from 000000 without gaps or duplicates; expected index {i}"),
             ));
         }
     }

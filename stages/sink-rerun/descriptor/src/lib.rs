@@ -74,7 +74,7 @@ pub const DESCRIPTOR: StageDescriptor = StageDescriptor {
             "url",
             ParamType::String,
             Some(DEFAULT_URL_TOML),
-            "connect: the viewer's address",
+            "connect: the viewer's address (the recording is also kept in OUT/run.rrd, so nothing is lost when no viewer listens)",
         ),
         ParamDecl::new(
             "viewer",

@@ -1,0 +1,52 @@
+//! Checks of a resolved graph's input before any process starts: a scene directory that a
+//! run would reject (frame sizes, numbering, unreadable first images) or that lacks the
+//! depth the graph needs is a usage error naming the file and field, not a failed run.
+
+use sm_graph::{Graph, Registry};
+use sm_scene::SceneDir;
+
+use crate::Exit;
+
+/// Every `source.scene` node's directory is opened and its files checked; without `depth/`,
+/// no node may need the source's depth.
+pub fn check_scene_inputs(graph: &Graph, registry: &Registry) -> Result<(), Exit> {
+    for source in graph.nodes.iter().filter(|n| n.kind == "source.scene") {
+        let Some(path) = source.params.get("path").and_then(|v| v.as_str()) else {
+            continue;
+        };
+        let fail = |e: sm_scene::SceneError| {
+            Exit::usage(format!("node \"{}\" (source.scene): {e}", source.id))
+        };
+        let scene = SceneDir::open(path).map_err(fail)?;
+        scene.check_files().map_err(fail)?;
+        if scene.has_depth() {
+            continue;
+        }
+        let needs: Vec<String> = graph
+            .nodes
+            .iter()
+            .filter(|n| {
+                n.inputs.iter().any(|(port, (from, out))| {
+                    from == &source.id && out == "depth" && required(registry, &n.kind, port)
+                })
+            })
+            .map(|n| format!("\"{}\" ({})", n.id, n.kind))
+            .collect();
+        if !needs.is_empty() {
+            return Err(Exit::usage(format!(
+                "{path}: no depth/ folder, but {} need{} {}/depth; for frames only, run graphs/paper-rgb.toml (depth from a model)",
+                needs.join(", "),
+                if needs.len() == 1 { "s" } else { "" },
+                source.id
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn required(registry: &Registry, kind: &str, port: &str) -> bool {
+    registry
+        .get(kind)
+        .and_then(|d| d.inputs.iter().find(|p| p.name == port))
+        .is_some_and(|p| p.required)
+}
