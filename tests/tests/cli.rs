@@ -24,6 +24,15 @@ fn check_rejects_a_bad_graph_with_position_and_exit_code_2() {
         g.display()
     );
     assert_eq!(String::from_utf8_lossy(&o.stderr), expected);
+    // Not text at all: the first byte that is not UTF-8 is placed.
+    std::fs::write(&g, b"[graph]\nname = \"a\xff\"\n").unwrap();
+    let o = run(&["check", g.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let expected = format!(
+        "error: {}:2:10: invalid graph file: not UTF-8 text (byte 17 is 0xff)\n",
+        g.display()
+    );
+    assert_eq!(String::from_utf8_lossy(&o.stderr), expected);
 }
 
 #[test]

@@ -198,7 +198,7 @@ pub fn load_graph(
     registry: &Registry,
     overrides: &[Override],
 ) -> Result<Graph, GraphError> {
-    let text = std::fs::read_to_string(path).map_err(|e| GraphError {
+    let bytes = std::fs::read(path).map_err(|e| GraphError {
         diagnostics: vec![Diagnostic {
             location: Location::WholeFile {
                 path: path.to_path_buf(),
@@ -206,7 +206,29 @@ pub fn load_graph(
             message: format!("cannot read graph file: {e}"),
         }],
     })?;
+    let text = String::from_utf8(bytes).map_err(|e| not_utf8(path, &e))?;
     parse_graph(path, &text, registry, overrides)
+}
+
+/// A graph file that is not UTF-8 text, with the position of the first bad byte.
+fn not_utf8(path: &Path, e: &std::string::FromUtf8Error) -> GraphError {
+    let valid = e.utf8_error().valid_up_to();
+    // The bytes before it are valid UTF-8, so lines and columns count characters.
+    let before = std::str::from_utf8(&e.as_bytes()[..valid]).unwrap_or_default();
+    let (line, column) = LineIndex::new(before).position(valid);
+    GraphError {
+        diagnostics: vec![Diagnostic {
+            location: Location::File {
+                path: path.to_path_buf(),
+                line,
+                column,
+            },
+            message: format!(
+                "invalid graph file: not UTF-8 text (byte {valid} is 0x{:02x})",
+                e.as_bytes()[valid]
+            ),
+        }],
+    }
 }
 
 /// Validates a graph given as text (`path` is used for messages and relative paths).
