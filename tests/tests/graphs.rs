@@ -252,3 +252,102 @@ fn a_source_failing_mid_stream_is_named_at_once() {
         assert!(!parts[n + 1..].contains(p), "said twice: {cause}");
     }
 }
+
+/// Starts the long pipe graph with `extra` arguments and waits until its three nodes run.
+fn long_pipe(out: &str, extra: &[&str]) -> std::process::Child {
+    let mut args = vec![
+        "tests/graphs/pipe.toml",
+        "--out",
+        out,
+        "--set",
+        "source.frames=100000",
+        "--set",
+        "sink.expect=100000",
+    ];
+    args.extend_from_slice(extra);
+    let child = smrun()
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while processes_mentioning(out).len() < 3 && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(processes_mentioning(out).len() >= 3, "nodes did not start");
+    child
+}
+
+/// The pid of node `id`'s process (its command line names its node config).
+fn node_pid(out: &str, id: &str) -> i32 {
+    let needle = format!("{out}/nodes/{id}.node.json");
+    *processes_mentioning(&needle)
+        .first()
+        .unwrap_or_else(|| panic!("no process for node {id}")) as i32
+}
+
+fn finish(child: std::process::Child) -> (Option<i32>, String) {
+    let o = child.wait_with_output().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
+}
+
+/// A node stopped with SIGSTOP is named after 10 s and the graph stopped: exit 1, no
+/// process left.
+#[test]
+fn a_stopped_node_is_named_and_the_graph_stopped() {
+    let out = tempfile::tempdir().unwrap();
+    let out_str = out.path().to_str().unwrap().to_string();
+    let child = long_pipe(&out_str, &[]);
+    let relay = node_pid(&out_str, "relay");
+    unsafe { libc::kill(relay, libc::SIGSTOP) };
+    let stopped = Instant::now();
+    let (code, stderr) = finish(child);
+    let took = stopped.elapsed();
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(
+        took >= Duration::from_secs(10) && took < Duration::from_secs(15),
+        "took {took:?}"
+    );
+    let last = stderr
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_default();
+    assert_eq!(
+        last,
+        "error: node `relay` (test.passthrough) has been stopped (SIGSTOP or SIGTSTP) for 10 s; all nodes stopped",
+        "{stderr}"
+    );
+    assert!(processes_mentioning(&out_str).is_empty(), "orphans");
+}
+
+/// A graph in which no node uses CPU (every node waits on a stopped one) is stopped after
+/// `--stall-timeout` and its running nodes named.
+#[test]
+fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
+    let out = tempfile::tempdir().unwrap();
+    let out_str = out.path().to_str().unwrap().to_string();
+    let child = long_pipe(&out_str, &["--stall-timeout", "2"]);
+    let relay = node_pid(&out_str, "relay");
+    unsafe { libc::kill(relay, libc::SIGSTOP) };
+    let stopped = Instant::now();
+    let (code, stderr) = finish(child);
+    let took = stopped.elapsed();
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(took < Duration::from_secs(8), "took {took:?}");
+    let last = stderr
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_default();
+    assert!(
+        last.starts_with("error: no node has made progress (used CPU) for ")
+            && last.ends_with(" s, still running: `source`, `relay`, `sink`; all nodes stopped"),
+        "{stderr}"
+    );
+    assert!(processes_mentioning(&out_str).is_empty(), "orphans");
+}

@@ -98,6 +98,7 @@ pub fn bench_real(args: &RealArgs) -> Result<(), Exit> {
         }),
         out: Some(out.clone()),
         timeout: args.timeout.map(Duration::from_secs),
+        stall_timeout: None,
         quiet: true,
     };
     let out = execute(&req).map_err(|e| Exit {

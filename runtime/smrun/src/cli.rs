@@ -71,6 +71,10 @@ pub struct RunArgs {
     /// Stop the graph and fail after this many seconds.
     #[arg(long, value_name = "SECONDS")]
     pub timeout: Option<u64>,
+    /// Stop the graph when no node has used CPU for this many seconds (a deadlock, every
+    /// node waiting on another); 0 = never. A node stopped by SIGSTOP is named after 10 s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 300)]
+    pub stall_timeout: u64,
 }
 
 #[derive(Debug, Args)]

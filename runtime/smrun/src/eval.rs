@@ -276,6 +276,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                     }),
                     out: Some(a.out.join("runs").join(name).join(&q.id)),
                     timeout: Some(std::time::Duration::from_secs(a.timeout)),
+                    stall_timeout: None,
                     quiet: true,
                 };
                 let pred = match execute(&req) {
@@ -314,6 +315,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 }),
                 out: Some(a.out.join("runs").join(name)),
                 timeout: Some(std::time::Duration::from_secs(a.timeout)),
+                stall_timeout: None,
                 quiet: true,
             };
             let memory = match execute(&req) {

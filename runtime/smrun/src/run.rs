@@ -142,6 +142,8 @@ pub struct RunRequest {
     pub query: Option<QuerySpec>,
     pub out: Option<PathBuf>,
     pub timeout: Option<Duration>,
+    /// `--stall-timeout` (`None`: the supervisor's default; zero: never).
+    pub stall_timeout: Option<Duration>,
     /// Send node output to `OUT/log.txt` instead of the terminal, and draw nothing.
     pub quiet: bool,
 }
@@ -158,6 +160,7 @@ pub fn run(args: &RunArgs) -> Result<(), Exit> {
         }),
         out: args.out.clone(),
         timeout: args.timeout.map(Duration::from_secs),
+        stall_timeout: Some(Duration::from_secs(args.stall_timeout)),
         quiet: false,
     };
     let out_dir = execute(&req)?;
@@ -249,6 +252,9 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
 
     let mut opts = RunOptions::new(&out_dir);
     opts.timeout = req.timeout;
+    if let Some(stall) = req.stall_timeout {
+        opts.liveness.stall_after = (!stall.is_zero()).then_some(stall);
+    }
     let cleanup_prefix = prefix.clone();
     opts.cleanup = Some(Box::new(move || {
         sm_runtime::remove_stale_nodes(&cleanup_prefix)

@@ -83,6 +83,12 @@ pub enum SupervisorError {
         after: Duration,
         report: Box<RunReport>,
     },
+    /// The liveness check found a node stopped or the graph stalled; every node was stopped.
+    #[error("{reason}; all nodes stopped")]
+    Stalled {
+        reason: String,
+        report: Box<RunReport>,
+    },
 }
 
 impl SupervisorError {
@@ -102,7 +108,8 @@ impl SupervisorError {
             SupervisorError::Spawn { report, .. }
             | SupervisorError::Wait { report, .. }
             | SupervisorError::Interrupted { report, .. }
-            | SupervisorError::TimedOut { report, .. } => Some(report),
+            | SupervisorError::TimedOut { report, .. }
+            | SupervisorError::Stalled { report, .. } => Some(report),
             SupervisorError::NodeFailed(failure) => Some(&failure.report),
         }
     }

@@ -9,6 +9,7 @@
 pub mod cleanup;
 pub mod error;
 mod event;
+pub mod liveness;
 pub mod output;
 mod process;
 mod signals;
@@ -22,6 +23,7 @@ pub use cleanup::{
     stale_runs, StaleRun,
 };
 pub use error::{NodeFailure, SupervisorError};
+pub use liveness::Liveness;
 pub use output::{LogLine, Progress, Stream, PROGRESS_MARKER};
 pub use spec::{CleanupError, CleanupFn, LaunchSpec, LogFn, ProgressFn, RunOptions};
 pub use stats::{NodeStats, Outcome, RunStats, StatsReadError, Totals};

@@ -67,6 +67,8 @@ pub struct RunOptions {
     /// Folders in which files named with the run's `iceoryx_prefix` are removed before
     /// start and after stop (default `/dev/shm`, `/tmp/iceoryx2`).
     pub shm_dirs: Vec<PathBuf>,
+    /// When a stopped node or a stalled graph ends the run ([`crate::liveness`]).
+    pub liveness: crate::liveness::Liveness,
     /// Progress lines go here instead of being printed.
     pub on_progress: Option<ProgressFn>,
     /// Replaces the default printing of `[id] line` (stderr lines to stderr, stdout lines to
@@ -86,6 +88,7 @@ impl RunOptions {
             tail_lines: 20,
             cleanup: None,
             shm_dirs: default_shm_dirs(),
+            liveness: crate::liveness::Liveness::default(),
             on_progress: None,
             on_log: None,
         }

@@ -27,6 +27,12 @@ pub enum Outcome {
     Interrupted { signal: String },
     /// `RunOptions::timeout` elapsed.
     TimedOut,
+    /// A node stayed stopped (SIGSTOP), or no node used CPU for the liveness window
+    /// (`node` is then `None`); every node was stopped.
+    Stalled {
+        node: Option<String>,
+        reason: String,
+    },
 }
 
 /// One node's entry in `stats.json`.

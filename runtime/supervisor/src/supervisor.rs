@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use crate::cleanup::{process_alive, remove_prefixed_files, remove_stale_runs};
 use crate::error::{NodeFailure, SupervisorError};
 use crate::event::{Event, Usage};
+use crate::liveness::{self, ProcSample, Verdict, Watch};
 use crate::output::{LogLine, Progress, Stream, Tail};
 use crate::process::{spawn_node, Child};
 use crate::signals::SignalGuard;
@@ -41,6 +42,8 @@ pub fn node_counters_path(out_dir: &Path, id: &str) -> PathBuf {
 
 /// How often the loop wakes to check signals and deadlines when no output arrives.
 const TICK: Duration = Duration::from_millis(25);
+/// How often the liveness check reads `/proc`.
+const LIVENESS_EVERY: Duration = Duration::from_secs(1);
 /// How long to wait for a dead node's pipes to close (a grandchild may hold them open).
 const PIPE_LINGER: Duration = Duration::from_secs(1);
 
@@ -194,15 +197,32 @@ fn clean_transport(opts: &RunOptions, prefixes: &BTreeSet<&str>) -> Vec<PathBuf>
 #[derive(Debug)]
 enum Reason {
     NodeFailed(usize),
-    WaitFailed { index: usize, error: std::io::Error },
-    Spawn { index: usize, error: std::io::Error },
+    WaitFailed {
+        index: usize,
+        error: std::io::Error,
+    },
+    Spawn {
+        index: usize,
+        error: std::io::Error,
+    },
     Interrupted(libc::c_int),
     TimedOut(Duration),
+    /// Node `index` stayed stopped for this many seconds.
+    Stopped {
+        index: usize,
+        for_s: f64,
+    },
+    /// No node used CPU for this many seconds.
+    Stalled {
+        for_s: f64,
+    },
 }
 
 #[derive(Debug)]
 struct Stop {
     reason: Reason,
+    /// The reason as said when the stop began (what was running then).
+    said: String,
     since: Instant,
     killed: bool,
 }
@@ -269,9 +289,11 @@ impl<'a> Run<'a> {
         if self.stop.is_some() {
             return;
         }
-        tracing::info!(reason = %self.describe(&reason), "stopping all nodes");
+        let said = self.describe(&reason);
+        tracing::info!(reason = %said, "stopping all nodes");
         self.stop = Some(Stop {
             reason,
+            said,
             since: Instant::now(),
             killed: false,
         });
@@ -295,6 +317,40 @@ impl<'a> Run<'a> {
             Reason::Spawn { index, .. } => format!("node `{}` could not start", id(*index)),
             Reason::Interrupted(sig) => format!("received {}", signal_name(*sig)),
             Reason::TimedOut(after) => format!("timeout of {after:?} reached"),
+            Reason::Stopped { index, for_s } => format!(
+                "node `{}` ({}) has been stopped (SIGSTOP or SIGTSTP) for {for_s:.0} s",
+                id(*index),
+                self.nodes[*index].spec.config.kind
+            ),
+            Reason::Stalled { for_s } => format!(
+                "no node has made progress (used CPU) for {for_s:.0} s, still running: {}",
+                self.running_ids().join(", ")
+            ),
+        }
+    }
+
+    fn running_ids(&self) -> Vec<String> {
+        self.nodes
+            .iter()
+            .filter(|n| n.child.is_some() && !n.done)
+            .map(|n| format!("`{}`", n.spec.config.id))
+            .collect()
+    }
+
+    /// One `/proc` reading per node that is running now.
+    fn check_liveness(&mut self, watch: &mut Watch, now: Instant) {
+        let samples: Vec<Option<ProcSample>> = self
+            .nodes
+            .iter()
+            .map(|n| match &n.child {
+                Some(c) if !n.done => liveness::sample(c.pid),
+                _ => None,
+            })
+            .collect();
+        match watch.observe(now, &samples) {
+            Verdict::Alive => {}
+            Verdict::Stopped { index, for_s } => self.begin_stop(Reason::Stopped { index, for_s }),
+            Verdict::Stalled { for_s } => self.begin_stop(Reason::Stalled { for_s }),
         }
     }
 
@@ -325,9 +381,15 @@ impl<'a> Run<'a> {
         run_started: Instant,
     ) {
         let mut all_done_at: Option<Instant> = None;
+        let mut watch = Watch::new(self.opts.liveness, self.nodes.len(), run_started);
+        let mut last_check = run_started;
         loop {
             self.poll_signals(signals.as_deref_mut());
             let now = Instant::now();
+            if self.stop.is_none() && now.duration_since(last_check) >= LIVENESS_EVERY {
+                last_check = now;
+                self.check_liveness(&mut watch, now);
+            }
             if let Some(timeout) = self.opts.timeout {
                 if self.stop.is_none() && now.duration_since(run_started) >= timeout {
                     self.begin_stop(Reason::TimedOut(timeout));
@@ -466,6 +528,22 @@ impl<'a> Run<'a> {
                 signal: signal_name(*sig),
             },
             Some(Reason::TimedOut(_)) => Outcome::TimedOut,
+            Some(Reason::Stopped { index, .. }) => Outcome::Stalled {
+                node: Some(id(*index)),
+                reason: self
+                    .stop
+                    .as_ref()
+                    .map(|s| s.said.clone())
+                    .unwrap_or_default(),
+            },
+            Some(Reason::Stalled { .. }) => Outcome::Stalled {
+                node: None,
+                reason: self
+                    .stop
+                    .as_ref()
+                    .map(|s| s.said.clone())
+                    .unwrap_or_default(),
+            },
         };
         let mut stats = RunStats {
             run_id: first.run_id.clone(),
@@ -536,6 +614,10 @@ impl<'a> Run<'a> {
                 report,
             },
             Reason::TimedOut(after) => SupervisorError::TimedOut { after, report },
+            Reason::Stopped { .. } | Reason::Stalled { .. } => SupervisorError::Stalled {
+                reason: stop.said,
+                report,
+            },
         })
     }
 }

@@ -31,7 +31,7 @@ pub use layout::{random_layout, SceneModel};
 pub use questions::{
     generate_questions, generate_questions_with, questions_for_scene, QuestionOptions,
 };
-pub use reader::SceneDir;
+pub use reader::{parse_camera, parse_questions, SceneDir};
 pub use render::{render_scene, RenderOptions, RenderSummary, Renderer};
 pub use score::{
     aggregate, exact_match, format_table, mean_relative_accuracy, score_question, write_results,

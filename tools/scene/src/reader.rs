@@ -33,8 +33,8 @@ impl SceneDir {
             });
         }
         let camera_path = root.join("camera.json");
-        let camera: Camera = read_json(&camera_path)?;
-        validate_camera(&camera, &camera_path)?;
+        let text = fs::read_to_string(&camera_path).map_err(io_err(&camera_path))?;
+        let camera = parse_camera(&text, &camera_path)?;
         let frames = list_numbered(&root.join("frames"), &["png", "jpg", "jpeg"])?;
         if frames.is_empty() {
             return Err(SceneError::Missing {
@@ -310,6 +310,11 @@ impl SceneDir {
 /// Reads a questions file (one JSON object per line; blank lines are skipped).
 pub fn read_questions(path: &Path) -> Result<Vec<Question>> {
     let text = fs::read_to_string(path).map_err(io_err(path))?;
+    parse_questions(&text, path)
+}
+
+/// Parses a questions file's text (`path` names it in errors).
+pub fn parse_questions(text: &str, path: &Path) -> Result<Vec<Question>> {
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -323,6 +328,17 @@ pub fn read_questions(path: &Path) -> Result<Vec<Question>> {
         out.push(q);
     }
     Ok(out)
+}
+
+/// Parses and checks a `camera.json` text (`path` names it in errors), as
+/// [`SceneDir::open`] does.
+pub fn parse_camera(text: &str, path: &Path) -> Result<Camera> {
+    let camera: Camera = serde_json::from_str(text).map_err(|source| SceneError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    validate_camera(&camera, path)?;
+    Ok(camera)
 }
 
 fn validate_camera(c: &Camera, path: &Path) -> Result<()> {
