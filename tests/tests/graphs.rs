@@ -351,3 +351,36 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     );
     assert!(processes_mentioning(&out_str).is_empty(), "orphans");
 }
+
+/// `kill -9` of each node in turn: that node is named (killed by SIGKILL), the graph stops
+/// within 2 s with exit 1, and no process and no shared memory of the run is left.
+#[test]
+fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
+    for id in ["source", "relay", "sink"] {
+        let out = tempfile::tempdir().unwrap();
+        let out_str = out.path().to_str().unwrap().to_string();
+        let child = long_pipe(&out_str, &[]);
+        let owned = format!("p{}_", child.id());
+        let pid = node_pid(&out_str, id);
+        unsafe { libc::kill(pid, libc::SIGKILL) };
+        let killed = Instant::now();
+        let (code, stderr) = finish(child);
+        let took = killed.elapsed();
+        assert_eq!(code, Some(1), "{id}: {stderr}");
+        assert!(took < Duration::from_secs(2), "{id}: took {took:?}");
+        let last = stderr
+            .lines()
+            .find(|l| l.starts_with("error: "))
+            .unwrap_or_default();
+        assert!(
+            last.starts_with(&format!("error: node `{id}` (")) && last.contains("SIGKILL"),
+            "{id}: {last}\n{stderr}"
+        );
+        assert!(processes_mentioning(&out_str).is_empty(), "{id}: orphans");
+        assert!(
+            shm_files_containing(&owned).is_empty(),
+            "{id}: left {:?}",
+            shm_files_containing(&owned)
+        );
+    }
+}
