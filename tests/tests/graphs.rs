@@ -295,7 +295,7 @@ fn finish(child: std::process::Child) -> (Option<i32>, String) {
     )
 }
 
-/// A node stopped with SIGSTOP is named after 10 s and the graph stopped: exit 1, no
+/// A node stopped with SIGSTOP is named after 4 s and the graph stopped: exit 1, no
 /// process left.
 #[test]
 fn a_stopped_node_is_named_and_the_graph_stopped() {
@@ -309,7 +309,7 @@ fn a_stopped_node_is_named_and_the_graph_stopped() {
     let took = stopped.elapsed();
     assert_eq!(code, Some(1), "{stderr}");
     assert!(
-        took >= Duration::from_secs(10) && took < Duration::from_secs(15),
+        took >= Duration::from_secs(4) && took < Duration::from_secs(7),
         "took {took:?}"
     );
     let last = stderr
@@ -319,7 +319,7 @@ fn a_stopped_node_is_named_and_the_graph_stopped() {
         .unwrap_or_default();
     assert_eq!(
         last,
-        "error: node `relay` (test.passthrough) has been stopped (SIGSTOP or SIGTSTP) for 10 s; all nodes stopped",
+        "error: node `relay` (test.passthrough) has been stopped (SIGSTOP or SIGTSTP) for 4 s; all nodes stopped",
         "{stderr}"
     );
     assert!(processes_mentioning(&out_str).is_empty(), "orphans");
@@ -383,4 +383,43 @@ fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
             shm_files_containing(&owned)
         );
     }
+}
+
+/// When one failure starves the nodes after it, the root cause is named, not the first
+/// node to exit: one frame, no key frame, so align fails first and says why, and the nodes
+/// that then found no input are listed as consequences.
+#[test]
+fn the_root_cause_is_named_and_its_consequences_listed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    render_random_scene(&scene, 6);
+    let out = tmp.path().join("out");
+    let started = Instant::now();
+    let o = run(&[
+        "graphs/real.toml",
+        "--input",
+        scene.to_str().unwrap(),
+        "--set",
+        "source.max_frames=1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let took = started.elapsed();
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(took < Duration::from_secs(20), "took {took:?}");
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    let at = stderr
+        .find("error: node `align` (align.mst) failed: exit code 1 (then, in consequence: ")
+        .unwrap_or_else(|| panic!("align not named as the root cause:\n{stderr}"));
+    let summary = stderr[at..].lines().next().unwrap_or_default();
+    for consequence in ["`refine`", "`rasterise`", "`answer`"] {
+        assert!(summary.contains(consequence), "{summary}");
+    }
+    assert!(
+        stderr[at..]
+            .contains("the key frame selection arrived empty (the sampler chose no key frame"),
+        "{stderr}"
+    );
+    let stats = read_json(&out.join("stats.json"));
+    assert_eq!(stats["outcome"]["node"], "align", "{stats}");
 }

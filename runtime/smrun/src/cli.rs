@@ -72,7 +72,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "SECONDS")]
     pub timeout: Option<u64>,
     /// Stop the graph when no node has used CPU for this many seconds (a deadlock, every
-    /// node waiting on another); 0 = never. A node stopped by SIGSTOP is named after 10 s.
+    /// node waiting on another); 0 = never. A node stopped by SIGSTOP is named after 4 s.
     #[arg(long, value_name = "SECONDS", default_value_t = 300)]
     pub stall_timeout: u64,
 }

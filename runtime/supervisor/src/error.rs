@@ -7,7 +7,8 @@ use std::time::Duration;
 use crate::status::ExitStatus;
 use crate::supervisor::RunReport;
 
-/// The first node that failed, with the end of its stderr.
+/// The node whose failure is the root cause (its error came first), with the end of its
+/// stderr.
 #[derive(Debug, Clone)]
 pub struct NodeFailure {
     pub node: String,
@@ -15,6 +16,9 @@ pub struct NodeFailure {
     pub status: ExitStatus,
     /// The node's last stderr lines (at most `RunOptions::tail_lines`), oldest first.
     pub stderr_tail: Vec<String>,
+    /// Nodes that failed after it, with errors of their own (consequences, mostly: "no
+    /// memory arrived"), in the order they said so.
+    pub then_failed: Vec<String>,
     /// Stats of the whole run (also written to `stats.json`).
     pub report: RunReport,
 }
@@ -26,6 +30,10 @@ impl fmt::Display for NodeFailure {
             "node `{}` ({}) failed: {}",
             self.node, self.kind, self.status
         )?;
+        if !self.then_failed.is_empty() {
+            let then: Vec<String> = self.then_failed.iter().map(|n| format!("`{n}`")).collect();
+            write!(f, " (then, in consequence: {})", then.join(", "))?;
+        }
         if self.stderr_tail.is_empty() {
             write!(f, "; it wrote nothing to stderr")
         } else {

@@ -22,7 +22,7 @@ pub struct Liveness {
 impl Default for Liveness {
     fn default() -> Self {
         Liveness {
-            stopped_after: Duration::from_secs(10),
+            stopped_after: Duration::from_secs(4),
             stall_after: Some(Duration::from_secs(300)),
             min_cpu_share: 0.01,
         }

@@ -238,6 +238,10 @@ struct NodeState<'a> {
     /// Reaped (or lost): nothing left to wait for.
     done: bool,
     stopped_by_supervisor: bool,
+    /// When its first stderr line at ERROR level arrived: the root cause of a failed run is
+    /// the failed node that said so first, not the first to exit (a stage holding models
+    /// and frame stores takes longer to exit than the consumers its failure starves).
+    first_error: Option<Instant>,
 }
 
 struct Run<'a> {
@@ -261,6 +265,7 @@ impl<'a> Run<'a> {
                     ended: None,
                     done: false,
                     stopped_by_supervisor: false,
+                    first_error: None,
                 })
                 .collect(),
             opts,
@@ -326,6 +331,24 @@ impl<'a> Run<'a> {
                 "no node has made progress (used CPU) for {for_s:.0} s, still running: {}",
                 self.running_ids().join(", ")
             ),
+        }
+    }
+
+    /// The node whose failure started it all: of the nodes that failed and logged an
+    /// error, the one whose error came first (`first_exit` when none logged one); and the
+    /// others that failed with an error, in the order their errors came.
+    fn root_cause(&self, first_exit: usize) -> (usize, Vec<usize>) {
+        let mut failed: Vec<(Instant, usize)> = self
+            .nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.exit.as_ref().is_some_and(|e| !e.success()))
+            .filter_map(|(i, n)| n.first_error.map(|t| (t, i)))
+            .collect();
+        failed.sort();
+        match failed.first() {
+            Some(&(_, root)) => (root, failed.iter().skip(1).map(|&(_, i)| i).collect()),
+            None => (first_exit, Vec::new()),
         }
     }
 
@@ -462,6 +485,9 @@ impl<'a> Run<'a> {
                 return;
             }
             node.tail.push(line);
+            if node.first_error.is_none() && line.contains(" ERROR ") {
+                node.first_error = Some(Instant::now());
+            }
         }
         match &self.opts.on_log {
             Some(on_log) => on_log(&LogLine {
@@ -520,9 +546,10 @@ impl<'a> Run<'a> {
         let id = |i: usize| self.nodes[i].spec.config.id.clone();
         let outcome = match self.stop.as_ref().map(|s| &s.reason) {
             None => Outcome::Success,
-            Some(Reason::NodeFailed(i)) | Some(Reason::WaitFailed { index: i, .. }) => {
-                Outcome::NodeFailed { node: id(*i) }
-            }
+            Some(Reason::NodeFailed(i)) => Outcome::NodeFailed {
+                node: id(self.root_cause(*i).0),
+            },
+            Some(Reason::WaitFailed { index: i, .. }) => Outcome::NodeFailed { node: id(*i) },
             Some(Reason::Spawn { index, .. }) => Outcome::SpawnFailed { node: id(*index) },
             Some(Reason::Interrupted(sig)) => Outcome::Interrupted {
                 signal: signal_name(*sig),
@@ -572,6 +599,10 @@ impl<'a> Run<'a> {
             stats_path: stats_path.clone(),
             removed_files,
         };
+        let root = match self.stop.as_ref().map(|s| &s.reason) {
+            Some(Reason::NodeFailed(first_exit)) => Some(self.root_cause(*first_exit)),
+            _ => None,
+        };
         let Some(stop) = self.stop else {
             return match written {
                 Ok(()) => Ok(report),
@@ -587,13 +618,18 @@ impl<'a> Run<'a> {
         }
         let report = Box::new(report);
         Err(match stop.reason {
-            Reason::NodeFailed(i) => {
-                let n = &self.nodes[i];
+            Reason::NodeFailed(first_exit) => {
+                let (root, then) = root.unwrap_or((first_exit, Vec::new()));
+                let n = &self.nodes[root];
                 SupervisorError::NodeFailed(Box::new(NodeFailure {
                     node: n.spec.config.id.clone(),
                     kind: n.spec.config.kind.clone(),
                     status: n.exit.clone().unwrap_or(ExitStatus::Exited { code: -1 }),
                     stderr_tail: n.tail.lines(),
+                    then_failed: then
+                        .iter()
+                        .map(|&i| self.nodes[i].spec.config.id.clone())
+                        .collect(),
                     report: *report,
                 }))
             }

@@ -457,7 +457,16 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     if !missing.is_empty() {
         tracing::warn!("key frames without depth or pixels, left out: {missing:?}");
     }
-    anyhow::ensure!(!frames.is_empty(), "no key frame has both pixels and depth");
+    anyhow::ensure!(
+        !targets.is_empty(),
+        "the key frame selection arrived empty (the sampler chose no key frame: did the detector find no target object?); nothing to align"
+    );
+    anyhow::ensure!(
+        !frames.is_empty(),
+        "none of the {} key frames ({:?}) has both pixels and depth in the stores: the source sent no depth for them (an RGB-only input needs a depth model, graphs/paper-rgb.toml)",
+        targets.len(),
+        targets
+    );
     let similarity = similarity_of(
         g.similarity
             .as_ref()
