@@ -73,11 +73,23 @@ fn run_rejects_bad_overrides_and_missing_files_with_exit_code_2() {
         String::from_utf8_lossy(&o.stderr),
         "error: --set align.depth_window=99: parameter \"depth_window\" of node \"align\" (align.mst) must lie in [0, 16], found 99\n"
     );
-    let o = run(&["frobnicate"]);
+    // A path parameter that names nothing (a declared input is checked once --input is given).
+    let o = run(&[
+        "check",
+        "graphs/paper-rgb.toml",
+        "--set",
+        "depth.manifest=\"/nonexistent/manifest.toml\"",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: parameter \"manifest\" of node \"depth\" (depth.model): /nonexistent/manifest.toml: no such file or directory\n"
+    );
+    let o = run(&["chek", "graphs/paper.toml"]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         String::from_utf8_lossy(&o.stderr),
-        "error: unknown command `frobnicate` and no graph file of that name (commands: run, check, graph, stages, bench, scene, eval, ask, memory, clean; `smrun --help`)\n"
+        "error: unrecognized subcommand 'chek'\n\n  tip: a similar subcommand exists: 'check'\n\nUsage: smrun <COMMAND>\n\nFor more information, try '--help'.\n"
     );
     let o = run(&["tests/graphs/pipe.toml", "--query", "how many?"]);
     assert_eq!(o.status.code(), Some(2));

@@ -328,7 +328,7 @@ pub fn parse_graph(
             &node_overrides,
             &base_dir,
         );
-        let inputs = check_inputs(&mut ctx, &id, desc, n, &kinds);
+        let inputs = check_inputs(&mut ctx, &id, desc, n, &kinds, &first_at);
         nodes.push(Node {
             id,
             kind: desc.kind.to_string(),
@@ -342,7 +342,7 @@ pub fn parse_graph(
             ctx.arg(&o.arg, format!("unknown node \"{}\"{hint}", o.node));
         }
     }
-    check_cycles(&mut ctx, &file, &kinds);
+    check_cycles(&mut ctx, &file, &kinds, &first_at);
 
     let check_target = |ctx: &mut Ctx, t: &Option<Spanned<String>>, what: &str| -> Option<String> {
         let t = t.as_ref()?;
@@ -417,12 +417,13 @@ pub(crate) fn did_you_mean<'a>(word: &str, candidates: impl Iterator<Item = &'a 
     }
 }
 
+/// "expected one of: a, b", or "it has none" for an empty list.
 fn list<'a>(names: impl Iterator<Item = &'a str>) -> String {
     let v: Vec<&str> = names.collect();
     if v.is_empty() {
-        "none".to_string()
+        "it has none".to_string()
     } else {
-        v.join(", ")
+        format!("expected one of: {}", v.join(", "))
     }
 }
 
@@ -447,7 +448,7 @@ fn check_params(
             ctx.at(
                 k.span().start,
                 format!(
-                    "node \"{id}\" ({}) has no parameter \"{}\"{hint}; expected one of: {}",
+                    "node \"{id}\" ({}) has no parameter \"{}\"{hint}; {}",
                     desc.kind,
                     k.get_ref(),
                     list(desc.params.iter().map(|p| p.name))
@@ -461,7 +462,7 @@ fn check_params(
             ctx.arg(
                 &o.arg,
                 format!(
-                    "node \"{id}\" ({}) has no parameter \"{}\"{hint}; expected one of: {}",
+                    "node \"{id}\" ({}) has no parameter \"{}\"{hint}; {}",
                     desc.kind,
                     o.param,
                     list(desc.params.iter().map(|p| p.name))
@@ -587,7 +588,7 @@ fn convert(
         (ParamType::Int, T::Integer(i)) => J::from(*i),
         (ParamType::Float, T::Float(f)) => serde_json::Number::from_f64(*f)
             .map(J::Number)
-            .ok_or_else(expected)?,
+            .ok_or_else(|| "a finite float".to_string())?,
         (ParamType::Float, T::Integer(i)) => J::from(*i as f64),
         (ParamType::String, T::String(s)) => J::String(s.clone()),
         (ParamType::Path, T::String(s)) => {
@@ -612,7 +613,7 @@ fn convert(
                 .map(|x| match x {
                     T::Float(f) => serde_json::Number::from_f64(*f)
                         .map(J::Number)
-                        .ok_or_else(expected),
+                        .ok_or_else(|| "a list of finite floats".to_string()),
                     T::Integer(i) => Ok(J::from(*i as f64)),
                     _ => Err(expected()),
                 })
@@ -637,6 +638,7 @@ fn check_inputs(
     desc: &StageDescriptor,
     n: &NodeRepr,
     kinds: &HashMap<String, &StageDescriptor>,
+    ids: &HashMap<String, usize>,
 ) -> BTreeMap<String, (String, String)> {
     let mut out = BTreeMap::new();
     for (port, wire) in &n.inputs {
@@ -645,7 +647,7 @@ fn check_inputs(
             ctx.at(
                 port.span().start,
                 format!(
-                    "node \"{id}\" ({}) has no input port \"{}\"{hint}; expected one of: {}",
+                    "node \"{id}\" ({}) has no input port \"{}\"{hint}; {}",
                     desc.kind,
                     port.get_ref(),
                     list(desc.inputs.iter().map(|p| p.name))
@@ -670,6 +672,10 @@ fn check_inputs(
             continue;
         };
         let Some(src_desc) = kinds.get(src) else {
+            if ids.contains_key(src) {
+                // The node exists; its unknown kind is reported where it is written.
+                continue;
+            }
             let hint = did_you_mean(src, kinds.keys().map(String::as_str));
             ctx.at(
                 at,
@@ -685,7 +691,7 @@ fn check_inputs(
             ctx.at(
                 at,
                 format!(
-                    "node \"{src}\" ({}) has no output port \"{src_port}\"{hint}; expected one of: {}",
+                    "node \"{src}\" ({}) has no output port \"{src_port}\"{hint}; {}",
                     src_desc.kind,
                     list(src_desc.outputs.iter().map(|p| p.name))
                 ),
@@ -727,20 +733,28 @@ fn check_inputs(
     out
 }
 
-fn check_cycles(ctx: &mut Ctx, file: &FileRepr, kinds: &HashMap<String, &StageDescriptor>) {
-    // Edges producer -> consumer, leaving out wires into feedback ports.
+fn check_cycles(
+    ctx: &mut Ctx,
+    file: &FileRepr,
+    kinds: &HashMap<String, &StageDescriptor>,
+    first_at: &HashMap<String, usize>,
+) {
+    // Edges producer -> consumer over the wires that are otherwise valid (a duplicate
+    // node's or an undeclared port's are reported already), leaving out feedback ports.
     let mut edges: BTreeMap<&str, Vec<(&str, usize)>> = BTreeMap::new();
     for n in &file.node {
         let n = n.get_ref();
         let Some(desc) = kinds.get(n.id.get_ref()) else {
             continue;
         };
+        if first_at.get(n.id.get_ref()) != Some(&n.id.span().start) {
+            continue;
+        }
         for (port, wire) in &n.inputs {
-            let feedback = desc
-                .inputs
-                .iter()
-                .any(|p| p.name == port.get_ref() && p.feedback);
-            if feedback {
+            let Some(decl) = desc.inputs.iter().find(|p| p.name == port.get_ref()) else {
+                continue;
+            };
+            if decl.feedback {
                 continue;
             }
             if let Some((src, _)) = wire.get_ref().split_once('/') {

@@ -275,10 +275,6 @@ pub struct TransportArgs {
     pub scale: Option<f64>,
 }
 
-/// The commands, as `smrun --help` lists them.
-pub const COMMANDS: &[&str] = &[
-    "run", "check", "graph", "stages", "bench", "scene", "eval", "ask", "memory", "clean",
-];
 const VERBS: &[&str] = &[
     "run", "check", "graph", "stages", "bench", "scene", "memory", "eval", "ask", "clean", "help",
 ];
@@ -287,7 +283,13 @@ const VERBS: &[&str] = &[
 pub fn normalise_args(args: impl Iterator<Item = OsString>) -> Vec<OsString> {
     let mut v: Vec<OsString> = args.collect();
     if let Some(first) = v.get(1).and_then(|a| a.to_str()) {
-        if !first.starts_with('-') && !VERBS.contains(&first) {
+        // A word that is neither a command nor anything like a file is left to clap, which
+        // names it and suggests the command it resembles (`chek` -> `check`).
+        let path = std::path::Path::new(first);
+        let file_like = first.contains(std::path::MAIN_SEPARATOR)
+            || path.extension().is_some()
+            || path.exists();
+        if !first.starts_with('-') && !VERBS.contains(&first) && file_like {
             v.insert(1, OsString::from("run"));
         }
     }

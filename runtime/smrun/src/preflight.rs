@@ -2,7 +2,7 @@
 //! run would reject (frame sizes, numbering, unreadable first images) or that lacks the
 //! depth the graph needs is a usage error naming the file and field, not a failed run.
 
-use sm_graph::{Graph, Registry};
+use sm_graph::{Graph, ParamType, Registry};
 use sm_scene::SceneDir;
 
 use crate::Exit;
@@ -39,6 +39,33 @@ pub fn check_scene_inputs(graph: &Graph, registry: &Registry) -> Result<(), Exit
                 if needs.len() == 1 { "s" } else { "" },
                 source.id
             )));
+        }
+    }
+    Ok(())
+}
+
+/// Every non-empty `path` parameter names something that exists. A graph's declared input
+/// parameters are left out when `inputs_given` is false: in a graph file they are
+/// placeholders that `--input` replaces.
+pub fn check_paths(graph: &Graph, registry: &Registry, inputs_given: bool) -> Result<(), Exit> {
+    for node in &graph.nodes {
+        let Some(desc) = registry.get(&node.kind) else {
+            continue;
+        };
+        for p in desc.params.iter().filter(|p| p.ty == ParamType::Path) {
+            let target = format!("{}.{}", node.id, p.name);
+            if !inputs_given && graph.input_params.contains(&target) {
+                continue;
+            }
+            let Some(path) = node.params.get(p.name).and_then(|v| v.as_str()) else {
+                continue;
+            };
+            if !path.is_empty() && !std::path::Path::new(path).exists() {
+                return Err(Exit::usage(format!(
+                    "parameter \"{}\" of node \"{}\" ({}): {path}: no such file or directory",
+                    p.name, node.id, node.kind
+                )));
+            }
         }
     }
     Ok(())

@@ -20,21 +20,7 @@ fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Exit> {
 }
 
 fn load(path: &Path, registry: &Registry, overrides: &[Override]) -> Result<Graph, Exit> {
-    if let Some(word) = unknown_command(path) {
-        return Err(Exit::usage(format!(
-            "unknown command `{word}` and no graph file of that name (commands: {}; `smrun --help`)",
-            crate::cli::COMMANDS.join(", ")
-        )));
-    }
     sm_graph::load_graph(path, registry, overrides).map_err(|e| Exit::usage(e.to_string()))
-}
-
-/// `smrun WORD` with WORD neither a file nor anything like a path (no extension, no
-/// folder) was meant as a command.
-fn unknown_command(path: &Path) -> Option<&str> {
-    let word = path.to_str()?;
-    let pathlike = word.contains(std::path::MAIN_SEPARATOR) || path.extension().is_some();
-    (!pathlike && !path.exists()).then_some(word)
 }
 
 pub fn check(args: &CheckArgs) -> Result<(), Exit> {
@@ -44,6 +30,9 @@ pub fn check(args: &CheckArgs) -> Result<(), Exit> {
     if let Some(input) = &args.input {
         overrides.extend(input_overrides(&g, &args.graph, input)?);
         g = load(&args.graph, &registry, &overrides)?;
+    }
+    crate::preflight::check_paths(&g, &registry, args.input.is_some())?;
+    if args.input.is_some() {
         crate::preflight::check_scene_inputs(&g, &registry)?;
     }
     println!("{}: ok ({} nodes)", args.graph.display(), g.nodes.len());
@@ -222,6 +211,7 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         }
     }
     let graph = load(&req.graph, &registry, &overrides)?;
+    crate::preflight::check_paths(&graph, &registry, true)?;
     crate::preflight::check_scene_inputs(&graph, &registry)?;
 
     let run_id = new_run_id();

@@ -334,16 +334,24 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// The node whose failure started it all: of the nodes that failed and logged an
-    /// error, the one whose error came first (`first_exit` when none logged one); and the
-    /// others that failed with an error, in the order their errors came.
+    /// The node whose failure started it all: of the nodes that failed, the one that failed
+    /// first, by its first error line or its exit, whichever came first (a node killed from
+    /// outside logs nothing); and the others that failed with an error of their own, in
+    /// the order they failed.
     fn root_cause(&self, first_exit: usize) -> (usize, Vec<usize>) {
         let mut failed: Vec<(Instant, usize)> = self
             .nodes
             .iter()
             .enumerate()
             .filter(|(_, n)| n.exit.as_ref().is_some_and(|e| !e.success()))
-            .filter_map(|(i, n)| n.first_error.map(|t| (t, i)))
+            .filter(|(_, n)| n.first_error.is_some() || !n.stopped_by_supervisor)
+            .filter_map(|(i, n)| {
+                let when = match (n.first_error, n.ended) {
+                    (Some(e), Some(x)) => e.min(x),
+                    (e, x) => e.or(x)?,
+                };
+                Some((when, i))
+            })
             .collect();
         failed.sort();
         match failed.first() {

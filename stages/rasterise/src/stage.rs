@@ -34,14 +34,14 @@ pub const DESCRIPTOR: StageDescriptor = StageDescriptor {
             Some("640"),
             "image width in pixels",
         )
-        .range(0.0, u32::MAX as f64),
+        .range(16.0, 16384.0),
         ParamDecl::new(
             "height",
             ParamType::Int,
             Some("640"),
             "image height in pixels",
         )
-        .range(0.0, u32::MAX as f64),
+        .range(16.0, 16384.0),
         ParamDecl::new(
             "format",
             ParamType::Enum(&["bev+text", "text", "points"]),
@@ -70,6 +70,12 @@ impl Stage for Rasterise {
     type Params = Params;
 
     fn new(p: Params, _config: &NodeConfig) -> anyhow::Result<Self> {
+        for (name, v) in [("width", p.width), ("height", p.height)] {
+            anyhow::ensure!(
+                (16..=16384).contains(&v),
+                "parameter {name} must lie in [16, 16384] pixels, got {v}"
+            );
+        }
         let format: PromptFormat = p.format.parse()?;
         let options = BevOptions {
             width: p.width,

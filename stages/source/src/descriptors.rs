@@ -25,7 +25,8 @@ pub const SCENE: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("0"),
             "publish at most this many frames (0 = all)",
-        ),
+        )
+        .min(0.0),
         ParamDecl::new(
             "stride",
             ParamType::Int,
@@ -87,7 +88,8 @@ pub const VIDEO: StageDescriptor = StageDescriptor {
             ParamType::Int,
             Some("600"),
             "stop after this many frames",
-        ),
+        )
+        .min(1.0),
     ],
 };
 

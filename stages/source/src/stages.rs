@@ -43,6 +43,11 @@ impl Stage for SceneSource {
             p.stride
         );
         anyhow::ensure!(p.fps >= 0.0, "parameter fps must be >= 0, got {}", p.fps);
+        anyhow::ensure!(
+            p.max_frames >= 0,
+            "parameter max_frames must be >= 0 (0 = all), got {}",
+            p.max_frames
+        );
         let fps = if p.fps > 0.0 {
             p.fps
         } else {
@@ -176,6 +181,11 @@ impl Stage for VideoSource {
             p.width
         );
         anyhow::ensure!(p.fps > 0.0, "parameter fps must be > 0, got {}", p.fps);
+        anyhow::ensure!(
+            p.max_frames >= 1,
+            "parameter max_frames must be >= 1, got {}",
+            p.max_frames
+        );
         let video = VideoFrames::open(&p.path, p.fps, p.width as u32)?;
         Ok(VideoSource { video, params: p })
     }

@@ -27,9 +27,14 @@ impl SceneDir {
     pub fn open(root: impl AsRef<Path>) -> Result<SceneDir> {
         let root = root.as_ref().to_path_buf();
         if !root.is_dir() {
+            let reason = if root.exists() {
+                "not a directory (a scene is a folder: camera.json, frames/, depth/)"
+            } else {
+                "no such file or directory"
+            };
             return Err(SceneError::Missing {
                 path: root,
-                reason: "not a directory".into(),
+                reason: reason.into(),
             });
         }
         let camera_path = root.join("camera.json");
