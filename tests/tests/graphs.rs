@@ -222,7 +222,7 @@ fn a_source_failing_mid_stream_is_named_at_once() {
     let took = started.elapsed();
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(
-        took < Duration::from_secs(10),
+        took < Duration::from_secs(5),
         "took {took:?}:\n{}",
         text(&o)
     );
@@ -338,7 +338,7 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     let (code, stderr) = finish(child);
     let took = stopped.elapsed();
     assert_eq!(code, Some(1), "{stderr}");
-    assert!(took < Duration::from_secs(8), "took {took:?}");
+    assert!(took < Duration::from_secs(6), "took {took:?}");
     let last = stderr
         .lines()
         .rev()
@@ -420,6 +420,16 @@ fn the_root_cause_is_named_and_its_consequences_listed() {
             .contains("the key frame selection arrived empty (the sampler chose no key frame"),
         "{stderr}"
     );
+    // The tail under the final message says each of its lines once.
+    let tail: Vec<&str> = stderr[at..]
+        .lines()
+        .skip(1)
+        .take_while(|l| l.starts_with("  [align] "))
+        .collect();
+    assert!(!tail.is_empty(), "{stderr}");
+    for (n, line) in tail.iter().enumerate() {
+        assert!(!tail[n + 1..].contains(line), "said twice: {line}");
+    }
     let stats = read_json(&out.join("stats.json"));
     assert_eq!(stats["outcome"]["node"], "align", "{stats}");
 }
