@@ -510,7 +510,17 @@ fn check_params(
             None => match p.default {
                 Some(lit) => match convert(&parse_value_literal(lit), p.ty, base_dir, true) {
                     Ok(j) => j,
-                    Err(_) => serde_json::Value::Null,
+                    Err(expected) => {
+                        // A descriptor bug, never silently a null parameter.
+                        ctx.at(
+                            node_at,
+                            format!(
+                                "stage kind {} declares parameter \"{}\" with default {lit}, which is not {expected}",
+                                desc.kind, p.name
+                            ),
+                        );
+                        continue;
+                    }
                 },
                 None => {
                     missing_param(ctx, node_at, id, desc, p.name, p.ty);

@@ -13,4 +13,4 @@ pub use error::{Diagnostic, GraphError, Location};
 pub use graph::{load_graph, parse_graph, type_name, Graph, Node, Override};
 pub use node_config::{InputWire, NodeConfig, OutputWire};
 pub use registry::Registry;
-pub use render::{describe_stages, mermaid, node_configs};
+pub use render::{describe_stages, describe_stages_markdown, mermaid, node_configs};

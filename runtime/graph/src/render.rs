@@ -44,6 +44,80 @@ fn mermaid_id(id: &str) -> String {
     id.replace('-', "_")
 }
 
+/// Every stage kind as Markdown (`smrun stages --markdown`): its ports and every parameter
+/// with type, default and range, straight from the descriptors. `docs/PIPELINE.md` holds
+/// this between markers, and a test keeps the two equal.
+pub fn describe_stages_markdown(registry: &Registry) -> String {
+    let cell = |t: &str| t.replace('|', "\\|");
+    let mut s = String::new();
+    // The `test.*` kinds exist for the project's own tests.
+    for d in registry
+        .stages()
+        .iter()
+        .filter(|d| !d.kind.starts_with("test."))
+    {
+        let _ = writeln!(
+            s,
+            "### `{}`\n\n{} (binary `{}`)\n",
+            d.kind,
+            cell(d.doc),
+            d.binary
+        );
+        if !d.inputs.is_empty() || !d.outputs.is_empty() {
+            let _ = writeln!(s, "| port | type | | what |\n|---|---|---|---|");
+            for p in d.inputs {
+                let mut how = vec![if p.required { "in" } else { "in, optional" }];
+                if p.feedback {
+                    how.push("feedback");
+                }
+                let ty = match p.kind {
+                    PortKind::Stream => p.ty.to_string(),
+                    PortKind::Service => format!("service {}", p.ty),
+                };
+                let _ = writeln!(
+                    s,
+                    "| `{}` | {ty} | {} | {} |",
+                    p.name,
+                    how.join(", "),
+                    cell(p.doc)
+                );
+            }
+            for p in d.outputs {
+                let ty = match p.kind {
+                    PortKind::Stream => p.ty.to_string(),
+                    PortKind::Service => format!("service {}", p.ty),
+                };
+                let _ = writeln!(s, "| `{}` | {ty} | out | {} |", p.name, cell(p.doc));
+            }
+            s.push('\n');
+        }
+        if !d.params.is_empty() {
+            let _ = writeln!(
+                s,
+                "| parameter | type | default | range | what |\n|---|---|---|---|---|"
+            );
+            for p in d.params {
+                let default = p
+                    .default
+                    .map_or("required".to_string(), |v| format!("`{v}`"));
+                let range = p.range_text();
+                let range = range.trim_start_matches(", ");
+                let _ = writeln!(
+                    s,
+                    "| `{}` | {} | {} | {} | {} |",
+                    p.name,
+                    cell(&type_name(p.ty)),
+                    cell(&default),
+                    range,
+                    cell(p.doc)
+                );
+            }
+            s.push('\n');
+        }
+    }
+    s
+}
+
 /// Every stage kind with its ports and parameters, for `smrun stages`.
 pub fn describe_stages(registry: &Registry) -> String {
     let mut s = String::new();

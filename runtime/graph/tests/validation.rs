@@ -360,3 +360,35 @@ fn mermaid_lists_nodes_and_wires() {
     assert!(m.contains("src -- \"frames\" --> det"));
     assert!(m.contains("det -- \"score → detector\" --> sam"));
 }
+
+/// A descriptor whose default does not parse as its type is reported, never turned into a
+/// null parameter.
+#[test]
+fn a_malformed_default_is_an_error() {
+    const BAD: StageDescriptor = StageDescriptor {
+        kind: "bad.default",
+        binary: "sm-bad",
+        doc: "a descriptor bug",
+        inputs: &[],
+        outputs: &[],
+        params: &[ParamDecl::new(
+            "n",
+            ParamType::Int,
+            Some("\"three\""),
+            "a count",
+        )],
+    };
+    let mut r = Registry::new();
+    r.extend(&[BAD]);
+    let e = parse_graph(
+        Path::new("g.toml"),
+        "[[node]]\nid = \"b\"\nkind = \"bad.default\"\n",
+        &r,
+        &[],
+    )
+    .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "g.toml:2:6: stage kind bad.default declares parameter \"n\" with default \"three\", which is not int"
+    );
+}

@@ -24,7 +24,7 @@ pub enum Command {
     /// Print a graph as a Mermaid flowchart.
     Graph(CheckArgs),
     /// List every stage kind with its ports and parameters.
-    Stages,
+    Stages(StagesArgs),
     /// Benchmarks that print JSON.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -40,6 +40,13 @@ pub enum Command {
     Memory(crate::tools::MemoryCommand),
     /// Remove the shared memory of runs whose smrun is gone (killed with SIGKILL).
     Clean(CleanArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct StagesArgs {
+    /// As Markdown tables (the reference section of docs/PIPELINE.md).
+    #[arg(long)]
+    pub markdown: bool,
 }
 
 #[derive(Debug, Args)]

@@ -65,8 +65,13 @@ fn main() -> ExitCode {
         Command::Run(args) => run::run(&args),
         Command::Check(args) => run::check(&args),
         Command::Graph(args) => run::graph(&args),
-        Command::Stages => {
-            print!("{}", sm_graph::describe_stages(&registry::registry()));
+        Command::Stages(a) => {
+            let registry = registry::registry();
+            if a.markdown {
+                print!("{}", sm_graph::describe_stages_markdown(&registry));
+            } else {
+                print!("{}", sm_graph::describe_stages(&registry));
+            }
             Ok(())
         }
         Command::Bench(b) => cli::bench(b),
