@@ -1289,14 +1289,14 @@ For more information, try '--help'.",
 For more information, try '--help'.",
     },
     Case {
-        name: "cli/stages_takes_no_flags",
+        name: "cli/stages_unknown_flag",
         why: "a flag stages does not have",
         files: &[],
         args: &["stages", "--all"],
         code: 2,
         stderr: "error: unexpected argument '--all' found
 
-Usage: smrun stages
+Usage: smrun stages [OPTIONS]
 
 For more information, try '--help'.",
     },
