@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::descriptor::{ParamType, PortKind, StageDescriptor};
+use crate::descriptor::{ParamDecl, ParamType, PortKind, StageDescriptor};
 use crate::error::{Diagnostic, GraphError, LineIndex, Location};
 use crate::registry::Registry;
 
@@ -149,6 +149,28 @@ impl Override {
         o.arg = arg.to_string();
         Ok(o)
     }
+}
+
+/// Parameter `p`'s declared default as a node gets it (a relative path is resolved against
+/// `base_dir`), or the type it is not; `Ok(Null)` for a required parameter.
+pub fn default_value(p: &ParamDecl, base_dir: &Path) -> Result<serde_json::Value, String> {
+    match p.default {
+        Some(lit) => convert(&parse_value_literal(lit), p.ty, base_dir, true),
+        None => Ok(serde_json::Value::Null),
+    }
+}
+
+/// A stage kind's declared defaults as the JSON object a node gets when its graph sets
+/// nothing (required parameters left out), the same conversion the graph loader makes:
+/// stages' tests decode it into their parameter structs.
+pub fn default_params(d: &StageDescriptor) -> Result<serde_json::Value, String> {
+    let mut m = serde_json::Map::new();
+    for p in d.params.iter().filter(|p| p.default.is_some()) {
+        let v = default_value(p, Path::new(""))
+            .map_err(|expected| format!("{}.{}: default is not {expected}", d.kind, p.name))?;
+        m.insert(p.name.to_string(), v);
+    }
+    Ok(serde_json::Value::Object(m))
 }
 
 fn parse_value_literal(text: &str) -> toml::Value {
@@ -508,7 +530,7 @@ fn check_params(
                 }
             }
             None => match p.default {
-                Some(lit) => match convert(&parse_value_literal(lit), p.ty, base_dir, true) {
+                Some(lit) => match default_value(p, base_dir) {
                     Ok(j) => j,
                     Err(expected) => {
                         // A descriptor bug, never silently a null parameter.

@@ -10,7 +10,9 @@ pub mod render;
 
 pub use descriptor::{ParamDecl, ParamType, PortDecl, PortKind, StageDescriptor};
 pub use error::{Diagnostic, GraphError, Location};
-pub use graph::{load_graph, parse_graph, type_name, Graph, Node, Override};
+pub use graph::{
+    default_params, default_value, load_graph, parse_graph, type_name, Graph, Node, Override,
+};
 pub use node_config::{InputWire, NodeConfig, OutputWire};
 pub use registry::Registry;
 pub use render::{describe_stages, describe_stages_markdown, mermaid, node_configs};

@@ -21,32 +21,10 @@ pub fn registry() -> Registry {
 #[cfg(test)]
 mod tests {
     use super::registry;
-    use sm_graph::{type_name, ParamDecl, ParamType};
-    use toml::Value;
+    use sm_graph::{default_value, ParamDecl, ParamType};
 
-    /// A declared default as a graph file would hold it (`v = <literal>`).
-    fn parse_literal(text: &str) -> Result<Value, String> {
-        let mut t: toml::Table =
-            toml::from_str(&format!("v = {text}")).map_err(|e| e.to_string())?;
-        t.remove("v").ok_or_else(|| "no value".to_string())
-    }
-
-    /// Whether `v` is a value of the declared type.
-    fn has_type(ty: ParamType, v: &Value) -> bool {
-        let number = |x: &Value| matches!(x, Value::Float(_) | Value::Integer(_));
-        match (ty, v) {
-            (ParamType::Bool, Value::Boolean(_)) | (ParamType::Int, Value::Integer(_)) => true,
-            (ParamType::Float, x) => number(x),
-            (ParamType::String | ParamType::Path, Value::String(_)) => true,
-            (ParamType::Enum(options), Value::String(s)) => options.contains(&s.as_str()),
-            (ParamType::IntList, Value::Array(a)) => a.iter().all(Value::is_integer),
-            (ParamType::FloatList, Value::Array(a)) => a.iter().all(number),
-            (ParamType::StringList, Value::Array(a)) => a.iter().all(Value::is_str),
-            _ => false,
-        }
-    }
-
-    /// What is wrong with one declaration's default and bounds (empty: nothing).
+    /// What is wrong with one declaration's default and bounds (empty: nothing): the
+    /// default converted as the graph loader converts it.
     fn problems(p: &ParamDecl) -> Vec<String> {
         let mut out = Vec::new();
         if let (Some(lo), Some(hi)) = (p.min, p.max) {
@@ -57,23 +35,13 @@ mod tests {
         let Some(lit) = p.default else {
             return out;
         };
-        let v = match parse_literal(lit) {
-            Ok(v) => v,
-            Err(e) => {
-                out.push(format!("default {lit} is not a TOML value: {e}"));
-                return out;
+        match default_value(p, std::path::Path::new("")) {
+            Err(expected) => out.push(format!("default {lit} is not {expected}")),
+            Ok(v) => {
+                if let Some(why) = v.as_f64().and_then(|x| p.out_of_range(x)) {
+                    out.push(format!("default {lit} {why}"));
+                }
             }
-        };
-        if !has_type(p.ty, &v) {
-            out.push(format!("default {lit} is not {}", type_name(p.ty)));
-        }
-        let x = match v {
-            Value::Integer(i) => Some(i as f64),
-            Value::Float(f) => Some(f),
-            _ => None,
-        };
-        if let Some(why) = x.and_then(|x| p.out_of_range(x)) {
-            out.push(format!("default {lit} {why}"));
         }
         out
     }

@@ -194,13 +194,7 @@ mod tests {
     use super::*;
 
     fn defaults() -> serde_json::Value {
-        let mut m = serde_json::Map::new();
-        for p in DESCRIPTOR.params {
-            // The defaults are TOML literals that are also JSON (numbers, quoted strings).
-            let v: serde_json::Value = serde_json::from_str(p.default.unwrap()).unwrap();
-            m.insert(p.name.into(), v);
-        }
-        serde_json::Value::Object(m)
+        sm_graph::default_params(&DESCRIPTOR).expect("descriptor defaults")
     }
 
     #[test]

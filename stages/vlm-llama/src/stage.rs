@@ -184,17 +184,9 @@ mod tests {
         let d = sm_answer::stage::LLAMA;
         assert_eq!(d.kind, KIND);
         assert_eq!(d.binary, "sm-vlm-llama");
-        let mut obj = serde_json::Map::new();
-        for p in d.params {
-            let v: toml::Value = match p.default {
-                Some(lit) => {
-                    toml::from_str::<toml::Table>(&format!("v = {lit}")).unwrap()["v"].clone()
-                }
-                None => toml::Value::String("m.gguf".into()),
-            };
-            obj.insert(p.name.to_string(), serde_json::to_value(v).unwrap());
-        }
-        let p: LlamaParams = serde_json::from_value(serde_json::Value::Object(obj)).unwrap();
+        let mut obj = sm_graph::default_params(&d).expect("descriptor defaults");
+        obj["model"] = serde_json::json!("m.gguf");
+        let p: LlamaParams = serde_json::from_value(obj).unwrap();
         assert_eq!(p.format, "bev+text");
         assert!(p.grammar);
         assert_eq!(p.n_ctx, 4096);

@@ -387,15 +387,8 @@ pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
 
 pub const DESCRIPTORS: &[StageDescriptor] = &[ALIGN_MST, ALIGN_SEQUENTIAL, REFINE_GEOMETRY];
 
-/// The declared defaults as the JSON object smrun hands a node (defaults are TOML literals
-/// that are also JSON).
+/// The declared defaults as the JSON object smrun hands a node.
 #[cfg(test)]
 pub(crate) fn defaults(d: &StageDescriptor) -> serde_json::Value {
-    let mut m = serde_json::Map::new();
-    for p in d.params {
-        let lit = p.default.unwrap_or("null");
-        let v: serde_json::Value = serde_json::from_str(lit).unwrap_or(serde_json::Value::Null);
-        m.insert(p.name.into(), v);
-    }
-    serde_json::Value::Object(m)
+    sm_graph::default_params(d).expect("descriptor defaults")
 }

@@ -49,17 +49,11 @@ pub(crate) fn test_defaults(
     d: &sm_graph::StageDescriptor,
     extra: &[(&str, serde_json::Value)],
 ) -> serde_json::Value {
-    let mut m = serde_json::Map::new();
-    for p in d.params {
-        if let Some(text) = p.default {
-            let v: serde_json::Value = serde_json::from_str(text).expect("JSON literal");
-            m.insert(p.name.into(), v);
-        }
+    let mut v = sm_graph::default_params(d).expect("descriptor defaults");
+    for (k, x) in extra {
+        v[*k] = x.clone();
     }
-    for (k, v) in extra {
-        m.insert((*k).into(), v.clone());
-    }
-    serde_json::Value::Object(m)
+    v
 }
 
 #[cfg(test)]
