@@ -86,29 +86,7 @@ fn sigint_stops_every_node_within_two_seconds() {
     let out = tempfile::tempdir().unwrap();
     let out_str = out.path().to_str().unwrap().to_string();
     // A long stream with a sink that waits for more frames than will ever come quickly.
-    let mut child = smrun()
-        .args([
-            "tests/graphs/pipe.toml",
-            "--out",
-            &out_str,
-            "--set",
-            "source.frames=100000",
-            "--set",
-            "sink.expect=100000",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    // Wait until all three nodes run.
-    let start = Instant::now();
-    while processes_mentioning(&out_str).len() < 3 && start.elapsed() < Duration::from_secs(20) {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    assert!(
-        processes_mentioning(&out_str).len() >= 3,
-        "nodes did not start"
-    );
+    let mut child = long_pipe(&out_str, &[], std::process::Stdio::null());
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let stopped = Instant::now();
     let status = child.wait().unwrap();
@@ -130,25 +108,10 @@ fn sigint_stops_every_node_within_two_seconds() {
 fn shared_memory_of_a_killed_smrun_is_found_and_removed() {
     let out = tempfile::tempdir().unwrap();
     let out_str = out.path().to_str().unwrap().to_string();
-    let mut child = smrun()
-        .args([
-            "tests/graphs/pipe.toml",
-            "--out",
-            &out_str,
-            "--set",
-            "source.frames=100000",
-            "--set",
-            "sink.expect=100000",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = long_pipe(&out_str, &[], std::process::Stdio::null());
     let owned = format!("p{}_", child.id());
     let start = Instant::now();
-    while (processes_mentioning(&out_str).len() < 3 || shm_files_containing(&owned).is_empty())
-        && start.elapsed() < Duration::from_secs(20)
-    {
+    while shm_files_containing(&owned).is_empty() && start.elapsed() < Duration::from_secs(20) {
         std::thread::sleep(Duration::from_millis(50));
     }
     assert!(
@@ -254,7 +217,7 @@ fn a_source_failing_mid_stream_is_named_at_once() {
 }
 
 /// Starts the long pipe graph with `extra` arguments and waits until its three nodes run.
-fn long_pipe(out: &str, extra: &[&str]) -> std::process::Child {
+fn long_pipe(out: &str, extra: &[&str], stderr: std::process::Stdio) -> std::process::Child {
     let mut args = vec![
         "tests/graphs/pipe.toml",
         "--out",
@@ -268,7 +231,7 @@ fn long_pipe(out: &str, extra: &[&str]) -> std::process::Child {
     let child = smrun()
         .args(&args)
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
+        .stderr(stderr)
         .spawn()
         .unwrap();
     let start = Instant::now();
@@ -301,7 +264,7 @@ fn finish(child: std::process::Child) -> (Option<i32>, String) {
 fn a_stopped_node_is_named_and_the_graph_stopped() {
     let out = tempfile::tempdir().unwrap();
     let out_str = out.path().to_str().unwrap().to_string();
-    let child = long_pipe(&out_str, &[]);
+    let child = long_pipe(&out_str, &[], std::process::Stdio::piped());
     let relay = node_pid(&out_str, "relay");
     unsafe { libc::kill(relay, libc::SIGSTOP) };
     let stopped = Instant::now();
@@ -331,7 +294,11 @@ fn a_stopped_node_is_named_and_the_graph_stopped() {
 fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     let out = tempfile::tempdir().unwrap();
     let out_str = out.path().to_str().unwrap().to_string();
-    let child = long_pipe(&out_str, &["--stall-timeout", "2"]);
+    let child = long_pipe(
+        &out_str,
+        &["--stall-timeout", "2"],
+        std::process::Stdio::piped(),
+    );
     let relay = node_pid(&out_str, "relay");
     unsafe { libc::kill(relay, libc::SIGSTOP) };
     let stopped = Instant::now();
@@ -359,7 +326,7 @@ fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
     for id in ["source", "relay", "sink"] {
         let out = tempfile::tempdir().unwrap();
         let out_str = out.path().to_str().unwrap().to_string();
-        let child = long_pipe(&out_str, &[]);
+        let child = long_pipe(&out_str, &[], std::process::Stdio::piped());
         let owned = format!("p{}_", child.id());
         let pid = node_pid(&out_str, id);
         unsafe { libc::kill(pid, libc::SIGKILL) };

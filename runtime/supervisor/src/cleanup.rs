@@ -38,6 +38,31 @@ pub fn remove_prefixed_files(dirs: &[PathBuf], prefix: &str) -> Vec<PathBuf> {
 }
 
 fn remove_in(dir: &Path, prefix: &str, depth: usize, removed: &mut Vec<PathBuf>) {
+    let matches = |name: &str| name.starts_with(prefix);
+    walk(dir, depth, &matches, &mut |path, meta| {
+        let result = if meta.is_dir() {
+            fs::remove_dir_all(&path)
+        } else {
+            fs::remove_file(&path)
+        };
+        match result {
+            Ok(()) => removed.push(path),
+            Err(err) => {
+                tracing::warn!(path = %path.display(), %err, "cannot remove stale iceoryx2 file")
+            }
+        }
+    });
+}
+
+/// Calls `found` for every entry below `dir` whose name `matches` (not descending into
+/// it), descending at most [`MAX_DEPTH`] levels into the others; symbolic links are not
+/// followed and unreadable entries are skipped.
+fn walk(
+    dir: &Path,
+    depth: usize,
+    matches: &dyn Fn(&str) -> bool,
+    found: &mut dyn FnMut(PathBuf, fs::Metadata),
+) {
     let Ok(entries) = fs::read_dir(dir) else {
         return;
     };
@@ -46,21 +71,10 @@ fn remove_in(dir: &Path, prefix: &str, depth: usize, removed: &mut Vec<PathBuf>)
         let Ok(meta) = fs::symlink_metadata(&path) else {
             continue;
         };
-        let matches = entry.file_name().to_string_lossy().starts_with(prefix);
-        if matches {
-            let result = if meta.is_dir() {
-                fs::remove_dir_all(&path)
-            } else {
-                fs::remove_file(&path)
-            };
-            match result {
-                Ok(()) => removed.push(path),
-                Err(err) => {
-                    tracing::warn!(path = %path.display(), %err, "cannot remove stale iceoryx2 file")
-                }
-            }
+        if matches(&entry.file_name().to_string_lossy()) {
+            found(path, meta);
         } else if meta.is_dir() && depth < MAX_DEPTH {
-            remove_in(&path, prefix, depth + 1, removed);
+            walk(&path, depth + 1, matches, found);
         }
     }
 }
@@ -117,33 +131,24 @@ fn collect_stale(
     alive: &impl Fn(u32) -> bool,
     runs: &mut BTreeMap<String, StaleRun>,
 ) {
-    let Ok(entries) = fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let path = entry.path();
-        let Ok(meta) = fs::symlink_metadata(&path) else {
-            continue;
+    let stale = |name: &str| run_owner(name).is_some_and(|(_, pid)| !alive(pid));
+    walk(dir, depth, &stale, &mut |path, meta| {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let Some((prefix, pid)) = run_owner(&name) else {
+            return;
         };
-        let name = entry.file_name().to_string_lossy().into_owned();
-        match run_owner(&name) {
-            Some((prefix, pid)) if !alive(pid) => {
-                let run = runs.entry(prefix.to_string()).or_insert_with(|| StaleRun {
-                    prefix: prefix.to_string(),
-                    owner_pid: pid,
-                    paths: Vec::new(),
-                    bytes: 0,
-                });
-                run.bytes += if meta.is_file() { meta.len() } else { 0 };
-                run.paths.push(path);
-            }
-            Some(_) => {}
-            None if meta.is_dir() && depth < MAX_DEPTH => {
-                collect_stale(&path, depth + 1, alive, runs)
-            }
-            None => {}
-        }
-    }
+        let run = runs.entry(prefix.to_string()).or_insert_with(|| StaleRun {
+            prefix: prefix.to_string(),
+            owner_pid: pid,
+            paths: Vec::new(),
+            bytes: 0,
+        });
+        run.bytes += if meta.is_file() { meta.len() } else { 0 };
+        run.paths.push(path);
+    });
 }
 
 /// Removes the files of every run in `dirs` whose owner is gone; returns those runs.
