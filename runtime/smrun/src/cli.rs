@@ -171,6 +171,11 @@ pub struct AlignArgs {
     /// tree left out to an aligned one (0 = no bridges, the paper's tree).
     #[arg(long, default_value_t = 40)]
     pub bridge_gap: u64,
+    /// Farthest apart (in frames) two key frames consecutive in time are chained through
+    /// the ordinary frames for the pose graph (`align.mst` `odometry_span_s`; default: the
+    /// bridge gap).
+    #[arg(long)]
+    pub odometry_span: Option<u64>,
     /// Check each interior frame of a bridge chain against the direct pair that skips it
     /// (`align.mst` `bridge_verify_hops`).
     #[arg(long, default_value = "off", value_parser = ["on", "off"])]
@@ -391,6 +396,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                 defer_rotation_sigma_deg,
                 bridge: sm_align::BridgeParams {
                     max_gap_frames: a.bridge_gap,
+                    max_odometry_frames: a.odometry_span.unwrap_or(a.bridge_gap),
                     verify_hops: a.bridge_verify_hops == "on",
                     ..sm_align::BridgeParams::default()
                 },

@@ -251,7 +251,7 @@ pub fn bench_scene_dirs(
             None => None,
         };
         let mut scene = load_bench_scene(&dir, &key, similarity, &input)?;
-        if opts.bridge.max_gap_frames > 0 {
+        if opts.bridge.max_gap_frames > 0 || opts.bridge.max_odometry_frames > 0 {
             let others: Vec<usize> = (0..dir.len()).filter(|i| !key.contains(i)).collect();
             scene.bridge_frames = load_bridge_frames(&dir, &others, &input)?;
         }

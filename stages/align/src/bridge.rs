@@ -25,6 +25,10 @@ pub struct BridgeParams {
     /// Farthest apart (in video frames) an unaligned key frame and the aligned key frame it
     /// is bridged to may be; 0 disables bridging.
     pub max_gap_frames: u64,
+    /// Farthest apart (in video frames) two key frames consecutive in time may be for an
+    /// odometry chain through the ordinary frames between them
+    /// ([`odometry_constraints`]); 0 disables the chains.
+    pub max_odometry_frames: u64,
     /// Pairwise alignments one bridge may spend (direct try, then halving failed hops).
     pub max_pairs_per_bridge: usize,
     /// Aligned key frames tried per unaligned group and pass, nearest in time first.
@@ -54,6 +58,7 @@ impl Default for BridgeParams {
     fn default() -> Self {
         Self {
             max_gap_frames: 40,
+            max_odometry_frames: 40,
             max_pairs_per_bridge: 12,
             max_tries_per_group: 4,
             cross_check: true,
@@ -79,6 +84,7 @@ impl BridgeParams {
     pub fn off() -> Self {
         Self {
             max_gap_frames: 0,
+            max_odometry_frames: 0,
             ..Self::default()
         }
     }
@@ -477,7 +483,7 @@ fn check_join(
 /// measured through the ordinary frames between them (a direct pair first, halved where it
 /// fails, as a bridge's span; `available` sorted ascending), for the pose graph
 /// ([`crate::pose_graph::PoseGraphParams::odometry`]). Spans longer than
-/// `params.max_gap_frames`, or that cannot be closed within `params.max_pairs_per_bridge`
+/// `params.max_odometry_frames`, or that cannot be closed within `params.max_pairs_per_bridge`
 /// pairs, give none. A chain's translation uncertainty is its hops' in quadrature, and so is
 /// its rotation's with [`PoseGraphParams::chain_rotation_sigma_factor`].
 pub fn odometry_constraints<F>(
@@ -498,7 +504,7 @@ where
     for w in order.windows(2) {
         let (a, b) = (w[0], w[1]);
         let (fa, fb) = (alignment.frames[a], alignment.frames[b]);
-        if fb - fa > params.max_gap_frames {
+        if fb - fa > params.max_odometry_frames {
             continue;
         }
         let mut budget = params.max_pairs_per_bridge;
@@ -961,6 +967,7 @@ mod tests {
         assert!(made.bridges.is_empty() && calls.is_empty());
         let short = BridgeParams {
             max_gap_frames: 15,
+            max_odometry_frames: 15,
             ..BridgeParams::default()
         };
         let made = bridge_unaligned(

@@ -175,6 +175,7 @@ fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
             }
             "--bridge-gap" => {
                 opts.bridge.max_gap_frames = value(i)?.parse().context("--bridge-gap")?;
+                opts.bridge.max_odometry_frames = opts.bridge.max_gap_frames;
                 i += 1;
             }
             "--depth-window" => {

@@ -65,6 +65,8 @@ pub struct AlignParams {
     /// `align.mst` only.
     pub bridge_gap_s: Option<f64>,
     /// `align.mst` only.
+    pub odometry_span_s: Option<f64>,
+    /// `align.mst` only.
     pub bridge_verify_hops: Option<bool>,
     /// `align.mst` only.
     pub view_check: Option<i64>,
@@ -100,6 +102,8 @@ struct Aligner {
     /// How far in time a bridge (and an odometry chain) may reach; turned into
     /// `bridge.max_gap_frames` at the video's frame rate once the frames arrive.
     bridge_gap_s: f64,
+    /// How far in time an odometry chain may reach; `bridge.max_odometry_frames` likewise.
+    odometry_span_s: f64,
     view_check: ViewCheckParams,
     /// Tree edges the view check may refuse before the tree is kept as it is.
     view_check_rounds: usize,
@@ -234,6 +238,11 @@ impl Aligner {
             bridge_gap_s.is_finite() && bridge_gap_s >= 0.0,
             "parameter bridge_gap_s must be >= 0 seconds, got {bridge_gap_s}"
         );
+        let odometry_span_s = p.odometry_span_s.unwrap_or(0.0);
+        anyhow::ensure!(
+            odometry_span_s.is_finite() && odometry_span_s >= 0.0,
+            "parameter odometry_span_s must be >= 0 seconds, got {odometry_span_s}"
+        );
         let bridge = match p.bridge_gap_s {
             Some(_) => BridgeParams {
                 verify_hops: p
@@ -274,6 +283,7 @@ impl Aligner {
             mst,
             bridge,
             bridge_gap_s,
+            odometry_span_s,
             view_check,
             view_check_rounds,
             pose_graph,
@@ -436,17 +446,24 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         .as_ref()
         .context("no key frames arrived on input `keyframes`")?;
     let targets: BTreeSet<u64> = keyframes.indices.iter().copied().collect();
-    if a.bridge_gap_s > 0.0 {
+    if a.bridge_gap_s > 0.0 || a.odometry_span_s > 0.0 {
         let fps = frame_rate(&g.frames)?;
         a.bridge.max_gap_frames = fps.map_or(0, |f| gap_frames(a.bridge_gap_s, f));
+        a.bridge.max_odometry_frames = fps.map_or(0, |f| gap_frames(a.odometry_span_s, f));
         tracing::debug!(
-            "bridges reach {} frames ({} s at {fps:?} fps)",
+            "bridges reach {} frames ({} s), odometry chains {} frames ({} s), at {fps:?} fps",
             a.bridge.max_gap_frames,
-            a.bridge_gap_s
+            a.bridge_gap_s,
+            a.bridge.max_odometry_frames,
+            a.odometry_span_s
         );
+    } else {
+        a.bridge.max_gap_frames = 0;
+        a.bridge.max_odometry_frames = 0;
     }
-    // Ordinary frames stay held (in shared memory, not copied) until bridging is done.
-    if a.bridge.max_gap_frames == 0 {
+    // Ordinary frames stay held (in shared memory, not copied) until bridging and the
+    // odometry chains are done.
+    if a.bridge.max_gap_frames == 0 && a.bridge.max_odometry_frames == 0 {
         g.frames.release_all_but(&targets);
         g.depth.release_all_but(&targets);
     }
@@ -831,6 +848,10 @@ mod tests {
             (
                 "defer_rotation_sigma",
                 "parameter defer_rotation_sigma must be >= 0 degrees, got -1",
+            ),
+            (
+                "odometry_span_s",
+                "parameter odometry_span_s must be >= 0 seconds, got -1",
             ),
         ] {
             let mut v = defaults(&ALIGN_MST);

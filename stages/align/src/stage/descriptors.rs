@@ -106,7 +106,7 @@ const fn concat<const A: usize, const B: usize, const N: usize>(
 }
 
 const SEQUENTIAL_PARAMS: [ParamDecl; 23] = concat(MATCHER_PARAMS, PAIR_PARAMS);
-const MST_PARAMS: [ParamDecl; 37] = concat(
+const MST_PARAMS: [ParamDecl; 38] = concat(
     SEQUENTIAL_PARAMS,
     [
         ParamDecl::new(
@@ -140,7 +140,7 @@ const MST_PARAMS: [ParamDecl; 37] = concat(
             "bridge_gap_s",
             ParamType::Float,
             Some("8.0"),
-            "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many seconds away; the odometry chains reach as far (0 = off, the paper's tree)",
+            "key frames the tree leaves out are bridged through the ordinary frames (pixels and depth from the stores) to an aligned key frame at most this many seconds away (0 = off, the paper's tree)",
         )
         .min(0.0),
         ParamDecl::new(
@@ -196,6 +196,13 @@ const MST_PARAMS: [ParamDecl; 37] = concat(
             Some("true"),
             "with pose_graph: also fit to each pair of key frames consecutive in time, measured through the ordinary frames between them (short hops drift slowly where a wide tree edge can be degrees off)",
         ),
+        ParamDecl::new(
+            "odometry_span_s",
+            ParamType::Float,
+            Some("8.0"),
+            "with odometry: two key frames consecutive in time at most this many seconds apart are chained through the ordinary frames between them (0 = no chains)",
+        )
+        .min(0.0),
         ParamDecl::new(
             "chain_rotation_sigma",
             ParamType::Float,
