@@ -1136,6 +1136,20 @@ static CASES: &[Case] = &[
         code: 2,
         stderr: r#"error: --set segment.stride=0: parameter "stride" of node "segment" (segment.depth) must lie in [1, 4294967295], found 0"#,
     },
+    graph!(
+        "header/input_not_a_string",
+        "the graph's input must name node parameters",
+        "[graph]\nname = \"a\"\ninput = 3\n\n[[node]]\nid = \"s\"\nkind = \"test.source\"\n",
+        "error: {tmp}/g.toml:3:9: invalid graph file: a \"node.param\" string or a list of them, e.g. input = \"source.path\"",
+    ),
+    Case {
+        name: "cli/render_zero_frames",
+        why: "a walk of no frames is a usage error",
+        files: &[],
+        args: &["scene", "render", "--random", "--frames", "0", "--out", "{tmp}/r"],
+        code: 2,
+        stderr: "error: invalid value '0' for '--frames <FRAMES>': 0 is not in 1..=1000000\n\nFor more information, try '--help'.",
+    },
     // ---- One mistake, one message ---------------------------------------------------------
     graph!(
         "node/duplicate_id_with_inputs",
@@ -1722,6 +1736,12 @@ For more information, try '--help'.",
         "8-bit depth",
         [Op::Png("scene/depth/000000.png", Pixels::Luma8, 640, 480)],
         "error: node \"source\" (source.scene): {tmp}/scene/depth/000000.png: field `pixel format`: expected 16-bit greyscale, found L8",
+    ),
+    scene!(
+        "scene/depth_8_bit_later_frame",
+        "an 8-bit depth image among 16-bit ones is found before the start, not mid-run",
+        [Op::Png("scene/depth/000002.png", Pixels::Luma8, 640, 480)],
+        "error: node \"source\" (source.scene): {tmp}/scene/depth/000002.png: field `pixel format`: expected 16-bit greyscale, found L8",
     ),
     scene!(
         "scene/depth_is_colour",

@@ -53,7 +53,10 @@ struct GraphHeader {
 
 /// `input = "a.b"` or `input = ["a.b", "c.d"]`.
 #[derive(Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "a \"node.param\" string or a list of them, e.g. input = \"source.path\""
+)]
 enum OneOrMany {
     One(String),
     Many(Vec<String>),

@@ -101,9 +101,15 @@ pub fn bench_real(args: &RealArgs) -> Result<(), Exit> {
         stall_timeout: None,
         quiet: true,
     };
+    let log = out.join("log.txt");
     let out = execute(&req).map_err(|e| Exit {
         code: e.code,
-        message: format!("{} (log: {}/log.txt)", e.message, out.display()),
+        // A graph refused before any process started wrote no log.
+        message: if log.exists() {
+            format!("{} (log: {})", e.message, log.display())
+        } else {
+            e.message
+        },
     })?;
     let wall_s = started.elapsed().as_secs_f64();
     let timestamps: Vec<f64> = gt_poses.iter().map(|p| p.timestamp_s).collect();

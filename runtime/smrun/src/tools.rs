@@ -48,9 +48,9 @@ pub struct RenderArgs {
     /// A seeded random layout instead of a real one.
     #[arg(long)]
     pub random: bool,
-    /// Frames to render.
-    #[arg(long, default_value_t = 200)]
-    pub frames: usize,
+    /// Frames to render (at least 1).
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub frames: u64,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Output directory (one sub-directory per scene when several are rendered).
@@ -156,7 +156,7 @@ pub fn scene(cmd: SceneCommand) -> Result<(), Exit> {
             a.out.clone()
         };
         let opts = sm_scene::RenderOptions {
-            frames: a.frames,
+            frames: a.frames as usize,
             seed: a.seed.wrapping_add(i as u64),
             images_dir: data_dir().join("images"),
             name: name.clone(),

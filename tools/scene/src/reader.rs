@@ -138,11 +138,15 @@ impl SceneDir {
             ));
         }
         for path in &depth {
-            let (w, h) = image::image_dimensions(path).map_err(|source| SceneError::Image {
-                path: path.to_path_buf(),
-                source,
-            })?;
+            let (w, h, colour) = png_header(path)?;
             self.check_size(path, w, h)?;
+            if colour != image::ColorType::L16 {
+                return Err(invalid(
+                    path,
+                    "pixel format",
+                    format!("expected 16-bit greyscale, found {colour:?}"),
+                ));
+            }
         }
         self.depth(0).map(|_| ())
     }
@@ -387,6 +391,23 @@ fn read_optional_json<T: DeserializeOwned>(path: &Path) -> Result<Option<T>> {
         return Ok(None);
     }
     read_json(path).map(Some)
+}
+
+/// Size and pixel format of an image, from its header only.
+fn png_header(path: &Path) -> Result<(u32, u32, image::ColorType)> {
+    use image::ImageDecoder;
+    let image_err = |source| SceneError::Image {
+        path: path.to_path_buf(),
+        source,
+    };
+    let decoder = image::ImageReader::open(path)
+        .map_err(io_err(path))?
+        .with_guessed_format()
+        .map_err(io_err(path))?
+        .into_decoder()
+        .map_err(image_err)?;
+    let (w, h) = decoder.dimensions();
+    Ok((w, h, decoder.color_type()))
 }
 
 fn read_u16_png(path: &Path) -> Result<image::ImageBuffer<image::Luma<u16>, Vec<u16>>> {
