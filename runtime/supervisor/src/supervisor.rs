@@ -334,10 +334,12 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// The node whose failure started it all: of the nodes that failed, the one that failed
-    /// first, by its first error line or its exit, whichever came first (a node killed from
-    /// outside logs nothing); and the others that failed with an error of their own, in
-    /// the order they failed.
+    /// The node whose failure started it all, and the others that failed with an error of
+    /// their own, in the order they failed. The root is the first node killed by a signal
+    /// the supervisor did not send; else the first failed node that no failed node feeds
+    /// (directly or through others): a producer that fails ends its streams before it has
+    /// logged why, so its consumers may report first. Time is a node's first error line or
+    /// its exit, whichever came first; `first_exit` when nothing qualifies.
     fn root_cause(&self, first_exit: usize) -> (usize, Vec<usize>) {
         let mut failed: Vec<(Instant, usize)> = self
             .nodes
@@ -354,10 +356,61 @@ impl<'a> Run<'a> {
             })
             .collect();
         failed.sort();
-        match failed.first() {
-            Some(&(_, root)) => (root, failed.iter().skip(1).map(|&(_, i)| i).collect()),
+        let failed_ids: BTreeSet<&str> = failed
+            .iter()
+            .map(|&(_, i)| self.nodes[i].spec.config.id.as_str())
+            .collect();
+        let fed_by_failure = |i: usize| {
+            self.producers_of(i)
+                .iter()
+                .any(|p| failed_ids.contains(p.as_str()))
+        };
+        // A node killed from outside (a crash, `kill -9`) failed for no reason the graph
+        // gave it: it comes first.
+        let killed = |i: usize| {
+            let n = &self.nodes[i];
+            !n.stopped_by_supervisor && matches!(n.exit, Some(ExitStatus::Signaled { .. }))
+        };
+        let root = failed
+            .iter()
+            .map(|&(_, i)| i)
+            .find(|&i| killed(i))
+            .or_else(|| failed.iter().map(|&(_, i)| i).find(|&i| !fed_by_failure(i)))
+            .or_else(|| failed.first().map(|&(_, i)| i));
+        match root {
+            Some(root) => (
+                root,
+                failed
+                    .iter()
+                    .map(|&(_, i)| i)
+                    .filter(|&i| i != root)
+                    .collect(),
+            ),
             None => (first_exit, Vec::new()),
         }
+    }
+
+    /// Every node that feeds node `index`, directly or through others (itself only when a
+    /// feedback loop leads back to it).
+    fn producers_of(&self, index: usize) -> BTreeSet<String> {
+        let by_id: std::collections::HashMap<&str, usize> = self
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.spec.config.id.as_str(), i))
+            .collect();
+        let mut seen = BTreeSet::new();
+        let mut stack = vec![index];
+        while let Some(i) = stack.pop() {
+            for wire in self.nodes[i].spec.config.inputs.values() {
+                if seen.insert(wire.from_node.clone()) {
+                    if let Some(&j) = by_id.get(wire.from_node.as_str()) {
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        seen
     }
 
     fn running_ids(&self) -> Vec<String> {
