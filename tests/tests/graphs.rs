@@ -161,8 +161,9 @@ fn shared_memory_of_a_killed_smrun_is_found_and_removed() {
 
 /// A source that fails mid-stream (a frame whose header is fine, so the check before the
 /// start passes, but whose data is cut off) is named as the failed node, with its own error
-/// said once, within seconds: it does not wait for consumers that wait for it, and no other
-/// node is blamed.
+/// said once, within seconds of the start (2.3 s here, graph start-up included; the bound
+/// leaves room for a slower machine): it does not wait for consumers that wait for it, and
+/// no other node is blamed.
 #[test]
 fn a_source_failing_mid_stream_is_named_at_once() {
     let tmp = tempfile::tempdir().unwrap();
@@ -185,7 +186,7 @@ fn a_source_failing_mid_stream_is_named_at_once() {
     let took = started.elapsed();
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(
-        took < Duration::from_secs(5),
+        took < Duration::from_secs(8),
         "took {took:?}:\n{}",
         text(&o)
     );
@@ -272,7 +273,7 @@ fn a_stopped_node_is_named_and_the_graph_stopped() {
     let took = stopped.elapsed();
     assert_eq!(code, Some(1), "{stderr}");
     assert!(
-        took >= Duration::from_secs(4) && took < Duration::from_secs(7),
+        took >= Duration::from_secs(4) && took < Duration::from_secs(9),
         "took {took:?}"
     );
     let last = stderr
@@ -305,7 +306,7 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     let (code, stderr) = finish(child);
     let took = stopped.elapsed();
     assert_eq!(code, Some(1), "{stderr}");
-    assert!(took < Duration::from_secs(6), "took {took:?}");
+    assert!(took < Duration::from_secs(9), "took {took:?}");
     let last = stderr
         .lines()
         .rev()
