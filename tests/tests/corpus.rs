@@ -1150,6 +1150,18 @@ static CASES: &[Case] = &[
         code: 2,
         stderr: "error: invalid value '0' for '--frames <FRAMES>': 0 is not in 1..=1000000\n\nFor more information, try '--help'.",
     },
+    graph!(
+        "toml/node_with_one_bracket",
+        "[node] written for [[node]]: the brackets are named",
+        "[node]\nid = \"s\"\nkind = \"test.source\"\n",
+        "error: {tmp}/g.toml:1:1: invalid graph file: invalid type: map, expected a sequence; each node is its own [[node]] table (two brackets)",
+    ),
+    graph!(
+        "toml/graph_with_two_brackets",
+        "[[graph]] written for [graph]: the brackets are named",
+        "[[graph]]\nname = \"x\"\n",
+        "error: {tmp}/g.toml:1:1: invalid graph file: invalid type: map, expected a string; the header is one [graph] table (one bracket)",
+    ),
     // ---- One mistake, one message ---------------------------------------------------------
     graph!(
         "node/duplicate_id_with_inputs",

@@ -154,6 +154,18 @@ impl Override {
     }
 }
 
+/// What a table header written with the wrong brackets should be (the TOML parser only
+/// says which type it expected).
+fn table_hint(line: &str) -> &'static str {
+    if line.starts_with("[node]") {
+        "; each node is its own [[node]] table (two brackets)"
+    } else if line.starts_with("[[graph]]") {
+        "; the header is one [graph] table (one bracket)"
+    } else {
+        ""
+    }
+}
+
 /// Parameter `p`'s declared default as a node gets it (a relative path is resolved against
 /// `base_dir`), or the type it is not; `Ok(Null)` for a required parameter.
 pub fn default_value(p: &ParamDecl, base_dir: &Path) -> Result<serde_json::Value, String> {
@@ -273,7 +285,14 @@ pub fn parse_graph(
         Err(e) => {
             let offset = e.span().map(|s| s.start).unwrap_or(0);
             let message = e.message().trim().to_string();
-            ctx.at(offset, format!("invalid graph file: {message}"));
+            let line = text
+                .get(offset..)
+                .and_then(|t| t.lines().next())
+                .unwrap_or("");
+            ctx.at(
+                offset,
+                format!("invalid graph file: {message}{}", table_hint(line.trim())),
+            );
             return Err(finish(ctx));
         }
     };
