@@ -401,3 +401,37 @@ fn the_root_cause_is_named_and_its_consequences_listed() {
     let stats = read_json(&out.join("stats.json"));
     assert_eq!(stats["outcome"]["node"], "align", "{stats}");
 }
+
+/// The README's example stage, built as `sm-census` and registered with one line, counts
+/// each label of a rendered scene's ground-truth memory exactly.
+#[test]
+fn the_readme_census_stage_runs_in_a_graph() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    render_random_scene(&scene, 4);
+    let memory = read_json(&scene.join("gt/memory.json"));
+    let labels: Vec<String> = memory["objects"]
+        .as_array()
+        .expect("objects")
+        .iter()
+        .map(|o| o["label"].as_str().unwrap_or_default().to_string())
+        .collect();
+    assert!(!labels.is_empty(), "the rendered scene has no objects");
+    for label in [labels[0].as_str(), "unicorn"] {
+        let out = tmp.path().join(format!("out-{label}"));
+        let o = run(&[
+            "tests/graphs/census.toml",
+            "--input",
+            scene.to_str().unwrap(),
+            "--set",
+            &format!("census.label={label:?}"),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+        let answer = read_json(&out.join("answer.json"));
+        let expected = labels.iter().filter(|l| *l == label).count();
+        assert_eq!(answer["parsed"], serde_json::json!(expected), "{answer}");
+        assert_eq!(answer["backend"], "answer.census");
+    }
+}

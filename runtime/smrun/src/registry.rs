@@ -14,6 +14,7 @@ pub fn registry() -> Registry {
     r.extend(sm_grounding::stage::DESCRIPTORS);
     r.extend(sm_filter::stage::DESCRIPTORS);
     r.extend(sm_sampler::stage::DESCRIPTORS);
+    r.extend(&[sm_census::DESCRIPTOR]);
     r.extend(sm_align::stage::DESCRIPTORS);
     r
 }

@@ -1,0 +1,3 @@
+fn main() -> std::process::ExitCode {
+    sm_runtime::stage_main(&[sm_runtime::entry::<sm_census::Census>("answer.census")])
+}
