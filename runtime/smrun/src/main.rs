@@ -43,7 +43,8 @@ impl Exit {
 
 impl From<anyhow::Error> for Exit {
     fn from(e: anyhow::Error) -> Self {
-        Exit::failure(format!("{e:#}"))
+        // Each cause once: errors that print their source would otherwise repeat it.
+        Exit::failure(sm_runtime::stage::chain(&e))
     }
 }
 
