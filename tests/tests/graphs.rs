@@ -191,10 +191,7 @@ fn a_source_failing_mid_stream_is_named_at_once() {
         text(&o)
     );
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
-    let last = stderr
-        .lines()
-        .find(|l| l.starts_with("error: "))
-        .unwrap_or_default();
+    let last = first_error_line(&stderr);
     assert!(
         last.starts_with("error: node `source` (source.scene) failed: exit code 1"),
         "{last}\n{stderr}"
@@ -215,6 +212,23 @@ fn a_source_failing_mid_stream_is_named_at_once() {
     for (n, p) in parts.iter().enumerate() {
         assert!(!parts[n + 1..].contains(p), "said twice: {cause}");
     }
+}
+
+/// The first line of `stderr` that smrun's final message starts.
+fn first_error_line(stderr: &str) -> &str {
+    stderr
+        .lines()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_default()
+}
+
+/// The last such line.
+fn last_error_line(stderr: &str) -> &str {
+    stderr
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_default()
 }
 
 /// Starts the long pipe graph with `extra` arguments and waits until its three nodes run.
@@ -276,11 +290,7 @@ fn a_stopped_node_is_named_and_the_graph_stopped() {
         took >= Duration::from_secs(4) && took < Duration::from_secs(9),
         "took {took:?}"
     );
-    let last = stderr
-        .lines()
-        .rev()
-        .find(|l| l.starts_with("error: "))
-        .unwrap_or_default();
+    let last = last_error_line(&stderr);
     assert_eq!(
         last,
         "error: node `relay` (test.passthrough) has been stopped (SIGSTOP or SIGTSTP) for 4 s; all nodes stopped",
@@ -307,11 +317,7 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     let took = stopped.elapsed();
     assert_eq!(code, Some(1), "{stderr}");
     assert!(took < Duration::from_secs(9), "took {took:?}");
-    let last = stderr
-        .lines()
-        .rev()
-        .find(|l| l.starts_with("error: "))
-        .unwrap_or_default();
+    let last = last_error_line(&stderr);
     assert!(
         last.starts_with("error: no node has made progress (used CPU) for ")
             && last.ends_with(" s, still running: `source`, `relay`, `sink`; all nodes stopped"),
@@ -336,10 +342,7 @@ fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
         let took = killed.elapsed();
         assert_eq!(code, Some(1), "{id}: {stderr}");
         assert!(took < Duration::from_secs(2), "{id}: took {took:?}");
-        let last = stderr
-            .lines()
-            .find(|l| l.starts_with("error: "))
-            .unwrap_or_default();
+        let last = first_error_line(&stderr);
         assert!(
             last.starts_with(&format!("error: node `{id}` (")) && last.contains("SIGKILL"),
             "{id}: {last}\n{stderr}"

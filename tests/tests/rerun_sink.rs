@@ -9,7 +9,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use common::*;
 use sm_sink_rerun::{paths, rrd};
@@ -25,6 +25,27 @@ fn rerun_cli() -> PathBuf {
             repo_root().join(rrd::CACHED_CLI).display()
         )
     })
+}
+
+/// `tests/graphs/rerun.toml` on `scene` into `out`, with `--set` for each of `sets`.
+fn run_rerun_graph(scene: &Path, out: &Path, sets: &[&str]) -> std::process::Output {
+    let memory = format!("memory.path={:?}", scene.to_str().unwrap());
+    let mut args = vec![
+        "run",
+        "tests/graphs/rerun.toml",
+        "--input",
+        scene.to_str().unwrap(),
+        "--set",
+        &memory,
+        "--out",
+        out.to_str().unwrap(),
+        "--timeout",
+        "120",
+    ];
+    for set in sets {
+        args.extend(["--set", set]);
+    }
+    run(&args)
 }
 
 #[test]
@@ -46,18 +67,7 @@ fn a_graph_of_real_stages_saves_a_verified_recording_with_every_fed_entity() {
     ]);
     assert!(o.status.success(), "scene render: {}", text(&o));
 
-    let o = run(&[
-        "run",
-        "tests/graphs/rerun.toml",
-        "--input",
-        scene.to_str().unwrap(),
-        "--set",
-        &format!("memory.path={:?}", scene.to_str().unwrap()),
-        "--out",
-        out.to_str().unwrap(),
-        "--timeout",
-        "120",
-    ]);
+    let o = run_rerun_graph(&scene, &out, &[]);
     assert!(o.status.success(), "graph run: {}", text(&o));
 
     // The stage's own account: everything it received was logged, frames thinned exactly.
@@ -151,24 +161,12 @@ fn connect_without_a_viewer_warns_once_and_keeps_the_recording() {
         .unwrap()
         .port();
     let started = std::time::Instant::now();
-    let o = run(&[
-        "run",
-        "tests/graphs/rerun.toml",
-        "--input",
-        scene.to_str().unwrap(),
-        "--set",
-        &format!("memory.path={:?}", scene.to_str().unwrap()),
-        "--set",
-        "rerun.mode=\"connect\"",
-        "--set",
-        &format!("rerun.url=\"rerun+http://127.0.0.1:{port}/proxy\""),
-        "--set",
-        "rerun.flush_timeout_s=2.0",
-        "--out",
-        out.to_str().unwrap(),
-        "--timeout",
-        "120",
-    ]);
+    let url = format!("rerun.url=\"rerun+http://127.0.0.1:{port}/proxy\"");
+    let o = run_rerun_graph(
+        &scene,
+        &out,
+        &["rerun.mode=\"connect\"", &url, "rerun.flush_timeout_s=2.0"],
+    );
     let took = started.elapsed();
     assert!(o.status.success(), "graph run: {}", text(&o));
     assert!(took.as_secs() < 60, "took {took:?}");

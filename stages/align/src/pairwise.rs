@@ -442,14 +442,14 @@ pub fn align_pair(
         }
     }
     let boxed = match params.match_region {
-        MatchRegion::Boxes => filter_matches_to_boxes(
+        MatchRegion::Boxes => std::borrow::Cow::Owned(filter_matches_to_boxes(
             matches,
             a.boxes,
             b.boxes,
             params.box_margin_px,
             params.require_both_in_boxes,
-        ),
-        MatchRegion::Image => matches.to_vec(),
+        )),
+        MatchRegion::Image => std::borrow::Cow::Borrowed(matches),
     };
     let lift = |m: &[PixelMatch]| {
         lift_matches_fitted(

@@ -280,7 +280,8 @@ fn grpc_sink(url: &str) -> Result<rerun::sink::GrpcSink, SinkError> {
     match url.parse::<RedapUri>() {
         Ok(RedapUri::Proxy(uri)) => Ok(rerun::sink::GrpcSink::new(uri)),
         _ => Err(SinkError::Mode(format!(
-            "`connect` needs a proxy address like rerun+http://127.0.0.1:9876/proxy, got {url:?}"
+            "`connect` needs a proxy address like {}, got {url:?}",
+            crate::mode::DEFAULT_CONNECT_URL
         ))),
     }
 }

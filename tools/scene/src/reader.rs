@@ -114,10 +114,7 @@ impl SceneDir {
     /// `depth/` one 16-bit PNG per frame, numbered as `frames/`, the first of them decoding.
     pub fn check_files(&self) -> Result<()> {
         for path in &self.frames {
-            let (w, h) = image::image_dimensions(path).map_err(|source| SceneError::Image {
-                path: path.to_path_buf(),
-                source,
-            })?;
+            let (w, h, _) = image_header(path)?;
             self.check_size(path, w, h)?;
         }
         self.frame(0)?;
@@ -138,7 +135,7 @@ impl SceneDir {
             ));
         }
         for path in &depth {
-            let (w, h, colour) = png_header(path)?;
+            let (w, h, colour) = image_header(path)?;
             self.check_size(path, w, h)?;
             if colour != image::ColorType::L16 {
                 return Err(invalid(
@@ -394,7 +391,7 @@ fn read_optional_json<T: DeserializeOwned>(path: &Path) -> Result<Option<T>> {
 }
 
 /// Size and pixel format of an image, from its header only.
-fn png_header(path: &Path) -> Result<(u32, u32, image::ColorType)> {
+fn image_header(path: &Path) -> Result<(u32, u32, image::ColorType)> {
     use image::ImageDecoder;
     let image_err = |source| SceneError::Image {
         path: path.to_path_buf(),
