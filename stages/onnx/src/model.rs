@@ -235,30 +235,7 @@ impl Model {
     /// Runs the model once. Every float32/int64 output is copied out.
     pub fn run(&mut self, inputs: &[Input<'_>]) -> Result<Outputs> {
         let model = self.entry.name.clone();
-        let input_error = |message: String| OnnxError::Input {
-            model: model.clone(),
-            message,
-        };
-        let mut values: Vec<(Cow<'_, str>, SessionInputValue<'_>)> =
-            Vec::with_capacity(inputs.len());
-        for input in inputs {
-            let expected: usize = input.shape.iter().product();
-            let value: SessionInputValue<'_> = match input.data {
-                InputData::F32(data) => {
-                    check_len(input.name, expected, data.len()).map_err(&input_error)?;
-                    TensorRef::from_array_view((input.shape.clone(), data))
-                        .map_err(|e| input_error(e.to_string()))?
-                        .into()
-                }
-                InputData::I64(data) => {
-                    check_len(input.name, expected, data.len()).map_err(&input_error)?;
-                    TensorRef::from_array_view((input.shape.clone(), data))
-                        .map_err(|e| input_error(e.to_string()))?
-                        .into()
-                }
-            };
-            values.push((Cow::Borrowed(input.name), value));
-        }
+        let values = session_inputs(&model, inputs)?;
         let outputs = self.session.run(values).map_err(|e| OnnxError::Run {
             model: model.clone(),
             message: e.to_string(),
@@ -295,6 +272,66 @@ impl Model {
         }
         Ok(Outputs { model, tensors })
     }
+
+    /// Runs the model once and hands the float32 output `name` (shape, values) to `read`
+    /// where ONNX Runtime left it: for outputs too large to copy on every call (the
+    /// matcher's 4096 x 4096 similarity matrix is 64 MiB).
+    pub fn run_f32_with<R>(
+        &mut self,
+        inputs: &[Input<'_>],
+        name: &str,
+        read: impl FnOnce(&[usize], &[f32]) -> R,
+    ) -> Result<R> {
+        let model = self.entry.name.clone();
+        let values = session_inputs(&model, inputs)?;
+        let outputs = self.session.run(values).map_err(|e| OnnxError::Run {
+            model: model.clone(),
+            message: e.to_string(),
+        })?;
+        let value = outputs.get(name).ok_or_else(|| OnnxError::MissingOutput {
+            model: model.clone(),
+            name: name.to_string(),
+        })?;
+        let (shape, data) = value
+            .try_extract_tensor::<f32>()
+            .map_err(|e| OnnxError::Output {
+                model: model.clone(),
+                name: name.to_string(),
+                message: e.to_string(),
+            })?;
+        Ok(read(&dims(shape), data))
+    }
+}
+
+/// The session's view of `inputs`, borrowed (no copy), each checked against its shape.
+fn session_inputs<'i>(
+    model: &str,
+    inputs: &'i [Input<'_>],
+) -> Result<Vec<(Cow<'i, str>, SessionInputValue<'i>)>> {
+    let input_error = |message: String| OnnxError::Input {
+        model: model.to_string(),
+        message,
+    };
+    let mut values = Vec::with_capacity(inputs.len());
+    for input in inputs {
+        let expected: usize = input.shape.iter().product();
+        let value: SessionInputValue<'_> = match input.data {
+            InputData::F32(data) => {
+                check_len(input.name, expected, data.len()).map_err(&input_error)?;
+                TensorRef::from_array_view((input.shape.clone(), data))
+                    .map_err(|e| input_error(e.to_string()))?
+                    .into()
+            }
+            InputData::I64(data) => {
+                check_len(input.name, expected, data.len()).map_err(&input_error)?;
+                TensorRef::from_array_view((input.shape.clone(), data))
+                    .map_err(|e| input_error(e.to_string()))?
+                    .into()
+            }
+        };
+        values.push((Cow::Borrowed(input.name), value));
+    }
+    Ok(values)
 }
 
 /// One model per name per process, created on first use and shared afterwards (stages and

@@ -1,10 +1,12 @@
 //! Mutual nearest neighbours of two descriptor sets by cosine similarity. The `n x m`
-//! similarity matrix is the expensive part (4096 x 4096 x 64), so it runs as a small ONNX
-//! graph (MatMul, ArgMax both ways, ReduceMax) on ONNX Runtime's tuned kernels, built here
-//! with the `sm_onnx::writer` and loaded from memory once.
+//! similarity matrix (4096 x 4096 x 64) runs as a one-MatMul ONNX graph on ONNX Runtime's
+//! tuned kernels, built here with the `sm_onnx::writer` and loaded from memory once. Both
+//! nearest-neighbour directions are then read off it in one row-major pass ([`mutual_best`]):
+//! an ArgMax over the matrix's columns walks it with a 16 KiB stride and took most of the
+//! alignment stage's time.
 
 use sm_onnx::writer::{Attribute, GraphBuilder};
-use sm_onnx::{sha256_bytes, DType, Input, LoadOptions, Model, ModelEntry, TensorData, TensorSpec};
+use sm_onnx::{sha256_bytes, DType, Input, LoadOptions, Model, ModelEntry, TensorSpec};
 
 use crate::error::{PerceiveError, Result};
 
@@ -28,34 +30,14 @@ impl MutualMatcher {
         let mut g = GraphBuilder::new("mutual_nn");
         g.input("a", DType::Float32, &[-1, d])
             .input("b", DType::Float32, &[-1, d])
-            .output("a_to_b", DType::Int64, &[-1])
-            .output("b_to_a", DType::Int64, &[-1])
-            .output("best", DType::Float32, &[-1])
+            .output("similarity", DType::Float32, &[-1, -1])
             .node(
                 "Transpose",
                 &["b"],
                 &["b_t"],
                 vec![Attribute::ints("perm", &[1, 0])],
             )
-            .node("MatMul", &["a", "b_t"], &["similarity"], vec![])
-            .node(
-                "ArgMax",
-                &["similarity"],
-                &["a_to_b"],
-                vec![Attribute::int("axis", 1), Attribute::int("keepdims", 0)],
-            )
-            .node(
-                "ArgMax",
-                &["similarity"],
-                &["b_to_a"],
-                vec![Attribute::int("axis", 0), Attribute::int("keepdims", 0)],
-            )
-            .node(
-                "ReduceMax",
-                &["similarity"],
-                &["best"],
-                vec![Attribute::ints("axes", &[1]), Attribute::int("keepdims", 0)],
-            );
+            .node("MatMul", &["a", "b_t"], &["similarity"], vec![]);
         let bytes = g.to_model_bytes(17);
         let entry = ModelEntry {
             name: String::from("match.mutual_nn"),
@@ -71,11 +53,7 @@ impl MutualMatcher {
                 spec("a", DType::Float32, &[-1, d]),
                 spec("b", DType::Float32, &[-1, d]),
             ],
-            outputs: vec![
-                spec("a_to_b", DType::Int64, &[-1]),
-                spec("b_to_a", DType::Int64, &[-1]),
-                spec("best", DType::Float32, &[-1]),
-            ],
+            outputs: vec![spec("similarity", DType::Float32, &[-1, -1])],
             preprocessing: None,
         };
         Ok(MutualMatcher {
@@ -100,30 +78,165 @@ impl MutualMatcher {
         if n == 0 || m == 0 {
             return Ok(Vec::new());
         }
-        let out = self.model.run(&[
-            Input::f32("a", vec![n, self.dim], a),
-            Input::f32("b", vec![m, self.dim], b),
-        ])?;
-        let ints = |name: &str| -> Result<Vec<i64>> {
-            match &out.get(name)?.data {
-                TensorData::I64(v) => Ok(v.clone()),
-                TensorData::F32(_) => Err(PerceiveError::Model {
-                    model: String::from("match.mutual_nn"),
-                    message: format!("{name} is not int64"),
-                }),
-            }
-        };
-        let (a_to_b, b_to_a) = (ints("a_to_b")?, ints("b_to_a")?);
-        let (_, best) = out.f32("best", 1)?;
+        let best = self.model.run_f32_with(
+            &[
+                Input::f32("a", vec![n, self.dim], a),
+                Input::f32("b", vec![m, self.dim], b),
+            ],
+            "similarity",
+            |shape, similarity| {
+                (shape == [n, m] && similarity.len() == n * m)
+                    .then(|| mutual_best(similarity, n, m))
+                    .ok_or_else(|| PerceiveError::Model {
+                        model: String::from("match.mutual_nn"),
+                        message: format!("similarity has shape {shape:?}, expected [{n}, {m}]"),
+                    })
+            },
+        )??;
         let mut pairs = Vec::new();
-        for (i, &j) in a_to_b.iter().enumerate() {
-            let Ok(j) = usize::try_from(j) else { continue };
-            if b_to_a.get(j).and_then(|&back| usize::try_from(back).ok()) == Some(i)
-                && best[i] > min_cosine
-            {
-                pairs.push((i, j, best[i]));
+        for (i, &(j, cosine)) in best.a_to_b.iter().enumerate() {
+            if best.b_to_a[j] == i && cosine > min_cosine {
+                pairs.push((i, j, cosine));
             }
         }
         Ok(pairs)
+    }
+}
+
+/// Nearest neighbours both ways in a row-major `n x m` similarity matrix.
+#[derive(Debug, PartialEq)]
+pub struct MutualBest {
+    /// For each row: the column of its largest value, and that value.
+    pub a_to_b: Vec<(usize, f32)>,
+    /// For each column: the row of its largest value.
+    pub b_to_a: Vec<usize>,
+}
+
+/// Both directions' arg-max in sequential passes over the matrix, in row blocks on the
+/// machine's cores (the matrix is 64 MiB: reading it is the cost). Ties go to the first
+/// index, as ONNX's ArgMax does (`select_last_index = 0`), so matches are unchanged.
+pub fn mutual_best(similarity: &[f32], n: usize, m: usize) -> MutualBest {
+    let m = m.max(1);
+    let n = n.min(similarity.len() / m);
+    let workers = std::thread::available_parallelism().map_or(1, |p| p.get().min(4));
+    let rows_per_block = n.div_ceil(workers).max(1);
+    let blocks: Vec<Block> = std::thread::scope(|scope| {
+        let handles: Vec<_> = similarity[..n * m]
+            .chunks(rows_per_block * m)
+            .enumerate()
+            .map(|(b, rows)| scope.spawn(move || block_best(rows, m, b * rows_per_block)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+            .collect()
+    });
+    let mut a_to_b = Vec::with_capacity(n);
+    let mut column_best = vec![f32::NEG_INFINITY; m];
+    let mut b_to_a = vec![0usize; m];
+    // Blocks in row order, strictly greater wins: an equal value in a later block keeps the
+    // earlier row, as one pass would.
+    for (b, block) in blocks.into_iter().enumerate() {
+        a_to_b.extend(block.row_best);
+        for (j, (&value, &row)) in block.column_best.iter().zip(&block.column_row).enumerate() {
+            if b == 0 || value > column_best[j] {
+                (column_best[j], b_to_a[j]) = (value, row);
+            }
+        }
+    }
+    MutualBest { a_to_b, b_to_a }
+}
+
+/// One row block's arg-maxes: per row, and per column over the block's rows.
+struct Block {
+    row_best: Vec<(usize, f32)>,
+    column_best: Vec<f32>,
+    column_row: Vec<usize>,
+}
+
+fn block_best(rows: &[f32], m: usize, first_row: usize) -> Block {
+    let mut row_best = Vec::with_capacity(rows.len() / m);
+    let mut column_best = vec![f32::NEG_INFINITY; m];
+    let mut column_row = vec![first_row; m];
+    for (r, row) in rows.chunks_exact(m).enumerate() {
+        let (mut arg, mut best) = (0, f32::NEG_INFINITY);
+        for (j, ((&s, top), who)) in row
+            .iter()
+            .zip(column_best.iter_mut())
+            .zip(column_row.iter_mut())
+            .enumerate()
+        {
+            if s > best || j == 0 {
+                (arg, best) = (j, s);
+            }
+            if s > *top || r == 0 {
+                (*top, *who) = (s, first_row + r);
+            }
+        }
+        row_best.push((arg, best));
+    }
+    Block {
+        row_best,
+        column_best,
+        column_row,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_directions_take_the_largest_and_ties_the_first_index() {
+        // 3 x 4; row 1 has a tie between columns 1 and 3, column 0 a tie between rows 0 and 2.
+        let s = [
+            0.9, 0.1, 0.2, 0.3, //
+            0.0, 0.8, 0.1, 0.8, //
+            0.9, 0.2, 0.7, 0.1,
+        ];
+        let best = mutual_best(&s, 3, 4);
+        assert_eq!(best.a_to_b, vec![(0, 0.9), (1, 0.8), (0, 0.9)]);
+        assert_eq!(best.b_to_a, vec![0, 1, 2, 1]);
+    }
+
+    #[test]
+    fn row_blocks_give_what_one_pass_gives_with_ties_across_blocks() {
+        // Values from a small set, so that ties fall in different row blocks.
+        let (n, m) = (37, 11);
+        let s: Vec<f32> = (0..n * m).map(|k| ((k * 7919) % 5) as f32).collect();
+        let best = mutual_best(&s, n, m);
+        for (i, &(j, v)) in best.a_to_b.iter().enumerate() {
+            let row = &s[i * m..(i + 1) * m];
+            let first = row.iter().position(|&x| x == v).expect("in the row");
+            assert_eq!(
+                (j, v),
+                (first, row.iter().copied().fold(f32::MIN, f32::max))
+            );
+        }
+        for (j, &i) in best.b_to_a.iter().enumerate() {
+            let column: Vec<f32> = (0..n).map(|r| s[r * m + j]).collect();
+            let top = column.iter().copied().fold(f32::MIN, f32::max);
+            assert_eq!(
+                i,
+                column
+                    .iter()
+                    .position(|&x| x == top)
+                    .expect("in the column")
+            );
+        }
+    }
+
+    #[test]
+    fn matches_are_mutual_and_above_the_threshold() {
+        let mut matcher = MutualMatcher::new(2).expect("the graph builds");
+        // a0 ~ b1, a1 ~ b0 mutually; a2 is nearest to b0 but b0 prefers a1.
+        let a = [1.0, 0.0, 0.0, 1.0, 0.6, 0.8];
+        let b = [0.0, 1.0, 1.0, 0.0];
+        let pairs = matcher.matches(&a, &b, 0.5).expect("runs");
+        assert_eq!(pairs, vec![(0, 1, 1.0), (1, 0, 1.0)]);
+        assert!(matcher.matches(&a, &b, 1.0).expect("runs").is_empty());
     }
 }
