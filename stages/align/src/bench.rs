@@ -10,18 +10,19 @@ use serde::Serialize;
 use sm_memory::MemoryObject;
 use sm_messages::CameraIntrinsics;
 
-use crate::bridge::{bridge_unaligned, odometry_constraints, Bridge, BridgeParams, Bridging};
+use crate::bridge::{bridge_unaligned, Bridge, BridgeParams, Bridging};
 use crate::camera::DepthView;
 use crate::error::{AlignError, PairFailure};
 use crate::fusion::{fuse_objects, FusionParams};
+use crate::keyframes::{align_keyframes, symmetric, AlignSettings, KeyFrameSet, Method};
 use crate::metrics::{align_poses, camera_centre_ate, count_accuracy, match_objects, median};
 use crate::objects::{FrameObjects, ObservedObject};
 use crate::oracle::{oracle_matches, OracleFrame};
 use crate::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
-use crate::pose_graph::{refine_with_loops, PoseGraphParams, PoseGraphReport};
+use crate::pose_graph::{PoseGraphParams, PoseGraphReport};
 use crate::refine::{refine_geometry, RefineParams};
 use crate::tree::{align_sequential, Alignment, MstParams};
-use crate::view_check::{align_mst_view_checked, ViewCheckParams};
+use crate::view_check::ViewCheckParams;
 
 /// One key frame of a benchmark scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -551,17 +552,6 @@ pub fn run_scene(
         match_s: 0.0,
         computed: 0,
     };
-    let mut mst = align_mst_view_checked(
-        &indices,
-        &scene.similarity,
-        &params.mst,
-        &views[..n],
-        &params.pair.depth_noise,
-        &params.view_check,
-        params.view_check_rounds,
-        |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
-    )?;
-    let mut refined = mst.clone();
     let position: HashMap<u64, usize> = all.iter().enumerate().map(|(p, f)| (f.index, p)).collect();
     let mut available: Vec<u64> = position.keys().copied().collect();
     available.sort_unstable();
@@ -573,32 +563,28 @@ pub fn run_scene(
         (Some(&a), Some(&b)) => cache.align(scene, matcher, &views, &params.pair, a, b),
         _ => Err(PairFailure::InvalidInput(format!("no frame {x} or {y}"))),
     };
-    let odometry = if params.pose_graph.iterations > 0 && params.pose_graph.odometry {
-        odometry_constraints(
-            &refined,
-            &available,
-            &params.bridge,
-            &params.pose_graph,
-            |x, y| align_frames(&mut cache, matcher, x, y),
-        )
-    } else {
-        Vec::new()
+    // What the `align.mst` stage runs.
+    let settings = AlignSettings {
+        method: Method::Mst,
+        mst: params.mst.clone(),
+        view_check: params.view_check.clone(),
+        view_check_rounds: params.view_check_rounds,
+        pose_graph: params.pose_graph.clone(),
+        bridge: params.bridge.clone(),
     };
-    let known: Vec<((usize, usize), Result<PairAlignment, PairFailure>)> = cache
-        .results
-        .iter()
-        .filter(|(&(a, b), _)| a < n && b < n)
-        .map(|(&k, r)| (k, r.clone()))
-        .collect();
-    let pose_graph = refine_with_loops(
-        &mut refined,
-        &scene.similarity,
-        known.iter().map(|((a, b), r)| (*a, *b, r)),
-        &odometry,
-        &params.pose_graph,
-        |a, b| cache.align(scene, matcher, &views, &params.pair, a, b),
-    );
-    // Bridges through the ordinary frames, for the MST and for the sequential chain alike.
+    let keys = KeyFrameSet {
+        frames: &indices,
+        views: &views[..n],
+        similarity: &scene.similarity,
+        depth_noise: &params.pair.depth_noise,
+        through: &available,
+    };
+    let outcome = align_keyframes(&keys, &settings, |x, y| {
+        Ok(align_frames(&mut cache, matcher, x, y))
+    })?;
+    let pose_graph = outcome.pose_graph.unwrap_or_default();
+    // Bridges through the ordinary frames, for the comparisons: the tree without the pose
+    // graph and the sequential chain.
     let bridge = |alignment: &mut Alignment,
                   cache: &mut PairCache,
                   matcher: &mut dyn PairMatcher|
@@ -607,13 +593,14 @@ pub fn run_scene(
             alignment,
             &available,
             &params.bridge,
-            |a, b| 0.5 * (scene.similarity[a * n + b] + scene.similarity[b * n + a]),
+            |a, b| symmetric(&scene.similarity, n, a, b),
             |x, y| align_frames(cache, matcher, x, y),
         )
     };
+    let mut mst = outcome.tree;
     let bridging = bridge(&mut mst, &mut cache, matcher);
+    let refined = outcome.alignment;
     let refined_ate = if params.pose_graph.iterations > 0 {
-        bridge(&mut refined, &mut cache, matcher);
         ate_of(&refined, &gt)
     } else {
         None

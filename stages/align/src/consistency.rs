@@ -6,7 +6,7 @@
 use nalgebra::Isometry3;
 
 use crate::camera::{in_image, project, unproject};
-use crate::pairwise::{DepthNoise, FrameView};
+use crate::view::{DepthNoise, FrameView};
 
 /// Counts of one consistency check (both directions added up).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

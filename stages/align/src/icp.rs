@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3
 use sm_messages::CameraIntrinsics;
 
 use crate::camera::{in_image, project, unproject, DepthView};
-use crate::pairwise::{DepthNoise, FrameView};
+use crate::view::{DepthNoise, FrameView};
 
 /// Tuning of [`refine_icp`].
 #[derive(Debug, Clone, PartialEq)]

@@ -21,6 +21,7 @@ pub mod footprint;
 pub mod fusion;
 pub mod icp;
 pub mod kabsch;
+pub mod keyframes;
 pub mod level;
 pub mod matching;
 pub mod metrics;
@@ -36,6 +37,7 @@ pub mod scene_input;
 #[cfg(feature = "scene")]
 pub mod stage;
 pub mod tree;
+pub mod view;
 pub mod view_check;
 
 pub use bench::{
@@ -45,6 +47,9 @@ pub use bridge::{bridge_unaligned, Bridge, BridgeHop, BridgeParams, Bridging};
 pub use camera::DepthView;
 pub use error::{AlignError, PairFailure};
 pub use fusion::{fuse_objects, FusedObject, Fusion, FusionParams};
+pub use keyframes::{
+    align_keyframes, AlignOutcome, AlignSettings, KeyFrameSet, Method, PairOutcome,
+};
 pub use level::{Levelling, UpSource};
 pub use metrics::{camera_centre_ate, count_accuracy, match_objects, Ate};
 pub use objects::{FrameObjects, ObservedObject};

@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix6, Point3, SMatrix, Vector3, Vector6};
 use sm_messages::CameraIntrinsics;
 
 use crate::camera::project;
-use crate::pairwise::{Correspondence, DepthNoise};
+use crate::view::{Correspondence, DepthNoise};
 
 /// Tuning of [`refine_reprojection`].
 #[derive(Debug, Clone, Copy, PartialEq)]

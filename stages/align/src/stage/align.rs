@@ -2,7 +2,6 @@
 //! frames of the last revision are aligned (pairs matched lazily, each frame's features
 //! once), and `Poses` and `Tree` are published and written to `poses.json`, `tree.json`.
 
-use std::cell::RefCell;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -16,17 +15,16 @@ use sm_runtime::{recv_any, InputPort, Stage, StageContext};
 
 use super::held::{depth_header, depth_view, rgb_image, Held};
 use super::matcher::{MatcherParams, StageMatcher};
-use crate::bridge::{bridge_unaligned, odometry_constraints, BridgeParams, Bridging};
+use crate::bridge::BridgeParams;
 use crate::error::{AlignError, PairFailure};
 use crate::icp::IcpParams;
 use crate::kabsch::to_mat4;
-use crate::pairwise::{
-    align_pair, task_boxes, DepthNoise, FrameView, MatchRegion, PairAlignment, PairParams,
-};
-use crate::pose_graph::{refine_with_loops, PoseGraphParams};
+use crate::keyframes::{align_keyframes, AlignSettings, KeyFrameSet, Method};
+use crate::pairwise::{align_pair, task_boxes, DepthNoise, FrameView, MatchRegion, PairParams};
+use crate::pose_graph::PoseGraphParams;
 use crate::reprojection::ReprojectionParams;
-use crate::tree::{align_sequential, Alignment, MstParams};
-use crate::view_check::{align_mst_view_checked, ViewCheckParams, VIEW_CHECK_ROUNDS};
+use crate::tree::{Alignment, MstParams};
+use crate::view_check::{ViewCheckParams, VIEW_CHECK_ROUNDS};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -86,28 +84,17 @@ pub struct AlignParams {
     pub chain_rotation_sigma: Option<f64>,
 }
 
-/// Which multi-frame method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Method {
-    Mst,
-    Sequential,
-}
-
 struct Aligner {
-    method: Method,
     matcher: StageMatcher,
     pair: PairParams,
-    mst: MstParams,
-    bridge: BridgeParams,
+    /// Bridges and odometry chains in `settings.bridge` are in frames, set from
+    /// `bridge_gap_s` and `odometry_span_s` once the frame rate is known.
+    settings: AlignSettings,
     /// How far in time a bridge (and an odometry chain) may reach; turned into
     /// `bridge.max_gap_frames` at the video's frame rate once the frames arrive.
     bridge_gap_s: f64,
     /// How far in time an odometry chain may reach; `bridge.max_odometry_frames` likewise.
     odometry_span_s: f64,
-    view_check: ViewCheckParams,
-    /// Tree edges the view check may refuse before the tree is kept as it is.
-    view_check_rounds: usize,
-    pose_graph: PoseGraphParams,
 }
 
 pub struct AlignMst(Aligner);
@@ -277,21 +264,23 @@ impl Aligner {
             detection_threshold: p.detection_threshold,
         })?;
         Ok(Self {
-            method,
             matcher,
             pair,
-            mst,
-            bridge,
+            settings: AlignSettings {
+                method,
+                mst,
+                view_check,
+                view_check_rounds,
+                pose_graph,
+                bridge,
+            },
             bridge_gap_s,
             odometry_span_s,
-            view_check,
-            view_check_rounds,
-            pose_graph,
         })
     }
 
     fn kind(&self) -> &'static str {
-        match self.method {
+        match self.settings.method {
             Method::Mst => "align.mst",
             Method::Sequential => "align.sequential",
         }
@@ -448,22 +437,22 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     let targets: BTreeSet<u64> = keyframes.indices.iter().copied().collect();
     if a.bridge_gap_s > 0.0 || a.odometry_span_s > 0.0 {
         let fps = frame_rate(&g.frames)?;
-        a.bridge.max_gap_frames = fps.map_or(0, |f| gap_frames(a.bridge_gap_s, f));
-        a.bridge.max_odometry_frames = fps.map_or(0, |f| gap_frames(a.odometry_span_s, f));
+        a.settings.bridge.max_gap_frames = fps.map_or(0, |f| gap_frames(a.bridge_gap_s, f));
+        a.settings.bridge.max_odometry_frames = fps.map_or(0, |f| gap_frames(a.odometry_span_s, f));
         tracing::debug!(
             "bridges reach {} frames ({} s), odometry chains {} frames ({} s), at {fps:?} fps",
-            a.bridge.max_gap_frames,
+            a.settings.bridge.max_gap_frames,
             a.bridge_gap_s,
-            a.bridge.max_odometry_frames,
+            a.settings.bridge.max_odometry_frames,
             a.odometry_span_s
         );
     } else {
-        a.bridge.max_gap_frames = 0;
-        a.bridge.max_odometry_frames = 0;
+        a.settings.bridge.max_gap_frames = 0;
+        a.settings.bridge.max_odometry_frames = 0;
     }
     // Ordinary frames stay held (in shared memory, not copied) until bridging and the
     // odometry chains are done.
-    if a.bridge.max_gap_frames == 0 && a.bridge.max_odometry_frames == 0 {
+    if a.settings.bridge.max_gap_frames == 0 && a.settings.bridge.max_odometry_frames == 0 {
         g.frames.release_all_but(&targets);
         g.depth.release_all_but(&targets);
     }
@@ -538,7 +527,6 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         .map(|s| DepthNoise::for_source(s))
         .max_by(|x, y| x.sigma(3.0).total_cmp(&y.sigma(3.0)))
         .unwrap_or(DepthNoise::MONOCULAR);
-    let fatal: RefCell<Option<AlignError>> = RefCell::new(None);
     let mut align_s = 0.0;
     let mut match_s = 0.0;
     let mut pairs = 0usize;
@@ -571,92 +559,36 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
             labelled: &no_labels,
         })
     };
-    // `y_from_x` of video frames x and y.
-    let mut align_frames = |x: u64, y: u64| -> Result<_, PairFailure> {
-        let t = Instant::now();
-        let m = match matcher.matches(x, y, &camera, image_of) {
-            Ok(m) => m,
-            Err(e) => {
-                let msg = e.to_string();
-                fatal.borrow_mut().get_or_insert(e);
-                return Err(PairFailure::InvalidInput(format!("matcher: {msg}")));
-            }
-        };
-        match_s += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let r = align_pair(&view_of(x)?, &view_of(y)?, &m, &pair);
-        align_s += t.elapsed().as_secs_f64();
-        pairs += 1;
-        r
-    };
-    // Every key-frame pair aligned, for the pose graph (failures too: not tried again).
-    let mut known: Vec<(usize, usize, Result<PairAlignment, PairFailure>)> = Vec::new();
-    let mut alignment = {
-        let mut align_one = |x: usize, y: usize| {
-            let r = align_frames(frames[x], frames[y]);
-            known.push((x, y, r.clone()));
-            r
-        };
-        match a.method {
-            Method::Mst => align_mst_view_checked(
-                &frames,
-                &similarity,
-                &a.mst,
-                &views,
-                &pair.depth_noise,
-                &a.view_check,
-                a.view_check_rounds,
-                &mut align_one,
-            ),
-            Method::Sequential => align_sequential(&frames, &similarity, &mut align_one),
-        }
-        .context("alignment")?
-    };
-    // `null` in tree.json when the fit is off.
     // Ordinary frames with both pixels and depth can carry a bridge or an odometry chain.
-    let mut available: Vec<u64> = g
+    let mut through: Vec<u64> = g
         .depth
         .indices()
         .filter(|&i| g.frames.get(i).is_some())
         .collect();
-    available.sort_unstable();
-    let pose_graph = (a.method == Method::Mst && a.pose_graph.iterations > 0).then(|| {
-        let odometry = if a.pose_graph.odometry {
-            odometry_constraints(
-                &alignment,
-                &available,
-                &a.bridge,
-                &a.pose_graph,
-                &mut align_frames,
-            )
-        } else {
-            Vec::new()
-        };
-        refine_with_loops(
-            &mut alignment,
-            &similarity,
-            known.iter().map(|(x, y, r)| (*x, *y, r)),
-            &odometry,
-            &a.pose_graph,
-            |x, y| align_frames(frames[x], frames[y]),
-        )
-    });
-    let bridging = if a.method == Method::Mst {
-        let n = frames.len();
-        bridge_unaligned(
-            &mut alignment,
-            &available,
-            &a.bridge,
-            |x, y| 0.5 * (similarity[x * n + y] + similarity[y * n + x]),
-            &mut align_frames,
-        )
-    } else {
-        Bridging::default()
+    through.sort_unstable();
+    let keys = KeyFrameSet {
+        frames: &frames,
+        views: &views,
+        similarity: &similarity,
+        depth_noise: &pair.depth_noise,
+        through: &through,
     };
+    // `y_from_x` of video frames x and y; a matcher error is fatal, a pair that does not
+    // align is not.
+    let outcome = align_keyframes(&keys, &a.settings, |x, y| {
+        let t = Instant::now();
+        let m = matcher.matches(x, y, &camera, image_of)?;
+        match_s += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let r = view_of(x).and_then(|vx| align_pair(&vx, &view_of(y)?, &m, &pair));
+        align_s += t.elapsed().as_secs_f64();
+        pairs += 1;
+        Ok(r)
+    })
+    .context("matching key frames")?;
+    let (alignment, pose_graph, bridging) =
+        (outcome.alignment, outcome.pose_graph, outcome.bridging);
     let bridges = bridging.bridges;
-    if let Some(e) = fatal.into_inner() {
-        return Err(anyhow::Error::new(e).context("matching key frames"));
-    }
     let mut poses = alignment.poses();
     poses.unaligned.extend(&missing);
     poses.unaligned.sort_unstable();
