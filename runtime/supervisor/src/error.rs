@@ -4,8 +4,8 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use crate::stats::RunReport;
 use crate::status::ExitStatus;
-use crate::supervisor::RunReport;
 
 /// The node whose failure is the root cause (its error came first), with the end of its
 /// stderr.

@@ -3,8 +3,14 @@
 
 use std::time::Instant;
 
-use crate::output::Stream;
 use crate::status::ExitStatus;
+
+/// Which pipe a line came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    Stdout,
+    Stderr,
+}
 
 /// Resource usage of a reaped process, from `wait4()`'s `rusage`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -23,9 +23,10 @@ pub use cleanup::{
     stale_runs, StaleRun,
 };
 pub use error::{NodeFailure, SupervisorError};
+pub use event::Stream;
 pub use liveness::Liveness;
-pub use output::{LogLine, Progress, Stream, PROGRESS_MARKER};
+pub use output::{LogLine, Progress, PROGRESS_MARKER};
 pub use spec::{CleanupError, CleanupFn, LaunchSpec, LogFn, ProgressFn, RunOptions};
-pub use stats::{NodeStats, Outcome, RunStats, StatsReadError, Totals};
+pub use stats::{NodeStats, Outcome, RunReport, RunStats, StatsReadError, Totals};
 pub use status::{signal_name, ExitStatus};
-pub use supervisor::{node_config_path, node_counters_path, run_graph, RunReport};
+pub use supervisor::{node_config_path, node_counters_path, run_graph};

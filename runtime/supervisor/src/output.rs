@@ -8,17 +8,10 @@ use std::thread::JoinHandle;
 
 use serde::{Deserialize, Serialize};
 
-use crate::event::Event;
+use crate::event::{Event, Stream};
 
 /// Marker that starts a structured progress line on a node's stderr.
 pub const PROGRESS_MARKER: &str = "SM_PROGRESS ";
-
-/// Which pipe a line came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Stream {
-    Stdout,
-    Stderr,
-}
 
 /// One line of a node's output, without its trailing newline.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -14,8 +14,9 @@ use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 
+use crate::event::Stream;
 use crate::event::{Event, Usage};
-use crate::output::{spawn_reader, Stream};
+use crate::output::spawn_reader;
 use crate::spec::LaunchSpec;
 use crate::status::ExitStatus;
 

@@ -13,6 +13,17 @@ use serde::{Deserialize, Serialize};
 
 use crate::status::ExitStatus;
 
+/// What a finished run leaves behind (also carried by the errors that follow a start).
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    pub stats: RunStats,
+    /// Where `stats` was written (`OUT/stats.json`).
+    pub stats_path: PathBuf,
+    /// Files named with the run's iceoryx2 prefix that were removed, before start and after
+    /// stop together.
+    pub removed_files: Vec<PathBuf>,
+}
+
 /// Why the run ended.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]

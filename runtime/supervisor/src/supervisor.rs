@@ -10,25 +10,16 @@ use std::time::{Duration, Instant};
 
 use crate::cleanup::{process_alive, remove_prefixed_files, remove_stale_runs};
 use crate::error::{NodeFailure, SupervisorError};
-use crate::event::{Event, Usage};
+use crate::event::{Event, Stream, Usage};
 use crate::liveness::{self, ProcSample, Verdict, Watch};
-use crate::output::{LogLine, Progress, Stream, Tail};
+use crate::output::{LogLine, Progress, Tail};
 use crate::process::{spawn_node, Child};
 use crate::signals::SignalGuard;
 use crate::spec::{LaunchSpec, RunOptions};
-use crate::stats::{apply_counters, read_counters, NodeStats, Outcome, RunStats, Totals};
+use crate::stats::{
+    apply_counters, read_counters, NodeStats, Outcome, RunReport, RunStats, Totals,
+};
 use crate::status::{signal_name, ExitStatus};
-
-/// What a finished run leaves behind (also carried by the errors that follow a start).
-#[derive(Debug, Clone)]
-pub struct RunReport {
-    pub stats: RunStats,
-    /// Where `stats` was written (`OUT/stats.json`).
-    pub stats_path: PathBuf,
-    /// Files named with the run's iceoryx2 prefix that were removed, before start and after
-    /// stop together.
-    pub removed_files: Vec<PathBuf>,
-}
 
 /// Where the supervisor writes a node's configuration: `OUT/nodes/<id>.node.json`.
 pub fn node_config_path(out_dir: &Path, id: &str) -> PathBuf {

@@ -67,7 +67,7 @@ pub fn default_blueprint() -> Blueprint {
         // Following: a saved run opens on its final state (fused boxes, BEV, answer) and a
         // live run tracks the newest frame; scrubbing back still replays the growth.
         TimePanel::new()
-            .with_timeline(crate::logger::FRAME_TIMELINE)
+            .with_timeline(paths::FRAME_TIMELINE)
             .with_play_state(rerun::blueprint::components::PlayState::Following),
     )
 }

@@ -13,12 +13,7 @@ use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder};
 use crate::error::SinkError;
 use crate::mode::{find_viewer, viewer_version, SinkMode, SDK_VERSION};
 
-/// Sequence timeline of input frame indices.
-pub const FRAME_TIMELINE: &str = "frame";
-/// Timestamp timeline of the moment something was logged.
-pub const WALL_TIMELINE: &str = "wall_time";
-/// Duration timeline of a frame's capture time within the video.
-pub const VIDEO_TIMELINE: &str = "video_time";
+pub use crate::paths::{FRAME_TIMELINE, VIDEO_TIMELINE, WALL_TIMELINE};
 
 /// How many error messages are kept verbatim (the counts are always complete).
 const KEPT_ERRORS: usize = 32;
@@ -86,6 +81,7 @@ impl RerunLogger {
     /// Opens the stream. `save` creates the parent directory; `spawn` fails with
     /// [`SinkError::ViewerNotInstalled`] when no viewer binary is found; `connect` does not
     /// wait for the viewer (data is buffered and a failed delivery shows at [`Self::finish`]).
+    /// The static setup every recording starts with is logged by [`crate::SceneSink::new`].
     pub fn open(mode: SinkMode, options: LoggerOptions) -> Result<Self, SinkError> {
         let app_id =
             rerun::ApplicationId::try_from(options.application_id.clone()).map_err(|e| {
@@ -130,14 +126,12 @@ impl RerunLogger {
                 builder.spawn_opts(&opts)?
             }
         };
-        let mut logger = Self {
+        Ok(Self {
             rec,
             mode,
             options,
             stats: LogStats::default(),
-        };
-        crate::items::log_static_setup(&mut logger);
-        Ok(logger)
+        })
     }
 
     /// The mode the stream was opened in.

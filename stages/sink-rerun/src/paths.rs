@@ -24,6 +24,13 @@
 //! alignment produces lives there, and the static `world_from_root_camera` of the memory
 //! levels it, so the 3D view shows the room upright with the fused boxes on top.
 
+/// Sequence timeline of input frame indices.
+pub const FRAME_TIMELINE: &str = "frame";
+/// Timestamp timeline of the moment something was logged.
+pub const WALL_TIMELINE: &str = "wall_time";
+/// Duration timeline of a frame's capture time within the video.
+pub const VIDEO_TIMELINE: &str = "video_time";
+
 /// Input frames (RGB).
 pub const FRAME_IMAGE: &str = "frames/image";
 /// Depth maps.

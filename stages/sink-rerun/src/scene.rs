@@ -57,8 +57,10 @@ impl SceneSink {
         Ok(Self::new(RerunLogger::open(mode, options)?))
     }
 
-    /// Wraps an open logger.
-    pub fn new(logger: RerunLogger) -> Self {
+    /// Wraps an open logger and logs what every recording starts with (the z-up world and
+    /// the provisional root transform).
+    pub fn new(mut logger: RerunLogger) -> Self {
+        crate::items::log_static_setup(&mut logger);
         Self {
             logger,
             intrinsics: None,

@@ -103,6 +103,17 @@ pub struct GtObject {
     pub source_id: Option<u32>,
 }
 
+impl GtObject {
+    /// The box in sm-memory's type (one geometry implementation).
+    pub fn oriented_box(&self) -> sm_memory::OrientedBox {
+        sm_memory::OrientedBox {
+            centre: self.centre,
+            size: self.size,
+            yaw: self.yaw,
+        }
+    }
+}
+
 /// `gt/visibility.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VisibilityFile {

@@ -76,7 +76,7 @@ pub fn memory_from_parts(
                 id: o.id,
                 label: o.label.clone(),
                 colour,
-                bbox: crate::render::oriented_box(o),
+                bbox: o.oriented_box(),
                 point_count: 0,
                 first_seen_frame: frames_seen.first().copied(),
                 frames_seen,

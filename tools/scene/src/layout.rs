@@ -396,11 +396,7 @@ mod tests {
         let layout = random_layout(4);
         let model = SceneModel::from_layout(&layout).unwrap();
         assert_eq!(model.objects.len(), layout.objects.len());
-        let boxes: Vec<OrientedBox> = model
-            .objects
-            .iter()
-            .map(crate::render::oriented_box)
-            .collect();
+        let boxes: Vec<OrientedBox> = model.objects.iter().map(GtObject::oriented_box).collect();
         for (i, o) in layout.objects.iter().enumerate() {
             for (j, p) in layout.objects.iter().enumerate().skip(i + 1) {
                 let before = box_distance(&o.bbox, &p.bbox);

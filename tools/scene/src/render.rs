@@ -10,7 +10,7 @@ use std::time::Instant;
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sm_memory::{Memory, OrientedBox};
+use sm_memory::Memory;
 
 use crate::error::Result;
 use crate::format::{Camera, FramePose, FrameVisibility, SceneInfo, VisibilityFile, VisibleObject};
@@ -103,15 +103,6 @@ pub struct Renderer {
     max_instance: u16,
 }
 
-/// The box of a ground-truth object, in sm-memory's type (one geometry implementation).
-pub fn oriented_box(o: &crate::format::GtObject) -> OrientedBox {
-    OrientedBox {
-        centre: o.centre,
-        size: o.size,
-        yaw: o.yaw,
-    }
-}
-
 impl Renderer {
     pub fn new(
         model: &SceneModel,
@@ -169,7 +160,7 @@ impl Renderer {
         for o in &model.objects {
             let material = textures.len();
             textures.push(object_texture(&mut rng, photos, px(256.0)));
-            let b = oriented_box(o);
+            let b = o.oriented_box();
             let f = b.footprint();
             let (zl, zh) = b.z_range();
             let inst = o.id.min(u16::MAX as u32) as u16;

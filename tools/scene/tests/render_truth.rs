@@ -228,7 +228,7 @@ fn rendered_scene_is_self_consistent() {
         let camera_from_world = pose.inverse();
         let gt_depth = scene.gt_depth(i).unwrap().unwrap();
         for o in &objects {
-            let b = sm_scene::render::oriented_box(o);
+            let b = o.oriented_box();
             for c in b.corners() {
                 let p = [
                     c[0] + 0.15 * (o.centre[0] - c[0]),
