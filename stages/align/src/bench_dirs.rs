@@ -6,10 +6,10 @@
 
 use std::path::PathBuf;
 
-use sm_perceive::embed::{similarity_matrix, Embedder};
-use sm_perceive::matching::XFeatConfig;
-use sm_perceive::RgbImage;
-use sm_scene::SceneDir;
+use sm_scene_format::SceneDir;
+use sm_vision::embed::{similarity_matrix, Embedder};
+use sm_vision::matching::XFeatConfig;
+use sm_vision::RgbImage;
 
 use crate::bench::{
     aggregate, run_scene, AlignBenchReport, BenchParams, BenchScene, OracleMatcher, PairMatcher,

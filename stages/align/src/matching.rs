@@ -4,8 +4,8 @@
 
 use std::collections::HashMap;
 
-use sm_perceive::matching::{pixel_matches, Features, XFeat, XFeatConfig};
-use sm_perceive::RgbImage;
+use sm_vision::matching::{pixel_matches, Features, XFeat, XFeatConfig};
+use sm_vision::RgbImage;
 
 use crate::error::AlignError;
 use crate::pairwise::PixelMatch;

@@ -6,7 +6,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use sm_memory::{MemoryObject, OrientedBox};
 use sm_messages::CameraIntrinsics;
-use sm_scene::{FramePose, SceneDir};
+use sm_scene_format::{FramePose, SceneDir};
 
 use crate::bench::{BenchFrame, BenchScene};
 use crate::camera::DepthView;

@@ -6,6 +6,8 @@ use std::path::PathBuf;
 pub enum PerceiveError {
     #[error(transparent)]
     Onnx(#[from] sm_onnx::OnnxError),
+    #[error(transparent)]
+    Vision(#[from] sm_vision::VisionError),
     #[error("cannot read image {path}: {message}")]
     Image { path: PathBuf, message: String },
     #[error("cannot read {path}: {message}")]

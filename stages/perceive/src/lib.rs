@@ -8,14 +8,15 @@
 
 pub mod depth;
 pub mod detect;
-pub mod embed;
 mod error;
-mod image_io;
-pub mod matching;
 pub mod objects;
 pub mod segment;
 pub mod stage;
 
 pub use error::{PerceiveError, Result};
-pub use image_io::{load_depth_u16, load_rgb, RgbImage};
 pub use sm_onnx::ImageRef;
+// Embeddings, XFeat matching and the image readers live in sm-vision (the alignment stages
+// use them too); perception's paths to them stay.
+pub(crate) use sm_vision::image_io;
+pub use sm_vision::{embed, matching};
+pub use sm_vision::{load_depth_u16, load_rgb, RgbImage};

@@ -7,7 +7,7 @@ use serde::Deserialize;
 use sm_graph::NodeConfig;
 use sm_messages::{Depth, Frame, PixelFormat, Query};
 use sm_runtime::{PortOptions, Stage, StageContext};
-use sm_scene::SceneDir;
+use sm_scene_format::SceneDir;
 
 use crate::progress;
 use crate::video::{intrinsics_from_hfov, VideoFrames};

@@ -1,6 +1,7 @@
 //! sm-scene: the project's input format and its ground truth.
 //!
-//! - [`reader::SceneDir`] / [`writer::SceneWriter`]: scene directories (docs/SCENE_FORMAT.md).
+//! - [`reader::SceneDir`] / [`writer::SceneWriter`]: scene directories (docs/SCENE_FORMAT.md),
+//!   re-exported from `sm-scene-format`.
 //! - [`render::render_scene`]: renders a layout (a ground-truth [`sm_memory::Memory`], e.g.
 //!   from `sm_memory::vsibench::load`, or [`layout::random_layout`]) into a scene directory
 //!   with exact depth, simulated sensor depth, instance masks, poses and visibility.
@@ -8,21 +9,21 @@
 //! - [`score`]: VSI-Bench's metrics, aggregation, the Table 1 formatter and results.json.
 //! - [`gt_memory::memory_from_scene_gt`]: the ideal memory of a rendered scene.
 
-pub mod error;
-pub mod format;
 pub mod gt_memory;
 pub mod layout;
 pub mod math;
 pub mod questions;
 pub mod raster;
-pub mod reader;
 pub mod render;
 pub mod resample;
 pub mod score;
 pub mod sensor;
 pub mod texture;
 pub mod trajectory;
-pub mod writer;
+
+// The scene directory format itself is sm-scene-format's (the stages read it without the
+// renderer); its paths stay reachable from here.
+pub use sm_scene_format::{error, format, reader, writer};
 
 pub use error::{Result, SceneError};
 pub use format::{Camera, FramePose, GtObject, Question, SceneInfo, VisibilityFile, VisibleObject};

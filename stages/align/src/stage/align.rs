@@ -530,7 +530,7 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     let mut align_s = 0.0;
     let mut match_s = 0.0;
     let mut pairs = 0usize;
-    let image_of = |i: u64| -> Result<sm_perceive::RgbImage, AlignError> {
+    let image_of = |i: u64| -> Result<sm_vision::RgbImage, AlignError> {
         let m = frames_held
             .get(i)
             .ok_or_else(|| AlignError::InvalidInput(format!("frame {i} is not held")))?;

@@ -8,8 +8,8 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use anyhow::Context;
 use sm_messages::{CameraIntrinsics, Depth, Frame, PixelFormat};
-use sm_perceive::RgbImage;
 use sm_runtime::Received;
+use sm_vision::RgbImage;
 
 use crate::camera::DepthView;
 

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use nalgebra::Isometry3;
 use sm_messages::CameraIntrinsics;
-use sm_perceive::matching::XFeatConfig;
-use sm_perceive::RgbImage;
-use sm_scene::SceneDir;
+use sm_scene_format::SceneDir;
+use sm_vision::matching::XFeatConfig;
+use sm_vision::RgbImage;
 
 use crate::camera::DepthView;
 use crate::error::AlignError;

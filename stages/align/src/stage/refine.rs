@@ -339,7 +339,7 @@ fn run_refine(ctx: &mut StageContext, s: &mut RefineGeometry) -> anyhow::Result<
             let index: Vec<u64> = frames.iter().map(|f| f.index).collect();
             let fatal: RefCell<Option<AlignError>> = RefCell::new(None);
             let frames_held = &g.frames;
-            let image_of = |i: u64| -> Result<sm_perceive::RgbImage, AlignError> {
+            let image_of = |i: u64| -> Result<sm_vision::RgbImage, AlignError> {
                 let m = frames_held
                     .get(i)
                     .ok_or_else(|| AlignError::InvalidInput(format!("frame {i} is not held")))?;

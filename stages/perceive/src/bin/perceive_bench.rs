@@ -39,7 +39,7 @@ use sm_perceive::objects::{
     ObjectParams, StructureParams,
 };
 use sm_perceive::{load_depth_u16, load_rgb, RgbImage};
-use sm_scene::SceneDir;
+use sm_scene_format::SceneDir;
 use std::collections::BTreeMap;
 
 const MODELS: [&str; 5] = [

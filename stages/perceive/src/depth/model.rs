@@ -8,7 +8,6 @@
 use sm_onnx::{resize_plane, ImageRef, Input, Layout, Manifest, Model, Preprocessing};
 
 use super::DepthMap;
-use crate::detect::{chunks, fixed_batch, io_names};
 use crate::error::{PerceiveError, Result};
 
 /// What a depth model's output means.
@@ -136,9 +135,9 @@ impl DepthModel {
 
     /// Depth of each frame, resized back to that frame's size.
     pub fn predict(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<DepthMap>> {
-        let (input_name, output_name) = io_names(&self.model)?;
+        let (input_name, output_name) = self.model.io_names()?;
         let mut maps = Vec::with_capacity(frames.len());
-        for range in chunks(frames.len(), self.batch_size, fixed_batch(&self.model)) {
+        for range in self.model.batches(frames.len(), self.batch_size) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
             let outputs = self.model.run(&[Input::f32(

@@ -4,7 +4,7 @@
 use sm_messages::Detection;
 use sm_onnx::{ImageRef, Input, Manifest, Model, Preprocessing};
 
-use super::{chunks, clamp_box, finish, fixed_batch, io_names, label_of, DetectConfig, Detector};
+use super::{clamp_box, finish, label_of, DetectConfig, Detector};
 use crate::error::{PerceiveError, Result};
 
 pub const KIND: &str = "detect.centernet";
@@ -54,13 +54,9 @@ impl Detector for CenterNet {
     }
 
     fn detect(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<Vec<Detection>>> {
-        let (input_name, output_name) = io_names(&self.model)?;
+        let (input_name, output_name) = self.model.io_names()?;
         let mut all = Vec::with_capacity(frames.len());
-        for range in chunks(
-            frames.len(),
-            self.config.batch_size,
-            fixed_batch(&self.model),
-        ) {
+        for range in self.model.batches(frames.len(), self.config.batch_size) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
             let outputs = self.model.run(&[Input::f32(

@@ -71,43 +71,6 @@ pub(crate) fn finish(mut candidates: Vec<Detection>, config: &DetectConfig) -> V
     kept
 }
 
-/// The fixed batch dimension of a model's first input, if it has one.
-pub(crate) fn fixed_batch(model: &sm_onnx::Model) -> Option<usize> {
-    model
-        .entry()
-        .inputs
-        .first()
-        .and_then(|t| t.shape.first())
-        .and_then(|&d| usize::try_from(d).ok())
-        .filter(|&d| d > 0)
-}
-
-/// Splits frames into model calls: chunks of `batch_size`, further split to the model's
-/// fixed batch dimension when it has one.
-pub(crate) fn chunks(
-    count: usize,
-    batch_size: usize,
-    fixed: Option<usize>,
-) -> Vec<std::ops::Range<usize>> {
-    let size = fixed.map_or(batch_size.max(1), |f| f.min(batch_size.max(1)));
-    (0..count)
-        .step_by(size)
-        .map(|start| start..(start + size).min(count))
-        .collect()
-}
-
-/// Names of a model's first input and first output, as its manifest entry declares them.
-pub(crate) fn io_names(model: &sm_onnx::Model) -> Result<(String, String)> {
-    let entry = model.entry();
-    match (entry.inputs.first(), entry.outputs.first()) {
-        (Some(i), Some(o)) => Ok((i.name.clone(), o.name.clone())),
-        _ => Err(PerceiveError::Model {
-            model: entry.name.clone(),
-            message: String::from("manifest entry declares no input or no output"),
-        }),
-    }
-}
-
 /// Clamps a box to the frame.
 pub(crate) fn clamp_box(b: [f32; 4], width: u32, height: u32) -> [f32; 4] {
     let (w, h) = (width as f32, height as f32);

@@ -6,7 +6,7 @@
 use sm_messages::Detection;
 use sm_onnx::{ImageRef, Input, Manifest, Model, Preprocessing};
 
-use super::{chunks, clamp_box, finish, fixed_batch, io_names, label_of, DetectConfig, Detector};
+use super::{clamp_box, finish, label_of, DetectConfig, Detector};
 use crate::error::{PerceiveError, Result};
 
 pub const KIND: &str = "detect.nanodet";
@@ -143,13 +143,9 @@ impl Detector for NanoDet {
     }
 
     fn detect(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<Vec<Detection>>> {
-        let (input_name, _) = io_names(&self.model)?;
+        let (input_name, _) = self.model.io_names()?;
         let mut all = Vec::with_capacity(frames.len());
-        for range in chunks(
-            frames.len(),
-            self.config.batch_size,
-            fixed_batch(&self.model),
-        ) {
+        for range in self.model.batches(frames.len(), self.config.batch_size) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
             let outputs = self.model.run(&[Input::f32(

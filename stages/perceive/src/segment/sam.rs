@@ -8,7 +8,6 @@
 
 use sm_onnx::{resize_plane, ImageRef, Input, Layout, Manifest, Model, Preprocessing};
 
-use crate::detect::{chunks, fixed_batch, io_names};
 use crate::error::{input, PerceiveError, Result};
 use crate::objects::BoxMask;
 
@@ -128,7 +127,7 @@ impl Sam {
 
     /// Image embeddings of each frame.
     pub fn encode(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<ImageEmbedding>> {
-        let (input_name, output_name) = io_names(&self.encoder)?;
+        let (input_name, output_name) = self.encoder.io_names()?;
         let side = self.side() as usize;
         let rank = self
             .encoder
@@ -137,11 +136,7 @@ impl Sam {
             .first()
             .map_or(4, |i| i.shape.len());
         let mut all = Vec::with_capacity(frames.len());
-        for range in chunks(
-            frames.len(),
-            self.config.batch_size,
-            fixed_batch(&self.encoder),
-        ) {
+        for range in self.encoder.batches(frames.len(), self.config.batch_size) {
             let batch = &frames[range];
             let per = side * side * 3;
             let mut tensor = vec![0.0f32; per * batch.len()];

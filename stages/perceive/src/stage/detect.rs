@@ -25,7 +25,7 @@ use serde::Deserialize;
 use sm_graph::NodeConfig;
 use sm_messages::{Detections, KeyFrames};
 use sm_runtime::{InputPort, OutputOptions, PortOptions, Recv, Stage, StageContext};
-use sm_scene::SceneDir;
+use sm_scene_format::SceneDir;
 
 use super::artefacts::write_jsonl;
 use super::held::{rgb_view, Held};

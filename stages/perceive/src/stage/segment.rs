@@ -15,7 +15,7 @@ use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, ObjectPoints};
 use sm_onnx::Manifest;
 use sm_runtime::{OutputOptions, OutputPort, PortOptions, Stage, StageContext};
-use sm_scene::SceneDir;
+use sm_scene_format::SceneDir;
 
 use super::artefacts::{summarise_points, write_jsonl};
 use super::descriptors::{SEGMENT_DEPTH, SEGMENT_ORACLE, SEGMENT_SAM};

@@ -4,8 +4,7 @@
 use sm_messages::Similarity;
 use sm_onnx::{ImageRef, Input, Manifest, Model, Preprocessing};
 
-use crate::detect::{chunks, fixed_batch, io_names};
-use crate::error::{input, PerceiveError, Result};
+use crate::error::{input, Result, VisionError};
 
 pub const KIND: &str = "embed.mobilenetv2";
 
@@ -30,7 +29,7 @@ impl Embedder {
             .entry()
             .preprocessing
             .clone()
-            .ok_or_else(|| PerceiveError::Model {
+            .ok_or_else(|| VisionError::Model {
                 model: model.name().to_string(),
                 message: String::from("manifest entry has no [preprocessing]"),
             })?;
@@ -43,9 +42,9 @@ impl Embedder {
 
     /// One unit-length embedding per frame.
     pub fn embed(&mut self, frames: &[ImageRef<'_>]) -> Result<Vec<Vec<f32>>> {
-        let (input_name, output_name) = io_names(&self.model)?;
+        let (input_name, output_name) = self.model.io_names()?;
         let mut all = Vec::with_capacity(frames.len());
-        for range in chunks(frames.len(), self.batch_size, fixed_batch(&self.model)) {
+        for range in self.model.batches(frames.len(), self.batch_size) {
             let batch = &frames[range];
             let tensor = self.prep.batch_tensor(batch)?;
             let outputs = self.model.run(&[Input::f32(
@@ -55,7 +54,7 @@ impl Embedder {
             )])?;
             let (shape, values) = outputs.f32(&output_name, 2)?;
             if shape[0] != batch.len() || shape[1] == 0 {
-                return Err(PerceiveError::Model {
+                return Err(VisionError::Model {
                     model: KIND.to_string(),
                     message: format!("embedding shape {shape:?}"),
                 });

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use sm_onnx::ImageRef;
 
-use crate::error::{input, PerceiveError, Result};
+use crate::error::{input, Result, VisionError};
 
 /// An owned RGB8 frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,7 +53,7 @@ impl RgbImage {
 
 /// Loads any PNG/JPEG as RGB8.
 pub fn load_rgb(path: &Path) -> Result<RgbImage> {
-    let image = image::open(path).map_err(|e| PerceiveError::Image {
+    let image = image::open(path).map_err(|e| VisionError::Image {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
@@ -64,7 +64,7 @@ pub fn load_rgb(path: &Path) -> Result<RgbImage> {
 
 /// Loads a 16-bit single-channel depth PNG (raw sensor units): `(width, height, values)`.
 pub fn load_depth_u16(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
-    let image = image::open(path).map_err(|e| PerceiveError::Image {
+    let image = image::open(path).map_err(|e| VisionError::Image {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
@@ -73,7 +73,7 @@ pub fn load_depth_u16(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
             let (w, h) = buffer.dimensions();
             Ok((w, h, buffer.into_raw()))
         }
-        other => Err(PerceiveError::Image {
+        other => Err(VisionError::Image {
             path: path.to_path_buf(),
             message: format!(
                 "expected a 16-bit grayscale depth image, got {:?}",

@@ -206,6 +206,34 @@ impl Model {
         &self.entry
     }
 
+    /// The batch dimension of the model's first input when the model fixes it (`None`:
+    /// dynamic).
+    pub fn fixed_batch(&self) -> Option<usize> {
+        self.entry
+            .inputs
+            .first()
+            .and_then(|t| t.shape.first())
+            .and_then(|&d| usize::try_from(d).ok())
+            .filter(|&d| d > 0)
+    }
+
+    /// Names of the model's first input and first output, as its manifest entry declares.
+    pub fn io_names(&self) -> Result<(String, String)> {
+        match (self.entry.inputs.first(), self.entry.outputs.first()) {
+            (Some(i), Some(o)) => Ok((i.name.clone(), o.name.clone())),
+            _ => Err(OnnxError::Signature {
+                model: self.entry.name.clone(),
+                message: String::from("its manifest entry declares no input or no output"),
+            }),
+        }
+    }
+
+    /// Splits `count` frames into this model's calls: chunks of `batch_size`, cut to the
+    /// model's fixed batch dimension when it has one.
+    pub fn batches(&self, count: usize, batch_size: usize) -> Vec<std::ops::Range<usize>> {
+        batches(count, batch_size, self.fixed_batch())
+    }
+
     pub fn name(&self) -> &str {
         &self.entry.name
     }
@@ -348,6 +376,19 @@ pub fn shared(name: &str) -> Result<Arc<Mutex<Model>>> {
     let model = Arc::new(Mutex::new(Model::load(name)?));
     map.insert(name.to_string(), Arc::clone(&model));
     Ok(model)
+}
+
+/// Chunks of `batch_size` (at least 1) over `count` items, cut to `fixed` when given.
+pub fn batches(
+    count: usize,
+    batch_size: usize,
+    fixed: Option<usize>,
+) -> Vec<std::ops::Range<usize>> {
+    let size = fixed.map_or(batch_size.max(1), |f| f.min(batch_size.max(1)));
+    (0..count)
+        .step_by(size)
+        .map(|start| start..(start + size).min(count))
+        .collect()
 }
 
 fn check_len(name: &str, expected: usize, actual: usize) -> std::result::Result<(), String> {

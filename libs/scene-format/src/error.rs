@@ -41,16 +41,14 @@ pub enum SceneError {
 
 pub type Result<T> = std::result::Result<T, SceneError>;
 
-pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> SceneError {
+/// Maps an I/O error on `path` to [`SceneError::Io`].
+pub fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> SceneError {
     let path = path.into();
     move |source| SceneError::Io { path, source }
 }
 
-pub(crate) fn invalid(
-    path: impl Into<PathBuf>,
-    field: &str,
-    reason: impl Into<String>,
-) -> SceneError {
+/// A [`SceneError::Invalid`] naming the file, the field and what was wrong.
+pub fn invalid(path: impl Into<PathBuf>, field: &str, reason: impl Into<String>) -> SceneError {
     SceneError::Invalid {
         path: path.into(),
         field: field.to_string(),

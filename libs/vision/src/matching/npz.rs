@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::error::{PerceiveError, Result};
+use crate::error::{Result, VisionError};
 
 /// A C-order float32 array.
 #[derive(Debug, Clone, PartialEq)]
@@ -14,7 +14,7 @@ pub struct NpyArray {
 
 /// Reads member `key` (e.g. `arr_0`, with or without `.npy`) of an `.npz` file.
 pub fn read_npz_f32(path: &Path, key: &str) -> Result<NpyArray> {
-    let fail = |message: String| PerceiveError::File {
+    let fail = |message: String| VisionError::File {
         path: path.to_path_buf(),
         message,
     };

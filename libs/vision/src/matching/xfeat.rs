@@ -6,7 +6,7 @@
 use sm_onnx::{Input, Manifest, Model, Preprocessing};
 
 use super::mutual::MutualMatcher;
-use crate::error::{input, PerceiveError, Result};
+use crate::error::{input, Result, VisionError};
 use crate::image_io::RgbImage;
 
 pub const KIND: &str = "match.xfeat";
@@ -82,7 +82,7 @@ impl XFeat {
             .entry()
             .preprocessing
             .clone()
-            .ok_or_else(|| PerceiveError::Model {
+            .ok_or_else(|| VisionError::Model {
                 model: model.name().to_string(),
                 message: String::from("manifest entry has no [preprocessing]"),
             })?;
@@ -157,7 +157,7 @@ impl XFeat {
                 || feat_shape[2..] != [h8, w8]
                 || rel_shape[1..] != [1, h8, w8]
             {
-                return Err(PerceiveError::Model {
+                return Err(VisionError::Model {
                     model: KIND.to_string(),
                     message: format!("unexpected output shapes {feat_shape:?} {logit_shape:?} {rel_shape:?} for {w}x{h}"),
                 });

@@ -22,7 +22,9 @@ pub use manifest::{
     discover_manifest_path, ChannelOrder, DType, Layout, Manifest, ModelEntry, Preprocessing,
     TensorSpec, MANIFEST_FILE, MODELS_DIR_ENV,
 };
-pub use model::{shared, Input, InputData, LoadOptions, Model, Outputs, Tensor, TensorData};
+pub use model::{
+    batches, shared, Input, InputData, LoadOptions, Model, Outputs, Tensor, TensorData,
+};
 pub use preprocess::{resize_plane, sample_axis, ImageRef};
 pub use runtime::{environment, find_library, LIBRARY_DIR, LIBRARY_ENV, LIBRARY_FILE};
 

@@ -8,7 +8,7 @@
 use sm_onnx::writer::{Attribute, GraphBuilder};
 use sm_onnx::{sha256_bytes, DType, Input, LoadOptions, Model, ModelEntry, TensorSpec};
 
-use crate::error::{PerceiveError, Result};
+use crate::error::{Result, VisionError};
 
 pub struct MutualMatcher {
     model: Model,
@@ -87,7 +87,7 @@ impl MutualMatcher {
             |shape, similarity| {
                 (shape == [n, m] && similarity.len() == n * m)
                     .then(|| mutual_best(similarity, n, m))
-                    .ok_or_else(|| PerceiveError::Model {
+                    .ok_or_else(|| VisionError::Model {
                         model: String::from("match.mutual_nn"),
                         message: format!("similarity has shape {shape:?}, expected [{n}, {m}]"),
                     })
