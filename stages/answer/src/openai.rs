@@ -1,16 +1,11 @@
-//! `vlm.openai`: any OpenAI-compatible chat endpoint (llama.cpp's server, Ollama, vLLM).
-//!
-//! POST `{base}/chat/completions` with the shared prompt and, for image formats, the BEV
-//! PNG as a base64 `data:` URL; timeouts, retries with exponential back-off on transport
-//! errors, 429 and 5xx; a clear error when the endpoint is down. Plain HTTP only: this
-//! build carries no TLS stack (local servers do not need one).
+//! `vlm.openai`: any OpenAI-compatible chat endpoint (llama.cpp's server, Ollama, vLLM),
+//! through `sm-openai`'s client: the memory is rendered (BEV PNG and text), sent with the
+//! shared prompt, and the reply parsed.
 
-use std::thread::sleep;
 use std::time::{Duration, Instant};
 
-use base64::Engine;
-use serde_json::{json, Value};
 use sm_memory::Memory;
+use sm_openai::{ChatClient, ChatConfig, ChatError};
 use sm_rasterise::{render_prompt, BevOptions, PromptFormat, RasterError, VisualPrompt};
 
 use crate::prompt::build_prompt;
@@ -59,34 +54,27 @@ impl Default for OpenAiConfig {
     }
 }
 
+impl OpenAiConfig {
+    /// The endpoint settings, for the chat client.
+    pub fn chat(&self) -> ChatConfig {
+        ChatConfig {
+            base_url: self.base_url.clone(),
+            model: self.model.clone(),
+            api_key: self.api_key.clone(),
+            timeout: self.timeout,
+            connect_timeout: self.connect_timeout,
+            retries: self.retries,
+            backoff: self.backoff,
+            max_tokens: self.max_tokens,
+            temperature: self.temperature,
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum VlmError {
-    #[error(
-        "OpenAI-compatible endpoint {url} is down or unreachable ({attempts} attempts): {message}"
-    )]
-    Unreachable {
-        url: String,
-        attempts: u32,
-        message: String,
-    },
-    #[error(
-        "OpenAI-compatible endpoint {url} did not answer within {timeout:?} ({attempts} attempts)"
-    )]
-    Timeout {
-        url: String,
-        timeout: Duration,
-        attempts: u32,
-    },
-    #[error("OpenAI-compatible endpoint {url} answered HTTP {status}: {body}")]
-    Http {
-        url: String,
-        status: u16,
-        body: String,
-    },
-    #[error("OpenAI-compatible endpoint {url} sent a reply without a message: {message}")]
-    BadReply { url: String, message: String },
-    #[error("{url}: https needs a TLS build; use a plain http:// endpoint")]
-    NoTls { url: String },
+    #[error(transparent)]
+    Chat(#[from] ChatError),
     #[error("rendering the visual prompt: {0}")]
     Render(#[from] RasterError),
 }
@@ -95,28 +83,20 @@ pub enum VlmError {
 #[derive(Debug, Clone)]
 pub struct OpenAiAnswerer {
     config: OpenAiConfig,
-    url: String,
-    agent: ureq::Agent,
+    client: ChatClient,
 }
 
 impl OpenAiAnswerer {
     pub fn new(config: OpenAiConfig) -> Self {
-        let agent: ureq::Agent = ureq::Agent::config_builder()
-            .timeout_global(Some(config.timeout))
-            .timeout_connect(Some(config.connect_timeout))
-            .http_status_as_error(false)
-            .build()
-            .into();
         OpenAiAnswerer {
-            url: completions_url(&config.base_url),
+            client: ChatClient::new(config.chat()),
             config,
-            agent,
         }
     }
 
     /// The full chat-completions URL requests go to.
     pub fn url(&self) -> &str {
-        &self.url
+        self.client.url()
     }
 
     pub fn config(&self) -> &OpenAiConfig {
@@ -124,127 +104,13 @@ impl OpenAiAnswerer {
     }
 
     /// The request body for a prompt and an optional PNG.
-    pub fn request_body(&self, prompt: &str, png: Option<&[u8]>) -> Value {
-        let content = match png {
-            Some(bytes) => {
-                let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
-                json!([
-                    {"type": "text", "text": prompt},
-                    {"type": "image_url", "image_url": {"url": format!("data:image/png;base64,{b64}")}}
-                ])
-            }
-            None => Value::String(prompt.to_string()),
-        };
-        json!({
-            "model": self.config.model,
-            "messages": [{"role": "user", "content": content}],
-            "max_tokens": self.config.max_tokens,
-            "temperature": self.config.temperature,
-            "stream": false,
-        })
+    pub fn request_body(&self, prompt: &str, png: Option<&[u8]>) -> serde_json::Value {
+        self.client.request_body(prompt, png)
     }
 
     /// Send one chat request (with retries) and return the reply text.
     pub fn chat(&self, prompt: &str, png: Option<&[u8]>) -> Result<String, VlmError> {
-        if self.url.starts_with("https://") {
-            return Err(VlmError::NoTls {
-                url: self.url.clone(),
-            });
-        }
-        let body = self.request_body(prompt, png).to_string();
-        let attempts = self.config.retries + 1;
-        let mut wait = self.config.backoff;
-        let mut last: Option<VlmError> = None;
-        for attempt in 1..=attempts {
-            match self.once(&body, attempt) {
-                Ok(text) => return Ok(text),
-                Err((e, retryable)) => {
-                    if !retryable || attempt == attempts {
-                        return Err(e);
-                    }
-                    last = Some(e);
-                    sleep(wait);
-                    wait = wait.saturating_mul(2);
-                }
-            }
-        }
-        Err(last.unwrap_or_else(|| VlmError::Unreachable {
-            url: self.url.clone(),
-            attempts,
-            message: "no attempt made".into(),
-        }))
-    }
-
-    /// One attempt; the flag says whether retrying may help.
-    fn once(&self, body: &str, attempt: u32) -> Result<String, (VlmError, bool)> {
-        let mut req = self
-            .agent
-            .post(&self.url)
-            .header("Content-Type", "application/json");
-        if let Some(key) = &self.config.api_key {
-            req = req.header("Authorization", format!("Bearer {key}"));
-        }
-        let mut resp = match req.send(body) {
-            Ok(r) => r,
-            Err(ureq::Error::Timeout(_)) => {
-                return Err((
-                    VlmError::Timeout {
-                        url: self.url.clone(),
-                        timeout: self.config.timeout,
-                        attempts: attempt,
-                    },
-                    true,
-                ))
-            }
-            Err(e) => {
-                return Err((
-                    VlmError::Unreachable {
-                        url: self.url.clone(),
-                        attempts: attempt,
-                        message: e.to_string(),
-                    },
-                    true,
-                ))
-            }
-        };
-        let status = resp.status().as_u16();
-        let text = resp.body_mut().read_to_string().map_err(|e| {
-            let timeout = matches!(e, ureq::Error::Timeout(_));
-            let err = if timeout {
-                VlmError::Timeout {
-                    url: self.url.clone(),
-                    timeout: self.config.timeout,
-                    attempts: attempt,
-                }
-            } else {
-                VlmError::BadReply {
-                    url: self.url.clone(),
-                    message: e.to_string(),
-                }
-            };
-            (err, true)
-        })?;
-        if status != 200 {
-            let retryable = status == 429 || status >= 500;
-            let body: String = text.chars().take(300).collect();
-            return Err((
-                VlmError::Http {
-                    url: self.url.clone(),
-                    status,
-                    body,
-                },
-                retryable,
-            ));
-        }
-        reply_text(&text).map_err(|message| {
-            (
-                VlmError::BadReply {
-                    url: self.url.clone(),
-                    message,
-                },
-                false,
-            )
-        })
+        Ok(self.client.chat(prompt, png)?)
     }
 
     /// Render the memory, prompt the endpoint, parse the reply.
@@ -274,66 +140,5 @@ impl Answerer for OpenAiAnswerer {
     fn answer(&self, memory: &Memory, ask: &Ask) -> AnswerOutput {
         let t0 = Instant::now();
         AnswerOutput::from_attempt(BACKEND, t0, self.try_answer(memory, ask))
-    }
-}
-
-/// `.../chat/completions` from a base URL.
-pub fn completions_url(base: &str) -> String {
-    let b = base.trim().trim_end_matches('/');
-    if b.ends_with("/chat/completions") {
-        b.to_string()
-    } else if b.ends_with("/v1") {
-        format!("{b}/chat/completions")
-    } else {
-        format!("{b}/v1/chat/completions")
-    }
-}
-
-/// The assistant message of a chat-completions reply (string content, or the text parts
-/// of an array content).
-pub fn reply_text(body: &str) -> Result<String, String> {
-    let v: Value = serde_json::from_str(body).map_err(|e| format!("not JSON: {e}"))?;
-    let content = v
-        .pointer("/choices/0/message/content")
-        .ok_or_else(|| "no choices[0].message.content".to_string())?;
-    match content {
-        Value::String(s) => Ok(s.clone()),
-        Value::Array(parts) => Ok(parts
-            .iter()
-            .filter_map(|p| p.get("text").and_then(Value::as_str))
-            .collect::<Vec<_>>()
-            .join("")),
-        other => Err(format!("content is {other}, expected text")),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn urls_and_replies() {
-        assert_eq!(
-            completions_url("http://h:1"),
-            "http://h:1/v1/chat/completions"
-        );
-        assert_eq!(
-            completions_url("http://h:1/v1/"),
-            "http://h:1/v1/chat/completions"
-        );
-        assert_eq!(
-            completions_url("http://h:1/v1/chat/completions"),
-            "http://h:1/v1/chat/completions"
-        );
-        assert_eq!(
-            reply_text(r#"{"choices":[{"message":{"role":"assistant","content":"B."}}]}"#).unwrap(),
-            "B."
-        );
-        assert_eq!(
-            reply_text(r#"{"choices":[{"message":{"content":[{"type":"text","text":"3.5"}]}}]}"#)
-                .unwrap(),
-            "3.5"
-        );
-        assert!(reply_text(r#"{"error":"x"}"#).is_err());
     }
 }

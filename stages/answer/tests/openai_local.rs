@@ -8,7 +8,7 @@ use std::thread;
 use std::time::Duration;
 
 use base64::Engine;
-use sm_answer::{Answerer, Ask, OpenAiAnswerer, OpenAiConfig, Parsed, VlmError};
+use sm_answer::{Answerer, Ask, ChatError, OpenAiAnswerer, OpenAiConfig, Parsed, VlmError};
 use sm_memory::{Memory, MemoryObject, OrientedBox};
 use sm_rasterise::BevOptions;
 
@@ -192,7 +192,10 @@ fn client_errors_are_not_retried() {
     ]);
     let vlm = OpenAiAnswerer::new(config(url));
     let err = vlm.chat("hi", None).unwrap_err();
-    assert!(matches!(err, VlmError::Http { status: 400, .. }), "{err}");
+    assert!(
+        matches!(err, VlmError::Chat(ChatError::Http { status: 400, .. })),
+        "{err}"
+    );
     assert!(err.to_string().contains("bad model"));
     assert!(rx.recv_timeout(Duration::from_secs(5)).is_ok());
     assert!(rx.recv_timeout(Duration::from_millis(200)).is_err());
@@ -209,7 +212,10 @@ fn endpoint_down_is_a_clear_error() {
     let vlm = OpenAiAnswerer::new(config(format!("http://127.0.0.1:{port}")));
     let err = vlm.chat("hi", None).unwrap_err();
     assert!(
-        matches!(err, VlmError::Unreachable { attempts: 3, .. }),
+        matches!(
+            err,
+            VlmError::Chat(ChatError::Unreachable { attempts: 3, .. })
+        ),
         "{err}"
     );
     assert!(err.to_string().contains("down or unreachable"), "{err}");
@@ -226,5 +232,8 @@ fn slow_endpoint_times_out() {
     cfg.retries = 0;
     let vlm = OpenAiAnswerer::new(cfg);
     let err = vlm.chat("hi", None).unwrap_err();
-    assert!(matches!(err, VlmError::Timeout { .. }), "{err}");
+    assert!(
+        matches!(err, VlmError::Chat(ChatError::Timeout { .. })),
+        "{err}"
+    );
 }

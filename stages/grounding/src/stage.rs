@@ -10,9 +10,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use sm_answer::{OpenAiAnswerer, OpenAiConfig};
 use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
 use sm_messages::{Detections, Frame, Grounding, Query};
+use sm_openai::{ChatClient, ChatConfig};
 use sm_runtime::{ClientPort, FrameStoreReader, Stage, StageContext};
 
 use crate::{
@@ -343,7 +343,7 @@ pub struct VlmStageParams {
 
 /// `grounding.vlm`.
 pub struct Vlm {
-    answerer: OpenAiAnswerer,
+    client: ChatClient,
     send_frame: bool,
     seed: u64,
     min_score: f64,
@@ -360,17 +360,17 @@ impl Stage for Vlm {
         );
         anyhow::ensure!(p.retries >= 0, "parameter retries must be >= 0");
         anyhow::ensure!(p.max_tokens > 0, "parameter max_tokens must be > 0");
-        let config = OpenAiConfig {
+        let config = ChatConfig {
             base_url: p.base_url,
             model: p.model,
             api_key: std::env::var(&p.api_key_env).ok().filter(|k| !k.is_empty()),
             timeout: Duration::from_secs_f64(p.timeout_s),
             retries: p.retries as u32,
             max_tokens: p.max_tokens as u32,
-            ..OpenAiConfig::default()
+            ..ChatConfig::default()
         };
         Ok(Vlm {
-            answerer: OpenAiAnswerer::new(config),
+            client: ChatClient::new(config),
             send_frame: p.send_frame,
             seed: p.seed as u64,
             min_score: p.min_score,
@@ -409,7 +409,7 @@ impl Stage for Vlm {
         drop(detector);
         let prompt = vlm_prompt(&query.text, &labels, usize::from(png.is_some()));
         let reply = self
-            .answerer
+            .client
             .chat(&prompt, png.as_deref())
             .context("grounding.vlm: the VLM endpoint failed")?;
         let embedder = self

@@ -1,5 +1,5 @@
-//! `grounding.vlm`: the same [`Grounding`] from a VLM's JSON reply. The VLM call belongs to
-//! the answerer crate; this module writes the prompt and reads the reply.
+//! `grounding.vlm`: the same [`Grounding`] from a VLM's JSON reply. The VLM call is
+//! `sm-openai`'s chat client; this module writes the prompt and reads the reply.
 
 use serde_json::Value;
 use sm_messages::{Grounding, WeightedLabel};
