@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use sm_answer::{Answerer, Ask, GeometricAnswerer};
-use sm_rasterise::{render_prompt, BevOptions, PromptFormat};
+use sm_bev::{render_prompt, BevOptions, PromptFormat};
 
 fn main() -> ExitCode {
     let meta = std::env::args()

@@ -4,9 +4,9 @@
 
 use std::time::{Duration, Instant};
 
+use sm_bev::{render_prompt, BevOptions, PromptFormat, RasterError, VisualPrompt};
 use sm_memory::Memory;
 use sm_openai::{ChatClient, ChatConfig, ChatError};
-use sm_rasterise::{render_prompt, BevOptions, PromptFormat, RasterError, VisualPrompt};
 
 use crate::prompt::build_prompt;
 use crate::{parse_reply, AnswerOutput, Answerer, Ask, Parsed};

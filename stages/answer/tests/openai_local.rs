@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use base64::Engine;
 use sm_answer::{Answerer, Ask, ChatError, OpenAiAnswerer, OpenAiConfig, Parsed, VlmError};
+use sm_bev::BevOptions;
 use sm_memory::{Memory, MemoryObject, OrientedBox};
-use sm_rasterise::BevOptions;
 
 struct Request {
     request_line: String,
@@ -168,7 +168,7 @@ fn retries_server_errors_then_parses_the_number() {
         (200, reply("About 2.5 meters."), Duration::ZERO),
     ]);
     let mut cfg = config(url);
-    cfg.format = sm_rasterise::PromptFormat::Text;
+    cfg.format = sm_bev::PromptFormat::Text;
     let vlm = OpenAiAnswerer::new(cfg);
     let out = vlm.answer(
         &memory(),

@@ -11,8 +11,8 @@ use llama_cpp_2::model::{LlamaChatMessage, LlamaChatTemplate, LlamaModel};
 use llama_cpp_2::sampling::LlamaSampler;
 use sm_answer::prompt::build_prompt;
 use sm_answer::{parse_reply, AnswerOutput, Answerer, Ask, Parsed};
+use sm_bev::{render_prompt, PromptFormat};
 use sm_memory::Memory;
-use sm_rasterise::{render_prompt, PromptFormat};
 
 use crate::grammar::{answer_grammar, ROOT};
 use crate::model::{backend, load_model};

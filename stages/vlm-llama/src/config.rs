@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use sm_rasterise::{BevOptions, PromptFormat};
+use sm_bev::{BevOptions, PromptFormat};
 
 use crate::LlamaError;
 

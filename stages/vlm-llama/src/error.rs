@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use sm_rasterise::RasterError;
+use sm_bev::RasterError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LlamaError {

@@ -168,7 +168,7 @@ mod tests {
         assert_eq!(c.mmproj, None);
         assert_eq!((c.n_ctx, c.max_tokens, c.seed), (512, 4, 7));
         assert!(c.threads >= 1);
-        assert_eq!(c.format, sm_rasterise::PromptFormat::Text);
+        assert_eq!(c.format, sm_bev::PromptFormat::Text);
         assert_eq!(c.chat_template, None);
         let mut p = params();
         p.format = "sketch".into();

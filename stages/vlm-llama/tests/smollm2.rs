@@ -7,8 +7,8 @@ use llama_cpp_2::sampling::LlamaSampler;
 use llama_cpp_2::token::data::LlamaTokenData;
 use llama_cpp_2::token::data_array::LlamaTokenDataArray;
 use sm_answer::{Answerer, Ask, Parsed};
+use sm_bev::PromptFormat;
 use sm_memory::{Memory, MemoryObject, OrientedBox, RoomExtent};
-use sm_rasterise::PromptFormat;
 use sm_vlm_llama::grammar::{answer_grammar, ROOT};
 use sm_vlm_llama::{LlamaAnswerer, LlamaConfig, LlamaError, SMOLLM2_PATH};
 

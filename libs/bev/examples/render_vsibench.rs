@@ -3,7 +3,7 @@
 
 use std::process::ExitCode;
 
-use sm_rasterise::{render_prompt, BevOptions, PromptFormat};
+use sm_bev::{render_prompt, BevOptions, PromptFormat};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();

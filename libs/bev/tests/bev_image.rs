@@ -1,8 +1,8 @@
 //! The BEV PNG decodes, has the requested size, and shows each object's colour at its box.
 
+use sm_bev::bev::bev_transform;
+use sm_bev::{render_prompt, BevOptions, ObjectPoints, PromptFormat};
 use sm_memory::{colour::palette, Memory, MemoryObject, OrientedBox, RoomExtent};
-use sm_rasterise::bev::bev_transform;
-use sm_rasterise::{render_prompt, BevOptions, ObjectPoints, PromptFormat};
 
 fn memory() -> Memory {
     let colours = palette(4);
