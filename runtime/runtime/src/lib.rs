@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod error;
+pub mod events;
 pub mod iox;
 pub mod pubsub;
 pub mod signal;
@@ -10,6 +11,7 @@ pub mod stats;
 pub mod wire;
 
 pub use error::{is_stop, TransportError};
+pub use events::{Event, Events, Held};
 pub use iox::{
     list_prefix_files, remove_prefix_files, remove_stale_nodes, shm_usage, StaleCleanup, Transport,
 };

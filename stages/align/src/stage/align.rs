@@ -11,9 +11,9 @@ use serde::Deserialize;
 use serde_json::json;
 use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, Frame, Grounding, KeyFrames, Similarity};
-use sm_runtime::{recv_any, InputPort, Stage, StageContext};
+use sm_runtime::{Event, Held, Stage, StageContext};
 
-use super::held::{depth_header, depth_view, rgb_image, Held};
+use super::held::{depth_header, depth_view, rgb_image};
 use super::matcher::{MatcherParams, StageMatcher};
 use crate::bridge::BridgeParams;
 use crate::error::{AlignError, PairFailure};
@@ -320,41 +320,34 @@ struct Gathered {
 }
 
 fn gather(ctx: &mut StageContext) -> anyhow::Result<Gathered> {
-    let mut frames_in = ctx.input("frames")?;
-    let mut depth_in = ctx.input("depth")?;
-    let mut camera_in = ctx.input("camera")?;
-    let mut keyframes_in = ctx.input("keyframes")?;
-    let mut detections_in = ctx.input("detections")?;
-    let mut similarity_in = ctx.input("similarity")?;
-    let mut grounding_in = ctx.optional_input("grounding")?;
+    let mut events = ctx.events(&[
+        "frames",
+        "depth",
+        "camera",
+        "keyframes",
+        "detections",
+        "similarity",
+        "grounding",
+    ])?;
     let mut g = Gathered::default();
-    let mut cursor = 0;
-    loop {
-        let received = {
-            let mut inputs: Vec<&mut InputPort> = vec![
-                &mut frames_in,
-                &mut depth_in,
-                &mut camera_in,
-                &mut keyframes_in,
-                &mut detections_in,
-                &mut similarity_in,
-            ];
-            if let Some(gr) = grounding_in.as_mut() {
-                inputs.push(gr);
-            }
-            recv_any(&mut inputs, &mut cursor)?
+    while let Some(event) = events.recv()? {
+        let Event::Input { port, message: m } = event else {
+            continue;
         };
-        let Some((which, m)) = received else { break };
-        match which {
-            0 => g.frames.insert(m),
-            1 => g.depth.insert(m),
-            2 => g.camera = Some(m.meta().context("decoding the camera")?),
-            3 => g.keyframes = Some(m.meta().context("decoding KeyFrames")?),
-            4 => {
+        match port {
+            "frames" => {
+                g.frames.insert(m);
+            }
+            "depth" => {
+                g.depth.insert(m);
+            }
+            "camera" => g.camera = Some(m.meta().context("decoding the camera")?),
+            "keyframes" => g.keyframes = Some(m.meta().context("decoding KeyFrames")?),
+            "detections" => {
                 let d: Detections = m.meta().context("decoding Detections")?;
                 g.detections.insert(d.index, d);
             }
-            5 => g.similarity = Some(m.meta().context("decoding Similarity")?),
+            "similarity" => g.similarity = Some(m.meta().context("decoding Similarity")?),
             _ => g.grounding = Some(m.meta().context("decoding Grounding")?),
         }
     }

@@ -1,10 +1,5 @@
-//! Frame-store messages held in place by frame index.
-//!
-//! The stores are taken as plain inputs (not `FrameStoreReader`s) so that every input takes
-//! part in one `recv_any`: waiting on one store while another input fills up would stall the
-//! source, and with it the graph. Pixels and depth stay in shared memory until released.
-
-use std::collections::{BTreeMap, BTreeSet};
+//! Frame-store messages read in place: pixels as an image, depth as metres checked against
+//! the camera (the messages themselves are held by `sm_runtime::Held`).
 
 use anyhow::Context;
 use sm_messages::{CameraIntrinsics, Depth, Frame, PixelFormat};
@@ -12,32 +7,6 @@ use sm_runtime::Received;
 use sm_vision::RgbImage;
 
 use crate::camera::DepthView;
-
-/// Received messages by the index the store published them under.
-#[derive(Default)]
-pub(crate) struct Held {
-    messages: BTreeMap<u64, Received>,
-}
-
-impl Held {
-    pub fn insert(&mut self, m: Received) {
-        self.messages.insert(m.key(), m);
-    }
-
-    pub fn get(&self, index: u64) -> Option<&Received> {
-        self.messages.get(&index)
-    }
-
-    /// Indices held, ascending.
-    pub fn indices(&self) -> impl Iterator<Item = u64> + '_ {
-        self.messages.keys().copied()
-    }
-
-    /// Gives every message not in `keep` back to the producer.
-    pub fn release_all_but(&mut self, keep: &BTreeSet<u64>) {
-        self.messages.retain(|i, _| keep.contains(i));
-    }
-}
 
 /// A copy of a frame's RGB pixels (XFeat takes owned images).
 pub(crate) fn rgb_image(m: &Received) -> anyhow::Result<RgbImage> {

@@ -13,9 +13,9 @@ use serde::Deserialize;
 use serde_json::json;
 use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, ObjectPoints, ObjectPointsEntry, Poses};
-use sm_runtime::{recv_any, InputPort, OutputOptions, PortOptions, Stage, StageContext};
+use sm_runtime::{Event, Held, OutputOptions, PortOptions, Stage, StageContext};
 
-use super::held::{depth_header, depth_view, rgb_image, Held};
+use super::held::{depth_header, depth_view, rgb_image};
 use super::matcher::{oracle_provenance, MatcherParams, StageMatcher};
 use crate::carve::CarveParams;
 use crate::error::AlignError;
@@ -226,33 +226,22 @@ struct Gathered {
 }
 
 fn gather(ctx: &mut StageContext) -> anyhow::Result<Gathered> {
-    let mut frames_in = ctx.input("frames")?;
-    let mut depth_in = ctx.input("depth")?;
-    let mut camera_in = ctx.input("camera")?;
-    let mut poses_in = ctx.input("poses")?;
-    let mut detections_in = ctx.input("detections")?;
-    let mut points_in = ctx.input("points")?;
+    let mut events = ctx.events(&["frames", "depth", "camera", "poses", "detections", "points"])?;
     let mut g = Gathered::default();
-    let mut cursor = 0;
-    loop {
-        let received = {
-            let mut inputs: Vec<&mut InputPort> = vec![
-                &mut frames_in,
-                &mut depth_in,
-                &mut camera_in,
-                &mut poses_in,
-                &mut detections_in,
-                &mut points_in,
-            ];
-            recv_any(&mut inputs, &mut cursor)?
+    while let Some(event) = events.recv()? {
+        let Event::Input { port, message: m } = event else {
+            continue;
         };
-        let Some((which, m)) = received else { break };
-        match which {
-            0 => g.frames.insert(m),
-            1 => g.depth.insert(m),
-            2 => g.camera = Some(m.meta().context("decoding the camera")?),
-            3 => g.poses = Some(m.meta().context("decoding Poses")?),
-            4 => {
+        match port {
+            "frames" => {
+                g.frames.insert(m);
+            }
+            "depth" => {
+                g.depth.insert(m);
+            }
+            "camera" => g.camera = Some(m.meta().context("decoding the camera")?),
+            "poses" => g.poses = Some(m.meta().context("decoding Poses")?),
+            "detections" => {
                 let d: Detections = m.meta().context("decoding Detections")?;
                 g.detection_sources.insert(d.source);
             }

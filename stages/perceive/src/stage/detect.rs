@@ -24,12 +24,11 @@ use anyhow::Context;
 use serde::Deserialize;
 use sm_graph::NodeConfig;
 use sm_messages::{Detections, KeyFrames};
-use sm_runtime::{InputPort, OutputOptions, PortOptions, Recv, Stage, StageContext};
+use sm_runtime::{Held, InputPort, OutputOptions, PortOptions, Recv, Stage, StageContext};
 use sm_scene_format::SceneDir;
 
 use super::artefacts::write_jsonl;
-use super::held::{rgb_view, Held};
-use super::inputs::hold_frame;
+use super::held::{hold_frame, rgb_view};
 use super::service::{
     batches, final_targets, positive, DetectRequest, DetectResponse, DetectionCache,
 };
@@ -319,7 +318,7 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
         }
         drain_keyframes(&mut keyframes_in, &mut last)?;
     }
-    let available: BTreeSet<u64> = frames.indices().into_iter().collect();
+    let available: BTreeSet<u64> = frames.indices().collect();
     if !scorer.needs_pixels() {
         frames.release_all_but(&BTreeSet::new());
     }

@@ -1,77 +1,20 @@
-//! Frames of a frame-store input held in place (shared memory) by frame index.
-//!
-//! The stages take a frame store as a plain [`InputPort`] and keep the received messages
-//! here instead of in a `FrameStoreReader`, because a reader hides its port and so cannot
-//! take part in `recv_any`: a stage that waits on one store while another input (the other
-//! store, the key frames) fills up would block the source, and with it the whole graph.
-//! Lookups take `&self`, so a batch of frames can be borrowed at once without copying.
-
-use std::collections::{BTreeMap, BTreeSet};
+//! Frame-store messages read in place: pixels as an image view, depth as a depth map (the
+//! messages themselves are held by `sm_runtime::Held`, received through `Events`).
 
 use anyhow::Context;
 use sm_messages::{Frame, PixelFormat};
 use sm_onnx::ImageRef;
-use sm_runtime::Received;
+use sm_runtime::{Held, Received};
 
 use crate::depth::{DepthMap, OutputKind};
 
-/// Received frames by index, and the indices already let go of.
-#[derive(Default)]
-pub(crate) struct Held {
-    frames: BTreeMap<u64, Received>,
-    released: BTreeSet<u64>,
-}
-
-impl Held {
-    /// Keeps `m` under its key (the frame index the store published it with).
-    pub fn insert(&mut self, m: Received) -> u64 {
-        let key = m.key();
-        self.frames.insert(key, m);
-        key
-    }
-
-    pub fn get(&self, index: u64) -> Option<&Received> {
-        self.frames.get(&index)
-    }
-
-    pub fn contains(&self, index: u64) -> bool {
-        self.frames.contains_key(&index)
-    }
-
-    /// True when `index` was held once and released since.
-    pub fn was_released(&self, index: u64) -> bool {
-        self.released.contains(&index)
-    }
-
-    /// Gives frame `index` back to the producer's pool.
-    pub fn release(&mut self, index: u64) {
-        if self.frames.remove(&index).is_some() {
-            self.released.insert(index);
-        }
-    }
-
-    /// Releases every held frame not in `keep`.
-    pub fn release_all_but(&mut self, keep: &BTreeSet<u64>) {
-        let drop: Vec<u64> = self
-            .frames
-            .keys()
-            .copied()
-            .filter(|i| !keep.contains(i))
-            .collect();
-        for i in drop {
-            self.release(i);
-        }
-    }
-
-    /// Frames held now.
-    pub fn count(&self) -> usize {
-        self.frames.len()
-    }
-
-    /// Indices held, ascending.
-    pub fn indices(&self) -> Vec<u64> {
-        self.frames.keys().copied().collect()
-    }
+/// Holds a frame-store message; true once the store is complete by the frames' own count
+/// (`Frame::total`), so a stage need not wait for the end-of-stream, which a source may
+/// send only after other readers let go of its other stores.
+pub(crate) fn hold_frame(frames: &mut Held, m: Received) -> bool {
+    let total = m.meta::<Frame>().ok().and_then(|f| f.total);
+    frames.insert(m);
+    total.is_some_and(|t| frames.count() as u64 >= t)
 }
 
 /// The RGB pixels of a `Frame` message, checked against its header.

@@ -6,10 +6,9 @@ use std::collections::BTreeSet;
 
 use anyhow::Context;
 use sm_messages::{CameraIntrinsics, Detections, KeyFrames};
-use sm_runtime::StageContext;
+use sm_runtime::{Event, Held, StageContext};
 
-use super::held::Held;
-use super::inputs::{hold_frame, Inputs};
+use super::held::hold_frame;
 use super::service::final_targets;
 
 /// Everything received, with the non-target frames already released.
@@ -27,7 +26,10 @@ pub(crate) struct Gathered {
 
 /// Receives `frames`, `keyframes` (optional) and the optional store `extra_port` together
 /// until all of them ended.
-pub(crate) fn gather(ctx: &mut StageContext, extra_port: Option<&str>) -> anyhow::Result<Gathered> {
+pub(crate) fn gather(
+    ctx: &mut StageContext,
+    extra_port: Option<&'static str>,
+) -> anyhow::Result<Gathered> {
     gather_with(ctx, extra_port, false)
 }
 
@@ -35,63 +37,51 @@ pub(crate) fn gather(ctx: &mut StageContext, extra_port: Option<&str>) -> anyhow
 /// (`depth.model`'s known-height scale).
 pub(crate) fn gather_with(
     ctx: &mut StageContext,
-    extra_port: Option<&str>,
+    extra_port: Option<&'static str>,
     cues: bool,
 ) -> anyhow::Result<Gathered> {
-    const FRAMES: usize = 0;
-    const KEYFRAMES: usize = 1;
-    const EXTRA: usize = 2;
-    const DETECTIONS: usize = 3;
-    let keyframes_in = ctx.optional_input("keyframes")?;
-    let wired = keyframes_in.is_some();
-    let extra_in = match extra_port {
-        Some(p) => ctx.optional_input(p)?,
-        None => None,
-    };
-    let mut extra = extra_in.as_ref().map(|_| Held::default());
-    let (detections_in, camera_in) = if cues {
-        (
-            ctx.optional_input("detections")?,
-            ctx.optional_input("camera")?,
-        )
-    } else {
-        (None, None)
-    };
-    let mut inputs = Inputs::new(vec![
-        Some(ctx.input("frames")?),
-        keyframes_in,
-        extra_in,
-        detections_in,
-        camera_in,
-    ]);
+    let wired = ctx.has_input("keyframes");
+    let mut ports = vec!["frames", "keyframes"];
+    ports.extend(extra_port);
+    if cues {
+        ports.extend(["detections", "camera"]);
+    }
+    let mut events = ctx.events(&ports)?;
+    let mut extra = extra_port
+        .filter(|p| events.is_wired(p))
+        .map(|_| Held::default());
     let mut detections = std::collections::BTreeMap::new();
     let mut camera = None;
     let mut frames = Held::default();
     let mut last: Option<KeyFrames> = None;
-    while let Some((slot, m)) = inputs.next()? {
-        match slot {
-            FRAMES => {
+    while let Some(event) = events.recv()? {
+        let Event::Input { port, message: m } = event else {
+            continue;
+        };
+        match port {
+            "frames" => {
                 if hold_frame(&mut frames, m) {
-                    inputs.close(FRAMES);
+                    events.close("frames");
                 }
             }
-            KEYFRAMES => last = Some(m.meta().context("decoding KeyFrames")?),
-            EXTRA => {
+            "keyframes" => last = Some(m.meta().context("decoding KeyFrames")?),
+            "detections" => {
+                let d: Detections = m.meta().context("decoding Detections")?;
+                detections.insert(d.index, d);
+            }
+            "camera" => camera = Some(m.meta().context("decoding the camera")?),
+            _ => {
                 if let Some(e) = extra.as_mut() {
                     e.insert(m);
                 }
             }
-            DETECTIONS => {
-                let d: Detections = m.meta().context("decoding Detections")?;
-                detections.insert(d.index, d);
-            }
-            _ => camera = Some(m.meta().context("decoding the camera")?),
         }
     }
     if wired && last.is_none() {
         tracing::warn!("no key frames arrived: nothing to process");
     }
-    let targets = final_targets(wired, last.as_ref(), &frames.indices());
+    let held: Vec<u64> = frames.indices().collect();
+    let targets = final_targets(wired, last.as_ref(), &held);
     let keep: BTreeSet<u64> = targets.iter().copied().collect();
     frames.release_all_but(&keep);
     if let Some(e) = extra.as_mut() {

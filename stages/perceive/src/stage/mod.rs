@@ -2,9 +2,10 @@
 //! `DetectService`, object points, key frame embeddings and model depth. The contract is
 //! docs/PIPELINE.md; what each leaves in `OUT/` is in [`artefacts`].
 //!
-//! Frame stores are taken as plain inputs and held in [`held`] maps: every stage receives
-//! all of its inputs together so that no queue it is not looking at fills up and stalls the
-//! source. A `keyframes` input left unwired means "every frame of the store".
+//! Frame stores are received with every other input through the runtime's `Events` and kept
+//! in `sm_runtime::Held` maps, so that no queue a stage is not looking at fills up and
+//! stalls the source (the detector, which also serves requests, drains its inputs itself).
+//! A `keyframes` input left unwired means "every frame of the store".
 
 pub mod artefacts;
 mod depth;
@@ -12,7 +13,6 @@ mod descriptors;
 mod detect;
 mod embed;
 mod held;
-mod inputs;
 mod keyframed;
 mod segment;
 pub mod service;

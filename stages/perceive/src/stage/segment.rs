@@ -14,13 +14,12 @@ use serde::Deserialize;
 use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, ObjectPoints};
 use sm_onnx::Manifest;
-use sm_runtime::{OutputOptions, OutputPort, PortOptions, Stage, StageContext};
+use sm_runtime::{Event, Held, OutputOptions, OutputPort, PortOptions, Stage, StageContext};
 use sm_scene_format::SceneDir;
 
 use super::artefacts::{summarise_points, write_jsonl};
 use super::descriptors::{SEGMENT_DEPTH, SEGMENT_ORACLE, SEGMENT_SAM};
-use super::held::{depth_map, rgb_view, Held};
-use super::inputs::{hold_frame, Inputs};
+use super::held::{depth_map, hold_frame, rgb_view};
 use super::service::positive;
 use crate::depth::OutputKind;
 use crate::objects::{
@@ -383,21 +382,15 @@ struct Ended {
     frames: bool,
 }
 
-const DETECTIONS: usize = 0;
-const DEPTH: usize = 1;
-const FRAMES: usize = 3;
-
 fn run_segment(
     ctx: &mut StageContext,
     masker: &mut Masker<'_>,
     params: &ObjectParams,
 ) -> anyhow::Result<()> {
-    let frames_in = if masker.needs_pixels() {
-        Some(ctx.input("frames")?)
-    } else {
-        // Wired but unused: dropped as it arrives so the source never waits on it.
-        ctx.optional_input("frames")?
-    };
+    if masker.needs_pixels() && !ctx.has_input("frames") {
+        // The error a required input gives.
+        ctx.input("frames")?;
+    }
     // The camera first, to its end: it is one message that its producer sends (and may
     // wait to see consumed) before anything else.
     let mut camera_in = ctx.input("camera")?;
@@ -406,12 +399,8 @@ fn run_segment(
         camera = Some(m.meta().context("decoding the camera")?);
     }
     drop(camera_in);
-    let mut inputs = Inputs::new(vec![
-        Some(ctx.input("detections")?),
-        Some(ctx.input("depth")?),
-        None,
-        frames_in,
-    ]);
+    // Frames, when wired but unused, are dropped as they arrive so the source never waits.
+    let mut events = ctx.events(&["detections", "depth", "frames"])?;
     let mut out = ctx.output("points")?;
     let mut state = State {
         camera,
@@ -420,23 +409,25 @@ fn run_segment(
         frames: Held::default(),
         summaries: Vec::new(),
     };
-    while let Some((slot, m)) = inputs.next()? {
-        match slot {
-            DETECTIONS => state
-                .pending
-                .push_back(m.meta().context("decoding Detections")?),
-            DEPTH => {
-                state.depth.insert(m);
-            }
-            _ => {
-                if masker.needs_pixels() && hold_frame(&mut state.frames, m) {
-                    inputs.close(FRAMES);
+    while let Some(event) = events.recv()? {
+        if let Event::Input { port, message: m } = event {
+            match port {
+                "detections" => state
+                    .pending
+                    .push_back(m.meta().context("decoding Detections")?),
+                "depth" => {
+                    state.depth.insert(m);
+                }
+                _ => {
+                    if masker.needs_pixels() && hold_frame(&mut state.frames, m) {
+                        events.close("frames");
+                    }
                 }
             }
         }
         let ended = Ended {
-            depth: !inputs.is_open(DEPTH),
-            frames: !inputs.is_open(FRAMES),
+            depth: !events.is_open("depth"),
+            frames: !events.is_open("frames"),
         };
         process_ready(&mut state, ended, false, masker, params, &mut out)?;
     }

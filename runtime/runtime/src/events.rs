@@ -1,0 +1,184 @@
+//! One input loop for every stage with several inputs, in the manner of dora's
+//! `events.recv()`: the stage names its inputs once and receives `(port, message)` events
+//! until every input ended, each end reported as an event of its own.
+//!
+//! The rules that keep a graph from deadlocking live here, once:
+//! - every input, frame stores included, is waited on together (poll(2) over all of them,
+//!   round-robin), so a stage never blocks on one input while another fills up and stalls
+//!   its producer (a frame-store source stalls every reader with it);
+//! - an input is dropped the moment it ends: a producer's `close` may wait until its
+//!   consumers let go of the stream, and the source, for one, closes its camera output
+//!   before it publishes a single frame;
+//! - a stage may stop listening to an input early ([`Events::close`]), e.g. a frame store
+//!   that it knows is complete by the frames' own count.
+//!
+//! Frame-store messages are kept in place (shared memory, no copy) by [`Held`], keyed by the
+//! index their producer published them under.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use crate::error::TransportError;
+use crate::pubsub::{recv_any, InputPort, Received};
+use crate::stage::StageContext;
+
+/// What the inputs delivered next.
+#[derive(Debug)]
+pub enum Event {
+    /// A message on input `port`.
+    Input {
+        port: &'static str,
+        message: Received,
+    },
+    /// Input `port` ended: its producer closed it (or [`Events::close`] stopped it).
+    InputEnded { port: &'static str },
+}
+
+/// A stage's inputs, received together.
+#[derive(Debug)]
+pub struct Events {
+    ports: Vec<(&'static str, Option<InputPort>)>,
+    /// Ends not reported yet, in the order they were seen.
+    ended: Vec<&'static str>,
+    cursor: usize,
+}
+
+impl StageContext {
+    /// The inputs `ports` as one event stream. A port the graph does not wire (an optional
+    /// input left out) takes no part; the graph check has made sure the required ones are.
+    pub fn events(&mut self, ports: &[&'static str]) -> Result<Events, TransportError> {
+        let mut taken = Vec::with_capacity(ports.len());
+        for &port in ports {
+            if let Some(input) = self.optional_input(port)? {
+                taken.push((port, Some(input)));
+            }
+        }
+        Ok(Events {
+            ports: taken,
+            ended: Vec::new(),
+            cursor: 0,
+        })
+    }
+}
+
+impl Events {
+    /// The next event; `None` once every input ended and each end was reported. Blocks
+    /// (no polling) until a message or an end arrives.
+    pub fn recv(&mut self) -> Result<Option<Event>, TransportError> {
+        if let Some(port) = self.take_ended() {
+            return Ok(Some(Event::InputEnded { port }));
+        }
+        let (names, mut live): (Vec<&'static str>, Vec<&mut InputPort>) = self
+            .ports
+            .iter_mut()
+            .filter_map(|(name, p)| p.as_mut().map(|p| (*name, p)))
+            .unzip();
+        if live.is_empty() {
+            return Ok(None);
+        }
+        self.cursor %= live.len();
+        let got = recv_any(&mut live, &mut self.cursor)?;
+        drop(live);
+        self.drop_ended();
+        match got {
+            Some((k, message)) => Ok(Some(Event::Input {
+                port: names[k],
+                message,
+            })),
+            None => Ok(self.take_ended().map(|port| Event::InputEnded { port })),
+        }
+    }
+
+    /// True while `port` may still deliver messages.
+    pub fn is_open(&self, port: &str) -> bool {
+        self.ports
+            .iter()
+            .any(|(name, p)| *name == port && p.is_some())
+    }
+
+    /// True when the graph wires `port`.
+    pub fn is_wired(&self, port: &str) -> bool {
+        self.ports.iter().any(|(name, _)| *name == port)
+    }
+
+    /// Stops listening to `port`; its end is reported like any other.
+    pub fn close(&mut self, port: &str) {
+        for (name, p) in &mut self.ports {
+            if *name == port && p.take().is_some() {
+                self.ended.push(name);
+            }
+        }
+    }
+
+    fn drop_ended(&mut self) {
+        for (name, p) in &mut self.ports {
+            if p.as_ref().is_some_and(InputPort::is_ended) {
+                *p = None;
+                self.ended.push(name);
+            }
+        }
+    }
+
+    fn take_ended(&mut self) -> Option<&'static str> {
+        (!self.ended.is_empty()).then(|| self.ended.remove(0))
+    }
+}
+
+/// Frame-store messages held in place by the index they were published under, and the
+/// indices let go of since (so that a stage can tell "released" from "never arrived").
+#[derive(Debug, Default)]
+pub struct Held {
+    messages: BTreeMap<u64, Received>,
+    released: BTreeSet<u64>,
+}
+
+impl Held {
+    /// Keeps `m` under its key; returns the key.
+    pub fn insert(&mut self, m: Received) -> u64 {
+        let key = m.key();
+        self.messages.insert(key, m);
+        key
+    }
+
+    pub fn get(&self, index: u64) -> Option<&Received> {
+        self.messages.get(&index)
+    }
+
+    pub fn contains(&self, index: u64) -> bool {
+        self.messages.contains_key(&index)
+    }
+
+    /// Messages held now.
+    pub fn count(&self) -> usize {
+        self.messages.len()
+    }
+
+    /// Indices held, ascending.
+    pub fn indices(&self) -> impl Iterator<Item = u64> + '_ {
+        self.messages.keys().copied()
+    }
+
+    /// True when `index` was held once and released since.
+    pub fn was_released(&self, index: u64) -> bool {
+        self.released.contains(&index)
+    }
+
+    /// Gives message `index` back to the producer's pool.
+    pub fn release(&mut self, index: u64) {
+        if self.messages.remove(&index).is_some() {
+            self.released.insert(index);
+        }
+    }
+
+    /// Gives every message not in `keep` back to the producer's pool.
+    pub fn release_all_but(&mut self, keep: &BTreeSet<u64>) {
+        let gone: Vec<u64> = self
+            .messages
+            .keys()
+            .copied()
+            .filter(|i| !keep.contains(i))
+            .collect();
+        for i in gone {
+            self.release(i);
+        }
+    }
+}
