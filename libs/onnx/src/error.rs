@@ -57,6 +57,10 @@ pub enum OnnxError {
     Session { path: PathBuf, message: String },
     #[error("model `{model}` does not have the signature its manifest entry declares: {message}")]
     Signature { model: String, message: String },
+    #[error(
+        "model `{model}` is unusable for this stage: its manifest entry has no [preprocessing]"
+    )]
+    NoPreprocessing { model: String },
     #[error("bad input for model `{model}`: {message}")]
     Input { model: String, message: String },
     #[error("running model `{model}` failed: {message}")]

@@ -206,6 +206,16 @@ impl Model {
         &self.entry
     }
 
+    /// How frames become this model's input, from its manifest entry (image models need it).
+    pub fn preprocessing(&self) -> Result<crate::Preprocessing> {
+        self.entry
+            .preprocessing
+            .clone()
+            .ok_or_else(|| OnnxError::NoPreprocessing {
+                model: self.entry.name.clone(),
+            })
+    }
+
     /// The batch dimension of the model's first input when the model fixes it (`None`:
     /// dynamic).
     pub fn fixed_batch(&self) -> Option<usize> {

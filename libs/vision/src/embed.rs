@@ -25,14 +25,7 @@ impl Embedder {
     }
 
     pub fn from_model(model: Model, batch_size: usize) -> Result<Embedder> {
-        let prep = model
-            .entry()
-            .preprocessing
-            .clone()
-            .ok_or_else(|| VisionError::Model {
-                model: model.name().to_string(),
-                message: String::from("manifest entry has no [preprocessing]"),
-            })?;
+        let prep = model.preprocessing()?;
         Ok(Embedder {
             model,
             prep,

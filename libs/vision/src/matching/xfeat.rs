@@ -78,14 +78,7 @@ impl XFeat {
     }
 
     pub fn from_model(model: Model, config: XFeatConfig) -> Result<XFeat> {
-        let prep = model
-            .entry()
-            .preprocessing
-            .clone()
-            .ok_or_else(|| VisionError::Model {
-                model: model.name().to_string(),
-                message: String::from("manifest entry has no [preprocessing]"),
-            })?;
+        let prep = model.preprocessing()?;
         Ok(XFeat {
             model,
             prep,

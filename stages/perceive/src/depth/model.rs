@@ -92,11 +92,8 @@ impl DepthModel {
             model: model.name().to_string(),
             message,
         };
+        let prep = model.preprocessing()?;
         let entry = model.entry();
-        let prep = entry
-            .preprocessing
-            .clone()
-            .ok_or_else(|| fail(String::from("manifest entry has no [preprocessing]")))?;
         let kind_text = entry.output_kind.as_deref().unwrap_or("");
         let kind = OutputKind::parse(kind_text).ok_or_else(|| {
             fail(format!(

@@ -31,14 +31,7 @@ impl CenterNet {
         labels: Vec<String>,
         config: DetectConfig,
     ) -> Result<CenterNet> {
-        let prep = model
-            .entry()
-            .preprocessing
-            .clone()
-            .ok_or_else(|| PerceiveError::Model {
-                model: model.name().to_string(),
-                message: String::from("manifest entry has no [preprocessing]"),
-            })?;
+        let prep = model.preprocessing()?;
         Ok(CenterNet {
             model,
             labels,

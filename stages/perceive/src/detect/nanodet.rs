@@ -38,11 +38,7 @@ impl NanoDet {
             model: model.name().to_string(),
             message: message.to_string(),
         };
-        let prep = model
-            .entry()
-            .preprocessing
-            .clone()
-            .ok_or_else(|| fail("manifest entry has no [preprocessing]"))?;
+        let prep = model.preprocessing()?;
         let outputs = &model.entry().outputs;
         if outputs.is_empty() || !outputs.len().is_multiple_of(2) {
             return Err(fail(

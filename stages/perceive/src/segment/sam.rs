@@ -58,14 +58,7 @@ impl Sam {
     }
 
     pub fn from_models(encoder: Model, decoder: Model, config: SamConfig) -> Result<Sam> {
-        let prep = encoder
-            .entry()
-            .preprocessing
-            .clone()
-            .ok_or_else(|| PerceiveError::Model {
-                model: encoder.name().to_string(),
-                message: String::from("manifest entry has no [preprocessing]"),
-            })?;
+        let prep = encoder.preprocessing()?;
         for name in [
             "image_embeddings",
             "point_coords",
