@@ -373,7 +373,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     a.defer_rotation_sigma
                 ))
             })?;
-            use sm_align::bench_dirs::{BenchMatcher, BenchSimilarity, DirBenchOptions};
+            use sm_bench::align_dirs::{BenchMatcher, BenchSimilarity, DirBenchOptions};
             let opts = DirBenchOptions {
                 key_frames: a.key_frames.max(2),
                 matcher: if a.matcher == "oracle" {
@@ -387,9 +387,9 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     BenchSimilarity::Embedding
                 },
                 depth: if a.depth == "exact" {
-                    sm_align::scene_input::DepthChoice::Exact
+                    sm_bench::align_input::DepthChoice::Exact
                 } else {
-                    sm_align::scene_input::DepthChoice::Sensor
+                    sm_bench::align_input::DepthChoice::Sensor
                 },
                 verify_triangles: a.verify_triangles,
                 verify_links: a.verify_links,
@@ -430,7 +430,7 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
                     .unwrap_or(sm_align::pairwise::MatchRegion::Boxes),
                 ..DirBenchOptions::default()
             };
-            let r = sm_align::bench_dirs::bench_scene_dirs(&a.scenes, &opts)
+            let r = sm_bench::align_dirs::bench_scene_dirs(&a.scenes, &opts)
                 .map_err(|e| Exit::failure(e.to_string()))?;
             println!("{}", r.to_json());
             Ok(())

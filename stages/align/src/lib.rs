@@ -9,9 +9,6 @@
 //! `a_from_b` (`root_from_camera * point_in_camera`); frames are addressed by their position
 //! in the key frame list, and messages carry input-video frame indices.
 
-pub mod bench;
-#[cfg(feature = "scene")]
-pub mod bench_dirs;
 pub mod bridge;
 pub mod camera;
 pub mod carve;
@@ -32,17 +29,11 @@ pub mod pose_graph;
 pub mod refine;
 pub mod reprojection;
 pub mod room;
-#[cfg(feature = "scene")]
-pub mod scene_input;
-#[cfg(feature = "scene")]
 pub mod stage;
 pub mod tree;
 pub mod view;
 pub mod view_check;
 
-pub use bench::{
-    run_align_bench, AlignBenchReport, BenchFrame, BenchParams, BenchScene, PairMatcher,
-};
 pub use bridge::{bridge_unaligned, Bridge, BridgeHop, BridgeParams, Bridging};
 pub use camera::DepthView;
 pub use error::{AlignError, PairFailure};

@@ -4,12 +4,12 @@ mod common;
 
 use common::{intrinsics, label_of, look_at, render, SceneBox, H, W};
 use nalgebra::{Isometry3, Point3};
-use sm_align::bench::{run_align_bench, BenchFrame, BenchParams, BenchScene, OracleMatcher};
 use sm_align::oracle::{
     covisibility_similarity, objects_from_instance_mask, oracle_matches, OracleFrame,
 };
 use sm_align::refine::{refine_geometry, BoxSource, RefineParams};
 use sm_align::{fuse_objects, DepthView, FrameObjects, FusionParams};
+use sm_bench::align::{run_align_bench, BenchFrame, BenchParams, BenchScene, OracleMatcher};
 use sm_memory::{MemoryObject, OrientedBox};
 
 fn room() -> Vec<SceneBox> {

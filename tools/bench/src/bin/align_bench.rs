@@ -10,8 +10,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context};
-use sm_align::bench_dirs::{bench_scene_dirs, BenchMatcher, BenchSimilarity, DirBenchOptions};
-use sm_align::scene_input::DepthChoice;
+use sm_bench::align_dirs::{bench_scene_dirs, BenchMatcher, BenchSimilarity, DirBenchOptions};
+use sm_bench::align_input::DepthChoice;
 
 fn parse(args: &[String]) -> anyhow::Result<(Vec<PathBuf>, DirBenchOptions)> {
     let mut opts = DirBenchOptions::default();

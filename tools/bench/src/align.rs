@@ -10,19 +10,19 @@ use serde::Serialize;
 use sm_memory::MemoryObject;
 use sm_messages::CameraIntrinsics;
 
-use crate::bridge::{bridge_unaligned, Bridge, BridgeParams, Bridging};
-use crate::camera::DepthView;
-use crate::error::{AlignError, PairFailure};
-use crate::fusion::{fuse_objects, FusionParams};
-use crate::keyframes::{align_keyframes, symmetric, AlignSettings, KeyFrameSet, Method};
-use crate::metrics::{align_poses, camera_centre_ate, count_accuracy, match_objects, median};
-use crate::objects::{FrameObjects, ObservedObject};
-use crate::oracle::{oracle_matches, OracleFrame};
-use crate::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
-use crate::pose_graph::{PoseGraphParams, PoseGraphReport};
-use crate::refine::{refine_geometry, RefineParams};
-use crate::tree::{align_sequential, Alignment, MstParams};
-use crate::view_check::ViewCheckParams;
+use sm_align::bridge::{bridge_unaligned, Bridge, BridgeParams, Bridging};
+use sm_align::camera::DepthView;
+use sm_align::error::{AlignError, PairFailure};
+use sm_align::fusion::{fuse_objects, FusionParams};
+use sm_align::keyframes::{align_keyframes, symmetric, AlignSettings, KeyFrameSet, Method};
+use sm_align::metrics::{align_poses, camera_centre_ate, count_accuracy, match_objects, median};
+use sm_align::objects::{FrameObjects, ObservedObject};
+use sm_align::oracle::{oracle_matches, OracleFrame};
+use sm_align::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
+use sm_align::pose_graph::{PoseGraphParams, PoseGraphReport};
+use sm_align::refine::{refine_geometry, RefineParams};
+use sm_align::tree::{align_sequential, Alignment, MstParams};
+use sm_align::view_check::ViewCheckParams;
 
 /// One key frame of a benchmark scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,7 +81,7 @@ pub trait PairMatcher {
 }
 
 /// `matches.oracle`: correspondences from ground-truth poses and depth (see
-/// [`crate::oracle::oracle_matches`]).
+/// [`sm_align::oracle::oracle_matches`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct OracleMatcher {
     pub stride_px: usize,
@@ -153,7 +153,7 @@ impl Default for BenchParams {
             fusion: FusionParams::default(),
             bridge: BridgeParams::default(),
             view_check: ViewCheckParams::default(),
-            view_check_rounds: crate::view_check::VIEW_CHECK_ROUNDS,
+            view_check_rounds: sm_align::view_check::VIEW_CHECK_ROUNDS,
             pose_graph: PoseGraphParams::default(),
             oracle: Vec::new(),
         }
@@ -194,7 +194,7 @@ pub struct SceneReport {
     /// Bridge hops that failed: `(frame a, frame b, reason)`.
     pub bridge_failed_hops: Vec<(u64, u64, String)>,
     /// Tree edges (frame indices) that alone joined two sub-trees and that a bridge through
-    /// the ordinary frames replaced ([`crate::bridge::BridgeParams::check_joins`]).
+    /// the ordinary frames replaced ([`sm_align::bridge::BridgeParams::check_joins`]).
     pub joins_replaced: Vec<(u64, u64)>,
     /// Each bridge hop against the ground-truth relative pose.
     pub bridge_hops: Vec<HopReport>,
@@ -227,7 +227,7 @@ pub struct SceneReport {
     /// MST pairs that failed: `(frame a, frame b, reason)`.
     pub mst_failed: Vec<(u64, u64, String)>,
     /// Each fused object paired with its ground truth.
-    pub objects: Vec<crate::metrics::ObjectMatch>,
+    pub objects: Vec<sm_align::metrics::ObjectMatch>,
     /// Object-centre errors of matched objects, for the median over all scenes.
     #[serde(skip)]
     pub object_errors: Vec<f64>,
@@ -283,12 +283,12 @@ pub struct EdgeReport {
     pub rmse_m: f64,
     pub rotation_error_deg: f64,
     pub translation_error_m: f64,
-    /// [`crate::consistency::depth_consistency`] of the measured transform.
+    /// [`sm_align::consistency::depth_consistency`] of the measured transform.
     pub depth_consistency: f64,
     pub colour_consistency: f64,
     /// What the depth ICP did to this pair (`off` when it was not asked for).
     pub icp: String,
-    /// The pair's [`crate::pairwise::FitQuality`] and candidate count.
+    /// The pair's [`sm_align::pairwise::FitQuality`] and candidate count.
     pub candidates: u32,
     pub mean_chi2: f64,
     pub rotation_sigma_deg: f64,
@@ -309,7 +309,7 @@ fn edge_reports(
         .filter_map(|e| {
             let gt_b_from_a = pose(e.b)?.inverse() * pose(e.a)?;
             let d = gt_b_from_a.inverse() * e.b_from_a;
-            let c = crate::consistency::depth_consistency(
+            let c = sm_align::consistency::depth_consistency(
                 views.get(e.a)?,
                 views.get(e.b)?,
                 &e.b_from_a,
@@ -459,7 +459,7 @@ impl PairCache {
 
 /// ATE over the aligned frames; `None` when fewer than two frames were aligned (a lone
 /// root would score a meaningless 0).
-fn ate_of(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Option<crate::metrics::Ate> {
+fn ate_of(alignment: &Alignment, gt: &[(u64, Isometry3<f64>)]) -> Option<sm_align::metrics::Ate> {
     camera_centre_ate(&alignment.aligned(), gt)
         .ok()
         .filter(|a| a.matched >= 2 || gt.len() < 2)

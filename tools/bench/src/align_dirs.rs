@@ -1,7 +1,7 @@
 //! `smrun bench align --scenes DIR...`: key frames spread evenly over each rendered scene,
 //! XFeat matches (or the `matches.oracle`), MobileNetV2 embedding similarity (or the
 //! co-visibility oracle), sensor depth and `detect.oracle` detections, then
-//! [`crate::bench::run_scene`] per scene and one aggregate report. Every stand-in for a model
+//! [`crate::align::run_scene`] per scene and one aggregate report. Every stand-in for a model
 //! is listed in the report's `oracle` field.
 
 use std::path::PathBuf;
@@ -11,13 +11,13 @@ use sm_vision::embed::{similarity_matrix, Embedder};
 use sm_vision::matching::XFeatConfig;
 use sm_vision::RgbImage;
 
-use crate::bench::{
+use crate::align::{
     aggregate, run_scene, AlignBenchReport, BenchParams, BenchScene, OracleMatcher, PairMatcher,
 };
-use crate::error::AlignError;
-use crate::matching::{FeatureCache, XFEAT_KIND};
-use crate::pairwise::{DepthNoise, PixelMatch};
-use crate::scene_input::{load_bench_scene, load_bridge_frames, DepthChoice, SceneInputOptions};
+use crate::align_input::{load_bench_scene, load_bridge_frames, DepthChoice, SceneInputOptions};
+use sm_align::error::AlignError;
+use sm_align::matching::{FeatureCache, XFEAT_KIND};
+use sm_align::pairwise::{DepthNoise, PixelMatch};
 
 /// Which matcher the benchmark uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,32 +45,32 @@ pub struct DirBenchOptions {
     pub similarity: BenchSimilarity,
     pub depth: DepthChoice,
     pub xfeat: XFeatConfig,
-    /// `align.mst`'s triangle check ([`crate::tree::MstParams::verify_triangles`]).
+    /// `align.mst`'s triangle check ([`sm_align::tree::MstParams::verify_triangles`]).
     pub verify_triangles: usize,
-    /// [`crate::tree::MstParams::verify_links`].
+    /// [`sm_align::tree::MstParams::verify_links`].
     pub verify_links: usize,
-    /// [`crate::tree::MstParams::defer_rotation_sigma_deg`].
+    /// [`sm_align::tree::MstParams::defer_rotation_sigma_deg`].
     pub defer_rotation_sigma_deg: f64,
-    pub bridge: crate::bridge::BridgeParams,
+    pub bridge: sm_align::bridge::BridgeParams,
     /// The view check of tree edges (`pairs_per_edge` 0 = off) and its rounds.
-    pub view_check: crate::view_check::ViewCheckParams,
+    pub view_check: sm_align::view_check::ViewCheckParams,
     pub view_check_rounds: usize,
     /// Dense depth refinement of each pair ([`crate::icp`]; `None`: matches only).
-    pub icp: Option<crate::icp::IcpParams>,
+    pub icp: Option<sm_align::icp::IcpParams>,
     /// Pose-graph iterations (0: the tree alone).
     pub pose_graph_iterations: usize,
     /// Loop pairs aligned per key frame for the pose graph.
     pub loop_pairs_per_frame: usize,
-    /// [`crate::pose_graph::PoseGraphParams::odometry`].
+    /// [`sm_align::pose_graph::PoseGraphParams::odometry`].
     pub odometry: bool,
-    /// [`crate::pose_graph::PoseGraphParams::chain_rotation_sigma_factor`].
+    /// [`sm_align::pose_graph::PoseGraphParams::chain_rotation_sigma_factor`].
     pub chain_rotation_sigma_factor: f64,
-    /// [`crate::pairwise::PairParams::depth_window_px`].
+    /// [`sm_align::pairwise::PairParams::depth_window_px`].
     pub depth_window_px: usize,
-    /// [`crate::pairwise::PairParams::depth_window_noise`].
+    /// [`sm_align::pairwise::PairParams::depth_window_noise`].
     pub depth_window_noise: f64,
-    /// [`crate::pairwise::PairParams::match_region`].
-    pub match_region: crate::pairwise::MatchRegion,
+    /// [`sm_align::pairwise::PairParams::match_region`].
+    pub match_region: sm_align::pairwise::MatchRegion,
 }
 
 impl Default for DirBenchOptions {
@@ -82,22 +82,22 @@ impl Default for DirBenchOptions {
             similarity: BenchSimilarity::Embedding,
             depth: DepthChoice::Sensor,
             xfeat: XFeatConfig::default(),
-            verify_triangles: crate::tree::MstParams::default().verify_triangles,
-            verify_links: crate::tree::MstParams::default().verify_links,
-            defer_rotation_sigma_deg: crate::tree::MstParams::default().defer_rotation_sigma_deg,
-            bridge: crate::bridge::BridgeParams::default(),
-            view_check: crate::view_check::ViewCheckParams::default(),
-            view_check_rounds: crate::view_check::VIEW_CHECK_ROUNDS,
-            icp: crate::pairwise::PairParams::default().icp,
-            pose_graph_iterations: crate::pose_graph::PoseGraphParams::default().iterations,
-            loop_pairs_per_frame: crate::pose_graph::PoseGraphParams::default()
+            verify_triangles: sm_align::tree::MstParams::default().verify_triangles,
+            verify_links: sm_align::tree::MstParams::default().verify_links,
+            defer_rotation_sigma_deg: sm_align::tree::MstParams::default().defer_rotation_sigma_deg,
+            bridge: sm_align::bridge::BridgeParams::default(),
+            view_check: sm_align::view_check::ViewCheckParams::default(),
+            view_check_rounds: sm_align::view_check::VIEW_CHECK_ROUNDS,
+            icp: sm_align::pairwise::PairParams::default().icp,
+            pose_graph_iterations: sm_align::pose_graph::PoseGraphParams::default().iterations,
+            loop_pairs_per_frame: sm_align::pose_graph::PoseGraphParams::default()
                 .extra_pairs_per_frame,
-            odometry: crate::pose_graph::PoseGraphParams::default().odometry,
-            chain_rotation_sigma_factor: crate::pose_graph::PoseGraphParams::default()
+            odometry: sm_align::pose_graph::PoseGraphParams::default().odometry,
+            chain_rotation_sigma_factor: sm_align::pose_graph::PoseGraphParams::default()
                 .chain_rotation_sigma_factor,
-            depth_window_px: crate::pairwise::PairParams::default().depth_window_px,
-            depth_window_noise: crate::pairwise::PairParams::default().depth_window_noise,
-            match_region: crate::pairwise::PairParams::default().match_region,
+            depth_window_px: sm_align::pairwise::PairParams::default().depth_window_px,
+            depth_window_noise: sm_align::pairwise::PairParams::default().depth_window_noise,
+            match_region: sm_align::pairwise::PairParams::default().match_region,
         }
     }
 }

@@ -8,11 +8,11 @@ use sm_memory::{MemoryObject, OrientedBox};
 use sm_messages::CameraIntrinsics;
 use sm_scene_format::{FramePose, SceneDir};
 
-use crate::bench::{BenchFrame, BenchScene};
-use crate::camera::DepthView;
-use crate::error::AlignError;
-use crate::kabsch::from_mat4;
-use crate::oracle::{covisibility_similarity, objects_from_instance_mask, OracleFrame};
+use crate::align::{BenchFrame, BenchScene};
+use sm_align::camera::DepthView;
+use sm_align::error::AlignError;
+use sm_align::kabsch::from_mat4;
+use sm_align::oracle::{covisibility_similarity, objects_from_instance_mask, OracleFrame};
 
 /// Which depth the frames carry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
