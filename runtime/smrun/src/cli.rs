@@ -323,11 +323,11 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
             if a.ablation {
                 cfg.variants = sm_sampler::eval::ablation_variants();
             }
-            let opts = sm_sampler::SceneBenchOptions {
+            let opts = sm_bench::sampler_dirs::SceneBenchOptions {
                 targets_only: a.targets_only,
                 ..Default::default()
             };
-            let r = sm_sampler::bench_scene_dirs(&scenes, &cfg, &opts)
+            let r = sm_bench::sampler_dirs::bench_scene_dirs(&scenes, &cfg, &opts)
                 .map_err(|e| Exit::usage(e.to_string()))?;
             println!(
                 "{}",

@@ -52,7 +52,6 @@
 //! γ, so they are selected only where kernels overlap (recall 0.19 there against 0.95 on
 //! target frames).
 
-pub mod bench_dirs;
 pub mod budget;
 pub mod detect;
 pub mod eval;
@@ -64,9 +63,6 @@ pub mod session;
 pub mod similarity;
 pub mod stage;
 
-pub use bench_dirs::{
-    bench_scene_dirs, ground_scene_dirs, GroundedScenes, SceneBenchOptions, SceneBenchReport,
-};
 pub use budget::KeyFrameSelector;
 pub use detect::{Detector, OracleDetector, TimedDetector, Utility};
 pub use eval::{

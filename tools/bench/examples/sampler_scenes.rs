@@ -1,5 +1,5 @@
 //! `bench sampler` on rendered scenes with the oracle detector (what `smrun bench sampler`
-//! runs, see [`sm_sampler::bench_scene_dirs`]):
+//! runs, see [`sm_bench::sampler_dirs::bench_scene_dirs`]):
 //! `cargo run --release -p sm-sampler --example bench_scenes -- [--min-pixels N]
 //! [--fraction F] [--seeds N] [--w-target W] [--w-cue W] [--targets-only] [--explore E]
 //! [--gap G] [--mask true|false] [--drop true|false] [--promote true|false] [--gamma G] [--nms R] [--budget B] [--ablation]
@@ -7,7 +7,8 @@
 
 use std::path::PathBuf;
 
-use sm_sampler::{bench_scene_dirs, BenchConfig, SceneBenchOptions};
+use sm_bench::sampler_dirs::{bench_scene_dirs, SceneBenchOptions};
+use sm_sampler::BenchConfig;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = BenchConfig::default();

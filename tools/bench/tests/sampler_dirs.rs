@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use sm_sampler::{bench_scene_dirs, BenchConfig, SceneBenchOptions};
+use sm_bench::sampler_dirs::{bench_scene_dirs, SceneBenchOptions};
+use sm_sampler::BenchConfig;
 use sm_scene::{random_layout, render_scene, RenderOptions};
 
 #[test]

@@ -11,9 +11,10 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
+use sm_bench::sampler_dirs::{ground_scene_dirs, SceneBenchOptions};
 use sm_sampler::{
-    ground_scene_dirs, precision_recall_f1, relevant_frames, uniform_positions, BenchConfig,
-    IterativeParams, IterativeSearch, OracleDetector, PrecomputedSimilarity, SceneBenchOptions,
+    precision_recall_f1, relevant_frames, uniform_positions, BenchConfig, IterativeParams,
+    IterativeSearch, OracleDetector, PrecomputedSimilarity,
 };
 
 fn runs(set: &BTreeSet<usize>) -> Vec<(usize, usize)> {

@@ -10,10 +10,10 @@ use sm_grounding::{
     sample_positions, LabelMapper, LexicalGrounder, LexicalParams, MiniLm, SYNONYM_PRIOR,
 };
 
-use crate::detect::{Detector, OracleDetector};
-use crate::eval::{bench_sampler, BenchConfig, BenchReport, BenchScene};
-use crate::scene_dir::load_scene;
-use crate::SamplerError;
+use sm_sampler::detect::{Detector, OracleDetector};
+use sm_sampler::eval::{bench_sampler, BenchConfig, BenchReport, BenchScene};
+use sm_sampler::scene_dir::load_scene;
+use sm_sampler::SamplerError;
 
 /// Grounding settings of the scene benchmark.
 #[derive(Debug, Clone, PartialEq)]
@@ -152,7 +152,7 @@ pub fn bench_scene_dirs(
 
 fn ground_questions(
     dir: &Path,
-    scene: &crate::scene_dir::SceneData,
+    scene: &sm_sampler::scene_dir::SceneData,
     grounder: &mut LexicalGrounder<MiniLm>,
     oracle: &mut OracleDetector,
     options: &SceneBenchOptions,
