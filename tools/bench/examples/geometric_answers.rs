@@ -1,5 +1,5 @@
 //! Latency of `answer.geometric` and of the BEV prompt on the bundled VSI-Bench layouts,
-//! printed as JSON: `cargo run -p sm-answer --example bench_geometric [--release]`.
+//! printed as JSON: `cargo run -p sm-bench --example geometric_answers [--release]`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
