@@ -20,7 +20,7 @@ pub use geometric::{AnswerError, GeometricAnswerer};
 pub use openai::{OpenAiAnswerer, OpenAiConfig, VlmError};
 pub use options::{first_number, first_option_letter, parse_options, Choice};
 pub use question::{parse_question, Query, QuestionError};
-pub use sm_openai::ChatError;
+pub use sm_openai::{ChatConfig, ChatError};
 
 /// One question to answer.
 #[derive(Debug, Clone, PartialEq, Default)]

@@ -2,7 +2,7 @@
 //! through `sm-openai`'s client: the memory is rendered (BEV PNG and text), sent with the
 //! shared prompt, and the reply parsed.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use sm_bev::{render_prompt, BevOptions, PromptFormat, RasterError, VisualPrompt};
 use sm_memory::Memory;
@@ -14,23 +14,11 @@ use crate::{parse_reply, AnswerOutput, Answerer, Ask, Parsed};
 /// Backend name in `answer.json`.
 pub const BACKEND: &str = "vlm.openai";
 
-/// Connection and generation settings.
+/// The endpoint, and how the memory is shown to it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OpenAiConfig {
-    /// `http://host:port`, `.../v1` or the full `.../v1/chat/completions`.
-    pub base_url: String,
-    pub model: String,
-    /// Sent as `Authorization: Bearer ...` when set.
-    pub api_key: Option<String>,
-    /// Whole-request timeout (connect, send, generate, read).
-    pub timeout: Duration,
-    pub connect_timeout: Duration,
-    /// Extra attempts after the first.
-    pub retries: u32,
-    /// Wait before the first retry; doubled for each further one.
-    pub backoff: Duration,
-    pub max_tokens: u32,
-    pub temperature: f64,
+    /// Connection and generation settings.
+    pub chat: ChatConfig,
     /// How the memory is shown.
     pub format: PromptFormat,
     pub bev: BevOptions,
@@ -39,34 +27,9 @@ pub struct OpenAiConfig {
 impl Default for OpenAiConfig {
     fn default() -> Self {
         OpenAiConfig {
-            base_url: "http://127.0.0.1:8080".into(),
-            model: "default".into(),
-            api_key: None,
-            timeout: Duration::from_secs(120),
-            connect_timeout: Duration::from_secs(5),
-            retries: 2,
-            backoff: Duration::from_millis(500),
-            max_tokens: 64,
-            temperature: 0.0,
+            chat: ChatConfig::default(),
             format: PromptFormat::BevText,
             bev: BevOptions::default(),
-        }
-    }
-}
-
-impl OpenAiConfig {
-    /// The endpoint settings, for the chat client.
-    pub fn chat(&self) -> ChatConfig {
-        ChatConfig {
-            base_url: self.base_url.clone(),
-            model: self.model.clone(),
-            api_key: self.api_key.clone(),
-            timeout: self.timeout,
-            connect_timeout: self.connect_timeout,
-            retries: self.retries,
-            backoff: self.backoff,
-            max_tokens: self.max_tokens,
-            temperature: self.temperature,
         }
     }
 }
@@ -89,7 +52,7 @@ pub struct OpenAiAnswerer {
 impl OpenAiAnswerer {
     pub fn new(config: OpenAiConfig) -> Self {
         OpenAiAnswerer {
-            client: ChatClient::new(config.chat()),
+            client: ChatClient::new(config.chat.clone()),
             config,
         }
     }

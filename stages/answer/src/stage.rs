@@ -11,6 +11,7 @@ use sm_runtime::{Stage, StageContext};
 
 use crate::openai::{OpenAiAnswerer, OpenAiConfig};
 use crate::{Answerer, Ask, GeometricAnswerer};
+use sm_openai::ChatConfig;
 
 const INPUTS: &[PortDecl] = &[
     PortDecl::input("query", "Query", "the question"),
@@ -151,11 +152,14 @@ impl Stage for OpenAi {
     fn new(p: OpenAiParams, _: &NodeConfig) -> anyhow::Result<Self> {
         anyhow::ensure!(p.timeout_s > 0.0, "parameter timeout_s must be > 0");
         let config = OpenAiConfig {
-            base_url: p.base_url,
-            model: p.model,
-            api_key: std::env::var(&p.api_key_env).ok().filter(|k| !k.is_empty()),
-            timeout: Duration::from_secs_f64(p.timeout_s),
-            retries: p.retries,
+            chat: ChatConfig {
+                base_url: p.base_url,
+                model: p.model,
+                api_key: std::env::var(&p.api_key_env).ok().filter(|k| !k.is_empty()),
+                timeout: Duration::from_secs_f64(p.timeout_s),
+                retries: p.retries,
+                ..ChatConfig::default()
+            },
             format: p.format.parse()?,
             ..OpenAiConfig::default()
         };

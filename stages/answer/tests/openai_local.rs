@@ -8,7 +8,9 @@ use std::thread;
 use std::time::Duration;
 
 use base64::Engine;
-use sm_answer::{Answerer, Ask, ChatError, OpenAiAnswerer, OpenAiConfig, Parsed, VlmError};
+use sm_answer::{
+    Answerer, Ask, ChatConfig, ChatError, OpenAiAnswerer, OpenAiConfig, Parsed, VlmError,
+};
 use sm_bev::BevOptions;
 use sm_memory::{Memory, MemoryObject, OrientedBox};
 
@@ -101,12 +103,15 @@ fn memory() -> Memory {
 
 fn config(url: String) -> OpenAiConfig {
     OpenAiConfig {
-        base_url: url,
-        model: "smol-test".into(),
-        api_key: Some("sk-test".into()),
-        timeout: Duration::from_secs(10),
-        retries: 2,
-        backoff: Duration::from_millis(10),
+        chat: ChatConfig {
+            base_url: url,
+            model: "smol-test".into(),
+            api_key: Some("sk-test".into()),
+            timeout: Duration::from_secs(10),
+            retries: 2,
+            backoff: Duration::from_millis(10),
+            ..ChatConfig::default()
+        },
         bev: BevOptions {
             width: 256,
             height: 192,
@@ -228,8 +233,8 @@ fn endpoint_down_is_a_clear_error() {
 fn slow_endpoint_times_out() {
     let (url, _rx) = serve(vec![(200, reply("A"), Duration::from_secs(3))]);
     let mut cfg = config(url);
-    cfg.timeout = Duration::from_millis(300);
-    cfg.retries = 0;
+    cfg.chat.timeout = Duration::from_millis(300);
+    cfg.chat.retries = 0;
     let vlm = OpenAiAnswerer::new(cfg);
     let err = vlm.chat("hi", None).unwrap_err();
     assert!(
