@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 
-use sm_bench::align_input::{load_bench_scene, SceneInputOptions};
 use sm_bench::align::{run_align_bench, BenchParams, OracleMatcher};
+use sm_bench::align_input::{load_bench_scene, SceneInputOptions};
 use sm_scene::render::{render_scene, RenderOptions};
 use sm_scene::{random_layout, SceneDir};
 
