@@ -276,6 +276,25 @@ impl OutputStream {
         result
     }
 
+    /// Sends a message whose meta is JSON already: a recorded message replayed as it was
+    /// sent, with its recorded key (a frame store's frame index, else its sequence number).
+    /// The bytes are not re-encoded, so consumers read exactly what the recorded producer
+    /// wrote.
+    pub fn send_encoded(
+        &mut self,
+        key: u64,
+        meta: &[u8],
+        blob: &[u8],
+    ) -> Result<(), TransportError> {
+        self.send_raw(
+            Some(key),
+            meta,
+            blob.len(),
+            &mut |buf| buf.copy_from_slice(blob),
+            0,
+        )
+    }
+
     /// Sends `meta` and binary part with an application key (frame stores index by it).
     pub(crate) fn send_keyed(
         &mut self,

@@ -100,6 +100,8 @@ pub fn bench_real(args: &RealArgs) -> Result<(), Exit> {
         timeout: args.timeout.map(Duration::from_secs),
         stall_timeout: None,
         quiet: true,
+        record: None,
+        replay: None,
     };
     let log = out.join("log.txt");
     let out = execute(&req).map_err(|e| Exit {

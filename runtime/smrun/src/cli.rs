@@ -40,6 +40,46 @@ pub enum Command {
     Memory(crate::tools::MemoryCommand),
     /// Remove the shared memory of runs whose smrun is gone (killed with SIGKILL).
     Clean(CleanArgs),
+    /// Run a graph with some nodes replaced by their outputs from a recording (`--record`).
+    Replay(ReplayArgs),
+    /// List a recording's channels, or dump the messages of some of them.
+    Log(LogArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("replayed").required(true).args(["from", "upstream_of", "changed"])))]
+pub struct ReplayArgs {
+    /// The recording (`smrun GRAPH --record`).
+    #[arg(value_name = "RUN.mcap")]
+    pub recording: PathBuf,
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Nodes that do not run: their outputs are published from the recording.
+    #[arg(long, value_delimiter = ',', value_name = "NODE[,NODE...]")]
+    pub from: Vec<String>,
+    /// Replay every node that NODE depends on, directly or through others.
+    #[arg(long, value_name = "NODE")]
+    pub upstream_of: Option<String>,
+    /// Run these nodes and every node that reads them, directly or through others; replay
+    /// the rest.
+    #[arg(long, value_delimiter = ',', value_name = "NODE[,NODE...]")]
+    pub changed: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct LogArgs {
+    /// The recording.
+    #[arg(value_name = "RUN.mcap")]
+    pub recording: PathBuf,
+    /// Dump the messages of this node's channels.
+    #[arg(long)]
+    pub node: Option<String>,
+    /// Dump the messages of this port's channels.
+    #[arg(long)]
+    pub port: Option<String>,
+    /// As JSON (the channel list), or JSON lines (one message each).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -82,6 +122,12 @@ pub struct RunArgs {
     /// node waiting on another); 0 = never. A node stopped by SIGSTOP is named after 4 s.
     #[arg(long, value_name = "SECONDS", default_value_t = 300)]
     pub stall_timeout: u64,
+    /// Record every message that crosses an edge to FILE (MCAP; default OUT/run.mcap).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<Option<PathBuf>>,
+    /// Chunk compression of --record: lz4 about halves the file for some CPU.
+    #[arg(long, default_value = "none", value_parser = ["none", "lz4"], requires = "record")]
+    pub record_compression: String,
 }
 
 #[derive(Debug, Args)]
@@ -288,7 +334,8 @@ pub struct TransportArgs {
 }
 
 const VERBS: &[&str] = &[
-    "run", "check", "graph", "stages", "bench", "scene", "memory", "eval", "ask", "clean", "help",
+    "run", "check", "graph", "stages", "bench", "scene", "memory", "eval", "ask", "clean",
+    "replay", "log", "help",
 ];
 
 /// `smrun GRAPH.toml ...` is `smrun run GRAPH.toml ...`.

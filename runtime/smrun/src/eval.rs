@@ -61,6 +61,37 @@ pub struct EvalArgs {
     /// Stop a graph run after this many seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout: u64,
+    /// Record each graph run's messages to its run folder (`runs/<scene>/run.mcap`), for a
+    /// later `--replay-from`.
+    #[arg(long)]
+    pub record: bool,
+    /// Chunk compression of --record: lz4 about halves the files for some CPU.
+    #[arg(long, default_value = "none", value_parser = ["none", "lz4"], requires = "record")]
+    pub record_compression: String,
+    /// Replay each graph run from the recordings of an earlier `smrun eval --record --out
+    /// DIR`: the nodes that --from, --upstream-of or --changed select do not run (an
+    /// alignment ablation skips perception).
+    #[arg(long, value_name = "DIR", requires = "graph")]
+    pub replay_from: Option<PathBuf>,
+    /// With --replay-from: the nodes whose outputs come from the recordings.
+    #[arg(long, value_delimiter = ',', value_name = "NODE[,NODE...]", requires = "replay_from", conflicts_with_all = ["upstream_of", "changed"])]
+    pub from: Vec<String>,
+    /// With --replay-from: replay every node that NODE depends on.
+    #[arg(
+        long,
+        value_name = "NODE",
+        requires = "replay_from",
+        conflicts_with = "changed"
+    )]
+    pub upstream_of: Option<String>,
+    /// With --replay-from: run these nodes and every node that reads them; replay the rest.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "NODE[,NODE...]",
+        requires = "replay_from"
+    )]
+    pub changed: Vec<String>,
 }
 
 /// Scene directories under the given paths (a path with `frames/` is a scene itself).
@@ -202,6 +233,28 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
         ));
     }
     let answering = Answering::from_args(a)?;
+    let selection = match &a.replay_from {
+        Some(_) => Some(crate::record::Selection::from_args(
+            &a.from,
+            a.upstream_of.as_deref(),
+            &a.changed,
+        )?),
+        None => None,
+    };
+    // The recording a run folder of the earlier evaluation holds.
+    let replay = |run: &Path| {
+        a.replay_from
+            .as_ref()
+            .zip(selection.clone())
+            .map(|(dir, selection)| crate::record::ReplayRequest {
+                recording: dir.join("runs").join(run).join("run.mcap"),
+                selection,
+            })
+    };
+    let record = a.record.then(|| crate::record::RecordRequest {
+        file: PathBuf::new(),
+        compression: sm_record::Compression::parse(&a.record_compression).unwrap_or_default(),
+    });
     let scenes = collect_scenes(&a.scenes)?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Exit::usage(format!("--out {}: {e}", a.out.display())))?;
@@ -278,6 +331,8 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                     timeout: Some(std::time::Duration::from_secs(a.timeout)),
                     stall_timeout: None,
                     quiet: true,
+                    record: record.clone(),
+                    replay: replay(&Path::new(name).join(&q.id)),
                 };
                 let pred = match execute(&req) {
                     Ok(out) => read_answer(&out),
@@ -317,6 +372,8 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 timeout: Some(std::time::Duration::from_secs(a.timeout)),
                 stall_timeout: None,
                 quiet: true,
+                record: record.clone(),
+                replay: replay(Path::new(name)),
             };
             let memory = match execute(&req) {
                 Err(e) if is_interrupt(&e) => {

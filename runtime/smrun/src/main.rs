@@ -5,8 +5,10 @@ mod bench_real;
 mod clean;
 mod cli;
 mod eval;
+mod log;
 mod preflight;
 mod real;
+mod record;
 mod registry;
 mod run;
 mod tools;
@@ -81,6 +83,8 @@ fn main() -> ExitCode {
         Command::Ask(a) => tools::ask(&a),
         Command::Eval(a) => eval::eval(&a),
         Command::Clean(a) => clean::clean(&a),
+        Command::Replay(a) => record::replay(&a),
+        Command::Log(a) => log::log(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -135,10 +135,21 @@ pub struct RunRequest {
     pub stall_timeout: Option<Duration>,
     /// Send node output to `OUT/log.txt` instead of the terminal, and draw nothing.
     pub quiet: bool,
+    /// Record every message.
+    pub record: Option<crate::record::RecordRequest>,
+    /// Run some nodes from a recording instead.
+    pub replay: Option<crate::record::ReplayRequest>,
 }
 
 pub fn run(args: &RunArgs) -> Result<(), Exit> {
-    let req = RunRequest {
+    let out_dir = execute(&request(args))?;
+    print_answer(&out_dir);
+    Ok(())
+}
+
+/// The run `smrun run` (or `smrun replay`) asks for.
+pub fn request(args: &RunArgs) -> RunRequest {
+    RunRequest {
         graph: args.graph.clone(),
         set: args.set.clone(),
         input: args.input.clone(),
@@ -151,10 +162,13 @@ pub fn run(args: &RunArgs) -> Result<(), Exit> {
         timeout: args.timeout.map(Duration::from_secs),
         stall_timeout: Some(Duration::from_secs(args.stall_timeout)),
         quiet: false,
-    };
-    let out_dir = execute(&req)?;
-    print_answer(&out_dir);
-    Ok(())
+        record: args.record.as_ref().map(|f| crate::record::RecordRequest {
+            file: f.clone().unwrap_or_default(),
+            compression: sm_record::Compression::parse(&args.record_compression)
+                .unwrap_or_default(),
+        }),
+        replay: None,
+    }
 }
 
 /// Validates, launches and supervises a graph; returns its output folder.
@@ -211,8 +225,24 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         }
     }
     let graph = load(&req.graph, &registry, &overrides)?;
-    crate::preflight::check_paths(&graph, &registry, true)?;
-    crate::preflight::check_scene_inputs(&graph, &registry)?;
+    // A replay opens its recording and knows its replayed nodes before anything else: their
+    // inputs (a scene folder, say) are not read, so only the live nodes' are checked.
+    let replay = req
+        .replay
+        .as_ref()
+        .map(|r| crate::record::prepare_replay(r, &graph))
+        .transpose()?;
+    let live = match &replay {
+        Some(r) => crate::record::without(&graph, &r.nodes),
+        None => graph.clone(),
+    };
+    crate::preflight::check_paths(&live, &registry, true)?;
+    crate::preflight::check_scene_inputs(&live, &registry)?;
+    let record = req
+        .record
+        .as_ref()
+        .map(|r| crate::record::record_target(&r.file))
+        .transpose()?;
 
     let run_id = new_run_id();
     let out_dir = req
@@ -225,16 +255,35 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         .with_context(|| format!("cannot resolve {}", out_dir.display()))?;
     let prefix = sm_supervisor::run_prefix(&run_id, std::process::id());
     let configs = sm_graph::node_configs(&graph, &registry, &run_id, &out_dir, &prefix);
+    let record = record.zip(req.record.as_ref()).map(|(path, r)| {
+        (
+            path.unwrap_or_else(|| out_dir.join("run.mcap")),
+            r.compression,
+        )
+    });
+    let configs = crate::record::launch_configs(
+        configs,
+        &graph,
+        &req.graph,
+        replay.as_ref(),
+        record.as_ref().map(|(p, c)| (p.as_path(), *c)),
+        req.quiet,
+    )?;
 
     let mut specs = Vec::new();
     for cfg in configs {
-        let Some(desc) = registry.get(&cfg.kind) else {
+        let binary = if cfg.kind == sm_record::RECORDER_KIND || cfg.kind == sm_record::REPLAYER_KIND
+        {
+            sm_record::BINARY
+        } else if let Some(desc) = registry.get(&cfg.kind) {
+            desc.binary
+        } else {
             continue;
         };
-        let program = find_binary(desc.binary).ok_or_else(|| {
+        let program = find_binary(binary).ok_or_else(|| {
             Exit::usage(format!(
                 "stage binary `{}` for node \"{}\" ({}) not found next to smrun or in SM_STAGE_PATH; build it with `cargo build --workspace --bins`",
-                desc.binary, cfg.id, cfg.kind
+                binary, cfg.id, cfg.kind
             ))
         })?;
         specs.push(LaunchSpec::new(cfg, program));
@@ -337,7 +386,7 @@ fn attach_progress(opts: &mut RunOptions) -> Option<MultiProgress> {
     Some(multi)
 }
 
-fn print_answer(out_dir: &Path) {
+pub fn print_answer(out_dir: &Path) {
     let path = out_dir.join("answer.json");
     let Ok(text) = std::fs::read_to_string(&path) else {
         return;

@@ -119,6 +119,12 @@ pub fn answer_graph(ctx: &mut StageContext, answerer: &dyn Answerer) -> anyhow::
     let result = answerer.answer(&memory, &ask);
     let msg = result.to_message(query.id.clone(), &query.text);
     let mut json = result.to_json();
+    // The file is a function of the memory and the question, so that a run (a replayed one
+    // too) reproduces it byte for byte: the latency, a measurement, is on the `answer` port
+    // and in the log line below.
+    if let Some(fields) = json.as_object_mut() {
+        fields.remove("ms");
+    }
     json["question"] = serde_json::Value::String(query.text.clone());
     json["options"] = serde_json::json!(query.options);
     json["parsed"] = json["answer"].clone();

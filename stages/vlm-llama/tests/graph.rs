@@ -96,7 +96,10 @@ fn smrun_runs_vlm_llama_and_writes_answer_json() {
     assert!(["A", "B", "C"].contains(&letter), "{answer}");
     assert_eq!(answer["parsed"], answer["answer"]);
     assert_eq!(answer["raw"], letter, "the grammar admits the letter only");
-    assert!(answer["ms"].as_f64().unwrap() > 0.0);
+    // answer.json holds no timing (a replayed run reproduces it byte for byte); the
+    // latency is in the answer node's log line.
+    assert!(answer.get("ms").is_none(), "{answer}");
+    assert!(log.contains(" ms)"), "no latency logged: {log}");
     std::fs::remove_dir_all(&tmp).unwrap();
 }
 
