@@ -4,7 +4,7 @@
 
 use sm_supervisor::{default_shm_dirs, process_alive, remove_stale_runs, stale_runs};
 
-use crate::cli::CleanArgs;
+use crate::args::CleanArgs;
 use crate::Exit;
 
 pub fn clean(args: &CleanArgs) -> Result<(), Exit> {

@@ -7,8 +7,6 @@ use std::path::{Path, PathBuf};
 use sm_graph::{Graph, NodeConfig};
 use sm_record::{Compression, RecorderParams, Recording, RunInfo};
 
-use crate::cli::ReplayArgs;
-use crate::run::{execute, print_answer, request};
 use crate::Exit;
 
 /// A recording as `--record [FILE]` asks for it.
@@ -71,17 +69,6 @@ pub struct ReplayRequest {
 pub struct PreparedReplay {
     pub recording: Recording,
     pub nodes: BTreeSet<String>,
-}
-
-pub fn replay(args: &ReplayArgs) -> Result<(), Exit> {
-    let mut req = request(&args.run);
-    req.replay = Some(ReplayRequest {
-        recording: args.recording.clone(),
-        selection: Selection::from_args(&args.from, args.upstream_of.as_deref(), &args.changed)?,
-    });
-    let out_dir = execute(&req)?;
-    print_answer(&out_dir);
-    Ok(())
 }
 
 /// Opens the recording and resolves the replayed nodes against `graph`.

@@ -9,7 +9,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use sm_graph::{Graph, Override, Registry};
 use sm_supervisor::{LaunchSpec, RunOptions, SupervisorError};
 
-use crate::cli::{CheckArgs, RunArgs, TransportArgs};
+use crate::args::{CheckArgs, ReplayArgs, RunArgs, TransportArgs};
 use crate::registry::registry;
 use crate::Exit;
 
@@ -426,4 +426,20 @@ pub fn bench_transport(args: &TransportArgs) -> Result<(), Exit> {
     } else {
         Err(Exit::failure(format!("{name} failed: {status}")))
     }
+}
+
+/// `smrun replay`: a run whose replayed nodes publish from the recording.
+pub fn replay(args: &ReplayArgs) -> Result<(), Exit> {
+    let mut req = request(&args.run);
+    req.replay = Some(crate::record::ReplayRequest {
+        recording: args.recording.clone(),
+        selection: crate::record::Selection::from_args(
+            &args.from,
+            args.upstream_of.as_deref(),
+            &args.changed,
+        )?,
+    });
+    let out_dir = execute(&req)?;
+    print_answer(&out_dir);
+    Ok(())
 }

@@ -5,7 +5,7 @@ use std::collections::BTreeSet;
 
 use sm_record::{ChannelInfo, Recording};
 
-use crate::cli::LogArgs;
+use crate::args::LogArgs;
 use crate::Exit;
 
 pub fn log(args: &LogArgs) -> Result<(), Exit> {

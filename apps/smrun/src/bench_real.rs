@@ -10,7 +10,7 @@ use serde::de::DeserializeOwned;
 use serde_json::{json, Value};
 use sm_align::kabsch::from_mat4;
 
-use crate::cli::RealArgs;
+use crate::args::RealArgs;
 use crate::real::{
     error_stats, floor_agreement, fragments, place, pose_fit, score_objects, trajectory_error,
     ReferenceFile, FRAGMENT_GAP_S,

@@ -1,6 +1,7 @@
 //! `smrun`: validate, draw and run SpatialMind graphs, plus the project's tools
 //! (benchmarks, scene rendering, evaluation, asking a saved memory).
 
+mod args;
 mod bench_real;
 mod clean;
 mod cli;
@@ -83,7 +84,7 @@ fn main() -> ExitCode {
         Command::Ask(a) => tools::ask(&a),
         Command::Eval(a) => eval::eval(&a),
         Command::Clean(a) => clean::clean(&a),
-        Command::Replay(a) => record::replay(&a),
+        Command::Replay(a) => run::replay(&a),
         Command::Log(a) => log::log(&a),
     };
     match result {

@@ -1,0 +1,138 @@
+//! The arguments of the verbs that live in their own modules (run, check, replay, log, clean,
+//! bench real, bench transport): each verb's module takes its arguments from here, and
+//! `cli` only parses and dispatches, so no verb imports the parser.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("replayed").required(true).args(["from", "upstream_of", "changed"])))]
+pub struct ReplayArgs {
+    /// The recording (`smrun GRAPH --record`).
+    #[arg(value_name = "RUN.mcap")]
+    pub recording: PathBuf,
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Nodes that do not run: their outputs are published from the recording.
+    #[arg(long, value_delimiter = ',', value_name = "NODE[,NODE...]")]
+    pub from: Vec<String>,
+    /// Replay every node that NODE depends on, directly or through others.
+    #[arg(long, value_name = "NODE")]
+    pub upstream_of: Option<String>,
+    /// Run these nodes and every node that reads them, directly or through others; replay
+    /// the rest.
+    #[arg(long, value_delimiter = ',', value_name = "NODE[,NODE...]")]
+    pub changed: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct LogArgs {
+    /// The recording.
+    #[arg(value_name = "RUN.mcap")]
+    pub recording: PathBuf,
+    /// Dump the messages of this node's channels.
+    #[arg(long)]
+    pub node: Option<String>,
+    /// Dump the messages of this port's channels.
+    #[arg(long)]
+    pub port: Option<String>,
+    /// As JSON (the channel list), or JSON lines (one message each).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct CleanArgs {
+    /// List what would be removed, remove nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The graph file.
+    pub graph: PathBuf,
+    /// Override a parameter: NODE.PARAM=VALUE (VALUE is TOML, or a bare string).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    /// Input scene directory or video (sets the parameter named by the graph's `input`).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    /// The question (sets the parameter named by the graph's `query`).
+    #[arg(long)]
+    pub query: Option<String>,
+    /// A multiple-choice option for --query, e.g. "A. chair" (repeat for each).
+    #[arg(long = "option", requires = "query")]
+    pub options: Vec<String>,
+    /// Output folder (default: a new folder under runs/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stop the graph and fail after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub timeout: Option<u64>,
+    /// Stop the graph when no node has used CPU for this many seconds (a deadlock, every
+    /// node waiting on another); 0 = never. A node stopped by SIGSTOP is named after 4 s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 300)]
+    pub stall_timeout: u64,
+    /// Record every message that crosses an edge to FILE (MCAP; default OUT/run.mcap).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<Option<PathBuf>>,
+    /// Chunk compression of --record: lz4 about halves the file for some CPU.
+    #[arg(long, default_value = "none", value_parser = ["none", "lz4"], requires = "record")]
+    pub record_compression: String,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The graph file.
+    pub graph: PathBuf,
+    /// Override a parameter: NODE.PARAM=VALUE.
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    /// Also check the input a run would get (`check`: the scene directory's camera.json,
+    /// frame sizes and numbering, and depth/ if the graph needs it).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct RealArgs {
+    /// The walk: a scene directory with gt/poses.json.
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// The graph to run.
+    #[arg(long, default_value = "graphs/real.toml")]
+    pub graph: PathBuf,
+    /// Override a parameter: NODE.PARAM=VALUE.
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    /// Reference objects measured from the walk (e.g. data/real-reference/office/objects.json).
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+    /// The question the graph is asked.
+    #[arg(long, default_value = "How many chair(s) are in this room?")]
+    pub query: String,
+    /// Output folder of the run (default: a temporary folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stop the graph and fail after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub timeout: Option<u64>,
+    /// Print JSON (the only format).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct TransportArgs {
+    /// Print JSON (the only format).
+    #[arg(long)]
+    pub json: bool,
+    /// Payload sizes in bytes, comma-separated (default 8,4096,409600,6220800,33554432).
+    #[arg(long)]
+    pub sizes: Option<String>,
+    /// Scales the number of messages per size (1.0 = the default counts).
+    #[arg(long)]
+    pub scale: Option<f64>,
+}
