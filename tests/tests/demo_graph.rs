@@ -28,21 +28,7 @@ fn the_demo_graph_answers_and_records_a_consistent_room() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = tmp.path().join("scene");
     let out = tmp.path().join("out");
-    let o = run(&[
-        "scene",
-        "render",
-        "--vsibench",
-        "data/vsibench/arkitscenes_meta_info_val.json",
-        "--scene",
-        "41069025",
-        "--frames",
-        "48",
-        "--seed",
-        "3",
-        "--out",
-        scene.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "scene render: {}", text(&o));
+    render_demo_room(&scene, 48);
     let o = run(&[
         "graphs/demo.toml",
         "--input",

@@ -47,21 +47,7 @@ fn predictions(eval_out: &Path) -> BTreeMap<String, String> {
 fn a_demo_replayed_upstream_of_alignment_reproduces_memory_poses_and_answer() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = tmp.path().join("scene");
-    let o = run(&[
-        "scene",
-        "render",
-        "--vsibench",
-        "data/vsibench/arkitscenes_meta_info_val.json",
-        "--scene",
-        "41069025",
-        "--frames",
-        "48",
-        "--seed",
-        "3",
-        "--out",
-        scene.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "scene render: {}", text(&o));
+    render_demo_room(&scene, 48);
     let scene = scene.to_str().unwrap();
     // Fewer key frames and Rerun frames than the graph's defaults: debug builds are slow.
     let small = [

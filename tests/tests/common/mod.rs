@@ -120,6 +120,26 @@ pub fn render_random_scene(dir: &Path, frames: u64) {
     assert!(o.status.success(), "scene render: {}", text(&o));
 }
 
+/// Renders the demo's bundled room (VSI-Bench layout 41069025, seed 3) with `frames` frames
+/// into `dir`: small enough for the debug-built graph tests.
+pub fn render_demo_room(dir: &Path, frames: u64) {
+    let o = run(&[
+        "scene",
+        "render",
+        "--vsibench",
+        "data/vsibench/arkitscenes_meta_info_val.json",
+        "--scene",
+        "41069025",
+        "--frames",
+        &frames.to_string(),
+        "--seed",
+        "3",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "scene render: {}", text(&o));
+}
+
 /// Parses a JSON file, panicking with its path on failure.
 pub fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
