@@ -2057,6 +2057,37 @@ For more information, try '--help'.",
         stderr: "error: invalid value 'x' for '--timeout <SECONDS>': invalid digit found in string
 
 For more information, try '--help'.",
+    },    Case {
+        name: "bench/scale_zero_frames",
+        why: "a walk length of 0 frames",
+        files: &[],
+        args: &["bench", "scale", "--frames", "0,100", "--json"],
+        code: 2,
+        stderr: "error: --frames: every length must be at least 1 frame",
+    },
+    Case {
+        name: "bench/scale_graph_without_scene_source",
+        why: "bench scale cuts a rendered walk: the graph needs a source.scene node",
+        files: &[],
+        args: &["bench", "scale", "--frames", "10", "--graph", "tests/graphs/pipe.toml", "--json"],
+        code: 2,
+        stderr: "error: tests/graphs/pipe.toml: no source.scene node: bench scale runs the graph on a rendered walk",
+    },
+    Case {
+        name: "bench/scale_walk_too_short",
+        why: "a walk folder with fewer frames than the longest length",
+        files: &[],
+        args: &["bench", "scale", "--frames", "2,100", "--walk", "{scene}", "--json"],
+        code: 2,
+        stderr: "error: --walk {scene}: holds 4 frames, fewer than the 100 asked: remove it or name another folder",
+    },
+    Case {
+        name: "bench/scale_unknown_layout",
+        why: "a layout id the VSI-Bench file does not have",
+        files: &[],
+        args: &["bench", "scale", "--frames", "10", "--layout", "nope", "--walk", "{tmp}/walk", "--json"],
+        code: 2,
+        stderr: "error: --layout nope: no such layout in data/vsibench/arkitscenes_meta_info_val.json",
     },
 ];
 

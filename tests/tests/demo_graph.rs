@@ -49,7 +49,7 @@ fn the_demo_graph_answers_and_records_a_consistent_room() {
     // Every node ran as its own process and exited 0.
     let stats = read_json(&out.join("stats.json"));
     let nodes = stats["nodes"].as_object().unwrap();
-    assert_eq!(nodes.len(), 13);
+    assert_eq!(nodes.len(), 14);
     for (id, n) in nodes {
         assert_eq!(n["exit"]["code"], 0, "{id}: {n}");
         assert!(n["busy_s"].is_number(), "{id}: {n}");

@@ -438,3 +438,101 @@ fn the_readme_census_stage_runs_in_a_graph() {
         assert_eq!(answer["backend"], "answer.census");
     }
 }
+
+/// Peak signal-to-noise ratio of two RGB8 images of the same size, in dB.
+fn psnr(a: &[u8], b: &[u8]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let mse = a
+        .iter()
+        .zip(b)
+        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
+        .sum::<f64>()
+        / a.len() as f64;
+    10.0 * (255.0f64.powi(2) / mse.max(1e-12)).log10()
+}
+
+/// The frames a recorded run's `source/frames` carried: (Frame meta, pixels), in order.
+fn recorded_frames(recording: &std::path::Path) -> Vec<(serde_json::Value, Vec<u8>)> {
+    let rec = sm_record::Recording::open(recording).unwrap();
+    let mut frames = Vec::new();
+    rec.for_each_message(|m| -> Result<(), sm_record::RecordError> {
+        if m.topic == "source/frames" {
+            let meta = serde_json::from_slice(m.envelope.meta).unwrap();
+            frames.push((meta, m.envelope.blob.to_vec()));
+        }
+        Ok(())
+    })
+    .unwrap();
+    frames
+}
+
+#[test]
+fn a_phone_style_video_streams_through_ffmpeg_frame_by_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    render_demo_room(&scene, 24);
+    // The rendered walk as a phone would store it: H.264, 4:2:0 chroma, 10 fps.
+    let clip = tmp.path().join("walk.mp4");
+    let o = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-framerate", "10", "-i"])
+        .arg(scene.join("frames/%06d.png"))
+        .args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "18"])
+        .arg(&clip)
+        .output()
+        .expect("ffmpeg is not installed: run tools/install-ffmpeg.sh");
+    assert!(o.status.success(), "ffmpeg: {}", text(&o));
+
+    let decode = |out: &std::path::Path, fps: &str| {
+        let o = run(&[
+            "tests/graphs/video.toml",
+            "--input",
+            clip.to_str().unwrap(),
+            "--set",
+            &format!("source.fps={fps}"),
+            "--record",
+            "--out",
+            out.to_str().unwrap(),
+            "--timeout",
+            "120",
+        ]);
+        assert!(o.status.success(), "video graph at {fps} fps: {}", text(&o));
+        recorded_frames(&out.join("run.mcap"))
+    };
+
+    // At the video's own rate: every frame, in order, timed, close to what was encoded.
+    let out = tmp.path().join("native");
+    let frames = decode(&out, "10");
+    assert_eq!(frames.len(), 24);
+    for (i, (meta, pixels)) in frames.iter().enumerate() {
+        assert_eq!(meta["index"], i as u64);
+        assert_eq!(meta["timestamp_ns"], i as u64 * 100_000_000);
+        assert_eq!(
+            (meta["width"].as_u64(), meta["height"].as_u64()),
+            (Some(640), Some(480))
+        );
+        let png = image::open(scene.join(format!("frames/{i:06}.png")))
+            .unwrap()
+            .to_rgb8();
+        let db = psnr(pixels, png.as_raw());
+        assert!(
+            db > 30.0,
+            "frame {i}: {db:.1} dB against the rendered frame"
+        );
+    }
+    // The filter read the whole store.
+    let filter = read_json(&out.join("filter.json"));
+    assert_eq!(filter["frames"], 24);
+    assert!(filter["kept"].as_u64().unwrap() >= 2, "{filter}");
+
+    // Sampled at half the rate: every other frame, 200 ms apart.
+    let half = decode(&tmp.path().join("half"), "5");
+    assert_eq!(half.len(), 12);
+    for (k, (meta, pixels)) in half.iter().enumerate() {
+        assert_eq!(meta["timestamp_ns"], k as u64 * 200_000_000);
+        let png = image::open(scene.join(format!("frames/{:06}.png", 2 * k)))
+            .unwrap()
+            .to_rgb8();
+        let db = psnr(pixels, png.as_raw());
+        assert!(db > 30.0, "sample {k}: {db:.1} dB against frame {}", 2 * k);
+    }
+}

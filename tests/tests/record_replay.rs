@@ -27,6 +27,20 @@ fn nodes_of(out: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Requests the server port of `node` received, and how many of them it answered from a
+/// recording (`None`: it had no recorded exchanges).
+fn served(out: &Path, node: &str) -> (u64, Option<u64>) {
+    let stats = read_json(&out.join("stats.json"));
+    let ports = stats["nodes"][node]["counters"]["ports"]
+        .as_array()
+        .unwrap();
+    let server = ports.iter().find(|p| p["direction"] == "server").unwrap();
+    (
+        server["messages"].as_u64().unwrap(),
+        server["replayed"].as_u64(),
+    )
+}
+
 fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -116,12 +130,15 @@ fn a_demo_replayed_upstream_of_alignment_reproduces_memory_poses_and_answer() {
             "_replay",
             "align",
             "answer",
+            "match",
             "rasterise",
             "refine",
             "rerun",
             "segment"
         ]
     );
+    // `match` was not replayed: it matched every pair again.
+    assert_eq!(served(&replayed, "match").1, None);
 
     // The row again from its recordings, only `align` and what reads it live: perception
     // does not run, and the answers are the same.
@@ -135,9 +152,28 @@ fn a_demo_replayed_upstream_of_alignment_reproduces_memory_poses_and_answer() {
             "align",
         ],
     );
+    // The matcher serves alignment, so it runs, answering every pair from the recording.
+    let again_run = again.join("runs/41069025");
     assert_eq!(
-        nodes_of(&again.join("runs/41069025")),
-        ["_replay", "align", "answer", "rasterise", "refine", "rerun"]
+        nodes_of(&again_run),
+        [
+            "_replay",
+            "align",
+            "answer",
+            "match",
+            "rasterise",
+            "refine",
+            "rerun"
+        ]
+    );
+    let pairs = rec.channels["match/matches"].stats.messages;
+    assert!(pairs > 10, "{pairs} recorded pairs");
+    let (requests, replayed) = served(&again_run, "match");
+    assert_eq!(requests, pairs, "the same pairs asked again");
+    assert_eq!(
+        replayed,
+        Some(requests),
+        "every request answered from the recording"
     );
     assert_eq!(predictions(&again), predictions(&recorded));
     assert_eq!(

@@ -104,19 +104,26 @@ pub struct RealArgs {
     /// The graph to run.
     #[arg(long, default_value = "graphs/real.toml")]
     pub graph: PathBuf,
-    /// Override a parameter: NODE.PARAM=VALUE.
-    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
-    pub set: Vec<String>,
     /// Reference objects measured from the walk (e.g. data/real-reference/office/objects.json).
     #[arg(long)]
     pub reference: Option<PathBuf>,
+    #[command(flatten)]
+    pub run: BenchRunArgs,
+}
+
+/// How a bench runs its graph: overrides, the question, where, for how long.
+#[derive(Debug, Args)]
+pub struct BenchRunArgs {
+    /// Override a parameter: NODE.PARAM=VALUE.
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
     /// The question the graph is asked.
     #[arg(long, default_value = "How many chair(s) are in this room?")]
     pub query: String,
-    /// Output folder of the run (default: a temporary folder).
+    /// Output folder (default: a temporary folder).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Stop the graph and fail after this many seconds.
+    /// Stop a run and fail after this many seconds.
     #[arg(long, value_name = "SECONDS")]
     pub timeout: Option<u64>,
     /// Print JSON (the only format).
@@ -135,4 +142,31 @@ pub struct TransportArgs {
     /// Scales the number of messages per size (1.0 = the default counts).
     #[arg(long)]
     pub scale: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct ScaleArgs {
+    /// Walk lengths in frames, comma-separated: the graph runs on the first N frames of one
+    /// long walk for each N.
+    #[arg(long, value_delimiter = ',', required = true, value_name = "N[,N...]")]
+    pub frames: Vec<u64>,
+    /// The graph to run (its `source.scene` node reads the walk).
+    #[arg(long, default_value = "graphs/demo.toml")]
+    pub graph: PathBuf,
+    /// The VSI-Bench layout the walk goes through.
+    #[arg(long, default_value = "41069025")]
+    pub layout: String,
+    /// VSI-Bench meta-info file holding the layout.
+    #[arg(long, default_value = "data/vsibench/arkitscenes_meta_info_val.json")]
+    pub vsibench: PathBuf,
+    /// The rendered walk: reused when it holds enough frames, rendered there when absent
+    /// (default: scenes-out/scale/LAYOUT-MAXFRAMES).
+    #[arg(long)]
+    pub walk: Option<PathBuf>,
+    /// Seed of the rendering.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    // One run folder per length goes under `--out`.
+    #[command(flatten)]
+    pub run: BenchRunArgs,
 }

@@ -3,7 +3,7 @@
 //! fused depth). Prints one JSON object.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use nalgebra::Isometry3;
 use serde::de::DeserializeOwned;
@@ -15,7 +15,7 @@ use crate::real::{
     error_stats, floor_agreement, fragments, place, pose_fit, score_objects, trajectory_error,
     ReferenceFile, FRAGMENT_GAP_S,
 };
-use crate::run::{execute, QuerySpec, RunRequest};
+use crate::run::{bench_request, execute};
 use crate::Exit;
 
 fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, Exit> {
@@ -83,26 +83,19 @@ pub fn bench_real(args: &RealArgs) -> Result<(), Exit> {
         .collect::<Result<_, _>>()
         .map_err(|e| Exit::usage(format!("{}/gt/poses.json: {e}", args.scene.display())))?;
 
-    let out = match &args.out {
+    let out = match &args.run.out {
         Some(o) => o.clone(),
         None => std::env::temp_dir().join(format!("sm-bench-real-{}", std::process::id())),
     };
     let started = Instant::now();
-    let req = RunRequest {
-        graph: args.graph.clone(),
-        set: args.set.clone(),
-        input: Some(args.scene.clone()),
-        query: Some(QuerySpec {
-            text: args.query.clone(),
-            ..Default::default()
-        }),
-        out: Some(out.clone()),
-        timeout: args.timeout.map(Duration::from_secs),
-        stall_timeout: None,
-        quiet: true,
-        record: None,
-        replay: None,
-    };
+    let req = bench_request(
+        &args.graph,
+        args.run.set.clone(),
+        &args.scene,
+        &args.run.query,
+        &out,
+        args.run.timeout,
+    );
     let log = out.join("log.txt");
     let out = execute(&req).map_err(|e| Exit {
         code: e.code,

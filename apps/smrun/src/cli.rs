@@ -5,7 +5,9 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::args::{CheckArgs, CleanArgs, LogArgs, RealArgs, ReplayArgs, RunArgs, TransportArgs};
+use crate::args::{
+    CheckArgs, CleanArgs, LogArgs, RealArgs, ReplayArgs, RunArgs, ScaleArgs, TransportArgs,
+};
 use crate::Exit;
 
 /// SpatialMind: spatial cognition for small on-device VLMs, as a graph of processes.
@@ -67,6 +69,9 @@ pub enum BenchCommand {
     /// A graph on a real walk (scene directory with gt/poses.json), scored against its
     /// ground-truth poses and reference objects.
     Real(RealArgs),
+    /// A graph on the first N frames of one long rendered walk, for each N: wall time,
+    /// shared memory and peak RSS as the walk grows.
+    Scale(ScaleArgs),
 }
 
 #[derive(Debug, Args)]
@@ -269,8 +274,12 @@ pub fn bench(cmd: BenchCommand) -> Result<(), Exit> {
             Ok(())
         }
         BenchCommand::Real(a) => {
-            let _ = a.json;
+            let _ = a.run.json;
             crate::bench_real::bench_real(&a)
+        }
+        BenchCommand::Scale(a) => {
+            let _ = a.run.json;
+            crate::bench_scale::bench_scale(&a)
         }
         BenchCommand::Align(a) => {
             let _ = a.json;

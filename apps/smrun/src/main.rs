@@ -3,6 +3,7 @@
 
 mod args;
 mod bench_real;
+mod bench_scale;
 mod clean;
 mod cli;
 mod eval;

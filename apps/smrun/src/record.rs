@@ -187,16 +187,20 @@ fn apply_replay(
 ) -> Result<Vec<NodeConfig>, Exit> {
     let plan = sm_record::plan_replay(configs, graph_path, &replay.recording, &replay.nodes)
         .map_err(|e| Exit::usage(e.to_string()))?;
+    sm_record::extract_answers(&replay.recording, &plan.answers)
+        .map_err(|e| Exit::usage(e.to_string()))?;
     if !quiet {
         for w in &plan.warnings {
             eprintln!("smrun: {w}");
         }
+        let running: BTreeSet<&str> = plan.configs.iter().map(|c| c.id.as_str()).collect();
         eprintln!(
             "smrun: replaying {} from {}",
             replay
                 .nodes
                 .iter()
                 .map(String::as_str)
+                .filter(|id| !running.contains(id))
                 .collect::<Vec<_>>()
                 .join(", "),
             replay.recording.path.display()

@@ -15,6 +15,7 @@ pub fn registry() -> Registry {
     r.extend(sm_filter::stage::DESCRIPTORS);
     r.extend(sm_sampler::stage::DESCRIPTORS);
     r.extend(&[sm_census::DESCRIPTOR]);
+    r.extend(sm_match::DESCRIPTORS);
     r.extend(sm_align::stage::DESCRIPTORS);
     r
 }

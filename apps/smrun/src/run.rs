@@ -141,6 +141,33 @@ pub struct RunRequest {
     pub replay: Option<crate::record::ReplayRequest>,
 }
 
+/// The run a bench asks for: `graph` on `input` asked `query`, quiet (node output to
+/// `OUT/log.txt`), nothing recorded.
+pub fn bench_request(
+    graph: &Path,
+    set: Vec<String>,
+    input: &Path,
+    query: &str,
+    out: &Path,
+    timeout: Option<u64>,
+) -> RunRequest {
+    RunRequest {
+        graph: graph.to_path_buf(),
+        set,
+        input: Some(input.to_path_buf()),
+        query: Some(QuerySpec {
+            text: query.to_string(),
+            ..Default::default()
+        }),
+        out: Some(out.to_path_buf()),
+        timeout: timeout.map(Duration::from_secs),
+        stall_timeout: None,
+        quiet: true,
+        record: None,
+        replay: None,
+    }
+}
+
 pub fn run(args: &RunArgs) -> Result<(), Exit> {
     let out_dir = execute(&request(args))?;
     print_answer(&out_dir);

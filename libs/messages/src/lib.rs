@@ -324,3 +324,52 @@ pub struct DetectResponse {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
 }
+
+/// Request meta of the matcher service (`MatchService`, docs/PIPELINE.md): the pixel
+/// matches between video frames `a` and `b`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MatchRequest {
+    pub a: u64,
+    pub b: u64,
+}
+
+/// Response meta of the matcher service. The blob holds `matches` records of five `f32`
+/// ([`MATCH_RECORD`]): pixel x, y in `a`, pixel x, y in `b`, score. `error` is set (and the
+/// blob empty) when the request could not be served; the matcher stage fails right after
+/// answering.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MatchResponse {
+    pub a: u64,
+    pub b: u64,
+    pub matches: usize,
+    /// The matcher's stage kind (`match.xfeat`), for provenance.
+    pub matcher: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// `f32` values per match in a [`MatchResponse`] blob.
+pub const MATCH_RECORD: usize = 5;
+
+/// One pixel correspondence: pixel in frame a, pixel in frame b, matcher score.
+pub type PixelMatch = ([f32; 2], [f32; 2], f32);
+
+/// Pixel matches `(pixel in a, pixel in b, score)` as a [`MatchResponse`] blob's values.
+pub fn match_values(matches: &[PixelMatch]) -> Vec<f32> {
+    matches
+        .iter()
+        .flat_map(|(p, q, s)| [p[0], p[1], q[0], q[1], *s])
+        .collect()
+}
+
+/// The pixel matches of a [`MatchResponse`] blob; `None` when its length is not
+/// `matches` records.
+pub fn matches_from_values(values: &[f32], matches: usize) -> Option<Vec<PixelMatch>> {
+    (values.len() == matches * MATCH_RECORD).then(|| {
+        values
+            .chunks_exact(MATCH_RECORD)
+            .map(|v| ([v[0], v[1]], [v[2], v[3]], v[4]))
+            .collect()
+    })
+}

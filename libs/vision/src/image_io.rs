@@ -26,6 +26,19 @@ impl RgbImage {
         Ok(RgbImage { width, height, rgb })
     }
 
+    /// A copy of the pixels of a `Frame` message (its header and binary part), checked:
+    /// RGB8, and as many bytes as the header says.
+    pub fn from_frame(frame: &sm_messages::Frame, pixels: &[u8]) -> Result<RgbImage> {
+        if frame.format != sm_messages::PixelFormat::Rgb8 {
+            return Err(input(format!(
+                "frame {} is {:?}, not Rgb8",
+                frame.index, frame.format
+            )));
+        }
+        RgbImage::new(frame.width, frame.height, pixels.to_vec())
+            .map_err(|e| input(format!("pixels of frame {}: {e}", frame.index)))
+    }
+
     pub fn view(&self) -> ImageRef<'_> {
         ImageRef {
             rgb: &self.rgb,

@@ -62,6 +62,13 @@ pub struct OutputWire {
     /// Number of consumers wired to this output (subscribers or clients); a publisher waits
     /// for this many before its first send so that nothing is lost at start-up.
     pub consumers: u32,
+    /// Servers only: publish every exchange on `<service>/tap` for the recorder.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub tap: bool,
+    /// Servers only: recorded exchanges (a file of `sm_runtime::answers`) answered again
+    /// without the stage; requests not among them reach the stage.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub answers: Option<std::path::PathBuf>,
 }
 
 impl NodeConfig {

@@ -212,6 +212,8 @@ pub fn node_configs(
                             .get(&(n.id.as_str(), p.name))
                             .copied()
                             .unwrap_or(0),
+                        tap: false,
+                        answers: None,
                     },
                 )
             })

@@ -19,5 +19,5 @@ pub use plan::{
     add_recorder, downstream_of, plan_replay, run_info, upstream_of, RecorderParams, ReplayPlan,
     ReplayerParams, BINARY, RECORDER_ID, RECORDER_KIND, REPLAYER_ID, REPLAYER_KIND,
 };
-pub use read::{for_each_message, ChannelInfo, ReadMessage, Recording};
+pub use read::{extract_answers, for_each_message, ChannelInfo, ReadMessage, Recording};
 pub use write::{ChannelSpec, Compression, RecordedMessage, RecordingWriter};

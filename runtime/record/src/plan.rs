@@ -4,10 +4,14 @@
 //! - Recording adds one hidden node, [`RECORDER_ID`], that subscribes to every stream
 //!   output as one more consumer (so each output's consumer count grows by one and a
 //!   frame-store frame reaches it once, however many stages read it).
+//!   A server's exchanges (request and response) reach it on the server's tap
+//!   (`sm_runtime::answers`).
 //! - Replaying removes the replayed nodes and adds one hidden node, [`REPLAYER_ID`], that
 //!   publishes their recorded outputs on the same services; the live producers that fed the
-//!   replayed nodes lose those consumers. Everything is checked against the recording
-//!   before any process starts.
+//!   replayed nodes lose those consumers. A replayed node that serves requests to a live
+//!   node runs after all, and answers the requests its recording holds from the recording
+//!   ([`ReplayPlan::answers`]), so that only new requests cost it work. Everything is
+//!   checked against the recording before any process starts.
 //!
 //! The hidden ids start with `_`, which a graph's node id cannot.
 
@@ -115,8 +119,14 @@ pub fn add_recorder(
     let mut inputs = BTreeMap::new();
     for c in configs.iter_mut() {
         let id = c.id.clone();
-        for (port, wire) in c.outputs.iter_mut().filter(|(_, w)| !w.service_port) {
-            wire.consumers += 1;
+        for (port, wire) in c.outputs.iter_mut() {
+            let service = if wire.service_port {
+                wire.tap = true;
+                sm_runtime::answers::tap_service(&wire.service)
+            } else {
+                wire.consumers += 1;
+                wire.service.clone()
+            };
             let topic = if port.contains('/') {
                 port.clone()
             } else {
@@ -129,7 +139,7 @@ pub fn add_recorder(
             inputs.insert(
                 topic,
                 InputWire {
-                    service: wire.service.clone(),
+                    service,
                     ty: wire.ty.clone(),
                     service_port: false,
                     from_node,
@@ -162,6 +172,93 @@ pub struct ReplayPlan {
     pub configs: Vec<NodeConfig>,
     /// Things the user should know that do not stop the replay.
     pub warnings: Vec<String>,
+    /// The recorded exchanges to write before the run starts: `(topic, file)`, the file
+    /// named by the serving node's output wire (`OutputWire::answers`).
+    pub answers: Vec<(String, PathBuf)>,
+}
+
+/// The service outputs of `c` that a node of `live` calls, with the first caller.
+fn served_to_live(c: &NodeConfig, live: &[NodeConfig]) -> Vec<(String, String)> {
+    c.outputs
+        .iter()
+        .filter(|(_, w)| w.service_port)
+        .filter_map(|(port, _)| {
+            live.iter()
+                .find(|l| {
+                    l.inputs
+                        .values()
+                        .any(|w| w.from_node == c.id && &w.from_port == port)
+                })
+                .map(|l| (port.clone(), l.id.clone()))
+        })
+        .collect()
+}
+
+/// Why the recording cannot answer `c`'s requests (`None`: it can).
+fn stale_answers(c: &NodeConfig, recording: &Recording) -> Option<String> {
+    let Some(recorded) = recording.run.nodes.get(&c.id) else {
+        return Some(String::from("the recording has no such node"));
+    };
+    if recorded.kind != c.kind {
+        return Some(format!("it was recorded as {}", recorded.kind));
+    }
+    if recorded.inputs != wiring(c) {
+        return Some(String::from("its wiring changed"));
+    }
+    let changed = changed_params(&recorded.params, &c.params);
+    (!changed.is_empty()).then(|| format!("its parameters changed ({})", changed.join(", ")))
+}
+
+/// Moves every node of `replay` that serves a live node into `live` (repeatedly: a moved
+/// node may call another server), pointing its served outputs at the recorded exchanges
+/// where the recording still answers for it.
+fn run_servers_live(
+    replay: &mut Vec<NodeConfig>,
+    live: &mut Vec<NodeConfig>,
+    recording: &Recording,
+    warnings: &mut Vec<String>,
+) -> Vec<(String, PathBuf)> {
+    let file = recording.path.display().to_string();
+    let mut answers = Vec::new();
+    while let Some(at) = replay
+        .iter()
+        .position(|c| !served_to_live(c, live).is_empty())
+    {
+        let mut c = replay.remove(at);
+        let stale = stale_answers(&c, recording);
+        for (port, caller) in served_to_live(&c, live) {
+            let t = topic(&c.id, &port);
+            let head = format!(
+                "node \"{}\" serves {t} to node \"{caller}\", which runs live, so it runs too",
+                c.id
+            );
+            let channel = recording.channels.get(&t);
+            match (&stale, channel) {
+                (Some(why), _) => warnings.push(format!(
+                    "{head}, and computes every request: {why} since {file}"
+                )),
+                (None, None) => warnings.push(format!(
+                    "{head}, and computes every request: {file} holds no exchanges of {t}"
+                )),
+                (None, Some(ch)) => {
+                    let path = c
+                        .out_dir
+                        .join("replay")
+                        .join(format!("{}.{port}.answers", c.id));
+                    warnings.push(format!(
+                        "{head}: it answers the {} requests recorded in {file} from there and computes only new ones",
+                        ch.stats.messages
+                    ));
+                    if let Some(w) = c.outputs.get_mut(&port) {
+                        w.answers = Some(path.clone());
+                    }
+                    answers.push((t, path));
+                }
+            }
+        }
+        live.push(c);
+    }
+    answers
 }
 
 /// Replaces the nodes in `replayed` by the recording's messages. `graph_path` names the
@@ -182,13 +279,20 @@ pub fn plan_replay(
             "{file}: the recorded run was stopped before its streams ended; a replay needs a complete recording (`smrun log {file}` lists what it holds)"
         ));
     }
-    let (replay, mut live): (Vec<NodeConfig>, Vec<NodeConfig>) =
+    let order: BTreeMap<String, usize> = configs
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.id.clone(), i))
+        .collect();
+    let (mut replay, mut live): (Vec<NodeConfig>, Vec<NodeConfig>) =
         configs.into_iter().partition(|c| replayed.contains(&c.id));
     if live.is_empty() {
         problems.push(format!(
             "every node of graph {graph} is replayed from {file}: nothing would run"
         ));
     }
+    let answers = run_servers_live(&mut replay, &mut live, recording, &mut warnings);
+    live.sort_by_key(|c| order.get(&c.id).copied());
     // Who reads each output among the live nodes (streams and services alike).
     let mut readers: BTreeMap<(String, String), Vec<String>> = BTreeMap::new();
     for c in &live {
@@ -253,10 +357,7 @@ pub fn plan_replay(
             let t = topic(&c.id, port);
             let reader = readers.first().map(String::as_str).unwrap_or_default();
             if wire.service_port {
-                problems.push(format!(
-                    "{file}: node \"{}\" serves {t} to node \"{reader}\", which runs live, and request/response traffic is not recorded: replay \"{reader}\" too",
-                    c.id
-                ));
+                // Unreachable: `run_servers_live` moved every such node to the live ones.
                 continue;
             }
             let Some(channel) = recording.channels.get(&t) else {
@@ -280,6 +381,8 @@ pub fn plan_replay(
                     ty: wire.ty.clone(),
                     service_port: false,
                     consumers: u32::try_from(readers.len()).unwrap_or(u32::MAX),
+                    tap: false,
+                    answers: None,
                 },
             );
             sizes.insert(t, channel.stats);
@@ -319,6 +422,7 @@ pub fn plan_replay(
     Ok(ReplayPlan {
         configs: live,
         warnings,
+        answers,
     })
 }
 
@@ -441,6 +545,8 @@ mod tests {
                             ty: "Frame".into(),
                             service_port: *service,
                             consumers: 0,
+                            tap: false,
+                            answers: None,
                         },
                     )
                 })
@@ -511,6 +617,8 @@ mod tests {
                 ty: "Bytes".into(),
                 service_port: true,
                 consumers: 1,
+                tap: false,
+                answers: None,
             },
         );
         let params = RecorderParams {
@@ -523,12 +631,16 @@ mod tests {
         assert_eq!(configs[1].outputs["out"].consumers, 3);
         assert_eq!(
             configs[1].outputs["score"].consumers, 1,
-            "services are not recorded"
+            "a service's exchanges come on its tap, not on the service"
         );
+        assert!(configs[1].outputs["score"].tap);
+        assert!(!configs[1].outputs["out"].tap);
         assert_eq!(
             rec.inputs.keys().collect::<Vec<_>>(),
-            ["relay/out", "source/frames"]
+            ["relay/out", "relay/score", "source/frames"]
         );
+        assert_eq!(rec.inputs["relay/score"].service, "sm/r/relay/score/tap");
+        assert!(!rec.inputs["relay/score"].service_port);
         assert_eq!(rec.inputs["relay/out"].from_node, "relay");
         assert_eq!(rec.inputs["relay/out"].service, "sm/r/relay/out");
         assert_eq!(rec.id, RECORDER_ID);
@@ -617,8 +729,8 @@ mod tests {
         );
     }
 
-    #[test]
-    fn a_service_a_live_node_calls_cannot_be_replayed() {
+    /// The graph with a service `relay/score` that `tap` calls.
+    fn served_graph() -> Vec<NodeConfig> {
         let mut configs = graph();
         configs[1].outputs.insert(
             "score".into(),
@@ -627,6 +739,8 @@ mod tests {
                 ty: "Frame".into(),
                 service_port: true,
                 consumers: 1,
+                tap: false,
+                answers: None,
             },
         );
         configs[3].inputs.insert(
@@ -639,17 +753,66 @@ mod tests {
                 from_port: "score".into(),
             },
         );
-        let recording = recording_of(&configs);
-        let e = plan_replay(
-            configs,
+        configs
+    }
+
+    #[test]
+    fn a_server_a_live_node_calls_runs_and_answers_from_the_recording() {
+        let recording = recording_of(&served_graph());
+        let replayed = BTreeSet::from(["source".to_string(), "relay".to_string()]);
+        let plan = plan_replay(
+            served_graph(),
             Path::new("pipe.toml"),
             &recording,
-            &BTreeSet::from(["relay".to_string()]),
+            &replayed,
         )
-        .unwrap_err();
+        .unwrap();
+        let ids: Vec<&str> = plan.configs.iter().map(|c| c.id.as_str()).collect();
+        assert_eq!(ids, ["relay", "sink", "tap", REPLAYER_ID], "graph order");
+        let relay = &plan.configs[0];
+        let file = PathBuf::from("/out/replay/relay.score.answers");
+        assert_eq!(relay.outputs["score"].answers.as_ref(), Some(&file));
+        assert_eq!(relay.outputs["out"].consumers, 2);
+        assert_eq!(plan.answers, [("relay/score".to_string(), file)]);
+        // The relay runs, so the replayer publishes what it reads, and not its output.
+        let replayer = &plan.configs[3];
         assert_eq!(
-            e.problems,
-            ["run.mcap: node \"relay\" serves relay/score to node \"tap\", which runs live, and request/response traffic is not recorded: replay \"tap\" too"]
+            replayer.outputs.keys().collect::<Vec<_>>(),
+            ["source/frames"]
+        );
+        assert_eq!(
+            plan.warnings,
+            ["node \"relay\" serves relay/score to node \"tap\", which runs live, so it runs too: it answers the 3 requests recorded in run.mcap from there and computes only new ones"]
+        );
+    }
+
+    #[test]
+    fn a_changed_server_computes_every_request() {
+        let recording = recording_of(&served_graph());
+        let mut changed = served_graph();
+        changed[1].params = serde_json::json!({"n": 2});
+        let replayed = BTreeSet::from(["relay".to_string()]);
+        let plan = plan_replay(changed, Path::new("pipe.toml"), &recording, &replayed).unwrap();
+        assert!(plan.answers.is_empty());
+        assert_eq!(plan.configs[1].id, "relay");
+        assert_eq!(plan.configs[1].outputs["score"].answers, None);
+        assert_eq!(
+            plan.warnings,
+            ["node \"relay\" serves relay/score to node \"tap\", which runs live, so it runs too, and computes every request: its parameters changed (n: 1 -> 2) since run.mcap"]
+        );
+        let mut recording = recording_of(&served_graph());
+        recording.channels.remove("relay/score");
+        let plan = plan_replay(
+            served_graph(),
+            Path::new("pipe.toml"),
+            &recording,
+            &replayed,
+        )
+        .unwrap();
+        assert!(plan.answers.is_empty());
+        assert_eq!(
+            plan.warnings,
+            ["node \"relay\" serves relay/score to node \"tap\", which runs live, so it runs too, and computes every request: run.mcap holds no exchanges of relay/score"]
         );
     }
 

@@ -374,6 +374,52 @@ fn scan_complete_messages(path: &Path) -> Result<(u64, Option<String>), RecordEr
     }
 }
 
+/// Writes the exchanges recorded on each `(topic, file)` to its file (for
+/// `OutputWire::answers`), in one pass over the recording.
+pub fn extract_answers(
+    recording: &Recording,
+    files: &[(String, PathBuf)],
+) -> Result<(), RecordError> {
+    if files.is_empty() {
+        return Ok(());
+    }
+    // Each message's meta and blob.
+    type Encoded = (Vec<u8>, Vec<u8>);
+    let mut by_topic: HashMap<&str, Vec<Encoded>> = files
+        .iter()
+        .map(|(t, _)| (t.as_str(), Vec::new()))
+        .collect();
+    recording.for_each_message(|m: ReadMessage<'_>| -> Result<(), RecordError> {
+        if let Some(v) = by_topic.get_mut(m.topic) {
+            v.push((m.envelope.meta.to_vec(), m.envelope.blob.to_vec()));
+        }
+        Ok(())
+    })?;
+    for (topic, path) in files {
+        let io = |source| RecordError::Io {
+            path: path.clone(),
+            source,
+        };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let messages = by_topic
+            .get(topic.as_str())
+            .map(Vec::as_slice)
+            .unwrap_or_default();
+        sm_runtime::answers::write_exchanges(
+            path,
+            messages.iter().map(|(m, b)| (m.as_slice(), b.as_slice())),
+        )
+        .map_err(|e| RecordError::Corrupt {
+            path: recording.path.clone(),
+            channel: Some(topic.clone()),
+            detail: format!("writing its exchanges to {}: {e}", path.display()),
+        })?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -88,6 +88,29 @@ impl Events {
         }
     }
 
+    /// The next event already waiting, without blocking; `None` when nothing is queued
+    /// now (for a stage that also serves requests: it takes what its inputs queued
+    /// between two requests, so that their producers never block on a full queue).
+    pub fn try_recv(&mut self) -> Result<Option<Event>, TransportError> {
+        if let Some(port) = self.take_ended() {
+            return Ok(Some(Event::InputEnded { port }));
+        }
+        let mut got = None;
+        for (name, p) in &mut self.ports {
+            if let Some(port) = p.as_mut() {
+                if let Some(message) = port.try_recv()? {
+                    got = Some(Event::Input {
+                        port: name,
+                        message,
+                    });
+                    break;
+                }
+            }
+        }
+        self.drop_ended();
+        Ok(got.or_else(|| self.take_ended().map(|port| Event::InputEnded { port })))
+    }
+
     /// True while `port` may still deliver messages.
     pub fn is_open(&self, port: &str) -> bool {
         self.ports
@@ -137,6 +160,16 @@ impl Held {
         let key = m.key();
         self.messages.insert(key, m);
         key
+    }
+
+    /// Keeps frame-store frame `m`; true once the store is complete by the frames' own
+    /// count (`Frame::total`): a source may end its store only after its readers let go,
+    /// so a reader that needs the whole store closes the input then
+    /// ([`Events::close`]) rather than waiting for the end.
+    pub fn insert_frame(&mut self, m: Received) -> bool {
+        let total = m.meta::<sm_messages::Frame>().ok().and_then(|f| f.total);
+        self.insert(m);
+        total.is_some_and(|t| self.count() as u64 >= t)
     }
 
     pub fn get(&self, index: u64) -> Option<&Received> {

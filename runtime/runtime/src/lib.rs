@@ -1,6 +1,7 @@
 //! sm-runtime: moves SpatialMind messages between stage processes over iceoryx2 shared
 //! memory and hosts stages (`Stage` + `stage_main`). Stage authors never touch iceoryx2.
 
+pub mod answers;
 pub mod bench;
 pub mod error;
 pub mod events;
@@ -26,7 +27,7 @@ pub mod stage;
 
 pub use frame_store::{FrameStoreReader, FrameStoreWriter};
 pub use params::{decode_params, ParamsError};
-pub use reqres::{ClientPort, Request, Response, ServerPort};
+pub use reqres::{ClientPort, Request, Response, ServerExtras, ServerPort};
 pub use stage::{
     entry, init_tracing, read_node_config, stage_main, PortOptions, Stage, StageContext, StageEntry,
 };

@@ -20,9 +20,10 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::request_response::PortFactory as RrFactory;
 use serde::Serialize;
 
+use crate::answers::{encode_exchange, tap_service, RecordedAnswers};
 use crate::error::TransportError;
 use crate::iox::{connect_timeout, service_name, Transport};
-use crate::pubsub::{uninit_as_bytes, OutputOptions, WAIT_SLICE};
+use crate::pubsub::{uninit_as_bytes, OutputOptions, OutputPort, WAIT_SLICE};
 use crate::signal::stop_requested;
 use crate::stats::{Meter, PortStats};
 use crate::wire::{monotonic_ns, Layout, MsgHeader};
@@ -55,6 +56,21 @@ pub struct ServerPort {
     seen_clients: bool,
     stats: Rc<RefCell<PortStats>>,
     meter: Meter,
+    /// Every exchange, for the recorder (`OutputWire::tap`).
+    tap: Option<Rc<RefCell<OutputPort>>>,
+    /// Recorded exchanges answered again without the stage (`OutputWire::answers`).
+    answers: Option<RecordedAnswers>,
+    /// Requests answered from `answers`.
+    replayed: usize,
+}
+
+/// What a server does besides serving (from its output wire).
+#[derive(Debug, Default)]
+pub struct ServerExtras<'a> {
+    /// Publish every exchange on the tap service.
+    pub tap: bool,
+    /// Answer the recorded requests in this file again.
+    pub answers: Option<&'a std::path::Path>,
 }
 
 impl std::fmt::Debug for ServerPort {
@@ -76,7 +92,29 @@ impl ServerPort {
         service: &str,
         clients: usize,
         options: OutputOptions,
+        extras: ServerExtras<'_>,
     ) -> Result<Self, TransportError> {
+        let answers = extras.answers.map(RecordedAnswers::load).transpose()?;
+        if let (Some(a), Some(path)) = (&answers, extras.answers) {
+            tracing::info!(
+                "{port}: {} recorded exchanges from {}",
+                a.len(),
+                path.display()
+            );
+        }
+        let tap = if extras.tap {
+            let tap = OutputPort::create(
+                transport,
+                meter,
+                &format!("{port}/tap"),
+                &tap_service(service),
+                1,
+                OutputOptions::default(),
+            )?;
+            Some(Rc::new(RefCell::new(tap)))
+        } else {
+            None
+        };
         let slots = clients.max(1);
         let factory = transport
             .node()
@@ -123,16 +161,39 @@ impl ServerPort {
             seen_clients: false,
             stats: meter.register(port, "server", service),
             meter: meter.clone(),
+            tap,
+            answers,
+            replayed: 0,
         })
+    }
+
+    /// Requests answered from the recorded exchanges so far.
+    pub fn replayed(&self) -> usize {
+        self.replayed
     }
 
     pub fn name(&self) -> &str {
         &self.port
     }
 
-    /// Blocks until the next request; `None` once every client has disconnected (or no
-    /// client is wired).
+    /// Blocks until the next request that the recorded exchanges do not answer; `None` once
+    /// every client has disconnected (or no client is wired).
     pub fn recv(&mut self) -> Result<Option<Request>, TransportError> {
+        while let Some(request) = self.recv_any()? {
+            let Some(answers) = &self.answers else {
+                return Ok(Some(request));
+            };
+            let Some((meta, blob)) = answers.get(request.meta_bytes(), request.blob()) else {
+                return Ok(Some(request));
+            };
+            request.respond_encoded(meta, blob)?;
+            self.replayed += 1;
+            self.stats.borrow_mut().replayed = Some(self.replayed as u64);
+        }
+        Ok(None)
+    }
+
+    fn recv_any(&mut self) -> Result<Option<Request>, TransportError> {
         let _timer = self.meter.transport();
         if self.clients == 0 {
             return Ok(None);
@@ -155,6 +216,7 @@ impl ServerPort {
                     layout,
                     notifier: self.notifier.clone(),
                     service: self.service.clone(),
+                    tap: self.tap.clone(),
                 }));
             }
             let connected = self.factory.dynamic_config().number_of_clients();
@@ -201,6 +263,7 @@ pub struct Request {
     layout: Layout,
     notifier: Rc<Notifier<Ipc>>,
     service: String,
+    tap: Option<Rc<RefCell<OutputPort>>>,
 }
 
 impl std::fmt::Debug for Request {
@@ -228,6 +291,20 @@ impl Request {
         fill: F,
     ) -> Result<(), TransportError> {
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
+        self.respond_raw(&meta, blob_len, fill)
+    }
+
+    /// Answers with meta bytes and a blob exactly as given (a recorded answer).
+    pub fn respond_encoded(self, meta: &[u8], blob: &[u8]) -> Result<(), TransportError> {
+        self.respond_raw(meta, blob.len(), |b| b.copy_from_slice(blob))
+    }
+
+    fn respond_raw<F: FnOnce(&mut [u8])>(
+        self,
+        meta: &[u8],
+        blob_len: usize,
+        fill: F,
+    ) -> Result<(), TransportError> {
         let mut response = self
             .active
             .loan_slice_uninit(Layout::loan_len(meta.len(), blob_len))
@@ -247,10 +324,20 @@ impl Request {
             layout.write_to(header);
         }
         let payload = uninit_as_bytes(response.payload_mut());
-        payload[..layout.meta_len].copy_from_slice(&meta);
+        payload[..layout.meta_len].copy_from_slice(meta);
         payload[layout.meta_len..layout.blob_offset].fill(0);
         fill(&mut payload[layout.blob_offset..layout.total()]);
         payload[layout.total()..].fill(0);
+        if let Some(tap) = &self.tap {
+            let (m, b) = encode_exchange(
+                self.meta_bytes(),
+                self.blob(),
+                meta,
+                &payload[layout.blob_offset..layout.total()],
+            )?;
+            tap.borrow_mut()
+                .send_encoded(self.active.user_header().seq, &m, &b)?;
+        }
         response.user_header_mut().sent_at_ns = monotonic_ns();
         // SAFETY: meta, padding and blob were all written above.
         let response = unsafe { response.assume_init() };

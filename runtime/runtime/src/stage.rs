@@ -114,6 +114,10 @@ impl StageContext {
                     &wire.service,
                     consumers,
                     options.get(port),
+                    crate::reqres::ServerExtras {
+                        tap: wire.tap,
+                        answers: wire.answers.as_deref(),
+                    },
                 )?))
             } else {
                 OutSlot::Stream(Box::new(OutputPort::create(

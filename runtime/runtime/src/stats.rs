@@ -34,6 +34,9 @@ pub struct PortStats {
     pub shm_bytes: Option<u64>,
     /// Most samples held at once (frame store readers).
     pub peak_held: Option<u64>,
+    /// Servers only: requests answered from a recording's exchanges, not by the stage.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replayed: Option<u64>,
 }
 
 /// What a node writes at exit.

@@ -67,6 +67,8 @@ impl Run {
                         ty: "Frame".into(),
                         service_port: *svc,
                         consumers: *consumers,
+                        tap: false,
+                        answers: None,
                     },
                 )
             })

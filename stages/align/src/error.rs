@@ -122,3 +122,9 @@ pub enum AlignError {
     #[error("model: {0}")]
     Model(String),
 }
+
+impl From<sm_vision::VisionError> for AlignError {
+    fn from(e: sm_vision::VisionError) -> Self {
+        AlignError::Model(e.to_string())
+    }
+}

@@ -8,7 +8,7 @@ use sm_messages::CameraIntrinsics;
 use crate::camera::DepthView;
 
 /// One pixel correspondence: pixel in frame a, pixel in frame b, matcher score.
-pub type PixelMatch = ([f32; 2], [f32; 2], f32);
+pub use sm_vision::matching::PixelMatch;
 
 /// What alignment needs from one key frame.
 #[derive(Debug, Clone, Copy)]

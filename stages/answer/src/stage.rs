@@ -7,7 +7,7 @@ use serde::Deserialize;
 use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
 use sm_memory::Memory;
 use sm_messages::Query;
-use sm_runtime::{Stage, StageContext};
+use sm_runtime::{Event, Stage, StageContext};
 
 use crate::openai::{OpenAiAnswerer, OpenAiConfig};
 use crate::{Answerer, Ask, GeometricAnswerer};
@@ -95,23 +95,36 @@ pub struct OpenAiParams {
 /// Reads the query and the last memory, answers, publishes and writes `answer.json`.
 /// Public so that answerers in other crates (`vlm.llama`) run the same loop.
 pub fn answer_graph(ctx: &mut StageContext, answerer: &dyn Answerer) -> anyhow::Result<()> {
-    let mut query_in = ctx.input("query")?;
-    let mut memory_in = ctx.input("memory")?;
-    let mut image_in = ctx.optional_input("image")?;
     let mut out = ctx.output("answer")?;
+    // The last question and the last memory; the image (the BEV prompt) is what the
+    // memory says, drawn: it is taken so that its producer never waits, not used here.
+    let mut events = ctx.events(&["query", "memory", "image"])?;
     let mut query: Option<Query> = None;
-    while let Some(m) = query_in.recv()? {
-        query = Some(m.meta()?);
-    }
-    let query = query.context("no question arrived on input `query`")?;
     let mut memory: Option<Memory> = None;
-    while let Some(m) = memory_in.recv()? {
-        memory = Some(m.meta()?);
+    while let Some(event) = events.recv()? {
+        match event {
+            Event::Input {
+                port: "query",
+                message,
+            } => query = Some(message.meta()?),
+            Event::Input {
+                port: "memory",
+                message,
+            } => memory = Some(message.meta()?),
+            // Said as soon as it is known: the producer's failure is the reason, and the
+            // graph is stopped soon after it.
+            Event::InputEnded { port: "query" } if query.is_none() => {
+                anyhow::bail!("no question arrived on input `query`")
+            }
+            Event::InputEnded { port: "memory" } if memory.is_none() => {
+                anyhow::bail!("no memory arrived on input `memory`")
+            }
+            Event::Input { .. } | Event::InputEnded { .. } => {}
+        }
     }
+    drop(events);
+    let query = query.context("no question arrived on input `query`")?;
     let memory = memory.context("no memory arrived on input `memory`")?;
-    if let Some(img) = image_in.as_mut() {
-        while img.recv()?.is_some() {}
-    }
     let ask = Ask {
         question: query.text.clone(),
         options: query.options.clone(),

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
 use sm_messages::{Detections, Frame, Grounding, Query};
 use sm_openai::{ChatClient, ChatConfig};
-use sm_runtime::{ClientPort, FrameStoreReader, Stage, StageContext};
+use sm_runtime::{ClientPort, Event, Held, Stage, StageContext};
 
 use crate::{
     read_labels, sample_positions, vlm_grounding, vlm_prompt, LabelMapper, LabelMatch,
@@ -134,27 +134,46 @@ fn vocabulary(detector: Option<&mut ClientPort>) -> anyhow::Result<(Vec<String>,
     Ok((labels, info))
 }
 
-/// The last question of the `query` input.
-fn read_query(ctx: &mut StageContext) -> anyhow::Result<Query> {
-    let mut input = ctx.input("query")?;
-    let mut query = None;
-    while let Some(m) = input.recv()? {
-        query = Some(m.meta::<Query>().context("bad Query message")?);
-    }
-    query.context("no question arrived on input `query`")
+/// What grounding reads: the question, and the frames' indices.
+struct Inputs {
+    query: Query,
+    /// Every frame index of the store, in arrival order.
+    indices: Vec<u64>,
+    /// The frames themselves when asked to hold them (else each is let go of at once: a
+    /// frame-store reader that keeps frames it does not need holds the producer up).
+    held: Held,
 }
 
-/// Every frame index of the stream, in order; frames are released as they arrive unless
-/// `hold` (then the caller releases them).
-fn frame_indices(frames: &mut FrameStoreReader, hold: bool) -> anyhow::Result<Vec<u64>> {
+/// Reads `frames` (when wired) and `query` together until both ended.
+fn read_inputs(ctx: &mut StageContext, hold: bool) -> anyhow::Result<Inputs> {
+    let mut events = ctx.events(&["frames", "query"])?;
+    let mut query = None;
     let mut indices = Vec::new();
-    while let Some(i) = frames.next_index()? {
-        indices.push(i);
-        if !hold {
-            frames.release(i);
+    let mut held = Held::default();
+    while let Some(event) = events.recv()? {
+        match event {
+            Event::Input {
+                port: "query",
+                message,
+            } => query = Some(message.meta::<Query>().context("bad Query message")?),
+            Event::Input { message, .. } => {
+                let frame: Frame = message.meta().context("bad Frame header")?;
+                indices.push(frame.index);
+                if hold {
+                    held.insert(message);
+                }
+            }
+            Event::InputEnded { port: "query" } if query.is_none() => {
+                anyhow::bail!("no question arrived on input `query`")
+            }
+            Event::InputEnded { .. } => {}
         }
     }
-    Ok(indices)
+    Ok(Inputs {
+        query: query.context("no question arrived on input `query`")?,
+        indices,
+        held,
+    })
 }
 
 /// `n` frame indices drawn at random (seeded) from `indices`.
@@ -276,15 +295,7 @@ impl Stage for Lexical {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let start = Instant::now();
-        // The frames first: a frame store consumer that stops reading holds the producer
-        // (and, through it, the detector) up.
-        let indices = if ctx.has_input("frames") {
-            let mut frames = ctx.frame_store_reader("frames")?;
-            frame_indices(&mut frames, false)?
-        } else {
-            Vec::new()
-        };
-        let query = read_query(ctx)?;
+        let Inputs { query, indices, .. } = read_inputs(ctx, false)?;
         let mut detector = if ctx.has_input("detector") {
             Some(ctx.client("detector")?)
         } else {
@@ -382,24 +393,22 @@ impl Stage for Vlm {
         let start = Instant::now();
         let mut png = None;
         let mut sampled_indices = Vec::new();
-        if ctx.has_input("frames") {
-            let mut frames = ctx.frame_store_reader("frames")?;
-            let indices = frame_indices(&mut frames, self.send_frame)?;
-            if self.send_frame {
-                sampled_indices = sample_indices(&indices, 1, self.seed);
-                if let Some(&i) = sampled_indices.first() {
-                    if let Some(m) = frames.get(i)? {
-                        let meta: Frame = m.meta().context("bad Frame header")?;
-                        png = Some(
-                            encode_png(meta.width, meta.height, m.blob())
-                                .with_context(|| format!("encoding frame {i}"))?,
-                        );
-                    }
-                }
-                frames.release_before(u64::MAX);
+        let Inputs {
+            query,
+            indices,
+            held,
+        } = read_inputs(ctx, self.send_frame)?;
+        if self.send_frame {
+            sampled_indices = sample_indices(&indices, 1, self.seed);
+            if let Some(m) = sampled_indices.first().and_then(|&i| held.get(i)) {
+                let meta: Frame = m.meta().context("bad Frame header")?;
+                png = Some(
+                    encode_png(meta.width, meta.height, m.blob())
+                        .with_context(|| format!("encoding frame {}", meta.index))?,
+                );
             }
         }
-        let query = read_query(ctx)?;
+        drop(held);
         let mut detector = if ctx.has_input("detector") {
             Some(ctx.client("detector")?)
         } else {

@@ -6,7 +6,7 @@ use serde::Deserialize;
 use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
 use sm_memory::Memory;
 use sm_messages::{MemoryImage, ObjectPoints as PointsMsg};
-use sm_runtime::{OutputOptions, PortOptions, Stage, StageContext};
+use sm_runtime::{Event, OutputOptions, OutputPort, PortOptions, Received, Stage, StageContext};
 
 use crate::{render_prompt, BevOptions, ObjectPoints, PromptFormat};
 
@@ -97,62 +97,98 @@ impl Stage for Rasterise {
     }
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
-        let mut memory_in = ctx.input("memory")?;
-        let mut objects_in = ctx.optional_input("objects")?;
         let mut out = ctx.output("image")?;
+        // A memory is drawn with every object's points, so it waits until `objects` ended
+        // (refinement sends the points before the memory).
+        let mut events = ctx.events(&["objects", "memory"])?;
         let mut points: Vec<ObjectPoints> = Vec::new();
-        if let Some(input) = objects_in.as_mut() {
-            while let Some(msg) = input.recv()? {
-                let meta: PointsMsg = msg.meta()?;
-                let xyz = msg.blob_f32()?;
-                for e in &meta.objects {
-                    let start = e.offset as usize * 3;
-                    let end = start + e.count as usize * 3;
-                    let slice = xyz
-                        .get(start..end)
-                        .context("object points outside the message")?;
-                    points.push(ObjectPoints {
-                        object_id: e.detection,
-                        points: slice
-                            .chunks_exact(3)
-                            .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
-                            .collect(),
-                    });
+        let mut waiting: Vec<Memory> = Vec::new();
+        let mut drawn = 0usize;
+        while let Some(event) = events.recv()? {
+            match event {
+                Event::Input {
+                    port: "objects",
+                    message,
+                } => points.extend(object_points(&message)?),
+                Event::Input {
+                    port: "memory",
+                    message,
+                } => waiting.push(message.meta()?),
+                // Said as soon as it is known: the producer's failure is the reason.
+                Event::InputEnded { port: "memory" } if waiting.is_empty() && drawn == 0 => {
+                    anyhow::bail!("no memory arrived on input `memory`")
+                }
+                Event::Input { .. } | Event::InputEnded { .. } => {}
+            }
+            if !events.is_open("objects") {
+                for memory in waiting.drain(..) {
+                    self.draw(ctx, &mut out, &memory, &points)?;
+                    drawn += 1;
                 }
             }
         }
-        let mut last: Option<Memory> = None;
-        while let Some(msg) = memory_in.recv()? {
-            let memory: Memory = msg.meta()?;
-            let prompt = render_prompt(&memory, self.format, &self.options, &points)?;
-            let dir = ctx.out_dir().to_path_buf();
-            memory.save(dir.join("memory.json"))?;
-            std::fs::write(dir.join("memory.txt"), &prompt.text).context("writing memory.txt")?;
-            let meta = MemoryImage {
-                width: prompt.width,
-                height: prompt.height,
-                text: prompt.text.clone(),
-                format: self.format.as_str().to_string(),
-            };
-            match &prompt.png {
-                Some(png) => {
-                    std::fs::write(dir.join("memory.png"), png).context("writing memory.png")?;
-                    let rgb = image::load_from_memory(png)
-                        .context("decoding the rendered PNG")?
-                        .to_rgb8();
-                    let raw = rgb.as_raw();
-                    out.send_with_blob(&meta, raw.len(), |buf| buf.copy_from_slice(raw))?;
-                }
-                None => out.send(&meta)?,
-            }
-            tracing::info!(
-                "memory with {} objects rasterised ({})",
-                memory.objects.len(),
-                self.format.as_str()
-            );
-            last = Some(memory);
-        }
-        anyhow::ensure!(last.is_some(), "no memory arrived on input `memory`");
+        anyhow::ensure!(drawn > 0, "no memory arrived on input `memory`");
         Ok(())
     }
+}
+
+impl Rasterise {
+    /// Draws `memory`, publishes it and writes `memory.json`, `memory.txt`, `memory.png`.
+    fn draw(
+        &self,
+        ctx: &StageContext,
+        out: &mut OutputPort,
+        memory: &Memory,
+        points: &[ObjectPoints],
+    ) -> anyhow::Result<()> {
+        let prompt = render_prompt(memory, self.format, &self.options, points)?;
+        let dir = ctx.out_dir().to_path_buf();
+        memory.save(dir.join("memory.json"))?;
+        std::fs::write(dir.join("memory.txt"), &prompt.text).context("writing memory.txt")?;
+        let meta = MemoryImage {
+            width: prompt.width,
+            height: prompt.height,
+            text: prompt.text.clone(),
+            format: self.format.as_str().to_string(),
+        };
+        match &prompt.png {
+            Some(png) => {
+                std::fs::write(dir.join("memory.png"), png).context("writing memory.png")?;
+                let rgb = image::load_from_memory(png)
+                    .context("decoding the rendered PNG")?
+                    .to_rgb8();
+                let raw = rgb.as_raw();
+                out.send_with_blob(&meta, raw.len(), |buf| buf.copy_from_slice(raw))?;
+            }
+            None => out.send(&meta)?,
+        }
+        tracing::info!(
+            "memory with {} objects rasterised ({})",
+            memory.objects.len(),
+            self.format.as_str()
+        );
+        Ok(())
+    }
+}
+
+/// The objects' points of one `ObjectPoints` message.
+fn object_points(msg: &Received) -> anyhow::Result<Vec<ObjectPoints>> {
+    let mut points = Vec::new();
+    let meta: PointsMsg = msg.meta()?;
+    let xyz = msg.blob_f32()?;
+    for e in &meta.objects {
+        let start = e.offset as usize * 3;
+        let end = start + e.count as usize * 3;
+        let slice = xyz
+            .get(start..end)
+            .context("object points outside the message")?;
+        points.push(ObjectPoints {
+            object_id: e.detection,
+            points: slice
+                .chunks_exact(3)
+                .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+                .collect(),
+        });
+    }
+    Ok(points)
 }

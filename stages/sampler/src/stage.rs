@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
 use sm_messages::{Control, Detections, Frame, FrameSet, Grounding, KeyFrames};
 use sm_messages::{DetectRequest, DetectResponse};
-use sm_runtime::{ClientPort, Stage, StageContext};
+use sm_runtime::{ClientPort, Event, Stage, StageContext};
 
 use crate::detect::Detector;
 use crate::iterative::IterativeParams;
@@ -463,50 +463,60 @@ impl Stage for SamplerStage {
     }
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
-        let mut frames = ctx.frame_store_reader("frames")?;
-        let mut kept_in = ctx.optional_input("kept")?;
-        let mut grounding_in = ctx.input("grounding")?;
         let mut control = ctx.optional_input("control")?;
         let mut client = ctx.client("detector")?;
         let mut out = ctx.output("keyframes")?;
 
-        // SIMILARITY's histograms, taken as the frames stream past.
+        // SIMILARITY's histograms, taken as the frames stream past (each frame is let go of
+        // as soon as its histogram is taken); the filter's frame set and the grounding,
+        // whenever they come.
+        let mut events = ctx.events(&["frames", "kept", "grounding"])?;
+        let kept_wired = events.is_wired("kept");
         let mut histograms: BTreeMap<u64, ColourHistogram> = BTreeMap::new();
         let mut timestamps = Vec::new();
-        while let Some(i) = frames.next_index()? {
-            if let Some(m) = frames.get(i)? {
-                let meta: Frame = m
-                    .meta()
-                    .with_context(|| format!("frame {i}: bad Frame header"))?;
-                let h =
-                    ColourHistogram::from_rgb(meta.width, meta.height, m.blob(), self.hist_bins)
-                        .with_context(|| format!("frame {i}"))?;
-                histograms.insert(i, h);
-                timestamps.push((i, meta.timestamp_ns));
+        let mut kept: Option<FrameSet> = None;
+        let mut grounding: Option<Grounding> = None;
+        while let Some(event) = events.recv()? {
+            let (port, m) = match event {
+                Event::Input { port, message } => (port, message),
+                // Said as soon as it is known: the producer's failure is the reason.
+                Event::InputEnded { port: "grounding" } if grounding.is_none() => {
+                    anyhow::bail!("no Grounding arrived on input `grounding`")
+                }
+                Event::InputEnded { port: "kept" } if kept.is_none() => {
+                    anyhow::bail!("no FrameSet arrived on input `kept`")
+                }
+                Event::InputEnded { .. } => continue,
+            };
+            match port {
+                "frames" => {
+                    let meta: Frame = m.meta().context("bad Frame header")?;
+                    let i = meta.index;
+                    let h = ColourHistogram::from_rgb(
+                        meta.width,
+                        meta.height,
+                        m.blob(),
+                        self.hist_bins,
+                    )
+                    .with_context(|| format!("frame {i}"))?;
+                    histograms.insert(i, h);
+                    timestamps.push((i, meta.timestamp_ns));
+                }
+                "kept" => kept = Some(m.meta().context("bad FrameSet message")?),
+                _ => grounding = Some(m.meta().context("bad Grounding message")?),
             }
-            frames.release(i);
         }
-        drop(frames);
+        // Inputs are let go as soon as they are done with: closing an output waits for its
+        // consumers to let go, and the detector (a consumer of `keyframes`) only ends once
+        // every client has disconnected.
+        drop(events);
         let streamed: Vec<u64> = histograms.keys().copied().collect();
         anyhow::ensure!(!streamed.is_empty(), "no frames arrived on input `frames`");
-
-        let mut kept: Option<FrameSet> = None;
-        if let Some(k) = kept_in.as_mut() {
-            while let Some(m) = k.recv()? {
-                kept = Some(m.meta().context("bad FrameSet message")?);
-            }
-            anyhow::ensure!(kept.is_some(), "no FrameSet arrived on input `kept`");
-        }
-        let mut grounding: Option<Grounding> = None;
-        while let Some(m) = grounding_in.recv()? {
-            grounding = Some(m.meta().context("bad Grounding message")?);
-        }
+        anyhow::ensure!(
+            !kept_wired || kept.is_some(),
+            "no FrameSet arrived on input `kept`"
+        );
         let grounding = grounding.context("no Grounding arrived on input `grounding`")?;
-        // Inputs and the detector client are let go as soon as they are done with: closing
-        // an output waits for its consumers to let go, and the detector (a consumer of
-        // `keyframes`) only ends once every client has disconnected.
-        drop(kept_in);
-        drop(grounding_in);
 
         let index_of = sampled_indices(&streamed, kept.as_ref());
         anyhow::ensure!(!index_of.is_empty(), "the filter kept none of the frames");

@@ -1,13 +1,13 @@
 //! `sink.rerun` as a stage: every wired input is logged through a [`SceneSink`] as its
 //! messages arrive, and `OUT/sink.rerun.json` records what was (not) logged.
 //!
-//! All inputs are optional, so one sink fits any graph. They are read together with
-//! [`sm_runtime::recv_any`], which waits on all of them at once: the sink never polls, and
-//! a slow producer on one port never holds back the others. The frame stores (`frames`,
-//! `depth`) are taken as plain stream inputs: each received frame is a borrowed sample of
-//! the store, released as soon as it is logged (the `Received` is dropped), so the sink
-//! never pins the source's buffer. (A `FrameStoreReader` cannot join `recv_any`: it does
-//! not expose its port.)
+//! All inputs are optional, so one sink fits any graph. They are read together through the
+//! runtime's input loop ([`StageContext::events`]), which waits on all of them at once: the
+//! sink never polls, and a slow producer on one port never holds back the others. Each
+//! received frame-store frame is a borrowed sample of the store, released as soon as it is
+//! logged (the `Received` is dropped), so the sink never pins the source's buffer; a store
+//! is let go of as soon as all of its frames arrived, since its source ends it only after
+//! its readers let go.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,7 +20,7 @@ use sm_messages::{
     Answer, CameraIntrinsics, Depth, Detections, Frame, MemoryImage, ObjectPoints, Poses, Query,
     Tree,
 };
-use sm_runtime::{InputPort, Received, Stage, StageContext};
+use sm_runtime::{Event, Received, Stage, StageContext};
 
 use crate::{LogStats, LoggerOptions, SceneSink, SinkError, SinkMode};
 
@@ -63,6 +63,11 @@ impl Input {
         Input::Query,
         Input::Answer,
     ];
+
+    /// The input of port `port`.
+    fn of_port(port: &str) -> Option<Input> {
+        Input::ALL.into_iter().find(|i| i.port() == port)
+    }
 
     /// The port name in the graph.
     pub fn port(self) -> &'static str {
@@ -192,26 +197,23 @@ impl Stage for RerunSink {
                 .as_ref()
                 .map_or_else(|| "rerun".to_owned(), |e| e.display().to_string()),
         };
-        let mut wired: Vec<(Input, Option<InputPort>)> = Vec::new();
-        for input in Input::ALL {
-            if let Some(port) = ctx.optional_input(input.port())? {
-                wired.push((input, Some(port)));
-            }
-        }
+        let ports: Vec<&'static str> = Input::ALL.iter().map(|i| i.port()).collect();
+        let mut events = ctx.events(&ports)?;
+        let wired: Vec<Input> = Input::ALL
+            .into_iter()
+            .filter(|i| events.is_wired(i.port()))
+            .collect();
         if wired.is_empty() {
             tracing::warn!("sink.rerun has no wired input: the recording will be empty");
         }
         let mut sink = SceneSink::open(mode, self.options.clone())
             .with_context(|| format!("opening the Rerun recording ({target})"))?;
-        let mut counts: BTreeMap<Input, InputCounts> = wired
-            .iter()
-            .map(|(k, _)| (*k, InputCounts::default()))
-            .collect();
+        let mut counts: BTreeMap<Input, InputCounts> =
+            wired.iter().map(|k| (*k, InputCounts::default())).collect();
         let mut stores = StoreProgress::default();
 
         // Receive until every input ended; a transport error (SIGTERM included) still
         // closes the recording below, so a stopped run leaves a valid file.
-        let mut cursor = 0;
         let mut intake = Intake {
             sink: &mut sink,
             counts: &mut counts,
@@ -219,47 +221,25 @@ impl Stage for RerunSink {
             every_nth: self.every_nth,
         };
         let outcome = loop {
-            let (slots, mut refs): (Vec<usize>, Vec<&mut InputPort>) = wired
-                .iter_mut()
-                .enumerate()
-                .filter_map(|(slot, (_, port))| port.as_mut().map(|p| (slot, p)))
-                .unzip();
-            if refs.is_empty() {
-                break Ok(());
-            }
-            match sm_runtime::recv_any(&mut refs, &mut cursor) {
-                // `msg` drops after logging: a frame store sample goes back to the source.
-                Ok(Some((i, msg))) => intake.take(wired[slots[i]].0, &msg),
+            match events.recv() {
+                // `message` drops after logging: a frame store sample goes back to the source.
+                Ok(Some(Event::Input { port, message })) => {
+                    // Events only names the ports it was given, all of them inputs.
+                    let Some(kind) = Input::of_port(port) else {
+                        continue;
+                    };
+                    intake.take(kind, &message);
+                    if intake.stores.complete(kind) {
+                        tracing::debug!("input `{port}` done");
+                        events.close(port);
+                    }
+                }
+                Ok(Some(Event::InputEnded { .. })) => {}
                 Ok(None) => break Ok(()),
                 Err(e) => break Err(e),
             }
-            // Take what is already queued, so that an end-of-stream right behind the last
-            // message is seen now, then let go of every finished input at once: producers
-            // wait for their consumers to let go (of a closed stream, of a frame store)
-            // before they go on, and recv_any only returns with a message.
-            let mut drained = Ok(());
-            for (kind, port) in &mut wired {
-                let Some(p) = port.as_mut() else { continue };
-                loop {
-                    match p.try_recv() {
-                        Ok(Some(msg)) => intake.take(*kind, &msg),
-                        Ok(None) => break,
-                        Err(e) => {
-                            drained = Err(e);
-                            break;
-                        }
-                    }
-                }
-                if p.is_ended() || intake.stores.complete(*kind) {
-                    tracing::debug!("input `{}` done", kind.port());
-                    *port = None;
-                }
-            }
-            if let Err(e) = drained {
-                break Err(e);
-            }
         };
-        drop(wired);
+        drop(events);
 
         let before_finish = sink.stats().clone();
         let (stats, finish_error) = match sink.finish() {

@@ -3,11 +3,13 @@
 //! of task-relevant objects), and the stereo benchmark.
 
 mod bench;
+mod cache;
 mod mutual;
 mod npz;
 mod xfeat;
 
 pub use bench::{bench_match, BenchMatch};
+pub use cache::{swap_matches, FeatureCache, MatchCache, PixelMatch};
 pub use mutual::MutualMatcher;
 pub use npz::{read_npz_f32, NpyArray};
 pub use xfeat::{pixel_matches, BoxPair, Features, Match, XFeat, XFeatConfig, KIND};

@@ -273,13 +273,8 @@ impl XFeat {
     }
 }
 
-/// Matches as `(pixel in a, pixel in b, cosine)`, the form `sm-align` consumes
-/// (`sm_align::pairwise::PixelMatch`).
-pub fn pixel_matches(
-    a: &Features,
-    b: &Features,
-    matches: &[Match],
-) -> Vec<([f32; 2], [f32; 2], f32)> {
+/// Matches as `(pixel in a, pixel in b, cosine)`, the form alignment consumes.
+pub fn pixel_matches(a: &Features, b: &Features, matches: &[Match]) -> Vec<super::PixelMatch> {
     matches
         .iter()
         .filter_map(|m| Some((*a.keypoints.get(m.a)?, *b.keypoints.get(m.b)?, m.cosine)))

@@ -195,7 +195,8 @@ fn view_check_params(p: &AlignParams) -> anyhow::Result<(ViewCheckParams, usize)
 }
 
 impl Aligner {
-    fn new(p: AlignParams, method: Method) -> anyhow::Result<Self> {
+    /// `service`: input `matches` is wired.
+    fn new(p: AlignParams, method: Method, service: bool) -> anyhow::Result<Self> {
         let pair = pair_params(&p)?;
         let verify_triangles = match p.verify_triangles {
             Some(v) => usize::try_from(v)
@@ -257,6 +258,7 @@ impl Aligner {
             ..PoseGraphParams::default()
         };
         let matcher = StageMatcher::load(&MatcherParams {
+            service,
             matcher: p.matcher,
             scene: p.scene,
             top_k: p.top_k,
@@ -289,8 +291,9 @@ impl Aligner {
 
 impl Stage for AlignMst {
     type Params = AlignParams;
-    fn new(p: AlignParams, _config: &NodeConfig) -> anyhow::Result<Self> {
-        Ok(AlignMst(Aligner::new(p, Method::Mst)?))
+    fn new(p: AlignParams, config: &NodeConfig) -> anyhow::Result<Self> {
+        let service = config.inputs.contains_key("matches");
+        Ok(AlignMst(Aligner::new(p, Method::Mst, service)?))
     }
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         run_align(ctx, &mut self.0)
@@ -299,8 +302,13 @@ impl Stage for AlignMst {
 
 impl Stage for AlignSequential {
     type Params = AlignParams;
-    fn new(p: AlignParams, _config: &NodeConfig) -> anyhow::Result<Self> {
-        Ok(AlignSequential(Aligner::new(p, Method::Sequential)?))
+    fn new(p: AlignParams, config: &NodeConfig) -> anyhow::Result<Self> {
+        let service = config.inputs.contains_key("matches");
+        Ok(AlignSequential(Aligner::new(
+            p,
+            Method::Sequential,
+            service,
+        )?))
     }
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         run_align(ctx, &mut self.0)
@@ -421,6 +429,7 @@ pub(crate) fn gap_frames(seconds: f64, fps: f64) -> u64 {
 fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
     let mut poses_out = ctx.output("poses")?;
     let mut tree_out = ctx.output("tree")?;
+    a.matcher.connect(ctx)?;
     let mut g = gather(ctx)?;
     let camera = g.camera.context("no camera arrived on input `camera`")?;
     let keyframes = g
@@ -579,6 +588,7 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         Ok(r)
     })
     .context("matching key frames")?;
+    a.matcher.disconnect();
     let (alignment, pose_graph, bridging) =
         (outcome.alignment, outcome.pose_graph, outcome.bridging);
     let bridges = bridging.bridges;
@@ -783,7 +793,9 @@ mod tests {
             v[key] = (-1.0).into();
             let bad: AlignParams = serde_json::from_value(v).unwrap();
             assert_eq!(
-                Aligner::new(bad, Method::Mst).err().map(|e| e.to_string()),
+                Aligner::new(bad, Method::Mst, false)
+                    .err()
+                    .map(|e| e.to_string()),
                 Some(text.into())
             );
         }

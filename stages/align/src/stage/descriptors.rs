@@ -24,7 +24,17 @@ const ALIGN_INPUTS: &[PortDecl] = &[
         "Grounding",
         "task targets and cues: matches are kept in their boxes (all boxes without it)",
     ),
+    MATCHES,
 ];
+
+/// The matcher service: wired, pairs are matched by that stage (`match.xfeat`), and this
+/// stage's own matcher parameters are not used.
+const MATCHES: PortDecl = PortDecl::client(
+    "matches",
+    "MatchService",
+    false,
+    "pixel matches on request (match.xfeat); unwired, the stage matches itself",
+);
 
 const ALIGN_OUTPUTS: &[PortDecl] = &[
     PortDecl::output("poses", "Poses", "root_from_camera per aligned key frame"),
@@ -380,6 +390,7 @@ pub const REFINE_GEOMETRY: StageDescriptor = StageDescriptor {
         PortDecl::input("poses", "Poses", "root_from_camera per key frame"),
         PortDecl::input("detections", "Detections", "detections per key frame (their sources go into the provenance)"),
         PortDecl::input("points", "ObjectPoints", "per key frame, each object's points_in_camera"),
+        MATCHES,
     ],
     outputs: &[
         PortDecl::output("memory", "Memory", "the fused, levelled spatial memory"),

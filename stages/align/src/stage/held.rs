@@ -2,7 +2,7 @@
 //! the camera (the messages themselves are held by `sm_runtime::Held`).
 
 use anyhow::Context;
-use sm_messages::{CameraIntrinsics, Depth, Frame, PixelFormat};
+use sm_messages::{CameraIntrinsics, Depth, Frame};
 use sm_runtime::Received;
 use sm_vision::RgbImage;
 
@@ -11,14 +11,7 @@ use crate::camera::DepthView;
 /// A copy of a frame's RGB pixels (XFeat takes owned images).
 pub(crate) fn rgb_image(m: &Received) -> anyhow::Result<RgbImage> {
     let f: Frame = m.meta().context("decoding a Frame header")?;
-    anyhow::ensure!(
-        f.format == PixelFormat::Rgb8,
-        "frame {} is {:?}, matching needs Rgb8",
-        f.index,
-        f.format
-    );
-    RgbImage::new(f.width, f.height, m.blob().to_vec())
-        .with_context(|| format!("pixels of frame {}", f.index))
+    Ok(RgbImage::from_frame(&f, m.blob())?)
 }
 
 /// The depth header of a held `Depth` message.

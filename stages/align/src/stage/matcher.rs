@@ -1,4 +1,5 @@
-//! The pixel matcher a stage uses: XFeat (features once per key frame), or the
+//! The pixel matcher a stage uses: the matcher service on input `matches` (a stage of its
+//! own, `match.xfeat`), XFeat in this process (features once per frame), or the
 //! ground-truth `matches.oracle` of a rendered scene, which must be named in every output.
 
 use std::collections::HashMap;
@@ -6,7 +7,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use nalgebra::Isometry3;
-use sm_messages::CameraIntrinsics;
+use sm_messages::{matches_from_values, CameraIntrinsics, MatchRequest, MatchResponse};
+use sm_runtime::{ClientPort, StageContext};
 use sm_scene_format::SceneDir;
 use sm_vision::matching::XFeatConfig;
 use sm_vision::RgbImage;
@@ -28,6 +30,8 @@ const ORACLE_NOISE_PX: f64 = 0.5;
 /// The matcher parameters every `sm-align` kind takes.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct MatcherParams {
+    /// Input `matches` is wired: the matcher service answers.
+    pub service: bool,
     pub matcher: String,
     pub scene: PathBuf,
     pub top_k: i64,
@@ -45,6 +49,9 @@ struct OracleScene {
 enum Backend {
     XFeat(Box<FeatureCache>),
     Oracle(Box<OracleScene>),
+    /// The service's client once [`StageMatcher::connect`] took it, and the kind its
+    /// answers name.
+    Service(Option<Box<ClientPort>>, String),
 }
 
 /// Matches between frames by index, cached per unordered pair.
@@ -57,6 +64,10 @@ impl StageMatcher {
     /// Loads XFeat or opens the oracle's scene (in `Stage::new`, before any port exists).
     pub fn load(p: &MatcherParams) -> anyhow::Result<Self> {
         let backend = match p.matcher.as_str() {
+            "oracle" if p.service => anyhow::bail!(
+                "parameter matcher = \"oracle\" and input `matches` name two matchers: leave `matches` unwired for the oracle"
+            ),
+            _ if p.service => Backend::Service(None, XFEAT_KIND.to_string()),
             "xfeat" => {
                 anyhow::ensure!(
                     p.top_k >= 1,
@@ -108,11 +119,28 @@ impl StageMatcher {
         })
     }
 
+    /// Takes the client of input `matches` when the service answers (after `load`, once
+    /// the stage runs).
+    pub fn connect(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        if let Backend::Service(client, _) = &mut self.backend {
+            *client = Some(Box::new(ctx.client("matches")?));
+        }
+        Ok(())
+    }
+
+    /// Lets the service go: it serves until every client has gone.
+    pub fn disconnect(&mut self) {
+        if let Backend::Service(client, _) = &mut self.backend {
+            *client = None;
+        }
+    }
+
     /// Stage kind of the matcher (`match.xfeat`, `matches.oracle`).
-    pub fn kind(&self) -> &'static str {
-        match self.backend {
+    pub fn kind(&self) -> &str {
+        match &self.backend {
             Backend::XFeat(_) => XFEAT_KIND,
             Backend::Oracle(_) => ORACLE_KIND,
+            Backend::Service(_, kind) => kind,
         }
     }
 
@@ -136,8 +164,48 @@ impl StageMatcher {
         self.cache.get(a, b, |lo, hi| match backend {
             Backend::XFeat(x) => x.match_pair(lo, hi, image_of),
             Backend::Oracle(o) => o.matches(lo, hi, camera),
+            Backend::Service(client, kind) => {
+                let client = client.as_deref_mut().ok_or_else(|| {
+                    AlignError::InvalidInput("the matcher service is not connected".into())
+                })?;
+                ask(client, lo, hi, kind)
+            }
         })
     }
+}
+
+/// The matches of `(a, b)` from the service; its error, or an answer that does not add
+/// up, ends the alignment.
+fn ask(client: &mut ClientPort, a: u64, b: u64, kind: &mut String) -> MatchResult {
+    let service =
+        |e: String| AlignError::Model(format!("match service ({}): {e}", client_name(a, b)));
+    let response = client
+        .call(&MatchRequest { a, b })
+        .map_err(|e| service(e.to_string()))?;
+    let meta: MatchResponse = response.meta().map_err(|e| service(e.to_string()))?;
+    if let Some(e) = meta.error {
+        return Err(service(e));
+    }
+    if (meta.a, meta.b) != (a, b) {
+        return Err(service(format!(
+            "answered for frames {} and {}",
+            meta.a, meta.b
+        )));
+    }
+    let values = response.blob_f32().map_err(|e| service(e.to_string()))?;
+    let matches = matches_from_values(values, meta.matches).ok_or_else(|| {
+        service(format!(
+            "{} values for {} matches",
+            values.len(),
+            meta.matches
+        ))
+    })?;
+    *kind = meta.matcher;
+    Ok(matches)
+}
+
+fn client_name(a: u64, b: u64) -> String {
+    format!("frames {a} and {b}")
 }
 
 impl OracleScene {

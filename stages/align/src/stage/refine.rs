@@ -157,7 +157,7 @@ fn algorithm_params(p: &RefineStageParams) -> anyhow::Result<(Option<RefineParam
 impl Stage for RefineGeometry {
     type Params = RefineStageParams;
 
-    fn new(p: RefineStageParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+    fn new(p: RefineStageParams, config: &NodeConfig) -> anyhow::Result<Self> {
         for (name, v) in [
             ("min_inside_fraction", p.min_inside_fraction),
             ("min_visible_fraction", p.min_visible_fraction),
@@ -178,6 +178,7 @@ impl Stage for RefineGeometry {
         // Matching is only needed to refine; fusion alone never loads the model.
         let matcher = if p.refine {
             Some(StageMatcher::load(&MatcherParams {
+                service: config.inputs.contains_key("matches"),
                 matcher: p.matcher,
                 scene: p.scene,
                 top_k: p.top_k,
@@ -268,6 +269,9 @@ fn gather(ctx: &mut StageContext) -> anyhow::Result<Gathered> {
 fn run_refine(ctx: &mut StageContext, s: &mut RefineGeometry) -> anyhow::Result<()> {
     let mut memory_out = ctx.output("memory")?;
     let mut objects_out = ctx.output("objects")?;
+    if let Some(m) = s.matcher.as_mut() {
+        m.connect(ctx)?;
+    }
     let mut g = gather(ctx)?;
     let camera = g.camera.context("no camera arrived on input `camera`")?;
     let poses = g
@@ -350,6 +354,9 @@ fn run_refine(ctx: &mut StageContext, s: &mut RefineGeometry) -> anyhow::Result<
         }
         _ => Vec::new(),
     };
+    if let Some(m) = s.matcher.as_mut() {
+        m.disconnect();
+    }
     let matcher_kind = s.matcher.as_ref().map(StageMatcher::kind);
     let fusion = fuse_objects(&frames, &s.fusion).context("fusing objects")?;
     let depth_labels: Vec<String> = depth_sources.iter().map(|d| format!("depth:{d}")).collect();

@@ -1,12 +1,12 @@
 //! `detect.centernet`, `detect.nanodet`, `detect.oracle` as stages: the detector service
 //! (`score`) for grounding and the sampler, then one `Detections` per final key frame.
 //!
-//! The run has four phases, none of which spins:
-//! 1. hold the whole frame store (blocking receive until its end or `Frame::total` frames;
-//!    every 50 ms the key frame input is drained so its producer never blocks on a full
-//!    queue while this stage waits);
+//! The run has four phases over one input loop (`StageContext::events`), none of which
+//! spins:
+//! 1. hold the whole frame store (until its end or `Frame::total` frames), taking key frame
+//!    revisions as they come, so that their producer never blocks on a full queue;
 //! 2. serve requests until every client has gone (`ServerPort::recv` blocks in the
-//!    kernel), draining queued key frame revisions after each answer;
+//!    kernel), taking the key frame revisions queued meanwhile after each answer;
 //! 3. read the key frames to end-of-stream (blocking);
 //! 4. score the final revision's frames not scored yet (in batches of `batch`) and publish
 //!    them, ascending.
@@ -18,24 +18,21 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Context;
 use serde::Deserialize;
 use sm_graph::NodeConfig;
 use sm_messages::{Detections, KeyFrames};
-use sm_runtime::{Held, InputPort, OutputOptions, PortOptions, Recv, Stage, StageContext};
+use sm_runtime::{Event, Events, Held, OutputOptions, PortOptions, Stage, StageContext};
 use sm_scene_format::SceneDir;
 
 use super::artefacts::write_jsonl;
-use super::held::{hold_frame, rgb_view};
+use super::held::rgb_view;
 use super::service::{
     batches, final_targets, positive, DetectRequest, DetectResponse, DetectionCache,
 };
 use crate::detect::{load_detector, oracle_detections, DetectConfig, Detector, ORACLE_KIND};
 
-/// How long the frame-store receive waits before the key frame queue is drained again.
-const KEYFRAMES_DRAIN: Duration = Duration::from_millis(50);
 /// Initial size of a response; responses grow on demand.
 const RESPONSE_BYTES: usize = 256 * 1024;
 
@@ -277,27 +274,34 @@ impl Oracle {
     }
 }
 
-/// Keeps the newest queued key frame revision and drops the input once it ended; never
-/// blocks.
-fn drain_keyframes(
-    input: &mut Option<InputPort>,
+/// Takes an event of the detector's inputs: a frame into the store (closing the store once
+/// it holds all of its frames), or a key frame revision as the newest.
+fn take(
+    events: &mut Events,
+    event: Event,
+    frames: &mut Held,
     last: &mut Option<KeyFrames>,
 ) -> anyhow::Result<()> {
-    if let Some(port) = input.as_mut() {
-        while let Some(m) = port.try_recv()? {
-            *last = Some(m.meta().context("decoding KeyFrames")?);
+    match event {
+        Event::Input {
+            port: "frames",
+            message,
+        } => {
+            if frames.insert_frame(message) {
+                events.close("frames");
+            }
         }
-        if port.is_ended() {
-            *input = None;
+        Event::Input { message, .. } => {
+            *last = Some(message.meta().context("decoding KeyFrames")?);
         }
+        Event::InputEnded { .. } => {}
     }
     Ok(())
 }
 
 fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<()> {
-    let mut frames_in = Some(ctx.input("frames")?);
-    let mut keyframes_in = ctx.optional_input("keyframes")?;
-    let keyframes_wired = keyframes_in.is_some();
+    let mut events = ctx.events(&["frames", "keyframes"])?;
+    let keyframes_wired = events.is_wired("keyframes");
     let mut server = ctx.server("score")?;
     let mut out = ctx.output("detections")?;
     let mut frames = Held::default();
@@ -305,18 +309,9 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
 
     // 1. The whole store: until its end-of-stream, or as soon as it holds `Frame::total`
     //    frames (a source may end its stores only after other readers let go).
-    while let Some(input) = frames_in.as_mut() {
-        let wait = keyframes_in.as_ref().map(|_| KEYFRAMES_DRAIN);
-        match input.recv_timeout(wait)? {
-            Recv::Message(m) => {
-                if hold_frame(&mut frames, m) {
-                    frames_in = None;
-                }
-            }
-            Recv::Ended => frames_in = None,
-            Recv::Timeout => {}
-        }
-        drain_keyframes(&mut keyframes_in, &mut last)?;
+    while events.is_open("frames") {
+        let Some(event) = events.recv()? else { break };
+        take(&mut events, event, &mut frames, &mut last)?;
     }
     let available: BTreeSet<u64> = frames.indices().collect();
     if !scorer.needs_pixels() {
@@ -349,16 +344,16 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
                 return Err(e.context("serving a DetectService request"));
             }
         }
-        drain_keyframes(&mut keyframes_in, &mut last)?;
+        while let Some(event) = events.try_recv()? {
+            take(&mut events, event, &mut frames, &mut last)?;
+        }
     }
 
     // 3. The final key frame revision.
-    if let Some(input) = keyframes_in.as_mut() {
-        while let Some(m) = input.recv()? {
-            last = Some(m.meta().context("decoding KeyFrames")?);
-        }
+    while let Some(event) = events.recv()? {
+        take(&mut events, event, &mut frames, &mut last)?;
     }
-    drop(keyframes_in);
+    drop(events);
     let all: Vec<u64> = available.iter().copied().collect();
     let targets = final_targets(keyframes_wired, last.as_ref(), &all);
     if keyframes_wired && last.is_none() {

@@ -4,18 +4,9 @@
 use anyhow::Context;
 use sm_messages::{Frame, PixelFormat};
 use sm_onnx::ImageRef;
-use sm_runtime::{Held, Received};
+use sm_runtime::Received;
 
 use crate::depth::{DepthMap, OutputKind};
-
-/// Holds a frame-store message; true once the store is complete by the frames' own count
-/// (`Frame::total`), so a stage need not wait for the end-of-stream, which a source may
-/// send only after other readers let go of its other stores.
-pub(crate) fn hold_frame(frames: &mut Held, m: Received) -> bool {
-    let total = m.meta::<Frame>().ok().and_then(|f| f.total);
-    frames.insert(m);
-    total.is_some_and(|t| frames.count() as u64 >= t)
-}
 
 /// The RGB pixels of a `Frame` message, checked against its header.
 pub(crate) fn rgb_view(m: &Received) -> anyhow::Result<ImageRef<'_>> {

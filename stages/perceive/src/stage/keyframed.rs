@@ -8,7 +8,6 @@ use anyhow::Context;
 use sm_messages::{CameraIntrinsics, Detections, KeyFrames};
 use sm_runtime::{Event, Held, StageContext};
 
-use super::held::hold_frame;
 use super::service::final_targets;
 
 /// Everything received, with the non-target frames already released.
@@ -60,7 +59,7 @@ pub(crate) fn gather_with(
         };
         match port {
             "frames" => {
-                if hold_frame(&mut frames, m) {
+                if frames.insert_frame(m) {
                     events.close("frames");
                 }
             }

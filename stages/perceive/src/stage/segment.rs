@@ -19,7 +19,7 @@ use sm_scene_format::SceneDir;
 
 use super::artefacts::{summarise_points, write_jsonl};
 use super::descriptors::{SEGMENT_DEPTH, SEGMENT_ORACLE, SEGMENT_SAM};
-use super::held::{depth_map, hold_frame, rgb_view};
+use super::held::{depth_map, rgb_view};
 use super::service::positive;
 use crate::depth::OutputKind;
 use crate::objects::{
@@ -419,7 +419,7 @@ fn run_segment(
                     state.depth.insert(m);
                 }
                 _ => {
-                    if masker.needs_pixels() && hold_frame(&mut state.frames, m) {
+                    if masker.needs_pixels() && state.frames.insert_frame(m) {
                         events.close("frames");
                     }
                 }

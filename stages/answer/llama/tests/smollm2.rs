@@ -15,7 +15,7 @@ use sm_vlm_llama::{LlamaAnswerer, LlamaConfig, LlamaError, SMOLLM2_PATH};
 /// The model at its fixed place; a missing model fails the test (it never passes silently).
 fn model_path() -> PathBuf {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
+        .join("../../..")
         .join(SMOLLM2_PATH);
     assert!(
         p.is_file(),

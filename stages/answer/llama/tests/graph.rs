@@ -9,7 +9,7 @@ use std::process::Command;
 use sm_memory::{Memory, MemoryObject, OrientedBox};
 
 fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../..")
 }
 
 /// `target/<profile>/`, where cargo put this package's `sm-vlm-llama` and, built by the
