@@ -6,7 +6,7 @@
 //! Needs `cargo build -p smrun -p sm-source -p sm-perceive -p sm-sampler -p sm-grounding
 //! -p sm-align -p sm-rasterise --bins` first.
 
-mod common;
+use crate::common;
 
 use std::collections::{BTreeMap, BTreeSet};
 

@@ -1,6 +1,6 @@
 //! The `smrun` command line: exit codes and messages for bad input.
 
-mod common;
+use crate::common;
 
 use common::*;
 

@@ -3,7 +3,7 @@
 //! Cases are data (`CASES` below); the runner executes all of them and fails once, listing
 //! every case whose behaviour differs. tests/corpus/README.md says how to add or update one.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::io::{self, Read};

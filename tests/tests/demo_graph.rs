@@ -2,7 +2,7 @@
 //! to an answer, checked against the scene's ground truth, plus the Rerun recording it
 //! writes (verified by the real `rerun rrd verify`, read back entity by entity).
 
-mod common;
+use crate::common;
 
 use common::*;
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};

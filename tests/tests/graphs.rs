@@ -1,6 +1,6 @@
 //! Real graphs as real processes, launched and supervised by `smrun`.
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

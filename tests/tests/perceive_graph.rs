@@ -4,7 +4,7 @@
 //!
 //! Needs `cargo build -p smrun -p sm-source -p sm-perceive --bins` first.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::Path;

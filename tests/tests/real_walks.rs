@@ -7,7 +7,7 @@
 //! `SM_REAL_DATA` (the folder holding `office/`), else `../shared/data/real`. Without it
 //! the tests say so and pass; CI (`.ci/run`) refuses to start without it.
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 

@@ -8,7 +8,7 @@
 //! -p sm-sampler -p sm-grounding -p sm-filter -p sm-align -p sm-rasterise -p sm-answer
 //! -p sm-sink-rerun --bins` first.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::Path;

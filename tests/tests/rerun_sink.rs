@@ -7,7 +7,7 @@
 //! Needs `cargo build -p smrun -p sm-source -p sm-rasterise -p sm-answer -p sm-sink-rerun
 //! --bins` and the Rerun CLI from `tools/fetch-rerun.sh` (`.cache/rerun/rerun`).
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -5,7 +5,7 @@
 //! Needs `cargo build -p smrun -p sm-source -p sm-sampler -p sm-filter -p sm-grounding
 //! -p sm-perceive --bins` first.
 
-mod common;
+use crate::common;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;

@@ -1,6 +1,6 @@
 //! run_graph with real processes (fake nodes are `sh` scripts).
 
-mod common;
+use crate::common;
 
 use std::cell::RefCell;
 use std::rc::Rc;

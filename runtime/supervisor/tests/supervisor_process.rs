@@ -1,7 +1,7 @@
 //! The supervisor as a real process (`sm-supervise`): signals to it must never leave a node
 //! behind.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

@@ -1,7 +1,7 @@
 //! Pairwise RANSAC/Kabsch, Kruskal, path composition, outlier isolation, ATE and the
 //! revisit drift comparison between `align.mst` and `align.sequential`.
 
-mod common;
+use crate::common;
 
 use common::{look_at, Noise};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};

@@ -1,7 +1,7 @@
 //! Fitting each match's depth over a window of its surface, against the pixel under the
 //! keypoint alone, on depth with structured-light noise (independent per pixel, σ ∝ z²).
 
-mod common;
+use crate::common;
 
 use common::{intrinsics, look_at, render, Noise, SceneBox, H, W};
 use sm_align::oracle::{oracle_matches, OracleFrame};

@@ -1,6 +1,6 @@
 //! Refinement, fusion and the benchmark on ray-cast synthetic rooms.
 
-mod common;
+use crate::common;
 
 use common::{intrinsics, label_of, look_at, render, SceneBox, H, W};
 use nalgebra::{Isometry3, Point3};

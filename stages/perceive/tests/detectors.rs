@@ -1,6 +1,6 @@
 //! Both COCO detectors on real weights and a real photo.
 
-mod common;
+use crate::common;
 
 use sm_perceive::detect::{iou, load_detector, DetectConfig};
 

@@ -1,6 +1,6 @@
 //! MobileNetV2 embeddings separate scenes.
 
-mod common;
+use crate::common;
 
 use sm_perceive::embed::{cosine, similarity_matrix, Embedder};
 

@@ -2,7 +2,7 @@
 //! exports' tensor signatures (no public weights ship in a registry package), plus the
 //! error paths for corrupted and wrong-shaped model files.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -1,6 +1,6 @@
 //! XFeat on the Middlebury motorcycle pair against ground-truth disparity.
 
-mod common;
+use crate::common;
 
 use sm_perceive::matching::{bench_match, pixel_matches, read_npz_f32, XFeat, XFeatConfig};
 

@@ -1,6 +1,6 @@
 //! TUM RGB-D frame: sensor depth, detections, depth-cluster masks, back-projection.
 
-mod common;
+use crate::common;
 
 use sm_messages::CameraIntrinsics;
 use sm_perceive::depth::depth_from_u16;

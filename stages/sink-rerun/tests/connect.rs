@@ -1,7 +1,7 @@
 //! `connect` mode delivers a run to a live receiver: the matching CLI's `--test-receive`
 //! server ingests the stream into an entity database and logs when data arrives.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};

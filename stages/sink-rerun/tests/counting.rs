@@ -1,7 +1,7 @@
 //! Nothing is dropped silently: invalid payloads fail and are counted, items that cannot be
 //! placed are counted as skipped, clouds without an object are counted as unassigned.
 
-mod common;
+use crate::common;
 
 use sm_messages::{
     Depth, Frame, ObjectPoints, ObjectPointsEntry, PixelFormat, Poses, Tree, TreeEdge,

@@ -2,7 +2,7 @@
 //! object) are logged per object in the memory colour, replaced by a newer message, and a
 //! payload that does not match its header is counted as failed.
 
-mod common;
+use crate::common;
 
 use sm_messages::{ObjectPoints, ObjectPointsEntry};
 use sm_sink_rerun::rrd::read_summary;

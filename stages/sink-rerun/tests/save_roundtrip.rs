@@ -1,7 +1,7 @@
 //! A synthetic run logged in `save` mode must give an `.rrd` that the matching CLI verifies
 //! (footer included) and that holds every expected entity with the right counts.
 
-mod common;
+use crate::common;
 
 use sm_sink_rerun::rrd::{read_summary, verify_with_cli};
 use sm_sink_rerun::{paths, LoggerOptions, SceneSink, SinkMode};

@@ -1,0 +1,6 @@
+//! The crate's integration tests, one module per file, built as one test binary (one
+//! link instead of one per file).
+
+mod common;
+mod supervise;
+mod supervisor_process;

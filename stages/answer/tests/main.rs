@@ -1,0 +1,6 @@
+//! The crate's integration tests, one module per file, built as one test binary (one
+//! link instead of one per file).
+
+mod geometric_hand_built;
+mod openai_local;
+mod vsibench_bank;

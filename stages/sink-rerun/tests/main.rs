@@ -1,0 +1,8 @@
+//! The crate's integration tests, one module per file, built as one test binary (one
+//! link instead of one per file).
+
+mod common;
+mod connect;
+mod counting;
+mod fused_objects;
+mod save_roundtrip;

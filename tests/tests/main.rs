@@ -1,0 +1,14 @@
+//! The crate's integration tests, one module per file, built as one test binary (one
+//! link instead of one per file).
+
+mod common;
+mod align_graph;
+mod cli;
+mod corpus;
+mod demo_graph;
+mod graphs;
+mod perceive_graph;
+mod real_walks;
+mod record_replay;
+mod rerun_sink;
+mod sampler_graph;
