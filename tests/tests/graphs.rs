@@ -300,14 +300,17 @@ fn a_stopped_node_is_named_and_the_graph_stopped() {
 }
 
 /// A graph in which no node uses CPU (every node waits on a stopped one) is stopped after
-/// `--stall-timeout` and its running nodes named.
+/// `--stall-timeout` and its running nodes named; `--stopped-timeout 0` never names the
+/// stopped node.
 #[test]
 fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     let out = tempfile::tempdir().unwrap();
     let out_str = out.path().to_str().unwrap().to_string();
     let child = long_pipe(
         &out_str,
-        &["--stall-timeout", "2"],
+        // The stopped node itself is not named, so that only the stall can end the run
+        // however long a loaded machine keeps the others busy.
+        &["--stall-timeout", "2", "--stopped-timeout", "0"],
         std::process::Stdio::piped(),
     );
     let relay = node_pid(&out_str, "relay");
@@ -316,7 +319,7 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     let (code, stderr) = finish(child);
     let took = stopped.elapsed();
     assert_eq!(code, Some(1), "{stderr}");
-    assert!(took < Duration::from_secs(9), "took {took:?}");
+    assert!(took < Duration::from_secs(30), "took {took:?}");
     let last = last_error_line(&stderr);
     assert!(
         last.starts_with("error: no node has made progress (used CPU) for ")

@@ -1,9 +1,9 @@
 //! The crate's integration tests, one module per file, built as one test binary (one
 //! link instead of one per file).
 
-mod common;
 mod align_graph;
 mod cli;
+mod common;
 mod corpus;
 mod demo_graph;
 mod graphs;

@@ -72,9 +72,13 @@ pub struct RunArgs {
     #[arg(long, value_name = "SECONDS")]
     pub timeout: Option<u64>,
     /// Stop the graph when no node has used CPU for this many seconds (a deadlock, every
-    /// node waiting on another); 0 = never. A node stopped by SIGSTOP is named after 4 s.
+    /// node waiting on another); 0 = never.
     #[arg(long, value_name = "SECONDS", default_value_t = 300)]
     pub stall_timeout: u64,
+    /// Stop the graph when a node has been stopped (SIGSTOP, SIGTSTP) for this many
+    /// seconds, naming it; 0 = never (to pause a node on purpose).
+    #[arg(long, value_name = "SECONDS", default_value_t = 4)]
+    pub stopped_timeout: u64,
     /// Record every message that crosses an edge to FILE (MCAP; default OUT/run.mcap).
     #[arg(long, value_name = "FILE")]
     pub record: Option<Option<PathBuf>>,

@@ -133,6 +133,8 @@ pub struct RunRequest {
     pub timeout: Option<Duration>,
     /// `--stall-timeout` (`None`: the supervisor's default; zero: never).
     pub stall_timeout: Option<Duration>,
+    /// `--stopped-timeout` (`None`: the supervisor's default; zero: never).
+    pub stopped_timeout: Option<Duration>,
     /// Send node output to `OUT/log.txt` instead of the terminal, and draw nothing.
     pub quiet: bool,
     /// Record every message.
@@ -162,6 +164,7 @@ pub fn bench_request(
         out: Some(out.to_path_buf()),
         timeout: timeout.map(Duration::from_secs),
         stall_timeout: None,
+        stopped_timeout: None,
         quiet: true,
         record: None,
         replay: None,
@@ -188,6 +191,7 @@ pub fn request(args: &RunArgs) -> RunRequest {
         out: args.out.clone(),
         timeout: args.timeout.map(Duration::from_secs),
         stall_timeout: Some(Duration::from_secs(args.stall_timeout)),
+        stopped_timeout: Some(Duration::from_secs(args.stopped_timeout)),
         quiet: false,
         record: args.record.as_ref().map(|f| crate::record::RecordRequest {
             file: f.clone().unwrap_or_default(),
@@ -320,6 +324,9 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
     opts.timeout = req.timeout;
     if let Some(stall) = req.stall_timeout {
         opts.liveness.stall_after = (!stall.is_zero()).then_some(stall);
+    }
+    if let Some(stopped) = req.stopped_timeout {
+        opts.liveness.stopped_after = (!stopped.is_zero()).then_some(stopped);
     }
     let cleanup_prefix = prefix.clone();
     opts.cleanup = Some(Box::new(move || {

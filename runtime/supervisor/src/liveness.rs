@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 /// Tuning of the liveness checks (`RunOptions::liveness`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Liveness {
-    /// A node stopped this long is named and the graph stopped.
-    pub stopped_after: Duration,
+    /// A node stopped this long is named and the graph stopped (`None`: never, for a
+    /// user who pauses a node on purpose).
+    pub stopped_after: Option<Duration>,
     /// The graph is stalled when its running nodes together used less than
     /// `min_cpu_share` of one core over this long (`None`: never).
     pub stall_after: Option<Duration>,
@@ -22,7 +23,7 @@ pub struct Liveness {
 impl Default for Liveness {
     fn default() -> Self {
         Liveness {
-            stopped_after: Duration::from_secs(4),
+            stopped_after: Some(Duration::from_secs(4)),
             stall_after: Some(Duration::from_secs(300)),
             min_cpu_share: 0.01,
         }
@@ -123,7 +124,8 @@ impl Watch {
             if s.state == 'T' {
                 let since = *self.stopped_since[i].get_or_insert(now);
                 let for_s = now.duration_since(since).as_secs_f64();
-                if for_s >= self.params.stopped_after.as_secs_f64() {
+                let named = self.params.stopped_after;
+                if named.is_some_and(|after| for_s >= after.as_secs_f64()) {
                     return Verdict::Stopped { index: i, for_s };
                 }
             } else {
@@ -170,7 +172,7 @@ mod tests {
 
     fn params() -> Liveness {
         Liveness {
-            stopped_after: Duration::from_secs(10),
+            stopped_after: Some(Duration::from_secs(10)),
             stall_after: Some(Duration::from_secs(60)),
             min_cpu_share: 0.01,
         }
