@@ -252,7 +252,12 @@ fn office_rgb_only_graph_without_a_depth_sensor() {
     let (Some(data), Some(_)) = (real_data(), pydnet_manifest()) else {
         return;
     };
-    let r = bench_real(&data.join("office"), &["--graph", "graphs/paper-rgb.toml"]);
+    let out = tempfile::tempdir().expect("temp dir");
+    let out = out.path().to_str().expect("utf-8 path");
+    let r = bench_real(
+        &data.join("office"),
+        &["--graph", "graphs/paper-rgb.toml", "--out", out],
+    );
     assert_eq!(r["provenance"], "pipeline", "{r}");
     let whole = r["fragments"]
         .as_array()
@@ -260,8 +265,17 @@ fn office_rgb_only_graph_without_a_depth_sensor() {
         .iter()
         .any(|fr| f(&fr["keyframes"]) > 0.0 && fr["aligned"] == fr["keyframes"]);
     assert!(whole, "no fragment aligned whole: {r}");
-    assert!(f(&r["ate_mean_m"]) <= 0.05, "{r}");
+    // One scale level for key frames that see the same points: 1.96 cm (3.32 cm with each
+    // key frame's own known-height scale).
+    assert!(f(&r["ate_mean_m"]) <= 0.03, "{r}");
     let chair = reference_score(&r, "chair_1");
     assert_eq!(chair["found"], 1, "{chair}");
-    assert!(f(&chair["longest_side_rel_err"]).abs() <= 0.3, "{chair}");
+    assert!(f(&chair["longest_side_rel_err"]).abs() <= 0.1, "{chair}");
+    assert!(f(&chair["centre_err_m"]) <= 0.15, "{chair}");
+    let log = std::fs::read_to_string(format!("{out}/depth.depth.jsonl")).expect("depth log");
+    let chained = log
+        .lines()
+        .filter(|l| l.contains("\"chained over the key frames that see the same points\""))
+        .count();
+    assert_eq!(chained, f(&r["keyframes"]) as usize, "{log}");
 }

@@ -371,50 +371,59 @@ fn bad_params_exit_2_naming_node_and_field() {
 
 #[test]
 fn crash_stage_dies_as_told_and_consumer_sees_the_stream_end() {
-    use std::os::unix::process::ExitStatusExt;
-    for (mode, check) in [
-        ("exit", None),
-        ("segv", Some(libc::SIGSEGV)),
-        ("abort", Some(libc::SIGABRT)),
-    ] {
-        let mut run = Run::new(mode);
-        run.node(
-            "src",
-            "test.source",
-            serde_json::json!({"frames": 50, "width": 32, "height": 8}),
-            &[],
-            &[("frames", 1, false)],
-        );
-        run.node(
-            "boom",
-            "test.crash",
-            serde_json::json!({"after": 5, "mode": mode, "code": 7}),
-            &[("in", "src", "frames", false)],
-            &[("out", 1, false)],
-        );
-        run.node(
-            "sink",
-            "test.checksum_sink",
-            serde_json::json!({"expect": 50}),
-            &[("in", "boom", "out", false)],
-            &[],
-        );
-        let statuses = run.run(Duration::from_secs(40));
-        let boom = statuses["boom"];
-        match check {
-            None => assert_eq!(boom.code(), Some(7), "{mode}"),
-            Some(sig) => assert_eq!(boom.signal(), Some(sig), "{mode}"),
+    // The three graphs run at once: each sink waits out the input's quiet time before it
+    // looks for dead producers (10 s), and the graphs share nothing.
+    std::thread::scope(|scope| {
+        for (mode, check) in [
+            ("exit", None),
+            ("segv", Some(libc::SIGSEGV)),
+            ("abort", Some(libc::SIGABRT)),
+        ] {
+            scope.spawn(move || crash_and_see_the_stream_end(mode, check));
         }
-        // The sink notices that its producer died (no end-of-stream) and fails cleanly.
-        assert_eq!(
-            statuses["sink"].code(),
-            Some(1),
-            "{mode}: sink {}",
-            statuses["sink"]
-        );
-        let r = run.result("sink");
-        assert!(!r.ok && r.received >= 4 && r.received <= 5, "{mode}: {r:?}");
+    });
+}
+
+/// One graph `src -> boom -> sink` whose middle node crashes after 5 frames as `mode` says.
+fn crash_and_see_the_stream_end(mode: &str, check: Option<i32>) {
+    use std::os::unix::process::ExitStatusExt;
+    let mut run = Run::new(mode);
+    run.node(
+        "src",
+        "test.source",
+        serde_json::json!({"frames": 50, "width": 32, "height": 8}),
+        &[],
+        &[("frames", 1, false)],
+    );
+    run.node(
+        "boom",
+        "test.crash",
+        serde_json::json!({"after": 5, "mode": mode, "code": 7}),
+        &[("in", "src", "frames", false)],
+        &[("out", 1, false)],
+    );
+    run.node(
+        "sink",
+        "test.checksum_sink",
+        serde_json::json!({"expect": 50}),
+        &[("in", "boom", "out", false)],
+        &[],
+    );
+    let statuses = run.run(Duration::from_secs(40));
+    let boom = statuses["boom"];
+    match check {
+        None => assert_eq!(boom.code(), Some(7), "{mode}"),
+        Some(sig) => assert_eq!(boom.signal(), Some(sig), "{mode}"),
     }
+    // The sink notices that its producer died (no end-of-stream) and fails cleanly.
+    assert_eq!(
+        statuses["sink"].code(),
+        Some(1),
+        "{mode}: sink {}",
+        statuses["sink"]
+    );
+    let r = run.result("sink");
+    assert!(!r.ok && r.received >= 4 && r.received <= 5, "{mode}: {r:?}");
 }
 
 #[test]

@@ -13,7 +13,9 @@
 //! manifest it writes beside the model) on a scene's frames against its sensor depth,
 //! scaled by the sensor itself (ORACLE scale): per frame (scale and shift fitted to each
 //! frame) and once for the whole walk (one scale and shift fitted to every frame pooled),
-//! AbsRel and δ < 1.25 over sensor pixels up to 10 m.
+//! AbsRel and δ < 1.25 over sensor pixels up to 10 m. `--scales RUN/depth.depth.jsonl`
+//! also scores the scales a `depth.model` run chose for its key frames (no sensor), beside
+//! each key frame's own known-height scale and the sensor's on the same frames.
 //! `perceive-bench real-boxes [--data DIR] [--detectors centernet,nanodet]`: the model
 //! detectors on real ScanNet frames, scored against the scene's 3D boxes projected into each
 //! frame (recall at IoU 0.5 and 0.3 per COCO class, unmatched detections), at the stage's
@@ -393,6 +395,7 @@ fn bench_mono_depth(
     name: &str,
     scene_dir: &Path,
     step: usize,
+    run_scales: &[(usize, f64)],
 ) -> Result<serde_json::Value> {
     use sm_perceive::depth::metrics::{
         depth_scores, fit_affine, known_height_boxes, scale_from_known_heights,
@@ -413,7 +416,13 @@ fn bench_mono_depth(
     let fy = scene.camera().fy as f32;
     let (mut per_frame, mut maps, mut ms) = (Vec::new(), Vec::new(), Vec::new());
     let (mut median_fit, mut known) = (Vec::new(), Vec::new());
-    for i in (0..scene.len()).step_by(step.max(1)) {
+    let mut on_key_frames = KeyFrameScores::default();
+    let frames: Vec<usize> = if run_scales.is_empty() {
+        (0..scene.len()).step_by(step.max(1)).collect()
+    } else {
+        run_scales.iter().map(|(i, _)| *i).collect()
+    };
+    for i in frames {
         let rgb = scene.frame(i)?;
         let frame = RgbImage::new(rgb.width(), rgb.height(), rgb.into_raw())?;
         let truth = scene
@@ -444,13 +453,24 @@ fn bench_mono_depth(
             .map(|(p, t)| f64::from(*t) / f64::from(*p))
             .collect();
         r.sort_by(f64::total_cmp);
-        if let Some(s) = r.get(r.len() / 2) {
-            median_fit.extend(depth_scores(&scaled(*s), &truth, MAX_M));
+        let sensor_scale = r.get(r.len() / 2).copied();
+        if let Some(s) = sensor_scale {
+            median_fit.extend(depth_scores(&scaled(s), &truth, MAX_M));
         }
         // Scale only, from CenterNet boxes of objects of known height (no sensor).
         let boxes = known_height_boxes(&detector.detect(&[frame.view()])?.remove(0));
-        if let Some((s, _)) = scale_from_known_heights(&pred, &boxes, fy, KNOWN_HEIGHT_BORDER_PX) {
+        let own = scale_from_known_heights(&pred, &boxes, fy, KNOWN_HEIGHT_BORDER_PX).map(|s| s.0);
+        if let Some(s) = own {
             known.extend(depth_scores(&scaled(s), &truth, MAX_M));
+        }
+        if let Some((_, s)) = run_scales.iter().find(|(k, _)| *k == i) {
+            let score = |s: f64| depth_scores(&scaled(s), &truth, MAX_M);
+            on_key_frames.run.extend(score(*s));
+            on_key_frames.own.extend(own.and_then(score));
+            on_key_frames.sensor.extend(sensor_scale.and_then(score));
+            if let Some(truth_s) = sensor_scale {
+                on_key_frames.scale_errors.push(s / truth_s - 1.0);
+            }
         }
         maps.push((pred, truth));
     }
@@ -485,7 +505,63 @@ fn bench_mono_depth(
         "per_frame_scale_only": { "abs_rel": mean(&median_fit.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&median_fit.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
         "known_heights": { "no_sensor": true, "detector": "detect.centernet", "frames_scaled": known.len(), "abs_rel": mean(&known.iter().map(|s| s.abs_rel).collect::<Vec<_>>()), "delta1": mean(&known.iter().map(|s| s.delta1).collect::<Vec<_>>()) },
         "ms_per_frame": median(ms),
+        "run_scales": (!run_scales.is_empty()).then(|| on_key_frames.to_json()),
     }))
+}
+
+/// `--scales`: a run's key-frame scales scored beside the frames' own known-height scales
+/// and the sensor's (an oracle), on the same key frames.
+#[derive(Default)]
+struct KeyFrameScores {
+    run: Vec<sm_perceive::depth::metrics::DepthScores>,
+    own: Vec<sm_perceive::depth::metrics::DepthScores>,
+    sensor: Vec<sm_perceive::depth::metrics::DepthScores>,
+    /// The run's scale against the sensor's, minus one, per key frame.
+    scale_errors: Vec<f64>,
+}
+
+impl KeyFrameScores {
+    fn to_json(&self) -> serde_json::Value {
+        let summary = |v: &[sm_perceive::depth::metrics::DepthScores]| {
+            let n = v.len().max(1) as f64;
+            json!({
+                "frames": v.len(),
+                "abs_rel": v.iter().map(|s| s.abs_rel).sum::<f64>() / n,
+                "delta1": v.iter().map(|s| s.delta1).sum::<f64>() / n,
+            })
+        };
+        let e = &self.scale_errors;
+        let n = e.len().max(1) as f64;
+        let mean = e.iter().sum::<f64>() / n;
+        let spread = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        json!({
+            "run": summary(&self.run),
+            "own_known_heights": summary(&self.own),
+            "sensor_oracle": summary(&self.sensor),
+            "scale_vs_sensor": { "mean": mean, "spread": spread },
+        })
+    }
+}
+
+/// `(frame index, scale)` of every line of a `depth.model` run's `depth.depth.jsonl`.
+fn read_run_scales(path: &Path) -> Result<Vec<(usize, f64)>> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(n, l)| {
+            let v: serde_json::Value = serde_json::from_str(l)
+                .with_context(|| format!("{}:{}: not JSON", path.display(), n + 1))?;
+            match (v["index"].as_u64(), v["scale"].as_f64()) {
+                (Some(i), Some(s)) => Ok((i as usize, s)),
+                _ => bail!(
+                    "{}:{}: expected \"index\" and \"scale\"",
+                    path.display(),
+                    n + 1
+                ),
+            }
+        })
+        .collect()
 }
 
 /// `perceive-bench real-boxes`: see the module doc.
@@ -621,12 +697,16 @@ fn main() -> Result<()> {
             bench_masks(&scenes, step.max(1), &base)?;
         }
         Some("mono-depth") => {
-            let usage = "usage: perceive-bench mono-depth --manifest M --model NAME --scene DIR [--frame-step N]";
+            let usage = "usage: perceive-bench mono-depth --manifest M --model NAME --scene DIR [--frame-step N] [--scales RUN/depth.depth.jsonl]";
             let manifest = arg(&args, "--manifest").context(usage)?;
             let model = arg(&args, "--model").context(usage)?;
             let scene = arg(&args, "--scene").context(usage)?;
             let step: usize = parsed(&args, "--frame-step")?.unwrap_or(10);
-            println!("{}", bench_mono_depth(Path::new(&manifest), &model, Path::new(&scene), step)?);
+            let scales = match arg(&args, "--scales") {
+                Some(f) => read_run_scales(Path::new(&f))?,
+                None => Vec::new(),
+            };
+            println!("{}", bench_mono_depth(Path::new(&manifest), &model, Path::new(&scene), step, &scales)?);
         }
         Some("real-boxes") => {
             let data = arg(&args, "--data").map_or_else(real_boxes::default_data_root, PathBuf::from);

@@ -3,6 +3,7 @@
 //! relative depth against a metric cue.
 
 mod align;
+pub mod chain;
 pub mod metrics;
 mod model;
 mod sensor;

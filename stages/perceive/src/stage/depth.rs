@@ -8,13 +8,15 @@
 use anyhow::Context;
 use serde::Deserialize;
 use sm_graph::NodeConfig;
+use sm_messages::{matches_from_values, CameraIntrinsics, MatchRequest, MatchResponse};
 use sm_onnx::Manifest;
-use sm_runtime::{OutputOptions, PortOptions, Stage, StageContext};
+use sm_runtime::{ClientPort, OutputOptions, PortOptions, Stage, StageContext};
 
 use super::artefacts::write_jsonl;
 use super::held::{depth_map, rgb_view};
 use super::keyframed::gather_with;
 use super::service::{batches, positive};
+use crate::depth::chain::{chain_scales, scale_ratio, RatioParams, ScaleRatio};
 use crate::depth::metrics::{
     known_height_boxes, scale_from_known_heights, KNOWN_HEIGHTS_M, KNOWN_HEIGHT_BORDER_PX,
 };
@@ -33,6 +35,7 @@ pub struct DepthParams {
     pub model: String,
     pub manifest: String,
     pub batch: i64,
+    pub scale_span: i64,
     pub max_frames: i64,
 }
 
@@ -40,6 +43,7 @@ pub struct DepthStage {
     model: DepthModel,
     name: String,
     batch: usize,
+    scale_span: usize,
     capacity: usize,
 }
 
@@ -49,6 +53,7 @@ impl Stage for DepthStage {
     fn new(p: DepthParams, _config: &NodeConfig) -> anyhow::Result<Self> {
         let batch = positive("batch", p.batch)?;
         let capacity = positive("max_frames", p.max_frames)?;
+        let scale_span = positive("scale_span", p.scale_span)?;
         let manifest = if p.manifest.is_empty() {
             Manifest::discover()?
         } else {
@@ -68,6 +73,7 @@ impl Stage for DepthStage {
             model,
             name: p.model,
             batch,
+            scale_span,
             capacity,
         })
     }
@@ -86,6 +92,11 @@ impl Stage for DepthStage {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut store = ctx.frame_store_writer("depth")?;
+        let mut matches = if ctx.has_input("matches") {
+            Some(ctx.client("matches")?)
+        } else {
+            None
+        };
         let mut g = gather_with(ctx, Some("depth"), true)?;
         anyhow::ensure!(
             g.targets.len() <= self.capacity,
@@ -148,8 +159,16 @@ impl Stage for DepthStage {
                 g.frames.release(i);
             }
         }
+        let camera = g.camera;
         drop(g);
-        for (i, map, entry) in scale_by_known_heights(unscaled)? {
+        let ratios = match (matches.as_mut(), camera.as_ref()) {
+            (Some(client), Some(camera)) if unscaled.len() > 1 => {
+                scale_ratios(client, &unscaled, camera, self.scale_span)?
+            }
+            _ => Vec::new(),
+        };
+        drop(matches);
+        for (i, map, entry) in scale_by_known_heights(unscaled, &ratios)? {
             let (meta, bytes) = map.to_message(i, &source);
             store.publish(i, &meta, bytes.len(), |buf| buf.copy_from_slice(&bytes))?;
             log.push(entry);
@@ -189,19 +208,97 @@ fn known_height_scale(
     ))
 }
 
-/// Metres for every key frame: each by its own known-height scale, and a frame with no
-/// whole box of a known height by the median scale of those with one (the model's scale
-/// drifts between frames, so its own is better where there is one). No frame with a box at
-/// all is an error: there is nothing to take metres from.
+/// Trusted scale ratios between each unscaled key frame and the next `span` (in time),
+/// from the matcher service's pixel matches back-projected through both frames' relative
+/// depth: `(position a, position b, ln(s_a / s_b))`.
+fn scale_ratios(
+    client: &mut ClientPort,
+    frames: &[Unscaled],
+    camera: &CameraIntrinsics,
+    span: usize,
+) -> anyhow::Result<Vec<(usize, usize, f64)>> {
+    let mut order: Vec<usize> = (0..frames.len()).collect();
+    order.sort_by_key(|&k| frames[k].0);
+    let params = RatioParams::default();
+    let mut ratios = Vec::new();
+    for (n, &a) in order.iter().enumerate() {
+        for &b in order.iter().skip(n + 1).take(span) {
+            let pixels = ask_matches(client, frames[a].0, frames[b].0)?;
+            let (pa, pb): (Vec<_>, Vec<_>) = pixels
+                .iter()
+                .filter_map(|(xa, xb, _)| {
+                    Some((
+                        backproject(&frames[a].2, camera, *xa)?,
+                        backproject(&frames[b].2, camera, *xb)?,
+                    ))
+                })
+                .unzip();
+            if let Some(ScaleRatio { log_ratio, .. }) = scale_ratio(&pa, &pb, &params) {
+                ratios.push((a, b, log_ratio));
+            }
+        }
+    }
+    Ok(ratios)
+}
+
+/// A pixel's point in the camera frame, in the relative depth's units (`None` where the
+/// depth is not positive).
+fn backproject(
+    map: &DepthMap,
+    camera: &CameraIntrinsics,
+    [x, y]: [f32; 2],
+) -> Option<nalgebra::Vector3<f64>> {
+    let (u, v) = (x.round(), y.round());
+    if u < 0.0 || v < 0.0 {
+        return None;
+    }
+    let z = f64::from(map.at(u as u32, v as u32)?);
+    (z > 0.0 && z.is_finite()).then(|| {
+        nalgebra::Vector3::new(
+            (f64::from(x) - camera.cx) / camera.fx * z,
+            (f64::from(y) - camera.cy) / camera.fy * z,
+            z,
+        )
+    })
+}
+
+/// The matches of key frames `a` and `b` from the matcher service; its error ends the stage.
+fn ask_matches(
+    client: &mut ClientPort,
+    a: u64,
+    b: u64,
+) -> anyhow::Result<Vec<sm_messages::PixelMatch>> {
+    let context = || format!("match service (frames {a} and {b})");
+    let response = client.call(&MatchRequest { a, b }).with_context(context)?;
+    let meta: MatchResponse = response.meta().with_context(context)?;
+    if let Some(e) = meta.error {
+        anyhow::bail!("{}: {e}", context());
+    }
+    let values = response.blob_f32().with_context(context)?;
+    matches_from_values(values, meta.matches).with_context(|| {
+        format!(
+            "{}: {} values for {} matches",
+            context(),
+            values.len(),
+            meta.matches
+        )
+    })
+}
+
+/// Metres for every key frame from the known-height scales and the ratios between frames
+/// ([`chain_scales`]): without ratios each frame keeps its own known-height scale and a
+/// frame with none takes the median of the others (the model's scale drifts between
+/// frames); frames joined by ratios share one scale level. No frame with a box at all is an
+/// error: there is nothing to take metres from.
 fn scale_by_known_heights(
     frames: Vec<Unscaled>,
+    ratios: &[(usize, usize, f64)],
 ) -> anyhow::Result<Vec<(u64, DepthMap, serde_json::Value)>> {
     if frames.is_empty() {
         return Ok(Vec::new());
     }
-    let mut own: Vec<f64> = frames.iter().filter_map(|f| f.1.map(|s| s.0)).collect();
-    own.sort_by(f64::total_cmp);
-    let Some(&fallback) = own.get(own.len() / 2) else {
+    let own: Vec<Option<f64>> = frames.iter().map(|f| f.1.map(|s| s.0)).collect();
+    let Some(chained) = chain_scales(&own, ratios) else {
         anyhow::bail!(
             "no key frame shows a whole object of known height ({}): no metric scale without a depth cue",
             KNOWN_HEIGHTS_M.iter().map(|(l, _)| *l).collect::<Vec<_>>().join(", ")
@@ -209,8 +306,10 @@ fn scale_by_known_heights(
     };
     Ok(frames
         .into_iter()
-        .map(|(i, scale, prediction)| {
-            let (s, boxes) = scale.unwrap_or((fallback, 0));
+        .zip(chained)
+        .map(|((i, scale, prediction), c)| {
+            let s = c.scale;
+            let boxes = scale.map_or(0, |s| s.1);
             let values = prediction
                 .values
                 .iter()
@@ -221,9 +320,15 @@ fn scale_by_known_heights(
                 kind: OutputKind::Metric,
                 ..prediction
             };
+            let scale_from = match (c.group > 1, boxes > 0) {
+                (true, _) => "chained over the key frames that see the same points",
+                (false, true) => "own boxes",
+                (false, false) => "median of the other key frames",
+            };
             let entry = serde_json::json!({
                 "index": i, "aligned": true, "cue": "known_heights", "scale": s,
-                "boxes": boxes, "scale_from": if boxes > 0 { "own boxes" } else { "median of the other key frames" },
+                "own_scale": scale.map(|s| s.0), "boxes": boxes, "scale_from": scale_from,
+                "joined_key_frames": c.group, "known_height_frames_joined": c.anchors,
             });
             (i, map, entry)
         })
@@ -251,7 +356,7 @@ mod tests {
             (7, Some((4.0, 2)), relative(1.0)),
             (9, Some((3.0, 1)), relative(1.0)),
         ];
-        let out = scale_by_known_heights(frames).unwrap();
+        let out = scale_by_known_heights(frames, &[]).unwrap();
         let scales: Vec<(u64, f32)> = out.iter().map(|(i, m, _)| (*i, m.values[0])).collect();
         assert_eq!(scales, vec![(3, 2.0), (5, 3.0), (7, 4.0), (9, 3.0)]);
         assert!(out.iter().all(|(_, m, _)| m.kind == OutputKind::Metric));
@@ -260,11 +365,11 @@ mod tests {
 
     #[test]
     fn no_frame_with_a_known_height_is_an_error_that_lists_the_classes() {
-        let err = scale_by_known_heights(vec![(0, None, relative(1.0))]).unwrap_err();
+        let err = scale_by_known_heights(vec![(0, None, relative(1.0))], &[]).unwrap_err();
         assert_eq!(
             err.to_string(),
             "no key frame shows a whole object of known height (chair, couch, dining table, toilet, refrigerator, person): no metric scale without a depth cue"
         );
-        assert!(scale_by_known_heights(Vec::new()).unwrap().is_empty());
+        assert!(scale_by_known_heights(Vec::new(), &[]).unwrap().is_empty());
     }
 }

@@ -303,6 +303,12 @@ pub const DEPTH_MODEL: StageDescriptor = StageDescriptor {
             "without a depth cue: each key frame's scale from its whole boxes of objects of known height (chair 0.85 m, dining table 0.75 m, ...; no depth sensor)",
         ),
         PortDecl::optional("camera", "Camera", "intrinsics, for the known-height scale"),
+        PortDecl::client(
+            "matches",
+            "MatchService",
+            false,
+            "pixel matches on request (match.xfeat): with the known-height scale, key frames that see the same points are given one consistent scale (unwired: each its own)",
+        ),
     ],
     outputs: &[PortDecl::output(
         "depth",
@@ -323,6 +329,13 @@ pub const DEPTH_MODEL: StageDescriptor = StageDescriptor {
             "manifest file holding that entry (\"\" = the project's models/manifest.toml; models that may not be redistributed, e.g. PyDNet++, keep theirs beside the file)",
         ),
         ParamDecl::new("batch", ParamType::Int, Some("1"), "frames per model call").min(1.0),
+        ParamDecl::new(
+            "scale_span",
+            ParamType::Int,
+            Some("3"),
+            "with `matches`: each key frame's scale is related to those of the next this many key frames in time",
+        )
+        .range(1.0, 16.0),
         ParamDecl::new(
             "max_frames",
             ParamType::Int,
