@@ -46,6 +46,13 @@ fn bench_real(scene: &std::path::Path, extra: &[&str]) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("bench real printed no JSON ({e}):\n{}", text(&o)))
 }
 
+/// `bench real` of the office at its own 30 fps with the default graph, run once for the
+/// tests that read it.
+fn office_report(data: &std::path::Path) -> &'static serde_json::Value {
+    static REPORT: std::sync::OnceLock<serde_json::Value> = std::sync::OnceLock::new();
+    REPORT.get_or_init(|| bench_real(&data.join("office"), &[]))
+}
+
 fn reference_score<'a>(report: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
     report["reference"]["objects"]
         .as_array()
@@ -76,7 +83,7 @@ fn labels(report: &serde_json::Value) -> Vec<String> {
 #[test]
 fn office_rgbd_with_the_real_detector_against_ground_truth() {
     let Some(data) = real_data() else { return };
-    let r = bench_real(&data.join("office"), &[]);
+    let r = office_report(&data);
     assert_eq!(r["provenance"], "pipeline", "no oracle may contribute: {r}");
     let root = r["fragments"]
         .as_array()
@@ -90,12 +97,12 @@ fn office_rgbd_with_the_real_detector_against_ground_truth() {
     assert!(f(&floor["height_max_abs_m"]) <= 0.05, "floor {floor}");
     assert!(f(&floor["tilt_deg"]) <= 2.0, "floor {floor}");
     for name in ["chair_1", "chair_2", "chair_3"] {
-        let chair = reference_score(&r, name);
+        let chair = reference_score(r, name);
         assert_eq!(chair["found"], 1, "{chair}");
         assert!(f(&chair["longest_side_rel_err"]).abs() <= 0.2, "{chair}");
         assert!(f(&chair["centre_err_m"]) <= 0.15, "{chair}");
     }
-    let chairs = labels(&r).iter().filter(|l| *l == "chair").count();
+    let chairs = labels(r).iter().filter(|l| *l == "chair").count();
     assert_eq!(chairs, 3, "one memory object per chair: {r}");
 }
 
@@ -106,7 +113,7 @@ fn office_rgbd_with_the_real_detector_against_ground_truth() {
 fn office_at_30_15_and_10_fps_builds_the_same_memory() {
     let Some(data) = real_data() else { return };
     let tmp = tempfile::tempdir().expect("temp dir");
-    let mut reports = vec![bench_real(&data.join("office"), &[])];
+    let mut reports = vec![office_report(&data).clone()];
     for every in ["2", "3"] {
         let scene = tmp.path().join(format!("every{every}"));
         let out = scene.display().to_string();
@@ -245,8 +252,9 @@ fn office_monocular_depth_scaled_without_a_sensor() {
     );
 }
 
-/// The RGB-only graph on the office: runs end to end with no depth sensor, aligns the key
-/// frames of one fragment whole within 5 cm, and measures the chair it sees whole.
+/// The RGB-only graph on the office: runs end to end with no depth sensor, gives every key
+/// frame one scale level with the key frames it shares points with, aligns the key frames
+/// of one fragment whole within 3 cm, and measures the chair it sees whole.
 #[test]
 fn office_rgb_only_graph_without_a_depth_sensor() {
     let (Some(data), Some(_)) = (real_data(), pydnet_manifest()) else {
