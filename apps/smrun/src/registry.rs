@@ -17,6 +17,7 @@ pub fn registry() -> Registry {
     r.extend(&[sm_census::DESCRIPTOR]);
     r.extend(sm_match::DESCRIPTORS);
     r.extend(sm_align::stage::DESCRIPTORS);
+    r.extend(sm_refine::stage::DESCRIPTORS);
     r
 }
 

@@ -13,6 +13,7 @@ use crate::icp::{refine_icp, IcpParams, IcpRefusal};
 use crate::kabsch::fit_rigid_weighted;
 use crate::reprojection::{refine_reprojection, ReprojectionParams};
 
+use crate::view::pair_variance;
 pub use crate::view::{Correspondence, DepthNoise, FrameView, PixelMatch};
 
 /// Tuning of [`align_pair`].
@@ -465,7 +466,7 @@ fn lifted_params(params: &PairParams) -> PairParams {
 }
 
 fn threshold(c: &Correspondence, params: &PairParams) -> f64 {
-    params.inlier_sigmas * params.depth_noise.pair_variance(c).sqrt()
+    params.inlier_sigmas * pair_variance(&params.depth_noise, c).sqrt()
 }
 
 /// Covariance of a lifted point: `sigma_z` along its viewing ray, `angular · |p|` across it.
@@ -528,7 +529,7 @@ impl<'a> Judge<'a> {
         rot: &Matrix3<f64>,
     ) -> Matrix3<f64> {
         self.anisotropic_covariance(i, rot).unwrap_or_else(|| {
-            Matrix3::identity() * self.params.depth_noise.pair_variance(c).max(1e-12)
+            Matrix3::identity() * pair_variance(&self.params.depth_noise, c).max(1e-12)
         })
     }
 
@@ -697,7 +698,7 @@ fn ransac_judged(corr: &[Correspondence], judge: &Judge) -> Result<PairAlignment
         let w: Vec<_> = inliers
             .iter()
             .map(|&i| {
-                corr[i].weight.max(1e-6) / params.depth_noise.pair_variance(&corr[i]).max(1e-12)
+                corr[i].weight.max(1e-6) / pair_variance(&params.depth_noise, &corr[i]).max(1e-12)
             })
             .collect();
         let fit =

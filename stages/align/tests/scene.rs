@@ -4,13 +4,14 @@ use crate::common;
 
 use common::{intrinsics, label_of, look_at, render, SceneBox, H, W};
 use nalgebra::{Isometry3, Point3};
-use sm_align::oracle::{
+use sm_bench::align::{run_align_bench, BenchFrame, BenchParams, BenchScene, OracleMatcher};
+use sm_geometry::oracle::{
     covisibility_similarity, objects_from_instance_mask, oracle_matches, OracleFrame,
 };
-use sm_align::refine::{refine_geometry, BoxSource, RefineParams};
-use sm_align::{fuse_objects, DepthView, FrameObjects, FusionParams};
-use sm_bench::align::{run_align_bench, BenchFrame, BenchParams, BenchScene, OracleMatcher};
+use sm_geometry::{DepthView, FrameObjects};
 use sm_memory::{MemoryObject, OrientedBox};
+use sm_refine::refine::{refine_geometry, BoxSource, RefineParams};
+use sm_refine::{fuse_objects, FusionParams};
 
 fn room() -> Vec<SceneBox> {
     vec![
@@ -379,7 +380,7 @@ fn fusion_merges_two_views_into_one_levelled_object() {
     // A one-view "chair" fragment 1.5 m from both chairs, and a one-view plant (the only
     // one of its label): the fragment goes (chairs seen in two views exist), the plant stays.
     let mut with_fragment = frames.clone();
-    let blob = |c: [f64; 3], label: &str| sm_align::ObservedObject {
+    let blob = |c: [f64; 3], label: &str| sm_geometry::ObservedObject {
         label: label.into(),
         score: 1.0,
         bbox: [0.0, 0.0, 4.0, 4.0],
@@ -402,7 +403,7 @@ fn fusion_merges_two_views_into_one_levelled_object() {
         .objects
         .push(blob([1.5, 0.2, 3.5], "potted plant"));
     let count =
-        |f: &sm_align::Fusion, label: &str| f.objects.iter().filter(|o| o.label == label).count();
+        |f: &sm_refine::Fusion, label: &str| f.objects.iter().filter(|o| o.label == label).count();
     let kept = fuse_objects(&with_fragment, &FusionParams::default()).expect("fusion");
     assert_eq!(count(&kept, "chair"), chairs.len());
     assert_eq!(count(&kept, "potted plant"), 1);

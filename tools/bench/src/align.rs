@@ -13,16 +13,16 @@ use sm_messages::CameraIntrinsics;
 use sm_align::bridge::{bridge_unaligned, Bridge, BridgeParams, Bridging};
 use sm_align::camera::DepthView;
 use sm_align::error::{AlignError, PairFailure};
-use sm_align::fusion::{fuse_objects, FusionParams};
 use sm_align::keyframes::{align_keyframes, symmetric, AlignSettings, KeyFrameSet, Method};
 use sm_align::metrics::{align_poses, camera_centre_ate, count_accuracy, match_objects, median};
 use sm_align::objects::{FrameObjects, ObservedObject};
 use sm_align::oracle::{oracle_matches, OracleFrame};
 use sm_align::pairwise::{align_pair, FrameView, PairAlignment, PairParams, PixelMatch};
 use sm_align::pose_graph::{PoseGraphParams, PoseGraphReport};
-use sm_align::refine::{refine_geometry, RefineParams};
 use sm_align::tree::{align_sequential, Alignment, MstParams};
 use sm_align::view_check::ViewCheckParams;
+use sm_refine::fusion::{fuse_objects, FusionParams};
+use sm_refine::refine::{refine_geometry, RefineParams};
 
 /// One key frame of a benchmark scene.
 #[derive(Debug, Clone, PartialEq)]

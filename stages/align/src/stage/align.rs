@@ -13,8 +13,6 @@ use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, Frame, Grounding, KeyFrames, Similarity};
 use sm_runtime::{Event, Held, Stage, StageContext};
 
-use super::held::{depth_header, depth_view, rgb_image};
-use super::matcher::{MatcherParams, StageMatcher};
 use crate::bridge::BridgeParams;
 use crate::error::{AlignError, PairFailure};
 use crate::icp::IcpParams;
@@ -25,6 +23,8 @@ use crate::pose_graph::PoseGraphParams;
 use crate::reprojection::ReprojectionParams;
 use crate::tree::{Alignment, MstParams};
 use crate::view_check::{ViewCheckParams, VIEW_CHECK_ROUNDS};
+use sm_stage_kit::held::{depth_header, depth_view, rgb_image};
+use sm_stage_kit::matcher::{MatcherParams, StageMatcher};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

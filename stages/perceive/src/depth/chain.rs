@@ -10,6 +10,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sm_geometry::DisjointSets;
 
 /// How a pair's scale ratio is fitted and when it is trusted.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -214,19 +215,11 @@ pub fn chain_scales(
 
 /// Connected components of the ratio graph, as a component id per frame.
 fn groups_of(n: usize, ratios: &[(usize, usize, f64)]) -> Vec<usize> {
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn root(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
+    let mut sets = DisjointSets::new(n);
     for &(a, b, _) in ratios.iter().filter(|r| r.0 < n && r.1 < n) {
-        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
-        parent[ra] = rb;
+        sets.union(a, b);
     }
-    (0..n).map(|i| root(&mut parent, i)).collect()
+    (0..n).map(|i| sets.find(i)).collect()
 }
 
 #[cfg(test)]

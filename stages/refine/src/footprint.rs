@@ -2,8 +2,8 @@
 //! (convex hull + rotating edges), height from trimmed up-axis percentiles.
 
 use crate::objects::voxel_of;
-use crate::tree::DisjointSets;
 use nalgebra::Point3;
+use sm_geometry::DisjointSets;
 use sm_memory::OrientedBox;
 
 /// Convex hull of 2D points (Andrew's monotone chain), counter-clockwise, no repeats.

@@ -6,24 +6,21 @@ use sm_messages::{CameraIntrinsics, Depth, Frame};
 use sm_runtime::Received;
 use sm_vision::RgbImage;
 
-use crate::camera::DepthView;
+use sm_geometry::camera::DepthView;
 
 /// A copy of a frame's RGB pixels (XFeat takes owned images).
-pub(crate) fn rgb_image(m: &Received) -> anyhow::Result<RgbImage> {
+pub fn rgb_image(m: &Received) -> anyhow::Result<RgbImage> {
     let f: Frame = m.meta().context("decoding a Frame header")?;
     Ok(RgbImage::from_frame(&f, m.blob())?)
 }
 
 /// The depth header of a held `Depth` message.
-pub(crate) fn depth_header(m: &Received) -> anyhow::Result<Depth> {
+pub fn depth_header(m: &Received) -> anyhow::Result<Depth> {
     m.meta().context("decoding a Depth header")
 }
 
 /// A `Depth` message's metres in place, checked against the camera.
-pub(crate) fn depth_view<'a>(
-    m: &'a Received,
-    camera: &CameraIntrinsics,
-) -> anyhow::Result<DepthView<'a>> {
+pub fn depth_view<'a>(m: &'a Received, camera: &CameraIntrinsics) -> anyhow::Result<DepthView<'a>> {
     let h = depth_header(m)?;
     anyhow::ensure!(
         h.width == camera.width && h.height == camera.height,

@@ -13,11 +13,11 @@ use sm_scene_format::SceneDir;
 use sm_vision::matching::XFeatConfig;
 use sm_vision::RgbImage;
 
-use crate::camera::DepthView;
-use crate::error::AlignError;
-use crate::kabsch::from_mat4;
-use crate::matching::{FeatureCache, MatchCache, MatchResult, XFEAT_KIND};
-use crate::oracle::{oracle_matches, OracleFrame};
+use sm_geometry::camera::DepthView;
+use sm_geometry::error::AlignError;
+use sm_geometry::kabsch::from_mat4;
+use sm_geometry::matching::{FeatureCache, MatchCache, MatchResult, XFEAT_KIND};
+use sm_geometry::oracle::{oracle_matches, OracleFrame};
 
 /// Kind name of the oracle matcher.
 pub const ORACLE_KIND: &str = "matches.oracle";
@@ -29,7 +29,7 @@ const ORACLE_NOISE_PX: f64 = 0.5;
 
 /// The matcher parameters every `sm-align` kind takes.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct MatcherParams {
+pub struct MatcherParams {
     /// Input `matches` is wired: the matcher service answers.
     pub service: bool,
     pub matcher: String,
@@ -55,7 +55,7 @@ enum Backend {
 }
 
 /// Matches between frames by index, cached per unordered pair.
-pub(crate) struct StageMatcher {
+pub struct StageMatcher {
     backend: Backend,
     cache: MatchCache,
 }

@@ -4,7 +4,7 @@
 pub use sm_vision::matching::{swap_matches, FeatureCache, MatchCache, KIND as XFEAT_KIND};
 
 use crate::error::AlignError;
-use crate::pairwise::PixelMatch;
+use sm_vision::matching::PixelMatch;
 
 /// Pixel matches between frame positions of a scene, whatever produces them.
 pub type MatchResult = Result<Vec<PixelMatch>, AlignError>;

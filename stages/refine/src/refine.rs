@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point3};
 
 use crate::camera::{in_image, project, unproject};
 use crate::objects::{box_overlap_min, trimmed_bounds, voxel_of, FrameObjects, ObservedObject};
-use crate::pairwise::{DepthNoise, PixelMatch};
+use sm_geometry::{DepthNoise, PixelMatch};
 
 /// Tuning of [`refine_geometry`].
 #[derive(Debug, Clone, PartialEq)]

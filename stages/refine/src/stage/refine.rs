@@ -15,8 +15,6 @@ use sm_graph::NodeConfig;
 use sm_messages::{CameraIntrinsics, Detections, ObjectPoints, ObjectPointsEntry, Poses};
 use sm_runtime::{Event, Held, OutputOptions, PortOptions, Stage, StageContext};
 
-use super::held::{depth_header, depth_view, rgb_image};
-use super::matcher::{oracle_provenance, MatcherParams, StageMatcher};
 use crate::carve::CarveParams;
 use crate::error::AlignError;
 use crate::footprint::YawFit;
@@ -24,8 +22,10 @@ use crate::fusion::{fuse_objects, Fusion, FusionParams};
 use crate::kabsch::from_mat4;
 use crate::level::UpSource;
 use crate::objects::{FrameObjects, ObservedObject};
-use crate::pairwise::DepthNoise;
 use crate::refine::{refine_geometry, BoxSource, Recovery, RefineParams};
+use sm_geometry::DepthNoise;
+use sm_stage_kit::held::{depth_header, depth_view, rgb_image};
+use sm_stage_kit::matcher::{oracle_provenance, MatcherParams, StageMatcher};
 
 /// Initial size of the fused objects' points message (grows on demand).
 const OBJECTS_BYTES: usize = 4 << 20;

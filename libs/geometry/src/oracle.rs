@@ -9,7 +9,7 @@ use sm_messages::CameraIntrinsics;
 
 use crate::camera::{in_image, project, unproject, DepthView};
 use crate::objects::ObservedObject;
-use crate::pairwise::PixelMatch;
+use sm_vision::matching::PixelMatch;
 
 /// A pixel in one frame and where it lands in another.
 type PixelPair = ([f64; 2], [f64; 2]);
