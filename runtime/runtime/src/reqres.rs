@@ -34,6 +34,10 @@ type IoxClient = Client<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
 type IoxServer = Server<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
 
 const MAX_ACTIVE_REQUESTS: usize = 4;
+/// How long the connected-client count must stay at zero before the server ends.
+const NO_CLIENTS_FOR: Duration = Duration::from_millis(300);
+/// How often the count is read again meanwhile.
+const NO_CLIENTS_POLL: Duration = Duration::from_millis(50);
 
 fn req_event(service: &str) -> String {
     format!("{service}/req")
@@ -54,6 +58,8 @@ pub struct ServerPort {
     _events: (EventFactory<Ipc>, EventFactory<Ipc>),
     clients: usize,
     seen_clients: bool,
+    /// When the connected-client count was first seen at zero since the last client.
+    none_since: Option<Instant>,
     stats: Rc<RefCell<PortStats>>,
     meter: Meter,
     /// Every exchange, for the recorder (`OutputWire::tap`).
@@ -159,6 +165,7 @@ impl ServerPort {
             _events: (req, resp),
             clients,
             seen_clients: false,
+            none_since: None,
             stats: meter.register(port, "server", service),
             meter: meter.clone(),
             tap,
@@ -222,14 +229,25 @@ impl ServerPort {
             let connected = self.factory.dynamic_config().number_of_clients();
             if connected > 0 {
                 self.seen_clients = true;
+                self.none_since = None;
             } else if self.seen_clients {
-                return Ok(None);
+                // Every client has gone only if the count stays at zero: on a loaded
+                // machine it was once read as zero while clients were connected and asking.
+                let since = *self.none_since.get_or_insert_with(Instant::now);
+                if since.elapsed() >= NO_CLIENTS_FOR {
+                    return Ok(None);
+                }
             }
             if stop_requested() {
                 return Err(TransportError::Stopped);
             }
             let waiting = self.meter.waiting();
-            let result = self.listener.timed_wait(|_| {}, WAIT_SLICE);
+            let slice = if self.none_since.is_some() {
+                NO_CLIENTS_POLL
+            } else {
+                WAIT_SLICE
+            };
+            let result = self.listener.timed_wait(|_| {}, slice);
             drop(waiting);
             if let Err(e) = result {
                 if !stop_requested() {
