@@ -34,10 +34,17 @@ type IoxClient = Client<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
 type IoxServer = Server<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
 
 const MAX_ACTIVE_REQUESTS: usize = 4;
-/// How long the connected-client count must stay at zero before the server ends.
-const NO_CLIENTS_FOR: Duration = Duration::from_millis(300);
+/// A server ends when every wired client has said goodbye ([`FLAG_GOODBYE`], sent when a
+/// [`ClientPort`] is dropped). A client that left without one (its goodbye could not be
+/// sent) is noticed by iceoryx2's connected-client count staying at zero this long. The
+/// count alone is not trusted: on a loaded machine it was read as zero while clients were
+/// connected and asking.
+const NO_CLIENTS_FOR: Duration = Duration::from_secs(3);
 /// How often the count is read again meanwhile.
 const NO_CLIENTS_POLL: Duration = Duration::from_millis(50);
+/// How long a leaving client waits for its goodbye to be taken note of: a server busy with
+/// other work (or waiting on this client's process) must not keep it from exiting.
+const GOODBYE_WAIT: Duration = Duration::from_secs(2);
 
 fn req_event(service: &str) -> String {
     format!("{service}/req")
@@ -57,6 +64,8 @@ pub struct ServerPort {
     notifier: Rc<Notifier<Ipc>>,
     _events: (EventFactory<Ipc>, EventFactory<Ipc>),
     clients: usize,
+    /// Clients that said goodbye.
+    gone: std::collections::HashSet<iceoryx2::identifiers::UniqueClientId>,
     seen_clients: bool,
     /// When the connected-client count was first seen at zero since the last client.
     none_since: Option<Instant>,
@@ -164,6 +173,7 @@ impl ServerPort {
             notifier: Rc::new(notifier),
             _events: (req, resp),
             clients,
+            gone: std::collections::HashSet::new(),
             seen_clients: false,
             none_since: None,
             stats: meter.register(port, "server", service),
@@ -184,7 +194,7 @@ impl ServerPort {
     }
 
     /// Blocks until the next request that the recorded exchanges do not answer; `None` once
-    /// every client has disconnected (or no client is wired).
+    /// every wired client has said goodbye (or no client is wired).
     pub fn recv(&mut self) -> Result<Option<Request>, TransportError> {
         while let Some(request) = self.recv_any()? {
             let Some(answers) = &self.answers else {
@@ -214,25 +224,38 @@ impl ServerPort {
                 .receive()
                 .map_err(|e| TransportError::iox("receive request", &self.service, e))?
             {
+                let goodbye = active.user_header().is_goodbye();
+                let origin = active.origin();
                 let layout = Layout::from_header(active.user_header(), active.payload().len())?;
-                let mut stats = self.stats.borrow_mut();
-                stats.messages += 1;
-                stats.bytes += layout.total() as u64;
-                return Ok(Some(Request {
+                let request = Request {
                     active,
                     layout,
                     notifier: self.notifier.clone(),
                     service: self.service.clone(),
-                    tap: self.tap.clone(),
-                }));
+                    // A goodbye is no exchange of the stage's: it is not recorded.
+                    tap: if goodbye { None } else { self.tap.clone() },
+                };
+                if goodbye {
+                    // Answered so that the client lets go only after this arrived (a
+                    // request whose client has gone is dropped unread).
+                    request.respond_raw(b"null", 0, |_| {})?;
+                    self.gone.insert(origin);
+                    self.stats.borrow_mut().goodbyes = Some(self.gone.len() as u64);
+                    if self.gone.len() >= self.clients {
+                        return Ok(None);
+                    }
+                    continue;
+                }
+                let mut stats = self.stats.borrow_mut();
+                stats.messages += 1;
+                stats.bytes += layout.total() as u64;
+                return Ok(Some(request));
             }
             let connected = self.factory.dynamic_config().number_of_clients();
             if connected > 0 {
                 self.seen_clients = true;
                 self.none_since = None;
             } else if self.seen_clients {
-                // Every client has gone only if the count stays at zero: on a loaded
-                // machine it was once read as zero while clients were connected and asking.
                 let since = *self.none_since.get_or_insert_with(Instant::now);
                 if since.elapsed() >= NO_CLIENTS_FOR {
                     return Ok(None);
@@ -507,6 +530,22 @@ impl ClientPort {
     ) -> Result<Response, TransportError> {
         let _timer = self.meter.transport();
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
+        let response = self.call_raw(&meta, blob_len, &mut fill, 0, None)?;
+        let mut stats = self.stats.borrow_mut();
+        stats.messages += 1;
+        stats.bytes += response.1 as u64;
+        Ok(response.0)
+    }
+
+    /// Sends one request and waits for its answer; returns it with the request's length.
+    fn call_raw(
+        &mut self,
+        meta: &[u8],
+        blob_len: usize,
+        fill: &mut dyn FnMut(&mut [u8]),
+        flags: u32,
+        limit: Option<Duration>,
+    ) -> Result<(Response, usize), TransportError> {
         let loan_len = Layout::loan_len(meta.len(), blob_len);
         let Some(client) = self.client.as_ref() else {
             return Err(TransportError::ServerGone(self.service.clone()));
@@ -527,12 +566,13 @@ impl ClientPort {
                 *header = MsgHeader {
                     seq: self.seq,
                     key: self.seq,
+                    flags,
                     ..MsgHeader::default()
                 };
                 layout.write_to(header);
             }
             let payload = uninit_as_bytes(request.payload_mut());
-            payload[..layout.meta_len].copy_from_slice(&meta);
+            payload[..layout.meta_len].copy_from_slice(meta);
             payload[layout.meta_len..layout.blob_offset].fill(0);
             self.meter
                 .stage_write(|| fill(&mut payload[layout.blob_offset..layout.total()]));
@@ -559,11 +599,7 @@ impl ClientPort {
         self.notifier
             .notify()
             .map_err(|e| TransportError::iox("notify", &self.service, e))?;
-        {
-            let mut stats = self.stats.borrow_mut();
-            stats.messages += 1;
-            stats.bytes += sent_len as u64;
-        }
+        let asked = Instant::now();
         loop {
             self.listener
                 .try_wait(|_| {})
@@ -573,13 +609,20 @@ impl ClientPort {
                 .map_err(|e| TransportError::iox("receive response", &self.service, e))?
             {
                 let layout = Layout::from_header(response.user_header(), response.payload().len())?;
-                return Ok(Response { response, layout });
+                return Ok((Response { response, layout }, sent_len));
             }
             if !pending.is_connected() {
                 return Err(TransportError::ServerGone(self.service.clone()));
             }
             if stop_requested() {
                 return Err(TransportError::Stopped);
+            }
+            if let Some(limit) = limit.filter(|l| asked.elapsed() > *l) {
+                return Err(TransportError::Timeout {
+                    service: self.service.clone(),
+                    what: "an answer".into(),
+                    waited: limit,
+                });
             }
             let waiting = self.meter.waiting();
             let result = self.listener.timed_wait(|_| {}, WAIT_SLICE);
@@ -593,9 +636,21 @@ impl ClientPort {
     }
 }
 
+impl ClientPort {
+    /// Tells the server that this client leaves and waits for it to take note (best effort:
+    /// a server already gone needs no goodbye).
+    fn say_goodbye(&mut self) {
+        if self.client.is_some() {
+            let limit = Some(GOODBYE_WAIT);
+            let _ = self.call_raw(b"null", 0, &mut |_| {}, crate::wire::FLAG_GOODBYE, limit);
+        }
+    }
+}
+
 impl Drop for ClientPort {
     fn drop(&mut self) {
-        // Disconnect first, then wake the server so it notices that this client left.
+        self.say_goodbye();
+        // Disconnect, then wake the server so it reads the count again.
         drop(self.client.take());
         let _ = self.notifier.notify();
     }

@@ -37,6 +37,9 @@ pub struct PortStats {
     /// Servers only: requests answered from a recording's exchanges, not by the stage.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replayed: Option<u64>,
+    /// Servers only: clients that said goodbye (the server ends when all wired clients have).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goodbyes: Option<u64>,
 }
 
 /// What a node writes at exit.

@@ -83,7 +83,15 @@ pub const TEST_DESCRIPTORS: &[StageDescriptor] = &[
         doc: "Calls test.score_server for N indices and checks every answer (test only)",
         inputs: &[PortDecl::client("score", "Bytes", true, "the server to call")],
         outputs: &[],
-        params: &[ParamDecl::new("calls", ParamType::Int, Some("50"), "number of requests")],
+        params: &[
+            ParamDecl::new("calls", ParamType::Int, Some("50"), "number of requests"),
+            ParamDecl::new(
+                "delay_ms",
+                ParamType::Int,
+                Some("0"),
+                "connected but idle this long before the first call",
+            ),
+        ],
     },
 ];
 
@@ -597,6 +605,9 @@ impl Stage for ScoreServer {
 pub struct ScoreClientParams {
     #[serde(default = "d50")]
     pub calls: u64,
+    /// Connected but idle this long before the first call.
+    #[serde(default)]
+    pub delay_ms: u64,
 }
 
 fn d50() -> u64 {
@@ -618,6 +629,7 @@ impl Stage for ScoreClient {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut client = ctx.client("score")?;
+        std::thread::sleep(std::time::Duration::from_millis(self.p.delay_ms));
         let mut result = SinkResult {
             expected: self.p.calls,
             ..Default::default()

@@ -15,6 +15,10 @@ pub const BLOB_ALIGN: usize = 16;
 /// Header flag: this message ends the stream (it carries no data).
 pub const FLAG_END_OF_STREAM: u32 = 1;
 
+/// Header flag: this request is a client's last word (it leaves the service); the server
+/// counts it and never hands it to the stage.
+pub const FLAG_GOODBYE: u32 = 2;
+
 /// The iceoryx2 user header of every runtime message.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
@@ -39,6 +43,10 @@ pub struct MsgHeader {
 impl MsgHeader {
     pub fn is_end_of_stream(&self) -> bool {
         self.flags & FLAG_END_OF_STREAM != 0
+    }
+
+    pub fn is_goodbye(&self) -> bool {
+        self.flags & FLAG_GOODBYE != 0
     }
 }
 

@@ -344,6 +344,42 @@ fn request_response_across_processes() {
     assert_no_leftovers(&run.prefix);
 }
 
+/// A client connected but idle while another comes and goes keeps the server serving; the
+/// server ends on the last wired client's goodbye.
+#[test]
+fn server_serves_until_every_client_said_goodbye() {
+    let mut run = Run::new("bye");
+    run.node(
+        "server",
+        "test.score_server",
+        serde_json::json!({"width": 64, "height": 48}),
+        &[],
+        &[("score", 2, true)],
+    );
+    run.node(
+        "quick",
+        "test.score_client",
+        serde_json::json!({"calls": 5}),
+        &[("score", "server", "score", true)],
+        &[],
+    );
+    run.node(
+        "late",
+        "test.score_client",
+        serde_json::json!({"calls": 7, "delay_ms": 1500}),
+        &[("score", "server", "score", true)],
+        &[],
+    );
+    all_ok(&run.run(Duration::from_secs(60)));
+    assert_eq!(run.result("quick").received, 5);
+    assert_eq!(run.result("late").received, 7);
+    let server = run.stats("server");
+    assert_eq!(server.messages_in, 12);
+    let port = server.ports.iter().find(|p| p.port == "score").unwrap();
+    assert_eq!(port.goodbyes, Some(2), "{port:?}");
+    assert_no_leftovers(&run.prefix);
+}
+
 #[test]
 fn bad_params_exit_2_naming_node_and_field() {
     let mut run = Run::new("params");
