@@ -505,7 +505,7 @@ static CASES: &[Case] = &[
         "param/unknown_after_unicode",
         "columns stay right after non-ASCII text earlier in the file",
         "[graph]\nname = \"Café ☕\"\n[[node]]\nid = \"s\"\nkind = \"test.source\"\nparams = { frames = 3, wdth = 2 }\n",
-        r#"error: {tmp}/g.toml:6:24: node "s" (test.source) has no parameter "wdth"; did you mean "width"?; expected one of: frames, width, height, store"#,
+        r#"error: {tmp}/g.toml:6:24: node "s" (test.source) has no parameter "wdth"; did you mean "width"?; expected one of: frames, width, height, store, window"#,
     ),
     graph!(
         "param/int_given_string",
@@ -907,7 +907,7 @@ static CASES: &[Case] = &[
         "set/param_with_a_dot",
         "NODE.PARAM.MORE: the rest is taken as the parameter name",
         "source.path.x=3",
-        r#"error: --set source.path.x=3: node "source" (source.scene) has no parameter "path.x"; did you mean "path"?; expected one of: path, max_frames, stride, fps"#,
+        r#"error: --set source.path.x=3: node "source" (source.scene) has no parameter "path.x"; did you mean "path"?; expected one of: path, max_frames, stride, fps, store_mb, store_window_s"#,
     ),
     set!(
         "set/range_budget",

@@ -8,11 +8,45 @@
 //! writer's port stats carry that figure (`shm_bytes`), readers count only what they read.
 
 use std::collections::BTreeMap;
+use std::time::Duration;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::TransportError;
 use crate::pubsub::{InputPort, OutputOptions, OutputPort, Received};
+use crate::reqres::{Request, ServerPort};
+use crate::signal::stop_requested;
+use crate::wire::FLAG_REFETCHABLE;
+
+/// The service that sends a bounded store's frames again, beside the store's own.
+pub fn fetch_service(store_service: &str) -> String {
+    format!("{store_service}/fetch")
+}
+
+/// A reader's request for frame `index` again.
+#[derive(Debug, Serialize, Deserialize)]
+pub(crate) struct FetchRequest {
+    pub index: u64,
+}
+
+/// What a source sends again for a fetched frame: its meta and pixels, as first published.
+#[derive(Debug)]
+pub struct Refetched {
+    meta: Vec<u8>,
+    blob: Vec<u8>,
+}
+
+impl Refetched {
+    pub fn new<M: Serialize>(meta: &M, blob: Vec<u8>) -> Result<Self, TransportError> {
+        let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
+        Ok(Refetched { meta, blob })
+    }
+}
+
+/// How long a source with nothing to answer waits before looking again.
+const SERVE_POLL: Duration = Duration::from_millis(2);
+/// How long every reader must stay gone before a bounded store's source ends.
+const READERS_LEFT_FOR: Duration = Duration::from_millis(500);
 
 /// The producing side (the source stage).
 #[derive(Debug)]
@@ -21,9 +55,24 @@ pub struct FrameStoreWriter {
     prefix: String,
     published: u64,
     chunk_bytes: u64,
+    /// A bounded store's fetch service: readers keep a window of frames and ask for the
+    /// others again by index.
+    fetch: Option<ServerPort>,
+    fetched: u64,
 }
 
 impl FrameStoreWriter {
+    /// Service sizing of a bounded store: each reader holds at most `window` frames of at
+    /// most `max_message_bytes` and fetches the others again ([`crate::Held`]).
+    pub fn window_options(window: usize, max_message_bytes: usize) -> OutputOptions {
+        OutputOptions {
+            initial_max_len: max_message_bytes.max(1) + crate::wire::BLOB_ALIGN,
+            buffer: window.max(2),
+            max_borrowed: window.max(2) + 2,
+            growable: false,
+        }
+    }
+
     /// Service sizing of a store of `capacity` frames of at most `max_message_bytes`.
     pub fn options(capacity: usize, max_message_bytes: usize) -> OutputOptions {
         OutputOptions {
@@ -37,14 +86,26 @@ impl FrameStoreWriter {
         }
     }
 
-    pub(crate) fn new(port: OutputPort, prefix: String) -> Self {
+    pub(crate) fn new(port: OutputPort, prefix: String, fetch: Option<ServerPort>) -> Self {
         port.stats().borrow_mut().direction = "store_out".into();
         FrameStoreWriter {
             port,
             prefix,
             published: 0,
             chunk_bytes: 0,
+            fetch,
+            fetched: 0,
         }
+    }
+
+    /// True when readers keep a window and fetch the other frames again.
+    pub fn is_bounded(&self) -> bool {
+        self.fetch.is_some()
+    }
+
+    /// Frames sent again on request so far.
+    pub fn fetched(&self) -> u64 {
+        self.fetched
     }
 
     /// Publishes frame `index` (meta + pixels written in place by `fill`).
@@ -57,13 +118,47 @@ impl FrameStoreWriter {
     ) -> Result<(), TransportError> {
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
         let total = crate::wire::Layout::loan_len(meta.len(), blob_len) as u64;
-        self.port.send_keyed(index, &meta, blob_len, &mut fill)?;
+        let flags = if self.is_bounded() {
+            FLAG_REFETCHABLE
+        } else {
+            0
+        };
+        self.port
+            .send_keyed(index, &meta, blob_len, &mut fill, flags)?;
         self.published += 1;
         self.chunk_bytes = self.chunk_bytes.max(total);
         // Each published frame occupies one chunk of the segment until every reader releases
-        // it; this is the store's shared-memory cost, counted once, here.
-        self.port.stats().borrow_mut().shm_bytes = Some(self.published * self.chunk_bytes);
+        // it; this is the store's shared-memory cost, counted once, here. A bounded store
+        // reuses its chunks; its real resident size is sampled by the supervisor.
+        if !self.is_bounded() {
+            self.port.stats().borrow_mut().shm_bytes = Some(self.published * self.chunk_bytes);
+        }
         Ok(())
+    }
+
+    /// Answers the fetch requests waiting now with `answer(index)` (`None`: no such
+    /// frame); returns how many. A bounded store's source calls it between frames.
+    pub fn serve<E: From<TransportError>>(
+        &mut self,
+        answer: &mut dyn FnMut(u64) -> Result<Option<Refetched>, E>,
+    ) -> Result<usize, E> {
+        let mut n = 0;
+        while let Some(request) = match self.fetch.as_mut() {
+            Some(server) => server.try_recv()?,
+            None => None,
+        } {
+            let index = request.meta::<FetchRequest>()?.index;
+            respond_fetch(request, index, answer(index)?)?;
+            self.fetched += 1;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// No reader subscribed and none that fetched still connected to the fetch service.
+    fn readers_left(&self) -> bool {
+        self.port.consumers_connected() == 0
+            && self.fetch.as_ref().is_none_or(ServerPort::askers_gone)
     }
 
     /// Frames published so far.
@@ -87,6 +182,67 @@ impl FrameStoreWriter {
     pub fn finish(&mut self) -> Result<(), TransportError> {
         self.port.close()?;
         self.port.wait_until_consumers_left(&self.prefix)
+    }
+}
+
+fn respond_fetch(
+    request: Request,
+    index: u64,
+    frame: Option<Refetched>,
+) -> Result<(), TransportError> {
+    match frame {
+        Some(f) => request.respond_frame(index, &f.meta, &f.blob),
+        None => request.respond(&serde_json::Value::Null),
+    }
+}
+
+/// Ends every store in `stores` and waits until each one's readers have let go, answering
+/// the bounded ones' fetch requests meanwhile with `answer(store, index)`: a reader keeps
+/// its subscription while it may still fetch, so the source outlives every request.
+pub fn finish_serving<E: From<TransportError>>(
+    stores: &mut [&mut FrameStoreWriter],
+    answer: &mut dyn FnMut(usize, u64) -> Result<Option<Refetched>, E>,
+) -> Result<(), E> {
+    for s in stores.iter_mut() {
+        s.port.close()?;
+    }
+    if stores.iter().all(|s| !s.is_bounded()) {
+        for s in stores.iter_mut() {
+            s.finish()?;
+        }
+        return Ok(());
+    }
+    let prefix = stores.first().map(|s| s.prefix.clone()).unwrap_or_default();
+    let mut last_reap = std::time::Instant::now();
+    let mut left_since: Option<std::time::Instant> = None;
+    loop {
+        let mut served = 0;
+        for (k, s) in stores.iter_mut().enumerate() {
+            served += s.serve(&mut |i| answer(k, i))?;
+        }
+        if served > 0 {
+            left_since = None;
+            continue;
+        }
+        // Gone only if it stays so: on a loaded machine iceoryx2's subscriber count was
+        // read as zero while readers were subscribed and fetching.
+        if stores.iter().all(|s| s.readers_left()) {
+            let since = *left_since.get_or_insert_with(std::time::Instant::now);
+            if since.elapsed() >= READERS_LEFT_FOR {
+                return Ok(());
+            }
+        } else {
+            left_since = None;
+        }
+        if stop_requested() {
+            return Err(TransportError::Stopped.into());
+        }
+        if last_reap.elapsed() > Duration::from_secs(10) {
+            // A reader that crashed never lets go by itself.
+            last_reap = std::time::Instant::now();
+            let _ = crate::iox::remove_stale_nodes(&prefix);
+        }
+        std::thread::sleep(SERVE_POLL);
     }
 }
 

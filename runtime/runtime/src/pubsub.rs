@@ -201,6 +201,11 @@ impl OutputStream {
         self.consumers
     }
 
+    /// Consumers connected now.
+    pub(crate) fn consumers_connected(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+
     /// Blocks (bounded) until every wired consumer is connected, so that nothing is lost at
     /// start-up. Called by the first send; call it earlier to fail fast.
     pub fn wait_for_consumers(&mut self) -> Result<(), TransportError> {
@@ -302,8 +307,9 @@ impl OutputStream {
         meta: &[u8],
         blob_len: usize,
         fill: &mut dyn FnMut(&mut [u8]),
+        flags: u32,
     ) -> Result<(), TransportError> {
-        self.send_raw(Some(key), meta, blob_len, fill, 0)
+        self.send_raw(Some(key), meta, blob_len, fill, flags)
     }
 
     fn send_raw(
@@ -545,21 +551,86 @@ pub(crate) fn uninit_as_bytes(buf: &mut [MaybeUninit<u8>]) -> &mut [u8] {
     unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr() as *mut u8, buf.len()) }
 }
 
-/// One received message, borrowed in place from shared memory until dropped.
+/// One received message, borrowed in place from shared memory until dropped: a stream
+/// sample, or a frame-store frame fetched again from its source (a response in the
+/// source's shared memory), which reads the same.
 pub struct Received {
-    sample: Sample<Ipc, [u8], MsgHeader>,
+    inner: Borrowed,
     layout: Layout,
+}
+
+/// Where a [`Received`] lies.
+pub(crate) enum Borrowed {
+    Sample(Sample<Ipc, [u8], MsgHeader>),
+    Fetched(iceoryx2::response::Response<Ipc, [u8], MsgHeader>),
+    /// A copy in this process's memory ([`Received::to_owned_copy`]); the words keep the
+    /// blob as aligned as in shared memory.
+    Owned(MsgHeader, Vec<u64>, usize),
+}
+
+impl Borrowed {
+    fn user_header(&self) -> &MsgHeader {
+        match self {
+            Borrowed::Sample(s) => s.user_header(),
+            Borrowed::Fetched(r) => r.user_header(),
+            Borrowed::Owned(h, _, _) => h,
+        }
+    }
+
+    fn payload(&self) -> &[u8] {
+        match self {
+            Borrowed::Sample(s) => s.payload(),
+            Borrowed::Fetched(r) => r.payload(),
+            Borrowed::Owned(_, words, len) => &bytemuck_bytes(words)[..*len],
+        }
+    }
+}
+
+/// The bytes of `words`.
+fn bytemuck_bytes(words: &[u64]) -> &[u8] {
+    // SAFETY: u64 has no padding and every byte pattern is a valid u8; the slice covers
+    // exactly the words' memory.
+    unsafe { std::slice::from_raw_parts(words.as_ptr() as *const u8, words.len() * 8) }
+}
+
+impl Received {
+    pub(crate) fn new(inner: Borrowed, layout: Layout) -> Self {
+        Received { inner, layout }
+    }
+
+    /// True when the store's source can send this frame again ([`crate::Held`] lets such
+    /// frames go beyond its window). A copy ([`Received::to_owned_copy`]) is not: it holds
+    /// no shared memory.
+    pub fn is_refetchable(&self) -> bool {
+        self.header().is_refetchable() && !matches!(self.inner, Borrowed::Owned(..))
+    }
+
+    /// The message copied into this process's memory, for a stage that must keep more
+    /// frames at once than a bounded store's window lets it hold in shared memory.
+    pub fn to_owned_copy(&self) -> Received {
+        let payload = self.inner.payload();
+        let mut words = vec![0u64; payload.len().div_ceil(8)];
+        // SAFETY: as in `bytemuck_bytes`, for a mutable view of the words.
+        let bytes = unsafe {
+            std::slice::from_raw_parts_mut(words.as_mut_ptr() as *mut u8, words.len() * 8)
+        };
+        bytes[..payload.len()].copy_from_slice(payload);
+        Received {
+            inner: Borrowed::Owned(*self.inner.user_header(), words, payload.len()),
+            layout: self.layout,
+        }
+    }
 }
 
 impl std::fmt::Debug for Received {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Received")
-            .field("header", self.sample.user_header())
+            .field("header", self.inner.user_header())
             .finish()
     }
 }
 
-crate::wire::impl_message_view!(Received, sample);
+crate::wire::impl_message_view!(Received, inner);
 
 /// The receiving end of a stream.
 pub struct InputPort {
@@ -574,6 +645,8 @@ pub struct InputPort {
     prefix: String,
     last_message: Instant,
     last_reap: Instant,
+    /// A frame of this stream said it can be fetched again ([`FLAG_REFETCHABLE`]).
+    refetchable: bool,
     stats: Rc<RefCell<PortStats>>,
     meter: Meter,
 }
@@ -664,6 +737,7 @@ impl InputPort {
             prefix: transport.prefix().to_string(),
             last_message: Instant::now(),
             last_reap: Instant::now(),
+            refetchable: false,
             stats: meter.register(port, direction, service),
             meter: meter.clone(),
         })
@@ -680,6 +754,19 @@ impl InputPort {
     /// True once the stream ended (end-of-stream seen or producer gone).
     pub fn is_ended(&self) -> bool {
         self.ended
+    }
+
+    /// True once a frame arrived that its source can send again: the store is bounded, and
+    /// this subscription keeps the source serving such requests while it exists.
+    pub fn is_refetchable(&self) -> bool {
+        self.refetchable
+    }
+
+    /// Messages this consumer may hold at once (the service's setting).
+    pub fn max_borrowed(&self) -> usize {
+        self.factory
+            .static_config()
+            .subscriber_max_borrowed_samples()
     }
 
     /// Blocks until the next message; `None` once the stream ended.
@@ -777,7 +864,10 @@ impl InputPort {
             let mut stats = self.stats.borrow_mut();
             stats.messages += 1;
             stats.bytes += layout.total() as u64;
-            return Ok(Some(Received { sample, layout }));
+            if header.is_refetchable() {
+                self.refetchable = true;
+            }
+            return Ok(Some(Received::new(Borrowed::Sample(sample), layout)));
         }
     }
 

@@ -66,6 +66,8 @@ pub struct ServerPort {
     clients: usize,
     /// Clients that said goodbye.
     gone: std::collections::HashSet<iceoryx2::identifiers::UniqueClientId>,
+    /// Clients that asked something.
+    asked: std::collections::HashSet<iceoryx2::identifiers::UniqueClientId>,
     seen_clients: bool,
     /// When the connected-client count was first seen at zero since the last client.
     none_since: Option<Instant>,
@@ -86,6 +88,9 @@ pub struct ServerExtras<'a> {
     pub tap: bool,
     /// Answer the recorded requests in this file again.
     pub answers: Option<&'a std::path::Path>,
+    /// Answers a client may keep at once (0: the default, a handful). A frame store's fetch
+    /// service sets its window: its clients hold the frames they fetched.
+    pub held_answers: usize,
 }
 
 impl std::fmt::Debug for ServerPort {
@@ -140,9 +145,9 @@ impl ServerPort {
             .max_servers(1)
             .max_clients(slots)
             .max_nodes(slots + 1)
-            .max_active_requests_per_client(MAX_ACTIVE_REQUESTS)
+            .max_active_requests_per_client(MAX_ACTIVE_REQUESTS.max(extras.held_answers))
             .max_response_buffer_size(2)
-            .max_borrowed_responses_per_pending_response(2)
+            .max_borrowed_responses_per_pending_response(2.max(extras.held_answers))
             .max_loaned_requests(2)
             .create()
             .map_err(|e| TransportError::iox("request_response create", service, e))?;
@@ -174,6 +179,7 @@ impl ServerPort {
             _events: (req, resp),
             clients,
             gone: std::collections::HashSet::new(),
+            asked: std::collections::HashSet::new(),
             seen_clients: false,
             none_since: None,
             stats: meter.register(port, "server", service),
@@ -210,6 +216,61 @@ impl ServerPort {
         Ok(None)
     }
 
+    /// The next request already waiting, without blocking (goodbyes are taken note of);
+    /// `None` when none is queued now. For a stage that serves between other work.
+    pub fn try_recv(&mut self) -> Result<Option<Request>, TransportError> {
+        let _timer = self.meter.transport();
+        self.listener
+            .try_wait(|_| {})
+            .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+        self.receive_one()
+    }
+
+    /// True once every wired client has said goodbye.
+    pub fn all_gone(&self) -> bool {
+        self.gone.len() >= self.clients
+    }
+
+    /// True when every client that asked something has said goodbye since (for a service
+    /// whose clients connect only when they need it).
+    pub fn askers_gone(&self) -> bool {
+        self.asked.is_subset(&self.gone)
+    }
+
+    fn receive_one(&mut self) -> Result<Option<Request>, TransportError> {
+        while let Some(active) = self
+            .server
+            .receive()
+            .map_err(|e| TransportError::iox("receive request", &self.service, e))?
+        {
+            let goodbye = active.user_header().is_goodbye();
+            let origin = active.origin();
+            let layout = Layout::from_header(active.user_header(), active.payload().len())?;
+            let request = Request {
+                active,
+                layout,
+                notifier: self.notifier.clone(),
+                service: self.service.clone(),
+                // A goodbye is no exchange of the stage's: it is not recorded.
+                tap: if goodbye { None } else { self.tap.clone() },
+            };
+            if goodbye {
+                // Answered so that the client lets go only after this arrived (a request
+                // whose client has gone is dropped unread).
+                request.respond_raw(b"null", 0, |_| {}, None)?;
+                self.gone.insert(origin);
+                self.stats.borrow_mut().goodbyes = Some(self.gone.len() as u64);
+                continue;
+            }
+            self.asked.insert(origin);
+            let mut stats = self.stats.borrow_mut();
+            stats.messages += 1;
+            stats.bytes += layout.total() as u64;
+            return Ok(Some(request));
+        }
+        Ok(None)
+    }
+
     fn recv_any(&mut self) -> Result<Option<Request>, TransportError> {
         let _timer = self.meter.transport();
         if self.clients == 0 {
@@ -219,37 +280,11 @@ impl ServerPort {
             self.listener
                 .try_wait(|_| {})
                 .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
-            if let Some(active) = self
-                .server
-                .receive()
-                .map_err(|e| TransportError::iox("receive request", &self.service, e))?
-            {
-                let goodbye = active.user_header().is_goodbye();
-                let origin = active.origin();
-                let layout = Layout::from_header(active.user_header(), active.payload().len())?;
-                let request = Request {
-                    active,
-                    layout,
-                    notifier: self.notifier.clone(),
-                    service: self.service.clone(),
-                    // A goodbye is no exchange of the stage's: it is not recorded.
-                    tap: if goodbye { None } else { self.tap.clone() },
-                };
-                if goodbye {
-                    // Answered so that the client lets go only after this arrived (a
-                    // request whose client has gone is dropped unread).
-                    request.respond_raw(b"null", 0, |_| {})?;
-                    self.gone.insert(origin);
-                    self.stats.borrow_mut().goodbyes = Some(self.gone.len() as u64);
-                    if self.gone.len() >= self.clients {
-                        return Ok(None);
-                    }
-                    continue;
-                }
-                let mut stats = self.stats.borrow_mut();
-                stats.messages += 1;
-                stats.bytes += layout.total() as u64;
+            if let Some(request) = self.receive_one()? {
                 return Ok(Some(request));
+            }
+            if self.all_gone() {
+                return Ok(None);
             }
             let connected = self.factory.dynamic_config().number_of_clients();
             if connected > 0 {
@@ -332,19 +367,33 @@ impl Request {
         fill: F,
     ) -> Result<(), TransportError> {
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
-        self.respond_raw(&meta, blob_len, fill)
+        self.respond_raw(&meta, blob_len, fill, None)
     }
 
     /// Answers with meta bytes and a blob exactly as given (a recorded answer).
     pub fn respond_encoded(self, meta: &[u8], blob: &[u8]) -> Result<(), TransportError> {
-        self.respond_raw(meta, blob.len(), |b| b.copy_from_slice(blob))
+        self.respond_raw(meta, blob.len(), |b| b.copy_from_slice(blob), None)
     }
 
+    /// Answers with a frame-store frame: the response reads as the frame published under
+    /// `index` did (its key and [`crate::wire::FLAG_REFETCHABLE`]).
+    pub(crate) fn respond_frame(
+        self,
+        index: u64,
+        meta: &[u8],
+        blob: &[u8],
+    ) -> Result<(), TransportError> {
+        let header = (index, crate::wire::FLAG_REFETCHABLE);
+        self.respond_raw(meta, blob.len(), |b| b.copy_from_slice(blob), Some(header))
+    }
+
+    /// `key_flags`: the response header's key and flags (default: the request's key, none).
     fn respond_raw<F: FnOnce(&mut [u8])>(
         self,
         meta: &[u8],
         blob_len: usize,
         fill: F,
+        key_flags: Option<(u64, u32)>,
     ) -> Result<(), TransportError> {
         let mut response = self
             .active
@@ -357,9 +406,11 @@ impl Request {
         );
         {
             let header = response.user_header_mut();
+            let (key, flags) = key_flags.unwrap_or((self.active.user_header().key, 0));
             *header = MsgHeader {
                 seq: self.active.user_header().seq,
-                key: self.active.user_header().key,
+                key,
+                flags,
                 ..MsgHeader::default()
             };
             layout.write_to(header);
@@ -407,6 +458,13 @@ impl std::fmt::Debug for Response {
 }
 
 crate::wire::impl_message_view!(Response, response);
+
+impl Response {
+    /// The response as a received message (a frame fetched again from its store).
+    pub(crate) fn into_received(self) -> crate::pubsub::Received {
+        crate::pubsub::Received::new(crate::pubsub::Borrowed::Fetched(self.response), self.layout)
+    }
+}
 
 /// The calling end of a request/response wire.
 pub struct ClientPort {

@@ -1,9 +1,11 @@
 //! The stage API: a stage is one [`Stage`] impl; [`stage_main`] turns a set of them into a
 //! process that `smrun` starts as `<binary> --node <node.json>`.
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::rc::Rc;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -11,6 +13,7 @@ use serde::de::DeserializeOwned;
 use sm_graph::NodeConfig;
 
 use crate::error::{is_stop, TransportError};
+use crate::events::Held;
 use crate::frame_store::{FrameStoreReader, FrameStoreWriter};
 use crate::iox::Transport;
 use crate::params::decode_params;
@@ -48,6 +51,8 @@ pub trait Stage: Sized {
 #[derive(Debug, Clone, Default)]
 pub struct PortOptions {
     outputs: BTreeMap<String, OutputOptions>,
+    /// Bounded frame stores: port -> the window each reader keeps.
+    windows: BTreeMap<String, usize>,
 }
 
 impl PortOptions {
@@ -61,6 +66,22 @@ impl PortOptions {
     /// `max_message_bytes` (meta + pixels) each: consumers may hold every frame at once.
     pub fn frame_store(self, port: &str, capacity: usize, max_message_bytes: usize) -> Self {
         self.output(port, FrameStoreWriter::options(capacity, max_message_bytes))
+    }
+
+    /// Makes stream output `port` a bounded frame store: each reader keeps at most `window`
+    /// frames in shared memory and fetches the others again by index from the source, which
+    /// answers them ([`FrameStoreWriter::serve`], [`crate::frame_store::finish_serving`]).
+    pub fn frame_store_window(
+        mut self,
+        port: &str,
+        window: usize,
+        max_message_bytes: usize,
+    ) -> Self {
+        self.windows.insert(port.to_string(), window.max(2));
+        self.output(
+            port,
+            FrameStoreWriter::window_options(window, max_message_bytes),
+        )
     }
 
     pub(crate) fn get(&self, port: &str) -> OutputOptions {
@@ -84,9 +105,16 @@ pub struct StageContext {
     config: NodeConfig,
     outputs: BTreeMap<String, OutSlot>,
     inputs: BTreeMap<String, InSlot>,
+    /// Bounded frame stores' fetch services, by store port.
+    fetch_servers: BTreeMap<String, ServerPort>,
+    /// Per stream input: how many messages it may hold at once.
+    input_limits: BTreeMap<String, usize>,
+    /// Inputs of bounded stores that ended: kept subscribed until the stage ends, so that
+    /// their source keeps answering fetches ([`crate::Held::fetch`]).
+    parked: Rc<RefCell<Vec<InputPort>>>,
     meter: Meter,
     // Dropped last: ports hold the node's resources.
-    transport: Transport,
+    transport: Rc<Transport>,
 }
 
 impl std::fmt::Debug for StageContext {
@@ -117,6 +145,7 @@ impl StageContext {
                     crate::reqres::ServerExtras {
                         tap: wire.tap,
                         answers: wire.answers.as_deref(),
+                        held_answers: 0,
                     },
                 )?))
             } else {
@@ -131,7 +160,28 @@ impl StageContext {
             };
             outputs.insert(port.clone(), slot);
         }
+        let mut fetch_servers = BTreeMap::new();
+        for (port, &window) in &options.windows {
+            let Some(wire) = config.outputs.get(port) else {
+                continue;
+            };
+            let service = crate::frame_store::fetch_service(&wire.service);
+            let server = ServerPort::create(
+                &transport,
+                &meter,
+                &format!("{port}/fetch"),
+                &service,
+                wire.consumers as usize,
+                options.get(port),
+                crate::reqres::ServerExtras {
+                    held_answers: window + 2,
+                    ..Default::default()
+                },
+            )?;
+            fetch_servers.insert(port.clone(), server);
+        }
         let mut inputs = BTreeMap::new();
+        let mut input_limits = BTreeMap::new();
         for (port, wire) in &config.inputs {
             let slot = if wire.service_port {
                 InSlot::Client(Box::new(ClientPort::open(
@@ -148,14 +198,20 @@ impl StageContext {
                     &wire.service,
                 )?))
             };
+            if let InSlot::Stream(p) = &slot {
+                input_limits.insert(port.clone(), p.max_borrowed());
+            }
             inputs.insert(port.clone(), slot);
         }
         Ok(StageContext {
             config,
             outputs,
             inputs,
+            fetch_servers,
+            input_limits,
+            parked: Rc::default(),
             meter,
-            transport,
+            transport: Rc::new(transport),
         })
     }
 
@@ -259,8 +315,33 @@ impl StageContext {
     /// Takes stream output `port` as a frame store writer (size it with
     /// [`PortOptions::frame_store`]).
     pub fn frame_store_writer(&mut self, port: &str) -> Result<FrameStoreWriter, TransportError> {
+        let fetch = self.fetch_servers.remove(port);
         self.output(port)
-            .map(|p| FrameStoreWriter::new(p, self.config.iceoryx_prefix.clone()))
+            .map(|p| FrameStoreWriter::new(p, self.config.iceoryx_prefix.clone(), fetch))
+    }
+
+    /// A [`Held`] for the frame store behind stream input `port`: it keeps what it is given
+    /// and, when the store is bounded, lets the oldest frames go beyond the input's window
+    /// and fetches any frame again by index on request. An input the graph does not wire
+    /// gives a plain `Held`.
+    pub fn held(&self, port: &str) -> Held {
+        let (Some(wire), Some(&limit)) =
+            (self.config.inputs.get(port), self.input_limits.get(port))
+        else {
+            return Held::default();
+        };
+        Held::fetching(crate::events::Fetcher::new(
+            self.transport.clone(),
+            self.meter.clone(),
+            port,
+            &crate::frame_store::fetch_service(&wire.service),
+            // Room for the next message while the window is full.
+            limit.saturating_sub(2).max(1),
+        ))
+    }
+
+    pub(crate) fn parking(&self) -> Rc<RefCell<Vec<InputPort>>> {
+        self.parked.clone()
     }
 
     /// Takes stream input `port` as a frame store reader (random access by frame index).

@@ -28,6 +28,7 @@ pub const TEST_DESCRIPTORS: &[StageDescriptor] = &[
             ParamDecl::new("width", ParamType::Int, Some("640"), "frame width in pixels"),
             ParamDecl::new("height", ParamType::Int, Some("480"), "frame height in pixels"),
             ParamDecl::new("store", ParamType::Bool, Some("false"), "publish as a frame store (consumers may hold all frames)"),
+            ParamDecl::new("window", ParamType::Int, Some("0"), "store = true: a bounded store whose readers keep this many frames and fetch the others again (0 = unbounded)"),
         ],
     },
     StageDescriptor {
@@ -62,6 +63,14 @@ pub const TEST_DESCRIPTORS: &[StageDescriptor] = &[
         kind: "test.store_reader",
         binary: TEST_BINARY,
         doc: "Holds every frame of a frame store, reads them in random order and checks them (test only)",
+        inputs: &[PortDecl::input("frames", FRAME, "frame store of test.source with store = true")],
+        outputs: &[],
+        params: &[ParamDecl::new("expect", ParamType::Int, Some("200"), "number of frames that must arrive")],
+    },
+    StageDescriptor {
+        kind: "test.held_reader",
+        binary: TEST_BINARY,
+        doc: "Keeps a frame store in a Held, then reads every frame back in random order, fetching what the window let go, and checks them (test only)",
         inputs: &[PortDecl::input("frames", FRAME, "frame store of test.source with store = true")],
         outputs: &[],
         params: &[ParamDecl::new("expect", ParamType::Int, Some("200"), "number of frames that must arrive")],
@@ -103,6 +112,7 @@ pub fn test_entries() -> Vec<StageEntry> {
         entry::<ChecksumSink>("test.checksum_sink"),
         entry::<Crash>("test.crash"),
         entry::<StoreReader>("test.store_reader"),
+        entry::<HeldReader>("test.held_reader"),
         entry::<ScoreServer>("test.score_server"),
         entry::<ScoreClient>("test.score_client"),
     ]
@@ -164,6 +174,8 @@ pub struct SourceParams {
     pub height: u32,
     #[serde(default)]
     pub store: bool,
+    #[serde(default)]
+    pub window: u64,
 }
 
 fn d200() -> u64 {
@@ -197,7 +209,9 @@ impl Stage for TestSource {
 
     fn port_options(&self) -> PortOptions {
         let bytes = self.frame_bytes() + 512;
-        if self.p.store {
+        if self.p.store && self.p.window > 0 {
+            PortOptions::default().frame_store_window("frames", self.p.window as usize, bytes)
+        } else if self.p.store {
             PortOptions::default().frame_store("frames", self.p.frames as usize, bytes)
         } else {
             PortOptions::default().output(
@@ -229,16 +243,29 @@ impl Stage for TestSource {
         };
         if self.p.store {
             let mut store = ctx.frame_store_writer("frames")?;
+            let mut again = |index: u64| -> Result<
+                Option<crate::frame_store::Refetched>,
+                crate::TransportError,
+            > {
+                if index >= self.p.frames {
+                    return Ok(None);
+                }
+                let mut pixels = vec![0u8; n];
+                let meta = make(index, &mut pixels);
+                crate::frame_store::Refetched::new(&meta, pixels).map(Some)
+            };
             for index in 0..self.p.frames {
                 let meta = make(index, &mut pixels);
                 store.publish(index, &meta, n, |buf| buf.copy_from_slice(&pixels))?;
+                store.serve(&mut again)?;
             }
             tracing::info!(
                 frames = store.published(),
                 shm_bytes = store.shm_bytes(),
                 "frame store published"
             );
-            store.finish()?;
+            crate::frame_store::finish_serving(&mut [&mut store], &mut |_, i| again(i))?;
+            tracing::info!(fetched = store.fetched(), "frame store done");
         } else {
             let mut out = ctx.output("frames")?;
             for index in 0..self.p.frames {
@@ -296,6 +323,11 @@ pub struct SinkResult {
     /// Shared memory of the run's prefix while every frame was held (store readers).
     pub shm_apparent_bytes: Option<u64>,
     pub shm_resident_bytes: Option<u64>,
+    /// Most frames a bounded store's reader held at once, and how many it fetched again.
+    #[serde(default)]
+    pub peak_held: Option<u64>,
+    #[serde(default)]
+    pub fetched: Option<u64>,
 }
 
 fn write_result(ctx: &StageContext, result: &SinkResult) -> anyhow::Result<PathBuf> {
@@ -473,6 +505,82 @@ impl Stage for Crash {
             "input ended after {count} messages, before the crash at {}",
             self.p.after
         )
+    }
+}
+
+/// `test.held_reader`.
+#[derive(Debug)]
+pub struct HeldReader {
+    p: SinkParams,
+}
+
+impl Stage for HeldReader {
+    type Params = SinkParams;
+
+    fn new(p: SinkParams, _config: &NodeConfig) -> anyhow::Result<Self> {
+        Ok(HeldReader { p })
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
+        let mut held = ctx.held("frames");
+        let mut events = ctx.events(&["frames"])?;
+        let mut result = SinkResult {
+            expected: self.p.expect,
+            ..Default::default()
+        };
+        let mut most = 0;
+        while let Some(event) = events.recv()? {
+            if let crate::Event::Input { message, .. } = event {
+                held.insert(message);
+                most = most.max(held.count());
+            }
+        }
+        drop(events);
+        result.received = held.seen() as u64;
+        let (apparent, resident) = crate::iox::shm_usage(&ctx.config().iceoryx_prefix);
+        result.shm_apparent_bytes = Some(apparent);
+        result.shm_resident_bytes = Some(resident);
+        let n = self.p.expect;
+        let mut scratch = Vec::new();
+        for k in 0..n {
+            let index = (k * 7919 + 13) % n.max(1);
+            match held.fetch(index)? {
+                Some(m) => {
+                    let meta: TestFrame = m.meta()?;
+                    if meta.frame.index != index || m.key() != index {
+                        result.errors.push(format!(
+                            "fetched frame {} (key {}) for index {index}",
+                            meta.frame.index,
+                            m.key()
+                        ));
+                    }
+                    result
+                        .errors
+                        .extend(check_frame(&meta, m.blob(), None, &mut scratch));
+                }
+                None => result
+                    .errors
+                    .push(format!("frame {index} cannot be fetched")),
+            }
+            most = most.max(held.count());
+        }
+        result.peak_held = Some(most as u64);
+        result.fetched = Some(held.fetched());
+        if result.received != n {
+            result
+                .errors
+                .push(format!("saw {} frames, expected {n}", result.received));
+        }
+        result.ok = result.errors.is_empty();
+        let path = write_result(ctx, &result)?;
+        anyhow::ensure!(
+            result.ok,
+            "{} error(s), first: {} (see {})",
+            result.errors.len(),
+            result.errors[0],
+            path.display()
+        );
+        Ok(())
     }
 }
 
@@ -706,7 +814,7 @@ mod tests {
             let ok = match d.kind {
                 "test.source" => crate::decode_params::<SourceParams>("n", d.kind, &v).is_ok(),
                 "test.passthrough" => crate::decode_params::<NoParams>("n", d.kind, &v).is_ok(),
-                "test.checksum_sink" | "test.store_reader" => {
+                "test.checksum_sink" | "test.store_reader" | "test.held_reader" => {
                     crate::decode_params::<SinkParams>("n", d.kind, &v).is_ok()
                 }
                 "test.crash" => crate::decode_params::<CrashParams>("n", d.kind, &v).is_ok(),

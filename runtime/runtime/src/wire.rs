@@ -19,6 +19,10 @@ pub const FLAG_END_OF_STREAM: u32 = 1;
 /// counts it and never hands it to the stage.
 pub const FLAG_GOODBYE: u32 = 2;
 
+/// Header flag: this frame-store frame can be fetched again from the store's source by its
+/// index, so a reader may let it go and ask for it later ([`crate::Held`]).
+pub const FLAG_REFETCHABLE: u32 = 4;
+
 /// The iceoryx2 user header of every runtime message.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
@@ -47,6 +51,10 @@ impl MsgHeader {
 
     pub fn is_goodbye(&self) -> bool {
         self.flags & FLAG_GOODBYE != 0
+    }
+
+    pub fn is_refetchable(&self) -> bool {
+        self.flags & FLAG_REFETCHABLE != 0
     }
 }
 

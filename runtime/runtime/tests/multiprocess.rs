@@ -320,6 +320,60 @@ fn frame_store_holds_the_buffer_once_for_three_readers() {
     assert_no_leftovers(&run.prefix);
 }
 
+/// A bounded store: three readers each keep a window of 16 of 400 frames, the shared memory
+/// stays near the window's size rather than the walk's, and every frame comes back intact
+/// when asked for again by index.
+#[test]
+fn bounded_frame_store_keeps_a_window_and_fetches_the_rest_again() {
+    let (frames, w, h, window) = (400u64, 320u32, 240u32, 16u64);
+    let mut run = Run::new("window");
+    run.node(
+        "src",
+        "test.source",
+        serde_json::json!({"frames": frames, "width": w, "height": h, "store": true, "window": window}),
+        &[],
+        &[("frames", 3, false)],
+    );
+    for id in ["r1", "r2", "r3"] {
+        run.node(
+            id,
+            "test.held_reader",
+            serde_json::json!({"expect": frames}),
+            &[("frames", "src", "frames", false)],
+            &[],
+        );
+    }
+    all_ok(&run.run(Duration::from_secs(120)));
+    let frame_bytes = (w * h * 3) as u64;
+    for id in ["r1", "r2", "r3"] {
+        let r = run.result(id);
+        assert!(r.ok && r.received == frames, "{id}: {:?}", r.errors);
+        assert!(
+            r.peak_held.unwrap() <= window,
+            "{id}: held {:?}",
+            r.peak_held
+        );
+        // Every frame but the last window's was let go and came back on request.
+        assert!(
+            r.fetched.unwrap() >= frames - window,
+            "{id}: fetched {:?}",
+            r.fetched
+        );
+        let resident = r.shm_resident_bytes.unwrap();
+        eprintln!(
+            "bounded store {frames}x{w}x{h}, window {window}, 3 readers: shm resident {} MiB (the walk: {} MiB)",
+            resident >> 20,
+            (frames * frame_bytes) >> 20
+        );
+        // The store's chunks are reused: a few windows, not the walk.
+        assert!(
+            resident < 8 * window * frame_bytes,
+            "{id}: resident {resident} B for a window of {window} frames of {frame_bytes} B"
+        );
+    }
+    assert_no_leftovers(&run.prefix);
+}
+
 #[test]
 fn request_response_across_processes() {
     let mut run = Run::new("rr");

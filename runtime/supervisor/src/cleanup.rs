@@ -37,6 +37,25 @@ pub fn remove_prefixed_files(dirs: &[PathBuf], prefix: &str) -> Vec<PathBuf> {
     removed
 }
 
+/// Bytes the files named `prefix…` in `dirs` occupy now (blocks allocated, so a sparse
+/// shared-memory segment counts only its touched pages).
+pub fn resident_bytes(dirs: &[PathBuf], prefix: &str) -> u64 {
+    use std::os::unix::fs::MetadataExt;
+    let mut total = 0;
+    if prefix.is_empty() {
+        return total;
+    }
+    let matches = |name: &str| name.starts_with(prefix);
+    for dir in dirs {
+        walk(dir, 0, &matches, &mut |_, meta| {
+            if meta.is_file() {
+                total += meta.blocks() * 512;
+            }
+        });
+    }
+    total
+}
+
 fn remove_in(dir: &Path, prefix: &str, depth: usize, removed: &mut Vec<PathBuf>) {
     let matches = |name: &str| name.starts_with(prefix);
     walk(dir, depth, &matches, &mut |path, meta| {

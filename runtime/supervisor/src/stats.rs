@@ -99,6 +99,10 @@ pub struct Totals {
     /// coincide; shared memory mapped by several nodes is counted in each one's RSS).
     pub peak_rss_bytes_sum: u64,
     pub peak_rss_bytes_max: u64,
+    /// Most shared memory the run's files held at once, sampled every 200 ms while it ran
+    /// (touched pages: what the machine really gave the run).
+    #[serde(default)]
+    pub shm_peak_bytes: u64,
 }
 
 /// The whole `stats.json`.

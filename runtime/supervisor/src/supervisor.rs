@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
-use crate::cleanup::{process_alive, remove_prefixed_files, remove_stale_runs};
+use crate::cleanup::{process_alive, remove_prefixed_files, remove_stale_runs, resident_bytes};
 use crate::error::{NodeFailure, SupervisorError};
 use crate::event::{Event, Stream, Usage};
 use crate::liveness::{self, ProcSample, Verdict, Watch};
@@ -35,6 +35,8 @@ pub fn node_counters_path(out_dir: &Path, id: &str) -> PathBuf {
 const TICK: Duration = Duration::from_millis(25);
 /// How often the liveness check reads `/proc`.
 const LIVENESS_EVERY: Duration = Duration::from_secs(1);
+/// How often the run's shared memory is measured (`totals.shm_peak_bytes`).
+const SHM_SAMPLE_EVERY: Duration = Duration::from_millis(200);
 /// How long to wait for a dead node's pipes to close (a grandchild may hold them open).
 const PIPE_LINGER: Duration = Duration::from_secs(1);
 
@@ -239,6 +241,8 @@ struct Run<'a> {
     nodes: Vec<NodeState<'a>>,
     opts: &'a RunOptions,
     stop: Option<Stop>,
+    /// Most shared memory the run's files held at once (sampled).
+    shm_peak: u64,
 }
 
 impl<'a> Run<'a> {
@@ -261,7 +265,22 @@ impl<'a> Run<'a> {
                 .collect(),
             opts,
             stop: None,
+            shm_peak: 0,
         }
+    }
+
+    /// Samples the shared memory the run's files hold now.
+    fn sample_shm(&mut self) {
+        let prefixes: BTreeSet<&str> = self
+            .nodes
+            .iter()
+            .map(|n| n.spec.config.iceoryx_prefix.as_str())
+            .collect();
+        let now: u64 = prefixes
+            .iter()
+            .map(|p| resident_bytes(&self.opts.shm_dirs, p))
+            .sum();
+        self.shm_peak = self.shm_peak.max(now);
     }
 
     fn started(&mut self, index: usize, child: Child) {
@@ -458,9 +477,14 @@ impl<'a> Run<'a> {
         let mut all_done_at: Option<Instant> = None;
         let mut watch = Watch::new(self.opts.liveness, self.nodes.len(), run_started);
         let mut last_check = run_started;
+        let mut last_sample = run_started;
         loop {
             self.poll_signals(signals.as_deref_mut());
             let now = Instant::now();
+            if now.duration_since(last_sample) >= SHM_SAMPLE_EVERY {
+                last_sample = now;
+                self.sample_shm();
+            }
             if self.stop.is_none() && now.duration_since(last_check) >= LIVENESS_EVERY {
                 last_check = now;
                 self.check_liveness(&mut watch, now);
@@ -633,6 +657,7 @@ impl<'a> Run<'a> {
             nodes,
         };
         stats.compute_totals();
+        stats.totals.shm_peak_bytes = self.shm_peak;
         stats
     }
 

@@ -149,7 +149,7 @@ fn read_inputs(ctx: &mut StageContext, hold: bool) -> anyhow::Result<Inputs> {
     let mut events = ctx.events(&["frames", "query"])?;
     let mut query = None;
     let mut indices = Vec::new();
-    let mut held = Held::default();
+    let mut held = ctx.held("frames");
     while let Some(event) = events.recv()? {
         match event {
             Event::Input {
@@ -396,11 +396,15 @@ impl Stage for Vlm {
         let Inputs {
             query,
             indices,
-            held,
+            mut held,
         } = read_inputs(ctx, self.send_frame)?;
         if self.send_frame {
             sampled_indices = sample_indices(&indices, 1, self.seed);
-            if let Some(m) = sampled_indices.first().and_then(|&i| held.get(i)) {
+            let first = match sampled_indices.first() {
+                Some(&i) => held.fetch(i)?,
+                None => None,
+            };
+            if let Some(m) = first {
                 let meta: Frame = m.meta().context("bad Frame header")?;
                 png = Some(
                     encode_png(meta.width, meta.height, m.blob())

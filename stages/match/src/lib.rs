@@ -86,11 +86,11 @@ impl Stage for MatchXFeat {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut server = ctx.server("matches")?;
-        let frames = hold_store(ctx)?;
+        let mut frames = hold_store(ctx)?;
         tracing::info!("{} frames in the store", frames.count());
         let mut served = 0usize;
         while let Some(req) = server.recv()? {
-            self.serve(&frames, req)?;
+            self.serve(&mut frames, req)?;
             served += 1;
         }
         tracing::info!(
@@ -106,7 +106,7 @@ impl Stage for MatchXFeat {
 impl MatchXFeat {
     /// Answers one request; a request that cannot be served is answered with its error,
     /// and the error ends the stage.
-    fn serve(&mut self, frames: &Held, req: Request) -> anyhow::Result<()> {
+    fn serve(&mut self, frames: &mut Held, req: Request) -> anyhow::Result<()> {
         let asked: anyhow::Result<MatchRequest> =
             req.meta().context("decoding a MatchService request");
         let result = asked.and_then(|r| {
@@ -142,7 +142,11 @@ impl MatchXFeat {
         }
     }
 
-    fn matches(&mut self, frames: &Held, a: u64, b: u64) -> anyhow::Result<Vec<PixelMatch>> {
+    fn matches(&mut self, frames: &mut Held, a: u64, b: u64) -> anyhow::Result<Vec<PixelMatch>> {
+        // A bounded store may have let them go.
+        frames.fetch(a)?;
+        frames.fetch(b)?;
+        let frames = &*frames;
         let features = &mut self.features;
         let image_of = |i: u64| -> Result<RgbImage, VisionError> {
             let m = frames
@@ -160,7 +164,7 @@ impl MatchXFeat {
 /// (`Frame::total`, a source may end its store only after its readers let go), or its end.
 fn hold_store(ctx: &mut StageContext) -> anyhow::Result<Held> {
     let mut events = ctx.events(&["frames"])?;
-    let mut frames = Held::default();
+    let mut frames = ctx.held("frames");
     while let Some(event) = events.recv()? {
         let Event::Input { message, .. } = event else {
             continue;

@@ -41,6 +41,20 @@ pub const SCENE: StageDescriptor = StageDescriptor {
             "frame rate of the recording, for timestamps (0 = camera.json's fps, else gt/scene.json's, else the median step of gt/poses.json's timestamps, else 30)",
         )
         .min(0.0),
+        ParamDecl::new(
+            "store_mb",
+            ParamType::Float,
+            Some("1024.0"),
+            "shared memory the frame stores (pixels and depth) may take; a walk that needs more is published as a bounded store: readers keep store_window_s of frames and fetch the others again by index (0 = never bounded)",
+        )
+        .min(0.0),
+        ParamDecl::new(
+            "store_window_s",
+            ParamType::Float,
+            Some("2.0"),
+            "bounded stores: the seconds of video each reader keeps in shared memory (at least 8 frames)",
+        )
+        .min(0.0),
     ],
 };
 

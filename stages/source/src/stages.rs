@@ -6,6 +6,7 @@ use anyhow::Context;
 use serde::Deserialize;
 use sm_graph::NodeConfig;
 use sm_messages::{Depth, Frame, PixelFormat, Query};
+use sm_runtime::frame_store::{finish_serving, Refetched};
 use sm_runtime::{PortOptions, Stage, StageContext};
 use sm_scene_format::SceneDir;
 
@@ -22,13 +23,105 @@ pub struct SceneParams {
     pub max_frames: i64,
     pub stride: i64,
     pub fps: f64,
+    pub store_mb: f64,
+    pub store_window_s: f64,
 }
+
+/// Fewest frames a bounded store's reader keeps.
+const MIN_WINDOW: usize = 8;
 
 /// `source.scene`.
 pub struct SceneSource {
     scene: SceneDir,
     indices: Vec<usize>,
     fps: f64,
+    /// Frames each reader keeps when the walk does not fit `store_mb` (`None`: it fits).
+    window: Option<usize>,
+}
+
+impl SceneSource {
+    /// Bytes of one frame's pixels and depth chunks.
+    fn chunk_bytes(&self) -> (usize, usize) {
+        let cam = self.scene.camera();
+        let pixels = cam.width as usize * cam.height as usize;
+        (pixels * 3 + META_RESERVE, pixels * 4 + META_RESERVE)
+    }
+
+    /// Frame `i` of the scene as published (meta and pixels), read again from disk.
+    fn frame_again(&self, i: u64) -> anyhow::Result<Option<Refetched>> {
+        if !self.indices.contains(&(i as usize)) {
+            return Ok(None);
+        }
+        let img = self
+            .scene
+            .frame(i as usize)
+            .with_context(|| format!("reading frame {i} again"))?;
+        let meta = self.frame_meta(i as usize);
+        Ok(Some(Refetched::new(&meta, img.into_raw())?))
+    }
+
+    /// The depth of frame `i` as published, read again from disk.
+    fn depth_again(&self, i: u64) -> anyhow::Result<Option<Refetched>> {
+        if !self.indices.contains(&(i as usize)) {
+            return Ok(None);
+        }
+        let Some(d) = self
+            .scene
+            .depth(i as usize)
+            .with_context(|| format!("reading depth of frame {i} again"))?
+        else {
+            return Ok(None);
+        };
+        let blob = d.iter().flat_map(|v| v.to_le_bytes()).collect();
+        Ok(Some(Refetched::new(&self.depth_meta(i as usize), blob)?))
+    }
+
+    fn frame_meta(&self, i: usize) -> Frame {
+        let cam = self.scene.camera();
+        Frame {
+            index: i as u64,
+            timestamp_ns: (i as f64 / self.fps * 1e9) as u64,
+            width: cam.width,
+            height: cam.height,
+            format: PixelFormat::Rgb8,
+            total: Some(self.indices.len() as u64),
+        }
+    }
+
+    fn depth_meta(&self, i: usize) -> Depth {
+        let cam = self.scene.camera();
+        Depth {
+            index: i as u64,
+            width: cam.width,
+            height: cam.height,
+            source: "sensor".into(),
+            metric: true,
+        }
+    }
+
+    fn answer(&self, store: usize, i: u64) -> anyhow::Result<Option<Refetched>> {
+        if store == 0 {
+            self.frame_again(i)
+        } else {
+            self.depth_again(i)
+        }
+    }
+}
+
+/// The window each reader of a bounded store keeps, or `None` when `frames` frames of
+/// `frame_bytes` fit `budget_mb` (0: no budget).
+fn store_window(
+    frames: usize,
+    frame_bytes: usize,
+    budget_mb: f64,
+    window_s: f64,
+    fps: f64,
+) -> Option<usize> {
+    let need = frames as f64 * frame_bytes as f64;
+    if budget_mb <= 0.0 || need <= budget_mb * 1024.0 * 1024.0 {
+        return None;
+    }
+    Some(((window_s * fps).ceil() as usize).max(MIN_WINDOW))
 }
 
 impl Stage for SceneSource {
@@ -65,19 +158,43 @@ impl Stage for SceneSource {
             "scene {} has no frames",
             p.path.display()
         );
-        Ok(SceneSource {
+        let mut source = SceneSource {
             scene,
             indices,
             fps,
-        })
+            window: None,
+        };
+        let (rgb, depth) = source.chunk_bytes();
+        let depth = if source.scene.has_depth() { depth } else { 0 };
+        source.window = store_window(
+            source.indices.len(),
+            rgb + depth,
+            p.store_mb,
+            p.store_window_s,
+            fps,
+        );
+        if let Some(w) = source.window {
+            tracing::info!(
+                "{} frames need {} MiB, more than store_mb = {}: readers keep {w} frames and fetch the others again",
+                source.indices.len(),
+                (source.indices.len() * (rgb + depth)) >> 20,
+                p.store_mb
+            );
+        }
+        Ok(source)
     }
 
     fn port_options(&self) -> PortOptions {
-        let cam = self.scene.camera();
-        let pixels = cam.width as usize * cam.height as usize;
-        PortOptions::default()
-            .frame_store("frames", self.indices.len(), pixels * 3 + META_RESERVE)
-            .frame_store("depth", self.indices.len(), pixels * 4 + META_RESERVE)
+        let (rgb, depth) = self.chunk_bytes();
+        let options = PortOptions::default();
+        match self.window {
+            Some(w) => options
+                .frame_store_window("frames", w, rgb)
+                .frame_store_window("depth", w, depth),
+            None => options
+                .frame_store("frames", self.indices.len(), rgb)
+                .frame_store("depth", self.indices.len(), depth),
+        }
     }
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
@@ -106,14 +223,7 @@ impl Stage for SceneSource {
                 cam.width,
                 cam.height
             );
-            let meta = Frame {
-                index: i as u64,
-                timestamp_ns: (i as f64 / self.fps * 1e9) as u64,
-                width: cam.width,
-                height: cam.height,
-                format: PixelFormat::Rgb8,
-                total: Some(total),
-            };
+            let meta = self.frame_meta(i);
             let raw = img.as_raw();
             frames.publish(i as u64, &meta, raw.len(), |buf| buf.copy_from_slice(raw))?;
             if has_depth {
@@ -122,13 +232,7 @@ impl Stage for SceneSource {
                     .depth(i)
                     .with_context(|| format!("reading depth of frame {i}"))?
                 {
-                    let meta = Depth {
-                        index: i as u64,
-                        width: cam.width,
-                        height: cam.height,
-                        source: "sensor".into(),
-                        metric: true,
-                    };
+                    let meta = self.depth_meta(i);
                     depth.publish(i as u64, &meta, d.len() * 4, |buf| {
                         for (dst, v) in buf.chunks_exact_mut(4).zip(&d) {
                             dst.copy_from_slice(&v.to_le_bytes());
@@ -139,18 +243,27 @@ impl Stage for SceneSource {
             if n.is_multiple_of(10) || n + 1 == self.indices.len() {
                 progress::report("frames", n as u64 + 1, Some(total));
             }
+            // A bounded store's readers may ask for frames they let go while it streams.
+            frames.serve(&mut |k| self.frame_again(k))?;
+            depth.serve(&mut |k| self.depth_again(k))?;
         }
         tracing::info!(
             "published {} frames (store: {} MiB)",
             frames.published(),
             frames.shm_bytes() >> 20
         );
-        // End both stores before waiting on either: a reader of one may still be waiting for
-        // the other's end of stream.
-        frames.close()?;
-        depth.close()?;
-        depth.finish()?;
-        frames.finish()?;
+        // End both stores before waiting on either (a reader of one may still be waiting for
+        // the other's end of stream), answering fetches until every reader let go.
+        finish_serving(&mut [&mut frames, &mut depth], &mut |store, k| {
+            self.answer(store, k)
+        })?;
+        if frames.is_bounded() {
+            tracing::info!(
+                "sent {} frames and {} depth maps again on request",
+                frames.fetched(),
+                depth.fetched()
+            );
+        }
         Ok(())
     }
 }

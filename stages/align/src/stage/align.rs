@@ -337,7 +337,11 @@ fn gather(ctx: &mut StageContext) -> anyhow::Result<Gathered> {
         "similarity",
         "grounding",
     ])?;
-    let mut g = Gathered::default();
+    let mut g = Gathered {
+        frames: ctx.held("frames"),
+        depth: ctx.held("depth"),
+        ..Gathered::default()
+    };
     while let Some(event) = events.recv()? {
         let Event::Input { port, message: m } = event else {
             continue;
@@ -437,6 +441,17 @@ fn run_align(ctx: &mut StageContext, a: &mut Aligner) -> anyhow::Result<()> {
         .as_ref()
         .context("no key frames arrived on input `keyframes`")?;
     let targets: BTreeSet<u64> = keyframes.indices.iter().copied().collect();
+    // A bounded store: the key frames come back and stay, copied out of its window; bridges
+    // and odometry chains use the ordinary frames still held.
+    g.frames.pin(&targets)?;
+    g.depth.pin(&targets)?;
+    if g.frames.is_bounded() {
+        tracing::info!(
+            "bounded frame store: {} key frames copied, {} ordinary frames held for bridges",
+            g.frames.pinned(),
+            g.depth.count().saturating_sub(g.depth.pinned())
+        );
+    }
     if a.bridge_gap_s > 0.0 || a.odometry_span_s > 0.0 {
         let fps = frame_rate(&g.frames)?;
         a.settings.bridge.max_gap_frames = fps.map_or(0, |f| gap_frames(a.bridge_gap_s, f));

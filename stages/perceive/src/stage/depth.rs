@@ -107,7 +107,9 @@ impl Stage for DepthStage {
         let source = format!("model:{}", self.name);
         let mut log = Vec::with_capacity(g.targets.len());
         let mut unscaled: Vec<Unscaled> = Vec::new();
-        for batch in batches(&g.targets, self.batch) {
+        let targets = g.targets.clone();
+        for batch in batches(&targets, self.batch) {
+            g.fetch(batch)?;
             let predictions = {
                 let views = batch
                     .iter()

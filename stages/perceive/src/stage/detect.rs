@@ -213,6 +213,9 @@ impl Scorer {
         for batch in batches(&missing, self.batch) {
             let found = match &mut self.backend {
                 Backend::Model(detector) => {
+                    for &i in batch {
+                        frames.fetch(i)?;
+                    }
                     let views = batch
                         .iter()
                         .map(|&i| {
@@ -304,7 +307,7 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
     let keyframes_wired = events.is_wired("keyframes");
     let mut server = ctx.server("score")?;
     let mut out = ctx.output("detections")?;
-    let mut frames = Held::default();
+    let mut frames = ctx.held("frames");
     let mut last: Option<KeyFrames> = None;
 
     // 1. The whole store: until its end-of-stream, or as soon as it holds `Frame::total`
@@ -313,7 +316,7 @@ fn run_detector(ctx: &mut StageContext, scorer: &mut Scorer) -> anyhow::Result<(
         let Some(event) = events.recv()? else { break };
         take(&mut events, event, &mut frames, &mut last)?;
     }
-    let available: BTreeSet<u64> = frames.indices().collect();
+    let available: BTreeSet<u64> = frames.arrived().collect();
     if !scorer.needs_pixels() {
         frames.release_all_but(&BTreeSet::new());
     }

@@ -36,7 +36,9 @@ impl Stage for Embed {
         let mut out = ctx.output("similarity")?;
         let mut g = gather(ctx, None)?;
         let mut embeddings = Vec::with_capacity(g.targets.len());
-        for batch in batches(&g.targets, self.batch) {
+        let targets = g.targets.clone();
+        for batch in batches(&targets, self.batch) {
+            g.fetch(batch)?;
             let views = batch
                 .iter()
                 .map(|&i| {

@@ -48,10 +48,10 @@ pub(crate) fn gather_with(
     let mut events = ctx.events(&ports)?;
     let mut extra = extra_port
         .filter(|p| events.is_wired(p))
-        .map(|_| Held::default());
+        .map(|p| ctx.held(p));
     let mut detections = std::collections::BTreeMap::new();
     let mut camera = None;
-    let mut frames = Held::default();
+    let mut frames = ctx.held("frames");
     let mut last: Option<KeyFrames> = None;
     while let Some(event) = events.recv()? {
         let Event::Input { port, message: m } = event else {
@@ -79,7 +79,7 @@ pub(crate) fn gather_with(
     if wired && last.is_none() {
         tracing::warn!("no key frames arrived: nothing to process");
     }
-    let held: Vec<u64> = frames.indices().collect();
+    let held: Vec<u64> = frames.arrived().collect();
     let targets = final_targets(wired, last.as_ref(), &held);
     let keep: BTreeSet<u64> = targets.iter().copied().collect();
     frames.release_all_but(&keep);
@@ -93,4 +93,18 @@ pub(crate) fn gather_with(
         detections,
         camera,
     })
+}
+
+impl Gathered {
+    /// Brings the frames (and the extra store's messages) of `batch` back if a bounded
+    /// store let them go.
+    pub fn fetch(&mut self, batch: &[u64]) -> anyhow::Result<()> {
+        for &i in batch {
+            self.frames.fetch(i)?;
+            if let Some(e) = self.extra.as_mut() {
+                e.fetch(i)?;
+            }
+        }
+        Ok(())
+    }
 }

@@ -405,8 +405,8 @@ fn run_segment(
     let mut state = State {
         camera,
         pending: VecDeque::new(),
-        depth: Held::default(),
-        frames: Held::default(),
+        depth: ctx.held("depth"),
+        frames: ctx.held("frames"),
         summaries: Vec::new(),
     };
     while let Some(event) = events.recv()? {
@@ -479,6 +479,13 @@ fn process_ready(
             return Ok(());
         }
         let take: Vec<Detections> = state.pending.drain(..ready.min(batch)).collect();
+        // A bounded store may have let them go: bring them back.
+        for d in &take {
+            state.depth.fetch(d.index)?;
+            if masker.needs_pixels() {
+                state.frames.fetch(d.index)?;
+            }
+        }
         let camera = state
             .camera
             .context("the camera input ended without intrinsics")?;

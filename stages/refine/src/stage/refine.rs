@@ -228,7 +228,11 @@ struct Gathered {
 
 fn gather(ctx: &mut StageContext) -> anyhow::Result<Gathered> {
     let mut events = ctx.events(&["frames", "depth", "camera", "poses", "detections", "points"])?;
-    let mut g = Gathered::default();
+    let mut g = Gathered {
+        frames: ctx.held("frames"),
+        depth: ctx.held("depth"),
+        ..Gathered::default()
+    };
     while let Some(event) = events.recv()? {
         let Event::Input { port, message: m } = event else {
             continue;
@@ -290,6 +294,9 @@ fn run_refine(ctx: &mut StageContext, s: &mut RefineGeometry) -> anyhow::Result<
     let keys: BTreeSet<u64> = g.points.keys().copied().collect();
     g.frames.release_all_but(&keys);
     g.depth.release_all_but(&keys);
+    // A bounded store: the key frames come back, copied out of its window.
+    g.frames.pin(&keys)?;
+    g.depth.pin(&keys)?;
     let mut depth_sources = BTreeSet::new();
     let mut frames: Vec<FrameObjects> = Vec::with_capacity(keys.len());
     let mut no_depth = Vec::new();
