@@ -168,6 +168,10 @@ fn park(parked: &RefCell<Vec<InputPort>>, input: InputPort) {
     }
 }
 
+/// Frames fetched again that a [`Held`] keeps at once (the oldest goes first): each one is
+/// a response chunk in the source's shared memory, which sizes its fetch service by it.
+pub(crate) const FETCHED_AT_ONCE: usize = 8;
+
 /// How a [`Held`] asks a bounded store's source for a frame again.
 #[derive(Debug)]
 pub(crate) struct Fetcher {
@@ -237,6 +241,8 @@ pub struct Held {
     arrived: BTreeSet<u64>,
     /// Frames copied out of shared memory by [`Held::pin`].
     pinned: usize,
+    /// Fetched frames in the order they came back.
+    fetched_order: std::collections::VecDeque<u64>,
 }
 
 impl Held {
@@ -289,12 +295,29 @@ impl Held {
         }
     }
 
+    /// Lets the oldest fetched frames go until one more fits [`FETCHED_AT_ONCE`].
+    fn limit_fetched(&mut self) {
+        let fetched = |m: &Received| m.is_fetched();
+        let mut held = self.messages.values().filter(|m| fetched(m)).count();
+        while held >= FETCHED_AT_ONCE {
+            let Some(oldest) = self.fetched_order.pop_front() else {
+                return;
+            };
+            if self.messages.get(&oldest).is_some_and(fetched) {
+                self.release(oldest);
+                held -= 1;
+            }
+        }
+    }
+
     /// Frame `index`: held, or fetched again from a bounded store's source (which may let
     /// the oldest held frame go). `None` when it never arrived and cannot be fetched.
     pub fn fetch(&mut self, index: u64) -> Result<Option<&Received>, TransportError> {
         if self.bounded && !self.messages.contains_key(&index) && self.was_released(index) {
             if let Some(m) = self.fetch_again(index)? {
                 self.make_room();
+                self.limit_fetched();
+                self.fetched_order.push_back(index);
                 self.order.push_back(index);
                 self.released.remove(&index);
                 self.messages.insert(index, m);

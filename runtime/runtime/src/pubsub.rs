@@ -605,6 +605,11 @@ impl Received {
         self.header().is_refetchable() && !matches!(self.inner, Borrowed::Owned(..))
     }
 
+    /// True for a frame fetched again from its store's source (a response chunk).
+    pub(crate) fn is_fetched(&self) -> bool {
+        matches!(self.inner, Borrowed::Fetched(_))
+    }
+
     /// The message copied into this process's memory, for a stage that must keep more
     /// frames at once than a bounded store's window lets it hold in shared memory.
     pub fn to_owned_copy(&self) -> Received {

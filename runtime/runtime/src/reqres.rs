@@ -232,9 +232,10 @@ impl ServerPort {
     }
 
     /// True when every client that asked something has said goodbye since (for a service
-    /// whose clients connect only when they need it).
+    /// whose clients connect only when they need it), or no client is connected (one whose
+    /// goodbye could not be answered in time).
     pub fn askers_gone(&self) -> bool {
-        self.asked.is_subset(&self.gone)
+        self.asked.is_subset(&self.gone) || self.factory.dynamic_config().number_of_clients() == 0
     }
 
     fn receive_one(&mut self) -> Result<Option<Request>, TransportError> {

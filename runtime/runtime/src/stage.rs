@@ -165,6 +165,7 @@ impl StageContext {
             let Some(wire) = config.outputs.get(port) else {
                 continue;
             };
+            tracing::debug!("{port}: bounded store, readers keep {window} frames");
             let service = crate::frame_store::fetch_service(&wire.service);
             let server = ServerPort::create(
                 &transport,
@@ -174,7 +175,7 @@ impl StageContext {
                 wire.consumers as usize,
                 options.get(port),
                 crate::reqres::ServerExtras {
-                    held_answers: window + 2,
+                    held_answers: crate::events::FETCHED_AT_ONCE + 2,
                     ..Default::default()
                 },
             )?;
