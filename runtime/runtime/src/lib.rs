@@ -5,6 +5,7 @@ pub mod answers;
 pub mod bench;
 pub mod error;
 pub mod events;
+pub mod held;
 pub mod iox;
 pub mod pubsub;
 pub mod signal;
@@ -12,7 +13,8 @@ pub mod stats;
 pub mod wire;
 
 pub use error::{is_stop, TransportError};
-pub use events::{Event, Events, Held};
+pub use events::{Event, Events};
+pub use held::Held;
 pub use iox::{
     list_prefix_files, remove_prefix_files, remove_stale_nodes, shm_usage, StaleCleanup, Transport,
 };

@@ -13,8 +13,8 @@ use serde::de::DeserializeOwned;
 use sm_graph::NodeConfig;
 
 use crate::error::{is_stop, TransportError};
-use crate::events::Held;
 use crate::frame_store::{FrameStoreReader, FrameStoreWriter};
+use crate::held::Held;
 use crate::iox::Transport;
 use crate::params::decode_params;
 use crate::pubsub::{InputPort, OutputOptions, OutputPort};
@@ -175,7 +175,7 @@ impl StageContext {
                 wire.consumers as usize,
                 options.get(port),
                 crate::reqres::ServerExtras {
-                    held_answers: crate::events::FETCHED_AT_ONCE + 2,
+                    held_answers: crate::held::FETCHED_AT_ONCE + 2,
                     ..Default::default()
                 },
             )?;
@@ -331,7 +331,7 @@ impl StageContext {
         else {
             return Held::default();
         };
-        Held::fetching(crate::events::Fetcher::new(
+        Held::fetching(crate::held::Fetcher::new(
             self.transport.clone(),
             self.meter.clone(),
             port,
