@@ -538,4 +538,27 @@ fn a_phone_style_video_streams_through_ffmpeg_frame_by_frame() {
         let db = psnr(pixels, png.as_raw());
         assert!(db > 30.0, "sample {k}: {db:.1} dB against frame {}", 2 * k);
     }
+
+    // A bounded store: the reader keeps 8 frames and gets every other one back, byte for
+    // byte, from the frames the source decoded once.
+    let out = tmp.path().join("held");
+    let o = run(&[
+        "tests/graphs/video-held.toml",
+        "--input",
+        clip.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--timeout",
+        "120",
+    ]);
+    assert!(o.status.success(), "bounded video store: {}", text(&o));
+    let r = read_json(&out.join("reader.result.json"));
+    assert_eq!(r["ok"], true, "{r}");
+    assert_eq!(r["received"], 24);
+    assert!(r["peak_held"].as_u64().unwrap() <= 8, "{r}");
+    assert!(r["fetched"].as_u64().unwrap() >= 16, "{r}");
+    assert!(
+        !out.join("source.frames.raw").exists(),
+        "the spill file stays behind"
+    );
 }

@@ -70,7 +70,7 @@ pub const TEST_DESCRIPTORS: &[StageDescriptor] = &[
     StageDescriptor {
         kind: "test.held_reader",
         binary: TEST_BINARY,
-        doc: "Keeps a frame store in a Held, then reads every frame back in random order, fetching what the window let go, and checks them (test only)",
+        doc: "Keeps a frame store in a Held, then reads every frame back in random order, fetching what the window let go, and checks each against its pixels as first received (test only)",
         inputs: &[PortDecl::input("frames", FRAME, "frame store of test.source with store = true")],
         outputs: &[],
         params: &[ParamDecl::new("expect", ParamType::Int, Some("200"), "number of frames that must arrive")],
@@ -529,8 +529,11 @@ impl Stage for HeldReader {
             ..Default::default()
         };
         let mut most = 0;
+        // Each frame's pixels as first received, to compare what comes back with.
+        let mut first = std::collections::BTreeMap::new();
         while let Some(event) = events.recv()? {
             if let crate::Event::Input { message, .. } = event {
+                first.insert(message.key(), checksum(message.blob()));
                 held.insert(message);
                 most = most.max(held.count());
             }
@@ -546,17 +549,18 @@ impl Stage for HeldReader {
             let index = (k * 7919 + 13) % n.max(1);
             match held.fetch(index)? {
                 Some(m) => {
-                    let meta: TestFrame = m.meta()?;
-                    if meta.frame.index != index || m.key() != index {
+                    if m.key() != index || first.get(&index) != Some(&checksum(m.blob())) {
                         result.errors.push(format!(
-                            "fetched frame {} (key {}) for index {index}",
-                            meta.frame.index,
+                            "frame {index} came back as key {} with other pixels",
                             m.key()
                         ));
                     }
-                    result
-                        .errors
-                        .extend(check_frame(&meta, m.blob(), None, &mut scratch));
+                    // A test.source frame also carries its pattern's checksum.
+                    if let Ok(meta) = m.meta::<TestFrame>() {
+                        result
+                            .errors
+                            .extend(check_frame(&meta, m.blob(), None, &mut scratch));
+                    }
                 }
                 None => result
                     .errors

@@ -104,6 +104,20 @@ pub const VIDEO: StageDescriptor = StageDescriptor {
             "stop after this many frames",
         )
         .min(1.0),
+        ParamDecl::new(
+            "store_mb",
+            ParamType::Float,
+            Some("1024.0"),
+            "shared memory the frame store may take; when max_frames frames would need more, the store is bounded: readers keep store_window_s of frames, and each decoded frame is also written once to OUT/<id>.frames.raw, from which the source sends any other frame again (0 = never bounded)",
+        )
+        .min(0.0),
+        ParamDecl::new(
+            "store_window_s",
+            ParamType::Float,
+            Some("2.0"),
+            "bounded store: the seconds of video each reader keeps in shared memory (at least 8 frames)",
+        )
+        .min(0.0),
     ],
 };
 

@@ -276,12 +276,33 @@ pub struct VideoParams {
     pub width: i64,
     pub hfov_deg: f64,
     pub max_frames: i64,
+    pub store_mb: f64,
+    pub store_window_s: f64,
 }
 
 /// `source.video`.
 pub struct VideoSource {
     video: VideoFrames,
     params: VideoParams,
+    /// Frames each reader keeps when `max_frames` frames do not fit `store_mb`.
+    window: Option<usize>,
+}
+
+impl VideoSource {
+    fn frame_bytes(&self) -> usize {
+        self.video.width as usize * self.video.height as usize * 3
+    }
+
+    fn frame_meta(&self, i: u64) -> Frame {
+        Frame {
+            index: i,
+            timestamp_ns: (i as f64 / self.params.fps * 1e9) as u64,
+            width: self.video.width,
+            height: self.video.height,
+            format: PixelFormat::Rgb8,
+            total: None,
+        }
+    }
 }
 
 impl Stage for VideoSource {
@@ -300,12 +321,26 @@ impl Stage for VideoSource {
             p.max_frames
         );
         let video = VideoFrames::open(&p.path, p.fps, p.width as u32)?;
-        Ok(VideoSource { video, params: p })
+        let bytes = video.width as usize * video.height as usize * 3 + META_RESERVE;
+        let frames = p.max_frames.max(1) as usize;
+        let window = store_window(frames, bytes, p.store_mb, p.store_window_s, p.fps);
+        Ok(VideoSource {
+            video,
+            params: p,
+            window,
+        })
     }
 
     fn port_options(&self) -> PortOptions {
-        let bytes = self.video.width as usize * self.video.height as usize * 3 + META_RESERVE;
-        PortOptions::default().frame_store("frames", self.params.max_frames.max(1) as usize, bytes)
+        let bytes = self.frame_bytes() + META_RESERVE;
+        match self.window {
+            Some(w) => PortOptions::default().frame_store_window("frames", w, bytes),
+            None => PortOptions::default().frame_store(
+                "frames",
+                self.params.max_frames.max(1) as usize,
+                bytes,
+            ),
+        }
     }
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
@@ -314,6 +349,14 @@ impl Stage for VideoSource {
         camera.send(&intrinsics_from_hfov(w, h, self.params.hfov_deg))?;
         camera.close()?;
         let mut frames = ctx.frame_store_writer("frames")?;
+        // A bounded store's frames are decoded once: kept on disk to be sent again.
+        let mut spill = match self.window {
+            Some(_) => Some(Spill::create(
+                &ctx.out_dir().join(format!("{}.frames.raw", ctx.id())),
+                self.frame_bytes(),
+            )?),
+            None => None,
+        };
         let mut i = 0u64;
         while (i as i64) < self.params.max_frames {
             if ctx.should_stop() {
@@ -322,15 +365,12 @@ impl Stage for VideoSource {
             let Some(pixels) = self.video.next_frame()? else {
                 break;
             };
-            let meta = Frame {
-                index: i,
-                timestamp_ns: (i as f64 / self.params.fps * 1e9) as u64,
-                width: w,
-                height: h,
-                format: PixelFormat::Rgb8,
-                total: None,
-            };
+            let meta = self.frame_meta(i);
             frames.publish(i, &meta, pixels.len(), |buf| buf.copy_from_slice(&pixels))?;
+            if let Some(s) = spill.as_mut() {
+                s.append(&pixels)?;
+                frames.serve(&mut |k| self.again(s, k))?;
+            }
             i += 1;
             if i.is_multiple_of(10) {
                 progress::report("frames", i, None);
@@ -338,8 +378,76 @@ impl Stage for VideoSource {
         }
         anyhow::ensure!(i > 0, "video {} has no frames", self.params.path.display());
         tracing::info!("decoded {i} frames of {w}x{h}");
-        frames.finish()?;
+        match spill {
+            Some(s) => {
+                finish_serving(&mut [&mut frames], &mut |_, k| self.again(&s, k))?;
+                tracing::info!("sent {} frames again on request", frames.fetched());
+                s.remove();
+            }
+            None => frames.finish()?,
+        }
         Ok(())
+    }
+}
+
+impl VideoSource {
+    /// Frame `i` as published, read back from the spill file.
+    fn again(&self, spill: &Spill, i: u64) -> anyhow::Result<Option<Refetched>> {
+        Ok(match spill.read(i)? {
+            Some(pixels) => Some(Refetched::new(&self.frame_meta(i), pixels)?),
+            None => None,
+        })
+    }
+}
+
+/// Decoded frames written once, one after another, and read back by index.
+struct Spill {
+    file: std::fs::File,
+    path: PathBuf,
+    frame_bytes: usize,
+    frames: u64,
+}
+
+impl Spill {
+    fn create(path: &std::path::Path, frame_bytes: usize) -> anyhow::Result<Self> {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(true)
+            .read(true)
+            .write(true)
+            .open(path)
+            .with_context(|| format!("creating {}", path.display()))?;
+        Ok(Spill {
+            file,
+            path: path.to_path_buf(),
+            frame_bytes,
+            frames: 0,
+        })
+    }
+
+    fn append(&mut self, pixels: &[u8]) -> anyhow::Result<()> {
+        use std::io::Write;
+        self.file
+            .write_all(pixels)
+            .with_context(|| format!("writing {}", self.path.display()))?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    fn read(&self, i: u64) -> anyhow::Result<Option<Vec<u8>>> {
+        use std::os::unix::fs::FileExt;
+        if i >= self.frames {
+            return Ok(None);
+        }
+        let mut pixels = vec![0u8; self.frame_bytes];
+        self.file
+            .read_exact_at(&mut pixels, i * self.frame_bytes as u64)
+            .with_context(|| format!("reading frame {i} back from {}", self.path.display()))?;
+        Ok(Some(pixels))
+    }
+
+    fn remove(self) {
+        let _ = std::fs::remove_file(&self.path);
     }
 }
 
