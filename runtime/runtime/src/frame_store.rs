@@ -155,10 +155,11 @@ impl FrameStoreWriter {
         Ok(n)
     }
 
-    /// No reader subscribed and none that fetched still connected to the fetch service.
-    fn readers_left(&self) -> bool {
-        self.port.consumers_connected() == 0
-            && self.fetch.as_ref().is_none_or(ServerPort::askers_gone)
+    /// No reader subscribed, and every reader that fetched has said goodbye (or none has
+    /// been connected to the fetch service for a while).
+    fn readers_left(&mut self) -> bool {
+        self.fetch.as_mut().is_none_or(ServerPort::askers_gone)
+            && self.port.consumers_connected() == 0
     }
 
     /// Frames published so far.
@@ -226,7 +227,7 @@ pub fn finish_serving<E: From<TransportError>>(
         }
         // Gone only if it stays so: on a loaded machine iceoryx2's subscriber count was
         // read as zero while readers were subscribed and fetching.
-        if stores.iter().all(|s| s.readers_left()) {
+        if stores.iter_mut().all(|s| s.readers_left()) {
             let since = *left_since.get_or_insert_with(std::time::Instant::now);
             if since.elapsed() >= READERS_LEFT_FOR {
                 return Ok(());

@@ -232,10 +232,18 @@ impl ServerPort {
     }
 
     /// True when every client that asked something has said goodbye since (for a service
-    /// whose clients connect only when they need it), or no client is connected (one whose
-    /// goodbye could not be answered in time).
-    pub fn askers_gone(&self) -> bool {
-        self.asked.is_subset(&self.gone) || self.factory.dynamic_config().number_of_clients() == 0
+    /// whose clients connect only when they need it), or, for a client whose goodbye could
+    /// not be answered in time, when no client has been connected for [`NO_CLIENTS_FOR`].
+    pub fn askers_gone(&mut self) -> bool {
+        if self.asked.is_subset(&self.gone) {
+            return true;
+        }
+        if self.factory.dynamic_config().number_of_clients() > 0 {
+            self.none_since = None;
+            return false;
+        }
+        let since = *self.none_since.get_or_insert_with(Instant::now);
+        since.elapsed() >= NO_CLIENTS_FOR
     }
 
     fn receive_one(&mut self) -> Result<Option<Request>, TransportError> {

@@ -27,6 +27,9 @@ pub struct SceneParams {
     pub store_window_s: f64,
 }
 
+/// Depth maps decoded ahead of the frame being published.
+const DECODE_AHEAD: usize = 4;
+
 /// Fewest frames a bounded store's reader keeps.
 const MIN_WINDOW: usize = 8;
 
@@ -207,46 +210,62 @@ impl Stage for SceneSource {
         let mut depth = ctx.frame_store_writer("depth")?;
         let total = self.indices.len() as u64;
         let has_depth = self.scene.has_depth();
-        for (n, &i) in self.indices.iter().enumerate() {
-            if ctx.should_stop() {
-                return Err(sm_runtime::TransportError::Stopped.into());
-            }
-            let img = self
-                .scene
-                .frame(i)
-                .with_context(|| format!("reading frame {i}"))?;
-            anyhow::ensure!(
-                img.width() == cam.width && img.height() == cam.height,
-                "frame {i} is {}x{} but camera.json says {}x{}",
-                img.width(),
-                img.height(),
-                cam.width,
-                cam.height
-            );
-            let meta = self.frame_meta(i);
-            let raw = img.as_raw();
-            frames.publish(i as u64, &meta, raw.len(), |buf| buf.copy_from_slice(raw))?;
+        // Depth maps are decoded on a second thread, a few frames ahead of the pixels: the
+        // two PNG decodes are most of the source's time.
+        std::thread::scope(|scope| -> anyhow::Result<()> {
+            let (ahead, decoded) = std::sync::mpsc::sync_channel(DECODE_AHEAD);
             if has_depth {
-                if let Some(d) = self
-                    .scene
-                    .depth(i)
-                    .with_context(|| format!("reading depth of frame {i}"))?
-                {
-                    let meta = self.depth_meta(i);
-                    depth.publish(i as u64, &meta, d.len() * 4, |buf| {
-                        for (dst, v) in buf.chunks_exact_mut(4).zip(&d) {
-                            dst.copy_from_slice(&v.to_le_bytes());
+                let (scene, indices) = (&self.scene, &self.indices);
+                scope.spawn(move || {
+                    for &i in indices {
+                        if ahead.send(scene.depth(i)).is_err() {
+                            break; // the publishing side stopped
                         }
-                    })?;
+                    }
+                });
+            }
+            for (n, &i) in self.indices.iter().enumerate() {
+                if ctx.should_stop() {
+                    return Err(sm_runtime::TransportError::Stopped.into());
                 }
+                let img = self
+                    .scene
+                    .frame(i)
+                    .with_context(|| format!("reading frame {i}"))?;
+                anyhow::ensure!(
+                    img.width() == cam.width && img.height() == cam.height,
+                    "frame {i} is {}x{} but camera.json says {}x{}",
+                    img.width(),
+                    img.height(),
+                    cam.width,
+                    cam.height
+                );
+                let meta = self.frame_meta(i);
+                let raw = img.as_raw();
+                frames.publish(i as u64, &meta, raw.len(), |buf| buf.copy_from_slice(raw))?;
+                if has_depth {
+                    let d = decoded
+                        .recv()
+                        .context("the depth decoding thread ended early")?
+                        .with_context(|| format!("reading depth of frame {i}"))?;
+                    if let Some(d) = d {
+                        let meta = self.depth_meta(i);
+                        depth.publish(i as u64, &meta, d.len() * 4, |buf| {
+                            for (dst, v) in buf.chunks_exact_mut(4).zip(&d) {
+                                dst.copy_from_slice(&v.to_le_bytes());
+                            }
+                        })?;
+                    }
+                }
+                if n.is_multiple_of(10) || n + 1 == self.indices.len() {
+                    progress::report("frames", n as u64 + 1, Some(total));
+                }
+                // A bounded store's readers may ask for frames they let go while it streams.
+                frames.serve(&mut |k| self.frame_again(k))?;
+                depth.serve(&mut |k| self.depth_again(k))?;
             }
-            if n.is_multiple_of(10) || n + 1 == self.indices.len() {
-                progress::report("frames", n as u64 + 1, Some(total));
-            }
-            // A bounded store's readers may ask for frames they let go while it streams.
-            frames.serve(&mut |k| self.frame_again(k))?;
-            depth.serve(&mut |k| self.depth_again(k))?;
-        }
+            Ok(())
+        })?;
         tracing::info!(
             "published {} frames (store: {} MiB)",
             frames.published(),
