@@ -330,6 +330,25 @@ pub struct SinkResult {
     pub fetched: Option<u64>,
 }
 
+/// Writes `result` (ok when it has no error) and fails the stage on the first error.
+fn finish_result(ctx: &StageContext, mut result: SinkResult) -> anyhow::Result<()> {
+    result.ok = result.errors.is_empty();
+    let path = write_result(ctx, &result)?;
+    anyhow::ensure!(
+        result.ok,
+        "{} error(s), first: {} (see {})",
+        result.errors.len(),
+        result.errors[0],
+        path.display()
+    );
+    Ok(())
+}
+
+/// The `k`-th of `n` frame indices in a fixed scrambled order (random access in tests).
+fn scrambled(k: u64, n: u64) -> u64 {
+    (k * 7919 + 13) % n.max(1)
+}
+
 fn write_result(ctx: &StageContext, result: &SinkResult) -> anyhow::Result<PathBuf> {
     let path = ctx.out_dir().join(format!("{}.result.json", ctx.id()));
     std::fs::create_dir_all(ctx.out_dir())?;
@@ -413,16 +432,7 @@ impl Stage for ChecksumSink {
                 result.received, self.p.expect
             ));
         }
-        result.ok = result.errors.is_empty();
-        let path = write_result(ctx, &result)?;
-        anyhow::ensure!(
-            result.ok,
-            "{} error(s), first: {} (see {})",
-            result.errors.len(),
-            result.errors[0],
-            path.display()
-        );
-        Ok(())
+        finish_result(ctx, result)
     }
 }
 
@@ -546,7 +556,7 @@ impl Stage for HeldReader {
         let n = self.p.expect;
         let mut scratch = Vec::new();
         for k in 0..n {
-            let index = (k * 7919 + 13) % n.max(1);
+            let index = scrambled(k, n);
             match held.fetch(index)? {
                 Some(m) => {
                     if m.key() != index || first.get(&index) != Some(&checksum(m.blob())) {
@@ -575,16 +585,7 @@ impl Stage for HeldReader {
                 .errors
                 .push(format!("saw {} frames, expected {n}", result.received));
         }
-        result.ok = result.errors.is_empty();
-        let path = write_result(ctx, &result)?;
-        anyhow::ensure!(
-            result.ok,
-            "{} error(s), first: {} (see {})",
-            result.errors.len(),
-            result.errors[0],
-            path.display()
-        );
-        Ok(())
+        finish_result(ctx, result)
     }
 }
 
@@ -616,7 +617,7 @@ impl Stage for StoreReader {
         let n = self.p.expect;
         let mut scratch = Vec::new();
         for k in 0..n {
-            let index = (k * 7919 + 13) % n.max(1);
+            let index = scrambled(k, n);
             match store.get(index)? {
                 Some(m) => {
                     let meta: TestFrame = m.meta()?;
@@ -640,16 +641,7 @@ impl Stage for StoreReader {
                 .errors
                 .push(format!("held {} frames, expected {n}", result.received));
         }
-        result.ok = result.errors.is_empty();
-        let path = write_result(ctx, &result)?;
-        anyhow::ensure!(
-            result.ok,
-            "{} error(s), first: {} (see {})",
-            result.errors.len(),
-            result.errors[0],
-            path.display()
-        );
-        Ok(())
+        finish_result(ctx, result)
     }
 }
 
@@ -764,16 +756,7 @@ impl Stage for ScoreClient {
             }
             result.received += 1;
         }
-        result.ok = result.errors.is_empty();
-        let path = write_result(ctx, &result)?;
-        anyhow::ensure!(
-            result.ok,
-            "{} error(s), first: {} (see {})",
-            result.errors.len(),
-            result.errors[0],
-            path.display()
-        );
-        Ok(())
+        finish_result(ctx, result)
     }
 }
 

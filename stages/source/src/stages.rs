@@ -52,7 +52,7 @@ impl SceneSource {
 
     /// Frame `i` of the scene as published (meta and pixels), read again from disk.
     fn frame_again(&self, i: u64) -> anyhow::Result<Option<Refetched>> {
-        if !self.indices.contains(&(i as usize)) {
+        if self.indices.binary_search(&(i as usize)).is_err() {
             return Ok(None);
         }
         let img = self
@@ -65,7 +65,7 @@ impl SceneSource {
 
     /// The depth of frame `i` as published, read again from disk.
     fn depth_again(&self, i: u64) -> anyhow::Result<Option<Refetched>> {
-        if !self.indices.contains(&(i as usize)) {
+        if self.indices.binary_search(&(i as usize)).is_err() {
             return Ok(None);
         }
         let Some(d) = self
