@@ -319,7 +319,7 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
     let (code, stderr) = finish(child);
     let took = stopped.elapsed();
     assert_eq!(code, Some(1), "{stderr}");
-    assert!(took < Duration::from_secs(30), "took {took:?}");
+    assert!(took < Duration::from_secs(30), "took {took:?}\n{stderr}");
     let last = last_error_line(&stderr);
     assert!(
         last.starts_with("error: no node has made progress (used CPU) for ")

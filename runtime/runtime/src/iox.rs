@@ -27,6 +27,17 @@ pub fn connect_timeout() -> Duration {
         .unwrap_or(Duration::from_secs(60))
 }
 
+/// The pause between two polls of a wait that began `waited` ago: `first` for the first
+/// second, then 40 ms, so that a node waiting long (on a peer that is slow, stopped or
+/// deadlocked) uses next to no CPU and looks idle to the supervisor's stall check.
+pub(crate) fn poll_pause(waited: Duration, first: Duration) -> Duration {
+    if waited < Duration::from_secs(1) {
+        first
+    } else {
+        Duration::from_millis(40)
+    }
+}
+
 /// Sets iceoryx2's own log level: `IOX2_LOG_LEVEL` when set, otherwise errors only.
 pub fn init_iceoryx_logging() {
     set_log_level_from_env_or(LogLevel::Error);

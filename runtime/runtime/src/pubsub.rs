@@ -71,16 +71,26 @@ impl Default for OutputOptions {
 /// A publisher's backpressure handler: flags the wait and keeps retrying (the
 /// `RetryUntilDelivered` strategy), except that a stop request gives up on the full consumer
 /// so that a stage blocked on a stalled consumer still stops promptly.
+/// After this long blocked on a full consumer queue, a publisher polls at most every
+/// [`LONG_BACKPRESSURE_POLL`].
+const LONG_BACKPRESSURE: Duration = Duration::from_secs(1);
+const LONG_BACKPRESSURE_POLL: Duration = Duration::from_millis(40);
+
 fn backpressure_handler(
     flag: Arc<AtomicBool>,
 ) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
-    move |_info: &BackpressureInfo| {
+    move |info: &BackpressureInfo| {
         flag.store(true, Ordering::Relaxed);
         if stop_requested() {
-            BackpressureAction::DiscardData
-        } else {
-            BackpressureAction::Retry
+            return BackpressureAction::DiscardData;
         }
+        // iceoryx2 retries every 10 ms at most; a consumer this slow does not need that,
+        // and a publisher blocked on a stopped or deadlocked one must look idle to the
+        // supervisor's stall check.
+        if info.elapsed_time > LONG_BACKPRESSURE {
+            std::thread::sleep(LONG_BACKPRESSURE_POLL);
+        }
+        BackpressureAction::Retry
     }
 }
 
@@ -234,7 +244,10 @@ impl OutputStream {
                     waited: start.elapsed(),
                 });
             }
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(crate::iox::poll_pause(
+                start.elapsed(),
+                Duration::from_millis(2),
+            ));
         }
         drop(waiting);
         self.connected = true;
@@ -427,7 +440,8 @@ impl OutputStream {
     /// frame store's owner outlives its readers. Dead consumers are reaped on the way.
     pub fn wait_until_consumers_left(&mut self, prefix: &str) -> Result<(), TransportError> {
         let waiting = self.meter.waiting();
-        let mut last_reap = Instant::now();
+        let started = Instant::now();
+        let mut last_reap = started;
         while self.factory.dynamic_config().number_of_subscribers() > 0 {
             if stop_requested() {
                 return Err(TransportError::Stopped);
@@ -436,7 +450,10 @@ impl OutputStream {
                 last_reap = Instant::now();
                 let _ = crate::iox::remove_stale_nodes(prefix);
             }
-            std::thread::sleep(Duration::from_millis(10));
+            std::thread::sleep(crate::iox::poll_pause(
+                started.elapsed(),
+                Duration::from_millis(10),
+            ));
         }
         drop(waiting);
         Ok(())
@@ -699,7 +716,10 @@ impl InputPort {
                     waited: start.elapsed(),
                 });
             }
-            std::thread::sleep(Duration::from_millis(5));
+            std::thread::sleep(crate::iox::poll_pause(
+                start.elapsed(),
+                Duration::from_millis(5),
+            ));
             Ok(())
         };
         let factory = loop {

@@ -521,7 +521,10 @@ impl ClientPort {
                     waited: start.elapsed(),
                 });
             }
-            std::thread::sleep(Duration::from_millis(5));
+            std::thread::sleep(crate::iox::poll_pause(
+                start.elapsed(),
+                Duration::from_millis(5),
+            ));
             Ok(())
         };
         let factory = loop {

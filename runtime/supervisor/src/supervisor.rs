@@ -37,6 +37,9 @@ const TICK: Duration = Duration::from_millis(25);
 const LIVENESS_EVERY: Duration = Duration::from_secs(1);
 /// How often the run's shared memory is measured (`totals.shm_peak_bytes`).
 const SHM_SAMPLE_EVERY: Duration = Duration::from_millis(200);
+/// How long the nodes a failed node feeds may go on before they are stopped: enough to see
+/// their inputs end and fail of their own, which names them as its consequences.
+const SETTLE: Duration = Duration::from_secs(1);
 /// How long to wait for a dead node's pipes to close (a grandchild may hold them open).
 const PIPE_LINGER: Duration = Duration::from_secs(1);
 
@@ -45,7 +48,9 @@ const PIPE_LINGER: Duration = Duration::from_secs(1);
 /// Success means every node exited 0. The first node that exits non-zero or dies by a
 /// signal, a node that cannot be started, SIGINT/SIGTERM to the supervisor (with
 /// `handle_signals`) or the timeout stops all other nodes: SIGTERM to each node's process
-/// group, SIGKILL after `opts.grace`; a second signal escalates to SIGKILL at once.
+/// group, SIGKILL after `opts.grace`; a second signal escalates to SIGKILL at once. The
+/// nodes a failed node feeds get their SIGTERM up to 1 s later, so that those failing on
+/// the inputs it ended are named as its consequences.
 /// `stats.json` is written in every case once nodes were started.
 pub fn run_graph(nodes: &[LaunchSpec], opts: &RunOptions) -> Result<RunReport, SupervisorError> {
     validate(nodes)?;
@@ -216,8 +221,13 @@ struct Stop {
     reason: Reason,
     /// The reason as said when the stop began (what was running then).
     said: String,
+    /// When the last SIGTERM went out: SIGKILL follows `grace` after it.
     since: Instant,
     killed: bool,
+    /// Nodes fed by a failed node, not signalled yet: they are given [`SETTLE`] to fail
+    /// on the inputs the failure ended (and so be named as its consequences) or to finish.
+    settling: Vec<usize>,
+    settle_until: Instant,
 }
 
 struct NodeState<'a> {
@@ -291,7 +301,14 @@ impl<'a> Run<'a> {
     }
 
     fn signal_all(&mut self, signal: libc::c_int) {
-        for node in &mut self.nodes {
+        self.signal_nodes(signal, |_| true);
+    }
+
+    fn signal_nodes(&mut self, signal: libc::c_int, which: impl Fn(usize) -> bool) {
+        for (i, node) in self.nodes.iter_mut().enumerate() {
+            if !which(i) {
+                continue;
+            }
             if let Some(child) = &node.child {
                 if !node.done && child.signal_group(signal) {
                     node.stopped_by_supervisor = true;
@@ -306,13 +323,39 @@ impl<'a> Run<'a> {
         }
         let said = self.describe(&reason);
         tracing::info!(reason = %said, "stopping all nodes");
+        let settling: Vec<usize> = match reason {
+            Reason::NodeFailed(failed) => (0..self.nodes.len())
+                .filter(|&i| i != failed && self.producers_of(i).contains(self.id(failed)))
+                .collect(),
+            _ => Vec::new(),
+        };
+        let now = Instant::now();
         self.stop = Some(Stop {
             reason,
             said,
-            since: Instant::now(),
+            since: now,
             killed: false,
+            settle_until: now + SETTLE,
+            settling: settling.clone(),
         });
-        self.signal_all(libc::SIGTERM);
+        self.signal_nodes(libc::SIGTERM, |i| !settling.contains(&i));
+    }
+
+    /// SIGTERM to the nodes left to settle once their time is up.
+    fn end_settling(&mut self, now: Instant) {
+        let Some(stop) = self.stop.as_mut() else {
+            return;
+        };
+        if stop.settling.is_empty() || stop.killed || now < stop.settle_until {
+            return;
+        }
+        let settling = std::mem::take(&mut stop.settling);
+        stop.since = now;
+        self.signal_nodes(libc::SIGTERM, |i| settling.contains(&i));
+    }
+
+    fn id(&self, index: usize) -> &str {
+        self.nodes[index].spec.config.id.as_str()
     }
 
     fn escalate(&mut self) {
@@ -494,6 +537,7 @@ impl<'a> Run<'a> {
                     self.begin_stop(Reason::TimedOut(timeout));
                 }
             }
+            self.end_settling(now);
             if let Some(stop) = &self.stop {
                 if !stop.killed && now.duration_since(stop.since) >= self.opts.grace {
                     tracing::info!("grace period over, sending SIGKILL");
