@@ -105,6 +105,27 @@ fn the_demo_graph_answers_and_records_a_consistent_room() {
         "{tree}"
     );
     assert!(keyframes.to_string().contains("indices"), "{keyframes}");
+    // The matcher computed key frames' features before alignment asked for them (all of
+    // them, unless a request came first: it is served before the next frame's features).
+    let chosen = keyframes["revisions"][0]["indices"]
+        .as_array()
+        .map_or(0, Vec::len);
+    assert!(chosen > 0, "{keyframes}");
+    let log = String::from_utf8_lossy(&o.stderr);
+    let served = log
+        .lines()
+        .find(|l| l.starts_with("[match]") && l.contains(" requests matched ("))
+        .unwrap_or_else(|| panic!("no matcher summary:\n{log}"));
+    let ahead: usize = served
+        .split(" ahead of a request")
+        .next()
+        .and_then(|head| head.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{served}"));
+    assert!(
+        (1..=chosen).contains(&ahead),
+        "{chosen} key frames: {served}"
+    );
 
     // The recording: verified, with cameras for every pose, the tree, points per object.
     let rrd_path = out.join("run.rrd");

@@ -30,7 +30,7 @@ pub fn connect_timeout() -> Duration {
 /// The pause between two polls of a wait that began `waited` ago: `first` for the first
 /// second, then 40 ms, so that a node waiting long (on a peer that is slow, stopped or
 /// deadlocked) uses next to no CPU and looks idle to the supervisor's stall check.
-pub(crate) fn poll_pause(waited: Duration, first: Duration) -> Duration {
+pub fn poll_pause(waited: Duration, first: Duration) -> Duration {
     if waited < Duration::from_secs(1) {
         first
     } else {

@@ -199,31 +199,55 @@ impl ServerPort {
         &self.port
     }
 
+    /// True when recorded exchanges answer the requests they hold (a replay).
+    pub fn replays(&self) -> bool {
+        self.answers.is_some()
+    }
+
     /// Blocks until the next request that the recorded exchanges do not answer; `None` once
     /// every wired client has said goodbye (or no client is wired).
     pub fn recv(&mut self) -> Result<Option<Request>, TransportError> {
         while let Some(request) = self.recv_any()? {
-            let Some(answers) = &self.answers else {
+            if let Some(request) = self.unless_replayed(request)? {
                 return Ok(Some(request));
-            };
-            let Some((meta, blob)) = answers.get(request.meta_bytes(), request.blob()) else {
-                return Ok(Some(request));
-            };
-            request.respond_encoded(meta, blob)?;
-            self.replayed += 1;
-            self.stats.borrow_mut().replayed = Some(self.replayed as u64);
+            }
         }
         Ok(None)
     }
 
-    /// The next request already waiting, without blocking (goodbyes are taken note of);
-    /// `None` when none is queued now. For a stage that serves between other work.
+    /// The next request already waiting that the recorded exchanges do not answer, without
+    /// blocking (goodbyes are taken note of); `None` when none is queued now. For a stage
+    /// that serves between other work.
     pub fn try_recv(&mut self) -> Result<Option<Request>, TransportError> {
-        let _timer = self.meter.transport();
-        self.listener
-            .try_wait(|_| {})
-            .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
-        self.receive_one()
+        loop {
+            let request = {
+                let _timer = self.meter.transport();
+                self.listener
+                    .try_wait(|_| {})
+                    .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
+                self.receive_one()?
+            };
+            let Some(request) = request else {
+                return Ok(None);
+            };
+            if let Some(request) = self.unless_replayed(request)? {
+                return Ok(Some(request));
+            }
+        }
+    }
+
+    /// Answers `request` from the recorded exchanges when they hold it; else hands it back.
+    fn unless_replayed(&mut self, request: Request) -> Result<Option<Request>, TransportError> {
+        let Some(answers) = &self.answers else {
+            return Ok(Some(request));
+        };
+        let Some((meta, blob)) = answers.get(request.meta_bytes(), request.blob()) else {
+            return Ok(Some(request));
+        };
+        request.respond_encoded(meta, blob)?;
+        self.replayed += 1;
+        self.stats.borrow_mut().replayed = Some(self.replayed as u64);
+        Ok(None)
     }
 
     /// True once every wired client has said goodbye.

@@ -8,13 +8,19 @@
 //! only the new ones (`smrun replay`, docs/API.md).
 //!
 //! The loop: hold the frame store until it is complete (by the frames' own count, or its
-//! end), then serve requests until every client has gone.
+//! end), then serve requests until every client has gone. With `keyframes` wired, the key
+//! frames' features are computed between requests as soon as the selection arrives, so that
+//! alignment's first pairs do not wait for them (not in a replay, whose recording answers
+//! the pairs asked before).
 
 use anyhow::Context;
 use serde::Deserialize;
 use sm_graph::{NodeConfig, ParamDecl, ParamType, PortDecl, StageDescriptor};
-use sm_messages::{match_values, Frame, MatchRequest, MatchResponse};
-use sm_runtime::{Event, Held, Received, Request, Stage, StageContext};
+use std::collections::{BTreeSet, VecDeque};
+use std::time::Instant;
+
+use sm_messages::{match_values, Frame, KeyFrames, MatchRequest, MatchResponse};
+use sm_runtime::{Event, Events, Held, Received, Request, Stage, StageContext};
 use sm_vision::matching::{FeatureCache, MatchCache, PixelMatch, XFeatConfig, KIND};
 use sm_vision::{RgbImage, VisionError};
 
@@ -22,11 +28,14 @@ pub const DESCRIPTOR: StageDescriptor = StageDescriptor {
     kind: KIND,
     binary: "sm-match",
     doc: "XFeat pixel matches between two frames, on request (features once per frame, matches once per pair)",
-    inputs: &[PortDecl::input(
-        "frames",
-        "Frame",
-        "the video buffer (frame store)",
-    )],
+    inputs: &[
+        PortDecl::input("frames", "Frame", "the video buffer (frame store)"),
+        PortDecl::optional(
+            "keyframes",
+            "KeyFrames",
+            "key frames: their features are computed before anyone asks for them",
+        ),
+    ],
     outputs: &[PortDecl::server(
         "matches",
         "MatchService",
@@ -86,16 +95,42 @@ impl Stage for MatchXFeat {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut server = ctx.server("matches")?;
-        let mut frames = hold_store(ctx)?;
+        let mut events = ctx.events(&["frames", "keyframes"])?;
+        let mut frames = ctx.held("frames");
+        // A replay answers the pairs asked before: features ahead would be wasted. The
+        // selection is still read, so that its producer never waits on this reader.
+        let mut ahead = Ahead {
+            off: server.replays(),
+            ..Ahead::default()
+        };
+        hold_store(&mut events, &mut frames, &mut ahead)?;
         tracing::info!("{} frames in the store", frames.count());
         let mut served = 0usize;
+        // Key frames known or still to come: serve what is asked, compute features between.
+        while ahead.pending(&events) {
+            if let Some(req) = server.try_recv()? {
+                self.serve(&mut frames, req)?;
+                served += 1;
+            } else if let Some(event) = events.try_recv()? {
+                ahead.take(event)?;
+            } else if let Some(i) = ahead.todo.pop_front() {
+                if self.prefetch(&mut frames, i)? {
+                    ahead.computed += 1;
+                }
+            } else if server.all_gone() {
+                break;
+            } else {
+                ahead.idle();
+            }
+        }
         while let Some(req) = server.recv()? {
             self.serve(&mut frames, req)?;
             served += 1;
         }
         tracing::info!(
-            "{served} requests matched ({} frames' features, {} pairs), {} answered from a recording",
+            "{served} requests matched ({} frames' features, {} ahead of a request, {} pairs), {} answered from a recording",
             self.features.extractions,
+            ahead.computed,
             self.pairs.len(),
             server.replayed()
         );
@@ -142,6 +177,22 @@ impl MatchXFeat {
         }
     }
 
+    /// Computes frame `i`'s features before it is asked for; false when they were there
+    /// already, or the store cannot give the frame (left to the request that needs it).
+    fn prefetch(&mut self, frames: &mut Held, i: u64) -> anyhow::Result<bool> {
+        if frames.fetch(i).is_err() {
+            return Ok(false);
+        }
+        let Some(m) = frames.get(i) else {
+            return Ok(false);
+        };
+        let before = self.features.extractions;
+        self.features
+            .ensure(i, || rgb_image(m))
+            .with_context(|| format!("the features of key frame {i}"))?;
+        Ok(self.features.extractions > before)
+    }
+
     fn matches(&mut self, frames: &mut Held, a: u64, b: u64) -> anyhow::Result<Vec<PixelMatch>> {
         // A bounded store may have let them go.
         frames.fetch(a)?;
@@ -160,20 +211,73 @@ impl MatchXFeat {
     }
 }
 
+/// The key frames whose features are to be computed before they are asked for.
+#[derive(Default)]
+struct Ahead {
+    todo: VecDeque<u64>,
+    queued: BTreeSet<u64>,
+    /// Features computed ahead of a request.
+    computed: usize,
+    /// Selections are read but not acted on.
+    off: bool,
+    idle_since: Option<Instant>,
+}
+
+impl Ahead {
+    /// Adds the frames of a new selection revision not queued before.
+    fn take(&mut self, event: Event) -> anyhow::Result<()> {
+        if let Event::Input { message, .. } = event {
+            if self.off {
+                return Ok(());
+            }
+            let k: KeyFrames = message.meta().context("decoding KeyFrames")?;
+            for i in k.indices {
+                if self.queued.insert(i) {
+                    self.todo.push_back(i);
+                }
+            }
+        }
+        self.idle_since = None;
+        Ok(())
+    }
+
+    /// True while there are features to compute or a selection may still arrive.
+    fn pending(&self, events: &Events) -> bool {
+        !self.todo.is_empty() || events.is_open("keyframes")
+    }
+
+    /// Nothing to do but wait for a request or the selection: a short pause, longer as
+    /// the wait goes on.
+    fn idle(&mut self) {
+        let since = *self.idle_since.get_or_insert_with(Instant::now);
+        std::thread::sleep(sm_runtime::iox::poll_pause(
+            since.elapsed(),
+            std::time::Duration::from_millis(2),
+        ));
+    }
+}
+
 /// The frame store, held in place until it is complete: by the frames' own count
 /// (`Frame::total`, a source may end its store only after its readers let go), or its end.
-fn hold_store(ctx: &mut StageContext) -> anyhow::Result<Held> {
-    let mut events = ctx.events(&["frames"])?;
-    let mut frames = ctx.held("frames");
-    while let Some(event) = events.recv()? {
-        let Event::Input { message, .. } = event else {
-            continue;
+/// A key frame selection that arrives meanwhile is queued in `ahead`.
+fn hold_store(events: &mut Events, frames: &mut Held, ahead: &mut Ahead) -> anyhow::Result<()> {
+    while events.is_open("frames") {
+        let Some(event) = events.recv()? else {
+            break;
         };
-        if frames.insert_frame(message) {
-            events.close("frames");
+        match event {
+            Event::Input {
+                port: "frames",
+                message,
+            } => {
+                if frames.insert_frame(message) {
+                    events.close("frames");
+                }
+            }
+            other => ahead.take(other)?,
         }
     }
-    Ok(frames)
+    Ok(())
 }
 
 /// A copy of a frame's RGB pixels (XFeat takes owned images).
