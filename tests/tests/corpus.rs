@@ -266,13 +266,13 @@ static CASES: &[Case] = &[
         "toml/unknown_top_level_table",
         "[graphs] for [graph]",
         "[graphs]\nname = \"x\"\n[[node]]\nid = \"s\"\nkind = \"test.source\"\n",
-        "error: {tmp}/g.toml:1:2: invalid graph file: unknown field `graphs`, expected `graph` or `node`",
+        "error: {tmp}/g.toml:1:2: invalid graph file: unknown field `graphs`, expected one of `graph`, `node`, `hosts`",
     ),
     graph!(
         "toml/unknown_top_level_key",
         "a `nodes` key for [[node]] tables",
         "nodes = []\n[[node]]\nid = \"s\"\nkind = \"test.source\"\n",
-        "error: {tmp}/g.toml:1:1: invalid graph file: unknown field `nodes`, expected `graph` or `node`",
+        "error: {tmp}/g.toml:1:1: invalid graph file: unknown field `nodes`, expected one of `graph`, `node`, `hosts`",
     ),
     graph!(
         "toml/unknown_graph_key",
@@ -284,13 +284,13 @@ static CASES: &[Case] = &[
         "toml/unknown_node_key_param",
         "`param` for `params`",
         "[[node]]\nid = \"s\"\nkind = \"test.source\"\nparam = { frames = 3 }\n",
-        "error: {tmp}/g.toml:4:1: invalid graph file: unknown field `param`, expected one of `id`, `kind`, `params`, `inputs`",
+        "error: {tmp}/g.toml:4:1: invalid graph file: unknown field `param`, expected one of `id`, `kind`, `params`, `inputs`, `host`",
     ),
     graph!(
         "toml/unknown_node_key_input",
         "`input` for `inputs`",
         "[[node]]\nid = \"s\"\nkind = \"test.source\"\ninput = { a = \"b/c\" }\n",
-        "error: {tmp}/g.toml:4:1: invalid graph file: unknown field `input`, expected one of `id`, `kind`, `params`, `inputs`",
+        "error: {tmp}/g.toml:4:1: invalid graph file: unknown field `input`, expected one of `id`, `kind`, `params`, `inputs`, `host`",
     ),
     graph!(
         "toml/missing_id",
@@ -739,6 +739,47 @@ static CASES: &[Case] = &[
         "a stream wired into a service input",
         concat!(test_source!(), "[[node]]\nid = \"c\"\nkind = \"test.score_client\"\ninputs = { score = \"source/frames\" }\n"),
         r#"error: {tmp}/g.toml:8:20: input "score" of node "c" expects service Bytes but "source/frames" produces Frame"#,
+    ),
+    // ---- Hosts: nodes placed on several machines -------------------------------------------
+    graph!(
+        "hosts/unknown_host",
+        "a node placed on a host no [hosts] table declares",
+        concat!(test_source!(), "[[node]]\nid = \"relay\"\nkind = \"test.passthrough\"\nhost = \"gpu\"\ninputs = { in = \"source/frames\" }\n"),
+        r#"error: {tmp}/g.toml:8:8: node "relay" is placed on unknown host "gpu"; declare it as a [hosts.gpu] table, or use one of: local"#,
+    ),
+    graph!(
+        "hosts/bad_endpoints",
+        "a UDP endpoint and one without a port",
+        concat!("[hosts.gpu]\nlisten = [\"udp/10.0.0.2:7447\"]\nconnect = [\"tcp/10.0.0.2\"]\n\n", test_source!(), "[[node]]\nid = \"relay\"\nkind = \"test.passthrough\"\nhost = \"gpu\"\ninputs = { in = \"source/frames\" }\n"),
+        concat!(
+            r#"error: {tmp}/g.toml:2:11: endpoint "udp/10.0.0.2:7447" is not supported; expected "tcp/ADDRESS:PORT", e.g. "tcp/10.0.0.2:7447""#, "\n",
+            r#"{tmp}/g.toml:3:12: endpoint "tcp/10.0.0.2" has no valid address and port; expected "tcp/ADDRESS:PORT", e.g. "tcp/10.0.0.2:7447""#, "\n",
+            r#"{tmp}/g.toml:13:17: input "in" of node "relay" (on host "gpu") reads "source/frames" on host "local", but neither host reaches the other: give one of them `listen = ["tcp/ADDRESS:PORT"]` and the other `connect = [...]`"#,
+        ),
+    ),
+    graph!(
+        "hosts/unreachable",
+        "an edge between two hosts, neither of which listens",
+        concat!("[hosts.gpu]\n\n", test_source!(), "[[node]]\nid = \"relay\"\nkind = \"test.passthrough\"\nhost = \"gpu\"\ninputs = { in = \"source/frames\" }\n"),
+        r#"error: {tmp}/g.toml:11:17: input "in" of node "relay" (on host "gpu") reads "source/frames" on host "local", but neither host reaches the other: give one of them `listen = ["tcp/ADDRESS:PORT"]` and the other `connect = [...]`"#,
+    ),
+    graph!(
+        "hosts/service_across_hosts",
+        "a request/response service whose server and client are on two hosts",
+        "[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\n[hosts.local]\nconnect = [\"tcp/10.0.0.2:7447\"]\n\n[[node]]\nid = \"src\"\nkind = \"test.score_server\"\nhost = \"gpu\"\n[[node]]\nid = \"c\"\nkind = \"test.score_client\"\ninputs = { score = \"src/score\" }\n",
+        r#"error: {tmp}/g.toml:13:20: input "score" of node "c" (on host "local") reads "src/score" on host "gpu": Bytes is a request/response service, which cannot cross hosts; place both nodes on one host"#,
+    ),
+    graph!(
+        "hosts/misspelt_field",
+        "connect misspelt in a [hosts] table",
+        concat!("[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\nconect = [\"tcp/10.0.0.2:7447\"]\n\n", test_source!()),
+        "error: {tmp}/g.toml:3:1: invalid graph file: unknown field `conect`, expected `listen` or `connect`",
+    ),
+    graph!(
+        "hosts/invalid_name",
+        "a host name that is not an id",
+        concat!("[hosts.\"2gpu\"]\nlisten = [\"tcp/0.0.0.0:7447\"]\n\n", test_source!()),
+        r#"error: {tmp}/g.toml:1:8: invalid host name "2gpu"; expected letters, digits, '_' or '-', starting with a letter"#,
     ),
     graph!(
         "wire/depth_into_frames",

@@ -21,6 +21,8 @@
 //! frames = "source/frames"
 //! ```
 //!
+//! Nodes may be placed on several hosts (`host = "NAME"`, `[hosts.NAME]`; see [`crate::hosts`]).
+//!
 //! Validation collects every problem it can find in one pass so that a user fixes a file
 //! in one go; each problem carries its line and column.
 
@@ -32,6 +34,7 @@ use toml::Spanned;
 
 use crate::descriptor::{ParamDecl, ParamType, PortKind, StageDescriptor};
 use crate::error::{Diagnostic, GraphError, LineIndex, Location};
+use crate::hosts::{check_hosts, Host, HostRepr, Wire};
 use crate::registry::Registry;
 
 #[derive(Deserialize)]
@@ -40,6 +43,8 @@ struct FileRepr {
     graph: Option<Spanned<GraphHeader>>,
     #[serde(default)]
     node: Vec<Spanned<NodeRepr>>,
+    #[serde(default)]
+    hosts: BTreeMap<Spanned<String>, Spanned<HostRepr>>,
 }
 
 #[derive(Deserialize)]
@@ -80,6 +85,7 @@ struct NodeRepr {
     params: BTreeMap<Spanned<String>, Spanned<toml::Value>>,
     #[serde(default)]
     inputs: BTreeMap<Spanned<String>, Spanned<String>>,
+    host: Option<Spanned<String>>,
 }
 
 /// A validated node.
@@ -91,6 +97,8 @@ pub struct Node {
     pub params: serde_json::Value,
     /// Input port -> (producing node, its output port).
     pub inputs: BTreeMap<String, (String, String)>,
+    /// The host it runs on ([`crate::hosts::LOCAL_HOST`] unless the graph places it).
+    pub host: String,
 }
 
 /// A validated graph.
@@ -105,6 +113,8 @@ pub struct Graph {
     /// `node.param` that `--query` sets, if declared.
     pub query_param: Option<String>,
     pub nodes: Vec<Node>,
+    /// Every host a node may be placed on, [`crate::hosts::LOCAL_HOST`] always among them.
+    pub hosts: BTreeMap<String, Host>,
 }
 
 /// One `--set NODE.PARAM=VALUE` override.
@@ -198,14 +208,14 @@ fn parse_value_literal(text: &str) -> toml::Value {
     }
 }
 
-struct Ctx<'a> {
+pub(crate) struct Ctx<'a> {
     path: &'a Path,
     index: LineIndex<'a>,
     diags: Vec<(usize, Diagnostic)>,
 }
 
 impl Ctx<'_> {
-    fn at(&mut self, offset: usize, message: String) {
+    pub(crate) fn at(&mut self, offset: usize, message: String) {
         let (line, column) = self.index.position(offset);
         let location = Location::File {
             path: self.path.to_path_buf(),
@@ -378,6 +388,7 @@ pub fn parse_graph(
             kind: desc.kind.to_string(),
             params,
             inputs,
+            host: String::new(),
         });
     }
     for o in overrides {
@@ -387,6 +398,10 @@ pub fn parse_graph(
         }
     }
     check_cycles(&mut ctx, &file, &kinds, &first_at);
+    let (hosts, host_of) = place_nodes(&mut ctx, &file, &kinds, &first_at);
+    for n in &mut nodes {
+        n.host = host_of.get(&n.id).cloned().unwrap_or_default();
+    }
 
     let check_target = |ctx: &mut Ctx, t: &Option<Spanned<String>>, what: &str| -> Option<String> {
         let t = t.as_ref()?;
@@ -431,7 +446,43 @@ pub fn parse_graph(
         input_params,
         query_param,
         nodes,
+        hosts,
     })
+}
+
+/// Each node's host, from the wires as written (the first definition of each id).
+fn place_nodes(
+    ctx: &mut Ctx,
+    file: &FileRepr,
+    kinds: &HashMap<String, &StageDescriptor>,
+    first_at: &HashMap<String, usize>,
+) -> (BTreeMap<String, Host>, BTreeMap<String, String>) {
+    let first: Vec<&NodeRepr> = file
+        .node
+        .iter()
+        .map(Spanned::get_ref)
+        .filter(|n| first_at.get(n.id.get_ref()) == Some(&n.id.span().start))
+        .collect();
+    let placement: Vec<(&str, Option<&Spanned<String>>)> = first
+        .iter()
+        .map(|n| (n.id.get_ref().as_str(), n.host.as_ref()))
+        .collect();
+    let wires: Vec<Wire> = first
+        .iter()
+        .flat_map(|n| {
+            n.inputs.iter().filter_map(|(port, wire)| {
+                let (producer, output) = wire.get_ref().split_once('/')?;
+                Some(Wire {
+                    consumer: n.id.get_ref(),
+                    input: port.get_ref(),
+                    producer,
+                    output,
+                    at: wire.span().start,
+                })
+            })
+        })
+        .collect();
+    check_hosts(ctx, &file.hosts, &placement, kinds, &wires)
 }
 
 fn finish(mut ctx: Ctx<'_>) -> GraphError {
@@ -441,7 +492,7 @@ fn finish(mut ctx: Ctx<'_>) -> GraphError {
     }
 }
 
-fn valid_id(id: &str) -> bool {
+pub(crate) fn valid_id(id: &str) -> bool {
     let mut chars = id.chars();
     chars.next().is_some_and(|c| c.is_ascii_alphabetic())
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')

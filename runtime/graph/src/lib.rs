@@ -4,6 +4,7 @@
 pub mod descriptor;
 pub mod error;
 pub mod graph;
+pub mod hosts;
 pub mod node_config;
 pub mod registry;
 pub mod render;
@@ -13,6 +14,7 @@ pub use error::{Diagnostic, GraphError, Location};
 pub use graph::{
     default_params, default_value, load_graph, parse_graph, type_name, Graph, Node, Override,
 };
+pub use hosts::{Host, LOCAL_HOST};
 pub use node_config::{InputWire, NodeConfig, OutputWire};
 pub use registry::Registry;
 pub use render::{describe_stages, describe_stages_markdown, mermaid, node_configs};

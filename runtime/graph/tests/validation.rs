@@ -143,7 +143,7 @@ fn unknown_top_level_key() {
     let e = err("[grap]\nname = \"x\"\n");
     assert_eq!(
         e,
-        "g.toml:1:2: invalid graph file: unknown field `grap`, expected `graph` or `node`"
+        "g.toml:1:2: invalid graph file: unknown field `grap`, expected one of `graph`, `node`, `hosts`"
     );
 }
 
@@ -391,4 +391,40 @@ fn a_malformed_default_is_an_error() {
         e.to_string(),
         "g.toml:2:6: stage kind bad.default declares parameter \"n\" with default \"three\", which is not int"
     );
+}
+
+#[test]
+fn nodes_are_placed_on_their_hosts_and_the_rest_on_the_local_one() {
+    let g = check(
+        r#"
+[hosts.gpu]
+listen = ["tcp/0.0.0.0:7447"]
+
+[hosts.local]
+connect = ["tcp/10.0.0.2:7447"]
+
+[[node]]
+id = "source"
+kind = "source.scene"
+params = { path = "." }
+
+[[node]]
+id = "detect"
+kind = "detect.centernet"
+host = "gpu"
+inputs = { frames = "source/frames" }
+"#,
+    )
+    .expect("valid");
+    let host = |id: &str| g.nodes.iter().find(|n| n.id == id).map(|n| n.host.clone());
+    assert_eq!(host("source").as_deref(), Some(sm_graph::LOCAL_HOST));
+    assert_eq!(host("detect").as_deref(), Some("gpu"));
+    assert_eq!(g.hosts.len(), 2);
+    assert_eq!(g.hosts["gpu"].listen, ["tcp/0.0.0.0:7447"]);
+    assert_eq!(g.hosts["local"].connect, ["tcp/10.0.0.2:7447"]);
+    // A graph that names no host has the local one only.
+    let one =
+        check("[[node]]\nid = \"source\"\nkind = \"source.scene\"\nparams = { path = \".\" }\n")
+            .expect("valid");
+    assert_eq!(one.hosts.keys().collect::<Vec<_>>(), ["local"]);
 }
