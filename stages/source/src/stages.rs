@@ -210,27 +210,21 @@ impl Stage for SceneSource {
         let mut depth = ctx.frame_store_writer("depth")?;
         let total = self.indices.len() as u64;
         let has_depth = self.scene.has_depth();
-        // Depth maps are decoded on a second thread, a few frames ahead of the pixels: the
-        // two PNG decodes are most of the source's time.
+        // Pixels and depth maps are decoded on two threads of their own, a few frames ahead
+        // of publishing: the two PNG decodes are most of the source's time.
         std::thread::scope(|scope| -> anyhow::Result<()> {
-            let (ahead, decoded) = std::sync::mpsc::sync_channel(DECODE_AHEAD);
-            if has_depth {
-                let (scene, indices) = (&self.scene, &self.indices);
-                scope.spawn(move || {
-                    for &i in indices {
-                        if ahead.send(scene.depth(i)).is_err() {
-                            break; // the publishing side stopped
-                        }
-                    }
-                });
-            }
+            let (scene, indices) = (&self.scene, &self.indices);
+            let pixels = decode_ahead(scope, indices, |i| scene.frame(i));
+            let decoded = decode_ahead(scope, if has_depth { indices } else { &[] }, |i| {
+                scene.depth(i)
+            });
             for (n, &i) in self.indices.iter().enumerate() {
                 if ctx.should_stop() {
                     return Err(sm_runtime::TransportError::Stopped.into());
                 }
-                let img = self
-                    .scene
-                    .frame(i)
+                let img = pixels
+                    .recv()
+                    .context("the frame decoding thread ended early")?
                     .with_context(|| format!("reading frame {i}"))?;
                 anyhow::ensure!(
                     img.width() == cam.width && img.height() == cam.height,
@@ -285,6 +279,29 @@ impl Stage for SceneSource {
         }
         Ok(())
     }
+}
+
+/// Runs `decode` over `indices` in order on a thread of `scope`, at most [`DECODE_AHEAD`]
+/// results ahead of the receiver; the thread stops when the receiver is dropped.
+fn decode_ahead<'scope, T, E, F>(
+    scope: &'scope std::thread::Scope<'scope, '_>,
+    indices: &'scope [usize],
+    decode: F,
+) -> std::sync::mpsc::Receiver<Result<T, E>>
+where
+    T: Send + 'scope,
+    E: Send + 'scope,
+    F: Fn(usize) -> Result<T, E> + Send + 'scope,
+{
+    let (ahead, decoded) = std::sync::mpsc::sync_channel(DECODE_AHEAD);
+    scope.spawn(move || {
+        for &i in indices {
+            if ahead.send(decode(i)).is_err() {
+                break; // the publishing side stopped
+            }
+        }
+    });
+    decoded
 }
 
 #[derive(Debug, Deserialize)]
