@@ -775,6 +775,21 @@ static CASES: &[Case] = &[
         concat!("[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\nconect = [\"tcp/10.0.0.2:7447\"]\n\n", test_source!()),
         "error: {tmp}/g.toml:3:1: invalid graph file: unknown field `conect`, expected `listen` or `connect`",
     ),
+    Case {
+        name: "hosts/run_across_hosts",
+        why: "a graph placed on two hosts, started by one smrun",
+        files: &[Op::Text(
+            "g.toml",
+            concat!(
+                "[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\n[hosts.local]\nconnect = [\"tcp/10.0.0.2:7447\"]\n\n",
+                test_source!(),
+                "[[node]]\nid = \"relay\"\nkind = \"test.passthrough\"\nhost = \"gpu\"\ninputs = { in = \"source/frames\" }\n"
+            ),
+        )],
+        args: &["{tmp}/g.toml"],
+        code: 2,
+        stderr: "error: {tmp}/g.toml: places nodes on host \"gpu\"; running a graph across hosts is not supported by this smrun (`smrun check` validates the placement)",
+    },
     graph!(
         "hosts/invalid_name",
         "a host name that is not an id",

@@ -146,6 +146,10 @@ pub struct TransportArgs {
     /// Scales the number of messages per size (1.0 = the default counts).
     #[arg(long)]
     pub scale: Option<f64>,
+    /// Also measure Zenoh over TCP loopback (`sm-bench-zenoh`, run after the iceoryx2
+    /// benchmark) and print one JSON object `{"iceoryx2": ..., "zenoh": ...}`.
+    #[arg(long)]
+    pub zenoh: bool,
 }
 
 #[derive(Debug, Args)]

@@ -77,3 +77,24 @@ fn required(registry: &Registry, kind: &str, port: &str) -> bool {
         .and_then(|d| d.inputs.iter().find(|p| p.name == port))
         .is_some_and(|p| p.required)
 }
+
+/// A graph that places nodes on other hosts cannot be started by one `smrun` alone: each
+/// host's nodes need a bridge for the edges that leave it, which this `smrun` does not
+/// start. `smrun check` still validates the placement.
+pub fn check_one_host(graph: &Graph) -> Result<(), Exit> {
+    let elsewhere: std::collections::BTreeSet<&str> = graph
+        .nodes
+        .iter()
+        .map(|n| n.host.as_str())
+        .filter(|h| *h != sm_graph::LOCAL_HOST)
+        .collect();
+    if elsewhere.is_empty() {
+        return Ok(());
+    }
+    let names: Vec<String> = elsewhere.iter().map(|h| format!("\"{h}\"")).collect();
+    Err(Exit::usage(format!(
+        "{}: places nodes on host {}; running a graph across hosts is not supported by this smrun (`smrun check` validates the placement)",
+        graph.path.display(),
+        names.join(", ")
+    )))
+}

@@ -35,7 +35,21 @@ pub fn check(args: &CheckArgs) -> Result<(), Exit> {
     if args.input.is_some() {
         crate::preflight::check_scene_inputs(&g, &registry)?;
     }
-    println!("{}: ok ({} nodes)", args.graph.display(), g.nodes.len());
+    if g.hosts.len() > 1 {
+        let per_host: Vec<String> = g
+            .hosts
+            .keys()
+            .map(|h| format!("{} on {h}", g.nodes.iter().filter(|n| &n.host == h).count()))
+            .collect();
+        println!(
+            "{}: ok ({} nodes: {})",
+            args.graph.display(),
+            g.nodes.len(),
+            per_host.join(", ")
+        );
+    } else {
+        println!("{}: ok ({} nodes)", args.graph.display(), g.nodes.len());
+    }
     Ok(())
 }
 
@@ -256,6 +270,7 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         }
     }
     let graph = load(&req.graph, &registry, &overrides)?;
+    crate::preflight::check_one_host(&graph)?;
     // A replay opens its recording and knows its replayed nodes before anything else: their
     // inputs (a scene folder, say) are not read, so only the live nodes' are checked.
     let replay = req
@@ -436,30 +451,61 @@ pub fn print_answer(out_dir: &Path) {
 }
 
 /// Runs the transport benchmark binary of sm-runtime (producer and consumer are two
-/// processes it starts itself) and passes its JSON through.
+/// processes it starts itself) and passes its JSON through. With `--zenoh`, runs sm-zenoh's
+/// benchmark after it (one at a time, so that neither competes with the other for the
+/// cores) and prints both reports as one object, `{"iceoryx2": ..., "zenoh": ...}`.
 pub fn bench_transport(args: &TransportArgs) -> Result<(), Exit> {
-    let name = "sm-bench-transport";
-    let program = find_binary(name).ok_or_else(|| {
-        Exit::usage(format!("`{name}` not found next to smrun or in SM_STAGE_PATH; build it with `cargo build --release --workspace --bins`"))
-    })?;
-    let mut cmd = std::process::Command::new(&program);
-    if let Some(sizes) = &args.sizes {
-        cmd.arg("--sizes").arg(sizes);
+    let command = |name: &str| -> Result<std::process::Command, Exit> {
+        let program = find_binary(name).ok_or_else(|| {
+            Exit::usage(format!("`{name}` not found next to smrun or in SM_STAGE_PATH; build it with `cargo build --release --workspace --bins`"))
+        })?;
+        let mut cmd = std::process::Command::new(&program);
+        if let Some(sizes) = &args.sizes {
+            cmd.arg("--sizes").arg(sizes);
+        }
+        if let Some(scale) = args.scale {
+            cmd.arg("--scale").arg(scale.to_string());
+        }
+        if args.json || args.zenoh {
+            cmd.arg("--json");
+        }
+        Ok(cmd)
+    };
+    if !args.zenoh {
+        let name = "sm-bench-transport";
+        let mut cmd = command(name)?;
+        let status = cmd
+            .status()
+            .with_context(|| format!("cannot start {}", Path::new(cmd.get_program()).display()))?;
+        return if status.success() {
+            Ok(())
+        } else {
+            Err(Exit::failure(format!("{name} failed: {status}")))
+        };
     }
-    if let Some(scale) = args.scale {
-        cmd.arg("--scale").arg(scale.to_string());
+    // Both commands are found before either runs: a missing one fails at once.
+    let mut runs = Vec::new();
+    for (field, name) in [
+        ("iceoryx2", "sm-bench-transport"),
+        ("zenoh", "sm-bench-zenoh"),
+    ] {
+        runs.push((field, name, command(name)?));
     }
-    if args.json {
-        cmd.arg("--json");
+    let mut combined = serde_json::Map::new();
+    for (field, name, mut cmd) in runs {
+        let out = cmd
+            .stderr(std::process::Stdio::inherit())
+            .output()
+            .with_context(|| format!("cannot start {}", Path::new(cmd.get_program()).display()))?;
+        if !out.status.success() {
+            return Err(Exit::failure(format!("{name} failed: {}", out.status)));
+        }
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .with_context(|| format!("{name} printed no JSON report"))?;
+        combined.insert(field.to_string(), report);
     }
-    let status = cmd
-        .status()
-        .with_context(|| format!("cannot start {}", program.display()))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(Exit::failure(format!("{name} failed: {status}")))
-    }
+    println!("{}", serde_json::Value::Object(combined));
+    Ok(())
 }
 
 /// `smrun replay`: a run whose replayed nodes publish from the recording.
