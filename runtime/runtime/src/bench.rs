@@ -22,8 +22,8 @@ use crate::pubsub::{InputPort, OutputOptions, OutputPort};
 use crate::stats::Meter;
 use crate::wire::monotonic_ns;
 
-/// The payload sizes `smrun bench transport` reports.
-pub const DEFAULT_SIZES: &[usize] = &[8, 4096, 400 * 1024, 6 * 1024 * 1024, 32 * 1024 * 1024];
+use sm_measure::percentiles_us as percentiles;
+pub use sm_measure::{iterations_for, DEFAULT_SIZES};
 
 /// Errors of the benchmark.
 #[derive(Debug, thiserror::Error)]
@@ -67,17 +67,6 @@ pub struct BenchReport {
     pub sizes: Vec<SizeResult>,
 }
 
-/// Iterations for a payload size (fewer for large payloads so a run stays short).
-pub fn iterations_for(bytes: usize, scale: f64) -> usize {
-    let base = match bytes {
-        0..=65_536 => 1000,
-        65_537..=1_048_576 => 500,
-        1_048_577..=8_388_608 => 300,
-        _ => 100,
-    };
-    ((base as f64 * scale) as usize).max(5)
-}
-
 /// What the consumer process reports back.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 struct ConsumerReport {
@@ -117,17 +106,6 @@ pub fn run_transport_bench(
     }
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(BenchReport { sizes: out })
-}
-
-/// p50 and p99 in microseconds.
-fn percentiles(ns: &[u64]) -> (f64, f64) {
-    if ns.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let mut v = ns.to_vec();
-    v.sort_unstable();
-    let at = |q: usize| v[(v.len() * q / 100).min(v.len() - 1)] as f64 / 1e3;
-    (at(50), at(99))
 }
 
 fn spawn_consumer(exe: &Path, args: &[String]) -> Result<Child, BenchError> {
@@ -392,13 +370,6 @@ fn consume_socket(args: &ConsumerArgs) -> Result<ConsumerReport, BenchError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn percentiles_pick_ranks() {
-        let ns: Vec<u64> = (1..=100).map(|v| v * 1000).collect();
-        assert_eq!(percentiles(&ns), (51.0, 100.0));
-        assert!(percentiles(&[]).0.is_nan());
-    }
 
     #[test]
     fn iterations_shrink_with_size() {

@@ -171,17 +171,8 @@ pub fn bytes_as_f32_mut(bytes: &mut [u8]) -> Result<&mut [f32], TransportError> 
     Ok(mid)
 }
 
-/// `CLOCK_MONOTONIC` in nanoseconds: the same clock in every process of the machine, so a
-/// timestamp written by a producer can be compared by a consumer.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
-}
+/// The clock of `MsgHeader::sent_at_ns` (one clock for every process of the machine).
+pub use sm_measure::monotonic_ns;
 
 /// Inherent accessors shared by every received message type (stream message, request,
 /// response): `$ty` holds an iceoryx2 sample in field `$field` and a `layout: Layout`.

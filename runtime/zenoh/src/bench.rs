@@ -21,9 +21,8 @@ use crate::error::ZenohError;
 use crate::link::{ZenohLink, ZenohPublisher, ZenohSubscriber};
 use crate::wire::WireMessage;
 
-/// The payload sizes reported by default (those of `sm_runtime::bench::DEFAULT_SIZES`,
-/// repeated so that this crate does not depend on iceoryx2; a test checks they agree).
-pub const DEFAULT_SIZES: &[usize] = &[8, 4096, 400 * 1024, 6 * 1024 * 1024, 32 * 1024 * 1024];
+use sm_measure::percentiles_us as percentiles;
+pub use sm_measure::{iterations_for, monotonic_ns, DEFAULT_SIZES};
 
 /// What the report says was measured.
 pub const TRANSPORT: &str = "zenoh-tcp-loopback";
@@ -77,18 +76,6 @@ pub struct BenchReport {
     pub sizes: Vec<SizeResult>,
 }
 
-/// Iterations for a payload size (fewer for large payloads so a run stays short); the same
-/// counts as the iceoryx2 benchmark.
-pub fn iterations_for(bytes: usize, scale: f64) -> usize {
-    let base = match bytes {
-        0..=65_536 => 1000,
-        65_537..=1_048_576 => 500,
-        1_048_577..=8_388_608 => 300,
-        _ => 100,
-    };
-    ((base as f64 * scale) as usize).max(5)
-}
-
 /// What the consumer process reports back.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 struct ConsumerReport {
@@ -105,17 +92,6 @@ pub struct ConsumerArgs {
     /// The producer's listening endpoint, `tcp/127.0.0.1:PORT`.
     pub endpoint: String,
     pub result: PathBuf,
-}
-
-/// `CLOCK_MONOTONIC` in nanoseconds: one clock for every process of the machine.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Runs the benchmark; `exe` is the `sm-bench-zenoh` binary (spawned as consumer).
@@ -149,17 +125,6 @@ pub fn run_zenoh_bench(exe: &Path, sizes: &[usize], scale: f64) -> Result<BenchR
         transport: TRANSPORT.into(),
         sizes: out,
     })
-}
-
-/// p50 and p99 in microseconds (the same ranks as the iceoryx2 benchmark).
-fn percentiles(ns: &[u64]) -> (f64, f64) {
-    if ns.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let mut v = ns.to_vec();
-    v.sort_unstable();
-    let at = |q: usize| v[(v.len() * q / 100).min(v.len() - 1)] as f64 / 1e3;
-    (at(50), at(99))
 }
 
 fn data_key(bytes: usize) -> String {
@@ -354,26 +319,6 @@ pub fn run_consumer(args: &ConsumerArgs) -> Result<(), BenchError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn percentiles_pick_ranks() {
-        let ns: Vec<u64> = (1..=100).map(|v| v * 1000).collect();
-        assert_eq!(percentiles(&ns), (51.0, 100.0));
-        assert!(percentiles(&[]).0.is_nan());
-    }
-
-    #[test]
-    fn sizes_and_counts_match_the_iceoryx2_benchmark() {
-        assert_eq!(DEFAULT_SIZES, sm_runtime::bench::DEFAULT_SIZES);
-        for &b in DEFAULT_SIZES {
-            for scale in [0.01, 0.5, 1.0, 2.0] {
-                assert_eq!(
-                    iterations_for(b, scale),
-                    sm_runtime::bench::iterations_for(b, scale)
-                );
-            }
-        }
-    }
 
     #[test]
     fn stamps_roundtrip_through_meta() {

@@ -1,7 +1,7 @@
-//! Which endpoints a session listens on and connects to, turned into a Zenoh `Config`.
+//! Which endpoints a Zenoh link listens on and connects to, turned into a Zenoh `Config`.
 //!
 //! Only TCP is compiled in (the other transports would add QUIC/TLS stacks to every build),
-//! and discovery is off: a graph names the endpoints of its edges, so a session never dials
+//! and discovery is off: a graph names the endpoints of its edges, so a link never dials
 //! an address it was not given. Zenoh's defaults would otherwise listen on every interface
 //! (`tcp/[::]:0` in peer mode), announce itself by UDP multicast and pass the addresses it
 //! learns on to its peers (gossip).
@@ -10,14 +10,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ZenohError;
 
-/// How a session joins the others.
+/// How a link joins the others.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
-    /// Talks to the sessions it connects to or that connect to it; no router needed.
+    /// Talks to the peers it connects to or that connect to it; no router needed.
     #[default]
     Peer,
-    /// Reaches the others through the one session (peer or router) it connects to.
+    /// Reaches the others through the one peer or router it connects to.
     Client,
 }
 
@@ -30,13 +30,13 @@ impl Mode {
     }
 }
 
-/// The endpoints of one session, e.g. `tcp/127.0.0.1:7447`.
+/// The endpoints of one link, e.g. `tcp/127.0.0.1:7447`.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct LinkConfig {
     pub mode: Mode,
-    /// Endpoints this session accepts connections on (none: it only connects).
+    /// Endpoints this link accepts connections on (none: it only connects).
     pub listen: Vec<String>,
-    /// Endpoints of other sessions to connect to.
+    /// Endpoints of other peers to connect to.
     pub connect: Vec<String>,
 }
 
@@ -71,7 +71,7 @@ impl LinkConfig {
         }
         if self.listen.is_empty() && self.connect.is_empty() {
             return Err(ZenohError::Config(
-                "neither listen nor connect endpoints: the session could reach no one".into(),
+                "neither listen nor connect endpoints: the link could reach no one".into(),
             ));
         }
         let mut config = zenoh::Config::default();
@@ -147,7 +147,7 @@ mod tests {
             "16"
         );
 
-        // A session that only connects listens nowhere (not on every interface).
+        // A link that only connects listens nowhere (not on every interface).
         let c = LinkConfig::connect_to("tcp/127.0.0.1:7447")
             .to_zenoh()
             .unwrap();

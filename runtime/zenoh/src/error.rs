@@ -1,5 +1,5 @@
 //! Errors of the Zenoh link. Each names the key expression (the edge) it happened on, since a
-//! process may carry several edges over one session.
+//! process may carry several edges over one link.
 
 use crate::wire::WireError;
 

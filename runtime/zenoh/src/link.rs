@@ -1,4 +1,4 @@
-//! A session and the two ends of a stream over it, with a synchronous API.
+//! A Zenoh link and the two ends of a stream over it, with a synchronous API.
 //!
 //! Zenoh runs its own tokio runtime; every call here resolves through `zenoh::Wait`, so a
 //! stage's input loop stays the plain blocking loop it is over iceoryx2.
@@ -36,7 +36,7 @@ pub struct ZenohLink {
 }
 
 impl ZenohLink {
-    /// Opens a session; listening endpoints are bound when this returns.
+    /// Opens the link's Zenoh session; listening endpoints are bound when this returns.
     pub fn open(config: &LinkConfig) -> Result<Self, ZenohError> {
         let zconfig = config.to_zenoh()?;
         let session = zenoh::open(zconfig)
@@ -48,12 +48,12 @@ impl ZenohLink {
         Ok(ZenohLink { session })
     }
 
-    /// The underlying session, for what this wrapper does not offer (e.g. raw payloads).
+    /// The underlying Zenoh session, for what this wrapper does not offer (e.g. raw payloads).
     pub fn session(&self) -> &Session {
         &self.session
     }
 
-    /// Closes the session: its links, publishers and subscribers.
+    /// Closes the link: its connections, publishers and subscribers.
     pub fn close(self) -> Result<(), ZenohError> {
         self.session
             .close()
@@ -95,7 +95,7 @@ impl ZenohPublisher {
         &self.key_expr
     }
 
-    /// Waits until a subscriber of this key expression is known to the session. Zenoh keeps
+    /// Waits until a subscriber of this key expression is known to the link. Zenoh keeps
     /// no history: what is sent before then reaches no one, so a stream's first message
     /// waits for its reader.
     pub fn wait_for_subscriber(&self, timeout: Duration) -> Result<(), ZenohError> {
@@ -206,7 +206,7 @@ impl ZenohSubscriber {
         let sample = match self.subscriber.recv_timeout(timeout) {
             Ok(Some(s)) => s,
             Ok(None) => return Ok(None),
-            // The channel's sender lives in the session: disconnected means closed.
+            // The channel's sender lives in the Zenoh session: disconnected means closed.
             Err(_) => {
                 return Err(ZenohError::Closed {
                     key_expr: self.key_expr.clone(),
@@ -267,7 +267,7 @@ mod tests {
 
     const WAIT: Duration = Duration::from_secs(30);
 
-    /// Two sessions on one loopback port: the first listens, the second connects.
+    /// Two links on one loopback port: the first listens, the second connects.
     fn linked_pair() -> (ZenohLink, ZenohLink) {
         let port = crate::bench::free_loopback_port().unwrap();
         let endpoint = format!("tcp/127.0.0.1:{port}");

@@ -34,14 +34,7 @@ fn real_main() -> anyhow::Result<()> {
         match a.as_str() {
             "--json" => json = true,
             "--sizes" => {
-                sizes = value("--sizes")?
-                    .split(',')
-                    .map(|s| {
-                        s.trim()
-                            .parse::<usize>()
-                            .with_context(|| format!("bad size '{s}'"))
-                    })
-                    .collect::<anyhow::Result<_>>()?
+                sizes = sm_measure::parse_sizes(&value("--sizes")?).map_err(anyhow::Error::msg)?
             }
             "--scale" => scale = value("--scale")?.parse().context("bad --scale")?,
             "--consumer" => {
