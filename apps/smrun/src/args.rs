@@ -85,6 +85,10 @@ pub struct RunArgs {
     /// Chunk compression of --record: lz4 about halves the file for some CPU.
     #[arg(long, default_value = "none", value_parser = ["none", "lz4"], requires = "record")]
     pub record_compression: String,
+    /// Start only the nodes the graph places on host NAME, and the bridge that carries
+    /// their edges to the other hosts (each host runs its own smrun with its own --host).
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
 }
 
 #[derive(Debug, Args)]

@@ -334,6 +334,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                     quiet: true,
                     record: record.clone(),
                     replay: replay(&Path::new(name).join(&q.id)),
+                    host: None,
                 };
                 let pred = match execute(&req) {
                     Ok(out) => read_answer(&out),
@@ -376,6 +377,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), Exit> {
                 quiet: true,
                 record: record.clone(),
                 replay: replay(Path::new(name)),
+                host: None,
             };
             let memory = match execute(&req) {
                 Err(e) if is_interrupt(&e) => {

@@ -78,23 +78,48 @@ fn required(registry: &Registry, kind: &str, port: &str) -> bool {
         .is_some_and(|p| p.required)
 }
 
-/// A graph that places nodes on other hosts cannot be started by one `smrun` alone: each
-/// host's nodes need a bridge for the edges that leave it, which this `smrun` does not
-/// start. `smrun check` still validates the placement.
-pub fn check_one_host(graph: &Graph) -> Result<(), Exit> {
-    let elsewhere: std::collections::BTreeSet<&str> = graph
-        .nodes
-        .iter()
-        .map(|n| n.host.as_str())
-        .filter(|h| *h != sm_graph::LOCAL_HOST)
-        .collect();
-    if elsewhere.is_empty() {
-        return Ok(());
+/// Which host this `smrun` starts: `None` for a graph that runs on one host (every node),
+/// else the `--host` it was given, which must be one of the graph's hosts with nodes. A
+/// graph placed on several hosts needs one `smrun --host NAME` per host; recording and
+/// replay read every stream in one place, so they stay on one host.
+pub fn host_to_start(
+    graph: &Graph,
+    host: Option<&str>,
+    records: bool,
+) -> Result<Option<String>, Exit> {
+    let hosts = sm_graph::hosts_with_nodes(graph);
+    let names = || {
+        hosts
+            .iter()
+            .map(|h| format!("\"{h}\""))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if let Some(h) = host {
+        if !hosts.contains(h) {
+            return Err(Exit::usage(format!(
+                "--host \"{h}\": {} places no node on it; its hosts with nodes: {}",
+                graph.path.display(),
+                names()
+            )));
+        }
     }
-    let names: Vec<String> = elsewhere.iter().map(|h| format!("\"{h}\"")).collect();
-    Err(Exit::usage(format!(
-        "{}: places nodes on host {}; running a graph across hosts is not supported by this smrun (`smrun check` validates the placement)",
-        graph.path.display(),
-        names.join(", ")
-    )))
+    if hosts.len() < 2 {
+        return Ok(None);
+    }
+    let Some(h) = host else {
+        return Err(Exit::usage(format!(
+            "{}: places nodes on hosts {}; start one smrun per host, each with --host NAME",
+            graph.path.display(),
+            names()
+        )));
+    };
+    if records {
+        return Err(Exit::usage(format!(
+            "--host \"{h}\": recording and replay need every node on one host; {} places nodes on {}",
+            graph.path.display(),
+            names()
+        )));
+    }
+    Ok(Some(h.to_string()))
 }

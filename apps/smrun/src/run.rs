@@ -87,6 +87,9 @@ pub fn graph(args: &CheckArgs) -> Result<(), Exit> {
 }
 
 /// Short id that keeps concurrent runs' services and shared memory apart.
+/// The binary of the bridge between hosts (`runtime/bridge`).
+const BRIDGE_BINARY: &str = "sm-bridge";
+
 fn new_run_id() -> String {
     let nanos = SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -155,6 +158,8 @@ pub struct RunRequest {
     pub record: Option<crate::record::RecordRequest>,
     /// Run some nodes from a recording instead.
     pub replay: Option<crate::record::ReplayRequest>,
+    /// `--host`: start the nodes placed on this host and its bridge to the others.
+    pub host: Option<String>,
 }
 
 /// The run a bench asks for: `graph` on `input` asked `query`, quiet (node output to
@@ -182,6 +187,7 @@ pub fn bench_request(
         quiet: true,
         record: None,
         replay: None,
+        host: None,
     }
 }
 
@@ -213,6 +219,7 @@ pub fn request(args: &RunArgs) -> RunRequest {
                 .unwrap_or_default(),
         }),
         replay: None,
+        host: args.host.clone(),
     }
 }
 
@@ -270,7 +277,11 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         }
     }
     let graph = load(&req.graph, &registry, &overrides)?;
-    crate::preflight::check_one_host(&graph)?;
+    let host = crate::preflight::host_to_start(
+        &graph,
+        req.host.as_deref(),
+        req.record.is_some() || req.replay.is_some(),
+    )?;
     // A replay opens its recording and knows its replayed nodes before anything else: their
     // inputs (a scene folder, say) are not read, so only the live nodes' are checked.
     let replay = req
@@ -282,8 +293,13 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         Some(r) => crate::record::without(&graph, &r.nodes),
         None => graph.clone(),
     };
-    crate::preflight::check_paths(&live, &registry, true)?;
-    crate::preflight::check_scene_inputs(&live, &registry)?;
+    // Only what this host runs reads its files here.
+    let mut local = live.clone();
+    if let Some(h) = &host {
+        local.nodes.retain(|n| &n.host == h);
+    }
+    crate::preflight::check_paths(&local, &registry, true)?;
+    crate::preflight::check_scene_inputs(&local, &registry)?;
     let record = req
         .record
         .as_ref()
@@ -300,7 +316,10 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
     let out_dir = std::fs::canonicalize(&out_dir)
         .with_context(|| format!("cannot resolve {}", out_dir.display()))?;
     let prefix = sm_supervisor::run_prefix(&run_id, std::process::id());
-    let configs = sm_graph::node_configs(&graph, &registry, &run_id, &out_dir, &prefix);
+    let configs = match &host {
+        Some(h) => sm_graph::host_configs(&graph, &registry, h, &run_id, &out_dir, &prefix),
+        None => sm_graph::node_configs(&graph, &registry, &run_id, &out_dir, &prefix),
+    };
     let record = record.zip(req.record.as_ref()).map(|(path, r)| {
         (
             path.unwrap_or_else(|| out_dir.join("run.mcap")),
@@ -318,9 +337,12 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
 
     let mut specs = Vec::new();
     for cfg in configs {
+        let companion = cfg.kind == sm_graph::BRIDGE_KIND;
         let binary = if cfg.kind == sm_record::RECORDER_KIND || cfg.kind == sm_record::REPLAYER_KIND
         {
             sm_record::BINARY
+        } else if companion {
+            BRIDGE_BINARY
         } else if let Some(desc) = registry.get(&cfg.kind) {
             desc.binary
         } else {
@@ -332,7 +354,9 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
                 binary, cfg.id, cfg.kind
             ))
         })?;
-        specs.push(LaunchSpec::new(cfg, program));
+        let mut spec = LaunchSpec::new(cfg, program);
+        spec.companion = companion;
+        specs.push(spec);
     }
 
     let mut opts = RunOptions::new(&out_dir);
@@ -363,8 +387,12 @@ pub fn execute(req: &RunRequest) -> Result<PathBuf, Exit> {
         opts.on_progress = Some(Box::new(|_, _| {}));
         None
     } else {
+        let on = host
+            .as_ref()
+            .map(|h| format!(" on host \"{h}\" with its bridge to the other hosts"))
+            .unwrap_or_default();
         eprintln!(
-            "smrun: graph \"{}\" ({} nodes), output in {}",
+            "smrun: graph \"{}\"{on} ({} nodes), output in {}",
             graph.name,
             specs.len(),
             out_dir.display()

@@ -398,7 +398,7 @@ pub fn parse_graph(
         }
     }
     check_cycles(&mut ctx, &file, &kinds, &first_at);
-    let (hosts, host_of) = place_nodes(&mut ctx, &file, &kinds, &first_at);
+    let (hosts, host_of) = place_nodes(&mut ctx, &file, &first_at);
     for n in &mut nodes {
         n.host = host_of.get(&n.id).cloned().unwrap_or_default();
     }
@@ -454,7 +454,6 @@ pub fn parse_graph(
 fn place_nodes(
     ctx: &mut Ctx,
     file: &FileRepr,
-    kinds: &HashMap<String, &StageDescriptor>,
     first_at: &HashMap<String, usize>,
 ) -> (BTreeMap<String, Host>, BTreeMap<String, String>) {
     let first: Vec<&NodeRepr> = file
@@ -482,7 +481,7 @@ fn place_nodes(
             })
         })
         .collect();
-    check_hosts(ctx, &file.hosts, &placement, kinds, &wires)
+    check_hosts(ctx, &file.hosts, &placement, &wires)
 }
 
 fn finish(mut ctx: Ctx<'_>) -> GraphError {

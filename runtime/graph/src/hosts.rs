@@ -14,17 +14,16 @@
 //! ```
 //!
 //! A node without `host` runs on [`LOCAL_HOST`], the host of the `smrun` started without
-//! `--host`. Edges within a host stay zero-copy shared memory; an edge between hosts is a
-//! stream carried over the network, so the checks here are what such an edge needs: both
-//! hosts declared, one of them reachable by the other, and a stream (request/response
-//! services stay within one host).
+//! `--host`. Edges within a host stay zero-copy shared memory; an edge between hosts (a
+//! stream, or a request/response service) is carried over the network by each host's
+//! bridge, so the checks here are what such an edge needs: both hosts declared, and one of
+//! them reachable by the other.
 
 use std::collections::BTreeMap;
 
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::descriptor::{PortKind, StageDescriptor};
 use crate::graph::Ctx;
 
 /// The host of the nodes that name none.
@@ -65,7 +64,6 @@ pub(crate) fn check_hosts(
     ctx: &mut Ctx,
     declared: &BTreeMap<Spanned<String>, Spanned<HostRepr>>,
     placement: &[(&str, Option<&Spanned<String>>)],
-    kinds: &std::collections::HashMap<String, &StageDescriptor>,
     wires: &[Wire<'_>],
 ) -> (BTreeMap<String, Host>, BTreeMap<String, String>) {
     let mut hosts = BTreeMap::new();
@@ -114,18 +112,17 @@ pub(crate) fn check_hosts(
         host_of.insert(id.to_string(), name.to_string());
     }
     for w in wires {
-        check_crossing(ctx, w, &hosts, &host_of, kinds);
+        check_crossing(ctx, w, &hosts, &host_of);
     }
     (hosts, host_of)
 }
 
-/// An edge between two hosts must be a stream, and one of the hosts must reach the other.
+/// One of the two hosts of an edge between hosts must reach the other.
 fn check_crossing(
     ctx: &mut Ctx,
     w: &Wire<'_>,
     hosts: &BTreeMap<String, Host>,
     host_of: &BTreeMap<String, String>,
-    kinds: &std::collections::HashMap<String, &StageDescriptor>,
 ) {
     let (Some(from), Some(to)) = (host_of.get(w.producer), host_of.get(w.consumer)) else {
         return;
@@ -137,19 +134,6 @@ fn check_crossing(
         "input \"{}\" of node \"{}\" (on host \"{to}\") reads \"{}/{}\" on host \"{from}\"",
         w.input, w.consumer, w.producer, w.output
     );
-    let decl = kinds
-        .get(w.producer)
-        .and_then(|d| d.outputs.iter().find(|p| p.name == w.output));
-    if let Some(decl) = decl.filter(|d| d.kind == PortKind::Service) {
-        ctx.at(
-            w.at,
-            format!(
-                "{edge}: {} is a request/response service, which cannot cross hosts; place both nodes on one host",
-                decl.ty
-            ),
-        );
-        return;
-    }
     let (Some(a), Some(b)) = (hosts.get(from), hosts.get(to)) else {
         return;
     };

@@ -6,6 +6,7 @@ pub mod error;
 pub mod graph;
 pub mod hosts;
 pub mod node_config;
+pub mod placement;
 pub mod registry;
 pub mod render;
 
@@ -15,6 +16,7 @@ pub use graph::{
     default_params, default_value, load_graph, parse_graph, type_name, Graph, Node, Override,
 };
 pub use hosts::{Host, LOCAL_HOST};
-pub use node_config::{InputWire, NodeConfig, OutputWire};
+pub use node_config::{stop_note_path, InputWire, NodeConfig, OutputWire};
+pub use placement::{host_configs, hosts_with_nodes, node_configs, BridgeParams, BRIDGE_KIND};
 pub use registry::Registry;
-pub use render::{describe_stages, describe_stages_markdown, mermaid, node_configs};
+pub use render::{describe_stages, describe_stages_markdown, mermaid};

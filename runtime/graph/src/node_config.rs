@@ -72,8 +72,20 @@ pub struct OutputWire {
 }
 
 impl NodeConfig {
+    /// Where the supervisor of a failed run writes why it stops the nodes (one line of
+    /// text), before it signals them: a node told to stop can then say why, e.g. a bridge
+    /// telling the other hosts that this host's graph failed. Absent while the run is fine.
+    pub fn stop_note_path(&self) -> PathBuf {
+        stop_note_path(&self.out_dir)
+    }
+
     /// Service name of a node's port within a run: `sm/<run_id>/<node>/<port>`.
     pub fn service_name(run_id: &str, node: &str, port: &str) -> String {
         format!("sm/{run_id}/{node}/{port}")
     }
+}
+
+/// [`NodeConfig::stop_note_path`] of a run whose output folder is `out_dir`.
+pub fn stop_note_path(out_dir: &std::path::Path) -> PathBuf {
+    out_dir.join("nodes").join("stopping.txt")
 }

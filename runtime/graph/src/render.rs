@@ -1,12 +1,9 @@
-//! Views of a validated graph: Mermaid flowcharts, the stage catalogue, per-node configs.
+//! Views of a validated graph: Mermaid flowcharts and the stage catalogue.
 
-use std::collections::BTreeMap;
 use std::fmt::Write;
-use std::path::Path;
 
 use crate::descriptor::PortKind;
 use crate::graph::{type_name, Graph};
-use crate::node_config::{InputWire, NodeConfig, OutputWire};
 use crate::registry::Registry;
 
 /// A Mermaid flowchart of the graph: one box per node, one labelled arrow per wire.
@@ -160,75 +157,4 @@ pub fn describe_stages(registry: &Registry) -> String {
         s.push('\n');
     }
     s
-}
-
-/// Resolves a validated graph into one [`NodeConfig`] per node, in graph order.
-pub fn node_configs(
-    graph: &Graph,
-    registry: &Registry,
-    run_id: &str,
-    out_dir: &Path,
-    iceoryx_prefix: &str,
-) -> Vec<NodeConfig> {
-    let mut consumers: BTreeMap<(&str, &str), u32> = BTreeMap::new();
-    for n in &graph.nodes {
-        for (src, port) in n.inputs.values() {
-            *consumers.entry((src.as_str(), port.as_str())).or_default() += 1;
-        }
-    }
-    let mut out = Vec::new();
-    for n in &graph.nodes {
-        let Some(desc) = registry.get(&n.kind) else {
-            continue;
-        };
-        let inputs = n
-            .inputs
-            .iter()
-            .filter_map(|(port, (src, src_port))| {
-                let decl = desc.inputs.iter().find(|p| p.name == port)?;
-                Some((
-                    port.clone(),
-                    InputWire {
-                        service: NodeConfig::service_name(run_id, src, src_port),
-                        ty: decl.ty.to_string(),
-                        service_port: decl.kind == PortKind::Service,
-                        from_node: src.clone(),
-                        from_port: src_port.clone(),
-                    },
-                ))
-            })
-            .collect();
-        let outputs = desc
-            .outputs
-            .iter()
-            .map(|p| {
-                (
-                    p.name.to_string(),
-                    OutputWire {
-                        service: NodeConfig::service_name(run_id, &n.id, p.name),
-                        ty: p.ty.to_string(),
-                        service_port: p.kind == PortKind::Service,
-                        consumers: consumers
-                            .get(&(n.id.as_str(), p.name))
-                            .copied()
-                            .unwrap_or(0),
-                        tap: false,
-                        answers: None,
-                    },
-                )
-            })
-            .collect();
-        out.push(NodeConfig {
-            run_id: run_id.to_string(),
-            graph: graph.name.clone(),
-            id: n.id.clone(),
-            kind: n.kind.clone(),
-            params: n.params.clone(),
-            inputs,
-            outputs,
-            out_dir: out_dir.to_path_buf(),
-            iceoryx_prefix: iceoryx_prefix.to_string(),
-        });
-    }
-    out
 }

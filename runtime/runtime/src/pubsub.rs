@@ -664,6 +664,8 @@ pub struct InputPort {
     _event: EventFactory<Ipc>,
     last_seq: u64,
     ended: bool,
+    /// The stream ended with its producer's end-of-stream marker (not with the producer gone).
+    ended_by_producer: bool,
     prefix: String,
     last_message: Instant,
     last_reap: Instant,
@@ -759,6 +761,7 @@ impl InputPort {
             _event: event,
             last_seq: 0,
             ended: false,
+            ended_by_producer: false,
             prefix: transport.prefix().to_string(),
             last_message: Instant::now(),
             last_reap: Instant::now(),
@@ -779,6 +782,32 @@ impl InputPort {
     /// True once the stream ended (end-of-stream seen or producer gone).
     pub fn is_ended(&self) -> bool {
         self.ended
+    }
+
+    /// True once the stream ended with its producer's end-of-stream marker; false while it
+    /// runs and when the producer went away without one (it crashed or was killed).
+    pub fn ended_by_producer(&self) -> bool {
+        self.ended_by_producer
+    }
+
+    /// The sizing of the producer's service, for a port that republishes this stream
+    /// elsewhere (a bridge to another host): its queue and hold limits, and its publisher's
+    /// current message capacity.
+    pub fn producer_options(&self) -> OutputOptions {
+        let statics = self.factory.static_config();
+        let mut initial_max_len = OutputOptions::default().initial_max_len;
+        let mut growable = true;
+        self.factory.dynamic_config().list_publishers(|p| {
+            initial_max_len = p.max_slice_len.max(1);
+            growable = p.data_segment_type == iceoryx2::port::DataSegmentType::Dynamic;
+            iceoryx2::prelude::CallbackProgression::Stop
+        });
+        OutputOptions {
+            initial_max_len,
+            buffer: statics.subscriber_max_buffer_size(),
+            max_borrowed: statics.subscriber_max_borrowed_samples(),
+            growable,
+        }
     }
 
     /// True once a frame arrived that its source can send again: the store is bounded, and
@@ -883,6 +912,7 @@ impl InputPort {
             self.last_message = Instant::now();
             if header.is_end_of_stream() {
                 self.ended = true;
+                self.ended_by_producer = true;
                 return Ok(None);
             }
             let layout = Layout::from_header(&header, sample.payload().len())?;

@@ -408,6 +408,23 @@ impl Request {
         self.respond_raw(meta, blob.len(), |b| b.copy_from_slice(blob), None)
     }
 
+    /// Answers with an answer received from elsewhere (a bridge to another host), its key
+    /// and flags kept, so that the asker reads what the serving stage wrote.
+    pub fn respond_forwarded(
+        self,
+        key: u64,
+        flags: u32,
+        meta: &[u8],
+        blob: &[u8],
+    ) -> Result<(), TransportError> {
+        self.respond_raw(
+            meta,
+            blob.len(),
+            |b| b.copy_from_slice(blob),
+            Some((key, flags)),
+        )
+    }
+
     /// Answers with a frame-store frame: the response reads as the frame published under
     /// `index` did (its key and [`crate::wire::FLAG_REFETCHABLE`]).
     pub(crate) fn respond_frame(
@@ -625,6 +642,18 @@ impl ClientPort {
         let _timer = self.meter.transport();
         let meta = serde_json::to_vec(meta).map_err(TransportError::Encode)?;
         let response = self.call_raw(&meta, blob_len, &mut fill, 0, None)?;
+        let mut stats = self.stats.borrow_mut();
+        stats.messages += 1;
+        stats.bytes += response.1 as u64;
+        Ok(response.0)
+    }
+
+    /// Sends a request whose meta is JSON already (one received from elsewhere: a bridge to
+    /// another host) and waits for the answer.
+    pub fn call_encoded(&mut self, meta: &[u8], blob: &[u8]) -> Result<Response, TransportError> {
+        let _timer = self.meter.transport();
+        let response =
+            self.call_raw(meta, blob.len(), &mut |b| b.copy_from_slice(blob), 0, None)?;
         let mut stats = self.stats.borrow_mut();
         stats.messages += 1;
         stats.bytes += response.1 as u64;

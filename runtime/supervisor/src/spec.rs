@@ -27,6 +27,10 @@ pub struct LaunchSpec {
     /// inherited).
     #[serde(default)]
     pub env: BTreeMap<String, String>,
+    /// A node that runs beside the graph rather than in it (a bridge to other hosts): once
+    /// every other node has ended well it gets SIGTERM, and its exit then ends the run.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub companion: bool,
 }
 
 impl LaunchSpec {
@@ -36,6 +40,7 @@ impl LaunchSpec {
             program: program.into(),
             args: Vec::new(),
             env: BTreeMap::new(),
+            companion: false,
         }
     }
 }

@@ -129,6 +129,16 @@ fn prepare_out_dir(nodes: &[LaunchSpec], out_dir: &Path) -> Result<(), Superviso
         path: nodes_dir.clone(),
         source,
     })?;
+    let note = sm_graph::stop_note_path(out_dir);
+    if let Err(e) = std::fs::remove_file(&note) {
+        if e.kind() != std::io::ErrorKind::NotFound {
+            return Err(SupervisorError::Io {
+                what: "remove the stale stop note",
+                path: note,
+                source: e,
+            });
+        }
+    }
     for node in nodes {
         if node.config.out_dir != out_dir {
             tracing::warn!(
@@ -251,6 +261,8 @@ struct Run<'a> {
     nodes: Vec<NodeState<'a>>,
     opts: &'a RunOptions,
     stop: Option<Stop>,
+    /// The companions were told to end (every other node ended well).
+    companions_released: bool,
     /// Most shared memory the run's files held at once (sampled).
     shm_peak: u64,
 }
@@ -275,6 +287,7 @@ impl<'a> Run<'a> {
                 .collect(),
             opts,
             stop: None,
+            companions_released: false,
             shm_peak: 0,
         }
     }
@@ -323,6 +336,7 @@ impl<'a> Run<'a> {
         }
         let said = self.describe(&reason);
         tracing::info!(reason = %said, "stopping all nodes");
+        self.write_stop_note(&reason, &said);
         let settling: Vec<usize> = match reason {
             Reason::NodeFailed(failed) => (0..self.nodes.len())
                 .filter(|&i| i != failed && self.producers_of(i).contains(self.id(failed)))
@@ -339,6 +353,57 @@ impl<'a> Run<'a> {
             settling: settling.clone(),
         });
         self.signal_nodes(libc::SIGTERM, |i| !settling.contains(&i));
+    }
+
+    /// Says why the run stops in [`sm_graph::stop_note_path`], before any node is signalled,
+    /// so that a node told to stop can pass the reason on (a bridge to the hosts it links).
+    fn write_stop_note(&self, reason: &Reason, said: &str) {
+        let mut note = said.to_string();
+        if let Reason::NodeFailed(i) = reason {
+            let lines = self.nodes[*i].tail.lines();
+            if let Some(error) = lines.iter().rev().find_map(|l| l.split_once(" ERROR ")) {
+                note = format!("{note}: {}", error.1.trim());
+            }
+        }
+        let path = sm_graph::stop_note_path(&self.opts.out_dir);
+        let partial = path.with_extension("txt.partial");
+        let written = std::fs::write(&partial, format!("{note}\n"))
+            .and_then(|()| std::fs::rename(&partial, &path));
+        if let Err(err) = written {
+            tracing::warn!(path = %path.display(), %err, "cannot write the stop note");
+        }
+    }
+
+    /// Once every node but the companions has ended well, SIGTERM tells the companions to
+    /// finish.
+    fn release_companions(&mut self) {
+        if self.stop.is_some() || self.companions_released {
+            return;
+        }
+        let others_done = self
+            .nodes
+            .iter()
+            .filter(|n| !n.spec.companion)
+            .all(|n| n.child.is_none() || n.done);
+        if !others_done {
+            return;
+        }
+        self.companions_released = true;
+        let companions: Vec<usize> = (0..self.nodes.len())
+            .filter(|&i| self.nodes[i].spec.companion)
+            .collect();
+        if companions.is_empty() {
+            return;
+        }
+        tracing::debug!("every node ended; releasing the companions");
+        for i in companions {
+            let node = &self.nodes[i];
+            if let Some(child) = &node.child {
+                if !node.done {
+                    child.signal_group(libc::SIGTERM);
+                }
+            }
+        }
     }
 
     /// SIGTERM to the nodes left to settle once their time is up.
@@ -538,6 +603,7 @@ impl<'a> Run<'a> {
                 }
             }
             self.end_settling(now);
+            self.release_companions();
             if let Some(stop) = &self.stop {
                 if !stop.killed && now.duration_since(stop.since) >= self.opts.grace {
                     tracing::info!("grace period over, sending SIGKILL");

@@ -1,0 +1,238 @@
+//! A request/response service whose server and clients are on different hosts.
+//!
+//! On the clients' host, [`Asking`] serves the local clients under the server's service
+//! name and asks each request of the remote server over a Zenoh query; on the server's
+//! host, [`Answering`] takes those queries, calls the local server as one more client and
+//! replies with its answer. Requests and answers travel in the stream layout
+//! (`sm_zenoh::wire`), keys and flags kept. When every local client has said goodbye, the
+//! clients' host says farewell, and once every clients' host has, the server's host lets go
+//! of the server, which can then end.
+
+use std::time::Duration;
+
+use sm_graph::{InputWire, OutputWire};
+use sm_runtime::reqres::{ClientPort, ServerExtras, ServerPort};
+use sm_runtime::signal::stop_requested;
+use sm_runtime::{Meter, OutputOptions, Transport};
+use sm_zenoh::wire::{self, WireMessage};
+use sm_zenoh::ZenohLink;
+use zenoh::Wait;
+
+use crate::error::BridgeError;
+use crate::keys;
+use crate::tokens::{wait_for_token, Waited};
+
+/// Flag of the request by which a clients' host leaves the service.
+pub const FLAG_FAREWELL: u32 = 1 << 9;
+/// How long one wait lasts before the stop flag is looked at again.
+const SLICE: Duration = Duration::from_millis(200);
+/// A query's own bound: the host watch names a host that goes away long before this.
+const QUERY_TIMEOUT: Duration = Duration::from_secs(24 * 3600);
+
+/// Serves the local clients of a service whose server runs on another host.
+pub struct Asking<'a> {
+    pub link: &'a ZenohLink,
+    pub key_prefix: &'a str,
+    /// `node/port` of the server.
+    pub name: &'a str,
+    /// The server's host.
+    pub server_host: &'a str,
+    pub wire: &'a OutputWire,
+    pub iceoryx_prefix: &'a str,
+    pub connect_timeout: Duration,
+}
+
+impl Asking<'_> {
+    /// Serves until every local client has said goodbye; returns the requests served.
+    pub fn run(&self) -> Result<u64, BridgeError> {
+        let name = self.name;
+        let transport = Transport::new(self.iceoryx_prefix, "bridge-ask")
+            .map_err(BridgeError::transport(name))?;
+        let meter = Meter::new();
+        let mut server = ServerPort::create(
+            &transport,
+            &meter,
+            name,
+            &self.wire.service,
+            self.wire.consumers as usize,
+            OutputOptions::default(),
+            ServerExtras::default(),
+        )
+        .map_err(BridgeError::transport(name))?;
+        let ready = keys::ready(self.key_prefix, self.server_host, name);
+        if let Waited::TimedOut(waited) = wait_for_token(self.link, &ready, self.connect_timeout)? {
+            return Err(BridgeError::WriterAbsent {
+                stream: name.to_string(),
+                host: self.server_host.to_string(),
+                waited,
+            });
+        }
+        let key = keys::service(self.key_prefix, name);
+        let mut served = 0u64;
+        let mut seq = 0u64;
+        while let Some(request) = server.recv().map_err(BridgeError::transport(name))? {
+            seq += 1;
+            let mut msg =
+                WireMessage::new(seq, request.key(), request.meta_bytes(), request.blob());
+            msg.flags = request.header().flags;
+            let answer = self.ask(&key, &msg)?;
+            request
+                .respond_forwarded(answer.key, answer.flags, &answer.meta, &answer.blob)
+                .map_err(BridgeError::transport(name))?;
+            served += 1;
+        }
+        let mut farewell = WireMessage::new(seq + 1, 0, &[], &[]);
+        farewell.flags = FLAG_FAREWELL;
+        self.ask(&key, &farewell)?;
+        Ok(served)
+    }
+
+    /// One query to the server's host and its one reply.
+    fn ask(&self, key: &str, msg: &WireMessage<'_>) -> Result<WireMessage<'static>, BridgeError> {
+        let name = self.name;
+        let payload = wire::encode(msg).map_err(|source| BridgeError::Zenoh {
+            stream: name.to_string(),
+            source: sm_zenoh::ZenohError::Encode {
+                key_expr: key.to_string(),
+                source,
+            },
+        })?;
+        let replies = self
+            .link
+            .session()
+            .get(key)
+            .payload(payload)
+            .timeout(QUERY_TIMEOUT)
+            .wait()
+            .map_err(|source| BridgeError::Link {
+                what: format!("asking {key}"),
+                source,
+            })?;
+        loop {
+            match replies.recv_timeout(SLICE) {
+                Ok(Some(reply)) => {
+                    let sample = reply.result().map_err(|e| BridgeError::Remote {
+                        stream: name.to_string(),
+                        detail: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
+                    })?;
+                    return decode(name, key, &sample.payload().to_bytes());
+                }
+                Ok(None) if stop_requested() => return Err(BridgeError::Stopped),
+                Ok(None) => {}
+                Err(_) => {
+                    return Err(BridgeError::Remote {
+                        stream: name.to_string(),
+                        detail: format!("no answer from host \"{}\"", self.server_host),
+                    })
+                }
+            }
+        }
+    }
+}
+
+/// Calls a local server on behalf of the clients on other hosts.
+pub struct Answering<'a> {
+    pub link: &'a ZenohLink,
+    pub key_prefix: &'a str,
+    /// This host.
+    pub host: &'a str,
+    /// `node/port` of the server.
+    pub name: &'a str,
+    pub wire: &'a InputWire,
+    /// The hosts whose clients call it.
+    pub client_hosts: &'a [String],
+    pub iceoryx_prefix: &'a str,
+}
+
+impl Answering<'_> {
+    /// Answers until every clients' host said farewell; returns the requests answered.
+    pub fn run(&self) -> Result<u64, BridgeError> {
+        let name = self.name;
+        let transport = Transport::new(self.iceoryx_prefix, "bridge-answer")
+            .map_err(BridgeError::transport(name))?;
+        let meter = Meter::new();
+        let mut client = ClientPort::open(&transport, &meter, name, &self.wire.service)
+            .map_err(BridgeError::transport(name))?;
+        let key = keys::service(self.key_prefix, name);
+        let queryable = self
+            .link
+            .session()
+            .declare_queryable(key.clone())
+            .with(zenoh::handlers::FifoChannel::new(16))
+            .wait()
+            .map_err(|source| BridgeError::Link {
+                what: format!("declaring {key}"),
+                source,
+            })?;
+        let ready = keys::ready(self.key_prefix, self.host, name);
+        let _token = self
+            .link
+            .session()
+            .liveliness()
+            .declare_token(ready.clone())
+            .wait()
+            .map_err(|source| BridgeError::Link {
+                what: format!("declaring {ready}"),
+                source,
+            })?;
+        let mut left = 0usize;
+        let mut answered = 0u64;
+        while left < self.client_hosts.len() {
+            let query = match queryable.recv_timeout(SLICE) {
+                Ok(Some(q)) => q,
+                Ok(None) if stop_requested() => return Err(BridgeError::Stopped),
+                Ok(None) => continue,
+                Err(_) => return Err(BridgeError::Stopped),
+            };
+            let bytes = query
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
+            let msg = decode(name, &key, &bytes)?;
+            let answer = if msg.flags & FLAG_FAREWELL != 0 {
+                left += 1;
+                wire::encode(&WireMessage::new(msg.seq, 0, &[], &[]))
+            } else {
+                let response = client
+                    .call_encoded(&msg.meta, &msg.blob)
+                    .map_err(BridgeError::transport(name))?;
+                answered += 1;
+                let mut out = WireMessage::new(
+                    msg.seq,
+                    response.key(),
+                    response.meta_bytes(),
+                    response.blob(),
+                );
+                out.flags = response.header().flags;
+                wire::encode(&out)
+            };
+            let payload = answer.map_err(|source| BridgeError::Zenoh {
+                stream: name.to_string(),
+                source: sm_zenoh::ZenohError::Encode {
+                    key_expr: key.clone(),
+                    source,
+                },
+            })?;
+            query
+                .reply(key.clone(), payload)
+                .wait()
+                .map_err(|source| BridgeError::Link {
+                    what: format!("answering on {key}"),
+                    source,
+                })?;
+        }
+        Ok(answered)
+    }
+}
+
+fn decode(name: &str, key: &str, bytes: &[u8]) -> Result<WireMessage<'static>, BridgeError> {
+    wire::decode(bytes)
+        .map(WireMessage::into_owned)
+        .map_err(|source| BridgeError::Zenoh {
+            stream: name.to_string(),
+            source: sm_zenoh::ZenohError::Decode {
+                key_expr: key.to_string(),
+                source,
+            },
+        })
+}

@@ -1,0 +1,54 @@
+//! Liveliness tokens that say a host is ready for a stream or a service.
+
+use std::time::{Duration, Instant};
+
+use sm_runtime::signal::stop_requested;
+use sm_zenoh::ZenohLink;
+use zenoh::Wait;
+
+use crate::error::BridgeError;
+
+/// How often a token is looked up while waiting for it.
+const POLL: Duration = Duration::from_millis(20);
+
+/// How a wait for a token ended.
+pub(crate) enum Waited {
+    Present,
+    TimedOut(Duration),
+}
+
+/// Waits until a liveliness token of `key` is held somewhere on the link.
+pub(crate) fn wait_for_token(
+    link: &ZenohLink,
+    key: &str,
+    timeout: Duration,
+) -> Result<Waited, BridgeError> {
+    let start = Instant::now();
+    loop {
+        if stop_requested() {
+            return Err(BridgeError::Stopped);
+        }
+        if alive(link, key)? {
+            return Ok(Waited::Present);
+        }
+        if start.elapsed() > timeout {
+            return Ok(Waited::TimedOut(start.elapsed()));
+        }
+        std::thread::sleep(POLL);
+    }
+}
+
+/// True when a liveliness token of `key` is held somewhere on the link now.
+fn alive(link: &ZenohLink, key: &str) -> Result<bool, BridgeError> {
+    let replies = link
+        .session()
+        .liveliness()
+        .get(key)
+        .timeout(Duration::from_millis(500))
+        .wait()
+        .map_err(|source| BridgeError::Link {
+            what: format!("looking up {key}"),
+            source,
+        })?;
+    Ok(replies.into_iter().any(|r| r.result().is_ok()))
+}
