@@ -7,6 +7,7 @@ mod common;
 mod corpus;
 mod demo_graph;
 mod graphs;
+mod hosts;
 mod long_walks;
 mod perceive_graph;
 mod real_walks;

@@ -59,36 +59,25 @@ impl Ingress<'_> {
         let transport = Transport::new(self.iceoryx_prefix, "bridge-in")
             .map_err(BridgeError::transport(name))?;
         let meter = Meter::new();
-        let mut count = 0u64;
-        {
-            let mut out = OutputPort::create(
-                &transport,
-                &meter,
-                name,
-                &self.wire.service,
-                self.wire.consumers as usize,
-                options,
-            )
-            .map_err(BridgeError::transport(name))?;
-            loop {
-                let Some(msg) = subscriber
-                    .recv_timeout(SLICE)
-                    .map_err(BridgeError::zenoh(name))?
-                else {
-                    if stop_requested() {
-                        return Err(BridgeError::Stopped);
-                    }
-                    continue;
-                };
-                if msg.is_end_of_stream() {
-                    break;
-                }
-                out.send_encoded(msg.key, &msg.meta, &msg.blob)
-                    .map_err(BridgeError::transport(name))?;
-                count += 1;
+        let mut out = OutputPort::create(
+            &transport,
+            &meter,
+            name,
+            &self.wire.service,
+            self.wire.consumers as usize,
+            options,
+        )
+        .map_err(BridgeError::transport(name))?;
+        let count = match republish(&mut subscriber, &mut out, name) {
+            Ok(count) => count,
+            Err(e) => {
+                // The stream did not end: the consumers must not read it as ended.
+                out.abandon();
+                return Err(e);
             }
-            out.close().map_err(BridgeError::transport(name))?;
-        }
+        };
+        out.close().map_err(BridgeError::transport(name))?;
+        drop(out);
         // Keeps the closed stream alive until the local consumers have read it.
         sm_runtime::linger().map_err(BridgeError::transport(name))?;
         Ok(count)
@@ -125,5 +114,31 @@ impl Ingress<'_> {
         let opening: Opening =
             serde_json::from_slice(&msg.meta).map_err(|e| bad(format!("sizing: {e}")))?;
         Ok(opening.into())
+    }
+}
+
+/// Sends every message of the stream on `out` until its end of stream; returns how many.
+fn republish(
+    subscriber: &mut ZenohSubscriber,
+    out: &mut OutputPort,
+    name: &str,
+) -> Result<u64, BridgeError> {
+    let mut count = 0u64;
+    loop {
+        let Some(msg) = subscriber
+            .recv_timeout(SLICE)
+            .map_err(BridgeError::zenoh(name))?
+        else {
+            if stop_requested() {
+                return Err(BridgeError::Stopped);
+            }
+            continue;
+        };
+        if msg.is_end_of_stream() {
+            return Ok(count);
+        }
+        out.send_encoded(msg.key, &msg.meta, &msg.blob)
+            .map_err(BridgeError::transport(name))?;
+        count += 1;
     }
 }

@@ -19,6 +19,9 @@ const TICK: Duration = Duration::from_millis(20);
 /// consequence of a local node's failure (a stream that ended without its end), the note
 /// names that node, which is what the other hosts should be told.
 const NOTE_WAIT: Duration = Duration::from_millis(1500);
+/// How long a bridge stopped with its failed run listens for another host's failure, which
+/// would explain the local one.
+const PEER_FAILURE_WAIT: Duration = Duration::from_secs(1);
 /// Time for the last status to leave before the link closes.
 const FLUSH: Duration = Duration::from_millis(200);
 
@@ -166,10 +169,21 @@ fn watch_until_stopped(
 }
 
 /// SIGTERM: the supervisor either released this companion (every local node ended well:
-/// say done, then wait for the others to finish) or is stopping a failed run (say why).
+/// say done, then wait for the others to finish) or is stopping a failed run: say why, and
+/// fail in turn if another host's failure turns up meanwhile, since a local node that
+/// failed may only have been starved by it (that host is then named as the cause).
 fn end(config: &NodeConfig, watch: &mut HostWatch<'_>) -> Result<(), BridgeError> {
     if let Some(reason) = read_note(config) {
+        watch.poll()?;
         watch.announce(&Status::Failed { reason })?;
+        let start = Instant::now();
+        while start.elapsed() < PEER_FAILURE_WAIT {
+            match watch.poll() {
+                Err(e @ BridgeError::PeerFailed { .. }) => return Err(e),
+                Err(_) => return Ok(()),
+                Ok(()) => std::thread::sleep(TICK),
+            }
+        }
         return Ok(());
     }
     watch.announce(&Status::Done)?;

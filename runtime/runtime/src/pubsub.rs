@@ -507,6 +507,17 @@ impl OutputPort {
     }
 }
 
+impl OutputPort {
+    /// Lets the stream go without its end-of-stream marker: its consumers see the producer
+    /// gone, as if it had crashed, rather than a stream that ended well. For a port that
+    /// republishes a stream from elsewhere (a bridge to another host) whose source failed.
+    pub fn abandon(mut self) {
+        if let Some(mut stream) = self.stream.take() {
+            stream.closed = true;
+        }
+    }
+}
+
 impl std::fmt::Debug for OutputPort {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         self.stream.fmt(f)

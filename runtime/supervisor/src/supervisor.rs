@@ -517,13 +517,25 @@ impl<'a> Run<'a> {
             .enumerate()
             .map(|(i, n)| (n.spec.config.id.as_str(), i))
             .collect();
+        // A producer that is no node of this run runs on another host: its messages come
+        // through this run's companions (the bridge), which count as its producers.
+        let companions: Vec<usize> = (0..self.nodes.len())
+            .filter(|&i| self.nodes[i].spec.companion)
+            .collect();
         let mut seen = BTreeSet::new();
         let mut stack = vec![index];
         while let Some(i) = stack.pop() {
             for wire in self.nodes[i].spec.config.inputs.values() {
                 if seen.insert(wire.from_node.clone()) {
-                    if let Some(&j) = by_id.get(wire.from_node.as_str()) {
-                        stack.push(j);
+                    match by_id.get(wire.from_node.as_str()) {
+                        Some(&j) => stack.push(j),
+                        None => {
+                            for &c in &companions {
+                                if seen.insert(self.id(c).to_string()) {
+                                    stack.push(c);
+                                }
+                            }
+                        }
                     }
                 }
             }
