@@ -119,6 +119,13 @@ macro_rules! test_source {
         "[[node]]\nid = \"source\"\nkind = \"test.source\"\n\n"
     };
 }
+
+/// A test source on the local host and a relay on host "gpu", which listens.
+const TWO_HOSTS: &str = concat!(
+                "[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\n[hosts.local]\nconnect = [\"tcp/10.0.0.2:7447\"]\n\n",
+                test_source!(),
+                "[[node]]\nid = \"relay\"\nkind = \"test.passthrough\"\nhost = \"gpu\"\ninputs = { in = \"source/frames\" }\n"
+            );
 macro_rules! scene_source {
     () => {
         "[[node]]\nid = \"source\"\nkind = \"source.scene\"\nparams = { path = \"scene\" }\n"
@@ -764,31 +771,34 @@ static CASES: &[Case] = &[
         r#"error: {tmp}/g.toml:11:17: input "in" of node "relay" (on host "gpu") reads "source/frames" on host "local", but neither host reaches the other: give one of them `listen = ["tcp/ADDRESS:PORT"]` and the other `connect = [...]`"#,
     ),
     graph!(
-        "hosts/service_across_hosts",
-        "a request/response service whose server and client are on two hosts",
-        "[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\n[hosts.local]\nconnect = [\"tcp/10.0.0.2:7447\"]\n\n[[node]]\nid = \"src\"\nkind = \"test.score_server\"\nhost = \"gpu\"\n[[node]]\nid = \"c\"\nkind = \"test.score_client\"\ninputs = { score = \"src/score\" }\n",
-        r#"error: {tmp}/g.toml:13:20: input "score" of node "c" (on host "local") reads "src/score" on host "gpu": Bytes is a request/response service, which cannot cross hosts; place both nodes on one host"#,
-    ),
-    graph!(
         "hosts/misspelt_field",
         "connect misspelt in a [hosts] table",
         concat!("[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\nconect = [\"tcp/10.0.0.2:7447\"]\n\n", test_source!()),
         "error: {tmp}/g.toml:3:1: invalid graph file: unknown field `conect`, expected `listen` or `connect`",
     ),
     Case {
-        name: "hosts/run_across_hosts",
-        why: "a graph placed on two hosts, started by one smrun",
-        files: &[Op::Text(
-            "g.toml",
-            concat!(
-                "[hosts.gpu]\nlisten = [\"tcp/0.0.0.0:7447\"]\n[hosts.local]\nconnect = [\"tcp/10.0.0.2:7447\"]\n\n",
-                test_source!(),
-                "[[node]]\nid = \"relay\"\nkind = \"test.passthrough\"\nhost = \"gpu\"\ninputs = { in = \"source/frames\" }\n"
-            ),
-        )],
+        name: "hosts/run_without_host",
+        why: "a graph placed on two hosts, started without --host",
+        files: &[Op::Text("g.toml", TWO_HOSTS)],
         args: &["{tmp}/g.toml"],
         code: 2,
-        stderr: "error: {tmp}/g.toml: places nodes on host \"gpu\"; running a graph across hosts is not supported by this smrun (`smrun check` validates the placement)",
+        stderr: "error: {tmp}/g.toml: places nodes on hosts \"gpu\", \"local\"; start one smrun per host, each with --host NAME",
+    },
+    Case {
+        name: "hosts/run_on_unknown_host",
+        why: "--host names a host the graph places no node on",
+        files: &[Op::Text("g.toml", TWO_HOSTS)],
+        args: &["{tmp}/g.toml", "--host", "robot"],
+        code: 2,
+        stderr: "error: --host \"robot\": {tmp}/g.toml places no node on it; its hosts with nodes: \"gpu\", \"local\"",
+    },
+    Case {
+        name: "hosts/record_across_hosts",
+        why: "--record on one host of a graph placed on two",
+        files: &[Op::Text("g.toml", TWO_HOSTS)],
+        args: &["{tmp}/g.toml", "--host", "gpu", "--record"],
+        code: 2,
+        stderr: "error: --host \"gpu\": recording and replay need every node on one host; {tmp}/g.toml places nodes on \"gpu\", \"local\"",
     },
     graph!(
         "hosts/invalid_name",

@@ -35,11 +35,11 @@ pub fn check(args: &CheckArgs) -> Result<(), Exit> {
     if args.input.is_some() {
         crate::preflight::check_scene_inputs(&g, &registry)?;
     }
-    if g.hosts.len() > 1 {
-        let per_host: Vec<String> = g
-            .hosts
-            .keys()
-            .map(|h| format!("{} on {h}", g.nodes.iter().filter(|n| &n.host == h).count()))
+    let hosts = sm_graph::hosts_with_nodes(&g);
+    if hosts.len() > 1 {
+        let per_host: Vec<String> = hosts
+            .iter()
+            .map(|h| format!("{} on {h}", g.nodes.iter().filter(|n| n.host == *h).count()))
             .collect();
         println!(
             "{}: ok ({} nodes: {})",

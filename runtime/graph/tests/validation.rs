@@ -428,3 +428,90 @@ inputs = { frames = "source/frames" }
             .expect("valid");
     assert_eq!(one.hosts.keys().collect::<Vec<_>>(), ["local"]);
 }
+
+/// Source and sampler on the local host, the detector (a stream reader and a scoring
+/// server) on "gpu".
+const SPLIT: &str = r#"[graph]
+name = "split"
+
+[hosts.gpu]
+listen = ["tcp/0.0.0.0:7447"]
+
+[hosts.local]
+connect = ["tcp/10.0.0.2:7447"]
+
+[[node]]
+id = "src"
+kind = "source.scene"
+params = { path = "." }
+
+[[node]]
+id = "det"
+kind = "detect.centernet"
+host = "gpu"
+inputs = { frames = "src/frames" }
+
+[[node]]
+id = "sam"
+kind = "sampler.iterative"
+inputs = { frames = "src/frames", detector = "det/score" }
+"#;
+
+#[test]
+fn each_host_starts_its_nodes_and_a_bridge_for_the_edges_that_leave_it() {
+    let g = check(SPLIT).expect("valid");
+    let out = Path::new("/tmp/out");
+    let local = sm_graph::host_configs(&g, &registry(), "local", "r1", out, "iox2_r1_");
+    let ids: Vec<&str> = local.iter().map(|c| c.id.as_str()).collect();
+    assert_eq!(ids, ["src", "sam", "bridge"]);
+    // The sampler reads the frames here; the bridge forwards them to gpu.
+    assert_eq!(local[0].outputs["frames"].consumers, 2);
+    let bridge = &local[2];
+    assert_eq!(bridge.kind, sm_graph::BRIDGE_KIND);
+    assert_eq!(bridge.inputs["src/frames"].service, "sm/r1/src/frames");
+    assert!(!bridge.inputs["src/frames"].service_port);
+    // The remote scoring server is served here, under its own service name, to one client.
+    let score = &bridge.outputs["det/score"];
+    assert!(score.service_port);
+    assert_eq!(score.service, "sm/r1/det/score");
+    assert_eq!(score.consumers, 1);
+    assert!(!bridge.outputs.contains_key("det/keyframes"));
+    let params: sm_graph::BridgeParams = serde_json::from_value(bridge.params.clone()).unwrap();
+    assert_eq!(params.host, "local");
+    assert_eq!(params.peers, ["gpu"]);
+    assert_eq!(params.connect, ["tcp/10.0.0.2:7447"]);
+    assert!(params.listen.is_empty());
+    assert_eq!(params.key_prefix, "sm/split");
+    assert_eq!(params.readers["src/frames"], ["gpu"]);
+    assert_eq!(params.writers["det/score"], "gpu");
+
+    let gpu = sm_graph::host_configs(&g, &registry(), "gpu", "r2", out, "iox2_r2_");
+    let ids: Vec<&str> = gpu.iter().map(|c| c.id.as_str()).collect();
+    assert_eq!(ids, ["det", "bridge"]);
+    // The detector's only client is the bridge, which asks on behalf of the sampler.
+    assert_eq!(gpu[0].outputs["score"].consumers, 1);
+    assert_eq!(gpu[0].inputs["frames"].service, "sm/r2/src/frames");
+    let bridge = &gpu[1];
+    assert_eq!(bridge.outputs["src/frames"].consumers, 1);
+    assert!(bridge.inputs["det/score"].service_port);
+    let params: sm_graph::BridgeParams = serde_json::from_value(bridge.params.clone()).unwrap();
+    assert_eq!(params.readers["det/score"], ["local"]);
+    assert_eq!(params.writers["src/frames"], "local");
+    assert_eq!(params.listen, ["tcp/0.0.0.0:7447"]);
+
+    // One host: every node, no bridge, the same as node_configs.
+    let one = check(GOOD).unwrap();
+    assert_eq!(
+        sm_graph::host_configs(&one, &registry(), "local", "r1", out, "p"),
+        sm_graph::node_configs(&one, &registry(), "r1", out, "p")
+    );
+}
+
+#[test]
+fn the_bridge_takes_an_id_no_node_has() {
+    let text = SPLIT.replace("id = \"sam\"", "id = \"bridge\"");
+    let g = check(&text).expect("valid");
+    let local = sm_graph::host_configs(&g, &registry(), "local", "r1", Path::new("/o"), "p");
+    let ids: Vec<&str> = local.iter().map(|c| c.id.as_str()).collect();
+    assert_eq!(ids, ["src", "bridge", "bridge-1"]);
+}

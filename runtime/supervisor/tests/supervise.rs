@@ -362,3 +362,60 @@ fn duplicate_ids_are_rejected_before_anything_starts() {
     assert!(read_pid(o, "dup").is_none());
     assert!(!o.join("stats.json").exists());
 }
+
+/// A companion (a bridge to other hosts) that ends when told, writing how it was told.
+fn companion(o: &std::path::Path, prefix: &str) -> sm_supervisor::LaunchSpec {
+    let note = sm_graph::stop_note_path(o);
+    let script = format!(
+        "trap 'if [ -f \"{}\" ]; then cp \"{}\" \"$PIDDIR/told\"; else echo released > \"$PIDDIR/told\"; fi; exit 0' TERM; while true; do sleep 0.05; done",
+        note.display(),
+        note.display()
+    );
+    let mut spec = sh_node("bridge", o, prefix, &script);
+    spec.companion = true;
+    spec
+}
+
+#[test]
+fn a_companion_is_released_once_every_other_node_has_ended_well() {
+    let out = tempfile::tempdir().unwrap();
+    let shm = tempfile::tempdir().unwrap();
+    let o = out.path();
+    let specs = vec![
+        companion(o, "smtest_comp_"),
+        sh_node("work", o, "smtest_comp_", "sleep 0.3; exit 0"),
+    ];
+    let t0 = Instant::now();
+    let report = run_graph(&specs, &opts(o, shm.path())).expect("the run succeeds");
+    assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
+    assert_eq!(report.stats.outcome, Outcome::Success);
+    let told = std::fs::read_to_string(o.join("pids/told")).unwrap();
+    assert_eq!(told.trim(), "released");
+    assert!(!sm_graph::stop_note_path(o).exists());
+}
+
+#[test]
+fn a_failed_run_says_why_before_it_stops_its_nodes() {
+    let out = tempfile::tempdir().unwrap();
+    let shm = tempfile::tempdir().unwrap();
+    let o = out.path();
+    let specs = vec![
+        companion(o, "smtest_note_"),
+        sh_node(
+            "detect",
+            o,
+            "smtest_note_",
+            "sleep 0.3; echo '2026-01-01T00:00:00Z ERROR node detect failed: no model' >&2; exit 4",
+        ),
+    ];
+    let err = run_graph(&specs, &opts(o, shm.path())).unwrap_err();
+    let SupervisorError::NodeFailed(failure) = &err else {
+        panic!("expected NodeFailed, got {err}");
+    };
+    assert_eq!(failure.node, "detect");
+    let told = std::fs::read_to_string(o.join("pids/told")).unwrap();
+    assert_eq!(
+        told.trim(),
+        "node `detect` failed: node detect failed: no model"
+    );
+}
