@@ -388,3 +388,50 @@ fn the_demo_split_over_two_hosts_answers_as_on_one_host() {
     assert_clean(&gpu);
     assert_clean(&robot);
 }
+
+const BOUNDED_STORE: &str = r#"
+[graph]
+name = "two-hosts-bounded"
+
+[[node]]
+id = "source"
+kind = "test.source"
+host = "a"
+params = { frames = 60, width = 160, height = 120, store = true, window = 8 }
+
+[[node]]
+id = "held"
+kind = "test.held_reader"
+host = "b"
+params = { expect = 60 }
+inputs = { frames = "source/frames" }
+"#;
+
+#[test]
+fn a_bounded_frame_store_read_on_another_host_fetches_its_frames_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let graph = write(
+        tmp.path(),
+        "g.toml",
+        &(hosts_header(free_port()) + BOUNDED_STORE),
+    );
+    let (out_a, out_b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let b = start(&graph, "b", &out_b, &[]);
+    let a = start(&graph, "a", &out_a, &[]);
+    let (code_a, err_a) = finish(a, Duration::from_secs(120));
+    let (code_b, err_b) = finish(b, Duration::from_secs(30));
+    assert_eq!(code_b, Some(0), "host b:\n{err_b}\nhost a:\n{err_a}");
+    assert_eq!(code_a, Some(0), "host a:\n{err_a}");
+    // The reader kept 8 frames at once and read all 60 back, each checked against its
+    // pixels: the others came back from a's source by fetch, across the hosts.
+    let held = read_json(&out_b.join("held.result.json"));
+    assert_eq!(held["received"], 60, "{held}");
+    let fetched = held["fetched"].as_u64().unwrap_or(0);
+    assert!(fetched >= 40, "{held}");
+    let source = read_json(&out_a.join("stats.json"))["nodes"]["source"].clone();
+    let ports = source["counters"]["ports"].as_array().unwrap();
+    let served = ports.iter().find(|p| p["port"] == "frames/fetch").unwrap();
+    assert_eq!(served["messages"].as_u64(), Some(fetched), "{source}");
+    assert_clean(&out_a);
+    assert_clean(&out_b);
+}

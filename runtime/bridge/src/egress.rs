@@ -1,5 +1,9 @@
 //! A local output read on other hosts: read here as one more consumer, sent over Zenoh.
 //!
+//! A bounded frame store (its frames flagged refetchable) also carries its readers' fetches
+//! back: the other host asks by Zenoh query, and this side asks the source as one of the
+//! store's readers would.
+//!
 //! The stream opens with one message ([`Opening`]) that tells the readers how the
 //! producer's service is sized, so that they republish it alike; then every sample follows
 //! as one Zenoh message with its key and flags, and the end of stream last. The stream's
@@ -11,15 +15,26 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use sm_graph::InputWire;
 use sm_runtime::pubsub::InputPort;
+use sm_runtime::reqres::ClientPort;
+use sm_runtime::signal::stop_requested;
+use sm_runtime::Recv;
 use sm_runtime::{Meter, OutputOptions, Transport};
 use sm_zenoh::{WireMessage, ZenohLink, ZenohPublisher};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::query::{Query, Queryable};
+use zenoh::Wait;
 
 use crate::error::BridgeError;
 use crate::keys;
+use crate::service::{answer_query, Answered};
 use crate::tokens::{wait_for_token, Waited};
 
 /// Flag of a stream's opening message (beside the runtime's and the link's flags).
 pub const FLAG_OPENING: u32 = 1 << 8;
+/// How long one wait for the next sample lasts.
+const SLICE: Duration = Duration::from_millis(200);
+/// The same while the readers may ask for frames again (the asks are looked at between).
+const FETCH_POLL: Duration = Duration::from_millis(2);
 
 /// The producer's service sizing, as the opening message carries it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -89,16 +104,28 @@ impl Egress<'_> {
         hello.flags = FLAG_OPENING;
         publisher.send(&hello).map_err(BridgeError::zenoh(name))?;
         let mut seq = 1u64;
-        while let Some(m) = input.recv().map_err(BridgeError::transport(name))? {
-            if m.is_refetchable() {
-                return Err(BridgeError::Bounded {
-                    stream: name.to_string(),
-                });
+        let mut fetches: Option<Fetches> = None;
+        loop {
+            let wait = if fetches.is_some() { FETCH_POLL } else { SLICE };
+            match input
+                .recv_timeout(Some(wait))
+                .map_err(BridgeError::transport(name))?
+            {
+                Recv::Message(m) => {
+                    if m.is_refetchable() && fetches.is_none() {
+                        fetches = Some(Fetches::open(self, &transport, &meter)?);
+                    }
+                    seq += 1;
+                    let mut msg = WireMessage::new(seq, m.key(), m.meta_bytes(), m.blob());
+                    msg.flags = m.header().flags;
+                    publisher.send(&msg).map_err(BridgeError::zenoh(name))?;
+                }
+                Recv::Ended => break,
+                Recv::Timeout => {}
             }
-            seq += 1;
-            let mut msg = WireMessage::new(seq, m.key(), m.meta_bytes(), m.blob());
-            msg.flags = m.header().flags;
-            publisher.send(&msg).map_err(BridgeError::zenoh(name))?;
+            if let Some(f) = fetches.as_mut() {
+                f.answer_waiting()?;
+            }
         }
         if !input.ended_by_producer() {
             return Err(BridgeError::ProducerLeft {
@@ -106,6 +133,9 @@ impl Egress<'_> {
             });
         }
         publisher.end().map_err(BridgeError::zenoh(name))?;
+        if let Some(f) = fetches.as_mut() {
+            f.until_farewells(self.readers.len())?;
+        }
         Ok(seq - 1)
     }
 
@@ -122,6 +152,74 @@ impl Egress<'_> {
                     waited,
                 });
             }
+        }
+        Ok(())
+    }
+}
+
+/// The fetches of a bounded store's readers on other hosts, answered by asking its source.
+struct Fetches {
+    client: ClientPort,
+    queryable: Queryable<FifoChannelHandler<Query>>,
+    name: String,
+    key: String,
+    farewells: usize,
+}
+
+impl Fetches {
+    fn open(
+        egress: &Egress<'_>,
+        transport: &Transport,
+        meter: &Meter,
+    ) -> Result<Self, BridgeError> {
+        let name = egress.name;
+        let service = sm_runtime::frame_store::fetch_service(&egress.wire.service);
+        let client = ClientPort::open(transport, meter, &format!("{name}/fetch"), &service)
+            .map_err(BridgeError::transport(name))?;
+        let key = keys::fetch(egress.key_prefix, name);
+        let queryable = egress
+            .link
+            .session()
+            .declare_queryable(key.clone())
+            .with(zenoh::handlers::FifoChannel::new(16))
+            .wait()
+            .map_err(|source| BridgeError::Link {
+                what: format!("declaring {key}"),
+                source,
+            })?;
+        Ok(Fetches {
+            client,
+            queryable,
+            name: name.to_string(),
+            key,
+            farewells: 0,
+        })
+    }
+
+    /// Answers the fetches waiting now.
+    fn answer_waiting(&mut self) -> Result<(), BridgeError> {
+        while let Ok(Some(query)) = self.queryable.try_recv() {
+            self.answer(&query)?;
+        }
+        Ok(())
+    }
+
+    /// Answers fetches until every reading host has said it will ask no more.
+    fn until_farewells(&mut self, hosts: usize) -> Result<(), BridgeError> {
+        while self.farewells < hosts {
+            match self.queryable.recv_timeout(SLICE) {
+                Ok(Some(query)) => self.answer(&query)?,
+                Ok(None) if stop_requested() => return Err(BridgeError::Stopped),
+                Ok(None) => {}
+                Err(_) => return Err(BridgeError::Stopped),
+            }
+        }
+        Ok(())
+    }
+
+    fn answer(&mut self, query: &Query) -> Result<(), BridgeError> {
+        if let Answered::Farewell = answer_query(&mut self.client, &self.name, &self.key, query)? {
+            self.farewells += 1;
         }
         Ok(())
     }

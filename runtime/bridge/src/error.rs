@@ -25,8 +25,6 @@ pub enum BridgeError {
         "stream {stream}: its producer left without ending the stream (it failed or was killed)"
     )]
     ProducerLeft { stream: String },
-    #[error("stream {stream}: a bounded frame store (frames fetched again by index) cannot be read on another host; give the source a frame budget that holds the whole walk")]
-    Bounded { stream: String },
     #[error("stream {stream}: host \"{host}\" did not start reading it within {waited:?}")]
     ReaderAbsent {
         stream: String,

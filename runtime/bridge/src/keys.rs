@@ -10,6 +10,11 @@ pub fn service(prefix: &str, name: &str) -> String {
     format!("{prefix}/service/{name}")
 }
 
+/// The fetches of a bounded frame store `node/port` sent back to its source's host.
+pub fn fetch(prefix: &str, name: &str) -> String {
+    format!("{prefix}/fetch/{name}")
+}
+
 /// The liveliness token a host holds once it listens to stream `name` (its ingress) or
 /// answers service `name` (the server's host).
 pub fn ready(prefix: &str, host: &str, name: &str) -> String {

@@ -72,61 +72,11 @@ impl Asking<'_> {
         let mut seq = 0u64;
         while let Some(request) = server.recv().map_err(BridgeError::transport(name))? {
             seq += 1;
-            let mut msg =
-                WireMessage::new(seq, request.key(), request.meta_bytes(), request.blob());
-            msg.flags = request.header().flags;
-            let answer = self.ask(&key, &msg)?;
-            request
-                .respond_forwarded(answer.key, answer.flags, &answer.meta, &answer.blob)
-                .map_err(BridgeError::transport(name))?;
+            forward_request(self.link, name, self.server_host, &key, seq, request)?;
             served += 1;
         }
-        let mut farewell = WireMessage::new(seq + 1, 0, &[], &[]);
-        farewell.flags = FLAG_FAREWELL;
-        self.ask(&key, &farewell)?;
+        ask(self.link, name, self.server_host, &key, &farewell(seq + 1))?;
         Ok(served)
-    }
-
-    /// One query to the server's host and its one reply.
-    fn ask(&self, key: &str, msg: &WireMessage<'_>) -> Result<WireMessage<'static>, BridgeError> {
-        let name = self.name;
-        let payload = wire::encode(msg).map_err(|source| BridgeError::Zenoh {
-            stream: name.to_string(),
-            source: sm_zenoh::ZenohError::Encode {
-                key_expr: key.to_string(),
-                source,
-            },
-        })?;
-        let replies = self
-            .link
-            .session()
-            .get(key)
-            .payload(payload)
-            .timeout(QUERY_TIMEOUT)
-            .wait()
-            .map_err(|source| BridgeError::Link {
-                what: format!("asking {key}"),
-                source,
-            })?;
-        loop {
-            match replies.recv_timeout(SLICE) {
-                Ok(Some(reply)) => {
-                    let sample = reply.result().map_err(|e| BridgeError::Remote {
-                        stream: name.to_string(),
-                        detail: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
-                    })?;
-                    return decode(name, key, &sample.payload().to_bytes());
-                }
-                Ok(None) if stop_requested() => return Err(BridgeError::Stopped),
-                Ok(None) => {}
-                Err(_) => {
-                    return Err(BridgeError::Remote {
-                        stream: name.to_string(),
-                        detail: format!("no answer from host \"{}\"", self.server_host),
-                    })
-                }
-            }
-        }
     }
 }
 
@@ -184,42 +134,10 @@ impl Answering<'_> {
                 Ok(None) => continue,
                 Err(_) => return Err(BridgeError::Stopped),
             };
-            let bytes = query
-                .payload()
-                .map(|p| p.to_bytes().into_owned())
-                .unwrap_or_default();
-            let msg = decode(name, &key, &bytes)?;
-            let answer = if msg.flags & FLAG_FAREWELL != 0 {
-                left += 1;
-                wire::encode(&WireMessage::new(msg.seq, 0, &[], &[]))
-            } else {
-                let response = client
-                    .call_encoded(&msg.meta, &msg.blob)
-                    .map_err(BridgeError::transport(name))?;
-                answered += 1;
-                let mut out = WireMessage::new(
-                    msg.seq,
-                    response.key(),
-                    response.meta_bytes(),
-                    response.blob(),
-                );
-                out.flags = response.header().flags;
-                wire::encode(&out)
-            };
-            let payload = answer.map_err(|source| BridgeError::Zenoh {
-                stream: name.to_string(),
-                source: sm_zenoh::ZenohError::Encode {
-                    key_expr: key.clone(),
-                    source,
-                },
-            })?;
-            query
-                .reply(key.clone(), payload)
-                .wait()
-                .map_err(|source| BridgeError::Link {
-                    what: format!("answering on {key}"),
-                    source,
-                })?;
+            match answer_query(&mut client, name, &key, &query)? {
+                Answered::Farewell => left += 1,
+                Answered::Request => answered += 1,
+            }
         }
         Ok(answered)
     }
@@ -235,4 +153,123 @@ fn decode(name: &str, key: &str, bytes: &[u8]) -> Result<WireMessage<'static>, B
                 source,
             },
         })
+}
+
+/// One query to the answering host and its one reply.
+pub(crate) fn ask(
+    link: &ZenohLink,
+    name: &str,
+    host: &str,
+    key: &str,
+    msg: &WireMessage<'_>,
+) -> Result<WireMessage<'static>, BridgeError> {
+    let payload = encode(name, key, msg)?;
+    let replies = link
+        .session()
+        .get(key)
+        .payload(payload)
+        .timeout(QUERY_TIMEOUT)
+        .wait()
+        .map_err(|source| BridgeError::Link {
+            what: format!("asking {key}"),
+            source,
+        })?;
+    loop {
+        match replies.recv_timeout(SLICE) {
+            Ok(Some(reply)) => {
+                let sample = reply.result().map_err(|e| BridgeError::Remote {
+                    stream: name.to_string(),
+                    detail: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
+                })?;
+                return decode(name, key, &sample.payload().to_bytes());
+            }
+            Ok(None) if stop_requested() => return Err(BridgeError::Stopped),
+            Ok(None) => {}
+            Err(_) => {
+                return Err(BridgeError::Remote {
+                    stream: name.to_string(),
+                    detail: format!("no answer from host \"{host}\""),
+                })
+            }
+        }
+    }
+}
+
+/// Sends `msg` as a farewell: the asking host leaves the service.
+pub(crate) fn farewell(seq: u64) -> WireMessage<'static> {
+    let mut msg = WireMessage::new(seq, 0, &[], &[]).into_owned();
+    msg.flags = FLAG_FAREWELL;
+    msg
+}
+
+/// What a query was.
+pub(crate) enum Answered {
+    Request,
+    Farewell,
+}
+
+/// Answers one query by calling the local server through `client`.
+pub(crate) fn answer_query(
+    client: &mut ClientPort,
+    name: &str,
+    key: &str,
+    query: &zenoh::query::Query,
+) -> Result<Answered, BridgeError> {
+    let bytes = query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    let msg = decode(name, key, &bytes)?;
+    let (answer, kind) = if msg.flags & FLAG_FAREWELL != 0 {
+        let done = WireMessage::new(msg.seq, 0, &[], &[]);
+        (encode(name, key, &done)?, Answered::Farewell)
+    } else {
+        let response = client
+            .call_encoded(&msg.meta, &msg.blob)
+            .map_err(BridgeError::transport(name))?;
+        let mut out = WireMessage::new(
+            msg.seq,
+            response.key(),
+            response.meta_bytes(),
+            response.blob(),
+        );
+        out.flags = response.header().flags;
+        (encode(name, key, &out)?, Answered::Request)
+    };
+    query
+        .reply(key.to_string(), answer)
+        .wait()
+        .map_err(|source| BridgeError::Link {
+            what: format!("answering on {key}"),
+            source,
+        })?;
+    Ok(kind)
+}
+
+/// Forwards one local request to the answering host and responds with its answer, key
+/// and flags kept.
+pub(crate) fn forward_request(
+    link: &ZenohLink,
+    name: &str,
+    host: &str,
+    key: &str,
+    seq: u64,
+    request: sm_runtime::Request,
+) -> Result<(), BridgeError> {
+    let mut msg = WireMessage::new(seq, request.key(), request.meta_bytes(), request.blob());
+    msg.flags = request.header().flags;
+    let answer = ask(link, name, host, key, &msg)?;
+    request
+        .respond_forwarded(answer.key, answer.flags, &answer.meta, &answer.blob)
+        .map_err(BridgeError::transport(name))
+}
+
+fn encode(name: &str, key: &str, msg: &WireMessage<'_>) -> Result<Vec<u8>, BridgeError> {
+    wire::encode(msg).map_err(|source| BridgeError::Zenoh {
+        stream: name.to_string(),
+        source: sm_zenoh::ZenohError::Encode {
+            key_expr: key.to_string(),
+            source,
+        },
+    })
 }

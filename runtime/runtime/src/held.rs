@@ -14,7 +14,7 @@ use crate::stats::Meter;
 
 /// Frames fetched again that a [`Held`] keeps at once (the oldest goes first): each one is
 /// a response chunk in the source's shared memory, which sizes its fetch service by it.
-pub(crate) const FETCHED_AT_ONCE: usize = 8;
+pub const FETCHED_AT_ONCE: usize = 8;
 
 /// How a [`Held`] asks a bounded store's source for a frame again.
 #[derive(Debug)]

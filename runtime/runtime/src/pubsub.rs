@@ -212,7 +212,7 @@ impl OutputStream {
     }
 
     /// Consumers connected now.
-    pub(crate) fn consumers_connected(&self) -> usize {
+    pub fn consumers_connected(&self) -> usize {
         self.factory.dynamic_config().number_of_subscribers()
     }
 
@@ -310,6 +310,26 @@ impl OutputStream {
             blob.len(),
             &mut |buf| buf.copy_from_slice(blob),
             0,
+        )
+    }
+
+    /// Sends a message received from elsewhere (a bridge to another host) as its producer
+    /// sent it: meta bytes, blob, key and flags ([`crate::wire::FLAG_REFETCHABLE`] of a
+    /// bounded store's frame). An end-of-stream flag is not sent this way: use `close`.
+    pub fn send_forwarded(
+        &mut self,
+        key: u64,
+        flags: u32,
+        meta: &[u8],
+        blob: &[u8],
+    ) -> Result<(), TransportError> {
+        let flags = flags & !FLAG_END_OF_STREAM;
+        self.send_raw(
+            Some(key),
+            meta,
+            blob.len(),
+            &mut |buf| buf.copy_from_slice(blob),
+            flags,
         )
     }
 
