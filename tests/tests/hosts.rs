@@ -224,6 +224,7 @@ fn a_node_that_fails_on_one_host_is_named_on_the_other() {
     let b_ended = Instant::now();
     let (code_a, err_a) = finish(a, Duration::from_secs(30));
     let a_after = b_ended.elapsed();
+    eprintln!("host a stopped {a_after:?} after host b's graph failed");
     assert_eq!(code_b, Some(1), "host b:\n{err_b}");
     assert!(
         err_b.contains("error: node `crasher` (test.crash) failed: exit code 3"),
@@ -305,6 +306,7 @@ fn killing_one_hosts_smrun_stops_the_other_within_5_s_naming_it() {
     b.wait().unwrap();
     let (code_a, err_a) = finish(a, Duration::from_secs(30));
     let a_after = killed.elapsed();
+    eprintln!("host a stopped {a_after:?} after host b's smrun was killed");
     assert_eq!(code_a, Some(1), "host a:\n{err_a}");
     assert!(
         err_a.contains("host \"b\" left before its graph finished"),
@@ -432,6 +434,54 @@ fn a_bounded_frame_store_read_on_another_host_fetches_its_frames_back() {
     let ports = source["counters"]["ports"].as_array().unwrap();
     let served = ports.iter().find(|p| p["port"] == "frames/fetch").unwrap();
     assert_eq!(served["messages"].as_u64(), Some(fetched), "{source}");
+    assert_clean(&out_a);
+    assert_clean(&out_b);
+}
+
+#[test]
+fn a_host_that_goes_silent_is_named_within_5_s() {
+    let tmp = tempfile::tempdir().unwrap();
+    let graph = write(
+        tmp.path(),
+        "g.toml",
+        &(hosts_header(free_port()) + HELD_OPEN),
+    );
+    let (out_a, out_b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let a = start(&graph, "a", &out_a, &[]);
+    let b = start(&graph, "b", &out_b, &[]);
+    let result = out_a.join("sink.result.json");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !result.is_file() {
+        assert!(Instant::now() < deadline, "the frames never came back");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // b's bridge stops answering but its TCP connection stays open, as when its machine
+    // hangs or the network between the hosts is cut.
+    let bridge = out_b.join("nodes").join("bridge.node.json");
+    let pids = processes_mentioning(bridge.to_str().unwrap());
+    assert_eq!(pids.len(), 1, "{pids:?}");
+    let stopped = std::process::Command::new("kill")
+        .args(["-STOP", &pids[0].to_string()])
+        .status()
+        .unwrap();
+    assert!(stopped.success());
+    let silent = Instant::now();
+    let (code_a, err_a) = finish(a, Duration::from_secs(30));
+    let a_after = silent.elapsed();
+    eprintln!("host a stopped {a_after:?} after host b went silent");
+    assert_eq!(code_a, Some(1), "host a:\n{err_a}");
+    assert!(
+        err_a.contains("host \"b\" left before its graph finished"),
+        "{err_a}"
+    );
+    assert!(
+        a_after < Duration::from_secs(5),
+        "a stopped {a_after:?} after b went silent:\n{err_a}"
+    );
+    // b's own supervisor names its stopped bridge and stops its graph.
+    let (code_b, err_b) = finish(b, Duration::from_secs(30));
+    assert_eq!(code_b, Some(1), "host b:\n{err_b}");
+    assert!(err_b.contains("`bridge`"), "{err_b}");
     assert_clean(&out_a);
     assert_clean(&out_b);
 }

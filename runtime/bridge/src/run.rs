@@ -22,8 +22,10 @@ const NOTE_WAIT: Duration = Duration::from_millis(1500);
 /// How long a bridge stopped with its failed run listens for another host's failure, which
 /// would explain the local one.
 const PEER_FAILURE_WAIT: Duration = Duration::from_secs(1);
+/// How long the link's close may take before the bridge exits without it.
+const CLOSE_WAIT: Duration = Duration::from_millis(300);
 /// Time for the last status to leave before the link closes.
-const FLUSH: Duration = Duration::from_millis(200);
+const FLUSH: Duration = Duration::from_millis(100);
 
 /// Runs the bridge of `config` until its host's graph and every other host's have ended.
 pub fn run(config: &NodeConfig) -> Result<(), BridgeError> {
@@ -61,8 +63,19 @@ pub fn run(config: &NodeConfig) -> Result<(), BridgeError> {
     };
     std::thread::sleep(FLUSH);
     drop(watch);
-    let _ = link.close();
+    close_within(link, CLOSE_WAIT);
     outcome
+}
+
+/// Closes the link, waiting at most `limit`: a graceful close waits on every peer, and a
+/// peer that hangs would hold this host's failure report back by seconds.
+fn close_within(link: ZenohLink, limit: Duration) {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = link.close();
+        let _ = tx.send(());
+    });
+    let _ = rx.recv_timeout(limit);
 }
 
 /// Carries every stream on a thread of its own (one stream waiting on its consumers never

@@ -733,7 +733,14 @@ impl Stage for ScoreClient {
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<()> {
         let mut client = ctx.client("score")?;
-        std::thread::sleep(std::time::Duration::from_millis(self.p.delay_ms));
+        // Idle as a stage waiting on its inputs is: a stop request ends the wait.
+        let until = std::time::Instant::now() + std::time::Duration::from_millis(self.p.delay_ms);
+        while std::time::Instant::now() < until {
+            if ctx.should_stop() {
+                return Err(crate::TransportError::Stopped.into());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
         let mut result = SinkResult {
             expected: self.p.calls,
             ..Default::default()

@@ -89,6 +89,11 @@ impl LinkConfig {
             // two are queued. 16 (the most allowed, 1 MiB per link) gave 1.1-5.5x (median 1.6x) the
             // burst throughput at 400 KiB to 32 MiB on TCP loopback (docs/RESULTS.md).
             ("transport/link/tx/queue/size/data", "16"),
+            // A host that dies without closing its TCP connection (power lost, network cut)
+            // is noticed when its keep-alives stop: with a 2 s lease they go every 500 ms and
+            // a link is dropped after 3.5 missed, about 1.8 s, so the other hosts can stop
+            // and name it within 5 s (Zenoh's default lease of 10 s takes some 9 s).
+            ("transport/link/tx/lease", "2000"),
         ] {
             config
                 .insert_json5(key, value)
@@ -146,6 +151,7 @@ mod tests {
             c.get_json("transport/link/tx/queue/size/data").unwrap(),
             "16"
         );
+        assert_eq!(c.get_json("transport/link/tx/lease").unwrap(), "2000");
 
         // A link that only connects listens nowhere (not on every interface).
         let c = LinkConfig::connect_to("tcp/127.0.0.1:7447")
