@@ -72,6 +72,49 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     path
 }
 
+/// A graph on hosts "a" and "b" (see [`hosts_header`]) in a folder of its own, and each
+/// host's output folder.
+struct TwoHosts {
+    _tmp: tempfile::TempDir,
+    graph: PathBuf,
+    a: PathBuf,
+    b: PathBuf,
+}
+
+impl TwoHosts {
+    fn new(body: &str) -> Self {
+        let tmp = tempfile::tempdir().unwrap();
+        let graph = write(tmp.path(), "g.toml", &(hosts_header(free_port()) + body));
+        let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+        TwoHosts {
+            _tmp: tmp,
+            graph,
+            a,
+            b,
+        }
+    }
+
+    fn start(&self, host: &str) -> Child {
+        let out = if host == "a" { &self.a } else { &self.b };
+        start(&self.graph, host, out, &[])
+    }
+
+    /// Runs both hosts to their end (b started first); both must succeed.
+    fn run_both(&self) {
+        let b = self.start("b");
+        let a = self.start("a");
+        let (code_a, err_a) = finish(a, Duration::from_secs(120));
+        let (code_b, err_b) = finish(b, Duration::from_secs(30));
+        assert_eq!(code_a, Some(0), "host a:\n{err_a}\nhost b:\n{err_b}");
+        assert_eq!(code_b, Some(0), "host b:\n{err_b}");
+    }
+
+    fn assert_clean(&self) {
+        assert_clean(&self.a);
+        assert_clean(&self.b);
+    }
+}
+
 /// No process of the run in `out` is left, nor any shared memory of it.
 fn assert_clean(out: &Path) {
     let out_text = out.to_str().unwrap();
@@ -139,19 +182,9 @@ inputs = { score = "server/score" }
 
 #[test]
 fn streams_and_a_service_cross_between_two_hosts_intact() {
-    let tmp = tempfile::tempdir().unwrap();
-    let graph = write(
-        tmp.path(),
-        "g.toml",
-        &(hosts_header(free_port()) + STREAMS_AND_SERVICE),
-    );
-    let (out_a, out_b) = (tmp.path().join("a"), tmp.path().join("b"));
-    let b = start(&graph, "b", &out_b, &[]);
-    let a = start(&graph, "a", &out_a, &[]);
-    let (code_a, err_a) = finish(a, Duration::from_secs(120));
-    let (code_b, err_b) = finish(b, Duration::from_secs(30));
-    assert_eq!(code_a, Some(0), "host a:\n{err_a}\nhost b:\n{err_b}");
-    assert_eq!(code_b, Some(0), "host b:\n{err_b}");
+    let hosts = TwoHosts::new(STREAMS_AND_SERVICE);
+    hosts.run_both();
+    let (out_a, out_b) = (&hosts.a, &hosts.b);
 
     // The frames went to b and back, every one checked in order at a's sink; b's reader
     // held the whole store and checked it; a's client had every call answered by b.
@@ -179,9 +212,8 @@ fn streams_and_a_service_cross_between_two_hosts_intact() {
         stats_a["nodes"]["client"]
     );
     // Two runs with prefixes of their own.
-    assert_ne!(run_id(&out_a), run_id(&out_b));
-    assert_clean(&out_a);
-    assert_clean(&out_b);
+    assert_ne!(run_id(out_a), run_id(out_b));
+    hosts.assert_clean();
 }
 
 const CRASH_ON_B: &str = r#"
@@ -211,15 +243,9 @@ inputs = { in = "crasher/out" }
 
 #[test]
 fn a_node_that_fails_on_one_host_is_named_on_the_other() {
-    let tmp = tempfile::tempdir().unwrap();
-    let graph = write(
-        tmp.path(),
-        "g.toml",
-        &(hosts_header(free_port()) + CRASH_ON_B),
-    );
-    let (out_a, out_b) = (tmp.path().join("a"), tmp.path().join("b"));
-    let a = start(&graph, "a", &out_a, &[]);
-    let b = start(&graph, "b", &out_b, &[]);
+    let hosts = TwoHosts::new(CRASH_ON_B);
+    let a = hosts.start("a");
+    let b = hosts.start("b");
     let (code_b, err_b) = finish(b, Duration::from_secs(120));
     let b_ended = Instant::now();
     let (code_a, err_a) = finish(a, Duration::from_secs(30));
@@ -243,8 +269,18 @@ fn a_node_that_fails_on_one_host_is_named_on_the_other() {
         a_after < Duration::from_secs(5),
         "a stopped {a_after:?} after b"
     );
-    assert_clean(&out_a);
-    assert_clean(&out_b);
+    hosts.assert_clean();
+}
+
+/// Mid-run of [`HELD_OPEN`]: the frames went to b and back (a's sink is done) and a's
+/// client holds the graph open.
+fn wait_until_the_frames_came_back(out_a: &Path) {
+    let result = out_a.join("sink.result.json");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !result.is_file() {
+        assert!(Instant::now() < deadline, "the frames never came back");
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 const HELD_OPEN: &str = r#"
@@ -285,22 +321,11 @@ inputs = { score = "server/score" }
 
 #[test]
 fn killing_one_hosts_smrun_stops_the_other_within_5_s_naming_it() {
-    let tmp = tempfile::tempdir().unwrap();
-    let graph = write(
-        tmp.path(),
-        "g.toml",
-        &(hosts_header(free_port()) + HELD_OPEN),
-    );
-    let (out_a, out_b) = (tmp.path().join("a"), tmp.path().join("b"));
-    let a = start(&graph, "a", &out_a, &[]);
-    let mut b = start(&graph, "b", &out_b, &[]);
-    // Mid-run: the frames went to b and back (a's sink is done), a's client holds on.
-    let result = out_a.join("sink.result.json");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while !result.is_file() {
-        assert!(Instant::now() < deadline, "the frames never came back");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let hosts = TwoHosts::new(HELD_OPEN);
+    let out_a = &hosts.a;
+    let a = hosts.start("a");
+    let mut b = hosts.start("b");
+    wait_until_the_frames_came_back(out_a);
     b.kill().unwrap();
     let killed = Instant::now();
     b.wait().unwrap();
@@ -318,8 +343,7 @@ fn killing_one_hosts_smrun_stops_the_other_within_5_s_naming_it() {
     );
     // b's nodes died with its smrun (no orphans); a's run removed what b left in
     // shared memory.
-    assert_clean(&out_b);
-    assert_clean(&out_a);
+    hosts.assert_clean();
 }
 
 #[test]
@@ -411,19 +435,9 @@ inputs = { frames = "source/frames" }
 
 #[test]
 fn a_bounded_frame_store_read_on_another_host_fetches_its_frames_back() {
-    let tmp = tempfile::tempdir().unwrap();
-    let graph = write(
-        tmp.path(),
-        "g.toml",
-        &(hosts_header(free_port()) + BOUNDED_STORE),
-    );
-    let (out_a, out_b) = (tmp.path().join("a"), tmp.path().join("b"));
-    let b = start(&graph, "b", &out_b, &[]);
-    let a = start(&graph, "a", &out_a, &[]);
-    let (code_a, err_a) = finish(a, Duration::from_secs(120));
-    let (code_b, err_b) = finish(b, Duration::from_secs(30));
-    assert_eq!(code_b, Some(0), "host b:\n{err_b}\nhost a:\n{err_a}");
-    assert_eq!(code_a, Some(0), "host a:\n{err_a}");
+    let hosts = TwoHosts::new(BOUNDED_STORE);
+    hosts.run_both();
+    let (out_a, out_b) = (&hosts.a, &hosts.b);
     // The reader kept 8 frames at once and read all 60 back, each checked against its
     // pixels: the others came back from a's source by fetch, across the hosts.
     let held = read_json(&out_b.join("held.result.json"));
@@ -434,27 +448,16 @@ fn a_bounded_frame_store_read_on_another_host_fetches_its_frames_back() {
     let ports = source["counters"]["ports"].as_array().unwrap();
     let served = ports.iter().find(|p| p["port"] == "frames/fetch").unwrap();
     assert_eq!(served["messages"].as_u64(), Some(fetched), "{source}");
-    assert_clean(&out_a);
-    assert_clean(&out_b);
+    hosts.assert_clean();
 }
 
 #[test]
 fn a_host_that_goes_silent_is_named_within_5_s() {
-    let tmp = tempfile::tempdir().unwrap();
-    let graph = write(
-        tmp.path(),
-        "g.toml",
-        &(hosts_header(free_port()) + HELD_OPEN),
-    );
-    let (out_a, out_b) = (tmp.path().join("a"), tmp.path().join("b"));
-    let a = start(&graph, "a", &out_a, &[]);
-    let b = start(&graph, "b", &out_b, &[]);
-    let result = out_a.join("sink.result.json");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while !result.is_file() {
-        assert!(Instant::now() < deadline, "the frames never came back");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let hosts = TwoHosts::new(HELD_OPEN);
+    let (out_a, out_b) = (&hosts.a, &hosts.b);
+    let a = hosts.start("a");
+    let b = hosts.start("b");
+    wait_until_the_frames_came_back(out_a);
     // b's bridge stops answering but its TCP connection stays open, as when its machine
     // hangs or the network between the hosts is cut.
     let bridge = out_b.join("nodes").join("bridge.node.json");
@@ -482,6 +485,5 @@ fn a_host_that_goes_silent_is_named_within_5_s() {
     let (code_b, err_b) = finish(b, Duration::from_secs(30));
     assert_eq!(code_b, Some(1), "host b:\n{err_b}");
     assert!(err_b.contains("`bridge`"), "{err_b}");
-    assert_clean(&out_a);
-    assert_clean(&out_b);
+    hosts.assert_clean();
 }

@@ -16,17 +16,13 @@ use serde::{Deserialize, Serialize};
 use sm_graph::InputWire;
 use sm_runtime::pubsub::InputPort;
 use sm_runtime::reqres::ClientPort;
-use sm_runtime::signal::stop_requested;
 use sm_runtime::Recv;
 use sm_runtime::{Meter, OutputOptions, Transport};
 use sm_zenoh::{WireMessage, ZenohLink, ZenohPublisher};
-use zenoh::handlers::FifoChannelHandler;
-use zenoh::query::{Query, Queryable};
-use zenoh::Wait;
 
 use crate::error::BridgeError;
 use crate::keys;
-use crate::service::{answer_query, Answered};
+use crate::service::Answerer;
 use crate::tokens::{wait_for_token, Waited};
 
 /// Flag of a stream's opening message (beside the runtime's and the link's flags).
@@ -104,7 +100,7 @@ impl Egress<'_> {
         hello.flags = FLAG_OPENING;
         publisher.send(&hello).map_err(BridgeError::zenoh(name))?;
         let mut seq = 1u64;
-        let mut fetches: Option<Fetches> = None;
+        let mut fetches: Option<Answerer> = None;
         loop {
             let wait = if fetches.is_some() { FETCH_POLL } else { SLICE };
             match input
@@ -113,7 +109,7 @@ impl Egress<'_> {
             {
                 Recv::Message(m) => {
                     if m.is_refetchable() && fetches.is_none() {
-                        fetches = Some(Fetches::open(self, &transport, &meter)?);
+                        fetches = Some(open_fetches(self, &transport, &meter)?);
                     }
                     seq += 1;
                     let mut msg = WireMessage::new(seq, m.key(), m.meta_bytes(), m.blob());
@@ -157,70 +153,21 @@ impl Egress<'_> {
     }
 }
 
-/// The fetches of a bounded store's readers on other hosts, answered by asking its source.
-struct Fetches {
-    client: ClientPort,
-    queryable: Queryable<FifoChannelHandler<Query>>,
-    name: String,
-    key: String,
-    farewells: usize,
-}
-
-impl Fetches {
-    fn open(
-        egress: &Egress<'_>,
-        transport: &Transport,
-        meter: &Meter,
-    ) -> Result<Self, BridgeError> {
-        let name = egress.name;
-        let service = sm_runtime::frame_store::fetch_service(&egress.wire.service);
-        let client = ClientPort::open(transport, meter, &format!("{name}/fetch"), &service)
-            .map_err(BridgeError::transport(name))?;
-        let key = keys::fetch(egress.key_prefix, name);
-        let queryable = egress
-            .link
-            .session()
-            .declare_queryable(key.clone())
-            .with(zenoh::handlers::FifoChannel::new(16))
-            .wait()
-            .map_err(|source| BridgeError::Link {
-                what: format!("declaring {key}"),
-                source,
-            })?;
-        Ok(Fetches {
-            client,
-            queryable,
-            name: name.to_string(),
-            key,
-            farewells: 0,
-        })
-    }
-
-    /// Answers the fetches waiting now.
-    fn answer_waiting(&mut self) -> Result<(), BridgeError> {
-        while let Ok(Some(query)) = self.queryable.try_recv() {
-            self.answer(&query)?;
-        }
-        Ok(())
-    }
-
-    /// Answers fetches until every reading host has said it will ask no more.
-    fn until_farewells(&mut self, hosts: usize) -> Result<(), BridgeError> {
-        while self.farewells < hosts {
-            match self.queryable.recv_timeout(SLICE) {
-                Ok(Some(query)) => self.answer(&query)?,
-                Ok(None) if stop_requested() => return Err(BridgeError::Stopped),
-                Ok(None) => {}
-                Err(_) => return Err(BridgeError::Stopped),
-            }
-        }
-        Ok(())
-    }
-
-    fn answer(&mut self, query: &Query) -> Result<(), BridgeError> {
-        if let Answered::Farewell = answer_query(&mut self.client, &self.name, &self.key, query)? {
-            self.farewells += 1;
-        }
-        Ok(())
-    }
+/// The fetches of a bounded store's readers on other hosts, answered by asking its source
+/// as one more of its readers.
+fn open_fetches(
+    egress: &Egress<'_>,
+    transport: &Transport,
+    meter: &Meter,
+) -> Result<Answerer, BridgeError> {
+    let name = egress.name;
+    let service = sm_runtime::frame_store::fetch_service(&egress.wire.service);
+    let client = ClientPort::open(transport, meter, &format!("{name}/fetch"), &service)
+        .map_err(BridgeError::transport(name))?;
+    Answerer::declare(
+        egress.link,
+        name,
+        &keys::fetch(egress.key_prefix, name),
+        client,
+    )
 }

@@ -13,12 +13,12 @@ use sm_runtime::signal::stop_requested;
 use sm_runtime::wire::FLAG_REFETCHABLE;
 use sm_runtime::{Meter, OutputOptions, OutputPort, Transport};
 use sm_zenoh::{ZenohLink, ZenohSubscriber};
-use zenoh::Wait;
 
 use crate::egress::{Opening, FLAG_OPENING};
 use crate::error::BridgeError;
 use crate::keys;
 use crate::service::{ask, farewell, forward_request};
+use crate::tokens::declare_token;
 
 /// Messages queued between the link and the republishing port. Small, since each may be a
 /// frame of several MiB: a slow local consumer holds the remote producer back instead.
@@ -54,16 +54,7 @@ impl Ingress<'_> {
         // Declared after the subscriber, on the same link: a writer that sees the token
         // also sees the subscriber.
         let ready = keys::ready(self.key_prefix, self.host, name);
-        let _token = self
-            .link
-            .session()
-            .liveliness()
-            .declare_token(ready.clone())
-            .wait()
-            .map_err(|source| BridgeError::Link {
-                what: format!("declaring {ready}"),
-                source,
-            })?;
+        let _token = declare_token(self.link, &ready)?;
         let options = self.opening(&mut subscriber)?;
         let transport = Transport::new(self.iceoryx_prefix, "bridge-in")
             .map_err(BridgeError::transport(name))?;

@@ -16,11 +16,13 @@ use sm_runtime::signal::stop_requested;
 use sm_runtime::{Meter, OutputOptions, Transport};
 use sm_zenoh::wire::{self, WireMessage};
 use sm_zenoh::ZenohLink;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::query::{Query, Queryable};
 use zenoh::Wait;
 
 use crate::error::BridgeError;
 use crate::keys;
-use crate::tokens::{wait_for_token, Waited};
+use crate::tokens::{declare_queryable, declare_token, wait_for_token, Waited};
 
 /// Flag of the request by which a clients' host leaves the service.
 pub const FLAG_FAREWELL: u32 = 1 << 9;
@@ -101,45 +103,73 @@ impl Answering<'_> {
         let transport = Transport::new(self.iceoryx_prefix, "bridge-answer")
             .map_err(BridgeError::transport(name))?;
         let meter = Meter::new();
-        let mut client = ClientPort::open(&transport, &meter, name, &self.wire.service)
+        let client = ClientPort::open(&transport, &meter, name, &self.wire.service)
             .map_err(BridgeError::transport(name))?;
         let key = keys::service(self.key_prefix, name);
-        let queryable = self
-            .link
-            .session()
-            .declare_queryable(key.clone())
-            .with(zenoh::handlers::FifoChannel::new(16))
-            .wait()
-            .map_err(|source| BridgeError::Link {
-                what: format!("declaring {key}"),
-                source,
-            })?;
+        let mut answerer = Answerer::declare(self.link, name, &key, client)?;
         let ready = keys::ready(self.key_prefix, self.host, name);
-        let _token = self
-            .link
-            .session()
-            .liveliness()
-            .declare_token(ready.clone())
-            .wait()
-            .map_err(|source| BridgeError::Link {
-                what: format!("declaring {ready}"),
-                source,
-            })?;
-        let mut left = 0usize;
-        let mut answered = 0u64;
-        while left < self.client_hosts.len() {
-            let query = match queryable.recv_timeout(SLICE) {
-                Ok(Some(q)) => q,
+        let _token = declare_token(self.link, &ready)?;
+        answerer.until_farewells(self.client_hosts.len())?;
+        Ok(answerer.answered)
+    }
+}
+
+/// Answers the queries of one key by calling a local server, until the asking hosts have
+/// said farewell.
+pub(crate) struct Answerer {
+    client: ClientPort,
+    queryable: Queryable<FifoChannelHandler<Query>>,
+    name: String,
+    key: String,
+    farewells: usize,
+    pub answered: u64,
+}
+
+impl Answerer {
+    /// Declares the queryable of `key`, answered through `client`.
+    pub(crate) fn declare(
+        link: &ZenohLink,
+        name: &str,
+        key: &str,
+        client: ClientPort,
+    ) -> Result<Self, BridgeError> {
+        Ok(Answerer {
+            client,
+            queryable: declare_queryable(link, key)?,
+            name: name.to_string(),
+            key: key.to_string(),
+            farewells: 0,
+            answered: 0,
+        })
+    }
+
+    /// Answers the queries waiting now.
+    pub(crate) fn answer_waiting(&mut self) -> Result<(), BridgeError> {
+        while let Ok(Some(query)) = self.queryable.try_recv() {
+            self.answer(&query)?;
+        }
+        Ok(())
+    }
+
+    /// Answers queries until `hosts` asking hosts have said farewell.
+    pub(crate) fn until_farewells(&mut self, hosts: usize) -> Result<(), BridgeError> {
+        while self.farewells < hosts {
+            match self.queryable.recv_timeout(SLICE) {
+                Ok(Some(query)) => self.answer(&query)?,
                 Ok(None) if stop_requested() => return Err(BridgeError::Stopped),
-                Ok(None) => continue,
+                Ok(None) => {}
                 Err(_) => return Err(BridgeError::Stopped),
-            };
-            match answer_query(&mut client, name, &key, &query)? {
-                Answered::Farewell => left += 1,
-                Answered::Request => answered += 1,
             }
         }
-        Ok(answered)
+        Ok(())
+    }
+
+    fn answer(&mut self, query: &Query) -> Result<(), BridgeError> {
+        match answer_query(&mut self.client, &self.name, &self.key, query)? {
+            Answered::Farewell => self.farewells += 1,
+            Answered::Request => self.answered += 1,
+        }
+        Ok(())
     }
 }
 
@@ -203,13 +233,13 @@ pub(crate) fn farewell(seq: u64) -> WireMessage<'static> {
 }
 
 /// What a query was.
-pub(crate) enum Answered {
+enum Answered {
     Request,
     Farewell,
 }
 
 /// Answers one query by calling the local server through `client`.
-pub(crate) fn answer_query(
+fn answer_query(
     client: &mut ClientPort,
     name: &str,
     key: &str,

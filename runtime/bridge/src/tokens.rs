@@ -1,9 +1,13 @@
-//! Liveliness tokens that say a host is ready for a stream or a service.
+//! Liveliness tokens that say a host is ready for a stream or a service, and the other
+//! Zenoh declarations the bridge makes.
 
 use std::time::{Duration, Instant};
 
 use sm_runtime::signal::stop_requested;
 use sm_zenoh::ZenohLink;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::query::{Query, Queryable};
 use zenoh::Wait;
 
 use crate::error::BridgeError;
@@ -51,4 +55,31 @@ fn alive(link: &ZenohLink, key: &str) -> Result<bool, BridgeError> {
             source,
         })?;
     Ok(replies.into_iter().any(|r| r.result().is_ok()))
+}
+
+/// Declares the liveliness token `key` (held until dropped).
+pub(crate) fn declare_token(link: &ZenohLink, key: &str) -> Result<LivelinessToken, BridgeError> {
+    link.session()
+        .liveliness()
+        .declare_token(key.to_string())
+        .wait()
+        .map_err(|source| BridgeError::Link {
+            what: format!("declaring {key}"),
+            source,
+        })
+}
+
+/// Declares a queryable of `key` whose queries wait in a queue of their own.
+pub(crate) fn declare_queryable(
+    link: &ZenohLink,
+    key: &str,
+) -> Result<Queryable<FifoChannelHandler<Query>>, BridgeError> {
+    link.session()
+        .declare_queryable(key.to_string())
+        .with(zenoh::handlers::FifoChannel::new(16))
+        .wait()
+        .map_err(|source| BridgeError::Link {
+            what: format!("declaring {key}"),
+            source,
+        })
 }
