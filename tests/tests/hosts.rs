@@ -443,6 +443,7 @@ fn a_bounded_frame_store_read_on_another_host_fetches_its_frames_back() {
     let held = read_json(&out_b.join("held.result.json"));
     assert_eq!(held["received"], 60, "{held}");
     let fetched = held["fetched"].as_u64().unwrap_or(0);
+    eprintln!("{fetched} of 60 frames fetched back from the other host");
     assert!(fetched >= 40, "{held}");
     let source = read_json(&out_a.join("stats.json"))["nodes"]["source"].clone();
     let ports = source["counters"]["ports"].as_array().unwrap();
