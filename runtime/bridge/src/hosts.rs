@@ -6,7 +6,7 @@
 //! before its status said it finished has died; a status that says failed carries the
 //! reason, which the other hosts repeat.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
@@ -15,12 +15,16 @@ use sm_zenoh::ZenohLink;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
-use zenoh::qos::CongestionControl;
+use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Wait;
 
 use crate::error::BridgeError;
 use crate::keys;
+
+/// How long a host whose token went is given for its status to arrive before it is taken
+/// for dead.
+const LAST_WORD_WAIT: Duration = Duration::from_millis(300);
 
 /// How a host's graph ended, as it tells the others.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -43,6 +47,8 @@ pub struct HostWatch<'a> {
     statuses: Subscriber<FifoChannelHandler<Sample>>,
     alive: BTreeSet<String>,
     done: BTreeSet<String>,
+    /// Peers whose token went before they said they finished, and when.
+    left: BTreeMap<String, Instant>,
 }
 
 impl<'a> HostWatch<'a> {
@@ -82,6 +88,7 @@ impl<'a> HostWatch<'a> {
             statuses,
             alive: BTreeSet::new(),
             done: BTreeSet::new(),
+            left: BTreeMap::new(),
         })
     }
 
@@ -115,10 +122,15 @@ impl<'a> HostWatch<'a> {
                 }
                 SampleKind::Delete => {
                     self.alive.remove(&host);
-                    if !self.done.contains(&host) {
-                        return Err(BridgeError::PeerLeft { host });
-                    }
+                    self.left.entry(host).or_insert_with(Instant::now);
                 }
+            }
+        }
+        // A status and a token travel apart: a host that failed may be seen leaving just
+        // before its reason arrives, which is worth the wait.
+        for (host, since) in &self.left {
+            if !self.done.contains(host) && since.elapsed() >= LAST_WORD_WAIT {
+                return Err(BridgeError::PeerLeft { host: host.clone() });
             }
         }
         Ok(())
@@ -166,6 +178,9 @@ impl<'a> HostWatch<'a> {
             .session()
             .put(key.clone(), payload)
             .congestion_control(CongestionControl::Block)
+            // Ahead of the streams' data in the link's queues: a host's last word must not
+            // wait behind frames, or the other hosts see its token go first.
+            .priority(Priority::InteractiveHigh)
             .wait()
             .map_err(|source| BridgeError::Link {
                 what: format!("putting {key}"),

@@ -153,7 +153,7 @@ fn carry(
             });
         }
         drop(done_tx);
-        let result = watch_until_stopped(watch, &done_rx);
+        let result = watch_until_stopped(config, watch, &done_rx);
         if result.is_err() {
             // The streams' waits all look at the stop flag: the scope ends promptly.
             request_stop();
@@ -162,10 +162,15 @@ fn carry(
     })
 }
 
+/// Until SIGTERM, or until the supervisor's stop note says this host's graph failed (it
+/// is written before the nodes are signalled, and the bridge may be signalled last): the
+/// other hosts hear of it at once.
 fn watch_until_stopped(
+    config: &NodeConfig,
     watch: &mut HostWatch<'_>,
     done: &mpsc::Receiver<(String, Result<u64, BridgeError>)>,
 ) -> Result<(), BridgeError> {
+    let note = config.stop_note_path();
     loop {
         watch.poll()?;
         while let Ok((name, result)) = done.try_recv() {
@@ -174,14 +179,14 @@ fn watch_until_stopped(
                 Err(e) => return Err(e),
             }
         }
-        if stop_requested() {
+        if stop_requested() || note.exists() {
             return Err(BridgeError::Stopped);
         }
         std::thread::sleep(TICK);
     }
 }
 
-/// SIGTERM: the supervisor either released this companion (every local node ended well:
+/// SIGTERM or the stop note: the supervisor either released this companion (every local node ended well:
 /// say done, then wait for the others to finish) or is stopping a failed run: say why, and
 /// fail in turn if another host's failure turns up meanwhile, since a local node that
 /// failed may only have been starved by it (that host is then named as the cause).

@@ -337,7 +337,10 @@ impl<'a> Run<'a> {
         let said = self.describe(&reason);
         tracing::info!(reason = %said, "stopping all nodes");
         self.write_stop_note(&reason, &said);
+        // A failed companion (the bridge to other hosts) has said why; the nodes it fed
+        // can only starve, so they are not given time to fail of their own.
         let settling: Vec<usize> = match reason {
+            Reason::NodeFailed(failed) if self.nodes[failed].spec.companion => Vec::new(),
             Reason::NodeFailed(failed) => (0..self.nodes.len())
                 .filter(|&i| i != failed && self.producers_of(i).contains(self.id(failed)))
                 .collect(),
