@@ -6,17 +6,30 @@ use crate::descriptor::PortKind;
 use crate::graph::{type_name, Graph};
 use crate::registry::Registry;
 
-/// A Mermaid flowchart of the graph: one box per node, one labelled arrow per wire.
+/// A Mermaid flowchart of the graph: one box per node, one labelled arrow per wire; a
+/// graph placed on several hosts draws each host's nodes in a box of its own.
 pub fn mermaid(graph: &Graph) -> String {
     let mut s = String::from("flowchart LR\n");
-    for n in &graph.nodes {
-        let _ = writeln!(
-            s,
-            "    {}[\"{}<br/><i>{}</i>\"]",
-            mermaid_id(&n.id),
-            n.id,
-            n.kind
-        );
+    let hosts = crate::placement::hosts_with_nodes(graph);
+    for host in &hosts {
+        let indent = if hosts.len() > 1 {
+            let _ = writeln!(s, "    subgraph host_{}[\"host {host}\"]", mermaid_id(host));
+            "        "
+        } else {
+            "    "
+        };
+        for n in graph.nodes.iter().filter(|n| n.host == *host) {
+            let _ = writeln!(
+                s,
+                "{indent}{}[\"{}<br/><i>{}</i>\"]",
+                mermaid_id(&n.id),
+                n.id,
+                n.kind
+            );
+        }
+        if hosts.len() > 1 {
+            let _ = writeln!(s, "    end");
+        }
     }
     for n in &graph.nodes {
         for (port, (src, src_port)) in &n.inputs {

@@ -515,3 +515,20 @@ fn the_bridge_takes_an_id_no_node_has() {
     let ids: Vec<&str> = local.iter().map(|c| c.id.as_str()).collect();
     assert_eq!(ids, ["src", "bridge", "bridge-1"]);
 }
+
+#[test]
+fn mermaid_draws_each_hosts_nodes_in_a_box_of_its_own() {
+    let m = sm_graph::mermaid(&check(SPLIT).expect("valid"));
+    let gpu = m
+        .find("    subgraph host_gpu[\"host gpu\"]\n        det[")
+        .expect(&m);
+    let local = m
+        .find("    subgraph host_local[\"host local\"]\n        src[")
+        .expect(&m);
+    assert!(gpu < local, "{m}");
+    assert_eq!(m.matches("\n    end\n").count(), 2, "{m}");
+    assert!(
+        m.contains("    det -- \"score → detector\" --> sam\n"),
+        "{m}"
+    );
+}
