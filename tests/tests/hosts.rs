@@ -488,3 +488,28 @@ fn a_host_that_goes_silent_is_named_within_5_s() {
     assert!(err_b.contains("`bridge`"), "{err_b}");
     hosts.assert_clean();
 }
+
+#[test]
+fn a_host_that_never_joins_is_named_as_the_cause() {
+    let hosts = TwoHosts::new(HELD_OPEN);
+    let started = Instant::now();
+    let a = smrun()
+        .arg(&hosts.graph)
+        .args(["--host", "a", "--out"])
+        .arg(&hosts.a)
+        .env("SM_CONNECT_TIMEOUT_S", "4")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (code, err) = finish(a, Duration::from_secs(60));
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("error: node `bridge` (bridge.zenoh) failed: exit code 1"),
+        "{err}"
+    );
+    assert!(err.contains("host \"b\" did not join within"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+    assert_clean(&hosts.a);
+}

@@ -165,6 +165,11 @@ impl<'a> HostWatch<'a> {
         }
     }
 
+    /// This host.
+    pub fn host(&self) -> &str {
+        &self.host
+    }
+
     /// True once every peer said it finished.
     pub fn all_done(&self) -> bool {
         self.peers.iter().all(|p| self.done.contains(p))

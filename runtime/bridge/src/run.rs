@@ -13,6 +13,8 @@ use crate::hosts::{HostWatch, Status};
 use crate::ingress::Ingress;
 use crate::service::{Answering, Asking};
 
+/// The share of the connect timeout the other hosts have to join.
+const JOIN_SHARE: f64 = 0.8;
 /// How often the main loop looks at the other hosts and the streams.
 const TICK: Duration = Duration::from_millis(20);
 /// How long a failing bridge waits for its supervisor's stop note: when its own error is a
@@ -41,16 +43,24 @@ pub fn run(config: &NodeConfig) -> Result<(), BridgeError> {
         params.listen.join(", "),
         params.connect.join(", ")
     );
-    let link = ZenohLink::open(&link_config).map_err(BridgeError::zenoh("(link)"))?;
-    let mut watch = HostWatch::new(&link, &params.key_prefix, &params.host, &params.peers)?;
+    let link = ZenohLink::open(&link_config)
+        .map_err(BridgeError::zenoh("(link)"))
+        .inspect_err(|e| report(config, e))?;
+    let mut watch = HostWatch::new(&link, &params.key_prefix, &params.host, &params.peers)
+        .inspect_err(|e| report(config, e))?;
     let timeout = sm_runtime::iox::connect_timeout();
+    // Sooner than the local ports give up on their peers, so that a host that never came
+    // is named as the cause, not the local nodes left waiting for its streams.
     let result = watch
-        .wait_joined(timeout, &endpoints)
+        .wait_joined(timeout.mul_f64(JOIN_SHARE), &endpoints)
         .and_then(|()| carry(config, &params, &link, &mut watch, timeout));
     let outcome = match result {
         Ok(()) => Ok(()),
         Err(BridgeError::Stopped) => end(config, &mut watch),
         Err(e) => {
+            // Said before anything else: the supervisor takes the node that says first for
+            // the cause.
+            report(config, &e);
             request_stop();
             let reason = if e.is_peer() {
                 e.to_string()
@@ -65,6 +75,11 @@ pub fn run(config: &NodeConfig) -> Result<(), BridgeError> {
     drop(watch);
     close_within(link, CLOSE_WAIT);
     outcome
+}
+
+/// Logs the bridge's failure (the binary maps it to the exit code only).
+fn report(config: &NodeConfig, e: &BridgeError) {
+    tracing::error!("node '{}' failed: {e}", config.id);
 }
 
 /// Closes the link, waiting at most `limit`: a graceful close waits on every peer, and a
@@ -195,8 +210,13 @@ fn end(config: &NodeConfig, watch: &mut HostWatch<'_>) -> Result<(), BridgeError
         watch.poll()?;
         watch.announce(&Status::Failed { reason })?;
         let start = Instant::now();
+        let ours = format!("host \"{}\" ", watch.host());
         while start.elapsed() < PEER_FAILURE_WAIT {
             match watch.poll() {
+                // A host that failed because of this one says so: not a cause.
+                Err(BridgeError::PeerFailed { reason, .. }) if reason.starts_with(&ours) => {
+                    return Ok(())
+                }
                 Err(e @ BridgeError::PeerFailed { .. }) => return Err(e),
                 Err(_) => return Ok(()),
                 Ok(()) => std::thread::sleep(TICK),

@@ -54,7 +54,9 @@ fn alive(link: &ZenohLink, key: &str) -> Result<bool, BridgeError> {
             what: format!("looking up {key}"),
             source,
         })?;
-    Ok(replies.into_iter().any(|r| r.result().is_ok()))
+    // Every reply is taken: a receiver dropped while replies still come makes Zenoh log
+    // an error for each.
+    Ok(replies.into_iter().filter(|r| r.result().is_ok()).count() > 0)
 }
 
 /// Declares the liveliness token `key` (held until dropped).

@@ -481,10 +481,15 @@ impl<'a> Run<'a> {
             .iter()
             .map(|&(_, i)| self.nodes[i].spec.config.id.as_str())
             .collect();
+        // A companion (the bridge to other hosts) fails mostly for what happens elsewhere
+        // (a host that never joined or went away), so it is judged by time alone: a local
+        // producer whose crash it forwards has failed before it.
         let fed_by_failure = |i: usize| {
-            self.producers_of(i)
-                .iter()
-                .any(|p| failed_ids.contains(p.as_str()))
+            !self.nodes[i].spec.companion
+                && self
+                    .producers_of(i)
+                    .iter()
+                    .any(|p| failed_ids.contains(p.as_str()))
         };
         // A node killed from outside (a crash, `kill -9`) failed for no reason the graph
         // gave it: it comes first.

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use sm_bridge::BridgeError;
 
 fn main() -> ExitCode {
-    sm_runtime::stage::init_tracing();
+    init_tracing();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let path = match args.as_slice() {
         [flag, path] if flag == "--node" => std::path::PathBuf::from(path),
@@ -30,9 +30,27 @@ fn main() -> ExitCode {
             tracing::error!("node '{}': {e}", config.id);
             ExitCode::from(sm_runtime::stage::EXIT_USAGE)
         }
-        Err(e) => {
-            tracing::error!("node '{}' failed: {e}", config.id);
-            ExitCode::from(sm_runtime::stage::EXIT_FAILURE)
-        }
+        // Logged by the bridge as it happened.
+        Err(_) => ExitCode::from(sm_runtime::stage::EXIT_FAILURE),
     }
+}
+
+/// As the stages log (stderr, `RUST_LOG`, default `info`), less one line Zenoh writes at
+/// ERROR level whenever a message arrives for a receiver the bridge has dropped because it
+/// was done with it: the supervisor takes a node's first error line for the time it failed.
+fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| EnvFilter::new("info"))
+        .add_directive(
+            "zenoh::api::handlers::fifo=off"
+                .parse()
+                .expect("a valid directive"),
+        );
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_target(false)
+        .try_init();
 }
