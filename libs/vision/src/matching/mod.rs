@@ -6,6 +6,7 @@ mod bench;
 mod cache;
 mod mutual;
 mod npz;
+mod tiled;
 mod xfeat;
 
 pub use bench::{bench_match, BenchMatch};

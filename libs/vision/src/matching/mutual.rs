@@ -3,11 +3,14 @@
 //! tuned kernels, built here with the `sm_onnx::writer` and loaded from memory once. Both
 //! nearest-neighbour directions are then read off it in one row-major pass ([`mutual_best`]):
 //! an ArgMax over the matrix's columns walks it with a 16 KiB stride and took most of the
-//! alignment stage's time.
+//! alignment stage's time. On a processor with AVX-512 the same arg-maxes, bit for bit, come
+//! from `tiled` without the matrix ever being stored (half the time a pair); the ONNX graph
+//! remains for the inputs and processors that path leaves.
 
 use sm_onnx::writer::{Attribute, GraphBuilder};
 use sm_onnx::{sha256_bytes, DType, Input, LoadOptions, Model, ModelEntry, TensorSpec};
 
+use super::tiled::mutual_best_tiled;
 use crate::error::{Result, VisionError};
 
 pub struct MutualMatcher {
@@ -62,12 +65,12 @@ impl MutualMatcher {
         })
     }
 
-    /// `(i in a, j in b, cosine)` for every mutual nearest pair above `min_cosine`. The
-    /// descriptors must be unit length (`n * dim` and `m * dim` values).
     pub fn dim(&self) -> usize {
         self.dim
     }
 
+    /// `(i in a, j in b, cosine)` for every mutual nearest pair above `min_cosine`. The
+    /// descriptors must be unit length (`n * dim` and `m * dim` values).
     pub fn matches(
         &mut self,
         a: &[f32],
@@ -78,7 +81,22 @@ impl MutualMatcher {
         if n == 0 || m == 0 {
             return Ok(Vec::new());
         }
-        let best = self.model.run_f32_with(
+        let best = match mutual_best_tiled(a, b, self.dim) {
+            Some(best) => best,
+            None => self.onnx_best(a, b, n, m)?,
+        };
+        let mut pairs = Vec::new();
+        for (i, &(j, cosine)) in best.a_to_b.iter().enumerate() {
+            if best.b_to_a[j] == i && cosine > min_cosine {
+                pairs.push((i, j, cosine));
+            }
+        }
+        Ok(pairs)
+    }
+
+    /// Both directions' arg-max through the similarity matrix that ONNX Runtime computes.
+    fn onnx_best(&mut self, a: &[f32], b: &[f32], n: usize, m: usize) -> Result<MutualBest> {
+        self.model.run_f32_with(
             &[
                 Input::f32("a", vec![n, self.dim], a),
                 Input::f32("b", vec![m, self.dim], b),
@@ -92,14 +110,7 @@ impl MutualMatcher {
                         message: format!("similarity has shape {shape:?}, expected [{n}, {m}]"),
                     })
             },
-        )??;
-        let mut pairs = Vec::new();
-        for (i, &(j, cosine)) in best.a_to_b.iter().enumerate() {
-            if best.b_to_a[j] == i && cosine > min_cosine {
-                pairs.push((i, j, cosine));
-            }
-        }
-        Ok(pairs)
+        )?
     }
 }
 
@@ -134,7 +145,19 @@ pub fn mutual_best(similarity: &[f32], n: usize, m: usize) -> MutualBest {
             })
             .collect()
     });
-    let mut a_to_b = Vec::with_capacity(n);
+    merge_blocks(blocks, m)
+}
+
+/// One row block's arg-maxes: per row, and per column over the block's rows.
+pub(super) struct Block {
+    pub(super) row_best: Vec<(usize, f32)>,
+    pub(super) column_best: Vec<f32>,
+    pub(super) column_row: Vec<usize>,
+}
+
+/// The arg-maxes of the whole matrix from its row blocks' (in row order, `m` columns).
+pub(super) fn merge_blocks(blocks: Vec<Block>, m: usize) -> MutualBest {
+    let mut a_to_b = Vec::with_capacity(blocks.iter().map(|b| b.row_best.len()).sum());
     let mut column_best = vec![f32::NEG_INFINITY; m];
     let mut b_to_a = vec![0usize; m];
     // Blocks in row order, strictly greater wins: an equal value in a later block keeps the
@@ -148,13 +171,6 @@ pub fn mutual_best(similarity: &[f32], n: usize, m: usize) -> MutualBest {
         }
     }
     MutualBest { a_to_b, b_to_a }
-}
-
-/// One row block's arg-maxes: per row, and per column over the block's rows.
-struct Block {
-    row_best: Vec<(usize, f32)>,
-    column_best: Vec<f32>,
-    column_row: Vec<usize>,
 }
 
 fn block_best(rows: &[f32], m: usize, first_row: usize) -> Block {
@@ -238,5 +254,85 @@ mod tests {
         let pairs = matcher.matches(&a, &b, 0.5).expect("runs");
         assert_eq!(pairs, vec![(0, 1, 1.0), (1, 0, 1.0)]);
         assert!(matcher.matches(&a, &b, 1.0).expect("runs").is_empty());
+    }
+
+    /// Deterministic descriptors, unit length; `repeat` makes every third row a copy of an
+    /// earlier one, so that rows and columns hold equal cosines.
+    fn descriptors(rows: usize, dim: usize, seed: u64, repeat: bool) -> Vec<f32> {
+        let mut state = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut out: Vec<f32> = Vec::with_capacity(rows * dim);
+        for r in 0..rows {
+            if repeat && r >= 3 && r % 3 == 0 {
+                let copy = out[(r / 3) * dim..(r / 3 + 1) * dim].to_vec();
+                out.extend(copy);
+                continue;
+            }
+            let row: Vec<f32> = (0..dim)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ((state >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+                })
+                .collect();
+            let norm = row.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+            out.extend(row.iter().map(|x| x / norm));
+        }
+        out
+    }
+
+    #[test]
+    fn the_tiled_path_gives_the_onnx_paths_arg_maxes_bit_for_bit() {
+        let bits = |b: &MutualBest| -> (Vec<(usize, u32)>, Vec<usize>) {
+            (
+                b.a_to_b.iter().map(|&(j, v)| (j, v.to_bits())).collect(),
+                b.b_to_a.clone(),
+            )
+        };
+        #[cfg(target_arch = "x86_64")]
+        let avx512 = std::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
+        // Sizes on and off the tiles (6 rows, 64 columns) and the row blocks per thread,
+        // one column, equal cosines, and up to the most dimensions taken.
+        for (k, &(n, m, dim, repeat)) in [
+            (2, 1, 64, false),
+            (5, 7, 64, false),
+            (6, 64, 64, false),
+            (37, 130, 64, true),
+            (301, 257, 64, true),
+            (1000, 999, 64, false),
+            (4096, 2, 64, false),
+            (13, 29, 3, true),
+            (300, 301, 128, true),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let a = descriptors(n, dim, 2 * k as u64, repeat);
+            let b = descriptors(m, dim, 2 * k as u64 + 1, repeat);
+            let mut matcher = MutualMatcher::new(dim).expect("the graph builds");
+            let onnx = matcher.onnx_best(&a, &b, n, m).expect("runs");
+            match mutual_best_tiled(&a, &b, dim) {
+                Some(tiled) => assert_eq!(bits(&tiled), bits(&onnx), "{n} x {m} x {dim}"),
+                None => assert!(!avx512, "AVX-512 is there: the tiled path must run"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_partial_row_and_descriptors_not_finite_go_through_onnx() {
+        let mut a = descriptors(8, 4, 1, false);
+        let b = descriptors(9, 4, 2, false);
+        assert!(
+            mutual_best_tiled(&a, &b[..35], 4).is_none(),
+            "a partial row"
+        );
+        a[5] = f32::NAN;
+        assert!(mutual_best_tiled(&a, &b, 4).is_none());
+        let mut matcher = MutualMatcher::new(4).expect("the graph builds");
+        matcher.matches(&a, &b, 0.0).expect("the ONNX path runs");
     }
 }
