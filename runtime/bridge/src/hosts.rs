@@ -59,21 +59,21 @@ impl<'a> HostWatch<'a> {
         host: &str,
         peers: &[String],
     ) -> Result<Self, BridgeError> {
-        let session = link.session();
+        let zenoh = link.session();
         let declare = |what: String| move |source| BridgeError::Link { what, source };
-        let statuses = session
+        let statuses = zenoh
             .declare_subscriber(keys::all_statuses(prefix))
             .with(zenoh::handlers::FifoChannel::new(64))
             .wait()
             .map_err(declare(format!("watching {}", keys::all_statuses(prefix))))?;
-        let liveliness = session
+        let liveliness = zenoh
             .liveliness()
             .declare_subscriber(keys::all_hosts(prefix))
             .history(true)
             .with(zenoh::handlers::FifoChannel::new(64))
             .wait()
             .map_err(declare(format!("watching {}", keys::all_hosts(prefix))))?;
-        let token = session
+        let token = zenoh
             .liveliness()
             .declare_token(keys::host(prefix, host))
             .wait()
