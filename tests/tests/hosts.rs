@@ -513,3 +513,28 @@ fn a_host_that_never_joins_is_named_as_the_cause() {
     assert!(started.elapsed() < Duration::from_secs(20), "{err}");
     assert_clean(&hosts.a);
 }
+
+#[test]
+fn ctrl_c_on_one_host_stops_the_other_naming_it() {
+    let hosts = TwoHosts::new(HELD_OPEN);
+    let a = hosts.start("a");
+    let b = hosts.start("b");
+    wait_until_the_frames_came_back(&hosts.a);
+    let interrupted = std::process::Command::new("kill")
+        .args(["-INT", &b.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(interrupted.success());
+    let sent = Instant::now();
+    let (code_a, err_a) = finish(a, Duration::from_secs(30));
+    let a_after = sent.elapsed();
+    let (code_b, err_b) = finish(b, Duration::from_secs(30));
+    assert_eq!(code_b, Some(130), "host b:\n{err_b}");
+    assert_eq!(code_a, Some(1), "host a:\n{err_a}");
+    assert!(
+        err_a.contains("host \"b\" failed: received SIGINT"),
+        "{err_a}"
+    );
+    assert!(a_after < Duration::from_secs(5), "{a_after:?}:\n{err_a}");
+    hosts.assert_clean();
+}
