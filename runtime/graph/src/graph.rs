@@ -33,6 +33,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::descriptor::{ParamDecl, ParamType, PortKind, StageDescriptor};
+use crate::diagnose::{did_you_mean, finish, valid_id, Ctx};
 use crate::error::{Diagnostic, GraphError, LineIndex, Location};
 use crate::hosts::{check_hosts, Host, HostRepr, Wire};
 use crate::registry::Registry;
@@ -208,31 +209,6 @@ fn parse_value_literal(text: &str) -> toml::Value {
     }
 }
 
-pub(crate) struct Ctx<'a> {
-    path: &'a Path,
-    index: LineIndex<'a>,
-    diags: Vec<(usize, Diagnostic)>,
-}
-
-impl Ctx<'_> {
-    pub(crate) fn at(&mut self, offset: usize, message: String) {
-        let (line, column) = self.index.position(offset);
-        let location = Location::File {
-            path: self.path.to_path_buf(),
-            line,
-            column,
-        };
-        self.diags.push((offset, Diagnostic { location, message }));
-    }
-    fn arg(&mut self, arg: &str, message: String) {
-        let location = Location::Override {
-            arg: arg.to_string(),
-        };
-        self.diags
-            .push((usize::MAX, Diagnostic { location, message }));
-    }
-}
-
 /// Where a parameter value came from: the file (byte offset) or an override.
 enum Origin<'a> {
     File(usize),
@@ -285,11 +261,7 @@ pub fn parse_graph(
     registry: &Registry,
     overrides: &[Override],
 ) -> Result<Graph, GraphError> {
-    let mut ctx = Ctx {
-        path,
-        index: LineIndex::new(text),
-        diags: Vec::new(),
-    };
+    let mut ctx = Ctx::new(path, text);
     let file: FileRepr = match toml::from_str(text) {
         Ok(f) => f,
         Err(e) => {
@@ -482,33 +454,6 @@ fn place_nodes(
         })
         .collect();
     check_hosts(ctx, &file.hosts, &placement, &wires)
-}
-
-fn finish(mut ctx: Ctx<'_>) -> GraphError {
-    ctx.diags.sort_by_key(|(o, _)| *o);
-    GraphError {
-        diagnostics: ctx.diags.into_iter().map(|(_, d)| d).collect(),
-    }
-}
-
-pub(crate) fn valid_id(id: &str) -> bool {
-    let mut chars = id.chars();
-    chars.next().is_some_and(|c| c.is_ascii_alphabetic())
-        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-}
-
-/// `"; did you mean \"x\"?"` when a candidate is close enough, else empty.
-pub(crate) fn did_you_mean<'a>(word: &str, candidates: impl Iterator<Item = &'a str>) -> String {
-    let best = candidates
-        .map(|c| (strsim::jaro_winkler(word, c), c))
-        .filter(|(s, c)| {
-            *s > 0.8 || strsim::osa_distance(word, c) <= (word.chars().count() / 3).max(1)
-        })
-        .max_by(|a, b| a.0.total_cmp(&b.0));
-    match best {
-        Some((_, c)) => format!("; did you mean \"{c}\"?"),
-        None => String::new(),
-    }
 }
 
 /// "expected one of: a, b", or "it has none" for an empty list.

@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::graph::Ctx;
+use crate::diagnose::{did_you_mean, valid_id, Ctx};
 
 /// The host of the nodes that name none.
 pub const LOCAL_HOST: &str = "local";
@@ -68,7 +68,7 @@ pub(crate) fn check_hosts(
 ) -> (BTreeMap<String, Host>, BTreeMap<String, String>) {
     let mut hosts = BTreeMap::new();
     for (name, repr) in declared {
-        if !crate::graph::valid_id(name.get_ref()) {
+        if !valid_id(name.get_ref()) {
             ctx.at(
                 name.span().start,
                 format!(
@@ -97,7 +97,7 @@ pub(crate) fn check_hosts(
     for (id, host) in placement {
         let name = host.map_or(LOCAL_HOST, |h| h.get_ref().as_str());
         if let Some(h) = host.filter(|h| !hosts.contains_key(h.get_ref())) {
-            let hint = crate::graph::did_you_mean(h.get_ref(), hosts.keys().map(String::as_str));
+            let hint = did_you_mean(h.get_ref(), hosts.keys().map(String::as_str));
             let names: Vec<&str> = hosts.keys().map(String::as_str).collect();
             ctx.at(
                 h.span().start,

@@ -2,6 +2,7 @@
 //! configuration handed to stage processes. Pure: no processes, no shared memory.
 
 pub mod descriptor;
+mod diagnose;
 pub mod error;
 pub mod graph;
 pub mod hosts;

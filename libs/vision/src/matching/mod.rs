@@ -3,6 +3,7 @@
 //! of task-relevant objects), and the stereo benchmark.
 
 mod bench;
+mod best;
 mod cache;
 mod mutual;
 mod npz;

@@ -10,6 +10,7 @@
 use sm_onnx::writer::{Attribute, GraphBuilder};
 use sm_onnx::{sha256_bytes, DType, Input, LoadOptions, Model, ModelEntry, TensorSpec};
 
+use super::best::{merge_blocks, Block, MutualBest};
 use super::tiled::mutual_best_tiled;
 use crate::error::{Result, VisionError};
 
@@ -114,15 +115,6 @@ impl MutualMatcher {
     }
 }
 
-/// Nearest neighbours both ways in a row-major `n x m` similarity matrix.
-#[derive(Debug, PartialEq)]
-pub struct MutualBest {
-    /// For each row: the column of its largest value, and that value.
-    pub a_to_b: Vec<(usize, f32)>,
-    /// For each column: the row of its largest value.
-    pub b_to_a: Vec<usize>,
-}
-
 /// Both directions' arg-max in sequential passes over the matrix, in row blocks on the
 /// machine's cores (the matrix is 64 MiB: reading it is the cost). Ties go to the first
 /// index, as ONNX's ArgMax does (`select_last_index = 0`), so matches are unchanged.
@@ -146,31 +138,6 @@ pub fn mutual_best(similarity: &[f32], n: usize, m: usize) -> MutualBest {
             .collect()
     });
     merge_blocks(blocks, m)
-}
-
-/// One row block's arg-maxes: per row, and per column over the block's rows.
-pub(super) struct Block {
-    pub(super) row_best: Vec<(usize, f32)>,
-    pub(super) column_best: Vec<f32>,
-    pub(super) column_row: Vec<usize>,
-}
-
-/// The arg-maxes of the whole matrix from its row blocks' (in row order, `m` columns).
-pub(super) fn merge_blocks(blocks: Vec<Block>, m: usize) -> MutualBest {
-    let mut a_to_b = Vec::with_capacity(blocks.iter().map(|b| b.row_best.len()).sum());
-    let mut column_best = vec![f32::NEG_INFINITY; m];
-    let mut b_to_a = vec![0usize; m];
-    // Blocks in row order, strictly greater wins: an equal value in a later block keeps the
-    // earlier row, as one pass would.
-    for (b, block) in blocks.into_iter().enumerate() {
-        a_to_b.extend(block.row_best);
-        for (j, (&value, &row)) in block.column_best.iter().zip(&block.column_row).enumerate() {
-            if b == 0 || value > column_best[j] {
-                (column_best[j], b_to_a[j]) = (value, row);
-            }
-        }
-    }
-    MutualBest { a_to_b, b_to_a }
 }
 
 fn block_best(rows: &[f32], m: usize, first_row: usize) -> Block {

@@ -1,6 +1,6 @@
 //! Both nearest-neighbour directions of `a · bᵀ` computed tile by tile in registers, the
 //! similarity matrix never stored. Through ONNX Runtime a frame pair's 4096 x 4096 matrix
-//! (64 MiB) is written out and read back by [`super::mutual::mutual_best`], and those two
+//! (64 MiB) is written out and read back by the ONNX path's row-block pass, and those two
 //! passes through memory cost more than the arithmetic: on two cores about 19 ms a pair
 //! against 8 ms here, and alignment waits for each pair it asks for. Here each tile's
 //! cosines are compared with the running row and column bests while still in registers.
@@ -8,11 +8,11 @@
 //! The results are bit for bit those of the ONNX path: every cosine is the same chain of
 //! fused multiply-adds over the descriptor dimensions in order, from zero, which is how
 //! ONNX Runtime's SGEMM kernels accumulate one output (the tests compare the two), and the
-//! arg-maxes keep the first index of equal values as [`super::mutual::mutual_best`] does.
+//! arg-maxes keep the first index of equal values as the ONNX path's row-block pass does.
 //! Descriptors that are not all finite and moderate, or a processor without AVX-512, are
 //! left to the ONNX path (`None`).
 
-use super::mutual::MutualBest;
+use super::best::MutualBest;
 
 /// Largest descriptor magnitude taken here: no sum can then overflow or make a NaN, so
 /// every comparison orders the same values as the ONNX path's (whose arg-max over NaNs
@@ -54,7 +54,7 @@ pub fn mutual_best_tiled(a: &[f32], b: &[f32], dim: usize) -> Option<MutualBest>
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::super::mutual::{merge_blocks, Block, MutualBest};
+    use super::super::best::{merge_blocks, Block, MutualBest};
 
     /// Rows of `a` per tile.
     const R: usize = 6;
