@@ -32,6 +32,19 @@ type Ipc = ipc::Service;
 type Factory = RrFactory<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
 type IoxClient = Client<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
 type IoxServer = Server<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
+type Pending = iceoryx2::pending_response::PendingResponse<Ipc, [u8], MsgHeader, [u8], MsgHeader>;
+
+/// The answer to `pending` if it has arrived.
+fn take_response(pending: &Pending, service: &str) -> Result<Option<Response>, TransportError> {
+    let Some(response) = pending
+        .receive()
+        .map_err(|e| TransportError::iox("receive response", service, e))?
+    else {
+        return Ok(None);
+    };
+    let layout = Layout::from_header(response.user_header(), response.payload().len())?;
+    Ok(Some(Response { response, layout }))
+}
 
 const MAX_ACTIVE_REQUESTS: usize = 4;
 /// A server ends when every wired client has said goodbye ([`FLAG_GOODBYE`], sent when a
@@ -727,14 +740,15 @@ impl ClientPort {
             self.listener
                 .try_wait(|_| {})
                 .map_err(|e| TransportError::iox("listener try_wait", &self.service, e))?;
-            if let Some(response) = pending
-                .receive()
-                .map_err(|e| TransportError::iox("receive response", &self.service, e))?
-            {
-                let layout = Layout::from_header(response.user_header(), response.payload().len())?;
-                return Ok((Response { response, layout }, sent_len));
+            if let Some(response) = take_response(&pending, &self.service)? {
+                return Ok((response, sent_len));
             }
             if !pending.is_connected() {
+                // A server that answers and then lets go of the request disconnects it: the
+                // answer may have come between the look above and this one.
+                if let Some(response) = take_response(&pending, &self.service)? {
+                    return Ok((response, sent_len));
+                }
                 return Err(TransportError::ServerGone(self.service.clone()));
             }
             if stop_requested() {
