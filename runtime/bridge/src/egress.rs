@@ -4,7 +4,7 @@
 //! back: the other host asks by Zenoh query, and this side asks the source as one of the
 //! store's readers would.
 //!
-//! The stream opens with one message ([`Opening`]) that tells the readers how the
+//! The stream opens with one message (the producer's `OutputOptions`) that tells the readers how the
 //! producer's service is sized, so that they republish it alike; then every sample follows
 //! as one Zenoh message with its key and flags, and the end of stream last. The stream's
 //! first message waits until every reading host listens (its ready token), as a local
@@ -12,12 +12,11 @@
 
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
 use sm_graph::InputWire;
 use sm_runtime::pubsub::InputPort;
 use sm_runtime::reqres::ClientPort;
 use sm_runtime::Recv;
-use sm_runtime::{Meter, OutputOptions, Transport};
+use sm_runtime::{Meter, Transport};
 use sm_zenoh::{WireMessage, ZenohLink, ZenohPublisher};
 
 use crate::error::BridgeError;
@@ -31,38 +30,6 @@ pub const FLAG_OPENING: u32 = 1 << 8;
 const SLICE: Duration = Duration::from_millis(200);
 /// The same while the readers may ask for frames again (the asks are looked at between).
 const FETCH_POLL: Duration = Duration::from_millis(2);
-
-/// The producer's service sizing, as the opening message carries it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Opening {
-    pub initial_max_len: usize,
-    pub buffer: usize,
-    pub max_borrowed: usize,
-    pub growable: bool,
-}
-
-impl From<OutputOptions> for Opening {
-    fn from(o: OutputOptions) -> Self {
-        Opening {
-            initial_max_len: o.initial_max_len,
-            buffer: o.buffer,
-            max_borrowed: o.max_borrowed,
-            growable: o.growable,
-        }
-    }
-}
-
-impl From<Opening> for OutputOptions {
-    fn from(o: Opening) -> Self {
-        OutputOptions {
-            initial_max_len: o.initial_max_len,
-            buffer: o.buffer,
-            max_borrowed: o.max_borrowed,
-            growable: o.growable,
-        }
-    }
-}
 
 /// One stream leaving this host.
 pub struct Egress<'a> {
@@ -94,8 +61,7 @@ impl Egress<'_> {
         publisher
             .wait_for_subscriber(self.connect_timeout)
             .map_err(BridgeError::zenoh(name))?;
-        let opening = Opening::from(input.producer_options());
-        let meta = serde_json::to_vec(&opening).unwrap_or_default();
+        let meta = serde_json::to_vec(&input.producer_options()).unwrap_or_default();
         let mut hello = WireMessage::new(1, 0, &meta, &[]);
         hello.flags = FLAG_OPENING;
         publisher.send(&hello).map_err(BridgeError::zenoh(name))?;

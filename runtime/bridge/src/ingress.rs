@@ -14,7 +14,7 @@ use sm_runtime::wire::FLAG_REFETCHABLE;
 use sm_runtime::{Meter, OutputOptions, OutputPort, Transport};
 use sm_zenoh::{ZenohLink, ZenohSubscriber};
 
-use crate::egress::{Opening, FLAG_OPENING};
+use crate::egress::FLAG_OPENING;
 use crate::error::BridgeError;
 use crate::keys;
 use crate::service::{ask, farewell, forward_request};
@@ -181,9 +181,7 @@ impl Ingress<'_> {
         if msg.flags & FLAG_OPENING == 0 {
             return Err(bad(format!("flags {:#x}", msg.flags)));
         }
-        let opening: Opening =
-            serde_json::from_slice(&msg.meta).map_err(|e| bad(format!("sizing: {e}")))?;
-        Ok(opening.into())
+        serde_json::from_slice(&msg.meta).map_err(|e| bad(format!("sizing: {e}")))
     }
 }
 

@@ -41,8 +41,10 @@ const RETRY_LIMIT: Duration = Duration::from_secs(10);
 /// at 2 s it was a quarter of all transport time in the demo graph (0.33 of 1.25 s).
 const REAP_AFTER: Duration = Duration::from_secs(10);
 
-/// Sizing of an output's service.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Sizing of an output's service (serialisable: a bridge to another host sends it ahead
+/// of a stream so that the stream is republished there sized alike).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct OutputOptions {
     /// Initial payload capacity in bytes; the segment grows (power of two) when a larger
     /// message is sent. Set it to the real message size to avoid growth and waste.

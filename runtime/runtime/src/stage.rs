@@ -478,8 +478,17 @@ pub fn read_node_config(path: &Path) -> anyhow::Result<NodeConfig> {
 /// Tracing to stderr, `RUST_LOG` honoured (default `info`), no colours: the supervisor
 /// prefixes each line with the node id.
 pub fn init_tracing() {
+    init_tracing_with(&[]);
+}
+
+/// [`init_tracing`] with `directives` added to the filter (e.g. `"some::target=off"` for a
+/// library line that a process knows to be noise).
+pub fn init_tracing_with(directives: &[tracing_subscriber::filter::Directive]) {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let mut filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    for d in directives {
+        filter = filter.add_directive(d.clone());
+    }
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

@@ -35,22 +35,12 @@ fn main() -> ExitCode {
     }
 }
 
-/// As the stages log (stderr, `RUST_LOG`, default `info`), less one line Zenoh writes at
-/// ERROR level whenever a message arrives for a receiver the bridge has dropped because it
-/// was done with it: the supervisor takes a node's first error line for the time it failed.
+/// As the stages log, less one line Zenoh writes at ERROR level whenever a message arrives
+/// for a receiver the bridge has dropped because it was done with it: the supervisor takes
+/// a node's first error line for the time it failed.
 fn init_tracing() {
-    use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| EnvFilter::new("info"))
-        .add_directive(
-            "zenoh::api::handlers::fifo=off"
-                .parse()
-                .expect("a valid directive"),
-        );
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .with_target(false)
-        .try_init();
+    let quiet = "zenoh::api::handlers::fifo=off"
+        .parse()
+        .expect("a valid directive");
+    sm_runtime::stage::init_tracing_with(&[quiet]);
 }
