@@ -330,7 +330,7 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
 }
 
 /// `kill -9` of each node in turn: that node is named (killed by SIGKILL), the graph stops
-/// within 2 s with exit 1, and no process and no shared memory of the run is left.
+/// within 2 s (1 s when the killed node feeds none) with exit 1, and no process and no shared memory of the run is left.
 #[test]
 fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
     for id in ["source", "relay", "sink"] {
@@ -344,7 +344,10 @@ fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
         let (code, stderr) = finish(child);
         let took = killed.elapsed();
         assert_eq!(code, Some(1), "{id}: {stderr}");
-        assert!(took < Duration::from_secs(2), "{id}: took {took:?}");
+        // The sink feeds no node, so nothing is given time to settle: the others stop at
+        // once, the source at its next send even though nothing reads it any more.
+        let bound = if id == "sink" { 1.0 } else { 2.0 };
+        assert!(took.as_secs_f64() < bound, "{id}: took {took:?}");
         let last = first_error_line(&stderr);
         assert!(
             last.starts_with(&format!("error: node `{id}` (")) && last.contains("SIGKILL"),

@@ -362,6 +362,11 @@ impl OutputStream {
                 self.port
             )));
         }
+        // A stage that never waits (a source sending into consumers that have gone) still
+        // stops at its next send; the end-of-stream marker may go out after the request.
+        if flags & FLAG_END_OF_STREAM == 0 && stop_requested() {
+            return Err(TransportError::Stopped);
+        }
         self.wait_for_consumers()?;
         self.seq += 1;
         let loan_len = Layout::loan_len(meta.len(), blob_len);

@@ -1,5 +1,5 @@
 //! SIGTERM/SIGINT turn into a flag that every blocking wait of the runtime checks, so a
-//! stage returns promptly (the supervisor allows 2 s) and still writes its stats.
+//! stage returns promptly (the supervisor allows 1.5 s before SIGKILL); a send after the request returns it too and still writes its stats.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
