@@ -104,6 +104,37 @@ fn office_rgbd_with_the_real_detector_against_ground_truth() {
     }
     let chairs = labels(r).iter().filter(|l| *l == "chair").count();
     assert_eq!(chairs, 3, "one memory object per chair: {r}");
+    // The key frames left out are named in the memory and its text, so an answerer knows
+    // that the memory covers only part of the walk.
+    let out = std::path::Path::new(r["out"].as_str().expect("out"));
+    let poses: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("poses.json")).expect("poses.json"))
+            .expect("poses.json parses");
+    let memory: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("memory.json")).expect("memory.json"))
+            .expect("memory.json parses");
+    let unaligned: Vec<u64> = serde_json::from_value(poses["unaligned"].clone()).expect("list");
+    let unplaced: Vec<u64> =
+        serde_json::from_value(memory["unplaced_frames"].clone()).expect("unplaced_frames");
+    let outside_root: f64 = r["fragments"]
+        .as_array()
+        .expect("fragments")
+        .iter()
+        .map(|g| f(&g["keyframes"]) - f(&g["aligned"]))
+        .sum();
+    assert_eq!(unplaced.len() as f64, outside_root, "{r}");
+    assert_eq!(unplaced, unaligned);
+    let text = std::fs::read_to_string(out.join("memory.txt")).expect("memory.txt");
+    let named = format!(
+        "not placed: {} key frame(s) of the video (frames {});",
+        unaligned.len(),
+        unaligned
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    assert!(text.contains(&named), "{text}");
 }
 
 /// The same walk at 30, 15 and 10 fps (every frame, every 2nd, every 3rd, renumbered with

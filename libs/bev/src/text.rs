@@ -60,6 +60,15 @@ pub fn text_block(memory: &Memory) -> String {
         Some("camera_mean") => s.push_str("floor: not found; z = 0 is the camera's height\n"),
         _ => {}
     }
+    if !memory.unplaced_frames.is_empty() {
+        let frames: Vec<String> = memory.unplaced_frames.iter().map(u64::to_string).collect();
+        let _ = writeln!(
+            s,
+            "not placed: {} key frame(s) of the video (frames {}); what only they show is missing",
+            frames.len(),
+            frames.join(", ")
+        );
+    }
     if let Some((p, h)) = crate::bev::camera_pose_xy(memory) {
         let _ = writeln!(
             s,
@@ -98,5 +107,15 @@ mod tests {
             .contains("floor: not found; z = 0 is the lowest surface seen, heights are rough\n"));
         m.up_source = None;
         assert!(!text_block(&m).contains("floor:"));
+    }
+
+    #[test]
+    fn key_frames_left_out_of_the_memory_are_named() {
+        let mut m = Memory::new("pipeline");
+        assert!(!text_block(&m).contains("not placed"));
+        m.unplaced_frames = vec![50, 54, 60];
+        assert!(text_block(&m).contains(
+            "not placed: 3 key frame(s) of the video (frames 50, 54, 60); what only they show is missing\n"
+        ));
     }
 }

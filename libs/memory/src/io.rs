@@ -199,6 +199,7 @@ fn from_value_located(value: Value, path: &Path) -> Result<Memory, MemoryError> 
         "objects",
         "room",
         "up_source",
+        "unplaced_frames",
     ];
     if let Some(k) = map.keys().find(|k| !known.contains(&k.as_str())) {
         return Err(parse_err(k.clone(), "unknown field".into()));
@@ -213,6 +214,12 @@ fn from_value_located(value: Value, path: &Path) -> Result<Memory, MemoryError> 
         &parse_err,
     )?;
     check::<Option<RoomExtent>>(map.get("room"), "room", false, &parse_err)?;
+    check::<Vec<u64>>(
+        map.get("unplaced_frames"),
+        "unplaced_frames",
+        false,
+        &parse_err,
+    )?;
     check::<Option<String>>(map.get("up_source"), "up_source", false, &parse_err)?;
     match map.get("objects") {
         None => return Err(parse_err("objects".into(), "missing".into())),
@@ -297,6 +304,21 @@ mod tests {
         let m = sample();
         m.save(&p).unwrap();
         assert_eq!(Memory::load(&p).unwrap(), m);
+        let mut partial = sample();
+        partial.unplaced_frames = vec![50, 54];
+        partial.save(&p).unwrap();
+        assert_eq!(Memory::load(&p).unwrap(), partial);
+    }
+
+    #[test]
+    fn unplaced_frames_must_be_frame_indices() {
+        let mut v: Value = serde_json::to_value(sample()).unwrap();
+        assert!(v.get("unplaced_frames").is_none(), "absent when every frame is placed");
+        v["unplaced_frames"] = serde_json::json!([50, "x"]);
+        let s = Memory::parse_json(&v.to_string(), "m.json")
+            .unwrap_err()
+            .to_string();
+        assert!(s.contains("m.json") && s.contains("unplaced_frames"), "{s}");
     }
 
     #[test]

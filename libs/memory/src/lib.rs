@@ -53,6 +53,10 @@ pub struct Memory {
     /// root camera), `"given"`; `None` for layouts (ground truth: z = 0 is the floor).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub up_source: Option<String>,
+    /// Key frames (input-video indices) that the alignment could not place: their views are
+    /// not in the memory, so what only they saw is missing from it (a count may be low).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unplaced_frames: Vec<u64>,
 }
 
 /// One fused object.
@@ -110,6 +114,7 @@ impl Memory {
             objects: Vec::new(),
             room: None,
             up_source: None,
+            unplaced_frames: Vec::new(),
         }
     }
 

@@ -681,6 +681,7 @@ impl Fusion {
             objects,
             room,
             up_source: Some(self.levelling.source.to_string()),
+            unplaced_frames: Vec::new(),
         }
     }
 }

@@ -151,6 +151,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         objects: objects.clone(),
         room: None,
         up_source: None,
+        unplaced_frames: Vec::new(),
     };
     sink.on_memory(&memory)?;
     let (bev, size) = render_bev(&objects);

@@ -136,6 +136,7 @@ mod tests {
             objects,
             room: None,
             up_source: None,
+            unplaced_frames: Vec::new(),
         }
     }
 

@@ -374,7 +374,9 @@ fn run_refine(ctx: &mut StageContext, s: &mut RefineGeometry) -> anyhow::Result<
             .chain(depth_labels.iter().map(String::as_str))
             .chain(matcher_kind),
     );
-    let memory = fusion.to_memory(poses.root, &provenance);
+    let mut memory = fusion.to_memory(poses.root, &provenance);
+    memory.unplaced_frames = poses.unaligned.clone();
+    memory.unplaced_frames.sort_unstable();
     let (meta, xyz) = fused_points(&fusion, &frames, poses.root);
     objects_out.send_with_f32(&meta, xyz.len(), |buf| buf.copy_from_slice(&xyz))?;
     objects_out.close()?;

@@ -90,6 +90,7 @@ pub fn memory() -> Memory {
         ],
         room: None,
         up_source: None,
+        unplaced_frames: Vec::new(),
     }
 }
 
