@@ -27,8 +27,9 @@ where consecutive `timestamp_s` jump by more than 0.5 s; the first two are compa
    cells, points 0.15-2 m above the floor, counts capped at 5); the second fragment's
    raster is turned in 2-degree steps and cross-correlated with the first's (FFT). With both
    floors known the relative pose has four degrees of freedom: the best yaw and shift, and
-   the truth's, are reported, and point-to-plane ICP (5 cm, Open3D) between the fragments
-   started from the best is scored against the truth.
+   the truth's, are reported, and point-to-plane ICP started from the best is scored
+   against the truth: between the fused fragments (5 cm), and between the two depth maps of
+   each of the 5 cross pairs that overlap most (1 cm points, 10, 5 and 2.5 cm rounds).
 
 A result within 5 degrees and 10 cm of the true relative pose counts as right.
 
@@ -212,7 +213,7 @@ def fpfh(s, first, second, voxel, seeds):
     return rows, round(truth_fit.fitness, 3)
 
 
-def bev(s, first, second, step_deg=2, cell=0.05, extent=6.0):
+def bev(s, first, second, overlapping, step_deg=2, cell=0.05, extent=6.0):
     import open3d as o3d
 
     np, c = s.np, s.cam
@@ -289,10 +290,29 @@ def bev(s, first, second, step_deg=2, cell=0.05, extent=6.0):
     rot, trans = pose_error(np, np.asarray(icp.transformation), s.a_from_b(first[0], second[0]))
     refined = {"rot_err_deg": round(rot, 2), "trans_err_m": round(trans, 3), "fitness": round(icp.fitness, 3),
                "right": rot < 5 and trans < 0.10}
+    first_from_second = np.linalg.inv(ta) @ start @ tb
+
+    def view(i):
+        d = o3d.geometry.Image(s.depth(i).astype(np.float32))
+        p = o3d.geometry.PointCloud.create_from_depth_image(d, intr, depth_scale=1.0, depth_trunc=4.0)
+        p = p.voxel_down_sample(0.01)
+        p.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.05, max_nn=30))
+        return p
+
+    pairs = []
+    for a, b in overlapping[:5]:
+        t = s.a_from_b(a, first[0]) @ first_from_second @ s.a_from_b(second[0], b)
+        va, vb = view(a), view(b)
+        for dist in (0.10, 0.05, 0.025):
+            t = reg.registration_icp(vb, va, dist, t, reg.TransformationEstimationPointToPlane(),
+                                     reg.ICPConvergenceCriteria(max_iteration=50)).transformation
+        rot, trans = pose_error(np, np.asarray(t), s.a_from_b(a, b))
+        pairs.append({"a": a, "b": b, "rot_err_deg": round(rot, 2), "trans_err_m": round(trans, 3),
+                      "right": rot < 5 and trans < 0.10})
     floors = {"tilt_between_floors_deg": round(math.degrees(math.acos(min(1.0, truth[2, 2]))), 2),
               "height_between_floors_m": round(float(truth[2, 3]), 3)}
     return {"truth": {"yaw_deg": round(true_yaw, 1), "shift_m": [round(float(v), 3) for v in truth[:2, 3]], **floors},
-            "best": rows, "icp_from_best": refined}
+            "best": rows, "icp_from_best": refined, "pair_icp_from_best": pairs}
 
 
 def main():
@@ -336,7 +356,7 @@ def main():
             out["fpfh"] += rows
             out["fpfh_truth_fitness"][str(v)] = truth_fitness
     if args.bev:
-        out["bev"] = bev(s, first, second)
+        out["bev"] = bev(s, first, second, [(a, b) for _, a, b in ranked])
     print(json.dumps(out, indent=1 if args.json else None))
 
 
