@@ -313,7 +313,10 @@ mod tests {
     #[test]
     fn unplaced_frames_must_be_frame_indices() {
         let mut v: Value = serde_json::to_value(sample()).unwrap();
-        assert!(v.get("unplaced_frames").is_none(), "absent when every frame is placed");
+        assert!(
+            v.get("unplaced_frames").is_none(),
+            "absent when every frame is placed"
+        );
         v["unplaced_frames"] = serde_json::json!([50, "x"]);
         let s = Memory::parse_json(&v.to_string(), "m.json")
             .unwrap_err()
