@@ -42,6 +42,9 @@ const SHM_SAMPLE_EVERY: Duration = Duration::from_millis(200);
 const SETTLE: Duration = Duration::from_secs(1);
 /// How long to wait for a dead node's pipes to close (a grandchild may hold them open).
 const PIPE_LINGER: Duration = Duration::from_secs(1);
+/// How long a failed node's stop waits for the rest of its stderr: its exit can be seen
+/// before the reader threads have passed on the last lines it wrote, which say why.
+const LAST_LINES_WAIT: Duration = Duration::from_millis(200);
 
 /// Runs every node as its own process and waits until all have ended.
 ///
@@ -265,6 +268,9 @@ struct Run<'a> {
     companions_released: bool,
     /// Most shared memory the run's files held at once (sampled).
     shm_peak: u64,
+    /// Failed nodes, in the order they exited, whose stop waits for their last stderr lines
+    /// (until their pipes close or [`LAST_LINES_WAIT`] has passed).
+    failing: Vec<(usize, Instant)>,
 }
 
 impl<'a> Run<'a> {
@@ -289,6 +295,7 @@ impl<'a> Run<'a> {
             stop: None,
             companions_released: false,
             shm_peak: 0,
+            failing: Vec::new(),
         }
     }
 
@@ -380,7 +387,7 @@ impl<'a> Run<'a> {
     /// Once every node but the companions has ended well, SIGTERM tells the companions to
     /// finish.
     fn release_companions(&mut self) {
-        if self.stop.is_some() || self.companions_released {
+        if self.stop.is_some() || self.companions_released || !self.failing.is_empty() {
             return;
         }
         let others_done = self
@@ -622,6 +629,7 @@ impl<'a> Run<'a> {
                     self.begin_stop(Reason::TimedOut(timeout));
                 }
             }
+            self.stop_for_failures(now, false);
             self.end_settling(now);
             self.release_companions();
             if let Some(stop) = &self.stop {
@@ -632,18 +640,37 @@ impl<'a> Run<'a> {
             }
             if self.all_done() {
                 if self.all_streams_closed() {
+                    self.stop_for_failures(now, true);
                     return;
                 }
                 let since = *all_done_at.get_or_insert(now);
                 if now.duration_since(since) >= PIPE_LINGER {
+                    self.stop_for_failures(now, true);
                     return;
                 }
             }
             match rx.recv_timeout(TICK) {
                 Ok(event) => self.handle(event),
                 Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => return,
+                Err(RecvTimeoutError::Disconnected) => {
+                    self.stop_for_failures(now, true);
+                    return;
+                }
             }
+        }
+    }
+
+    /// Stops the run for the first failed node once its last stderr lines are in (its
+    /// pipes closed), or its wait is over, or `now_all` (nothing more will arrive): the
+    /// reason then says what the node said, in the stop note as in the error.
+    fn stop_for_failures(&mut self, now: Instant, now_all: bool) {
+        while let Some(&(node, since)) = self.failing.first() {
+            let heard_all = self.nodes[node].open_streams == 0;
+            if !(heard_all || now_all || now.duration_since(since) >= LAST_LINES_WAIT) {
+                return;
+            }
+            self.failing.remove(0);
+            self.begin_stop(Reason::NodeFailed(node));
         }
     }
 
@@ -668,7 +695,7 @@ impl<'a> Run<'a> {
                 n.ended = Some(at);
                 n.done = true;
                 if failed {
-                    self.begin_stop(Reason::NodeFailed(node));
+                    self.failing.push((node, Instant::now()));
                 }
             }
             Event::WaitFailed { node, error } => {
