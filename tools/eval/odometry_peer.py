@@ -18,7 +18,9 @@ camera centres of the fragment's key frames are fitted to the true centres with 
 Umeyama fit (rotation and translation, no scale), and ATE is the distance between fitted and
 true centres. A fragment with fewer than 3 key frames is not scored (its key frames count as
 unaligned), because a rigid fit to 1 or 2 points is underdetermined. The pooled figures pool
-the errors of every scored fragment, each with its own fit.
+the errors of every scored fragment, each with its own fit. Each fragment also reports
+`path_scale`: Umeyama's similarity scale of its centres onto the true ones (1 for a path as
+long as the truth's; a diagnostic only).
 
 `--keyframes` is a comma list of frame indices, a run's `keyframes.json` (the last element of
 `revisions`: an object with `indices`, `frames` or `keyframes`, or a list of ints), or a run's
@@ -252,6 +254,15 @@ def rigid_fit(src, dst):
     return r, mu_d - r @ mu_s
 
 
+def path_scale(est, true, r):
+    """Umeyama's similarity scale of the centres (the rigid fit's rotation `r`): 1 for a
+    path as long as the truth's, above 1 when the estimate's steps are short (a diagnostic;
+    the ATE stays rigid)."""
+    e, g = est - est.mean(axis=0), true - true.mean(axis=0)
+    var = float((e * e).sum())
+    return float((g * (e @ r.T)).sum()) / var if var > 1e-12 else None
+
+
 def stats(errors):
     return {
         "ate_mean_m": statistics.fmean(errors),
@@ -364,7 +375,7 @@ def run(a, t0):
             true = np.array([gt[f][1][:3, 3] for f, _ in kfs])
             r, t = rigid_fit(est, true)
             errors = [float(e) for e in np.linalg.norm(est @ r.T + t - true, axis=1)]
-            frag.update(aligned=len(kfs), **stats(errors))
+            frag.update(aligned=len(kfs), **stats(errors), path_scale=path_scale(est, true, r))
             pooled.extend(errors)
             scored.update(f for f, _ in kfs)
         elif kfs:

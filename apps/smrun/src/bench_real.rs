@@ -12,8 +12,8 @@ use sm_align::kabsch::from_mat4;
 
 use crate::args::RealArgs;
 use crate::real::{
-    error_stats, floor_agreement, fragments, place, pose_fit, score_objects, trajectory_error,
-    ReferenceFile, FRAGMENT_GAP_S,
+    error_stats, floor_agreement, fragments, path_scale, place, pose_fit, score_objects,
+    trajectory_error, ReferenceFile, FRAGMENT_GAP_S,
 };
 use crate::run::{bench_request, execute};
 use crate::Exit;
@@ -152,6 +152,7 @@ fn score_run(
         .map(|f| f.per_frame.iter().map(|p| p.1).collect())
         .unwrap_or_default();
     let stats = error_stats(&errors);
+    let scale = path_scale(&est, walk.gt);
     let frags: Vec<Value> = fragments(walk.timestamps, FRAGMENT_GAP_S)
         .into_iter()
         .map(|r| {
@@ -197,6 +198,8 @@ fn score_run(
         "ate_mean_m": stats.map(|s| s.mean),
         "ate_median_m": stats.map(|s| s.median),
         "ate_rmse_m": stats.map(|s| s.rmse),
+        "path_scale": scale.map(|s| s.scale),
+        "ate_after_scale_mean_m": scale.map(|s| s.ate_mean_m),
         "fragments": frags,
         "root_frame": memory.root_frame,
         "floor_found": up_source == "floor_plane",

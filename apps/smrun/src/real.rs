@@ -60,6 +60,46 @@ pub fn trajectory_error(
     Some(TrajectoryError { per_frame })
 }
 
+/// How the estimated path's scale compares with the truth's: Umeyama's similarity of the
+/// camera centres both trajectories have. A metric pipeline should need none, so this is
+/// a diagnostic, not the score: `scale` 1.18 says the estimate's steps are 15 % short
+/// (depth, intrinsics or the pair estimates are off), and the ATE after it says how much of
+/// the rigid ATE that explains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathScale {
+    pub scale: f64,
+    pub ate_mean_m: f64,
+}
+
+/// [`PathScale`]; `None` with fewer than 3 common frames or all centres at one place.
+pub fn path_scale(
+    est: &[(u64, Isometry3<f64>)],
+    gt: &[(u64, Isometry3<f64>)],
+) -> Option<PathScale> {
+    let gt_by: std::collections::HashMap<u64, &Isometry3<f64>> =
+        gt.iter().map(|(i, t)| (*i, t)).collect();
+    let (a, b): (Vec<Point3<f64>>, Vec<Point3<f64>>) = est
+        .iter()
+        .filter_map(|(i, e)| {
+            let g = gt_by.get(i)?;
+            Some((
+                Point3::from(e.translation.vector),
+                Point3::from(g.translation.vector),
+            ))
+        })
+        .unzip();
+    let fit = sm_align::kabsch::fit_similarity(&a, &b)?;
+    let errors: f64 = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (fit.apply(&p.coords) - q.coords).norm())
+        .sum();
+    Some(PathScale {
+        scale: fit.scale,
+        ate_mean_m: errors / a.len() as f64,
+    })
+}
+
 /// Ground-truth world from the estimate's, fitted to the cameras' full poses: each camera
 /// adds its centre and the tips of its three axes at 1 m, so the fit is held by the
 /// cameras' orientations as well as their centres. A short walk's centres lie nearly on a
@@ -303,6 +343,30 @@ mod tests {
         let t = [0.0, 0.033, 0.067, 10.0, 10.033];
         assert_eq!(fragments(&t, FRAGMENT_GAP_S), vec![0..3, 3..5]);
         assert_eq!(fragments(&[], FRAGMENT_GAP_S), Vec::<Range<u64>>::new());
+    }
+
+    #[test]
+    fn path_scale_finds_steps_that_are_too_short() {
+        let gt: Vec<(u64, Isometry3<f64>)> = (0..6)
+            .map(|i| {
+                let f = i as f64;
+                (i, Isometry3::translation(f * 0.3, (f * 0.7).sin(), 0.1 * f))
+            })
+            .collect();
+        let moved = Isometry3::translation(0.5, 0.0, -1.0);
+        let short: Vec<_> = gt
+            .iter()
+            .map(|(i, g)| {
+                (
+                    *i,
+                    moved * Isometry3::from_parts((g.translation.vector * 0.8).into(), g.rotation),
+                )
+            })
+            .collect();
+        let s = path_scale(&short, &gt).expect("fit");
+        assert!((s.scale - 1.25).abs() < 1e-9, "{s:?}");
+        assert!(s.ate_mean_m < 1e-9, "{s:?}");
+        assert!(path_scale(&short[..2], &gt).is_none());
     }
 
     #[test]

@@ -99,6 +99,57 @@ pub fn fit_rigid(a: &[Point3<f64>], b: &[Point3<f64>]) -> Result<RigidFit, Align
     fit_rigid_weighted(a, b, &w)
 }
 
+/// `b ≈ scale · rotation · a + translation`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimilarityFit {
+    pub scale: f64,
+    pub rotation: Matrix3<f64>,
+    pub translation: Vector3<f64>,
+}
+
+impl SimilarityFit {
+    pub fn apply(&self, a: &Vector3<f64>) -> Vector3<f64> {
+        self.scale * (self.rotation * a) + self.translation
+    }
+}
+
+/// Umeyama's least-squares similarity (1991) of point pairs `a[k] -> b[k]`: the rotation is
+/// the rigid fit's ([`fit_rigid`]; scale does not change it), the scale the one that then
+/// best maps the centred `a` onto the centred `b`. `None` when the points are degenerate
+/// (fewer than 3, or all at one place).
+pub fn fit_similarity(a: &[Point3<f64>], b: &[Point3<f64>]) -> Option<SimilarityFit> {
+    if a.len() < 3 || a.len() != b.len() {
+        return None;
+    }
+    let rotation = *fit_rigid(a, b)
+        .ok()?
+        .b_from_a
+        .rotation
+        .to_rotation_matrix()
+        .matrix();
+    let n = a.len() as f64;
+    let mean_a = a.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n;
+    let mean_b = b.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n;
+    let var_a = a
+        .iter()
+        .map(|p| (p.coords - mean_a).norm_squared())
+        .sum::<f64>();
+    if var_a <= 1e-12 * n {
+        return None;
+    }
+    let scale = a
+        .iter()
+        .zip(b)
+        .map(|(p, q)| (q.coords - mean_b).dot(&(rotation * (p.coords - mean_a))))
+        .sum::<f64>()
+        / var_a;
+    Some(SimilarityFit {
+        scale,
+        rotation,
+        translation: mean_b - scale * (rotation * mean_a),
+    })
+}
+
 /// Converts a transform to the row-major 4x4 used in messages and memory files.
 pub fn to_mat4(t: &Isometry3<f64>) -> [[f64; 4]; 4] {
     let m = t.to_homogeneous();
@@ -134,6 +185,30 @@ pub fn from_mat4(m: &[[f64; 4]; 4]) -> Result<Isometry3<f64>, AlignError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_similarity_fit_recovers_scale_rotation_and_shift() {
+        let rotation = *UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1)
+            .to_rotation_matrix()
+            .matrix();
+        let a: Vec<Point3<f64>> = (0..7)
+            .map(|k| {
+                let f = k as f64;
+                Point3::new(f.sin(), 0.3 * f, (0.7 * f).cos())
+            })
+            .collect();
+        let b: Vec<Point3<f64>> = a
+            .iter()
+            .map(|p| Point3::from(0.8 * (rotation * p.coords) + Vector3::new(1.0, -2.0, 0.5)))
+            .collect();
+        let fit = fit_similarity(&a, &b).expect("fit");
+        assert!((fit.scale - 0.8).abs() < 1e-9, "{fit:?}");
+        assert!((fit.rotation - rotation).norm() < 1e-9);
+        assert!((fit.apply(&a[3].coords) - b[3].coords).norm() < 1e-9);
+        assert!(fit_similarity(&a[..2], &b[..2]).is_none());
+        let same = vec![Point3::new(1.0, 2.0, 3.0); 4];
+        assert!(fit_similarity(&same, &same).is_none());
+    }
 
     #[test]
     fn mat4_round_trip_and_exact_fit() {

@@ -7,10 +7,10 @@
 //! ratios, chained over the key frames, make the scales consistent, and the frames'
 //! known-height scales, all together, set their common level.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Point3, Vector3};
+use nalgebra::{DMatrix, DVector, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sm_geometry::kabsch::fit_rigid;
+use sm_geometry::kabsch::{fit_similarity, SimilarityFit};
 use sm_geometry::DisjointSets;
 
 /// How a pair's scale ratio is fitted and when it is trusted.
@@ -84,19 +84,7 @@ pub fn scale_ratio(a: &[Vector3<f64>], b: &[Vector3<f64>], p: &RatioParams) -> O
     })
 }
 
-/// `b ≈ scale * rotation * a + translation`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Similarity {
-    scale: f64,
-    rotation: Matrix3<f64>,
-    translation: Vector3<f64>,
-}
-
-impl Similarity {
-    fn apply(&self, a: &Vector3<f64>) -> Vector3<f64> {
-        self.scale * (self.rotation * a) + self.translation
-    }
-}
+type Similarity = SimilarityFit;
 
 fn inliers_of(sim: &Similarity, a: &[Vector3<f64>], b: &[Vector3<f64>], share: f64) -> Vec<usize> {
     (0..a.len().min(b.len()))
@@ -104,45 +92,13 @@ fn inliers_of(sim: &Similarity, a: &[Vector3<f64>], b: &[Vector3<f64>], share: f
         .collect()
 }
 
-/// Umeyama's least-squares similarity (1991) of point pairs `(a, b)`: the rotation is the
-/// rigid fit's ([`fit_rigid`], scale does not change it), the scale the one that then best
-/// maps the centred `a` onto the centred `b`. `None` when the points are degenerate
-/// (fewer than 3, or all at one place).
+/// [`fit_similarity`] of point pairs `(a, b)`.
 fn umeyama(pairs: &[(Vector3<f64>, Vector3<f64>)]) -> Option<Similarity> {
-    if pairs.len() < 3 {
-        return None;
-    }
     let (a, b): (Vec<Point3<f64>>, Vec<Point3<f64>>) = pairs
         .iter()
         .map(|(a, b)| (Point3::from(*a), Point3::from(*b)))
         .unzip();
-    let rotation = *fit_rigid(&a, &b)
-        .ok()?
-        .b_from_a
-        .rotation
-        .to_rotation_matrix()
-        .matrix();
-    let n = pairs.len() as f64;
-    let mean_a = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
-    let mean_b = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
-    let var_a = pairs
-        .iter()
-        .map(|p| (p.0 - mean_a).norm_squared())
-        .sum::<f64>();
-    if var_a <= 1e-12 * n {
-        return None;
-    }
-    let scale = pairs
-        .iter()
-        .map(|p| (p.1 - mean_b).dot(&(rotation * (p.0 - mean_a))))
-        .sum::<f64>()
-        / var_a;
-    let translation = mean_b - scale * (rotation * mean_a);
-    Some(Similarity {
-        scale,
-        rotation,
-        translation,
-    })
+    fit_similarity(&a, &b)
 }
 
 /// One frame's metres: the chained scale, with what it rests on.
