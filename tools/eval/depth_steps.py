@@ -25,20 +25,8 @@ import json
 import os
 import sys
 
-
-def fail(msg):
-    print(f"error: {msg}", file=sys.stderr)
-    sys.exit(2)
-
-
-def read(path):
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except OSError as e:
-        fail(f"{path}: {e.strerror}")
-    except json.JSONDecodeError as e:
-        fail(f"{path}:{e.lineno}:{e.colno}: not JSON: {e.msg}")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from cross_fragment import fail, load_scene  # noqa: E402  (the scene reader both checks share)
 
 
 def main():
@@ -61,13 +49,7 @@ def main():
     import numpy as np
     import open3d as o3d
 
-    cam = read(os.path.join(args.scene, "camera.json"))
-    for k in ("fx", "fy", "cx", "cy", "width", "height"):
-        if not isinstance(cam.get(k), (int, float)):
-            fail(f"{args.scene}/camera.json: field `{k}` must be a number")
-    frames = read(os.path.join(args.scene, "gt", "poses.json")).get("frames")
-    if not isinstance(frames, list) or not frames:
-        fail(f"{args.scene}/gt/poses.json: field `frames` must be a non-empty list")
+    cam, frames = load_scene(args.scene)
     world_from_camera = [np.array(f["world_from_camera"], dtype=float) for f in frames]
     times = [f["timestamp_s"] for f in frames]
     if args.focal is not None and not args.focal > 0:
