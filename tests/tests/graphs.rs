@@ -330,7 +330,8 @@ fn a_stalled_graph_is_stopped_after_the_stall_timeout() {
 }
 
 /// `kill -9` of each node in turn: that node is named (killed by SIGKILL), the graph stops
-/// within 2 s (1 s when the killed node feeds none) with exit 1, and no process and no shared memory of the run is left.
+/// with exit 1 and without a SIGKILL of its own (within the grace, after the settling time
+/// when the killed node fed another), and no process and no shared memory of the run is left.
 #[test]
 fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
     for id in ["source", "relay", "sink"] {
@@ -344,9 +345,20 @@ fn each_node_killed_in_turn_is_named_and_nothing_is_left() {
         let (code, stderr) = finish(child);
         let took = killed.elapsed();
         assert_eq!(code, Some(1), "{id}: {stderr}");
-        // The sink feeds no node, so nothing is given time to settle: the others stop at
-        // once, the source at its next send even though nothing reads it any more.
-        let bound = if id == "sink" { 1.0 } else { 2.0 };
+        // A node that stopped on SIGTERM wrote its stats on the way out; one the
+        // supervisor had to SIGKILL could not.
+        for other in ["source", "relay", "sink"].iter().filter(|o| **o != id) {
+            let stats = out.path().join("nodes").join(format!("{other}.json"));
+            assert!(
+                stats.exists(),
+                "{id}: {other} was killed, not stopped:\n{stderr}"
+            );
+        }
+        // Every other node must stop on SIGTERM, within the supervisor's 1.5 s grace and so
+        // before any SIGKILL: at once when the killed node feeds none (the source stops at
+        // its next send even though nothing reads it any more), else after the 1 s its
+        // consumers are given to settle.
+        let bound = if id == "sink" { 1.5 } else { 2.5 };
         assert!(took.as_secs_f64() < bound, "{id}: took {took:?}");
         let last = first_error_line(&stderr);
         assert!(
