@@ -464,11 +464,7 @@ fn a_host_that_goes_silent_is_named_within_5_s() {
     let bridge = out_b.join("nodes").join("bridge.node.json");
     let pids = processes_mentioning(bridge.to_str().unwrap());
     assert_eq!(pids.len(), 1, "{pids:?}");
-    let stopped = std::process::Command::new("kill")
-        .args(["-STOP", &pids[0].to_string()])
-        .status()
-        .unwrap();
-    assert!(stopped.success());
+    signal(pids[0], "-STOP");
     let silent = Instant::now();
     let (code_a, err_a) = finish(a, Duration::from_secs(30));
     let a_after = silent.elapsed();
@@ -520,11 +516,7 @@ fn ctrl_c_on_one_host_stops_the_other_naming_it() {
     let a = hosts.start("a");
     let b = hosts.start("b");
     wait_until_the_frames_came_back(&hosts.a);
-    let interrupted = std::process::Command::new("kill")
-        .args(["-INT", &b.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(interrupted.success());
+    signal(b.id(), "-INT");
     let sent = Instant::now();
     let (code_a, err_a) = finish(a, Duration::from_secs(30));
     let a_after = sent.elapsed();
@@ -537,4 +529,13 @@ fn ctrl_c_on_one_host_stops_the_other_naming_it() {
     );
     assert!(a_after < Duration::from_secs(5), "{a_after:?}:\n{err_a}");
     hosts.assert_clean();
+}
+
+/// `kill SIGNAL PID`, which must succeed.
+fn signal(pid: u32, signal: &str) {
+    let sent = std::process::Command::new("kill")
+        .args([signal, &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success(), "kill {signal} {pid}");
 }

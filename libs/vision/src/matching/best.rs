@@ -35,3 +35,14 @@ pub(crate) fn merge_blocks(blocks: Vec<Block>, m: usize) -> MutualBest {
     }
     MutualBest { a_to_b, b_to_a }
 }
+
+/// The blocks of scoped worker threads, in order; a worker's panic goes on in the caller.
+pub(crate) fn join_blocks(handles: Vec<std::thread::ScopedJoinHandle<'_, Block>>) -> Vec<Block> {
+    handles
+        .into_iter()
+        .map(|h| {
+            h.join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        })
+        .collect()
+}

@@ -10,7 +10,7 @@
 use sm_onnx::writer::{Attribute, GraphBuilder};
 use sm_onnx::{sha256_bytes, DType, Input, LoadOptions, Model, ModelEntry, TensorSpec};
 
-use super::best::{merge_blocks, Block, MutualBest};
+use super::best::{join_blocks, merge_blocks, Block, MutualBest};
 use super::tiled::mutual_best_tiled;
 use crate::error::{Result, VisionError};
 
@@ -129,13 +129,7 @@ pub fn mutual_best(similarity: &[f32], n: usize, m: usize) -> MutualBest {
             .enumerate()
             .map(|(b, rows)| scope.spawn(move || block_best(rows, m, b * rows_per_block)))
             .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-            })
-            .collect()
+        join_blocks(handles)
     });
     merge_blocks(blocks, m)
 }

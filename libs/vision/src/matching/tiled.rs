@@ -54,7 +54,7 @@ pub fn mutual_best_tiled(a: &[f32], b: &[f32], dim: usize) -> Option<MutualBest>
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::super::best::{merge_blocks, Block, MutualBest};
+    use super::super::best::{join_blocks, merge_blocks, Block, MutualBest};
 
     /// Rows of `a` per tile.
     const R: usize = 6;
@@ -96,13 +96,7 @@ mod avx512 {
                     scope.spawn(move || unsafe { block_best(a, rows, packed, m, dim) })
                 })
                 .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join()
-                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-                })
-                .collect()
+            join_blocks(handles)
         });
         merge_blocks(blocks, m)
     }
