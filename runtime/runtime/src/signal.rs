@@ -1,5 +1,6 @@
 //! SIGTERM/SIGINT turn into a flag that every blocking wait of the runtime checks, so a
-//! stage returns promptly (the supervisor allows 1.5 s before SIGKILL); a send after the request returns it too and still writes its stats.
+//! stage returns promptly (the supervisor allows 1.5 s before SIGKILL) and still writes its
+//! stats; a send after the request returns `Stopped` too, so a stage that never waits stops.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
